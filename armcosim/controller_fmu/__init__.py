@@ -1,0 +1,1 @@
+"""Controller side: design (synthesis and analysis), discrete control laws, and the controller FMU."""

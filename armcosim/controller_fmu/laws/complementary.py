@@ -1,0 +1,149 @@
+"""The paper's complementary controller (Fig. 4) as a 1 kHz digital controller.
+
+Each sample k: read θ[k] and τ[k], compute u[k], hold it over [t_k, t_k + h). Realisation:
+
+* observer in predictor form on the exact ZOH model of the plant (Φ, Γ):
+  x̂[k+1] = Φ x̂[k] + Γ (u_applied[k] + τ[k]) + Ld f[k], f[k] = θ[k] − C3 x̂[k], with Ld placing
+  eig(Φ − Ld C3) at exp(eig(A − L C3) h) — the continuous design's observer poles, mapped;
+* desired model (9) and regulator (17) by exact ZOH of their continuous matrices;
+* u1 = K1 x̂[k], u2 = Cf xf[k] (if enabled), u3 = K2 xd[k] + K3 τ[k].
+
+Because the observer model is exact for inputs held over the step, a linear plant with no noise and
+no disturbance gives f ≡ 0 and u2 ≡ 0: the complementary property survives discretisation. The
+regulator state runs even while u2 is disabled: f does not depend on u2, so switching u2 on is
+bumpless (u2 is exactly what it would have been had it been on all along).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ...numerics import acker_observer, zoh
+
+PAPER_AF = [[-348.7, 47.6, 119.6], [-151.9, 12.1, 259.8], [-532.0, 32.9, 65.0]]
+PAPER_BF = [[-4643.4], [-3204.9], [-6373.7]]
+PAPER_CF = [[394.3, 77.6, 215.1]]
+
+
+@dataclass
+class ComplementaryParams:
+    """Plant model, desired admittance and gains; defaults are the paper's case-1 design."""
+
+    m: float = 1.2
+    b: float = 7.232
+    k: float = 10.0
+    md: float = 0.24
+    bd: float = 1.4464
+    kd: float = 2.0
+    K1: list = field(default_factory=lambda: [-966.6743, -42.4026])
+    L: list = field(default_factory=lambda: [39.3831, 778.6601])
+    K2: list = field(default_factory=lambda: [966.6743, 42.4026])
+    K3: float = 4.0
+    Af: list = field(default_factory=lambda: [row[:] for row in PAPER_AF])
+    Bf: list = field(default_factory=lambda: [row[:] for row in PAPER_BF])
+    Cf: list = field(default_factory=lambda: [row[:] for row in PAPER_CF])
+    torque_limit: float = 0.0  # 0: no limit
+
+    def problems(self) -> list[str]:
+        """Everything wrong with these parameters, as messages that name the parameter."""
+        out = []
+        for name in ("m", "b", "k", "md", "bd", "kd"):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
+                out.append(f"{name} = {v!r}: must be finite and > 0")
+        for name, shape in (("K1", (2,)), ("L", (2,)), ("K2", (2,))):
+            a = np.asarray(getattr(self, name), dtype=float)
+            if a.size != 2 or not np.all(np.isfinite(a)):
+                out.append(f"{name} must hold 2 finite numbers")
+        if not math.isfinite(self.K3):
+            out.append(f"K3 = {self.K3!r}: must be finite")
+        af = np.atleast_2d(np.asarray(self.Af, dtype=float))
+        nf = af.shape[0]
+        if af.shape != (nf, nf) or np.asarray(self.Bf).size != nf or np.asarray(self.Cf).size != nf:
+            out.append(f"Af must be nf x nf, Bf nf x 1, Cf 1 x nf (got Af {af.shape})")
+        elif not np.all(np.isfinite(af)) or (nf and np.any(np.linalg.eigvals(af).real >= 0)):
+            out.append("Af must be finite and Hurwitz (all eigenvalues in the open left half-plane)")
+        if not (math.isfinite(self.torque_limit) and self.torque_limit >= 0):
+            out.append(f"torque_limit = {self.torque_limit!r}: must be >= 0 (0 = no limit)")
+        return out
+
+
+class ComplementaryLaw:
+    """Observer + feedforward + robust regulator; ``step`` is one sample."""
+
+    outputs = ("u", "u1", "u2", "u3", "theta_d", "f")
+
+    def __init__(self, params: ComplementaryParams, h: float = 1e-3):
+        problems = params.problems()
+        if problems:
+            raise ValueError("; ".join(problems))
+        if not (math.isfinite(h) and h > 0):
+            raise ValueError(f"h = {h!r}: the sample time must be finite and > 0")
+        p = params
+        self.params, self.h = p, h
+        A = np.array([[0.0, 1.0], [-p.k / p.m, -p.b / p.m]])
+        B = np.array([[0.0], [1.0 / p.m]])
+        C = np.array([[1.0, 0.0]])
+        L = np.asarray(p.L, dtype=float).reshape(2, 1)
+        self.Phi, self.Gam = zoh(A, B, h)
+        self.Ld = acker_observer(self.Phi, C, np.exp(np.linalg.eigvals(A - L @ C) * h))
+        Ad = np.array([[0.0, 1.0], [-p.kd / p.md, -p.bd / p.md]])
+        Bd = np.array([[0.0], [1.0 / p.md]])
+        self.Phid, self.Gamd = zoh(Ad, Bd, h)
+        Af = np.atleast_2d(np.asarray(p.Af, dtype=float))
+        nf = Af.shape[0]
+        self.Phif, self.Gamf = zoh(Af, np.asarray(p.Bf, dtype=float).reshape(nf, 1), h)
+        self.K1 = np.asarray(p.K1, dtype=float).reshape(2)
+        self.K2 = np.asarray(p.K2, dtype=float).reshape(2)
+        self.Cf = np.asarray(p.Cf, dtype=float).reshape(nf)
+        self.K3 = float(p.K3)
+        self.limit = float(p.torque_limit)
+        self.reset()
+
+    def reset(self) -> None:
+        self.xhat = np.zeros(2)
+        self.xd = np.zeros(2)
+        self.xf = np.zeros(self.Cf.size)
+        self.last = dict.fromkeys(self.outputs, 0.0)
+
+    def step(self, theta: float, tau: float, regulator_on: bool = True) -> float:
+        """One sample: returns the torque u[k] to hold over the next step (after the limit)."""
+        f = theta - self.xhat[0]
+        u1 = float(self.K1 @ self.xhat)
+        u2 = float(self.Cf @ self.xf) if regulator_on else 0.0
+        u3 = float(self.K2 @ self.xd) + self.K3 * tau
+        u = u1 + u2 + u3
+        if self.limit > 0:
+            u = min(max(u, -self.limit), self.limit)
+        theta_d = float(self.xd[0])
+        # advance the three states to k + 1; the observer sees the applied u and the measured τ
+        self.xhat = self.Phi @ self.xhat + self.Gam[:, 0] * (u + tau) + self.Ld[:, 0] * f
+        self.xd = self.Phid @ self.xd + self.Gamd[:, 0] * tau
+        self.xf = self.Phif @ self.xf + self.Gamf[:, 0] * f
+        self.last = {"u": u, "u1": u1, "u2": u2, "u3": u3, "theta_d": theta_d, "f": f}
+        return u
+
+    def matrices(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """The law as one discrete LTI system (no limit, regulator on): states [x̂, xd, xf],
+        inputs [θ, τ], output u."""
+        nf = self.Cf.size
+        n = 4 + nf
+        Cu = np.concatenate([self.K1, self.K2, self.Cf])[None, :]
+        Du = np.array([[0.0, self.K3]])
+        Cfres = np.zeros((1, n))
+        Cfres[0, 0] = -1.0
+        Dfres = np.array([[1.0, 0.0]])
+        Phi = np.zeros((n, n))
+        Gam = np.zeros((n, 2))
+        Phi[0:2, :] = self.Gam @ Cu + self.Ld @ Cfres
+        Phi[0:2, 0:2] += self.Phi
+        Gam[0:2, :] = self.Gam @ (Du + np.array([[0.0, 1.0]])) + self.Ld @ Dfres
+        Phi[2:4, 2:4] = self.Phid
+        Gam[2:4, 1] = self.Gamd[:, 0]
+        Phi[4:, :] = self.Gamf @ Cfres
+        Phi[4:, 4:] += self.Phif
+        Gam[4:, :] = self.Gamf @ Dfres
+        return Phi, Gam, Cu, Du

@@ -1,0 +1,91 @@
+"""Extended-state-observer controller of the comparison (eq. 30–31) as a digital controller.
+
+The extended model [x; w1] with ẇ1 = 0 is discretised by exact ZOH and observed in predictor form;
+its three error poles are placed at exp(−40π h) (the continuous design puts them all at −40π).
+u = K1 x̂ + K2 xd + K3 τ − ŵ1 (u2 = −ŵ1 cancels the estimated disturbance since B1 = B3).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ...numerics import acker_observer, zoh
+
+
+@dataclass
+class EsoParams:
+    m: float = 1.2
+    b: float = 7.232
+    k: float = 10.0
+    md: float = 0.24
+    bd: float = 1.4464
+    kd: float = 2.0
+    K1: list = field(default_factory=lambda: [-966.6743, -42.4026])
+    K2: list = field(default_factory=lambda: [966.6743, 42.4026])
+    K3: float = 4.0
+    observer_pole: float = -40.0 * math.pi  # rad/s, triple
+    torque_limit: float = 0.0
+
+    def problems(self) -> list[str]:
+        out = []
+        for name in ("m", "b", "k", "md", "bd", "kd"):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
+                out.append(f"{name} = {v!r}: must be finite and > 0")
+        if not (math.isfinite(self.observer_pole) and self.observer_pole < 0):
+            out.append(f"observer_pole = {self.observer_pole!r}: must be finite and < 0 (rad/s)")
+        if not (math.isfinite(self.torque_limit) and self.torque_limit >= 0):
+            out.append(f"torque_limit = {self.torque_limit!r}: must be >= 0 (0 = no limit)")
+        return out
+
+
+def eso_matrices(m: float, b: float, k: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Extended continuous model: states [θ, θ̇, w1]; input u + τ; output θ."""
+    Ae = np.array([[0.0, 1.0, 0.0], [-k / m, -b / m, 1.0 / m], [0.0, 0.0, 0.0]])
+    Be = np.array([[0.0], [1.0 / m], [0.0]])
+    Ce = np.array([[1.0, 0.0, 0.0]])
+    return Ae, Be, Ce
+
+
+class EsoLaw:
+    outputs = ("u", "u1", "u2", "u3", "theta_d", "f")
+
+    def __init__(self, params: EsoParams, h: float = 1e-3):
+        problems = params.problems()
+        if problems:
+            raise ValueError("; ".join(problems))
+        p = params
+        self.params, self.h = p, h
+        Ae, Be, Ce = eso_matrices(p.m, p.b, p.k)
+        self.Phi, self.Gam = zoh(Ae, Be, h)
+        self.Ld = acker_observer(self.Phi, Ce, np.full(3, math.exp(p.observer_pole * h)))
+        Ad = np.array([[0.0, 1.0], [-p.kd / p.md, -p.bd / p.md]])
+        Bd = np.array([[0.0], [1.0 / p.md]])
+        self.Phid, self.Gamd = zoh(Ad, Bd, h)
+        self.K1 = np.asarray(p.K1, dtype=float).reshape(2)
+        self.K2 = np.asarray(p.K2, dtype=float).reshape(2)
+        self.K3 = float(p.K3)
+        self.limit = float(p.torque_limit)
+        self.reset()
+
+    def reset(self) -> None:
+        self.z = np.zeros(3)
+        self.xd = np.zeros(2)
+        self.last = dict.fromkeys(self.outputs, 0.0)
+
+    def step(self, theta: float, tau: float, regulator_on: bool = True) -> float:
+        f = theta - self.z[0]
+        u1 = float(self.K1 @ self.z[:2])
+        u2 = -float(self.z[2]) if regulator_on else 0.0
+        u3 = float(self.K2 @ self.xd) + self.K3 * tau
+        u = u1 + u2 + u3
+        if self.limit > 0:
+            u = min(max(u, -self.limit), self.limit)
+        theta_d = float(self.xd[0])
+        self.z = self.Phi @ self.z + self.Gam[:, 0] * (u + tau) + self.Ld[:, 0] * f
+        self.xd = self.Phid @ self.xd + self.Gamd[:, 0] * tau
+        self.last = {"u": u, "u1": u1, "u2": u2, "u3": u3, "theta_d": theta_d, "f": f}
+        return u

@@ -1,0 +1,158 @@
+"""NAC (eq. 26–27) and TDA (eq. 29) as digital controllers built from their transfer functions.
+
+Both contain the improper term −G_v sθ (the velocity is not measured). It is realised explicitly
+as a backward difference, −c (θ[k] − θ[k−1]) / h, exactly as an implementation without a velocity
+sensor must (the paper notes the resulting noise; a filter would break passivity). The proper parts
+are realised in observable canonical form and discretised by exact ZOH.
+
+TDA: u = [(1 + G_v Z2o) G_f + G_v Z2o] τ − G_v sθ with G_v = g_v/(s Z2o) splits into
+  feedback  −g_v (m s + b + k/s) θ
+  feedforward  G_f τ + g_v (G_f + 1) τ / s
+and the two 1/s terms share one integrator, i' = g_v (k/kd τ − k θ) + (proper remainder), so the
+law has a single marginal mode that the closed loop stabilises. u1 is the feedback path without
+the integrator, u3 the feedforward path without it, and u2 the shared integral term.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from ...numerics import companion_row, zoh
+
+
+def _check(params, names) -> list[str]:
+    out = []
+    for name in names:
+        v = getattr(params, name)
+        if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
+            out.append(f"{name} = {v!r}: must be finite and > 0")
+    return out
+
+
+@dataclass
+class NacParams:
+    m: float = 1.2
+    b: float = 7.232
+    k: float = 10.0
+    md: float = 0.24
+    bd: float = 1.4464
+    kd: float = 2.0
+    Gv: float = 70.0
+    torque_limit: float = 0.0
+
+    def problems(self) -> list[str]:
+        return _check(self, ("m", "b", "k", "md", "bd", "kd", "Gv")) + _limit_problems(self)
+
+    def spec(self) -> dict:
+        """u = Gf τ − Gv sθ, Gf = [(m−md)s² + (b−bd+Gv)s + (k−kd)] / (md s² + bd s + kd)."""
+        p = self
+        return {
+            "ff_num": [p.m - p.md, p.b - p.bd + p.Gv, p.k - p.kd],
+            "ff_den": [p.md, p.bd, p.kd],
+            "fb_num": [0.0],
+            "fb_den": [1.0],
+            "fb_derivative": -p.Gv,
+            "int_theta": 0.0,
+            "int_tau": 0.0,
+        }
+
+
+@dataclass
+class TdaParams:
+    m: float = 1.2
+    b: float = 7.232
+    k: float = 10.0
+    md: float = 0.24
+    bd: float = 1.4464
+    kd: float = 2.0
+    gv: float = 70.0
+    torque_limit: float = 0.0
+
+    def problems(self) -> list[str]:
+        return _check(self, ("m", "b", "k", "md", "bd", "kd", "gv")) + _limit_problems(self)
+
+    def spec(self) -> dict:
+        p = self
+        gf_num = np.array([p.m - p.md, p.b - p.bd, p.k - p.kd])
+        # g_v (Gf + 1)/s = g_v k/(kd s) + g_v [(kd m − k md) s + (kd b − k bd)] / (kd D2)
+        rest = (p.gv / p.kd) * np.array([0.0, p.kd * p.m - p.k * p.md, p.kd * p.b - p.k * p.bd])
+        return {
+            "ff_num": list(gf_num + rest),
+            "ff_den": [p.md, p.bd, p.kd],
+            "fb_num": [-p.gv * p.b],
+            "fb_den": [1.0],
+            "fb_derivative": -p.gv * p.m,
+            "int_theta": -p.gv * p.k,
+            "int_tau": p.gv * p.k / p.kd,
+        }
+
+
+def _limit_problems(p) -> list[str]:
+    if not (math.isfinite(p.torque_limit) and p.torque_limit >= 0):
+        return [f"torque_limit = {p.torque_limit!r}: must be >= 0 (0 = no limit)"]
+    return []
+
+
+class _Path:
+    """A proper SISO transfer function, ZOH-discretised."""
+
+    def __init__(self, num, den, h: float):
+        A, B, C, D = companion_row([np.asarray(num, dtype=float)], np.asarray(den, dtype=float))
+        self.C, self.D = C[0], float(D[0, 0])
+        if A.size:
+            self.Phi, self.Gam = zoh(A, B, h)
+        else:
+            self.Phi, self.Gam = np.zeros((0, 0)), np.zeros((0, 1))
+        self.x = np.zeros(A.shape[0])
+
+    def output(self, v: float) -> float:
+        return float(self.C @ self.x) + self.D * v
+
+    def advance(self, v: float) -> None:
+        if self.x.size:
+            self.x = self.Phi @ self.x + self.Gam[:, 0] * v
+
+
+class TransferLaw:
+    outputs = ("u", "u1", "u2", "u3", "theta_d", "f")
+
+    def __init__(self, params: NacParams | TdaParams, h: float = 1e-3):
+        problems = params.problems()
+        if problems:
+            raise ValueError("; ".join(problems))
+        self.params, self.h = params, h
+        self.spec = params.spec()
+        p = params
+        self._desired = _Path([1.0], [p.md, p.bd, p.kd], h)  # θd, for the error only
+        self.limit = float(p.torque_limit)
+        self.reset()
+
+    def reset(self) -> None:
+        s, h = self.spec, self.h
+        self.ff = _Path(s["ff_num"], s["ff_den"], h)
+        self.fb = _Path(s["fb_num"], s["fb_den"], h)
+        self._desired.x = np.zeros_like(self._desired.x)
+        self.integral = 0.0
+        self.theta_prev: float | None = None
+        self.last = dict.fromkeys(self.outputs, 0.0)
+
+    def step(self, theta: float, tau: float, regulator_on: bool = True) -> float:
+        s, h = self.spec, self.h
+        prev = theta if self.theta_prev is None else self.theta_prev
+        u1 = self.fb.output(theta) + s["fb_derivative"] * (theta - prev) / h
+        u2 = self.integral
+        u3 = self.ff.output(tau)
+        u = u1 + u2 + u3
+        if self.limit > 0:
+            u = min(max(u, -self.limit), self.limit)
+        theta_d = self._desired.output(tau)
+        self.fb.advance(theta)
+        self.ff.advance(tau)
+        self._desired.advance(tau)
+        self.integral += h * (s["int_theta"] * theta + s["int_tau"] * tau)
+        self.theta_prev = theta
+        self.last = {"u": u, "u1": u1, "u2": u2, "u3": u3, "theta_d": theta_d, "f": 0.0}
+        return u

@@ -1,0 +1,232 @@
+"""The arm with load of eq. (1), one joint or two coupled joints (Fig. 8), as fixed-step models.
+
+One joint:  (m1 + m2) θ̈ + b θ̇ + (m̃1 l1 + m̃2 l2) g sin θ = u + τ + d + τf
+with m̃1 g l1 = k (Table I), m2 = m̃2 l2² for a point load. ``linear`` mode is exactly model (4),
+m θ̈ + b θ̇ + k θ = u + τ + d (the load then belongs to d, eq. 3), advanced by the exact ZOH
+solution for inputs held over the step, so a discrete observer built on the same model sees no
+mismatch. ``nonlinear`` mode integrates eq. (1) with RK4 sub-steps.
+
+Two joints: a planar two-link arm in the vertical plane, angles from the hanging vertical, relative
+joint angle q2; each joint's own inertia and gravity stiffness are Table I's m and k (link masses
+follow from a chosen centre of mass lc), the load is a point mass at the end of link 2.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..numerics import zoh
+
+G = 9.8  # the paper uses g = 9.8 m/s²
+
+
+def friction_torque(v: float, coulomb: float, stribeck: float, v_stribeck: float, v_smooth: float) -> float:
+    """Smooth Coulomb + Stribeck friction opposing velocity v (zero when both levels are 0)."""
+    if coulomb == 0.0 and stribeck == 0.0:
+        return 0.0
+    level = coulomb + (stribeck - coulomb) * math.exp(-((v / v_stribeck) ** 2)) if stribeck > 0 else coulomb
+    return -level * math.tanh(v / v_smooth)
+
+
+def saturate(u: float, limit: float) -> float:
+    return u if limit <= 0 else min(max(u, -limit), limit)
+
+
+@dataclass
+class ArmParams:
+    m: float = 1.2
+    b: float = 7.232
+    k: float = 10.0
+    load_mass: float = 8.8
+    load_arm: float = 0.91
+    load_inertia: float = -1.0  # < 0: point mass, m2 = m̃2 l2²
+    linear: bool = False
+    coulomb: float = 0.0
+    stribeck: float = 0.0
+    v_stribeck: float = 0.05
+    v_smooth: float = 1e-3
+    torque_limit: float = 0.0  # motor limit at the joint, 0 = none
+    substeps: int = 10
+    theta0: float = 0.0
+    omega0: float = 0.0
+
+    def problems(self) -> list[str]:
+        out = []
+        for name in ("m", "b", "k", "v_stribeck", "v_smooth"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v > 0):
+                out.append(f"{name} = {v!r}: must be finite and > 0")
+        for name in ("load_mass", "load_arm", "coulomb", "stribeck", "torque_limit"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v >= 0):
+                out.append(f"{name} = {v!r}: must be finite and >= 0")
+        if not math.isfinite(self.load_inertia):
+            out.append("load_inertia must be finite (< 0 selects a point mass)")
+        if not (isinstance(self.substeps, int) and 1 <= self.substeps <= 10000):
+            out.append(f"substeps = {self.substeps!r}: must be an integer 1..10000")
+        for name in ("theta0", "omega0"):
+            if not math.isfinite(getattr(self, name)):
+                out.append(f"{name} must be finite")
+        return out
+
+    @property
+    def m2(self) -> float:
+        return self.load_mass * self.load_arm**2 if self.load_inertia < 0 else self.load_inertia
+
+
+class Arm1Dof:
+    """One joint; ``step(u, tau, d, h)`` advances the state by h with all inputs held."""
+
+    def __init__(self, params: ArmParams):
+        problems = params.problems()
+        if problems:
+            raise ValueError("; ".join(problems))
+        self.p = params
+        self._zoh: tuple[float, np.ndarray, np.ndarray] | None = None
+        self.reset()
+
+    def reset(self) -> None:
+        self.x = np.array([self.p.theta0, self.p.omega0], dtype=float)
+        self.applied = 0.0
+
+    def accel(self, theta: float, omega: float, torque: float) -> float:
+        p = self.p
+        if p.linear:
+            return (torque - p.b * omega - p.k * theta) / p.m
+        tf = friction_torque(omega, p.coulomb, p.stribeck, p.v_stribeck, p.v_smooth)
+        gravity = (p.k + p.load_mass * G * p.load_arm) * math.sin(theta)
+        return (torque + tf - p.b * omega - gravity) / (p.m + p.m2)
+
+    def _linear_zoh(self, h: float) -> tuple[np.ndarray, np.ndarray]:
+        if self._zoh is None or self._zoh[0] != h:
+            p = self.p
+            A = np.array([[0.0, 1.0], [-p.k / p.m, -p.b / p.m]])
+            B = np.array([[0.0], [1.0 / p.m]])
+            Phi, Gam = zoh(A, B, h)
+            self._zoh = (h, Phi, Gam[:, 0])
+        return self._zoh[1], self._zoh[2]
+
+    def step(self, u: float, tau: float, d: float, h: float) -> None:
+        u = saturate(u, self.p.torque_limit)
+        self.applied = u
+        torque = u + tau + d
+        if self.p.linear:
+            Phi, Gam = self._linear_zoh(h)
+            self.x = Phi @ self.x + Gam * torque
+            return
+        n = self.p.substeps
+        dt = h / n
+        th, om = float(self.x[0]), float(self.x[1])
+        f = self.accel
+        for _ in range(n):
+            k1t, k1o = om, f(th, om, torque)
+            k2t, k2o = om + 0.5 * dt * k1o, f(th + 0.5 * dt * k1t, om + 0.5 * dt * k1o, torque)
+            k3t, k3o = om + 0.5 * dt * k2o, f(th + 0.5 * dt * k2t, om + 0.5 * dt * k2o, torque)
+            k4t, k4o = om + dt * k3o, f(th + dt * k3t, om + dt * k3o, torque)
+            th += dt / 6.0 * (k1t + 2 * k2t + 2 * k3t + k4t)
+            om += dt / 6.0 * (k1o + 2 * k2o + 2 * k3o + k4o)
+        self.x = np.array([th, om])
+
+    @property
+    def theta(self) -> float:
+        return float(self.x[0])
+
+    @property
+    def omega(self) -> float:
+        return float(self.x[1])
+
+
+@dataclass
+class Arm2Params:
+    m: float = 1.2  # each joint's own inertia about its axis (Table I)
+    b: float = 7.232
+    k: float = 10.0  # each link's gravity stiffness m̃ g lc
+    lc: float = 0.3  # centre of mass of each link from its joint (m)
+    link1: float = 0.455  # length of link 1 (m): the elbow
+    link2: float = 0.455  # length of link 2 (m): the load
+    load_mass: float = 8.8
+    coulomb: float = 0.0
+    stribeck: float = 0.0
+    v_stribeck: float = 0.05
+    v_smooth: float = 1e-3
+    torque_limit: float = 0.0
+    substeps: int = 10
+    theta1_0: float = 0.0
+    theta2_0: float = 0.0
+
+    def problems(self) -> list[str]:
+        out = []
+        for name in ("m", "b", "k", "lc", "link1", "link2", "v_stribeck", "v_smooth"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v > 0):
+                out.append(f"{name} = {v!r}: must be finite and > 0")
+        for name in ("load_mass", "coulomb", "stribeck", "torque_limit"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v >= 0):
+                out.append(f"{name} = {v!r}: must be finite and >= 0")
+        if self.link_mass * self.lc**2 >= self.m:
+            out.append(f"lc = {self.lc}: too long for m = {self.m} and k = {self.k} (link inertia would be < 0)")
+        if not (isinstance(self.substeps, int) and 1 <= self.substeps <= 10000):
+            out.append(f"substeps = {self.substeps!r}: must be an integer 1..10000")
+        return out
+
+    @property
+    def link_mass(self) -> float:
+        return self.k / (G * self.lc)
+
+
+class Arm2Dof:
+    """Two coupled joints; ``step(u, tau, d, h)`` with 2-vectors, inputs held over h."""
+
+    def __init__(self, params: Arm2Params):
+        problems = params.problems()
+        if problems:
+            raise ValueError("; ".join(problems))
+        self.p = params
+        self.reset()
+
+    def reset(self) -> None:
+        self.x = np.array([self.p.theta1_0, self.p.theta2_0, 0.0, 0.0])
+        self.applied = np.zeros(2)
+
+    def mass_matrix(self, q2: float) -> np.ndarray:
+        p = self.p
+        mass = p.link_mass
+        a = mass * p.link1 * p.lc + p.load_mass * p.link1 * p.link2
+        m22 = p.m + p.load_mass * p.link2**2
+        m11 = p.m + m22 + (mass + p.load_mass) * p.link1**2 + 2 * a * math.cos(q2)
+        m12 = m22 + a * math.cos(q2)
+        return np.array([[m11, m12], [m12, m22]])
+
+    def deriv(self, x: np.ndarray, torque: np.ndarray) -> np.ndarray:
+        p = self.p
+        q1, q2, w1, w2 = x
+        mass = p.link_mass
+        a = mass * p.link1 * p.lc + p.load_mass * p.link1 * p.link2
+        s2 = math.sin(q2)
+        coriolis = np.array([-a * s2 * (2 * w1 * w2 + w2 * w2), a * s2 * w1 * w1])
+        g2 = (p.k + p.load_mass * G * p.link2) * math.sin(q1 + q2)
+        g1 = (p.k + (mass + p.load_mass) * G * p.link1) * math.sin(q1) + g2
+        fr = np.array([friction_torque(w, p.coulomb, p.stribeck, p.v_stribeck, p.v_smooth) for w in (w1, w2)])
+        rhs = torque + fr - p.b * np.array([w1, w2]) - coriolis - np.array([g1, g2])
+        acc = np.linalg.solve(self.mass_matrix(q2), rhs)
+        return np.array([w1, w2, acc[0], acc[1]])
+
+    def step(self, u: np.ndarray, tau: np.ndarray, d: np.ndarray, h: float) -> None:
+        u = np.array([saturate(float(v), self.p.torque_limit) for v in u])
+        self.applied = u
+        torque = u + np.asarray(tau, dtype=float) + np.asarray(d, dtype=float)
+        n = self.p.substeps
+        dt = h / n
+        x = self.x
+        f = self.deriv
+        for _ in range(n):
+            k1 = f(x, torque)
+            k2 = f(x + 0.5 * dt * k1, torque)
+            k3 = f(x + 0.5 * dt * k2, torque)
+            k4 = f(x + dt * k3, torque)
+            x = x + dt / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
+        self.x = x
