@@ -18,7 +18,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..numerics import zoh
+from ..numerics import expm
 
 G = 9.8  # the paper uses g = 9.8 m/s²
 
@@ -85,7 +85,7 @@ class Arm1Dof:
         if problems:
             raise ValueError("; ".join(problems))
         self.p = params
-        self._zoh: tuple[float, np.ndarray, np.ndarray] | None = None
+        self._zoh: tuple | None = None
         self.reset()
 
     def reset(self) -> None:
@@ -100,32 +100,39 @@ class Arm1Dof:
         gravity = (p.k + p.load_mass * G * p.load_arm) * math.sin(theta)
         return (torque + tf - p.b * omega - gravity) / (p.m + p.m2)
 
-    def _linear_zoh(self, h: float) -> tuple[np.ndarray, np.ndarray]:
+    def _linear_foh(self, h: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Exact step for a torque r(t) = r0 + ṙ t over [0, h): x⁺ = Φ x + Γ0 r0 + Γ1 ṙ."""
         if self._zoh is None or self._zoh[0] != h:
             p = self.p
-            A = np.array([[0.0, 1.0], [-p.k / p.m, -p.b / p.m]])
-            B = np.array([[0.0], [1.0 / p.m]])
-            Phi, Gam = zoh(A, B, h)
-            self._zoh = (h, Phi, Gam[:, 0])
-        return self._zoh[1], self._zoh[2]
+            M = np.zeros((4, 4))
+            M[0, 1] = 1.0
+            M[1, 0], M[1, 1], M[1, 2] = -p.k / p.m, -p.b / p.m, 1.0 / p.m
+            M[2, 3] = 1.0
+            E = expm(M * h)
+            self._zoh = (h, E[:2, :2], E[:2, 2], E[:2, 3])
+        return self._zoh[1], self._zoh[2], self._zoh[3]
 
-    def step(self, u: float, tau: float, d: float, h: float) -> None:
+    def step(self, u: float, tau: float, d: float, h: float, tau_rate: float = 0.0) -> None:
+        """Advance by h; u and d are held, the human torque ramps as τ + tau_rate·(t − t_k)."""
         u = saturate(u, self.p.torque_limit)
         self.applied = u
         torque = u + tau + d
         if self.p.linear:
-            Phi, Gam = self._linear_zoh(h)
-            self.x = Phi @ self.x + Gam * torque
+            Phi, Gam0, Gam1 = self._linear_foh(h)
+            self.x = Phi @ self.x + Gam0 * torque + Gam1 * tau_rate
             return
         n = self.p.substeps
         dt = h / n
         th, om = float(self.x[0]), float(self.x[1])
         f = self.accel
-        for _ in range(n):
-            k1t, k1o = om, f(th, om, torque)
-            k2t, k2o = om + 0.5 * dt * k1o, f(th + 0.5 * dt * k1t, om + 0.5 * dt * k1o, torque)
-            k3t, k3o = om + 0.5 * dt * k2o, f(th + 0.5 * dt * k2t, om + 0.5 * dt * k2o, torque)
-            k4t, k4o = om + dt * k3o, f(th + dt * k3t, om + dt * k3o, torque)
+        for i in range(n):
+            t0 = torque + tau_rate * i * dt
+            tm = t0 + tau_rate * 0.5 * dt
+            t1 = t0 + tau_rate * dt
+            k1t, k1o = om, f(th, om, t0)
+            k2t, k2o = om + 0.5 * dt * k1o, f(th + 0.5 * dt * k1t, om + 0.5 * dt * k1o, tm)
+            k3t, k3o = om + 0.5 * dt * k2o, f(th + 0.5 * dt * k2t, om + 0.5 * dt * k2o, tm)
+            k4t, k4o = om + dt * k3o, f(th + dt * k3t, om + dt * k3o, t1)
             th += dt / 6.0 * (k1t + 2 * k2t + 2 * k3t + k4t)
             om += dt / 6.0 * (k1o + 2 * k2o + 2 * k3o + k4o)
         self.x = np.array([th, om])
@@ -215,18 +222,20 @@ class Arm2Dof:
         acc = np.linalg.solve(self.mass_matrix(q2), rhs)
         return np.array([w1, w2, acc[0], acc[1]])
 
-    def step(self, u: np.ndarray, tau: np.ndarray, d: np.ndarray, h: float) -> None:
+    def step(self, u: np.ndarray, tau: np.ndarray, d: np.ndarray, h: float, tau_rate=(0.0, 0.0)) -> None:
         u = np.array([saturate(float(v), self.p.torque_limit) for v in u])
         self.applied = u
         torque = u + np.asarray(tau, dtype=float) + np.asarray(d, dtype=float)
+        rate = np.asarray(tau_rate, dtype=float)
         n = self.p.substeps
         dt = h / n
         x = self.x
         f = self.deriv
-        for _ in range(n):
-            k1 = f(x, torque)
-            k2 = f(x + 0.5 * dt * k1, torque)
-            k3 = f(x + 0.5 * dt * k2, torque)
-            k4 = f(x + dt * k3, torque)
+        for i in range(n):
+            t0 = torque + rate * i * dt
+            k1 = f(x, t0)
+            k2 = f(x + 0.5 * dt * k1, t0 + rate * 0.5 * dt)
+            k3 = f(x + 0.5 * dt * k2, t0 + rate * 0.5 * dt)
+            k4 = f(x + dt * k3, t0 + rate * dt)
             x = x + dt / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
         self.x = x

@@ -1,0 +1,208 @@
+"""The controller FMU: one of the laws in ``laws`` behind FMI 2.0 co-simulation (pythonfmu).
+
+The slave only adapts: parameters -> law parameters, inputs -> ``law.step``, law outputs -> FMI
+outputs. It samples its inputs at its own clock (``sample_period``) and holds u in between, like the
+paper's 1 kHz Simulink Real-Time target. Gains default to the paper's case-1 design; a JSON file
+written by ``armcosim design`` (parameter ``design_file``) or the individual parameters override them.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+
+from pythonfmu import Boolean, Fmi2Causality, Integer, String
+from pythonfmu.enums import Fmi2Initial, Fmi2Variability
+
+from armcosim.controller_fmu.laws import LAW_NAMES, make_law
+from armcosim.controller_fmu.laws.complementary import ComplementaryParams
+from armcosim.fmi_base import GuardedSlave
+
+NF_MAX = 12
+PAR, INP, OUT = Fmi2Causality.parameter, Fmi2Causality.input, Fmi2Causality.output
+
+
+class ArmController(GuardedSlave):
+    author = "armcosim"
+    description = "Complementary admittance controller (LQG + feedforward + robust regulator) and the comparison laws"
+
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        d = ComplementaryParams()
+        self.law_name = "complementary"
+        self.design_file = ""
+        self.p = {
+            "m": d.m, "b": d.b, "k": d.k, "md": d.md, "bd": d.bd, "kd": d.kd, "K3": d.K3,
+            "Gv": 70.0, "gv": 70.0, "observer_pole": -40.0 * math.pi, "torque_limit": 0.0,
+            "sample_period": 1e-3,
+        }
+        self.vec = {"K1": list(d.K1), "L": list(d.L), "K2": list(d.K2)}
+        self.nf = len(d.Cf[0])
+        self.Af = [[0.0] * NF_MAX for _ in range(NF_MAX)]
+        self.Bf = [0.0] * NF_MAX
+        self.Cf = [0.0] * NF_MAX
+        for i in range(self.nf):
+            self.Bf[i] = d.Bf[i][0]
+            self.Cf[i] = d.Cf[0][i]
+            for j in range(self.nf):
+                self.Af[i][j] = d.Af[i][j]
+        self.theta_meas = 0.0
+        self.tau_meas = 0.0
+        self.regulator_on = True
+        self.out = {"u": 0.0, "u1": 0.0, "u2": 0.0, "u3": 0.0, "theta_d": 0.0, "f": 0.0}
+        self.fault = 0
+        self.law = None
+        self.start_time = 0.0
+        self.samples = 0
+
+        self.register_variable(String("law", causality=PAR, variability=Fmi2Variability.fixed,
+                                      description=f"control law: {', '.join(LAW_NAMES)}",
+                                      getter=lambda: self.law_name, setter=self._set_law))
+        self.register_variable(String("design_file", causality=PAR, variability=Fmi2Variability.fixed,
+                                      description="optional JSON from 'armcosim design'; its gains override",
+                                      getter=lambda: self.design_file, setter=self._set_design_file))
+        info = {
+            "m": ("kg.m2", "model inertia m (N.m.s2/rad)"), "b": ("N.m.s/rad", "model damping b"),
+            "k": ("N.m/rad", "model stiffness k"), "md": ("kg.m2", "desired inertia md"),
+            "bd": ("N.m.s/rad", "desired damping bd"), "kd": ("N.m/rad", "desired stiffness kd"),
+            "K3": ("1", "feedforward gain on the measured torque"),
+            "Gv": ("N.m.s/rad", "NAC velocity gain G_v (law = nac)"),
+            "gv": ("1/s", "TDA bandwidth g_v (law = tda)"),
+            "observer_pole": ("1/s", "ESO error pole, triple (law = eso), rad/s"),
+            "torque_limit": ("N.m", "command limit known to the controller; 0 = none"),
+            "sample_period": ("s", "controller sample period"),
+        }
+        for name, (unit, desc) in info.items():
+            self.add_real(name, unit, PAR, desc, getter=lambda n=name: self.p[n],
+                          setter=lambda v, n=name: self._set_param(n, v))
+        for name, unit, desc in (("K1", "1", "LQG state-feedback gain K1 (u1 = K1 x̂)"),
+                                 ("L", "1", "continuous observer gain L"),
+                                 ("K2", "1", "feedforward gain on the desired state")):
+            for i in range(2):
+                self.add_real(f"{name}[{i + 1}]", unit, PAR, f"{desc}, entry {i + 1}",
+                              getter=lambda n=name, i=i: self.vec[n][i],
+                              setter=lambda v, n=name, i=i: self._set_vec(n, i, v))
+        self.register_variable(Integer("nf", causality=PAR, variability=Fmi2Variability.fixed,
+                                       description=f"robust regulator order, 0..{NF_MAX}",
+                                       getter=lambda: self.nf, setter=self._set_nf))
+        for i in range(NF_MAX):
+            for j in range(NF_MAX):
+                self.add_real(f"Af[{i + 1},{j + 1}]", "1/s", PAR, "regulator state matrix",
+                              getter=lambda i=i, j=j: self.Af[i][j],
+                              setter=lambda v, i=i, j=j: self._set_mat(self.Af[i], j, v, "Af"))
+            self.add_real(f"Bf[{i + 1}]", "1/s", PAR, "regulator input matrix (residual in)",
+                          getter=lambda i=i: self.Bf[i], setter=lambda v, i=i: self._set_mat(self.Bf, i, v, "Bf"))
+            self.add_real(f"Cf[{i + 1}]", "N.m", PAR, "regulator output matrix (u2 out)",
+                          getter=lambda i=i: self.Cf[i], setter=lambda v, i=i: self._set_mat(self.Cf, i, v, "Cf"))
+        self.add_real("theta_meas", "rad", INP, "measured joint angle", start=0.0,
+                      getter=lambda: self.theta_meas, setter=lambda v: setattr(self, "theta_meas", v))
+        self.add_real("tau_meas", "N.m", INP, "measured human interaction torque", start=0.0,
+                      getter=lambda: self.tau_meas, setter=lambda v: setattr(self, "tau_meas", v))
+        self.register_variable(Boolean("regulator_on", causality=INP, start=True, variability=Fmi2Variability.discrete,
+                                       description="adds the robust regulator output u2 to u",
+                                       getter=lambda: self.regulator_on,
+                                       setter=lambda v: setattr(self, "regulator_on", bool(v))))
+        for name, unit, desc in (("u", "N.m", "motor torque command u = u1 + u2 + u3 (after the limit)"),
+                                 ("u1", "N.m", "LQG part K1 x̂ (comparison laws: feedback path)"),
+                                 ("u2", "N.m", "robust regulator part Cf xf (ESO: -ŵ1; TDA: integral)"),
+                                 ("u3", "N.m", "feedforward part K2 xd + K3 τ"),
+                                 ("theta_d", "rad", "desired angle of the admittance model (8)"),
+                                 ("f", "rad", "observer residual f = θ − C3 x̂")):
+            self.add_real(name, unit, OUT, desc, getter=lambda n=name: self.out[n])
+        self.register_variable(Integer("fault", causality=OUT, variability=Fmi2Variability.discrete,
+                                       initial=Fmi2Initial.exact,
+                                       description="0 ok; 1 non-finite input (u held at its last value)",
+                                       getter=lambda: self.fault))
+
+    # ---- setters with validation ------------------------------------------------------------
+    def _set_law(self, v: str) -> None:
+        if self.guard_parameter("law", 0.0):
+            if v not in LAW_NAMES:
+                self.log(f"law = {v!r}: allowed values are {', '.join(LAW_NAMES)}", 3)
+                return
+            self.law_name = v
+
+    def _set_design_file(self, v: str) -> None:
+        if self.guard_parameter("design_file", 0.0):
+            self.design_file = v
+
+    def _set_param(self, name: str, v: float) -> None:
+        if self.guard_parameter(name, v):
+            self.p[name] = float(v)
+
+    def _set_vec(self, name: str, i: int, v: float) -> None:
+        if self.guard_parameter(f"{name}[{i + 1}]", v):
+            self.vec[name][i] = float(v)
+
+    def _set_mat(self, row: list, j: int, v: float, name: str) -> None:
+        if self.guard_parameter(name, v):
+            row[j] = float(v)
+
+    def _set_nf(self, v: int) -> None:
+        if self.guard_parameter("nf", float(v)):
+            if not 0 <= int(v) <= NF_MAX:
+                self.log(f"nf = {v}: allowed range is 0..{NF_MAX}", 3)
+                return
+            self.nf = int(v)
+
+    # ---- life cycle -------------------------------------------------------------------------
+    def _load_design_file(self) -> None:
+        with open(self.design_file, encoding="utf-8") as fh:
+            d = json.load(fh)
+        gains = d.get("gains", d)
+        self.vec["K1"] = [float(x) for x in _flat(gains["K1"])]
+        self.vec["L"] = [float(x) for x in _flat(gains["L"])]
+        self.vec["K2"] = [float(x) for x in _flat(gains["K2"])]
+        self.p["K3"] = float(gains["K3"])
+        Af = gains["Af"]
+        if len(Af) > NF_MAX:
+            raise ValueError(f"design_file regulator order {len(Af)} exceeds {NF_MAX}")
+        self.nf = len(Af)
+        for i in range(self.nf):
+            self.Bf[i] = float(_flat(gains["Bf"])[i])
+            self.Cf[i] = float(_flat(gains["Cf"])[i])
+            for j in range(self.nf):
+                self.Af[i][j] = float(Af[i][j])
+        for key in ("m", "b", "k", "md", "bd", "kd"):
+            if key in d.get("plant", {}) or key in d.get("desired", {}):
+                self.p[key] = float({**d.get("plant", {}), **d.get("desired", {})}[key])
+
+    def initialise(self) -> None:
+        if self.design_file:
+            self._load_design_file()
+        nf = self.nf
+        values = dict(self.p)
+        values.update(self.vec)
+        values["Af"] = [self.Af[i][:nf] for i in range(nf)] if nf else [[-1.0]]
+        values["Bf"] = [[self.Bf[i]] for i in range(nf)] if nf else [[0.0]]
+        values["Cf"] = [self.Cf[:nf]] if nf else [[0.0]]
+        h = self.p["sample_period"]
+        if not h > 0:
+            raise ValueError(f"sample_period = {h}: must be > 0")
+        self.law = make_law(self.law_name, values, h)
+        self.samples = 0
+        self.fault = 0
+
+    def setup_experiment(self, start_time, stop_time, tolerance):
+        self.start_time = float(start_time)
+
+    def step(self, current_time: float, step_size: float) -> bool:
+        h = self.p["sample_period"]
+        end = current_time + step_size
+        if not (math.isfinite(self.theta_meas) and math.isfinite(self.tau_meas)):
+            self.fault = 1
+            return self.fail(f"t = {current_time:.6f} s: non-finite input (theta_meas = {self.theta_meas}, "
+                             f"tau_meas = {self.tau_meas}); u is held at {self.out['u']}")
+        eps = 1e-6 * h
+        while self.start_time + self.samples * h < end - eps:
+            self.law.step(self.theta_meas, self.tau_meas, self.regulator_on)
+            self.out.update(self.law.last)
+            self.samples += 1
+        return True
+
+
+def _flat(x) -> list:
+    out = []
+    for item in x:
+        out.extend(_flat(item) if isinstance(item, (list, tuple)) else [item])
+    return out

@@ -1,0 +1,130 @@
+"""Shared pieces of the two pythonfmu slaves: units on Real variables, the FMI call-order guard, and
+validated error reporting. Bundled into each FMU (pythonfmu and numpy are all it needs).
+
+pythonfmu writes no units and enforces no call order; the Reference FMUs do both, so this module adds
+them: every Real carries a declared unit, and a slave refuses doStep before initialisation, after
+termination or after an error, answering fmi2Error with a logged message instead of crashing.
+"""
+
+from __future__ import annotations
+
+import math
+from xml.etree.ElementTree import Element, SubElement
+
+from pythonfmu import Fmi2Causality, Fmi2Slave, Fmi2Variability, Real
+from pythonfmu.enums import Fmi2Initial, Fmi2Status
+
+# unit name -> SI base-unit exponents (FMI 2 BaseUnit attributes)
+UNITS: dict[str, dict[str, int]] = {
+    "1": {},
+    "rad": {"rad": 1},
+    "rad/s": {"rad": 1, "s": -1},
+    "s": {"s": 1},
+    "kg": {"kg": 1},
+    "m": {"m": 1},
+    "N.m": {"kg": 1, "m": 2, "s": -2},
+    "N.m/s": {"kg": 1, "m": 2, "s": -3},
+    "N.m/rad": {"kg": 1, "m": 2, "s": -2, "rad": -1},
+    "N.m.s/rad": {"kg": 1, "m": 2, "s": -1, "rad": -1},
+    "kg.m2": {"kg": 1, "m": 2},
+    "1/s": {"s": -1},
+}
+
+
+class UnitReal(Real):
+    """A Real with a unit (pythonfmu's Real has none)."""
+
+    def __init__(self, name: str, unit: str, **kwargs):
+        if unit not in UNITS:
+            raise ValueError(f"unit {unit!r} is not declared in UNITS")
+        super().__init__(name, **kwargs)
+        self.unit = unit
+
+    def to_xml(self) -> Element:
+        node = super().to_xml()
+        node.find("Real").set("unit", self.unit)
+        return node
+
+
+class GuardedSlave(Fmi2Slave):
+    """Base slave: unit definitions, call-order state machine, safe error returns."""
+
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        self._phase = "instantiated"  # -> initializing -> stepping -> terminated | failed
+
+    # ---- helpers for subclasses -------------------------------------------------------------
+    def add_real(self, name: str, unit: str, causality, description: str, getter=None, setter=None,
+                 variability=None, initial=None, start=None) -> None:
+        if variability is None:
+            variability = {Fmi2Causality.parameter: Fmi2Variability.fixed}.get(causality, Fmi2Variability.continuous)
+        if initial is None and causality == Fmi2Causality.output:
+            initial = Fmi2Initial.exact  # so the model structure lists InitialUnknowns correctly
+        self.register_variable(UnitReal(name, unit, causality=causality, description=description,
+                                        variability=variability, initial=initial, getter=getter,
+                                        setter=setter, start=start))
+
+    def fail(self, message: str) -> bool:
+        """Log an error, refuse further steps, and return False (pythonfmu maps it to fmi2Error)."""
+        self._phase = "failed"
+        self.log(message, Fmi2Status.error)
+        return False
+
+    def guard_parameter(self, name: str, value: float) -> bool:
+        if self._phase not in ("instantiated", "initializing"):
+            self.log(f"{name} is a fixed parameter: it can be set only before initialisation ends", Fmi2Status.error)
+            return False
+        if isinstance(value, float) and not math.isfinite(value):
+            self.log(f"{name} = {value!r}: must be finite", Fmi2Status.error)
+            return False
+        return True
+
+    # ---- FMI life cycle ---------------------------------------------------------------------
+    def enter_initialization_mode(self):
+        if self._phase != "instantiated":
+            self.log(f"fmi2EnterInitializationMode called in state {self._phase}", Fmi2Status.error)
+            return
+        self._phase = "initializing"
+
+    def exit_initialization_mode(self):
+        if self._phase != "initializing":
+            self.log(f"fmi2ExitInitializationMode called in state {self._phase}", Fmi2Status.error)
+            return
+        try:
+            self.initialise()
+        except Exception as exc:  # report, never raise into the host
+            self.fail(f"initialisation failed: {exc}")
+            return
+        self._phase = "stepping"
+
+    def do_step(self, current_time: float, step_size: float) -> bool:
+        if self._phase != "stepping":
+            return self.fail(f"fmi2DoStep called in state '{self._phase}': initialise the FMU first")
+        if not (math.isfinite(step_size) and step_size > 0 and math.isfinite(current_time)):
+            return self.fail(f"doStep(t={current_time}, h={step_size}): h must be finite and > 0")
+        try:
+            return self.step(current_time, step_size)
+        except Exception as exc:
+            return self.fail(f"doStep at t = {current_time:.6f} s failed: {exc}")
+
+    def terminate(self):
+        self._phase = "terminated"
+
+    def to_xml(self, model_options=None) -> Element:
+        root = super().to_xml(model_options or {})
+        used = sorted({v.unit for v in self.vars.values() if isinstance(v, UnitReal)})
+        units = Element("UnitDefinitions")
+        for name in used:
+            u = SubElement(units, "Unit", attrib={"name": name})
+            if UNITS[name]:
+                SubElement(u, "BaseUnit", attrib={k: str(v) for k, v in UNITS[name].items()})
+        index = list(root).index(root.find("CoSimulation")) + 1
+        root.insert(index, units)
+        return root
+
+    # ---- for subclasses ---------------------------------------------------------------------
+    def initialise(self) -> None:  # pragma: no cover - abstract
+        raise NotImplementedError
+
+    def step(self, current_time: float, step_size: float) -> bool:  # pragma: no cover - abstract
+        raise NotImplementedError

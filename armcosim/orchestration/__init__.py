@@ -1,0 +1,1 @@
+"""Orchestration: scenarios, the fmpy master, injected signals, MCAP logs, checks, reports, campaigns."""

@@ -1,0 +1,95 @@
+"""The two-joint plant FMU (Fig. 8 right, Fig. 14): coupled links, load at the end, via pythonfmu."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import fields
+
+from pythonfmu import Fmi2Causality, Integer
+from pythonfmu.enums import Fmi2Variability
+
+from armcosim.fmi_base import GuardedSlave
+from armcosim.plant_fmu.arm import Arm2Dof, Arm2Params
+from armcosim.plant_fmu.sensors import quantise
+
+PAR, INP, OUT = Fmi2Causality.parameter, Fmi2Causality.input, Fmi2Causality.output
+
+PARAM_INFO = {
+    "m": ("kg.m2", "each joint's own inertia about its axis (Table I)"),
+    "b": ("N.m.s/rad", "viscous damping of each joint"),
+    "k": ("N.m/rad", "gravity stiffness of each link, m̃ g lc"),
+    "lc": ("m", "centre of mass of each link from its joint"),
+    "link1": ("m", "length of link 1 (shoulder to elbow)"),
+    "link2": ("m", "length of link 2 (elbow to load)"),
+    "load_mass": ("kg", "point load at the end of link 2"),
+    "coulomb": ("N.m", "Coulomb friction level per joint"),
+    "stribeck": ("N.m", "static friction level per joint"),
+    "v_stribeck": ("rad/s", "Stribeck velocity"),
+    "v_smooth": ("rad/s", "velocity scale of the smooth sign"),
+    "torque_limit": ("N.m", "motor torque limit per joint (0 = none)"),
+    "theta1_0": ("rad", "initial angle of joint 1"),
+    "theta2_0": ("rad", "initial angle of joint 2 (relative)"),
+}
+
+
+class ArmPlant2Dof(GuardedSlave):
+    author = "armcosim"
+    description = "Two-joint robot arm with the load at the end of link 2; sensors included"
+
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        self.params = Arm2Params()
+        self.encoder_resolution = 0.0
+        self.inp = {f"{n}{j}": 0.0 for n in ("u", "tau", "tau_rate", "d", "noise_torque") for j in (1, 2)}
+        self.arm: Arm2Dof | None = None
+        for name, (unit, desc) in PARAM_INFO.items():
+            self.add_real(name, unit, PAR, desc, getter=lambda n=name: getattr(self.params, n),
+                          setter=lambda v, n=name: self._set(n, v))
+        self.register_variable(Integer("substeps", causality=PAR, variability=Fmi2Variability.fixed,
+                                       description="RK4 sub-steps per communication step",
+                                       getter=lambda: self.params.substeps,
+                                       setter=lambda v: self._set("substeps", int(v))))
+        self.add_real("encoder_resolution", "rad", PAR, "encoder quantum at each joint (0 = ideal)",
+                      getter=lambda: self.encoder_resolution, setter=self._set_resolution)
+        units = {"u": "N.m", "tau": "N.m", "tau_rate": "N.m/s", "d": "N.m", "noise_torque": "N.m"}
+        for name in self.inp:
+            self.add_real(name, units[name[:-1]], INP, f"{name[:-1]} at joint {name[-1]} (see the 1-DOF plant)",
+                          start=0.0, getter=lambda n=name: self.inp[n],
+                          setter=lambda v, n=name: self.inp.__setitem__(n, float(v)))
+        for j in (0, 1):
+            self.add_real(f"theta{j + 1}", "rad", OUT, f"true angle of joint {j + 1}",
+                          getter=lambda j=j: float(self.arm.x[j]) if self.arm else 0.0)
+            self.add_real(f"omega{j + 1}", "rad/s", OUT, f"true velocity of joint {j + 1}",
+                          getter=lambda j=j: float(self.arm.x[j + 2]) if self.arm else 0.0)
+            self.add_real(f"theta{j + 1}_meas", "rad", OUT, f"encoder reading of joint {j + 1}",
+                          getter=lambda j=j: quantise(float(self.arm.x[j]) if self.arm else 0.0,
+                                                      self.encoder_resolution))
+            self.add_real(f"tau{j + 1}_meas", "N.m", OUT, f"torque-sensor reading at joint {j + 1}",
+                          getter=lambda j=j: self.inp[f"tau{j + 1}"])
+            self.add_real(f"u{j + 1}_applied", "N.m", OUT, f"torque applied at joint {j + 1}",
+                          getter=lambda j=j: float(self.arm.applied[j]) if self.arm else 0.0)
+
+    def _set(self, name: str, v) -> None:
+        if self.guard_parameter(name, float(v)):
+            kind = {f.name: f.type for f in fields(Arm2Params)}[name]
+            setattr(self.params, name, v if kind == "int" else float(v))
+
+    def _set_resolution(self, v: float) -> None:
+        if self.guard_parameter("encoder_resolution", v):
+            self.encoder_resolution = float(v)
+
+    def initialise(self) -> None:
+        self.arm = Arm2Dof(self.params)
+        self.arm.x[0], self.arm.x[1] = self.params.theta1_0, self.params.theta2_0
+
+    def step(self, current_time: float, step_size: float) -> bool:
+        bad = [n for n, v in self.inp.items() if not math.isfinite(v)]
+        if bad:
+            return self.fail(f"t = {current_time:.6f} s: non-finite input {', '.join(bad)}; state kept")
+        i = self.inp
+        self.arm.step([i["u1"], i["u2"]], [i["tau1"], i["tau2"]],
+                      [i["d1"] + i["noise_torque1"], i["d2"] + i["noise_torque2"]], step_size,
+                      [i["tau_rate1"], i["tau_rate2"]])
+        if not all(math.isfinite(x) for x in self.arm.x):
+            return self.fail(f"t = {current_time + step_size:.6f} s: the arm state diverged (non-finite)")
+        return True
