@@ -72,9 +72,9 @@ class Weights:
 
     def validate(self) -> Weights:
         self.b0  # noqa: B018 -- the properties check shape and finiteness
-        if float(self.d13.T @ self.d13) <= 0:
+        if float((self.d13.T @ self.d13)[0, 0]) <= 0:
             raise ArmcosimError("D13 must be nonzero (D13ᵀD13 > 0): the LQR needs a penalty on u")
-        if float(self.d30 @ self.d30.T) <= 0:
+        if float((self.d30 @ self.d30.T)[0, 0]) <= 0:
             raise ArmcosimError("D30 must be nonzero (D30D30ᵀ > 0): the Kalman filter needs sensor noise")
         return self
 

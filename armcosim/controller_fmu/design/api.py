@@ -1,0 +1,109 @@
+"""One call that synthesises every gain and analyses the result: what ``armcosim design`` runs."""
+
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+
+from ... import __version__
+from ...errors import ArmcosimError
+from .analysis import analyse
+from .comparison import PAPER_ESO_LW, PAPER_ESO_LX, eso_gains
+from .feedforward import design_optimal, design_pac
+from .lqg import design_lqg
+from .loops import Gains
+from .model import DesiredAdmittance, Plant, Weights
+from .regulator import paper_regulator, synthesize_regulator, youla_regulator
+
+FEEDFORWARD = ("pac", "optimal")
+REGULATORS = ("paper", "synthesize", "youla", "none")
+LQG = ("paper", "optimal")
+
+
+def _check_desired(plant: Plant, desired: DesiredAdmittance) -> list[str]:
+    """md = m (or bd = b, kd = k) is allowed: eq. (13) then needs no feedforward on that term
+    (k5 = 0 for md = m); the paper assumes they differ only to make the problem non-trivial."""
+    notes = []
+    for name, pv, dv in (("m", plant.m, desired.md), ("b", plant.b, desired.bd), ("k", plant.k, desired.kd)):
+        if math.isclose(pv, dv, rel_tol=1e-12):
+            notes.append(f"{name}d = {name}: that term of the admittance is left as it is")
+    return notes
+
+
+def design_controller(plant: Plant, weights: Weights, desired: DesiredAdmittance, lqg: str = "paper",
+                      feedforward: str = "pac", regulator: str = "paper", nf: int = 3, gamma2: float = 1.2,
+                      seed: int = 0) -> dict:
+    """All gains and their analysis as a JSON-ready dict (lists, floats, bools)."""
+    plant.validate()
+    weights.validate()
+    desired.validate()
+    if feedforward not in FEEDFORWARD:
+        raise ArmcosimError(f"feedforward = {feedforward!r}: allowed values are {', '.join(FEEDFORWARD)}")
+    if regulator not in REGULATORS:
+        raise ArmcosimError(f"regulator = {regulator!r}: allowed values are {', '.join(REGULATORS)}")
+    if not (isinstance(gamma2, (int, float)) and math.isfinite(gamma2) and gamma2 > 0):
+        raise ArmcosimError(f"gamma2 = {gamma2!r}: must be a finite number > 0")
+    timings = {}
+    t = time.perf_counter()
+    lq = design_lqg(plant, weights, lqg)
+    timings["lqg"] = time.perf_counter() - t
+    t = time.perf_counter()
+    ff = (design_pac if feedforward == "pac" else design_optimal)(plant, weights, desired, lq.K1)
+    timings["feedforward"] = time.perf_counter() - t
+    t = time.perf_counter()
+    if regulator == "paper":
+        if lqg != "paper":
+            raise ArmcosimError("--regulator paper goes with --lqg paper (eq. 24 was designed for those K1, L)")
+        reg = paper_regulator(plant, weights, lq.K1, lq.L)
+    elif regulator == "synthesize":
+        reg = synthesize_regulator(plant, weights, lq.K1, lq.L, nf=nf, gamma2=gamma2, seed=seed)
+    elif regulator == "youla":
+        reg = youla_regulator(plant, weights, lq.K1, lq.L, gamma2=gamma2)
+    else:
+        reg = None
+    timings["regulator"] = time.perf_counter() - t
+    if reg is None:
+        Af, Bf, Cf = -np.eye(1), np.zeros((1, 1)), np.zeros((1, 1))
+    else:
+        Af, Bf, Cf = reg.Af, reg.Bf, reg.Cf
+    g = Gains(lq.K1, lq.L, ff.K2, ff.K3, Af, Bf, Cf)
+    t = time.perf_counter()
+    result = analyse(plant, weights, desired, g)
+    timings["analysis"] = time.perf_counter() - t
+    Lx, Lw = eso_gains(plant)
+    return {
+        "armcosim": __version__,
+        "inputs": {"lqg": lqg, "feedforward": feedforward, "regulator": regulator, "nf": nf, "gamma2": gamma2,
+                   "seed": seed},
+        "plant": {"m": plant.m, "b": plant.b, "k": plant.k},
+        "desired": desired.as_dict(),
+        "weights": {"B0": weights.b0.tolist(), "D30": weights.d30.tolist(), "C11": weights.c11.tolist(),
+                    "D13": weights.d13.tolist()},
+        "gains": {"K1": g.K1.tolist(), "L": g.L.tolist(), "K2": g.K2.tolist(), "K3": float(g.K3),
+                  "Af": np.asarray(Af).tolist(), "Bf": np.asarray(Bf).tolist(), "Cf": np.asarray(Cf).tolist()},
+        "K1": g.K1.ravel().tolist(), "L": g.L.ravel().tolist(), "K2": g.K2.ravel().tolist(), "K3": float(g.K3),
+        "Af": np.asarray(Af).tolist(), "Bf": np.asarray(Bf).ravel().tolist(), "Cf": np.asarray(Cf).ravel().tolist(),
+        "mu1": result["mu1"], "gamma1": result["gamma1"], "mu2": result["mu2"],
+        "hinf_z1w1": result["hinf_z1w1"], "passive": result["passive"], "stable": result["stable"],
+        "analysis": result,
+        "regulator_synthesis": None if reg is None else {"method": reg.method, "seconds": reg.seconds,
+                                                         **{k: v for k, v in reg.details.items()}},
+        "comparison": {"eso_Lx": Lx.tolist(), "eso_Lw": Lw, "paper_eso_Lx": PAPER_ESO_LX.tolist(),
+                       "paper_eso_Lw": PAPER_ESO_LW, "nac_Gv": 70.0, "tda_gv": 70.0},
+        "notes": _check_desired(plant, desired),
+        "seconds": timings,
+    }
+
+
+def gains_from_json(d: dict) -> Gains:
+    gains = d.get("gains", d)
+    try:
+        return Gains(np.array(gains["K1"], dtype=float).reshape(1, 2), np.array(gains["L"], dtype=float).reshape(2, 1),
+                     np.array(gains["K2"], dtype=float).reshape(1, 2), float(gains["K3"]),
+                     np.atleast_2d(np.array(gains["Af"], dtype=float)),
+                     np.array(gains["Bf"], dtype=float).reshape(-1, 1),
+                     np.array(gains["Cf"], dtype=float).reshape(1, -1))
+    except (KeyError, ValueError, TypeError) as exc:
+        raise ArmcosimError(f"design file: gains missing or malformed ({exc})") from None

@@ -1,0 +1,159 @@
+"""One FMU instance driven through fmpy, with preallocated value-reference and value arrays.
+
+fmpy's convenience calls (``setReal``, ``getReal``) build ctypes arrays on every call; at 1 kHz
+that allocation is most of a step's cost. A ``Port`` binds a fixed list of variables once and
+then calls the FMU's C functions directly on numpy buffers, checking the returned status.
+"""
+
+from __future__ import annotations
+
+import ctypes
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from fmpy import extract, read_model_description
+from fmpy.fmi2 import FMU2Slave, fmi2CallbackFunctions, fmi2CallbackLoggerTYPE, fmi2Error
+
+_EXTRACTED: dict[str, str] = {}
+
+
+def _unzip(path: Path) -> str:
+    key = f"{path.resolve()}:{path.stat().st_mtime_ns}"
+    if key not in _EXTRACTED:
+        _EXTRACTED[key] = extract(str(path))
+    return _EXTRACTED[key]
+
+
+class FmuCallError(RuntimeError):
+    """An FMU answered fmi2Error or worse; ``messages`` holds what it logged."""
+
+    def __init__(self, instance: str, call: str, status: int, messages: list[str]):
+        detail = messages[-1] if messages else "no message"
+        super().__init__(f"{instance}: {call} returned status {status}: {detail}")
+        self.instance, self.call, self.status, self.messages = instance, call, status, messages
+
+
+@dataclass
+class Port:
+    """A fixed set of Real variables read or written in one call."""
+
+    names: list[str]
+    vr: np.ndarray
+    values: np.ndarray
+    _vr_ptr: object
+    _val_ptr: object
+
+
+class FmuInstance:
+    def __init__(self, path: str | Path, name: str):
+        path = Path(path)
+        self.name = name
+        self.path = path
+        self.md = read_model_description(str(path))
+        self.variables = {v.name: v for v in self.md.modelVariables}
+        self.messages: list[str] = []
+        self._callbacks = fmi2CallbackFunctions()
+        self._callbacks.logger = fmi2CallbackLoggerTYPE(self._on_log)
+        from fmpy.fmi2 import calloc, free, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE
+
+        self._callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+        self._callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+        try:
+            from fmpy.logging import addLoggerProxy
+
+            addLoggerProxy(ctypes.byref(self._callbacks))
+        except Exception:  # the proxy only formats printf-style messages
+            pass
+        self.fmu = FMU2Slave(guid=self.md.guid, unzipDirectory=_unzip(path),
+                             modelIdentifier=self.md.coSimulation.modelIdentifier, instanceName=name)
+        self.fmu.instantiate(callbacks=self._callbacks, loggingOn=True)
+        self._raw = self.fmu._functions
+        self._comp = self.fmu.component
+        self._do_step = self._raw["fmi2DoStep"]
+        self.alive = True
+
+    def _on_log(self, env, instance, status, category, message) -> None:
+        text = message.decode("utf-8", "replace") if message else ""
+        self.messages.append(f"[{status}] {text}")
+
+    def check(self, name: str) -> None:
+        if name not in self.variables:
+            raise KeyError(f"{self.name} has no variable {name!r}")
+
+    def set_start(self, values: dict) -> None:
+        """Set parameters/inputs before initialisation, each by its declared type."""
+        for name, value in values.items():
+            self.check(name)
+            kind = self.variables[name].type
+            vr = [self.variables[name].valueReference]
+            try:
+                if kind == "Real":
+                    self.fmu.setReal(vr, [float(value)])
+                elif kind == "Integer":
+                    self.fmu.setInteger(vr, [int(value)])
+                elif kind == "Boolean":
+                    self.fmu.setBoolean(vr, [bool(value)])
+                elif kind == "String":
+                    self.fmu.setString(vr, [str(value)])
+            except Exception as exc:
+                raise FmuCallError(self.name, f"set {name}", fmi2Error, self.messages or [str(exc)]) from None
+            if self.messages and self.messages[-1].startswith("[3]"):
+                raise FmuCallError(self.name, f"set {name} = {value!r}", fmi2Error, self.messages)
+
+    def initialise(self, start_time: float, stop_time: float) -> None:
+        try:
+            self.fmu.setupExperiment(startTime=start_time, stopTime=stop_time)
+            self.fmu.enterInitializationMode()
+        except Exception:
+            raise FmuCallError(self.name, "initialisation", fmi2Error, self.messages) from None
+        if self.messages and self.messages[-1].startswith("[3]"):
+            raise FmuCallError(self.name, "initialisation", fmi2Error, self.messages)
+        try:
+            self.fmu.exitInitializationMode()
+        except Exception:
+            raise FmuCallError(self.name, "initialisation", fmi2Error, self.messages) from None
+        if any(m.startswith("[3]") for m in self.messages):
+            raise FmuCallError(self.name, "initialisation", fmi2Error, self.messages)
+
+    def port(self, names: list[str]) -> Port:
+        for n in names:
+            self.check(n)
+            if self.variables[n].type != "Real":
+                raise TypeError(f"{self.name}.{n} is {self.variables[n].type}; ports carry Reals")
+        vr = np.array([self.variables[n].valueReference for n in names], dtype=np.uint32)
+        values = np.zeros(len(names), dtype=np.float64)
+        return Port(list(names), vr, values, vr.ctypes.data_as(ctypes.POINTER(ctypes.c_uint)),
+                    values.ctypes.data_as(ctypes.POINTER(ctypes.c_double)))
+
+    def write(self, port: Port) -> None:
+        status = self._raw["fmi2SetReal"](self._comp, port._vr_ptr, len(port.names), port._val_ptr)
+        if status > 1:
+            raise FmuCallError(self.name, "fmi2SetReal", status, self.messages)
+
+    def read(self, port: Port) -> None:
+        status = self._raw["fmi2GetReal"](self._comp, port._vr_ptr, len(port.names), port._val_ptr)
+        if status > 1:
+            raise FmuCallError(self.name, "fmi2GetReal", status, self.messages)
+
+    def set_value(self, name: str, value) -> None:
+        """Occasional writes (events): any type."""
+        self.set_start({name: value})
+
+    def step(self, t: float, h: float) -> None:
+        status = self._do_step(self._comp, t, h, 1)
+        if status > 1:
+            raise FmuCallError(self.name, f"fmi2DoStep(t={t:.6f})", status, self.messages)
+
+    def close(self) -> None:
+        if not self.alive:
+            return
+        self.alive = False
+        try:
+            self.fmu.terminate()
+        except Exception:
+            pass
+        try:
+            self.fmu.freeInstance()
+        except Exception:
+            pass

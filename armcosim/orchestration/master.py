@@ -1,0 +1,284 @@
+"""The co-simulation master: fixed-step Gauss-Seidel (default) or Jacobi over fmpy FMU instances.
+
+Per communication step k (t_k = k·h):
+1. events due at t_k are applied (set an FMU input, enable or disable an injected signal);
+2. Gauss-Seidel, in scenario order (controllers first): each FMU's inputs are gathered from the
+   latest outputs of their sources (+ seeded noise on the connection) and from the injected
+   signals, then it steps. A controller therefore samples the plant at t_k and the plant applies
+   that very u[k] over [t_k, t_k+1): zero delay, as a digital controller with ZOH output sees it.
+   Jacobi gathers every input from the outputs at t_k before any FMU steps: the plant then applies
+   u[k−1], one step of delay;
+3. the samples are stored in preallocated arrays and flushed to MCAP every ``flush_steps``.
+
+Log times: a plant's outputs are logged at the time they refer to (state at t_k, read before its
+step k); a sampled controller's outputs after its step k (u[k] holds over [t_k, t_k+1)). Inputs are
+logged with the step whose interval they are applied over.
+
+A run that fails (an FMU error, a non-finite or diverging value) stops at once, keeps its log up to
+that step, and records the diagnosis in the log's ``result`` metadata.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import platform
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from .. import __version__
+from ..build import FMUS, build_all, fmu_path
+from ..errors import ArmcosimError
+from .controllers import controller_parameters
+from .fmu_instance import FmuCallError, FmuInstance
+from .human import Operator
+from .mcaplog import McapLogWriter
+from .scenario import Scenario
+from .signals import state_value, table
+
+DIVERGENCE_LIMIT = 1e4  # |value| of any logged plant signal beyond which the run is declared divergent
+
+
+@dataclass
+class RunResult:
+    log_path: Path
+    steps: int
+    completed: bool
+    diagnosis: str | None
+    wall_seconds: float
+    sim_seconds: float
+    designs: dict = field(default_factory=dict)
+
+    @property
+    def real_time_factor(self) -> float:
+        return self.sim_seconds / self.wall_seconds if self.wall_seconds > 0 else math.inf
+
+
+@dataclass
+class _Participant:
+    name: str
+    inst: FmuInstance
+    sampled: bool
+    in_port: object
+    out_port: object
+    sources: list  # per input: (kind, payload)
+    row_out: np.ndarray
+    row_in: np.ndarray
+
+
+def _outputs_of(inst: FmuInstance) -> list[str]:
+    return [v.name for v in inst.md.modelVariables if v.causality == "output" and v.type == "Real"]
+
+
+def run(scenario: Scenario, out_dir: str | Path, fmu_dir: str | Path = "fmus", progress=None,
+        seed: int | None = None, parameters: dict | None = None, log_name: str | None = None,
+        flush_steps: int = 1000) -> RunResult:
+    """Run one scenario; ``parameters`` overrides FMU parameters as {"fmu.name": value}."""
+    seed = scenario.seed if seed is None else seed
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    fmu_dir = Path(fmu_dir)
+    build_all(fmu_dir, only_stale=True, progress=progress or (lambda s: None))
+    models = {s.model: fmu_path(fmu_dir, s) for s in FMUS}
+    log_path = out_dir / (log_name or f"{scenario.name}.mcap")
+    h, N = scenario.step, scenario.steps
+    rng = np.random.default_rng(seed)
+    overrides: dict[str, dict] = {}
+    for key, value in (parameters or {}).items():
+        fmu, var = key.split(".", 1)
+        if fmu not in scenario.fmus:
+            raise ArmcosimError(f"parameter override {key!r}: no FMU named {fmu!r}")
+        overrides.setdefault(fmu, {})[var] = value
+
+    # designs and parameters, before any FMU is loaded (a bad design fails here)
+    starts, designs = {}, {}
+    for name, entry in scenario.fmus.items():
+        params = dict(entry.parameters)
+        if entry.model == "ArmController":
+            gains, design = controller_parameters(entry, scenario.path.parent)
+            params = {**gains, **params}
+            designs[name] = design
+        params.update(overrides.get(name, {}))
+        starts[name] = params
+
+    writer = McapLogWriter(log_path)
+    writer.add_metadata("run", {"scenario": scenario.name, "seed": seed, "step": h, "duration": scenario.duration,
+                                "algorithm": scenario.algorithm, "armcosim": __version__,
+                                "python": platform.python_version(), "numpy": np.__version__,
+                                "parameters": json.dumps(parameters or {})})
+    writer.add_attachment("scenario.toml", scenario.text.encode(), "application/toml")
+    for name, design in designs.items():
+        writer.add_attachment(f"design_{name}.json", json.dumps(design, indent=1).encode(), "application/json")
+
+    participants: dict[str, _Participant] = {}
+    t_wall = time.perf_counter()
+    completed, diagnosis, k = False, None, 0
+    try:
+        for name in scenario.order:
+            entry = scenario.fmus[name]
+            inst = FmuInstance(models[entry.model], name)
+            inst.set_start(starts[name])
+            participants[name] = _Participant(name, inst, entry.model == "ArmController", None, None, [],
+                                              np.zeros(0), np.zeros(0))
+        # inputs of each FMU: connections and injections
+        inputs: dict[str, list[tuple[str, tuple]]] = {n: [] for n in participants}
+        for c in scenario.connections:
+            src, src_var = c.source.split(".")
+            dst, dst_var = c.target.split(".")
+            noise = (rng.standard_normal(N) * math.sqrt(c.noise_psd / h)) if c.noise_psd > 0 else None
+            inputs[dst].append((dst_var, ("conn", src, src_var, c.gain, noise)))
+        t_grid = np.arange(N) * h
+        injected = {}
+        for inj in scenario.injections:
+            value, rate = table(inj.terms, t_grid, rng, h)
+            state_terms = [t for t in inj.terms if t.depends_on]
+            operator = Operator(inj.operator, h, rng) if inj.operator else None
+            injected[inj.name] = {"value": value, "rate": rate, "state": state_terms, "on": inj.enabled,
+                                  "operator": operator, "current": 0.0, "current_rate": 0.0}
+            dst, dst_var = inj.target.split(".")
+            inputs[dst].append((dst_var, ("inj", inj.name, "value")))
+            if inj.rate_target:
+                rdst, rvar = inj.rate_target.split(".")
+                inputs[rdst].append((rvar, ("inj", inj.name, "rate")))
+        for name, p in participants.items():
+            names = [v for v, _ in inputs[name]]
+            if len(set(names)) != len(names):
+                raise ArmcosimError(f"{scenario.path}: an input of {name} is driven twice ({names})")
+            p.in_port = p.inst.port(names)
+            p.sources = [s for _, s in inputs[name]]
+            p.out_port = p.inst.port(_outputs_of(p.inst))
+        for name, p in participants.items():
+            p.inst.initialise(0.0, scenario.duration)
+            p.inst.read(p.out_port)
+        # logging buffers
+        B = flush_steps
+        buffers = {}
+        for name, p in participants.items():
+            fields = p.out_port.names + [n for n in p.in_port.names if n not in p.out_port.names]
+            writer.add_channel(f"/{name}", fields, f"armcosim/{scenario.fmus[name].model}")
+            buffers[name] = np.zeros((B, len(fields)))
+        for inj in scenario.injections:
+            fields = ["value", "rate"] if inj.rate_target else ["value"]
+            writer.add_channel(f"/{inj.name}", fields, "armcosim/Injection")
+            buffers[inj.name] = np.zeros((B, len(fields)))
+        order = [participants[n] for n in scenario.order]
+        outputs_index = {(n, v): i for n, p in participants.items() for i, v in enumerate(p.out_port.names)}
+        state_refs = sorted({t.depends_on for d in injected.values() for t in d["state"]}
+                            | {d["operator"].source for d in injected.values() if d["operator"]})
+        for ref in state_refs:
+            if tuple(ref.split(".")) not in outputs_index:
+                raise ArmcosimError(f"{scenario.path}: {ref!r} is not a Real output")
+        plant_checks = [(p, np.arange(len(p.out_port.names))) for p in order if not p.sampled]
+        events = list(scenario.events)
+        ev_i = 0
+        jacobi = scenario.algorithm == "jacobi"
+        t_ns = np.zeros(B, dtype=np.uint64)
+        row = 0
+
+        def flush(rows: int) -> None:
+            if rows:
+                writer.write_block(t_ns[:rows], {f"/{n}": b[:rows] for n, b in buffers.items()})
+
+        def gather(p: _Participant, kk: int) -> None:
+            vals = p.in_port.values
+            for i, src in enumerate(p.sources):
+                if src[0] == "conn":
+                    _, sname, svar, gain, noise = src
+                    v = participants[sname].out_port.values[outputs_index[(sname, svar)]] * gain
+                    if noise is not None:
+                        v += noise[kk]
+                    vals[i] = v
+                else:
+                    d = injected[src[1]]
+                    vals[i] = d["current"] if src[2] == "value" else d["current_rate"]
+
+        for k in range(N):
+            t = k * h
+            while ev_i < len(events) and events[ev_i].time <= t + 1e-9 * h:
+                ev = events[ev_i]
+                for key, value in ev.set.items():
+                    fname, var = key.split(".")
+                    participants[fname].inst.set_value(var, value)
+                for n in ev.enable:
+                    injected[n]["on"] = True
+                for n in ev.disable:
+                    injected[n]["on"] = False
+                ev_i += 1
+            if state_refs:
+                current = {ref: participants[ref.split(".")[0]].out_port.values[outputs_index[tuple(ref.split("."))]]
+                           for ref in state_refs}
+            for name, d in injected.items():
+                if d["on"]:
+                    v = d["value"][k]
+                    if d["state"]:
+                        v += state_value(d["state"], current, t)
+                    if d["operator"] is not None:
+                        v += d["operator"].torque(t, current[d["operator"].source])
+                    d["current"], d["current_rate"] = v, d["rate"][k]
+                else:
+                    d["current"], d["current_rate"] = 0.0, 0.0
+            # plants: log the outputs at t_k before they step
+            for p in order:
+                if not p.sampled:
+                    nout = len(p.out_port.names)
+                    buffers[p.name][row, :nout] = p.out_port.values
+            if jacobi:
+                for p in order:
+                    gather(p, k)
+            for p in order:
+                if not jacobi:
+                    gather(p, k)
+                p.inst.write(p.in_port)
+                p.inst.step(t, h)
+                if p.sampled:
+                    p.inst.read(p.out_port)
+                    buffers[p.name][row, :len(p.out_port.names)] = p.out_port.values
+            for p in order:
+                buf = buffers[p.name][row]
+                nout = len(p.out_port.names)
+                extra = [i for i, n in enumerate(p.in_port.names) if n not in p.out_port.names]
+                buf[nout:] = p.in_port.values[extra] if extra else buf[nout:]
+                if not p.sampled:
+                    p.inst.read(p.out_port)
+            for inj in scenario.injections:
+                d = injected[inj.name]
+                buffers[inj.name][row, 0] = d["current"]
+                if inj.rate_target:
+                    buffers[inj.name][row, 1] = d["current_rate"]
+            t_ns[row] = int(round(t * 1e9))
+            row += 1
+            for p, _ in plant_checks:
+                vals = p.out_port.values
+                if not np.all(np.isfinite(vals)) or np.any(np.abs(vals) > DIVERGENCE_LIMIT):
+                    bad = [n for n, v in zip(p.out_port.names, vals) if not (math.isfinite(v) and abs(v) <= DIVERGENCE_LIMIT)]
+                    raise _Diverged(f"t = {t + h:.3f} s: {p.name} diverged ({', '.join(bad)} beyond ±{DIVERGENCE_LIMIT:g} or not finite)")
+            if row == B:
+                flush(row)
+                row = 0
+                if progress:
+                    progress((k + 1) / N)
+        flush(row)
+        row = 0
+        completed = True
+        k = N
+    except (_Diverged, FmuCallError) as exc:
+        diagnosis = str(exc)
+        flush(row) if "flush" in locals() else None
+    except KeyboardInterrupt:
+        diagnosis = f"interrupted at t = {k * h:.3f} s"
+        flush(row) if "flush" in locals() else None
+    finally:
+        wall = time.perf_counter() - t_wall
+        writer.add_metadata("result", {"completed": str(completed).lower(), "steps": str(k + (0 if completed else 1)),
+                                       "diagnosis": diagnosis or "", "wall_seconds": f"{wall:.3f}"})
+        writer.close()
+        for p in participants.values():
+            p.inst.close()
+    return RunResult(log_path, k, completed, diagnosis, wall, k * h, designs)
+
+
+class _Diverged(RuntimeError):
+    pass
