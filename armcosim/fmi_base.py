@@ -79,6 +79,28 @@ class GuardedSlave(Fmi2Slave):
             return False
         return True
 
+    # ---- fast Real access: pythonfmu's loops do an ABC isinstance check per variable per call ----
+    def _real_tables(self) -> tuple[dict, dict]:
+        if not hasattr(self, "_rget"):
+            self._rget = {vr: v.getter for vr, v in self.vars.items() if isinstance(v, Real)}
+            self._rset = {vr: v.setter for vr, v in self.vars.items() if isinstance(v, Real) and v.setter}
+        return self._rget, self._rset
+
+    def get_real(self, vrs):
+        get = self._rget if hasattr(self, "_rget") else self._real_tables()[0]
+        try:
+            return [float(get[vr]()) for vr in vrs]
+        except KeyError as exc:
+            raise TypeError(f"valueReference {exc.args[0]} is not a Real variable") from None
+
+    def set_real(self, vrs, values):
+        put = self._rset if hasattr(self, "_rset") else self._real_tables()[1]
+        try:
+            for vr, value in zip(vrs, values):
+                put[vr](value)
+        except KeyError as exc:
+            raise TypeError(f"valueReference {exc.args[0]} is not a settable Real (an output?)") from None
+
     # ---- FMI life cycle ---------------------------------------------------------------------
     def enter_initialization_mode(self):
         if self._phase != "instantiated":

@@ -140,6 +140,16 @@ class FmuInstance:
         """Occasional writes (events): any type."""
         self.set_start({name: value})
 
+    def exchange(self, inp: Port, out: Port, t: float, h: float) -> None:
+        """The hot path: write inputs, step, read outputs — three C calls, statuses checked."""
+        raw, comp = self._raw, self._comp
+        if raw["fmi2SetReal"](comp, inp._vr_ptr, inp.vr.size, inp._val_ptr) > 1:
+            raise FmuCallError(self.name, "fmi2SetReal", 3, self.messages)
+        if self._do_step(comp, t, h, 1) > 1:
+            raise FmuCallError(self.name, f"fmi2DoStep(t={t:.6f})", 3, self.messages)
+        if raw["fmi2GetReal"](comp, out._vr_ptr, out.vr.size, out._val_ptr) > 1:
+            raise FmuCallError(self.name, "fmi2GetReal", 3, self.messages)
+
     def step(self, t: float, h: float) -> None:
         status = self._do_step(self._comp, t, h, 1)
         if status > 1:

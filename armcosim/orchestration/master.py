@@ -51,6 +51,7 @@ class RunResult:
     wall_seconds: float
     sim_seconds: float
     designs: dict = field(default_factory=dict)
+    loop_seconds: float = math.nan  # the stepping loop alone (no FMU loading, no design)
 
     @property
     def real_time_factor(self) -> float:
@@ -115,6 +116,7 @@ def run(scenario: Scenario, out_dir: str | Path, fmu_dir: str | Path = "fmus", p
 
     participants: dict[str, _Participant] = {}
     t_wall = time.perf_counter()
+    loop_seconds = math.nan
     completed, diagnosis, k = False, None, 0
     try:
         for name in scenario.order:
@@ -171,7 +173,28 @@ def run(scenario: Scenario, out_dir: str | Path, fmu_dir: str | Path = "fmus", p
         for ref in state_refs:
             if tuple(ref.split(".")) not in outputs_index:
                 raise ArmcosimError(f"{scenario.path}: {ref!r} is not a Real output")
-        plant_checks = [(p, np.arange(len(p.out_port.names))) for p in order if not p.sampled]
+        inj_names = [inj.name for inj in scenario.injections]
+        inj_cur = [[0.0, 0.0] for _ in inj_names]  # current value and rate of each injected signal
+        plans = []
+        for p in order:
+            conn, inj = [], []
+            for i, src in enumerate(p.sources):
+                if src[0] == "conn":
+                    _, sname, svar, gain, noise = src
+                    noise_list = noise.tolist() if noise is not None else [0.0] * N
+                    conn.append((i, participants[sname].out_port.values, outputs_index[(sname, svar)], gain, noise_list))
+                else:
+                    inj.append((i, inj_names.index(src[1]), 0 if src[2] == "value" else 1))
+            nout = len(p.out_port.names)
+            extra = np.array([i for i, n in enumerate(p.in_port.names) if n not in p.out_port.names], dtype=int)
+            plans.append((p, conn, inj, nout, extra, buffers[p.name]))
+        inj_plans = []
+        for j, inj in enumerate(scenario.injections):
+            d = injected[inj.name]
+            src = [(ref, participants[ref.split(".")[0]].out_port.values, outputs_index[tuple(ref.split("."))])
+                   for ref in state_refs]
+            inj_plans.append((j, d, src, buffers[inj.name], inj.rate_target is not None,
+                              d["value"].tolist(), d["rate"].tolist()))
         events = list(scenario.events)
         ev_i = 0
         jacobi = scenario.algorithm == "jacobi"
@@ -182,22 +205,30 @@ def run(scenario: Scenario, out_dir: str | Path, fmu_dir: str | Path = "fmus", p
             if rows:
                 writer.write_block(t_ns[:rows], {f"/{n}": b[:rows] for n, b in buffers.items()})
 
-        def gather(p: _Participant, kk: int) -> None:
-            vals = p.in_port.values
-            for i, src in enumerate(p.sources):
-                if src[0] == "conn":
-                    _, sname, svar, gain, noise = src
-                    v = participants[sname].out_port.values[outputs_index[(sname, svar)]] * gain
-                    if noise is not None:
-                        v += noise[kk]
-                    vals[i] = v
-                else:
-                    d = injected[src[1]]
-                    vals[i] = d["current"] if src[2] == "value" else d["current_rate"]
+        def gather(conn, inj, vals, kk):
+            for i, src_vals, si, gain, noise in conn:
+                vals[i] = src_vals[si] * gain + noise[kk]
+            for i, j, col in inj:
+                vals[i] = inj_cur[j][col]
 
+        def divergence(rows: int) -> str | None:
+            for p in order:
+                if p.sampled:
+                    continue
+                block = buffers[p.name][:rows, :len(p.out_port.names)]
+                bad = ~np.isfinite(block) | (np.abs(block) > DIVERGENCE_LIMIT)
+                if bad.any():
+                    r, c = np.argwhere(bad)[0]
+                    t_bad = (k - rows + 1 + r) * h
+                    return (f"t = {t_bad:.3f} s: {p.name}.{p.out_port.names[c]} = {block[r, c]:.4g} "
+                            f"(diverged: beyond ±{DIVERGENCE_LIMIT:g} or not finite)")
+            return None
+
+        t_loop = time.perf_counter()
+        event_steps = [int(math.floor(ev.time / h + 1e-9)) for ev in events]
         for k in range(N):
             t = k * h
-            while ev_i < len(events) and events[ev_i].time <= t + 1e-9 * h:
+            while ev_i < len(events) and event_steps[ev_i] <= k:
                 ev = events[ev_i]
                 for key, value in ev.set.items():
                     fname, var = key.split(".")
@@ -207,63 +238,55 @@ def run(scenario: Scenario, out_dir: str | Path, fmu_dir: str | Path = "fmus", p
                 for n in ev.disable:
                     injected[n]["on"] = False
                 ev_i += 1
-            if state_refs:
-                current = {ref: participants[ref.split(".")[0]].out_port.values[outputs_index[tuple(ref.split("."))]]
-                           for ref in state_refs}
-            for name, d in injected.items():
+            for j, d, src, buf, has_rate, values, rates in inj_plans:
+                cur = inj_cur[j]
                 if d["on"]:
-                    v = d["value"][k]
-                    if d["state"]:
-                        v += state_value(d["state"], current, t)
-                    if d["operator"] is not None:
-                        v += d["operator"].torque(t, current[d["operator"].source])
-                    d["current"], d["current_rate"] = v, d["rate"][k]
+                    v = values[k]
+                    if d["state"] or d["operator"] is not None:
+                        current = {ref: vals[si] for ref, vals, si in src}
+                        if d["state"]:
+                            v += state_value(d["state"], current, t)
+                        if d["operator"] is not None:
+                            v += d["operator"].torque(t, current[d["operator"].source])
+                    cur[0], cur[1] = v, rates[k]
                 else:
-                    d["current"], d["current_rate"] = 0.0, 0.0
-            # plants: log the outputs at t_k before they step
-            for p in order:
-                if not p.sampled:
-                    nout = len(p.out_port.names)
-                    buffers[p.name][row, :nout] = p.out_port.values
+                    cur[0] = cur[1] = 0.0
+                if has_rate:
+                    buf[row] = cur
+                else:
+                    buf[row, 0] = cur[0]
+            for p, conn, inj, nout, extra, buf in plans:
+                if not p.sampled:  # a plant's outputs at t_k, before it steps
+                    buf[row, :nout] = p.out_port.values
             if jacobi:
-                for p in order:
-                    gather(p, k)
-            for p in order:
+                for p, conn, inj, nout, extra, buf in plans:
+                    gather(conn, inj, p.in_port.values, k)
+            for p, conn, inj, nout, extra, buf in plans:
                 if not jacobi:
-                    gather(p, k)
-                p.inst.write(p.in_port)
-                p.inst.step(t, h)
+                    gather(conn, inj, p.in_port.values, k)
+                p.inst.exchange(p.in_port, p.out_port, t, h)
                 if p.sampled:
-                    p.inst.read(p.out_port)
-                    buffers[p.name][row, :len(p.out_port.names)] = p.out_port.values
-            for p in order:
-                buf = buffers[p.name][row]
-                nout = len(p.out_port.names)
-                extra = [i for i, n in enumerate(p.in_port.names) if n not in p.out_port.names]
-                buf[nout:] = p.in_port.values[extra] if extra else buf[nout:]
-                if not p.sampled:
-                    p.inst.read(p.out_port)
-            for inj in scenario.injections:
-                d = injected[inj.name]
-                buffers[inj.name][row, 0] = d["current"]
-                if inj.rate_target:
-                    buffers[inj.name][row, 1] = d["current_rate"]
-            t_ns[row] = int(round(t * 1e9))
+                    buf[row, :nout] = p.out_port.values
+                if extra.size:
+                    buf[row, nout:] = p.in_port.values[extra]
+            t_ns[row] = round(t * 1e9)
             row += 1
-            for p, _ in plant_checks:
-                vals = p.out_port.values
-                if not np.all(np.isfinite(vals)) or np.any(np.abs(vals) > DIVERGENCE_LIMIT):
-                    bad = [n for n, v in zip(p.out_port.names, vals) if not (math.isfinite(v) and abs(v) <= DIVERGENCE_LIMIT)]
-                    raise _Diverged(f"t = {t + h:.3f} s: {p.name} diverged ({', '.join(bad)} beyond ±{DIVERGENCE_LIMIT:g} or not finite)")
             if row == B:
+                problem = divergence(row)
                 flush(row)
                 row = 0
+                if problem:
+                    raise _Diverged(problem)
                 if progress:
                     progress((k + 1) / N)
+        problem = divergence(row) if row else None
         flush(row)
         row = 0
+        if problem:
+            raise _Diverged(problem)
         completed = True
         k = N
+        loop_seconds = time.perf_counter() - t_loop
     except (_Diverged, FmuCallError) as exc:
         diagnosis = str(exc)
         flush(row) if "flush" in locals() else None
@@ -277,7 +300,7 @@ def run(scenario: Scenario, out_dir: str | Path, fmu_dir: str | Path = "fmus", p
         writer.close()
         for p in participants.values():
             p.inst.close()
-    return RunResult(log_path, k, completed, diagnosis, wall, k * h, designs)
+    return RunResult(log_path, k, completed, diagnosis, wall, k * h, designs, loop_seconds)
 
 
 class _Diverged(RuntimeError):

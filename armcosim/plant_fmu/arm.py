@@ -49,7 +49,7 @@ class ArmParams:
     v_stribeck: float = 0.05
     v_smooth: float = 1e-3
     torque_limit: float = 0.0  # motor limit at the joint, 0 = none
-    substeps: int = 10
+    substeps: int = 4
     theta0: float = 0.0
     omega0: float = 0.0
 
@@ -100,7 +100,7 @@ class Arm1Dof:
         gravity = (p.k + p.load_mass * G * p.load_arm) * math.sin(theta)
         return (torque + tf - p.b * omega - gravity) / (p.m + p.m2)
 
-    def _linear_foh(self, h: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def _linear_foh(self, h: float) -> tuple[list, list, list]:
         """Exact step for a torque r(t) = r0 + ṙ t over [0, h): x⁺ = Φ x + Γ0 r0 + Γ1 ṙ."""
         if self._zoh is None or self._zoh[0] != h:
             p = self.p
@@ -109,7 +109,8 @@ class Arm1Dof:
             M[1, 0], M[1, 1], M[1, 2] = -p.k / p.m, -p.b / p.m, 1.0 / p.m
             M[2, 3] = 1.0
             E = expm(M * h)
-            self._zoh = (h, E[:2, :2], E[:2, 2], E[:2, 3])
+            # plain floats: a 2-state update is faster in Python arithmetic than in numpy calls
+            self._zoh = (h, E[:2, :2].ravel().tolist(), E[:2, 2].tolist(), E[:2, 3].tolist())
         return self._zoh[1], self._zoh[2], self._zoh[3]
 
     def step(self, u: float, tau: float, d: float, h: float, tau_rate: float = 0.0) -> None:
@@ -119,7 +120,9 @@ class Arm1Dof:
         torque = u + tau + d
         if self.p.linear:
             Phi, Gam0, Gam1 = self._linear_foh(h)
-            self.x = Phi @ self.x + Gam0 * torque + Gam1 * tau_rate
+            th, om = self.x.tolist()
+            self.x = np.array([Phi[0] * th + Phi[1] * om + Gam0[0] * torque + Gam1[0] * tau_rate,
+                               Phi[2] * th + Phi[3] * om + Gam0[1] * torque + Gam1[1] * tau_rate])
             return
         n = self.p.substeps
         dt = h / n
@@ -160,7 +163,7 @@ class Arm2Params:
     v_stribeck: float = 0.05
     v_smooth: float = 1e-3
     torque_limit: float = 0.0
-    substeps: int = 10
+    substeps: int = 4
     theta1_0: float = 0.0
     theta2_0: float = 0.0
 

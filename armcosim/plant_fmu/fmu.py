@@ -102,11 +102,11 @@ class ArmPlant(GuardedSlave):
         self.arm = Arm1Dof(self.params)
 
     def step(self, current_time: float, step_size: float) -> bool:
-        bad = [n for n, v in self.inp.items() if not math.isfinite(v)]
-        if bad:
-            return self.fail(f"t = {current_time:.6f} s: non-finite input {', '.join(bad)}; state kept")
         i = self.inp
+        if not math.isfinite(i["u"] + i["tau"] + i["tau_rate"] + i["d"] + i["noise_torque"]):
+            bad = [n for n, v in i.items() if not math.isfinite(v)]
+            return self.fail(f"t = {current_time:.6f} s: non-finite input {', '.join(bad)}; state kept")
         self.arm.step(i["u"], i["tau"], i["d"] + i["noise_torque"], step_size, i["tau_rate"])
-        if not all(math.isfinite(x) for x in self.arm.x):
+        if not (math.isfinite(self.arm.theta) and math.isfinite(self.arm.omega)):
             return self.fail(f"t = {current_time + step_size:.6f} s: the arm state diverged (non-finite)")
         return True

@@ -101,29 +101,55 @@ class ComplementaryLaw:
         self.Cf = np.asarray(p.Cf, dtype=float).reshape(nf)
         self.K3 = float(p.K3)
         self.limit = float(p.torque_limit)
+        # one fused update z = [x̂, xd, xf, f, τ, u]: z[:n] ← M z (M = [blockdiag(Φ, Φd, Φf) | G]),
+        # outputs [u1, u2, K2 xd] = Cy z — two small products per sample instead of a dozen
+        n = 4 + nf
+        self.n = n
+        M = np.zeros((n, n + 3))
+        M[0:2, 0:2], M[2:4, 2:4], M[4:n, 4:n] = self.Phi, self.Phid, self.Phif
+        M[0:2, n] = self.Ld[:, 0]  # f
+        M[0:2, n + 1] = self.Gam[:, 0]  # τ
+        M[0:2, n + 2] = self.Gam[:, 0]  # applied u
+        M[2:4, n + 1] = self.Gamd[:, 0]
+        M[4:n, n] = self.Gamf[:, 0]
+        self.M = M
+        Cy = np.zeros((3, n + 3))
+        Cy[0, 0:2], Cy[1, 4:n], Cy[2, 2:4] = self.K1, self.Cf, self.K2
+        self.Cy = Cy
         self.reset()
 
     def reset(self) -> None:
-        self.xhat = np.zeros(2)
-        self.xd = np.zeros(2)
-        self.xf = np.zeros(self.Cf.size)
+        self.z = np.zeros(self.n + 3)
         self.last = dict.fromkeys(self.outputs, 0.0)
+
+    @property
+    def xhat(self) -> np.ndarray:
+        return self.z[0:2]
+
+    @property
+    def xd(self) -> np.ndarray:
+        return self.z[2:4]
+
+    @property
+    def xf(self) -> np.ndarray:
+        return self.z[4:self.n]
 
     def step(self, theta: float, tau: float, regulator_on: bool = True) -> float:
         """One sample: returns the torque u[k] to hold over the next step (after the limit)."""
-        f = theta - self.xhat[0]
-        u1 = float(self.K1 @ self.xhat)
-        u2 = float(self.Cf @ self.xf) if regulator_on else 0.0
-        u3 = float(self.K2 @ self.xd) + self.K3 * tau
+        z, n = self.z, self.n
+        u1, u2, u3 = (self.Cy @ z).tolist()
+        if not regulator_on:
+            u2 = 0.0
+        u3 += self.K3 * tau
+        f = theta - z[0]
+        theta_d = z[2]
         u = u1 + u2 + u3
         if self.limit > 0:
             u = min(max(u, -self.limit), self.limit)
-        theta_d = float(self.xd[0])
-        # advance the three states to k + 1; the observer sees the applied u and the measured τ
-        self.xhat = self.Phi @ self.xhat + self.Gam[:, 0] * (u + tau) + self.Ld[:, 0] * f
-        self.xd = self.Phid @ self.xd + self.Gamd[:, 0] * tau
-        self.xf = self.Phif @ self.xf + self.Gamf[:, 0] * f
-        self.last = {"u": u, "u1": u1, "u2": u2, "u3": u3, "theta_d": theta_d, "f": f}
+        # advance x̂, xd, xf to k + 1; the observer sees the applied u and the measured τ
+        z[n], z[n + 1], z[n + 2] = f, tau, u
+        z[:n] = self.M @ z
+        self.last = {"u": u, "u1": u1, "u2": u2, "u3": u3, "theta_d": float(theta_d), "f": float(f)}
         return u
 
     def matrices(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
