@@ -57,7 +57,8 @@ def controller_parameters(entry, base_dir: Path) -> tuple[dict, dict]:
     known = {"plant", "ratios", "desired", "lqg", "feedforward", "regulator", "nf", "gamma2", "seed"}
     unknown = sorted(set(spec) - known)
     if unknown:
-        raise ArmcosimError(f"{where}: unknown key(s) {', '.join(unknown)}; allowed: {', '.join(sorted(known | {'file'}))}")
+        allowed = ", ".join(sorted(known | {"file"}))
+        raise ArmcosimError(f"{where}: unknown key(s) {', '.join(unknown)}; allowed: {allowed}")
     design = design_controller(plant, Weights(), desired, lqg=spec.get("lqg", "paper"),
                                feedforward=spec.get("feedforward", "pac"), regulator=spec.get("regulator", "paper"),
                                nf=int(spec.get("nf", 3)), gamma2=float(spec.get("gamma2", 1.2)),

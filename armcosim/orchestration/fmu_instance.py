@@ -55,7 +55,7 @@ class FmuInstance:
         self.messages: list[str] = []
         self._callbacks = fmi2CallbackFunctions()
         self._callbacks.logger = fmi2CallbackLoggerTYPE(self._on_log)
-        from fmpy.fmi2 import calloc, free, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE
+        from fmpy.fmi2 import calloc, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE, free
 
         self._callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
         self._callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
@@ -76,6 +76,9 @@ class FmuInstance:
     def _on_log(self, env, instance, status, category, message) -> None:
         text = message.decode("utf-8", "replace") if message else ""
         self.messages.append(f"[{status}] {text}")
+
+    def real_outputs(self) -> list[str]:
+        return [v.name for v in self.md.modelVariables if v.causality == "output" and v.type == "Real"]
 
     def check(self, name: str) -> None:
         if name not in self.variables:
@@ -127,6 +130,8 @@ class FmuInstance:
                     values.ctypes.data_as(ctypes.POINTER(ctypes.c_double)))
 
     def write(self, port: Port) -> None:
+        if not port.vr.size:
+            return
         status = self._raw["fmi2SetReal"](self._comp, port._vr_ptr, len(port.names), port._val_ptr)
         if status > 1:
             raise FmuCallError(self.name, "fmi2SetReal", status, self.messages)
@@ -140,14 +145,14 @@ class FmuInstance:
         """Occasional writes (events): any type."""
         self.set_start({name: value})
 
-    def exchange(self, inp: Port, out: Port, t: float, h: float) -> None:
+    def exchange(self, inp: Port, out: Port, t: float, h: float, read: bool = True) -> None:
         """The hot path: write inputs, step, read outputs — three C calls, statuses checked."""
         raw, comp = self._raw, self._comp
-        if raw["fmi2SetReal"](comp, inp._vr_ptr, inp.vr.size, inp._val_ptr) > 1:
+        if inp.vr.size and raw["fmi2SetReal"](comp, inp._vr_ptr, inp.vr.size, inp._val_ptr) > 1:
             raise FmuCallError(self.name, "fmi2SetReal", 3, self.messages)
         if self._do_step(comp, t, h, 1) > 1:
             raise FmuCallError(self.name, f"fmi2DoStep(t={t:.6f})", 3, self.messages)
-        if raw["fmi2GetReal"](comp, out._vr_ptr, out.vr.size, out._val_ptr) > 1:
+        if read and raw["fmi2GetReal"](comp, out._vr_ptr, out.vr.size, out._val_ptr) > 1:
             raise FmuCallError(self.name, "fmi2GetReal", 3, self.messages)
 
     def step(self, t: float, h: float) -> None:

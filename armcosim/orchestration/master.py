@@ -35,6 +35,7 @@ from ..errors import ArmcosimError
 from .controllers import controller_parameters
 from .fmu_instance import FmuCallError, FmuInstance
 from .human import Operator
+from .local_instance import LocalInstance
 from .mcaplog import McapLogWriter
 from .scenario import Scenario
 from .signals import state_value, table
@@ -63,26 +64,28 @@ class _Participant:
     name: str
     inst: FmuInstance
     sampled: bool
-    in_port: object
-    out_port: object
-    sources: list  # per input: (kind, payload)
-    row_out: np.ndarray
-    row_in: np.ndarray
-
-
-def _outputs_of(inst: FmuInstance) -> list[str]:
-    return [v.name for v in inst.md.modelVariables if v.causality == "output" and v.type == "Real"]
+    out_port: object = None
+    inj_port: object = None
+    conn_port: object = None
+    sources: list = field(default_factory=list)
+    in_names: list = field(default_factory=list)
 
 
 def run(scenario: Scenario, out_dir: str | Path, fmu_dir: str | Path = "fmus", progress=None,
         seed: int | None = None, parameters: dict | None = None, log_name: str | None = None,
-        flush_steps: int = 1000) -> RunResult:
-    """Run one scenario; ``parameters`` overrides FMU parameters as {"fmu.name": value}."""
+        flush_steps: int = 1000, backend: str = "fmu") -> RunResult:
+    """Run one scenario; ``parameters`` overrides FMU parameters as {"fmu.name": value}.
+
+    ``backend`` 'fmu' loads the built FMUs through fmpy; 'local' drives the same slave classes in
+    this process (the reference the FMU run must reproduce)."""
+    if backend not in ("fmu", "local"):
+        raise ArmcosimError(f"backend = {backend!r}: allowed values are 'fmu' and 'local'")
     seed = scenario.seed if seed is None else seed
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     fmu_dir = Path(fmu_dir)
-    build_all(fmu_dir, only_stale=True, progress=progress or (lambda s: None))
+    if backend == "fmu":
+        build_all(fmu_dir, only_stale=True, progress=lambda s: None)
     models = {s.model: fmu_path(fmu_dir, s) for s in FMUS}
     log_path = out_dir / (log_name or f"{scenario.name}.mcap")
     h, N = scenario.step, scenario.steps
@@ -121,10 +124,9 @@ def run(scenario: Scenario, out_dir: str | Path, fmu_dir: str | Path = "fmus", p
     try:
         for name in scenario.order:
             entry = scenario.fmus[name]
-            inst = FmuInstance(models[entry.model], name)
+            inst = FmuInstance(models[entry.model], name) if backend == "fmu" else LocalInstance(entry.model, name)
             inst.set_start(starts[name])
-            participants[name] = _Participant(name, inst, entry.model == "ArmController", None, None, [],
-                                              np.zeros(0), np.zeros(0))
+            participants[name] = _Participant(name, inst, entry.model == "ArmController")
         # inputs of each FMU: connections and injections
         inputs: dict[str, list[tuple[str, tuple]]] = {n: [] for n in participants}
         for c in scenario.connections:
@@ -149,17 +151,22 @@ def run(scenario: Scenario, out_dir: str | Path, fmu_dir: str | Path = "fmus", p
             names = [v for v, _ in inputs[name]]
             if len(set(names)) != len(names):
                 raise ArmcosimError(f"{scenario.path}: an input of {name} is driven twice ({names})")
-            p.in_port = p.inst.port(names)
-            p.sources = [s for _, s in inputs[name]]
-            p.out_port = p.inst.port(_outputs_of(p.inst))
-        for name, p in participants.items():
+            # injected inputs are known at t_k before anything steps; connected ones follow the sweep
+            injected_in = [(v, s) for v, s in inputs[name] if s[0] == "inj"]
+            connected_in = [(v, s) for v, s in inputs[name] if s[0] == "conn"]
+            p.inj_port = p.inst.port([v for v, _ in injected_in])
+            p.conn_port = p.inst.port([v for v, _ in connected_in])
+            p.sources = [s for _, s in injected_in + connected_in]
+            p.in_names = [v for v, _ in injected_in + connected_in]
+            p.out_port = p.inst.port(p.inst.real_outputs())
+        for p in participants.values():
             p.inst.initialise(0.0, scenario.duration)
             p.inst.read(p.out_port)
         # logging buffers
         B = flush_steps
         buffers = {}
         for name, p in participants.items():
-            fields = p.out_port.names + [n for n in p.in_port.names if n not in p.out_port.names]
+            fields = p.out_port.names + [n for n in p.in_names if n not in p.out_port.names]
             writer.add_channel(f"/{name}", fields, f"armcosim/{scenario.fmus[name].model}")
             buffers[name] = np.zeros((B, len(fields)))
         for inj in scenario.injections:
@@ -178,16 +185,20 @@ def run(scenario: Scenario, out_dir: str | Path, fmu_dir: str | Path = "fmus", p
         plans = []
         for p in order:
             conn, inj = [], []
-            for i, src in enumerate(p.sources):
-                if src[0] == "conn":
-                    _, sname, svar, gain, noise = src
-                    noise_list = noise.tolist() if noise is not None else [0.0] * N
-                    conn.append((i, participants[sname].out_port.values, outputs_index[(sname, svar)], gain, noise_list))
-                else:
-                    inj.append((i, inj_names.index(src[1]), 0 if src[2] == "value" else 1))
+            for i, src in enumerate(p.sources[len(p.inj_port.names):]):
+                _, sname, svar, gain, noise = src
+                noise_list = noise.tolist() if noise is not None else [0.0] * N
+                conn.append((i, participants[sname].out_port.values, outputs_index[(sname, svar)], gain, noise_list))
+            for i, src in enumerate(p.sources[:len(p.inj_port.names)]):
+                inj.append((i, inj_names.index(src[1]), 0 if src[2] == "value" else 1))
             nout = len(p.out_port.names)
-            extra = np.array([i for i, n in enumerate(p.in_port.names) if n not in p.out_port.names], dtype=int)
-            plans.append((p, conn, inj, nout, extra, buffers[p.name]))
+            n_inj = len(p.inj_port.names)
+            log_inj = np.array([i for i, n in enumerate(p.inj_port.names) if n not in p.out_port.names], dtype=int)
+            log_conn = np.array([i for i, n in enumerate(p.conn_port.names) if n not in p.out_port.names], dtype=int)
+            # an FMU with injected inputs has them written, and its outputs read, before the sweep: a
+            # direct feedthrough (the torque sensor) then shows the torque of t_k to the controller
+            pre = n_inj > 0
+            plans.append((p, conn, inj, nout, log_inj, nout + log_inj.size, log_conn, pre, buffers[p.name]))
         inj_plans = []
         for j, inj in enumerate(scenario.injections):
             d = injected[inj.name]
@@ -205,11 +216,9 @@ def run(scenario: Scenario, out_dir: str | Path, fmu_dir: str | Path = "fmus", p
             if rows:
                 writer.write_block(t_ns[:rows], {f"/{n}": b[:rows] for n, b in buffers.items()})
 
-        def gather(conn, inj, vals, kk):
+        def gather(conn, vals, kk):
             for i, src_vals, si, gain, noise in conn:
                 vals[i] = src_vals[si] * gain + noise[kk]
-            for i, j, col in inj:
-                vals[i] = inj_cur[j][col]
 
         def divergence(rows: int) -> str | None:
             for p in order:
@@ -255,20 +264,28 @@ def run(scenario: Scenario, out_dir: str | Path, fmu_dir: str | Path = "fmus", p
                     buf[row] = cur
                 else:
                     buf[row, 0] = cur[0]
-            for p, conn, inj, nout, extra, buf in plans:
+            for p, _conn, inj, nout, log_inj, n_log_inj, _log_conn, pre, buf in plans:
+                if pre:
+                    vals = p.inj_port.values
+                    for i, j, col in inj:
+                        vals[i] = inj_cur[j][col]
+                    p.inst.write(p.inj_port)
+                    p.inst.read(p.out_port)
+                    if log_inj.size:
+                        buf[row, nout:n_log_inj] = vals[log_inj]
                 if not p.sampled:  # a plant's outputs at t_k, before it steps
                     buf[row, :nout] = p.out_port.values
             if jacobi:
-                for p, conn, inj, nout, extra, buf in plans:
-                    gather(conn, inj, p.in_port.values, k)
-            for p, conn, inj, nout, extra, buf in plans:
+                for p, conn, *_ in plans:
+                    gather(conn, p.conn_port.values, k)
+            for p, conn, _inj, nout, _log_inj, n_log_inj, log_conn, pre, buf in plans:
                 if not jacobi:
-                    gather(conn, inj, p.in_port.values, k)
-                p.inst.exchange(p.in_port, p.out_port, t, h)
+                    gather(conn, p.conn_port.values, k)
+                p.inst.exchange(p.conn_port, p.out_port, t, h, read=p.sampled or not pre)
                 if p.sampled:
                     buf[row, :nout] = p.out_port.values
-                if extra.size:
-                    buf[row, nout:] = p.in_port.values[extra]
+                if log_conn.size:
+                    buf[row, n_log_inj:] = p.conn_port.values[log_conn]
             t_ns[row] = round(t * 1e9)
             row += 1
             if row == B:

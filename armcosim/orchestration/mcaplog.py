@@ -158,7 +158,8 @@ class McapLogWriter:
             index_offsets[chan_id] = self._fh.tell()
             body = idx.tobytes()
             head = np.zeros(1, dtype=[("op", "u1"), ("len", "<u8"), ("chan", "<u2"), ("rl", "<u4")])
-            head["op"], head["len"], head["chan"], head["rl"] = int(Opcode.MESSAGE_INDEX), 6 + len(body), chan_id, len(body)
+            head["op"], head["len"] = int(Opcode.MESSAGE_INDEX), 6 + len(body)
+            head["chan"], head["rl"] = chan_id, len(body)
             self._fh.write(head.tobytes())
             self._fh.write(body)
         self._chunk_indexes.append(ChunkIndex(

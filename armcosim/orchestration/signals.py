@@ -133,7 +133,8 @@ def table(terms: list[Term], t: np.ndarray, rng: np.random.Generator, step: floa
             v, r = a * np.sin(phase), a * np.cos(phase) * 2 * math.pi * (f0 + beta * ttc)
         elif term.kind == "multisine":
             freqs = np.asarray(s["frequencies"], dtype=float)
-            phases = np.asarray(s.get("phases", -math.pi * np.arange(freqs.size) * (np.arange(freqs.size) + 1) / freqs.size))
+            idx = np.arange(freqs.size)
+            phases = np.asarray(s.get("phases", -math.pi * idx * (idx + 1) / freqs.size))  # Schroeder phases
             a = s["amplitude"] / math.sqrt(freqs.size)
             args = 2 * math.pi * freqs[None, :] * tt[:, None] + phases[None, :]
             v = a * np.sin(args).sum(axis=1)

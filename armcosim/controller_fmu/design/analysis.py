@@ -9,7 +9,7 @@ import numpy as np
 
 from .loops import Gains, fi_channels, fi_loop, full_loop, full_loop_channels, open_loop_z1w1
 from .model import DesiredAdmittance, Plant, Weights
-from .norms import freqresp, h2_norm, hinf_norm, is_stable, singular_values
+from .norms import freqresp, h2_norm, hinf_norm, singular_values
 from .passivity import positive_real
 
 OMEGA = np.logspace(-2, 4, 600)

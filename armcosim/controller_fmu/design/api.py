@@ -12,8 +12,8 @@ from ...errors import ArmcosimError
 from .analysis import analyse
 from .comparison import PAPER_ESO_LW, PAPER_ESO_LX, eso_gains
 from .feedforward import design_optimal, design_pac
-from .lqg import design_lqg
 from .loops import Gains
+from .lqg import design_lqg
 from .model import DesiredAdmittance, Plant, Weights
 from .regulator import paper_regulator, synthesize_regulator, youla_regulator
 

@@ -34,7 +34,7 @@ def nac_tf(plant: Plant, desired: DesiredAdmittance, Gv: float = 70.0) -> tuple[
     return Gf, Gv
 
 
-def tda_tf(plant: Plant, desired: DesiredAdmittance, gv: float = 70.0) -> tuple[ct.TransferFunction, ct.TransferFunction]:
+def tda_tf(plant: Plant, desired: DesiredAdmittance, gv: float = 70.0) -> tuple[ct.TransferFunction, ...]:
     """(feedforward F(s), velocity gain G_v(s)) of eq. (29): u = F τ − G_v s θ."""
     s = ct.tf("s")
     Z2o = s / (plant.m * s**2 + plant.b * s + plant.k)
@@ -45,7 +45,7 @@ def tda_tf(plant: Plant, desired: DesiredAdmittance, gv: float = 70.0) -> tuple[
     return F, Gv
 
 
-def closed_loop_admittance_transfer(plant: Plant, F: ct.TransferFunction, Gv_s: ct.TransferFunction) -> ct.TransferFunction:
+def closed_loop_admittance_transfer(plant: Plant, F, Gv_s) -> ct.TransferFunction:
     """Z̄2 = θ̇/τ of m θ̈ + b θ̇ + k θ = F τ − Gv_s θ + τ (Gv_s includes the s), for any law u = Fτ − Gv_s θ."""
     s = ct.tf("s")
     P = 1 / (plant.m * s**2 + plant.b * s + plant.k)

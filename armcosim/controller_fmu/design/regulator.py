@@ -171,7 +171,8 @@ def _solve_youla(S, p, n, quad, grid, gamma2, minimise_gamma=False):
 
 
 def _grid(plant, K1, L):
-    poles = np.abs(np.concatenate([np.linalg.eigvals(plant.A + plant.B @ K1), np.linalg.eigvals(plant.A - L @ plant.C3)]))
+    poles = np.abs(np.concatenate([np.linalg.eigvals(plant.A + plant.B @ K1),
+                                   np.linalg.eigvals(plant.A - L @ plant.C3)]))
     return np.concatenate([[0.0], np.logspace(np.log10(poles.min()) - 2, np.log10(poles.max()) + 2.5, 300)])
 
 
@@ -211,6 +212,10 @@ def youla_regulator(
                                    {"laguerre_pole": a, "terms": n, "grid_points": int(grid.size)})
         grid = np.unique(np.concatenate([grid, [h.omega], h.omega * np.array([0.98, 1.02])]))
     raise ArmcosimError(f"the Youla design did not certify ‖T_z1w1‖∞ < gamma2 = {gamma2} in {max_rounds} rounds")
+
+
+def _w1_channel(sys: ct.StateSpace) -> ct.StateSpace:
+    return ct.ss(sys.A, sys.B[:, 2:], sys.C, 0)
 
 
 def _params_to_ss(theta: np.ndarray, nf: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -295,7 +300,7 @@ def synthesize_regulator(
         g = grid.copy()
         for _ in range(max_rounds):
             cons = [
-                {"type": "ineq", "fun": lambda th, g=g: target - sigma_max(ct.ss(loop(th).A, loop(th).B[:, 2:], loop(th).C, 0), g)},
+                {"type": "ineq", "fun": lambda th, g=g: target - sigma_max(_w1_channel(loop(th)), g)},
                 {"type": "ineq", "fun": lambda th: -np.linalg.eigvals(loop(th).A).real - 1e-3},
             ]
             res = minimize(cost, theta, method="SLSQP", constraints=cons, options={"maxiter": 200, "ftol": 1e-10})

@@ -54,7 +54,7 @@ class ComplementaryParams:
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
                 out.append(f"{name} = {v!r}: must be finite and > 0")
-        for name, shape in (("K1", (2,)), ("L", (2,)), ("K2", (2,))):
+        for name in ("K1", "L", "K2"):
             a = np.asarray(getattr(self, name), dtype=float)
             if a.size != 2 or not np.all(np.isfinite(a)):
                 out.append(f"{name} must hold 2 finite numbers")

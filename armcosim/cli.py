@@ -1,0 +1,252 @@
+"""The one command line: ``armcosim design | build | run | check | report | campaign | scenarios``.
+
+Bad input ends with one line ``armcosim: error: ...`` and exit code 2; a failed check or a run that
+stopped early exits 1; success exits 0.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+from .errors import ArmcosimError
+from .progress import Progress
+
+
+def _design(args) -> int:
+    from .controller_fmu.design.analysis import frequency_data, write_plots
+    from .controller_fmu.design.api import design_controller, gains_from_json
+    from .controller_fmu.design.model import DesiredAdmittance, Plant, Weights
+
+    plant = Plant(args.m, args.b, args.k).validate()
+    if args.desired:
+        desired = DesiredAdmittance(*args.desired)
+    else:
+        desired = DesiredAdmittance.from_ratios(plant, *args.ratios)
+    desired.validate()
+    lqg = args.lqg or ("paper" if (args.m, args.b, args.k) == (1.2, 7.232, 10.0) else "optimal")
+    regulator = args.regulator or ("paper" if lqg == "paper" else "synthesize")
+    d = design_controller(plant, Weights(), desired, lqg=lqg, feedforward=args.feedforward, regulator=regulator,
+                          nf=args.nf, gamma2=args.gamma2, seed=args.seed)
+    a = d["analysis"]
+    print(f"plant m={plant.m:g} b={plant.b:g} k={plant.k:g}; desired md={desired.md:.4g} bd={desired.bd:.4g} "
+          f"kd={desired.kd:.4g}; lqg={lqg} feedforward={args.feedforward} regulator={regulator}")
+    rows = [
+        ("K1", d["K1"]), ("L", d["L"]), ("K2", d["K2"]), ("K3", d["K3"]),
+        ("mu1 = ||T_z1w0||2 (LQG)", a["mu1"]), ("gamma1 = ||T_z1w2||inf", a["gamma1"]),
+        ("mu2 = ||T~_z1w0||2 (with regulator)", a["mu2"]), ("||T_z1w1||inf with regulator", a["hinf_z1w1"]),
+        ("||T_z1w1||inf without regulator", a["hinf_z1w1_without_regulator"]),
+        ("||T_z1w1||inf open loop", a["hinf_z1w1_open_loop"]),
+        ("||Z2 - Z2d||inf", a["hinf_Z2_minus_Z2d"]), ("passive (exact PR test)", a["passive"]),
+        ("internally stable (eq. 22)", a["stable"]), ("regulator Af Hurwitz", a["regulator_stable"]),
+    ]
+    for name, value in rows:
+        if isinstance(value, list):
+            value = "[" + " ".join(f"{v:.6g}" for v in value) + "]"
+        elif isinstance(value, float):
+            value = f"{value:.6g}"
+        print(f"  {name:38s} {value}")
+    print("  timings (s): " + ", ".join(f"{k} {v:.3f}" for k, v in d["seconds"].items()))
+    for note in d["notes"]:
+        print(f"  note: {note}")
+    if args.plots:
+        from .controller_fmu.design.loops import Gains  # noqa: F401
+
+        files = write_plots(frequency_data(plant, Weights(), desired, gains_from_json(d)), Path(args.plots))
+        print("  plots: " + ", ".join(str(f) for f in files))
+    if args.output:
+        Path(args.output).write_text(json.dumps(d, indent=1, default=float))
+        print(f"  wrote {args.output}")
+    return 0
+
+
+def _build(args) -> int:
+    from .build import build_all, validate
+
+    built = build_all(args.dest, only_stale=not args.force)
+    for path in built:
+        print(f"{path}: valid ({len(validate(path))} problems)")
+    if not built:
+        print(f"FMUs in {args.dest} are up to date")
+    return 0
+
+
+def _parse_sets(items: list[str]) -> dict:
+    out = {}
+    for item in items or []:
+        if "=" not in item:
+            raise ArmcosimError(f"--set {item!r}: use fmu.parameter=value")
+        key, value = item.split("=", 1)
+        try:
+            out[key] = json.loads(value)
+        except json.JSONDecodeError:
+            out[key] = value
+    return out
+
+
+def _run(args) -> int:
+    from .orchestration import master, scenario
+    from .orchestration.mcaplog import read_log
+    from .orchestration.report import write_run_report
+
+    sc = scenario.load(args.scenario)
+    progress = Progress(f"run {sc.name}")
+    result = master.run(sc, args.output, args.fmus, progress=progress, seed=args.seed,
+                        parameters=_parse_sets(args.set))
+    print(f"{result.log_path}: {result.steps} steps, {result.sim_seconds:g} s simulated in "
+          f"{result.wall_seconds:.2f} s ({result.real_time_factor:.1f}x real time)")
+    if not args.no_report:
+        part = write_run_report(read_log(result.log_path), Path(args.output))
+        print(f"{Path(args.output) / part['png']}")
+        widths = [max(len(r[i]) for r in part["table"]) for i in range(len(part["table"][0]))]
+        for row in part["table"]:
+            print("  " + "  ".join(c.ljust(w) for c, w in zip(row, widths)))
+        for row in part["compare"]:
+            print(f"  {row[0]}: simulated {row[1]}, paper {row[2]}")
+    if not result.completed:
+        print(f"armcosim: run stopped: {result.diagnosis} (log kept: {result.log_path})", file=sys.stderr)
+        return 1
+    return 0
+
+
+def _check(args) -> int:
+    from .orchestration.check import run_checks, write_junit
+    from .orchestration.mcaplog import read_log
+
+    if not Path(args.log).is_file():
+        raise ArmcosimError(f"log {args.log!r} not found")
+    log = read_log(args.log)
+    results = run_checks(log, max_error=args.max_error if args.max_error else None, max_torque=args.max_torque,
+                         theta_bound=args.theta_bound, settle=args.settle,
+                         passivity_tolerance=args.passivity_tolerance)
+    for r in results:
+        print(f"{'PASS' if r.passed else 'FAIL'}  {r.name}: {r.message}")
+    if args.junit:
+        write_junit(results, Path(args.junit), Path(args.log).stem)
+    failed = sum(not r.passed for r in results)
+    print(f"{len(results) - failed} passed, {failed} failed")
+    return 1 if failed else 0
+
+
+def _report(args) -> int:
+    from .orchestration import master, scenario
+    from .orchestration.report import write_report
+
+    logs = [Path(p) for p in args.logs]
+    out = Path(args.output)
+    if args.scenarios:
+        names = scenario.builtin_scenarios() if args.scenarios == ["all"] else args.scenarios
+        for name in names:
+            sc = scenario.load(name)
+            res = master.run(sc, out, args.fmus, progress=Progress(f"run {sc.name}"))
+            if not res.completed:
+                print(f"{sc.name}: stopped: {res.diagnosis}", file=sys.stderr)
+            logs.append(res.log_path)
+    for p in logs:
+        if not p.is_file():
+            raise ArmcosimError(f"log {str(p)!r} not found")
+    if not logs:
+        raise ArmcosimError("give one or more logs, or --scenarios NAME... (or 'all')")
+    path = write_report(logs, out, progress=print)
+    print(f"wrote {path} and {out / 'index.html'}")
+    return 0
+
+
+def _campaign(args) -> int:
+    from .orchestration.campaign import parse_sweep, run_campaign
+
+    result = run_campaign(args.scenario, Path(args.output), sweep=parse_sweep(args.sweep),
+                          monte_carlo=args.monte_carlo, engine=args.engine, workers=args.workers,
+                          fmu_dir=args.fmus, scheduler=args.scheduler, progress=print)
+    print(f"wrote {result}")
+    return 0
+
+
+def _scenarios(args) -> int:
+    from .orchestration import scenario
+
+    for name in scenario.builtin_scenarios():
+        sc = scenario.load(name)
+        print(f"{name:20s} {sc.duration:6g} s  {sc.description}")
+    return 0
+
+
+def parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="armcosim", description=__doc__.splitlines()[0])
+    sub = p.add_subparsers(dest="command", required=True)
+    d = sub.add_parser("design", help="synthesise and analyse the controller gains")
+    d.add_argument("--m", type=float, default=1.2, help="plant inertia (Table I: 1.2)")
+    d.add_argument("--b", type=float, default=7.232, help="plant damping (7.232)")
+    d.add_argument("--k", type=float, default=10.0, help="plant stiffness (10)")
+    g = d.add_mutually_exclusive_group()
+    g.add_argument("--ratios", type=float, nargs=3, default=[0.2, 0.2, 0.2], metavar=("RM", "RB", "RK"),
+                   help="desired md, bd, kd as fractions of m, b, k (default 0.2 0.2 0.2)")
+    g.add_argument("--desired", type=float, nargs=3, metavar=("MD", "BD", "KD"), help="absolute md, bd, kd")
+    d.add_argument("--lqg", choices=["paper", "optimal"], help="published or exact Riccati K1, L")
+    d.add_argument("--feedforward", choices=["pac", "optimal"], default="pac", help="eq. (13) or eq. (19)")
+    d.add_argument("--regulator", choices=["paper", "synthesize", "youla", "none"],
+                   help="eq. (24), own order-nf synthesis, convex Youla design, or none")
+    d.add_argument("--nf", type=int, default=3, help="regulator order for --regulator synthesize (1..12)")
+    d.add_argument("--gamma2", type=float, default=1.2, help="H-infinity bound on T_z1w1 (eq. 20)")
+    d.add_argument("--seed", type=int, default=0, help="seed of the synthesis' random restarts")
+    d.add_argument("--plots", metavar="DIR", help="write Fig. 9 / Fig. 11 PNGs and CSV data here")
+    d.add_argument("-o", "--output", metavar="JSON", help="write the design here")
+    d.set_defaults(func=_design)
+    b = sub.add_parser("build", help="build and validate the FMUs")
+    b.add_argument("--dest", default="fmus", help="output folder (default fmus/)")
+    b.add_argument("--force", action="store_true", help="rebuild even if up to date")
+    b.set_defaults(func=_build)
+    r = sub.add_parser("run", help="co-simulate a scenario, write MCAP, a plot and a table")
+    r.add_argument("scenario", help="scenario file or built-in name (see 'armcosim scenarios')")
+    r.add_argument("-o", "--output", default="out", help="output folder (default out/)")
+    r.add_argument("--seed", type=int, help="override the scenario's seed")
+    r.add_argument("--set", action="append", metavar="FMU.PARAM=VALUE", help="override an FMU parameter")
+    r.add_argument("--fmus", default="fmus", help="FMU folder; missing or stale FMUs are built")
+    r.add_argument("--no-report", action="store_true", help="skip the PNG and table")
+    r.set_defaults(func=_run)
+    c = sub.add_parser("check", help="gate on a log: error per phase, stability, saturation, passivity")
+    c.add_argument("log")
+    c.add_argument("--max-error", type=float, nargs="+", help="rad; one value, or one per phase")
+    c.add_argument("--max-torque", type=float, help="N·m, peak |u|")
+    c.add_argument("--theta-bound", type=float, help="rad, bound on |θ| (default 10)")
+    c.add_argument("--settle", type=float, help="s ignored at the start of each phase")
+    c.add_argument("--passivity-tolerance", type=float, help="J; run the passivity observer")
+    c.add_argument("--junit", metavar="FILE", help="write JUnit XML")
+    c.set_defaults(func=_check)
+    rp = sub.add_parser("report", help="figures and tables beside the paper's, for logs or scenarios")
+    rp.add_argument("logs", nargs="*")
+    rp.add_argument("--scenarios", nargs="+", metavar="NAME", help="run these built-in scenarios first ('all')")
+    rp.add_argument("-o", "--output", default="report", help="output folder (default report/)")
+    rp.add_argument("--fmus", default="fmus")
+    rp.set_defaults(func=_report)
+    cp = sub.add_parser("campaign", help="sweeps and Monte Carlo over a scenario")
+    cp.add_argument("scenario")
+    cp.add_argument("--sweep", action="append", metavar="FMU.PARAM=V1,V2,...", help="a swept parameter")
+    cp.add_argument("--monte-carlo", type=int, default=1, metavar="N", help="seeds per point")
+    cp.add_argument("--engine", choices=["local", "dask"], default="local")
+    cp.add_argument("--workers", type=int, default=2)
+    cp.add_argument("--scheduler", help="address of a running Dask scheduler (engine dask)")
+    cp.add_argument("-o", "--output", default="campaign")
+    cp.add_argument("--fmus", default="fmus")
+    cp.set_defaults(func=_campaign)
+    s = sub.add_parser("scenarios", help="list the built-in scenarios")
+    s.set_defaults(func=_scenarios)
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = parser().parse_args(argv)
+    try:
+        return args.func(args)
+    except ArmcosimError as exc:
+        print(f"armcosim: error: {exc}", file=sys.stderr)
+        return 2
+    except (FileNotFoundError, PermissionError, IsADirectoryError) as exc:
+        print(f"armcosim: error: {exc}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,117 @@
+"""Test campaigns: parameter sweeps × Monte Carlo seeds, one MCAP per run and a results table.
+
+Engines: ``local`` (a process pool on this machine, the default) and ``dask`` (dask.distributed:
+a LocalCluster, or any running scheduler given by address, so the same campaign spreads over a
+cluster). Every run is independent and reproducible from (scenario, parameters, seed).
+"""
+
+from __future__ import annotations
+
+import csv
+import itertools
+import json
+import math
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from pathlib import Path
+
+from ..build import build_all
+from ..errors import ArmcosimError
+
+
+def parse_sweep(items: list[str] | None) -> dict[str, list]:
+    out = {}
+    for item in items or []:
+        if "=" not in item or "." not in item.split("=")[0]:
+            raise ArmcosimError(f"--sweep {item!r}: use fmu.parameter=v1,v2,...")
+        key, values = item.split("=", 1)
+        parsed = []
+        for v in values.split(","):
+            try:
+                parsed.append(json.loads(v))
+            except json.JSONDecodeError:
+                parsed.append(v)
+        out[key] = parsed
+    return out
+
+
+def points(sweep: dict[str, list], monte_carlo: int, base_seed: int) -> list[dict]:
+    if monte_carlo < 1:
+        raise ArmcosimError(f"--monte-carlo {monte_carlo}: must be >= 1")
+    keys = list(sweep)
+    combos = list(itertools.product(*[sweep[k] for k in keys])) if keys else [()]
+    out = []
+    for i, combo in enumerate(combos):
+        for j in range(monte_carlo):
+            out.append({"index": len(out), "point": i, "seed": base_seed + j, "parameters": dict(zip(keys, combo))})
+    return out
+
+
+def run_one(scenario_path: str, task: dict, out_dir: str, fmu_dir: str) -> dict:
+    """One campaign run (executed in a worker process)."""
+    from . import master, scenario
+    from .mcaplog import read_log
+    from .metrics import phase_stats
+
+    sc = scenario.load(scenario_path)
+    name = f"{sc.name}_{task['index']:04d}.mcap"
+    row = {"index": task["index"], "point": task["point"], "seed": task["seed"], **task["parameters"]}
+    try:
+        res = master.run(sc, out_dir, fmu_dir, seed=task["seed"], parameters=task["parameters"], log_name=name)
+    except ArmcosimError as exc:
+        return {**row, "completed": False, "diagnosis": str(exc), "log": ""}
+    row.update({"completed": res.completed, "diagnosis": res.diagnosis or "", "log": name,
+                "wall_seconds": round(res.wall_seconds, 3)})
+    for st in phase_stats(read_log(res.log_path)):
+        row[f"max_error[{st.name}]"] = st.max_error
+        row[f"rms_error[{st.name}]"] = st.rms_error
+    return row
+
+
+def run_campaign(scenario_path: str, out_dir: Path, sweep: dict[str, list] | None = None, monte_carlo: int = 1,
+                 engine: str = "local", workers: int = 2, fmu_dir: str = "fmus", scheduler: str | None = None,
+                 progress=print) -> Path:
+    from . import scenario
+
+    sc = scenario.load(scenario_path)  # fail early on a bad file
+    tasks = points(sweep or {}, monte_carlo, sc.seed)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    build_all(fmu_dir, only_stale=True, progress=progress)
+    path, fmus = str(sc.path), str(Path(fmu_dir).resolve())
+    rows = []
+    if engine == "local":
+        with ProcessPoolExecutor(max_workers=max(1, workers)) as pool:
+            futures = [pool.submit(run_one, path, t, str(out_dir), fmus) for t in tasks]
+            for i, f in enumerate(as_completed(futures)):
+                rows.append(f.result())
+                progress(f"campaign: {i + 1}/{len(tasks)} runs done")
+    elif engine == "dask":
+        from dask.distributed import Client, LocalCluster, as_completed as dask_completed
+
+        cluster = None
+        if scheduler:
+            client = Client(scheduler)
+        else:
+            cluster = LocalCluster(n_workers=max(1, workers), threads_per_worker=1, processes=True,
+                                   dashboard_address=None)
+            client = Client(cluster)
+        try:
+            futures = [client.submit(run_one, path, t, str(out_dir.resolve()), fmus, pure=False) for t in tasks]
+            for i, f in enumerate(dask_completed(futures)):
+                rows.append(f.result())
+                progress(f"campaign (dask): {i + 1}/{len(tasks)} runs done")
+        finally:
+            client.close()
+            if cluster is not None:
+                cluster.close()
+    else:
+        raise ArmcosimError(f"engine = {engine!r}: allowed values are 'local' and 'dask'")
+    rows.sort(key=lambda r: r["index"])
+    table = out_dir / "results.csv"
+    fields = list(dict.fromkeys(k for r in rows for k in r))
+    with open(table, "w", newline="", encoding="utf-8") as fh:
+        w = csv.DictWriter(fh, fieldnames=fields)
+        w.writeheader()
+        for r in rows:
+            w.writerow({k: (f"{v:.6g}" if isinstance(v, float) and math.isfinite(v) else v) for k, v in r.items()})
+    (out_dir / "results.json").write_text(json.dumps(rows, indent=1, default=str))
+    return table

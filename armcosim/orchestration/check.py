@@ -1,0 +1,99 @@
+"""Checks on a run log that a CI pipeline gates on: admittance error per phase, stability,
+saturation (and the passivity observer). Each check is a (name, passed, value, limit, message);
+the command exits 1 if any fails and can write JUnit XML."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from pathlib import Path
+from xml.etree.ElementTree import Element, SubElement, tostring
+
+import numpy as np
+
+from .mcaplog import RunLog
+from .metrics import phase_stats, scenario_tables
+
+
+@dataclass
+class CheckResult:
+    name: str
+    passed: bool
+    value: float
+    limit: float
+    message: str
+
+
+def run_checks(log: RunLog, max_error: list[float] | float | None = None, max_torque: float | None = None,
+               theta_bound: float | None = None, settle: float | None = None,
+               passivity_tolerance: float | None = None) -> list[CheckResult]:
+    """Thresholds from arguments, else from the scenario's [checks] table (attached to the log)."""
+    cfg = scenario_tables(log).get("checks", {})
+    results: list[CheckResult] = []
+    info = log.metadata.get("result", {})
+    completed = info.get("completed", "false") == "true" and log.complete
+    results.append(CheckResult("run completed", completed, float(info.get("steps", "nan") or "nan"), math.nan,
+                               "run finished" if completed else
+                               f"run stopped early: {info.get('diagnosis') or 'log has no footer (killed?)'}"))
+    # stability: everything finite and bounded
+    bound = float(theta_bound if theta_bound is not None else cfg.get("theta_bound", 10.0))
+    worst, worst_name = 0.0, ""
+    finite = True
+    for topic, fields in log.topics.items():
+        for name, values in fields.items():
+            if name == "time" or values.size == 0:
+                continue
+            if not np.all(np.isfinite(values)):
+                finite = False
+                worst_name = f"{topic}.{name}"
+    results.append(CheckResult("finite signals", finite, math.nan, math.nan,
+                               "all logged signals finite" if finite else f"{worst_name} has NaN/Inf"))
+    for topic, fields in log.topics.items():
+        if "theta" in fields and fields["theta"].size:
+            peak = float(np.nanmax(np.abs(fields["theta"])))
+            if peak > worst:
+                worst, worst_name = peak, f"{topic}.theta"
+    results.append(CheckResult("bounded angle", worst <= bound, worst, bound,
+                               f"max |{worst_name or 'theta'}| = {worst:.4g} rad (limit {bound:g})"))
+    # admittance error per phase
+    limits = max_error if max_error is not None else cfg.get("max_error")
+    try:
+        stats = phase_stats(log, settle=settle)
+    except KeyError as exc:
+        stats = []
+        results.append(CheckResult("admittance error", False, math.nan, math.nan, str(exc)))
+    if limits is not None and stats:
+        limits = limits if isinstance(limits, list) else [limits] * len(stats)
+        for st, lim in zip(stats, limits):
+            ok = math.isfinite(st.max_error) and st.max_error <= float(lim)
+            results.append(CheckResult(f"error: {st.name}", ok, st.max_error, float(lim),
+                                       f"max |e| = {st.max_error:.4g} rad, RMS {st.rms_error:.3g} (limit {lim:g})"))
+    # saturation / peak torque
+    torque_limit = max_torque if max_torque is not None else cfg.get("max_torque")
+    if torque_limit is not None and stats:
+        peak = max(s.peak_u for s in stats)
+        results.append(CheckResult("peak torque", peak <= float(torque_limit), peak, float(torque_limit),
+                                   f"max |u| = {peak:.4g} N·m (limit {float(torque_limit):g})"))
+    tol = passivity_tolerance if passivity_tolerance is not None else cfg.get("passivity_tolerance")
+    if tol is not None:
+        from .passivity_observer import passivity_check
+
+        results.append(passivity_check(log, float(tol), cfg))
+    return results
+
+
+def junit_xml(results: list[CheckResult], suite: str) -> bytes:
+    failures = sum(not r.passed for r in results)
+    ts = Element("testsuite", name=suite, tests=str(len(results)), failures=str(failures), errors="0")
+    for r in results:
+        case = SubElement(ts, "testcase", classname=f"armcosim.check.{suite}", name=r.name)
+        if not r.passed:
+            f = SubElement(case, "failure", message=r.message)
+            f.text = r.message
+        else:
+            SubElement(case, "system-out").text = r.message
+    return b'<?xml version="1.0" encoding="UTF-8"?>\n' + tostring(ts)
+
+
+def write_junit(results: list[CheckResult], path: Path, suite: str) -> None:
+    Path(path).write_bytes(junit_xml(results, suite))

@@ -1,0 +1,84 @@
+"""The same slaves without FMI: the pythonfmu slave classes driven directly, in this process.
+
+Used as the reference that the FMU co-simulation must reproduce (it runs the very laws and plant
+code, minus the FMI C layer, the bundling under unique names and the value-reference transport), and
+to measure what FMI costs. Same interface as :class:`FmuInstance`.
+"""
+
+from __future__ import annotations
+
+import importlib
+
+import numpy as np
+from pythonfmu import Boolean, Integer, Real, String
+from pythonfmu.enums import Fmi2Causality, Fmi2Status
+
+from .fmu_instance import FmuCallError, Port
+
+SLAVES = {
+    "ArmController": ("armcosim.controller_fmu.fmu", "ArmController"),
+    "ArmPlant": ("armcosim.plant_fmu.fmu", "ArmPlant"),
+    "ArmPlant2Dof": ("armcosim.plant_fmu.fmu2dof", "ArmPlant2Dof"),
+}
+
+
+class LocalInstance:
+    def __init__(self, model: str, name: str):
+        module, cls = SLAVES[model]
+        self.name = name
+        self.slave = getattr(importlib.import_module(module), cls)(instance_name=name)
+        self.variables = {v.name: v for v in self.slave.vars.values()}
+        self.alive = True
+
+    @property
+    def messages(self) -> list[str]:
+        return [f"[{m.status.value}] {m.msg}" for m in self.slave.log_queue]
+
+    def _errors(self) -> list[str]:
+        return [f"[{m.status.value}] {m.msg}" for m in self.slave.log_queue if m.status >= Fmi2Status.error]
+
+    def real_outputs(self) -> list[str]:
+        return [v.name for v in self.slave.vars.values() if v.causality == Fmi2Causality.output and isinstance(v, Real)]
+
+    def set_start(self, values: dict) -> None:
+        for name, value in values.items():
+            if name not in self.variables:
+                raise KeyError(f"{self.name} has no variable {name!r}")
+            var = self.variables[name]
+            cast = {Real: float, Integer: int, Boolean: bool, String: str}[type(var)] if type(var) in (
+                Real, Integer, Boolean, String) else float
+            if var.setter is None:
+                raise FmuCallError(self.name, f"set {name}", 3, [f"{name} cannot be set"])
+            var.setter(cast(value))
+            if self._errors():
+                raise FmuCallError(self.name, f"set {name} = {value!r}", 3, self._errors())
+
+    def set_value(self, name: str, value) -> None:
+        self.set_start({name: value})
+
+    def initialise(self, start_time: float, stop_time: float) -> None:
+        self.slave.setup_experiment(start_time, stop_time, None)
+        self.slave.enter_initialization_mode()
+        self.slave.exit_initialization_mode()
+        if self._errors():
+            raise FmuCallError(self.name, "initialisation", 3, self._errors())
+
+    def port(self, names: list[str]) -> Port:
+        vr = np.array([self.variables[n].value_reference for n in names], dtype=np.uint32)
+        return Port(list(names), vr, np.zeros(len(names)), vr.tolist(), None)
+
+    def read(self, port: Port) -> None:
+        port.values[:] = self.slave.get_real(port._vr_ptr)
+
+    def exchange(self, inp: Port, out: Port, t: float, h: float, read: bool = True) -> None:
+        self.slave.set_real(inp._vr_ptr, inp.values.tolist())
+        if not self.slave.do_step(t, h):
+            raise FmuCallError(self.name, f"doStep(t={t:.6f})", 3, self._errors())
+        if read:
+            out.values[:] = self.slave.get_real(out._vr_ptr)
+
+    def write(self, port: Port) -> None:
+        self.slave.set_real(port._vr_ptr, port.values.tolist())
+
+    def close(self) -> None:
+        self.alive = False

@@ -1,0 +1,60 @@
+"""Time-domain passivity observer on the interaction port (τ, θ̇).
+
+W(t) = ∫₀ᵗ τ θ̇ dt is the energy the human has put into the port. A passive port starting at rest
+satisfies W(t) ≥ −V(0) = 0; the rendered admittance additionally stores at most what the desired
+one would on the same motion, E_d = ½ md θ̇² + ½ kd θ², and dissipates the rest. The observer tracks
+the dissipated energy D(t) = W(t) − E_d(t): D ≥ 0 for the desired admittance itself (D = ∫ bd θ̇²),
+and a port that returns energy it was never given drives D below zero. ``check`` gates on
+min D ≥ −tolerance over the phases it is told to watch (disturbances inject energy of their own,
+so by default only the phases without an enabled disturbance are watched).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .check import CheckResult
+from .mcaplog import RunLog
+from .metrics import phases, scenario_tables
+
+
+def _desired(log: RunLog, cfg: dict) -> tuple[float, float]:
+    for design in log.design.values():
+        d = design.get("desired", {})
+        if "md" in d:
+            return float(d["md"]), float(d["kd"])
+    return float(cfg.get("md", 0.24)), float(cfg.get("kd", 2.0))
+
+
+def dissipation(log: RunLog, cfg: dict | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(t, W, D) on the log's samples."""
+    cfg = cfg or scenario_tables(log).get("checks", {})
+    tau = log.signal(cfg.get("port_torque", "plant.tau"))
+    omega = log.signal(cfg.get("port_velocity", "plant.omega"))
+    theta = log.signal(cfg.get("port_angle", "plant.theta"))
+    t = log.time(cfg.get("port_torque", "plant.tau").split(".")[0])
+    power = tau * omega
+    W = np.concatenate([[0.0], np.cumsum(0.5 * (power[1:] + power[:-1]) * np.diff(t))])
+    md, kd = _desired(log, cfg)
+    D = W - (0.5 * md * omega**2 + 0.5 * kd * theta**2)
+    return t, W, D
+
+
+def passivity_check(log: RunLog, tolerance: float, cfg: dict) -> CheckResult:
+    t, W, D = dissipation(log, cfg)
+    watch = cfg.get("passivity_phases")
+    ph = phases(log)
+    names = [p["name"] for p in ph] if watch is None else list(watch)
+    mask = np.zeros_like(t, dtype=bool)
+    for p in ph:
+        if p["name"] in names:
+            mask |= (t >= p["start"]) & (t < p["end"])
+    if not mask.any():
+        return CheckResult("passivity observer", False, math.nan, -tolerance, "no samples in the watched phases")
+    i = int(np.argmin(np.where(mask, D, np.inf)))
+    ok = D[i] >= -tolerance
+    return CheckResult("passivity observer", bool(ok), float(D[i]), -tolerance,
+                       f"min dissipated energy W − E_d = {D[i]:.4g} J at t = {t[i]:.3f} s "
+                       f"(limit ≥ {-tolerance:g} J); W(end) = {W[-1]:.4g} J")

@@ -1,0 +1,179 @@
+"""Reports: figures shaped like the paper's and tables of simulated values beside the paper's.
+
+``write_run_report`` makes the Fig. 10-style PNG (θd and θ, e, u over time, phases shaded) and the
+per-phase table for one log; ``write_report`` does that for many logs and adds the comparison with
+the paper's numbers that each scenario's [report] table names, as Markdown and HTML.
+"""
+
+from __future__ import annotations
+
+import html
+import math
+from pathlib import Path
+
+import numpy as np
+
+from .mcaplog import RunLog, read_log
+from .metrics import error_signal, phase_stats, phases, scenario_tables
+
+SHADES = ["#f2f2f2", "#e0ecf8", "#fbeee0", "#e6f4e6", "#f4e6f4", "#eeeeee"]
+
+
+def _plt():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def time_figure(log: RunLog, path: Path, title: str) -> Path:
+    plt = _plt()
+    sc = scenario_tables(log)
+    spec = sc.get("report", {})
+    pairs = spec.get("angles", [["controller.theta_d", "plant.theta"]])
+    torques = spec.get("torques", ["controller.u"])
+    fig, axes = plt.subplots(3, 1, sharex=True, figsize=(9, 7))
+    for ax in axes:
+        for i, p in enumerate(phases(log)):
+            ax.axvspan(p["start"], p["end"], color=SHADES[i % len(SHADES)], zorder=0)
+    for desired, actual in pairs:
+        t = log.time(desired.split(".")[0])
+        axes[0].plot(t, log.signal(desired), "k--", lw=1, label=f"{desired} (desired)")
+        axes[0].plot(log.time(actual.split(".")[0]), log.signal(actual), lw=1, label=f"{actual} (actual)")
+        axes[1].plot(t, log.signal(desired) - log.signal(actual), lw=0.8, label=f"e = {desired} − {actual}")
+    axes[0].set_ylabel("angle (rad)")
+    axes[0].legend(loc="upper right", fontsize=7)
+    axes[1].set_ylabel("error (rad)")
+    axes[1].legend(loc="upper right", fontsize=7)
+    for ref in torques:
+        axes[2].plot(log.time(ref.split(".")[0]), log.signal(ref), lw=0.6, label=ref)
+    axes[2].set_ylabel("torque (N·m)")
+    axes[2].set_xlabel("time (s)")
+    axes[2].legend(loc="upper right", fontsize=7)
+    for p in phases(log):
+        axes[0].text(p["start"], axes[0].get_ylim()[1], " " + p["name"], fontsize=7, va="top")
+    fig.suptitle(title)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def phase_table(log: RunLog) -> list[list[str]]:
+    rows = [["phase", "from (s)", "to (s)", "max |e| (rad)", "RMS e (rad)", "peak |u| (N·m)"]]
+    for st in phase_stats(log):
+        rows.append([st.name, f"{st.start:g}", f"{st.end:g}", f"{st.max_error:.4g}", f"{st.rms_error:.3g}",
+                     f"{st.peak_u:.4g}"])
+    return rows
+
+
+def paper_rows(log: RunLog) -> list[list[str]]:
+    """Rows 'quantity | simulated | paper | note' for the numbers a scenario's [report] names."""
+    spec = scenario_tables(log).get("report", {})
+    rows = []
+    stats = phase_stats(log)
+    for item in spec.get("compare", []):
+        kind = item.get("kind", "max_error")
+        if kind == "max_error":
+            phase = item.get("phase")
+            chosen = [s for s in stats if phase is None or s.name == phase]
+            sim = max(s.max_error for s in chosen) if chosen else math.nan
+        elif kind == "ratio":
+            a = next(s for s in stats if s.name == item["numerator"])
+            b = next(s for s in stats if s.name == item["denominator"])
+            sim = a.max_error / b.max_error
+        elif kind == "max_abs":
+            sim = float(np.max(np.abs(log.signal(item["signal"]))))
+        elif kind == "work":
+            from .workload import workload
+
+            sim = workload(log, spec)[item["quantity"]]
+        else:
+            continue
+        paper = item.get("paper")
+        rows.append([item.get("label", kind), f"{sim:.4g}", "—" if paper is None else f"{paper:g}",
+                     item.get("note", "")])
+    return rows
+
+
+def _md_table(rows: list[list[str]]) -> str:
+    if not rows:
+        return ""
+    out = ["| " + " | ".join(rows[0]) + " |", "|" + "---|" * len(rows[0])]
+    out += ["| " + " | ".join(r) + " |" for r in rows[1:]]
+    return "\n".join(out)
+
+
+def _html_table(rows: list[list[str]]) -> str:
+    if not rows:
+        return ""
+    head = "".join(f"<th>{html.escape(c)}</th>" for c in rows[0])
+    body = "".join("<tr>" + "".join(f"<td>{html.escape(c)}</td>" for c in r) + "</tr>" for r in rows[1:])
+    return f"<table><tr>{head}</tr>{body}</table>"
+
+
+def write_run_report(log: RunLog, out_dir: Path) -> dict:
+    """PNG + tables for one log; returns the pieces for a combined report."""
+    out_dir.mkdir(parents=True, exist_ok=True)
+    sc = scenario_tables(log)
+    name = sc.get("name", log.path.stem)
+    spec = sc.get("report", {})
+    title = spec.get("title", sc.get("description", name))
+    png = time_figure(log, out_dir / f"{log.path.stem}.png", title)
+    table = phase_table(log)
+    compare = paper_rows(log)
+    result = log.metadata.get("result", {})
+    status = "completed" if result.get("completed") == "true" else f"STOPPED: {result.get('diagnosis', '?')}"
+    extra = []
+    if spec.get("workload"):
+        from .workload import workload_rows
+
+        extra = workload_rows(log, spec)
+    md = [f"## {html.escape(title)}", "", f"Log: `{log.path.name}` — seed {log.info.get('seed', '?')} — {status}", "",
+          f"![{name}]({png.name})", "", _md_table(table), ""]
+    if compare:
+        md += ["Beside the paper:", "", _md_table([["quantity", "simulated", "paper", "note"]] + compare), ""]
+    if extra:
+        md += ["Workload between the paper's points A and B:", "", _md_table(extra), ""]
+    if spec.get("notes"):
+        md += [spec["notes"].strip(), ""]
+    (out_dir / f"{log.path.stem}.md").write_text("\n".join(md), encoding="utf-8")
+    return {"name": name, "title": title, "png": png.name, "table": table, "compare": compare, "extra": extra,
+            "notes": spec.get("notes", ""), "status": status, "md": "\n".join(md)}
+
+
+def write_report(logs: list[Path], out_dir: Path, progress=None) -> Path:
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    parts = []
+    for i, path in enumerate(logs):
+        if progress:
+            progress(f"report {i + 1}/{len(logs)}: {path}")
+        parts.append(write_run_report(read_log(path), out_dir))
+    md = ["# armcosim report", "", "Simulated results beside the paper's figures and numbers. A simulation is not "
+          "the physical rig: see each section's note for what it lacks.", ""]
+    md += [p["md"] for p in parts]
+    (out_dir / "report.md").write_text("\n".join(md), encoding="utf-8")
+    body = ["<h1>armcosim report</h1><p>Simulated results beside the paper's figures and numbers.</p>"]
+    for p in parts:
+        body.append(f"<h2>{html.escape(p['title'])}</h2><p>{html.escape(p['status'])}</p>")
+        body.append(f"<img src='{p['png']}' style='max-width:100%'>")
+        body.append(_html_table(p["table"]))
+        if p["compare"]:
+            rows = [["quantity", "simulated", "paper", "note"]] + p["compare"]
+            body.append("<h3>Beside the paper</h3>" + _html_table(rows))
+        if p["extra"]:
+            body.append("<h3>Workload</h3>" + _html_table(p["extra"]))
+        if p["notes"]:
+            body.append(f"<p>{html.escape(p['notes'])}</p>")
+    style = ("<style>body{font-family:sans-serif;max-width:1000px;margin:auto}"
+             "td,th{border:1px solid #ccc;padding:3px 8px}table{border-collapse:collapse;margin:8px 0}</style>")
+    page = (f"<!doctype html><html><head><meta charset='utf-8'><title>armcosim report</title>{style}</head>"
+            f"<body>{''.join(body)}</body></html>")
+    (out_dir / "index.html").write_text(page, encoding="utf-8")
+    return out_dir / "report.md"
+
+
+__all__ = ["write_report", "write_run_report", "error_signal"]

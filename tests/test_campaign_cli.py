@@ -1,0 +1,96 @@
+"""Campaigns on both engines and the command line's contract (exit codes, one-line errors)."""
+
+from __future__ import annotations
+
+import csv
+import json
+import subprocess
+import sys
+
+import pytest
+
+from armcosim.cli import main
+from armcosim.orchestration.campaign import parse_sweep, points, run_campaign
+
+SCEN = """
+name = "mini"
+duration = 0.5
+seed = 3
+[fmus.plant]
+model = "ArmPlant"
+parameters = { linear = true }
+[fmus.controller]
+model = "ArmController"
+[[connections]]
+from = "plant.theta_meas"
+to = "controller.theta_meas"
+noise_psd = 1e-10
+[[connections]]
+from = "plant.tau_meas"
+to = "controller.tau_meas"
+[[connections]]
+from = "controller.u"
+to = "plant.u"
+[[inputs]]
+name = "human"
+to = "plant.tau"
+signal = { kind = "sine", amplitude = 5.0, frequency = 1.0 }
+"""
+
+
+def test_sweep_points_cover_the_grid_times_the_seeds():
+    tasks = points(parse_sweep(["controller.K3=3,4", "plant.b=7.232,8"]), 3, 10)
+    assert len(tasks) == 12 and {t["seed"] for t in tasks} == {10, 11, 12}
+    assert tasks[0]["parameters"] == {"controller.K3": 3, "plant.b": 7.232}
+
+
+@pytest.mark.parametrize("engine", ["local", "dask"])
+def test_campaign_runs_every_point_and_tables_the_results(engine, tmp_path, fmu_dir):
+    path = tmp_path / "mini.toml"
+    path.write_text(SCEN)
+    table = run_campaign(str(path), tmp_path / engine, sweep={"controller.K3": [2.0, 4.0]}, monte_carlo=2,
+                         engine=engine, workers=2, fmu_dir=str(fmu_dir), progress=lambda s: None)
+    rows = list(csv.DictReader(open(table)))
+    assert len(rows) == 4 and all(r["completed"] == "True" for r in rows)
+    assert all((tmp_path / engine / r["log"]).is_file() for r in rows)
+    # same point, different seed: different noise, so different errors
+    by = {(float(r["controller.K3"]), int(r["seed"])): float(r["max_error[run]"]) for r in rows}
+    assert by[(2.0, 3)] != by[(2.0, 4)]
+
+
+def test_cli_design_writes_json_with_the_documented_keys(tmp_path, capsys):
+    out = tmp_path / "d.json"
+    assert main(["design", "-o", str(out)]) == 0
+    d = json.loads(out.read_text())
+    for key in ("K1", "L", "K2", "K3", "Af", "Bf", "Cf", "mu1", "gamma1", "mu2", "hinf_z1w1", "passive", "stable",
+                "inputs"):
+        assert key in d
+    assert "mu2" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize("argv,match", [
+    (["design", "--ratios", "0", "0.2", "0.2"], "md = 0.0"),
+    (["design", "--ratios", "nan", "0.2", "0.2"], "md = nan"),
+    (["design", "--regulator", "youla", "--gamma2", "0.9"], "smallest achievable"),
+    (["design", "--m", "-1"], "plant m"),
+    (["run", "no_such_scenario"], "not found"),
+    (["check", "missing.mcap"], "not found"),
+])
+def test_cli_bad_input_is_one_line_and_exit_code_2(argv, match, capsys):
+    assert main(argv) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("armcosim: error:") and match in err[0]
+
+
+def test_cli_run_and_check_end_to_end_with_junit(tmp_path, fmu_dir):
+    path = tmp_path / "mini.toml"
+    path.write_text(SCEN + "\n[checks]\nmax_error = 0.05\n")
+    out = tmp_path / "out"
+    res = subprocess.run([sys.executable, "-m", "armcosim", "run", str(path), "-o", str(out), "--fmus", str(fmu_dir)],
+                         capture_output=True, text=True, timeout=120)
+    assert res.returncode == 0, res.stderr
+    assert (out / "mini.mcap").is_file() and (out / "mini.png").is_file() and (out / "mini.md").is_file()
+    junit = tmp_path / "j.xml"
+    assert main(["check", str(out / "mini.mcap"), "--junit", str(junit)]) == 0
+    assert b'failures="0"' in junit.read_bytes()
+    assert main(["check", str(out / "mini.mcap"), "--max-error", "1e-9"]) == 1

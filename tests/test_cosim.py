@@ -1,0 +1,203 @@
+"""Co-simulation of the FMUs by the master: the paper's Fig. 10 claims, and the master's own promises."""
+
+from __future__ import annotations
+
+import shutil
+
+import numpy as np
+import pytest
+
+from armcosim.errors import ArmcosimError
+from armcosim.orchestration import master, scenario
+from armcosim.orchestration.check import run_checks
+from armcosim.orchestration.mcaplog import read_log
+from armcosim.orchestration.metrics import phase_stats
+
+LINEAR = """
+name = "{name}"
+duration = {duration}
+step = {step}
+seed = {seed}
+algorithm = "{algorithm}"
+[fmus.plant]
+model = "ArmPlant"
+parameters = {{ linear = true }}
+[fmus.controller]
+model = "ArmController"
+parameters = {{ {controller} }}
+design = {{ ratios = [0.2, 0.2, 0.2] }}
+[[connections]]
+from = "plant.theta_meas"
+to = "controller.theta_meas"
+noise_psd = {noise}
+[[connections]]
+from = "plant.tau_meas"
+to = "controller.tau_meas"
+[[connections]]
+from = "controller.u"
+to = "plant.u"
+[[inputs]]
+name = "human"
+to = "plant.tau"
+{rate}
+signal = {{ kind = "sine", amplitude = 10.0, frequency = 0.5 }}
+[checks]
+max_error = 0.5
+"""
+
+
+def write(tmp_path, **kw):
+    values = dict(name="t", duration=4.0, step=1e-3, seed=1, algorithm="gauss-seidel", noise=0.0,
+                  controller='law = "complementary"', rate='rate_to = "plant.tau_rate"')
+    values.update(kw)
+    path = tmp_path / f"{values['name']}.toml"
+    path.write_text(LINEAR.format(**values))
+    return scenario.load(path)
+
+
+@pytest.fixture(scope="module")
+def fig10(fmu_dir, tmp_path_factory):
+    out = tmp_path_factory.mktemp("fig10")
+    result = master.run(scenario.load("fig10"), out, fmu_dir)
+    return result, read_log(result.log_path)
+
+
+def test_fig10_regulator_cuts_the_disturbed_error_at_least_threefold(fig10):
+    result, log = fig10
+    assert result.completed
+    s = {st.name: st for st in phase_stats(log, settle=0.5)}
+    ratio = s["disturbed"].max_error / s["disturbed + regulator"].max_error
+    assert ratio >= 3.0, ratio
+    # and it leaves the nominal performance alone: both nominal phases are tiny next to the disturbed
+    assert s["nominal"].max_error < 0.01 * s["disturbed"].max_error
+    assert s["nominal + regulator"].max_error <= 1.5 * s["nominal"].max_error
+
+
+def test_fig10_log_has_the_named_fields_metadata_and_attachments(fig10):
+    _, log = fig10
+    for field in ("theta_d", "u", "u1", "u2", "u3", "f"):
+        assert log.topics["controller"][field].size == 40000
+    assert log.topics["plant"]["theta"].size == 40000 and "human" in log.topics and "disturbance" in log.topics
+    assert log.info["seed"] == "1" and "armcosim" in log.info
+    assert "scenario.toml" in log.attachments
+    assert log.design["design_controller"]["mu2"] == pytest.approx(0.1893, rel=0.005)
+    t = log.time("plant")
+    assert np.allclose(np.diff(t), 1e-3)
+
+
+def test_fig10_checks_pass_and_a_stricter_limit_fails(fig10):
+    _, log = fig10
+    assert all(r.passed for r in run_checks(log))
+    assert not all(r.passed for r in run_checks(log, max_error=0.01))
+
+
+def test_fmu_cosimulation_equals_the_in_process_run(fmu_dir, tmp_path):
+    sc = write(tmp_path, noise=1e-12)
+    a = read_log(master.run(sc, tmp_path / "a", fmu_dir).log_path)
+    b = read_log(master.run(sc, tmp_path / "b", fmu_dir, backend="local").log_path)
+    for topic, fields in a.topics.items():
+        for name, values in fields.items():
+            assert np.max(np.abs(values - b.topics[topic][name])) <= 1e-9, f"{topic}.{name}"
+
+
+def test_without_noise_and_disturbance_u2_stays_zero(fmu_dir, tmp_path):
+    # the human torque held over each step, as the controller samples it: the observer's model is
+    # then exact, f = 0 and the regulator never acts (with a ramping torque f is an O(h) sampling residue)
+    log = read_log(master.run(write(tmp_path, rate=""), tmp_path, fmu_dir).log_path)
+    assert np.max(np.abs(log.signal("controller.u2"))) < 1e-9
+    assert np.max(np.abs(log.signal("controller.f"))) < 1e-12
+
+
+def test_nominal_error_is_a_sampling_effect_that_shrinks_with_the_step(fmu_dir, tmp_path):
+    errors = []
+    for h in (2e-3, 1e-3, 5e-4):
+        sc = write(tmp_path, name=f"h{h}", step=h, controller=f'law = "complementary", sample_period = {h}')
+        log = read_log(master.run(sc, tmp_path, fmu_dir).log_path)
+        errors.append(np.max(np.abs(log.signal("controller.theta_d") - log.signal("plant.theta"))))
+    assert errors[0] > 1.7 * errors[1] > 1.7**2 * errors[2] > 0  # first order in h
+
+
+def test_jacobi_adds_one_step_of_delay(fmu_dir, tmp_path):
+    gs = read_log(master.run(write(tmp_path, name="gs"), tmp_path, fmu_dir).log_path)
+    ja = read_log(master.run(write(tmp_path, name="ja", algorithm="jacobi"), tmp_path, fmu_dir).log_path)
+    u_gs, u_applied_ja = gs.signal("controller.u"), ja.signal("plant.u")
+    assert np.allclose(ja.signal("plant.u")[1:], ja.signal("controller.u")[:-1])  # plant applies u[k-1]
+    assert np.allclose(gs.signal("plant.u"), u_gs)  # Gauss-Seidel: the same sample
+    assert not np.allclose(u_applied_ja, u_gs)
+
+
+def test_seeded_runs_are_bit_for_bit_repeatable(fmu_dir, tmp_path):
+    sc = write(tmp_path, noise=1e-8)
+    a = read_log(master.run(sc, tmp_path / "a", fmu_dir).log_path).signal("controller.u")
+    b = read_log(master.run(sc, tmp_path / "b", fmu_dir).log_path).signal("controller.u")
+    c = read_log(master.run(sc, tmp_path / "c", fmu_dir, seed=2).log_path).signal("controller.u")
+    assert np.array_equal(a, b) and not np.array_equal(a, c)
+
+
+def test_a_diverging_run_stops_cleanly_keeps_its_log_and_fails_the_check(fmu_dir, tmp_path):
+    sc = write(tmp_path, duration=20.0, controller='law = "complementary", "K1[1]" = 500.0')
+    result = master.run(sc, tmp_path, fmu_dir)
+    assert not result.completed and "diverged" in result.diagnosis
+    log = read_log(result.log_path)
+    assert log.complete and log.topics["plant"]["theta"].size > 0
+    failed = [r.name for r in run_checks(log) if not r.passed]
+    assert "run completed" in failed
+
+
+def test_check_fails_on_a_nan_in_the_log(fig10, tmp_path):
+    from armcosim.orchestration.mcaplog import McapLogWriter
+
+    _, log = fig10
+    w = McapLogWriter(tmp_path / "nan.mcap")
+    w.add_attachment("scenario.toml", log.attachments["scenario.toml"])
+    w.add_metadata("result", {"completed": "true", "steps": "3"})
+    fields = [f for f in log.topics["plant"] if f != "time"]
+    w.add_channel("/plant", fields, "p")
+    w.add_channel("/controller", ["u", "theta_d"], "c")
+    values = np.zeros((3, len(fields)))
+    values[1, fields.index("theta")] = np.nan
+    w.write_block(np.array([0, 1_000_000, 2_000_000], dtype=np.uint64),
+                  {"/plant": values, "/controller": np.zeros((3, 2))})
+    w.close()
+    failed = {r.name for r in run_checks(read_log(tmp_path / "nan.mcap")) if not r.passed}
+    assert "finite signals" in failed
+
+
+def test_a_log_cut_short_is_readable_up_to_its_last_chunk(fig10, tmp_path):
+    result, _ = fig10
+    cut = tmp_path / "cut.mcap"
+    data = result.log_path.read_bytes()
+    cut.write_bytes(data[: len(data) // 2])
+    log = read_log(cut)
+    assert not log.complete and 0 < log.topics["plant"]["theta"].size < 40000
+    assert log.topics["plant"]["theta"].size % 1000 == 0  # whole chunks only
+    assert "run completed" in {r.name for r in run_checks(log) if not r.passed}
+
+
+@pytest.mark.parametrize("text,match", [
+    ("duration = -1\n[fmus.p]\nmodel='ArmPlant'", "duration > 0"),
+    ("duration = 1\n[fmus.p]\nmodel='Robot'", "fmus.p: model = 'Robot'"),
+    ("duration = 1\n[fmus.p]\nmodel='ArmPlant'\n[[inputs]]\nname='h'\nto='p.tau'\nsignal={kind='saw'}",
+     "inputs\\[0\\].signal"),
+    ("duration = 1\n[fmus.p]\nmodel='ArmPlant'\n[[connections]]\nfrom='q.theta'\nto='p.u'", "connections\\[0\\].from"),
+    ("duration = 1\nspeed = 2\n[fmus.p]\nmodel='ArmPlant'", "unknown key"),
+])
+def test_a_malformed_scenario_names_the_file_and_the_key(tmp_path, text, match):
+    path = tmp_path / "bad.toml"
+    path.write_text(text)
+    with pytest.raises(ArmcosimError, match=match) as info:
+        scenario.load(path)
+    assert "bad.toml" in str(info.value)
+
+
+def test_unknown_parameter_override_is_refused(fmu_dir, tmp_path):
+    with pytest.raises(ArmcosimError, match="no FMU named"):
+        master.run(write(tmp_path), tmp_path, fmu_dir, parameters={"robot.m": 1.0})
+
+
+def test_stale_fmus_are_rebuilt(fmu_dir, tmp_path):
+    local = tmp_path / "fmus"
+    shutil.copytree(fmu_dir, local)
+    (local / "ArmPlant.fmu").unlink()
+    result = master.run(write(tmp_path, duration=0.1), tmp_path, local)
+    assert result.completed and (local / "ArmPlant.fmu").exists()

@@ -1,0 +1,100 @@
+"""The numpy-only discretisation inside the FMUs against scipy / python-control, and the discrete
+closed loop against the continuous design."""
+
+from __future__ import annotations
+
+import control as ct
+import numpy as np
+import pytest
+from scipy.linalg import expm as scipy_expm
+
+from armcosim.controller_fmu.laws import ComplementaryLaw, ComplementaryParams, make_law
+from armcosim.numerics import acker_observer, companion_row, expm, zoh
+from armcosim.plant_fmu.arm import Arm1Dof, ArmParams
+
+rng = np.random.default_rng(0)
+
+
+@pytest.mark.parametrize("scale", [1e-3, 1.0, 50.0])
+def test_expm_matches_scipy(scale):
+    M = rng.standard_normal((6, 6)) * scale
+    assert np.allclose(expm(M), scipy_expm(M), rtol=1e-12, atol=1e-14)
+
+
+def test_zoh_matches_control_c2d():
+    A = np.array([[0.0, 1.0], [-8.3, -6.0]])
+    B = np.array([[0.0], [0.83]])
+    Phi, Gam = zoh(A, B, 1e-3)
+    d = ct.c2d(ct.ss(A, B, np.eye(2), 0), 1e-3, "zoh")
+    assert np.allclose(Phi, d.A, rtol=1e-12) and np.allclose(Gam, d.B, rtol=1e-12)
+
+
+def test_ackermann_places_the_observer_poles():
+    Phi, _ = zoh(np.array([[0.0, 1.0], [-8.3, -6.0]]), np.array([[0.0], [0.83]]), 1e-3)
+    poles = np.array([0.97 + 0.02j, 0.97 - 0.02j])
+    L = acker_observer(Phi, np.array([[1.0, 0.0]]), poles)
+    assert np.allclose(np.sort_complex(np.linalg.eigvals(Phi - L @ np.array([[1.0, 0.0]]))), np.sort_complex(poles))
+
+
+def test_companion_realisation_matches_the_transfer_function():
+    num, den = [0.96, 75.8, 8.0], [0.24, 1.4464, 2.0]
+    A, B, C, D = companion_row([np.array(num)], np.array(den))
+    w = np.logspace(-1, 3, 20)
+    ours = ct.ss(A, B, C, D)(1j * w)
+    assert np.allclose(np.squeeze(ours), ct.tf(num, den)(1j * w), rtol=1e-10)
+
+
+def test_plant_linear_mode_is_the_exact_solution_of_model_4_with_a_ramp_input():
+    arm = Arm1Dof(ArmParams(linear=True))
+    h, r0, r1 = 1e-3, 3.0, 200.0
+    arm.step(0.0, r0, 0.0, h, r1)
+    sys = ct.ss([[0, 1], [-10 / 1.2, -7.232 / 1.2]], [[0], [1 / 1.2]], np.eye(2), 0)
+    t = np.linspace(0, h, 20001)
+    ref = ct.forced_response(sys, t, r0 + r1 * t).states[:, -1]
+    assert np.allclose(arm.x, ref, rtol=1e-7, atol=1e-14)
+
+
+def test_rk4_nonlinear_mode_converges_with_substeps():
+    def final(n):
+        arm = Arm1Dof(ArmParams(substeps=n))
+        for _ in range(10):
+            arm.step(20.0, 0.0, 0.0, 0.05)  # a coarse step, so the integration error shows
+        return arm.theta
+
+    e4, e8 = abs(final(4) - final(64)), abs(final(8) - final(64))
+    assert e8 < e4 / 8  # fourth order: halving dt cuts the error ~16x
+
+
+def test_discrete_complementary_loop_is_stable_and_renders_Z2_below_10_hz():
+    law = ComplementaryLaw(ComplementaryParams(), 1e-3)
+    Phi_c, Gam_c, Cu, Du = law.matrices()
+    Phi_p, Gam_p = zoh(np.array([[0.0, 1.0], [-10 / 1.2, -7.232 / 1.2]]), np.array([[0.0], [1 / 1.2]]), 1e-3)
+    # closed loop: plant x, controller z; controller inputs [θ, τ]; plant input u + τ
+    n = Phi_c.shape[0]
+    A = np.zeros((2 + n, 2 + n))
+    A[:2, :2] = Phi_p + Gam_p @ Du[:, :1] @ np.array([[1.0, 0.0]])
+    A[:2, 2:] = Gam_p @ Cu
+    A[2:, :2] = Gam_c[:, :1] @ np.array([[1.0, 0.0]])
+    A[2:, 2:] = Phi_c
+    B = np.vstack([Gam_p * (1 + Du[0, 1]), Gam_c[:, 1:2]])
+    assert np.max(np.abs(np.linalg.eigvals(A))) < 1
+    dsys = ct.ss(A, B, np.hstack([[[0.0, 1.0]], np.zeros((1, n))]), 0, 1e-3)
+    w = 2 * np.pi * np.array([0.1, 0.5, 1.0, 3.0, 10.0])
+    z2d = (1j * w) / (0.24 * (1j * w) ** 2 + 1.4464 * (1j * w) + 2.0)
+    ours = np.squeeze(dsys(np.exp(1j * w * 1e-3)))
+    # ZOH on the human torque and the sampled feedforward cost ≈ ωh/2 of phase: within 2 % below 10 Hz
+    assert np.allclose(np.abs(ours), np.abs(z2d), rtol=0.02)
+
+
+def test_pd_law_has_no_feedforward_and_no_regulator():
+    law = make_law("pd", {})
+    assert law.K3 == 0.0 and np.allclose(law.K2, -law.K1) and not np.any(law.Cf)
+
+
+def test_law_parameters_are_validated_with_names():
+    with pytest.raises(ValueError, match="md = -1"):
+        make_law("complementary", {"md": -1.0})
+    with pytest.raises(ValueError, match="Hurwitz"):
+        make_law("complementary", {"Af": [[1.0]], "Bf": [[1.0]], "Cf": [[1.0]]})
+    with pytest.raises(ValueError, match="allowed values"):
+        make_law("fuzzy", {})

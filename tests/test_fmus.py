@@ -1,0 +1,177 @@
+"""The FMUs as other FMI tools see them: valid, self-contained, refusing bad calls without crashing."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+import textwrap
+import zipfile
+from xml.etree import ElementTree
+
+import numpy as np
+import pytest
+
+from armcosim.build import FMUS, fmu_path, is_stale, validate
+from armcosim.orchestration.fmu_instance import FmuCallError, FmuInstance
+
+
+def test_fmpy_validation_reports_no_problem(fmu_dir):
+    for spec in FMUS:
+        assert validate(fmu_path(fmu_dir, spec)) == []
+        assert not is_stale(fmu_dir, spec)
+
+
+def test_every_variable_has_a_description_and_every_real_a_declared_unit(fmu_dir):
+    for spec in FMUS:
+        with zipfile.ZipFile(fmu_path(fmu_dir, spec)) as z:
+            root = ElementTree.fromstring(z.read("modelDescription.xml"))
+        units = {u.get("name") for u in root.iter("Unit")}
+        for sv in root.iter("ScalarVariable"):
+            assert sv.get("description"), sv.get("name")
+            real = sv.find("Real")
+            if real is not None:
+                assert real.get("unit") in units, sv.get("name")
+        # pythonfmu writes no InitialUnknowns: every output must then be initial="exact" (FMI 2.0, 2.2.8)
+        for sv in root.iter("ScalarVariable"):
+            if sv.get("causality") == "output":
+                assert sv.get("initial") == "exact", sv.get("name")
+
+
+def test_bundled_packages_have_unique_names(fmu_dir):
+    names = []
+    for spec in FMUS:
+        with zipfile.ZipFile(fmu_path(fmu_dir, spec)) as z:
+            names.append(json.loads(z.read("resources/build_info.json"))["package"])
+    assert len(set(names)) == len(names)
+
+
+CLEAN = textwrap.dedent('''
+    import importlib.abc, importlib.machinery, json, sys
+    BLOCK = {"scipy", "control", "slycot", "cvxpy", "armcosim", "mcap", "matplotlib", "pythonfmu", "dask"}
+
+    class Blocker(importlib.abc.MetaPathFinder):
+        def find_spec(self, name, path, target=None):
+            top = name.split(".")[0]
+            if top not in BLOCK:
+                return None
+            spec = importlib.machinery.PathFinder.find_spec(name, path)
+            if top == "pythonfmu" and spec is not None and "/resources/" in (spec.origin or ""):
+                return spec  # the copy bundled inside the FMU
+            raise ModuleNotFoundError(f"{name} is not available in a clean Python")
+
+    sys.meta_path.insert(0, Blocker())
+    import numpy as np
+    from fmpy import extract, read_model_description
+    from fmpy.fmi2 import FMU2Slave
+
+    def load(path, name):
+        md = read_model_description(path)
+        f = FMU2Slave(guid=md.guid, unzipDirectory=extract(path),
+                      modelIdentifier=md.coSimulation.modelIdentifier, instanceName=name)
+        f.instantiate()
+        return f, {v.name: v.valueReference for v in md.modelVariables}
+
+    c, cv = load(sys.argv[1], "c")
+    p, pv = load(sys.argv[2], "p")
+    p.setBoolean([pv["linear"]], [True])
+    for f in (c, p):
+        f.setupExperiment(startTime=0.0)
+        f.enterInitializationMode()
+        f.exitInitializationMode()
+    h, out = 1e-3, []
+    for k in range(2000):
+        tau = 10 * np.sin(np.pi * k * h)
+        p.setReal([pv["tau"]], [tau])
+        th, tm = p.getReal([pv["theta_meas"], pv["tau_meas"]])
+        c.setReal([cv["theta_meas"], cv["tau_meas"]], [th, tm])
+        c.doStep(k * h, h)
+        u = c.getReal([cv["u"]])[0]
+        p.setReal([pv["u"]], [u])
+        p.doStep(k * h, h)
+        out.append(th)
+    print(json.dumps({"theta": out, "modules": sorted(m for m in sys.modules if m.split(".")[0] in BLOCK)}))
+''')
+
+
+def test_fmus_run_in_a_clean_python_with_fmpy_and_numpy_only(fmu_dir, tmp_path):
+    script = tmp_path / "clean.py"
+    script.write_text(CLEAN)
+    ctrl = str(fmu_path(fmu_dir, FMUS[0]))
+    plant = str(fmu_path(fmu_dir, FMUS[1]))
+    res = subprocess.run([sys.executable, str(script), ctrl, plant], capture_output=True, text=True, timeout=120)
+    assert res.returncode == 0, res.stderr
+    data = json.loads(res.stdout.strip().splitlines()[-1])
+    assert data["modules"] == ["pythonfmu"] or all(m.startswith("pythonfmu") for m in data["modules"])
+    # the same loop in process with the plain laws
+    from armcosim.controller_fmu.laws import make_law
+    from armcosim.plant_fmu.arm import Arm1Dof, ArmParams
+
+    law, arm = make_law("complementary", {}), Arm1Dof(ArmParams(linear=True))
+    ref = []
+    for k in range(2000):
+        tau = 10 * np.sin(np.pi * k * 1e-3)
+        ref.append(arm.theta)
+        arm.step(law.step(arm.theta, tau, True), tau, 0.0, 1e-3)
+    assert np.max(np.abs(np.array(data["theta"]) - ref)) < 1e-12
+
+
+def _controller(fmu_dir, name="c"):
+    return FmuInstance(fmu_path(fmu_dir, FMUS[0]), name)
+
+
+def test_do_step_before_initialisation_is_refused_with_a_message(fmu_dir):
+    c = _controller(fmu_dir)
+    with pytest.raises(FmuCallError, match="initialise the FMU first"):
+        c.step(0.0, 1e-3)
+    c.close()
+
+
+def test_nan_input_returns_an_error_status_and_a_logged_message(fmu_dir):
+    c = _controller(fmu_dir)
+    c.initialise(0.0, 1.0)
+    inp, out = c.port(["theta_meas", "tau_meas"]), c.port(["u"])
+    inp.values[:] = [float("nan"), 0.0]
+    with pytest.raises(FmuCallError, match="non-finite input"):
+        c.exchange(inp, out, 0.0, 1e-3)
+    c.close()
+
+
+def test_out_of_range_parameters_fail_initialisation_with_the_parameter_named(fmu_dir):
+    c = _controller(fmu_dir)
+    c.set_start({"md": -1.0})
+    with pytest.raises(FmuCallError, match="md = -1"):
+        c.initialise(0.0, 1.0)
+    c.close()
+    p = FmuInstance(fmu_path(fmu_dir, FMUS[1]), "p")
+    with pytest.raises(FmuCallError, match="must be finite"):
+        p.set_start({"b": float("inf")})
+    p.close()
+
+
+def test_parameters_cannot_change_after_initialisation(fmu_dir):
+    c = _controller(fmu_dir)
+    c.initialise(0.0, 1.0)
+    with pytest.raises(FmuCallError, match="fixed parameter"):
+        c.set_value("K3", 2.0)
+    c.close()
+
+
+def test_two_controller_instances_in_one_process_stay_independent(fmu_dir):
+    a, b = _controller(fmu_dir, "a"), _controller(fmu_dir, "b")
+    b.set_start({"K3": 0.0})
+    for inst in (a, b):
+        inst.initialise(0.0, 1.0)
+    ia, oa = a.port(["theta_meas", "tau_meas"]), a.port(["u", "theta_d"])
+    ib, ob = b.port(["theta_meas", "tau_meas"]), b.port(["u", "theta_d"])
+    ia.values[:] = [0.0, 5.0]
+    ib.values[:] = [0.0, 5.0]
+    a.exchange(ia, oa, 0.0, 1e-3)
+    b.exchange(ib, ob, 0.0, 1e-3)
+    assert oa.values[0] == pytest.approx(20.0) and ob.values[0] == pytest.approx(0.0)  # u3 = K3 τ
+    for k in range(1, 100):
+        a.exchange(ia, oa, k * 1e-3, 1e-3)
+    b.exchange(ib, ob, 1e-3, 1e-3)
+    assert oa.values[1] > 10 * ob.values[1] > 0  # a's desired model advanced 100 samples, b's 2
+    a.close()
+    b.close()
