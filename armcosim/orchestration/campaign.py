@@ -85,7 +85,8 @@ def run_campaign(scenario_path: str, out_dir: Path, sweep: dict[str, list] | Non
                 rows.append(f.result())
                 progress(f"campaign: {i + 1}/{len(tasks)} runs done")
     elif engine == "dask":
-        from dask.distributed import Client, LocalCluster, as_completed as dask_completed
+        from dask.distributed import Client, LocalCluster
+        from dask.distributed import as_completed as dask_completed
 
         cluster = None
         if scheduler:

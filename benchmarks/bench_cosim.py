@@ -1,0 +1,64 @@
+"""Real-time factor of the Fig. 10 co-simulation: FMUs through fmpy (with MCAP logging), the same
+slaves driven in process (with logging), and the bare laws and plant in a plain loop (no logging).
+
+Goal (issue 3): ≥ 50× real time on one core (40 s simulated in ≤ 0.8 s), within 3× of in-process.
+Runs are interleaved and repeated; medians and the ratios between them are printed.
+"""
+
+from __future__ import annotations
+
+import math
+import statistics
+import sys
+import tempfile
+import time
+
+import numpy as np
+
+from armcosim.build import build_all
+from armcosim.controller_fmu.laws import make_law
+from armcosim.orchestration import master, scenario
+from armcosim.plant_fmu.arm import Arm1Dof, ArmParams
+
+
+def bare_loop(sc) -> float:
+    """The laws and the plant of Fig. 10 with the same signals, no FMI, no master, no log."""
+    h, n = sc.step, sc.steps
+    law, arm = make_law("complementary", {}), Arm1Dof(ArmParams(linear=True))
+    rng = np.random.default_rng(1)
+    noise = (rng.standard_normal(n) * math.sqrt(1e-12 / h)).tolist()
+    proc = (rng.standard_normal(n) * math.sqrt(1.44e-6 / h)).tolist()
+    t0 = time.perf_counter()
+    for k in range(n):
+        t = k * h
+        tau = 10.0 * math.sin(math.pi * t)
+        rate = 10.0 * math.pi * math.cos(math.pi * t)
+        d = 0.0
+        if t >= 20.0:
+            d = -50.0 + (100.0 if (t % 0.6) < 0.3 else 0.0) + 30.0 * math.sin(arm.theta)
+        u = law.step(arm.theta + noise[k], tau, t >= 30.0 or 10.0 <= t < 20.0)
+        arm.step(u, tau, d + proc[k], h, rate)
+    return time.perf_counter() - t0
+
+
+def main(repeats: int = 5) -> None:
+    sc = scenario.load("fig10")
+    with tempfile.TemporaryDirectory() as tmp:
+        build_all(f"{tmp}/fmus", progress=lambda s: None)
+        fmu, local, bare = [], [], []
+        for _ in range(repeats):
+            fmu.append(master.run(sc, tmp, f"{tmp}/fmus").loop_seconds)
+            local.append(master.run(sc, tmp, f"{tmp}/fmus", backend="local").loop_seconds)
+            bare.append(bare_loop(sc))
+    f, lo, b = (statistics.median(x) for x in (fmu, local, bare))
+    print(f"Fig. 10, {sc.duration:g} s simulated at {1 / sc.step:g} Hz, median of {repeats} "
+          f"(python {sys.version.split()[0]})")
+    print(f"  FMU co-simulation + MCAP     {f:6.3f} s   {sc.duration / f:6.1f}x real time")
+    print(f"  same slaves in process + MCAP{lo:6.3f} s   {sc.duration / lo:6.1f}x real time")
+    print(f"  bare laws + plant, no log    {b:6.3f} s   {sc.duration / b:6.1f}x real time")
+    print(f"  FMU / in-process slaves = {f / lo:.2f}   FMU / bare laws = {f / b:.2f}   goal: 40 s in <= 0.8 s -> "
+          f"{f / 0.8:.2f} of budget")
+
+
+if __name__ == "__main__":
+    main()
