@@ -220,17 +220,22 @@ def run(scenario: Scenario, out_dir: str | Path, fmu_dir: str | Path = "fmus", p
             for i, src_vals, si, gain, noise in conn:
                 vals[i] = src_vals[si] * gain + noise[kk]
 
+        # a plant angle beyond the scenario's theta_bound, or any plant output beyond DIVERGENCE_LIMIT
+        theta_bound = float(scenario.checks.get("theta_bound", DIVERGENCE_LIMIT))
+        limits = {p.name: np.array([min(theta_bound, DIVERGENCE_LIMIT) if n.startswith("theta") else DIVERGENCE_LIMIT
+                                    for n in p.out_port.names]) for p in order if not p.sampled}
+
         def divergence(rows: int) -> str | None:
             for p in order:
                 if p.sampled:
                     continue
                 block = buffers[p.name][:rows, :len(p.out_port.names)]
-                bad = ~np.isfinite(block) | (np.abs(block) > DIVERGENCE_LIMIT)
+                bad = ~np.isfinite(block) | (np.abs(block) > limits[p.name])
                 if bad.any():
                     r, c = np.argwhere(bad)[0]
                     t_bad = (k - rows + 1 + r) * h
                     return (f"t = {t_bad:.3f} s: {p.name}.{p.out_port.names[c]} = {block[r, c]:.4g} "
-                            f"(diverged: beyond ±{DIVERGENCE_LIMIT:g} or not finite)")
+                            f"(diverged: beyond ±{limits[p.name][c]:g} or not finite)")
             return None
 
         t_loop = time.perf_counter()

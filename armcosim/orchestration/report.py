@@ -86,6 +86,10 @@ def paper_rows(log: RunLog) -> list[list[str]]:
             sim = a.max_error / b.max_error
         elif kind == "max_abs":
             sim = float(np.max(np.abs(log.signal(item["signal"]))))
+        elif kind == "max_abs_diff":
+            t = log.time(item["a"].split(".")[0])
+            m = t >= float(item.get("from", 0.0))
+            sim = float(np.max(np.abs(log.signal(item["a"])[m] - log.signal(item["b"])[m])))
         elif kind == "work":
             from .workload import workload
 

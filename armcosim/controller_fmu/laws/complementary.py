@@ -8,6 +8,9 @@ Each sample k: read θ[k] and τ[k], compute u[k], hold it over [t_k, t_k + h). 
 * desired model (9) and regulator (17) by exact ZOH of their continuous matrices;
 * u1 = K1 x̂[k], u2 = Cf xf[k] (if enabled), u3 = K2 xd[k] + K3 τ[k].
 
+The observer and the admittance model start at the first measured angle, at rest, so that a
+controller switched on with the arm away from θ = 0 does not kick it.
+
 Because the observer model is exact for inputs held over the step, a linear plant with no noise and
 no disturbance gives f ≡ 0 and u2 ≡ 0: the complementary property survives discretisation. The
 regulator state runs even while u2 is disabled: f does not depend on u2, so switching u2 on is
@@ -121,6 +124,7 @@ class ComplementaryLaw:
     def reset(self) -> None:
         self.z = np.zeros(self.n + 3)
         self.last = dict.fromkeys(self.outputs, 0.0)
+        self.started = False
 
     @property
     def xhat(self) -> np.ndarray:
@@ -137,6 +141,10 @@ class ComplementaryLaw:
     def step(self, theta: float, tau: float, regulator_on: bool = True) -> float:
         """One sample: returns the torque u[k] to hold over the next step (after the limit)."""
         z, n = self.z, self.n
+        if not self.started:
+            # start observer and admittance model where the arm is, at rest: no kick at switch-on
+            z[0] = z[2] = theta
+            self.started = True
         u1, u2, u3 = (self.Cy @ z).tolist()
         if not regulator_on:
             u2 = 0.0

@@ -75,8 +75,12 @@ class EsoLaw:
         self.z = np.zeros(3)
         self.xd = np.zeros(2)
         self.last = dict.fromkeys(self.outputs, 0.0)
+        self.started = False
 
     def step(self, theta: float, tau: float, regulator_on: bool = True) -> float:
+        if not self.started:  # start where the arm is, as the complementary law does
+            self.z[0] = self.xd[0] = theta
+            self.started = True
         f = theta - self.z[0]
         u1 = float(self.K1 @ self.z[:2])
         u2 = -float(self.z[2]) if regulator_on else 0.0

@@ -137,10 +137,13 @@ class TransferLaw:
         self._desired.x = np.zeros_like(self._desired.x)
         self.integral = 0.0
         self.theta_prev: float | None = None
+        self.theta0 = 0.0
         self.last = dict.fromkeys(self.outputs, 0.0)
 
     def step(self, theta: float, tau: float, regulator_on: bool = True) -> float:
         s, h = self.spec, self.h
+        if self.theta_prev is None:
+            self.theta0 = theta  # θd is reported about the starting angle, as for the other laws
         prev = theta if self.theta_prev is None else self.theta_prev
         u1 = self.fb.output(theta) + s["fb_derivative"] * (theta - prev) / h
         u2 = self.integral
@@ -148,7 +151,8 @@ class TransferLaw:
         u = u1 + u2 + u3
         if self.limit > 0:
             u = min(max(u, -self.limit), self.limit)
-        theta_d = self._desired.output(tau)
+        theta_d = self._desired.output(tau) + self.theta0
+
         self.fb.advance(theta)
         self.ff.advance(tau)
         self._desired.advance(tau)
