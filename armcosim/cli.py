@@ -120,7 +120,7 @@ def _check(args) -> int:
     log = read_log(args.log)
     results = run_checks(log, max_error=args.max_error if args.max_error else None, max_torque=args.max_torque,
                          theta_bound=args.theta_bound, settle=args.settle,
-                         passivity_tolerance=args.passivity_tolerance)
+                         passivity_tolerance=args.passivity_tolerance, admittance_gap_db=args.admittance_gap_db)
     for r in results:
         print(f"{'PASS' if r.passed else 'FAIL'}  {r.name}: {r.message}")
     if args.junit:
@@ -213,6 +213,7 @@ def parser() -> argparse.ArgumentParser:
     c.add_argument("--theta-bound", type=float, help="rad, bound on |θ| (default 10)")
     c.add_argument("--settle", type=float, help="s ignored at the start of each phase")
     c.add_argument("--passivity-tolerance", type=float, help="J; run the passivity observer")
+    c.add_argument("--admittance-gap-db", type=float, help="dB; identify τ→θ̇ and compare with the design's Z̄2")
     c.add_argument("--junit", metavar="FILE", help="write JUnit XML")
     c.set_defaults(func=_check)
     rp = sub.add_parser("report", help="figures and tables beside the paper's, for logs or scenarios")

@@ -11,6 +11,7 @@ from xml.etree.ElementTree import Element, SubElement, tostring
 
 import numpy as np
 
+from ..errors import ArmcosimError
 from .mcaplog import RunLog
 from .metrics import phase_stats, scenario_tables
 
@@ -26,7 +27,7 @@ class CheckResult:
 
 def run_checks(log: RunLog, max_error: list[float] | float | None = None, max_torque: float | None = None,
                theta_bound: float | None = None, settle: float | None = None,
-               passivity_tolerance: float | None = None) -> list[CheckResult]:
+               passivity_tolerance: float | None = None, admittance_gap_db: float | None = None) -> list[CheckResult]:
     """Thresholds from arguments, else from the scenario's [checks] table (attached to the log)."""
     cfg = scenario_tables(log).get("checks", {})
     results: list[CheckResult] = []
@@ -74,6 +75,18 @@ def run_checks(log: RunLog, max_error: list[float] | float | None = None, max_to
         peak = max(s.peak_u for s in stats)
         results.append(CheckResult("peak torque", peak <= float(torque_limit), peak, float(torque_limit),
                                    f"max |u| = {peak:.4g} N·m (limit {float(torque_limit):g})"))
+    gap_limit = admittance_gap_db if admittance_gap_db is not None else cfg.get("admittance_gap_db")
+    if gap_limit is not None:
+        from .identify import identify
+
+        try:
+            data = identify(log)
+            gap = float(np.max(np.abs(data["gap_db"])))
+            results.append(CheckResult("identified admittance", gap <= float(gap_limit), gap, float(gap_limit),
+                                       f"max |identified / Z̄2| = {gap:.3f} dB over {data['frequency_hz'][0]:g}–"
+                                       f"{data['frequency_hz'][-1]:g} Hz (limit {float(gap_limit):g} dB)"))
+        except (ArmcosimError, KeyError) as exc:
+            results.append(CheckResult("identified admittance", False, math.nan, float(gap_limit), str(exc)))
     tol = passivity_tolerance if passivity_tolerance is not None else cfg.get("passivity_tolerance")
     if tol is not None:
         from .passivity_observer import passivity_check

@@ -131,6 +131,16 @@ def write_run_report(log: RunLog, out_dir: Path) -> dict:
     result = log.metadata.get("result", {})
     status = "completed" if result.get("completed") == "true" else f"STOPPED: {result.get('diagnosis', '?')}"
     extra = []
+    bode = None
+    if spec.get("identify"):
+        from .identify import bode_figure, identify
+
+        data = identify(log)
+        bode = bode_figure(data, out_dir / f"{log.path.stem}_bode.png", title)
+        extra = [["frequency (Hz)", "|identified| (dB)", "gap to Z̄2 (dB)", "gap to Z̄2 (deg)", "gap to Z2d (dB)"]]
+        for i, f in enumerate(data["frequency_hz"]):
+            extra.append([f"{f:g}", f"{20 * np.log10(abs(data['identified'][i])):.3f}", f"{data['gap_db'][i]:+.3f}",
+                          f"{data['gap_deg'][i]:+.2f}", f"{data['gap_to_desired_db'][i]:+.3f}"])
     if spec.get("workload"):
         from .workload import workload_rows
 
@@ -139,12 +149,16 @@ def write_run_report(log: RunLog, out_dir: Path) -> dict:
           f"![{name}]({png.name})", "", _md_table(table), ""]
     if compare:
         md += ["Beside the paper:", "", _md_table([["quantity", "simulated", "paper", "note"]] + compare), ""]
+    if bode is not None:
+        md += [f"![identified admittance]({bode.name})", ""]
     if extra:
-        md += ["Workload between the paper's points A and B:", "", _md_table(extra), ""]
+        md += ["Workload between the paper's points A and B:" if spec.get("workload") else
+               "Identified admittance at the excited frequencies:", "", _md_table(extra), ""]
     if spec.get("notes"):
         md += [spec["notes"].strip(), ""]
     (out_dir / f"{log.path.stem}.md").write_text("\n".join(md), encoding="utf-8")
     return {"name": name, "title": title, "png": png.name, "table": table, "compare": compare, "extra": extra,
+            "bode": bode.name if bode is not None else None,
             "notes": spec.get("notes", ""), "status": status, "md": "\n".join(md)}
 
 
@@ -168,8 +182,10 @@ def write_report(logs: list[Path], out_dir: Path, progress=None) -> Path:
         if p["compare"]:
             rows = [["quantity", "simulated", "paper", "note"]] + p["compare"]
             body.append("<h3>Beside the paper</h3>" + _html_table(rows))
+        if p["bode"]:
+            body.append(f"<img src='{p['bode']}' style='max-width:100%'>")
         if p["extra"]:
-            body.append("<h3>Workload</h3>" + _html_table(p["extra"]))
+            body.append("<h3>Details</h3>" + _html_table(p["extra"]))
         if p["notes"]:
             body.append(f"<p>{html.escape(p['notes'])}</p>")
     style = ("<style>body{font-family:sans-serif;max-width:1000px;margin:auto}"

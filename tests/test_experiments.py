@@ -1,0 +1,99 @@
+"""Section V.C rebuilt as co-simulations: comparison, workload, 2-DOF, identified admittance,
+passivity observer, and the report over all scenarios — every number computed from the logs."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from armcosim.cli import main
+from armcosim.orchestration import master, scenario
+from armcosim.orchestration.check import run_checks
+from armcosim.orchestration.identify import identify
+from armcosim.orchestration.mcaplog import read_log
+from armcosim.orchestration.metrics import phase_stats
+from armcosim.orchestration.workload import workload
+
+
+@pytest.fixture(scope="module")
+def out(tmp_path_factory):
+    return tmp_path_factory.mktemp("experiments")
+
+
+def run(name, out, fmu_dir, **kw):
+    result = master.run(scenario.load(name), out, fmu_dir, **kw)
+    return result, read_log(result.log_path)
+
+
+@pytest.fixture(scope="module")
+def fig12(out, fmu_dir):
+    return {law: run(f"fig12_{law}", out, fmu_dir) for law in ("proposed", "tda", "nac", "eso")}
+
+
+def test_comparison_ordering_follows_from_the_logs(fig12):
+    swing = {law: next(s for s in phase_stats(log) if s.name == "swing").max_error
+             for law, (res, log) in fig12.items() if res.completed}
+    assert set(swing) == {"proposed", "tda", "nac"}
+    assert swing["proposed"] < swing["tda"] < swing["nac"]  # the paper's order for these three
+    for law in ("proposed", "tda", "nac"):
+        assert 0.4 < np.max(np.abs(fig12[law][1].signal("plant.theta"))) < 0.6  # "about 0.5 rad"
+
+
+def test_eso_diverges_with_the_heavy_load_and_is_reported_not_tuned_away(fig12):
+    res, log = fig12["eso"]
+    assert not res.completed and "diverged" in res.diagnosis
+    assert log.complete and log.topics["plant"]["theta"].size > 1000
+    assert "run completed" in {r.name for r in run_checks(log) if not r.passed}
+
+
+def test_workload_is_computed_from_the_logged_signals(out, fmu_dir):
+    res, log = run("fig13_workload", out, fmu_dir)
+    assert res.completed
+    w = workload(log)
+    t, tau, u, om = log.time("plant"), log.signal("plant.tau"), log.signal("plant.u_applied"), log.signal("plant.omega")
+    m = (t >= w["t_A"]) & (t <= w["t_B"])
+    # independent rectangle-rule integrals of the same logged samples
+    assert w["W_h"] == pytest.approx(np.sum(tau[m] * om[m]) * 1e-3, rel=0.02)
+    assert w["W_r"] == pytest.approx(np.sum(u[m] * om[m]) * 1e-3, rel=0.02)
+    assert 0 < w["W_h"] < 0.05 * w["W_r"]  # the human does a few percent of the robot's work
+    lift = w["W_q_load_physics"] + w["W_q_link_physics"]
+    assert lift < w["W_h"] + w["W_r"] < 1.5 * lift  # energy balance: potential rise + losses
+    assert w["W_q_paper_formula"] == pytest.approx(8.8 * 9.8 * 0.91 * (np.sin(1.2293) - np.sin(0.0911)))
+
+
+def test_passivity_observer_passes_the_paper_design_and_flags_a_non_passive_one(out, fmu_dir):
+    _, good = run("passivity_probe", out, fmu_dir, log_name="good.mcap")
+    _, bad = run("passivity_probe", out, fmu_dir, log_name="bad.mcap", parameters={"controller.K2[2]": 0.0})
+    verdict = {name: next(r for r in run_checks(log) if r.name == "passivity observer")
+               for name, log in (("good", good), ("bad", bad))}
+    assert verdict["good"].passed and not verdict["bad"].passed
+    assert verdict["bad"].value < -1.0  # joules returned to the human
+
+
+def test_identified_admittance_is_within_one_db_of_the_design(out, fmu_dir):
+    _, log = run("admittance_id", out, fmu_dir)
+    data = identify(log)
+    assert np.max(np.abs(data["gap_db"])) < 1.0
+    assert np.max(np.abs(data["gap_deg"])) < 5.0
+    assert all(r.passed for r in run_checks(log))
+
+
+def test_two_dof_runs_two_controller_instances_side_by_side(out, fmu_dir):
+    res, log = run("fig14_2dof", out, fmu_dir)
+    assert res.completed
+    t = log.time("plant")
+    m = t >= 5.0
+    e1 = np.max(np.abs(log.signal("controller1.theta_d")[m] - log.signal("plant.theta1")[m]))
+    e2 = np.max(np.abs(log.signal("controller2.theta_d")[m] - log.signal("plant.theta2")[m]))
+    assert e1 < 0.1 and e2 < 0.1
+    assert not np.allclose(log.signal("controller1.u"), log.signal("controller2.u"))
+
+
+def test_one_command_reports_all_scenarios(tmp_path, fmu_dir):
+    assert main(["report", "--scenarios", "all", "-o", str(tmp_path), "--fmus", str(fmu_dir)]) == 0
+    text = (tmp_path / "report.md").read_text()
+    for needle in ("0.3118", "0.0454", "0.0496", "0.0302", "1.8376", "113.789", "82.9307", "0.0545", "0.0382",
+                   "4.0274", "5.6985", "STOPPED"):
+        assert needle in text, needle
+    assert (tmp_path / "index.html").is_file()
+    assert len(list(tmp_path.glob("*.png"))) >= len(scenario.builtin_scenarios())
