@@ -52,6 +52,8 @@ class GuardedSlave(Fmi2Slave):
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
         self._phase = "instantiated"  # -> initializing -> stepping -> terminated | failed
+        self._rget: dict | None = None
+        self._rset: dict | None = None
 
     # ---- helpers for subclasses -------------------------------------------------------------
     def add_real(self, name: str, unit: str, causality, description: str, getter=None, setter=None,
@@ -81,20 +83,20 @@ class GuardedSlave(Fmi2Slave):
 
     # ---- fast Real access: pythonfmu's loops do an ABC isinstance check per variable per call ----
     def _real_tables(self) -> tuple[dict, dict]:
-        if not hasattr(self, "_rget"):
+        if self._rget is None:
             self._rget = {vr: v.getter for vr, v in self.vars.items() if isinstance(v, Real)}
             self._rset = {vr: v.setter for vr, v in self.vars.items() if isinstance(v, Real) and v.setter}
         return self._rget, self._rset
 
     def get_real(self, vrs):
-        get = self._rget if hasattr(self, "_rget") else self._real_tables()[0]
+        get = self._rget if self._rget is not None else self._real_tables()[0]
         try:
             return [float(get[vr]()) for vr in vrs]
         except KeyError as exc:
             raise TypeError(f"valueReference {exc.args[0]} is not a Real variable") from None
 
     def set_real(self, vrs, values):
-        put = self._rset if hasattr(self, "_rset") else self._real_tables()[1]
+        put = self._rset if self._rset is not None else self._real_tables()[1]
         try:
             for vr, value in zip(vrs, values):
                 put[vr](value)

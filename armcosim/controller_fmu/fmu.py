@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import json
 import math
+import operator
 
 from pythonfmu import Boolean, Fmi2Causality, Integer, String
 from pythonfmu.enums import Fmi2Initial, Fmi2Variability
@@ -109,10 +110,24 @@ class ArmController(GuardedSlave):
                                  ("theta_d", "rad", "desired angle of the admittance model (8)"),
                                  ("f", "rad", "observer residual f = θ − C3 x̂")):
             self.add_real(name, unit, OUT, desc, getter=lambda n=name: self.out[n])
+        self._output_names = {v.value_reference: v.name for v in self.vars.values() if v.name in self.out}
+        self._fast_get: dict = {}
         self.register_variable(Integer("fault", causality=OUT, variability=Fmi2Variability.discrete,
                                        initial=Fmi2Initial.exact,
                                        description="0 ok; 1 non-finite input (u held at its last value)",
                                        getter=lambda: self.fault))
+
+    def get_real(self, vrs):
+        """The law's outputs in one C-level lookup (the hot path at 1 kHz); the rest as usual."""
+        key = tuple(vrs)
+        getter = self._fast_get.get(key)
+        if getter is None:
+            names = [self._output_names.get(vr) for vr in vrs]
+            if None in names:
+                return super().get_real(vrs)
+            getter = self._fast_get[key] = operator.itemgetter(*names) if len(names) > 1 else (
+                lambda d, n=names[0]: (d[n],))
+        return list(getter(self.out))
 
     # ---- setters with validation ------------------------------------------------------------
     def _set_law(self, v: str) -> None:

@@ -166,7 +166,7 @@ def run(scenario: Scenario, out_dir: str | Path, fmu_dir: str | Path = "fmus", p
         B = flush_steps
         buffers = {}
         for name, p in participants.items():
-            fields = p.out_port.names + [n for n in p.in_names if n not in p.out_port.names]
+            fields = p.out_port.names + [n if n not in p.out_port.names else f"in_{n}" for n in p.in_names]
             writer.add_channel(f"/{name}", fields, f"armcosim/{scenario.fmus[name].model}")
             buffers[name] = np.zeros((B, len(fields)))
         for inj in scenario.injections:
@@ -180,45 +180,41 @@ def run(scenario: Scenario, out_dir: str | Path, fmu_dir: str | Path = "fmus", p
         for ref in state_refs:
             if tuple(ref.split(".")) not in outputs_index:
                 raise ArmcosimError(f"{scenario.path}: {ref!r} is not a Real output")
-        inj_names = [inj.name for inj in scenario.injections]
-        inj_cur = [[0.0, 0.0] for _ in inj_names]  # current value and rate of each injected signal
+        # each participant: its connections (source values, index, gain, noise) and its log slices
         plans = []
         for p in order:
-            conn, inj = [], []
+            conn = []
             for i, src in enumerate(p.sources[len(p.inj_port.names):]):
                 _, sname, svar, gain, noise = src
                 noise_list = noise.tolist() if noise is not None else [0.0] * N
                 conn.append((i, participants[sname].out_port.values, outputs_index[(sname, svar)], gain, noise_list))
-            for i, src in enumerate(p.sources[:len(p.inj_port.names)]):
-                inj.append((i, inj_names.index(src[1]), 0 if src[2] == "value" else 1))
-            nout = len(p.out_port.names)
-            n_inj = len(p.inj_port.names)
-            log_inj = np.array([i for i, n in enumerate(p.inj_port.names) if n not in p.out_port.names], dtype=int)
-            log_conn = np.array([i for i, n in enumerate(p.conn_port.names) if n not in p.out_port.names], dtype=int)
-            # an FMU with injected inputs has them written, and its outputs read, before the sweep: a
-            # direct feedthrough (the torque sensor) then shows the torque of t_k to the controller
-            pre = n_inj > 0
-            plans.append((p, conn, inj, nout, log_inj, nout + log_inj.size, log_conn, pre, buffers[p.name]))
+            nout, ninj = len(p.out_port.names), len(p.inj_port.names)
+            plans.append((p, p.inst, conn, nout, nout + ninj, ninj > 0, p.sampled, buffers[p.name]))
+        # each injected signal: where its value (and slope) goes, and how it is computed at step k
         inj_plans = []
         for j, inj in enumerate(scenario.injections):
             d = injected[inj.name]
+            tgt = participants[inj.target.split(".")[0]]
+            tgt_i = tgt.inj_port.names.index(inj.target.split(".")[1])
+            rate_tgt = rate_i = None
+            if inj.rate_target:
+                rate_tgt = participants[inj.rate_target.split(".")[0]].inj_port.values
+                rate_i = participants[inj.rate_target.split(".")[0]].inj_port.names.index(inj.rate_target.split(".")[1])
             src = [(ref, participants[ref.split(".")[0]].out_port.values, outputs_index[tuple(ref.split("."))])
                    for ref in state_refs]
-            inj_plans.append((j, d, src, buffers[inj.name], inj.rate_target is not None,
+            dynamic = bool(d["state"]) or d["operator"] is not None
+            inj_plans.append((d, src, dynamic, buffers[inj.name], tgt.inj_port.values, tgt_i, rate_tgt, rate_i,
                               d["value"].tolist(), d["rate"].tolist()))
         events = list(scenario.events)
         ev_i = 0
         jacobi = scenario.algorithm == "jacobi"
-        t_ns = np.zeros(B, dtype=np.uint64)
-        row = 0
+        row = done = 0
 
         def flush(rows: int) -> None:
             if rows:
-                writer.write_block(t_ns[:rows], {f"/{n}": b[:rows] for n, b in buffers.items()})
-
-        def gather(conn, vals, kk):
-            for i, src_vals, si, gain, noise in conn:
-                vals[i] = src_vals[si] * gain + noise[kk]
+                first = done - rows
+                t_ns = np.round(np.arange(first, first + rows) * h * 1e9).astype(np.uint64)
+                writer.write_block(t_ns, {f"/{n}": b[:rows] for n, b in buffers.items()})
 
         # a plant angle beyond the scenario's theta_bound, or any plant output beyond DIVERGENCE_LIMIT
         theta_bound = float(scenario.checks.get("theta_bound", DIVERGENCE_LIMIT))
@@ -252,47 +248,47 @@ def run(scenario: Scenario, out_dir: str | Path, fmu_dir: str | Path = "fmus", p
                 for n in ev.disable:
                     injected[n]["on"] = False
                 ev_i += 1
-            for j, d, src, buf, has_rate, values, rates in inj_plans:
-                cur = inj_cur[j]
+            for d, src, dynamic, buf, tgt, ti, rtgt, ri, values, rates in inj_plans:
                 if d["on"]:
                     v = values[k]
-                    if d["state"] or d["operator"] is not None:
+                    if dynamic:
                         current = {ref: vals[si] for ref, vals, si in src}
                         if d["state"]:
                             v += state_value(d["state"], current, t)
                         if d["operator"] is not None:
                             v += d["operator"].torque(t, current[d["operator"].source])
-                    cur[0], cur[1] = v, rates[k]
+                    r = rates[k]
                 else:
-                    cur[0] = cur[1] = 0.0
-                if has_rate:
-                    buf[row] = cur
-                else:
-                    buf[row, 0] = cur[0]
-            for p, _conn, inj, nout, log_inj, n_log_inj, _log_conn, pre, buf in plans:
-                if pre:
-                    vals = p.inj_port.values
-                    for i, j, col in inj:
-                        vals[i] = inj_cur[j][col]
-                    p.inst.write(p.inj_port)
-                    p.inst.read(p.out_port)
-                    if log_inj.size:
-                        buf[row, nout:n_log_inj] = vals[log_inj]
-                if not p.sampled:  # a plant's outputs at t_k, before it steps
+                    v = r = 0.0
+                tgt[ti] = v
+                buf[row, 0] = v
+                if rtgt is not None:
+                    rtgt[ri] = r
+                    buf[row, 1] = r
+            for p, inst, conn, nout, nlog, pre, sampled, buf in plans:
+                if pre:  # injected inputs first, so a feedthrough output shows their value at t_k
+                    inst.write(p.inj_port)
+                    inst.read(p.out_port)
+                    buf[row, nout:nlog] = p.inj_port.values
+                if not sampled:  # a plant's outputs at t_k, before it steps
                     buf[row, :nout] = p.out_port.values
             if jacobi:
-                for p, conn, *_ in plans:
-                    gather(conn, p.conn_port.values, k)
-            for p, conn, _inj, nout, _log_inj, n_log_inj, log_conn, pre, buf in plans:
+                for p, _inst, conn, *_ in plans:
+                    vals = p.conn_port.values
+                    for i, src_vals, si, gain, noise in conn:
+                        vals[i] = src_vals[si] * gain + noise[k]
+            for p, inst, conn, nout, nlog, pre, sampled, buf in plans:
+                vals = p.conn_port.values
                 if not jacobi:
-                    gather(conn, p.conn_port.values, k)
-                p.inst.exchange(p.conn_port, p.out_port, t, h, read=p.sampled or not pre)
-                if p.sampled:
+                    for i, src_vals, si, gain, noise in conn:
+                        vals[i] = src_vals[si] * gain + noise[k]
+                inst.exchange(p.conn_port, p.out_port, t, h, read=sampled or not pre)
+                if sampled:
                     buf[row, :nout] = p.out_port.values
-                if log_conn.size:
-                    buf[row, n_log_inj:] = p.conn_port.values[log_conn]
-            t_ns[row] = round(t * 1e9)
+                if conn:
+                    buf[row, nlog:] = vals
             row += 1
+            done = k + 1
             if row == B:
                 problem = divergence(row)
                 flush(row)

@@ -89,8 +89,13 @@ class Arm1Dof:
         self.reset()
 
     def reset(self) -> None:
-        self.x = np.array([self.p.theta0, self.p.omega0], dtype=float)
+        # the state as two Python floats: a 2-state model is faster without numpy calls per step
+        self.theta, self.omega = float(self.p.theta0), float(self.p.omega0)
         self.applied = 0.0
+
+    @property
+    def x(self) -> np.ndarray:
+        return np.array([self.theta, self.omega])
 
     def accel(self, theta: float, omega: float, torque: float) -> float:
         p = self.p
@@ -120,13 +125,13 @@ class Arm1Dof:
         torque = u + tau + d
         if self.p.linear:
             Phi, Gam0, Gam1 = self._linear_foh(h)
-            th, om = self.x.tolist()
-            self.x = np.array([Phi[0] * th + Phi[1] * om + Gam0[0] * torque + Gam1[0] * tau_rate,
-                               Phi[2] * th + Phi[3] * om + Gam0[1] * torque + Gam1[1] * tau_rate])
+            th, om = self.theta, self.omega
+            self.theta = Phi[0] * th + Phi[1] * om + Gam0[0] * torque + Gam1[0] * tau_rate
+            self.omega = Phi[2] * th + Phi[3] * om + Gam0[1] * torque + Gam1[1] * tau_rate
             return
         n = self.p.substeps
         dt = h / n
-        th, om = float(self.x[0]), float(self.x[1])
+        th, om = self.theta, self.omega
         f = self.accel
         for i in range(n):
             t0 = torque + tau_rate * i * dt
@@ -138,15 +143,8 @@ class Arm1Dof:
             k4t, k4o = om + dt * k3o, f(th + dt * k3t, om + dt * k3o, t1)
             th += dt / 6.0 * (k1t + 2 * k2t + 2 * k3t + k4t)
             om += dt / 6.0 * (k1o + 2 * k2o + 2 * k3o + k4o)
-        self.x = np.array([th, om])
+        self.theta, self.omega = th, om
 
-    @property
-    def theta(self) -> float:
-        return float(self.x[0])
-
-    @property
-    def omega(self) -> float:
-        return float(self.x[1])
 
 
 @dataclass

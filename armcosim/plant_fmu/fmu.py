@@ -82,6 +82,18 @@ class ArmPlant(GuardedSlave):
              lambda: self.arm.applied if self.arm else 0.0),
         ):
             self.add_real(name, unit, OUT, desc, getter=get)
+        self._input_keys = {v.value_reference: v.name for v in self.vars.values() if v.name in self.inp}
+
+    def set_real(self, vrs, values):
+        """Inputs go straight into ``self.inp``; anything else through the checked setters."""
+        keys = self._input_keys
+        inp = self.inp
+        for vr, value in zip(vrs, values):
+            key = keys.get(vr)
+            if key is None:
+                super().set_real([vr], [value])
+            else:
+                inp[key] = value
 
     def _theta_meas(self) -> float:
         theta = self.arm.theta if self.arm else self.params.theta0
