@@ -192,7 +192,7 @@ def run(scenario: Scenario, out_dir: str | Path, fmu_dir: str | Path = "fmus", p
             plans.append((p, p.inst, conn, nout, nout + ninj, ninj > 0, p.sampled, buffers[p.name]))
         # each injected signal: where its value (and slope) goes, and how it is computed at step k
         inj_plans = []
-        for j, inj in enumerate(scenario.injections):
+        for inj in scenario.injections:
             d = injected[inj.name]
             tgt = participants[inj.target.split(".")[0]]
             tgt_i = tgt.inj_port.names.index(inj.target.split(".")[1])
@@ -265,7 +265,7 @@ def run(scenario: Scenario, out_dir: str | Path, fmu_dir: str | Path = "fmus", p
                 if rtgt is not None:
                     rtgt[ri] = r
                     buf[row, 1] = r
-            for p, inst, conn, nout, nlog, pre, sampled, buf in plans:
+            for p, inst, _conn, nout, nlog, pre, sampled, buf in plans:
                 if pre:  # injected inputs first, so a feedthrough output shows their value at t_k
                     inst.write(p.inj_port)
                     inst.read(p.out_port)
