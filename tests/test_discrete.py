@@ -98,3 +98,33 @@ def test_law_parameters_are_validated_with_names():
         make_law("complementary", {"Af": [[1.0]], "Bf": [[1.0]], "Cf": [[1.0]]})
     with pytest.raises(ValueError, match="allowed values"):
         make_law("fuzzy", {})
+
+
+@pytest.mark.parametrize("law", ["complementary", "nac", "tda", "eso"])
+def test_every_discrete_law_is_stable_on_model_4_and_renders_Z2d_at_low_frequency(law):
+    from armcosim.controller_fmu.design.api import design_controller
+    from armcosim.controller_fmu.design.discretize import closed_loop_admittance, discrete_laws
+    from armcosim.controller_fmu.design.model import DesiredAdmittance, Plant, Weights
+
+    plant = Plant()
+    design = design_controller(plant, Weights(), DesiredAdmittance.from_ratios(plant, 0.2, 0.2, 0.2))
+    loop = closed_loop_admittance(discrete_laws(design)[law], plant)
+    assert np.max(np.abs(np.linalg.eigvals(loop.A))) < 1
+    w = 2 * np.pi * np.array([0.1, 0.5, 1.0, 2.0])
+    z2d = (1j * w) / (0.24 * (1j * w) ** 2 + 1.4464 * (1j * w) + 2.0)
+    ours = np.squeeze(loop(np.exp(1j * w * 1e-3)))
+    assert np.allclose(np.abs(ours), np.abs(z2d), rtol=0.03), np.abs(ours) / np.abs(z2d)
+
+
+def test_discrete_matrices_step_like_the_law():
+    law = make_law("tda", {})
+    A, B, C, D = law.matrices()
+    rng = np.random.default_rng(3)
+    inputs = rng.standard_normal((200, 2))
+    x = np.zeros(A.shape[0])
+    x[-1] = inputs[0, 0]  # the law takes θ[−1] = θ[0]: no derivative kick at start
+    for v in inputs:
+        u_law = law.step(v[0], v[1])
+        u_ss = (C @ x + D @ v).item()
+        x = A @ x + B @ v
+        assert u_law == pytest.approx(u_ss, rel=1e-9, abs=1e-9)

@@ -175,3 +175,19 @@ def test_two_controller_instances_in_one_process_stay_independent(fmu_dir):
     assert oa.values[1] > 10 * ob.values[1] > 0  # a's desired model advanced 100 samples, b's 2
     a.close()
     b.close()
+
+
+def test_a_design_json_sets_the_controller_gains(fmu_dir, tmp_path):
+    from armcosim.cli import main
+
+    design = tmp_path / "case2.json"
+    assert main(["design", "--ratios", "0.1", "0.5", "0.5", "--feedforward", "optimal", "-o", str(design)]) == 0
+    K3 = json.loads(design.read_text())["K3"]
+    c = _controller(fmu_dir)
+    c.set_start({"design_file": str(design)})
+    c.initialise(0.0, 1.0)
+    inp, out = c.port(["theta_meas", "tau_meas"]), c.port(["u", "u3"])
+    inp.values[:] = [0.0, 2.0]
+    c.exchange(inp, out, 0.0, 1e-3)
+    assert out.values[1] == pytest.approx(K3 * 2.0, rel=1e-12) and K3 == pytest.approx(5.404, abs=1e-3)
+    c.close()

@@ -11,6 +11,7 @@ from ... import __version__
 from ...errors import ArmcosimError
 from .analysis import analyse
 from .comparison import PAPER_ESO_LW, PAPER_ESO_LX, eso_gains
+from .discretize import as_json, discrete_laws
 from .feedforward import design_optimal, design_pac
 from .loops import Gains
 from .lqg import design_lqg
@@ -73,7 +74,7 @@ def design_controller(plant: Plant, weights: Weights, desired: DesiredAdmittance
     result = analyse(plant, weights, desired, g)
     timings["analysis"] = time.perf_counter() - t
     Lx, Lw = eso_gains(plant)
-    return {
+    out = {
         "armcosim": __version__,
         "inputs": {"lqg": lqg, "feedforward": feedforward, "regulator": regulator, "nf": nf, "gamma2": gamma2,
                    "seed": seed},
@@ -95,6 +96,10 @@ def design_controller(plant: Plant, weights: Weights, desired: DesiredAdmittance
         "notes": _check_desired(plant, desired),
         "seconds": timings,
     }
+    t = time.perf_counter()
+    out["discrete"] = {name: as_json(sys) for name, sys in discrete_laws(out).items()}
+    timings["discretisation"] = time.perf_counter() - t
+    return out
 
 
 def gains_from_json(d: dict) -> Gains:

@@ -77,6 +77,21 @@ class EsoLaw:
         self.last = dict.fromkeys(self.outputs, 0.0)
         self.started = False
 
+    def matrices(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """The law as one discrete LTI system (no limit): states [ẑ (3), xd (2)], inputs [θ, τ], output u."""
+        Cu = np.concatenate([self.K1, [-1.0], self.K2])[None, :]
+        Du = np.array([[0.0, self.K3]])
+        Cf = np.array([[-1.0, 0.0, 0.0, 0.0, 0.0]])  # f = θ − ẑ0
+        Df = np.array([[1.0, 0.0]])
+        Phi = np.zeros((5, 5))
+        Gam = np.zeros((5, 2))
+        Phi[:3, :] = self.Gam @ Cu + self.Ld @ Cf
+        Phi[:3, :3] += self.Phi
+        Gam[:3, :] = self.Gam @ (Du + np.array([[0.0, 1.0]])) + self.Ld @ Df
+        Phi[3:, 3:] = self.Phid
+        Gam[3:, 1] = self.Gamd[:, 0]
+        return Phi, Gam, Cu, Du
+
     def step(self, theta: float, tau: float, regulator_on: bool = True) -> float:
         if not self.started:  # start where the arm is, as the complementary law does
             self.z[0] = self.xd[0] = theta

@@ -140,6 +140,32 @@ class TransferLaw:
         self.theta0 = 0.0
         self.last = dict.fromkeys(self.outputs, 0.0)
 
+    def matrices(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """The law as one discrete LTI system (no limit): states [ff path, fb path, integral, θ[k−1]],
+        inputs [θ, τ], output u — the backward difference is the θ[k−1] state."""
+        s, h = self.spec, self.h
+        nff, nfb = self.ff.x.size, self.fb.x.size
+        has_int = s["int_theta"] != 0.0 or s["int_tau"] != 0.0  # NAC has none: no idle state
+        n = nff + nfb + int(has_int) + 1
+        Phi = np.zeros((n, n))
+        Gam = np.zeros((n, 2))
+        C = np.zeros((1, n))
+        D = np.zeros((1, 2))
+        Phi[:nff, :nff], Gam[:nff, 1] = self.ff.Phi, self.ff.Gam[:, 0]
+        Phi[nff:nff + nfb, nff:nff + nfb], Gam[nff:nff + nfb, 0] = self.fb.Phi, self.fb.Gam[:, 0]
+        C[0, :nff], C[0, nff:nff + nfb] = self.ff.C, self.fb.C
+        if has_int:
+            i = nff + nfb
+            Phi[i, i] = 1.0
+            Gam[i, :] = [h * s["int_theta"], h * s["int_tau"]]
+            C[0, i] = 1.0
+        p = n - 1
+        Gam[p, 0] = 1.0  # θ[k−1] ← θ[k]
+        C[0, p] = -s["fb_derivative"] / h
+        D[0, 0] = self.fb.D + s["fb_derivative"] / h
+        D[0, 1] = self.ff.D
+        return Phi, Gam, C, D
+
     def step(self, theta: float, tau: float, regulator_on: bool = True) -> float:
         s, h = self.spec, self.h
         if self.theta_prev is None:
