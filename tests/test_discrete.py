@@ -128,3 +128,18 @@ def test_discrete_matrices_step_like_the_law():
         u_ss = (C @ x + D @ v).item()
         x = A @ x + B @ v
         assert u_law == pytest.approx(u_ss, rel=1e-9, abs=1e-9)
+
+
+def test_the_eso_loop_is_linearly_unstable_with_the_load_while_the_proposed_stays_stable():
+    """Why fig12_eso diverges: linearised with the 8.8 kg load (inertia 1.2 + 8.8·0.91², stiffness
+    10 + 8.8·9.8·0.91), the ESO loop has a pole outside the unit circle; the proposed one does not."""
+    from armcosim.controller_fmu.design.discretize import closed_loop_admittance, discrete_law
+    from armcosim.controller_fmu.design.model import Plant
+
+    loaded = Plant(1.2 + 8.8 * 0.91**2, 7.232, 10.0 + 8.8 * 9.8 * 0.91)
+
+    def radius(law):
+        return np.max(np.abs(np.linalg.eigvals(closed_loop_admittance(discrete_law(law, {}), loaded).A)))
+
+    assert radius("eso") > 1.0 > radius("complementary")
+    assert radius("tda") < 1.0 and radius("nac") < 1.0

@@ -105,8 +105,11 @@ def paper_rows(log: RunLog) -> list[list[str]]:
 def _md_table(rows: list[list[str]]) -> str:
     if not rows:
         return ""
-    out = ["| " + " | ".join(rows[0]) + " |", "|" + "---|" * len(rows[0])]
-    out += ["| " + " | ".join(r) + " |" for r in rows[1:]]
+    def cells(r):
+        return "| " + " | ".join(c.replace("|", "\\|") for c in r) + " |"
+
+    out = [cells(rows[0]), "|" + "---|" * len(rows[0])]
+    out += [cells(r) for r in rows[1:]]
     return "\n".join(out)
 
 
@@ -162,9 +165,21 @@ def write_run_report(log: RunLog, out_dir: Path) -> dict:
             "notes": spec.get("notes", ""), "status": status, "md": "\n".join(md)}
 
 
-def write_report(logs: list[Path], out_dir: Path, progress=None) -> Path:
+def write_report(logs: list[Path], out_dir: Path, progress=None, design: bool = True) -> Path:
+    """A report over the logs; with ``design``, first the Fig. 9 / Fig. 11 figures and design table."""
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
+    design_md, design_html = [], []
+    if design:
+        from ..controller_fmu.design.paper_figures import write_paper_figures
+
+        if progress:
+            progress("report: design figures (Fig. 9, Fig. 11)")
+        files, rows = write_paper_figures(out_dir)
+        design_md = ["## Design (section V.A–B, Fig. 9, Fig. 11)", "", _md_table(rows), ""]
+        design_md += [f"![{f.stem}]({f.name})" for f in files] + [""]
+        design_html = ["<h2>Design (section V.A–B, Fig. 9, Fig. 11)</h2>", _html_table(rows)]
+        design_html += [f"<img src='{f.name}' style='max-width:100%'>" for f in files]
     parts = []
     for i, path in enumerate(logs):
         if progress:
@@ -172,9 +187,10 @@ def write_report(logs: list[Path], out_dir: Path, progress=None) -> Path:
         parts.append(write_run_report(read_log(path), out_dir))
     md = ["# armcosim report", "", "Simulated results beside the paper's figures and numbers. A simulation is not "
           "the physical rig: see each section's note for what it lacks.", ""]
-    md += [p["md"] for p in parts]
+    md += design_md + [p["md"] for p in parts]
     (out_dir / "report.md").write_text("\n".join(md), encoding="utf-8")
     body = ["<h1>armcosim report</h1><p>Simulated results beside the paper's figures and numbers.</p>"]
+    body += design_html
     for p in parts:
         body.append(f"<h2>{html.escape(p['title'])}</h2><p>{html.escape(p['status'])}</p>")
         body.append(f"<img src='{p['png']}' style='max-width:100%'>")
