@@ -94,7 +94,7 @@ def _run(args) -> int:
     sc = scenario.load(args.scenario)
     progress = Progress(f"run {sc.name}")
     result = master.run(sc, args.output, args.fmus, progress=progress, seed=args.seed,
-                        parameters=_parse_sets(args.set))
+                        parameters=_parse_sets(args.set), backend=args.backend)
     print(f"{result.log_path}: {result.steps} steps, {result.sim_seconds:g} s simulated in "
           f"{result.wall_seconds:.2f} s ({result.real_time_factor:.1f}x real time)")
     if not args.no_report:
@@ -159,7 +159,7 @@ def _campaign(args) -> int:
 
     result = run_campaign(args.scenario, Path(args.output), sweep=parse_sweep(args.sweep),
                           monte_carlo=args.monte_carlo, engine=args.engine, workers=args.workers,
-                          fmu_dir=args.fmus, scheduler=args.scheduler, progress=print)
+                          fmu_dir=args.fmus, scheduler=args.scheduler, progress=print, backend=args.backend)
     print(f"wrote {result}")
     return 0
 
@@ -205,6 +205,8 @@ def parser() -> argparse.ArgumentParser:
     r.add_argument("--set", action="append", metavar="FMU.PARAM=VALUE", help="override an FMU parameter")
     r.add_argument("--fmus", default="fmus", help="FMU folder; missing or stale FMUs are built")
     r.add_argument("--no-report", action="store_true", help="skip the PNG and table")
+    r.add_argument("--backend", choices=["fmu", "local"], default="fmu",
+                   help="fmu: the built FMUs through fmpy; local: the same slaves in this process (bit-identical)")
     r.set_defaults(func=_run)
     c = sub.add_parser("check", help="gate on a log: error per phase, stability, saturation, passivity")
     c.add_argument("log")
@@ -231,6 +233,7 @@ def parser() -> argparse.ArgumentParser:
     cp.add_argument("--scheduler", help="address of a running Dask scheduler (engine dask)")
     cp.add_argument("-o", "--output", default="campaign")
     cp.add_argument("--fmus", default="fmus")
+    cp.add_argument("--backend", choices=["fmu", "local"], default="fmu", help="as for 'run'")
     cp.set_defaults(func=_campaign)
     s = sub.add_parser("scenarios", help="list the built-in scenarios")
     s.set_defaults(func=_scenarios)

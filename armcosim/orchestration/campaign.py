@@ -46,7 +46,7 @@ def points(sweep: dict[str, list], monte_carlo: int, base_seed: int) -> list[dic
     return out
 
 
-def run_one(scenario_path: str, task: dict, out_dir: str, fmu_dir: str) -> dict:
+def run_one(scenario_path: str, task: dict, out_dir: str, fmu_dir: str, backend: str = "fmu") -> dict:
     """One campaign run (executed in a worker process)."""
     from . import master, scenario
     from .mcaplog import read_log
@@ -56,7 +56,8 @@ def run_one(scenario_path: str, task: dict, out_dir: str, fmu_dir: str) -> dict:
     name = f"{sc.name}_{task['index']:04d}.mcap"
     row = {"index": task["index"], "point": task["point"], "seed": task["seed"], **task["parameters"]}
     try:
-        res = master.run(sc, out_dir, fmu_dir, seed=task["seed"], parameters=task["parameters"], log_name=name)
+        res = master.run(sc, out_dir, fmu_dir, seed=task["seed"], parameters=task["parameters"], log_name=name,
+                         backend=backend)
     except ArmcosimError as exc:
         return {**row, "completed": False, "diagnosis": str(exc), "log": ""}
     row.update({"completed": res.completed, "diagnosis": res.diagnosis or "", "log": name,
@@ -69,7 +70,7 @@ def run_one(scenario_path: str, task: dict, out_dir: str, fmu_dir: str) -> dict:
 
 def run_campaign(scenario_path: str, out_dir: Path, sweep: dict[str, list] | None = None, monte_carlo: int = 1,
                  engine: str = "local", workers: int = 2, fmu_dir: str = "fmus", scheduler: str | None = None,
-                 progress=print) -> Path:
+                 progress=print, backend: str = "fmu") -> Path:
     from . import scenario
 
     sc = scenario.load(scenario_path)  # fail early on a bad file
@@ -80,7 +81,7 @@ def run_campaign(scenario_path: str, out_dir: Path, sweep: dict[str, list] | Non
     rows = []
     if engine == "local":
         with ProcessPoolExecutor(max_workers=max(1, workers)) as pool:
-            futures = [pool.submit(run_one, path, t, str(out_dir), fmus) for t in tasks]
+            futures = [pool.submit(run_one, path, t, str(out_dir), fmus, backend) for t in tasks]
             for i, f in enumerate(as_completed(futures)):
                 rows.append(f.result())
                 progress(f"campaign: {i + 1}/{len(tasks)} runs done")
@@ -96,7 +97,8 @@ def run_campaign(scenario_path: str, out_dir: Path, sweep: dict[str, list] | Non
                                    dashboard_address=None)
             client = Client(cluster)
         try:
-            futures = [client.submit(run_one, path, t, str(out_dir.resolve()), fmus, pure=False) for t in tasks]
+            futures = [client.submit(run_one, path, t, str(out_dir.resolve()), fmus, backend, pure=False)
+                       for t in tasks]
             for i, f in enumerate(dask_completed(futures)):
                 rows.append(f.result())
                 progress(f"campaign (dask): {i + 1}/{len(tasks)} runs done")

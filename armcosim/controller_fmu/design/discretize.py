@@ -10,8 +10,8 @@ from __future__ import annotations
 import control as ct
 import numpy as np
 
-from ..laws import LAW_NAMES, make_law
 from ...numerics import zoh
+from ..laws import LAW_NAMES, make_law
 from .model import Plant
 
 
