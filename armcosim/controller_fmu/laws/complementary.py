@@ -25,6 +25,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ...numerics import acker_observer, zoh
+from .params import LawParams
 
 PAPER_AF = [[-348.7, 47.6, 119.6], [-151.9, 12.1, 259.8], [-532.0, 32.9, 65.0]]
 PAPER_BF = [[-4643.4], [-3204.9], [-6373.7]]
@@ -32,15 +33,9 @@ PAPER_CF = [[394.3, 77.6, 215.1]]
 
 
 @dataclass
-class ComplementaryParams:
+class ComplementaryParams(LawParams):
     """Plant model, desired admittance and gains; defaults are the paper's case-1 design."""
 
-    m: float = 1.2
-    b: float = 7.232
-    k: float = 10.0
-    md: float = 0.24
-    bd: float = 1.4464
-    kd: float = 2.0
     K1: list = field(default_factory=lambda: [-966.6743, -42.4026])
     L: list = field(default_factory=lambda: [39.3831, 778.6601])
     K2: list = field(default_factory=lambda: [966.6743, 42.4026])
@@ -48,15 +43,10 @@ class ComplementaryParams:
     Af: list = field(default_factory=lambda: [row[:] for row in PAPER_AF])
     Bf: list = field(default_factory=lambda: [row[:] for row in PAPER_BF])
     Cf: list = field(default_factory=lambda: [row[:] for row in PAPER_CF])
-    torque_limit: float = 0.0  # 0: no limit
 
     def problems(self) -> list[str]:
         """Everything wrong with these parameters, as messages that name the parameter."""
-        out = []
-        for name in ("m", "b", "k", "md", "bd", "kd"):
-            v = getattr(self, name)
-            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
-                out.append(f"{name} = {v!r}: must be finite and > 0")
+        out = super().problems()
         for name in ("K1", "L", "K2"):
             a = np.asarray(getattr(self, name), dtype=float)
             if a.size != 2 or not np.all(np.isfinite(a)):
@@ -69,8 +59,6 @@ class ComplementaryParams:
             out.append(f"Af must be nf x nf, Bf nf x 1, Cf 1 x nf (got Af {af.shape})")
         elif not np.all(np.isfinite(af)) or (nf and np.any(np.linalg.eigvals(af).real >= 0)):
             out.append("Af must be finite and Hurwitz (all eigenvalues in the open left half-plane)")
-        if not (math.isfinite(self.torque_limit) and self.torque_limit >= 0):
-            out.append(f"torque_limit = {self.torque_limit!r}: must be >= 0 (0 = no limit)")
         return out
 
 

@@ -13,32 +13,20 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ...numerics import acker_observer, zoh
+from .params import LawParams
 
 
 @dataclass
-class EsoParams:
-    m: float = 1.2
-    b: float = 7.232
-    k: float = 10.0
-    md: float = 0.24
-    bd: float = 1.4464
-    kd: float = 2.0
+class EsoParams(LawParams):
     K1: list = field(default_factory=lambda: [-966.6743, -42.4026])
     K2: list = field(default_factory=lambda: [966.6743, 42.4026])
     K3: float = 4.0
     observer_pole: float = -40.0 * math.pi  # rad/s, triple
-    torque_limit: float = 0.0
 
     def problems(self) -> list[str]:
-        out = []
-        for name in ("m", "b", "k", "md", "bd", "kd"):
-            v = getattr(self, name)
-            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
-                out.append(f"{name} = {v!r}: must be finite and > 0")
+        out = super().problems()
         if not (math.isfinite(self.observer_pole) and self.observer_pole < 0):
             out.append(f"observer_pole = {self.observer_pole!r}: must be finite and < 0 (rad/s)")
-        if not (math.isfinite(self.torque_limit) and self.torque_limit >= 0):
-            out.append(f"torque_limit = {self.torque_limit!r}: must be >= 0 (0 = no limit)")
         return out
 
 

@@ -15,36 +15,20 @@ the integrator, u3 the feedforward path without it, and u2 the shared integral t
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numpy as np
 
 from ...numerics import companion_row, zoh
-
-
-def _check(params, names) -> list[str]:
-    out = []
-    for name in names:
-        v = getattr(params, name)
-        if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
-            out.append(f"{name} = {v!r}: must be finite and > 0")
-    return out
+from .params import LawParams, positive
 
 
 @dataclass
-class NacParams:
-    m: float = 1.2
-    b: float = 7.232
-    k: float = 10.0
-    md: float = 0.24
-    bd: float = 1.4464
-    kd: float = 2.0
+class NacParams(LawParams):
     Gv: float = 70.0
-    torque_limit: float = 0.0
 
     def problems(self) -> list[str]:
-        return _check(self, ("m", "b", "k", "md", "bd", "kd", "Gv")) + _limit_problems(self)
+        return super().problems() + positive(self, ("Gv",))
 
     def spec(self) -> dict:
         """u = Gf τ − Gv sθ, Gf = [(m−md)s² + (b−bd+Gv)s + (k−kd)] / (md s² + bd s + kd)."""
@@ -61,18 +45,11 @@ class NacParams:
 
 
 @dataclass
-class TdaParams:
-    m: float = 1.2
-    b: float = 7.232
-    k: float = 10.0
-    md: float = 0.24
-    bd: float = 1.4464
-    kd: float = 2.0
+class TdaParams(LawParams):
     gv: float = 70.0
-    torque_limit: float = 0.0
 
     def problems(self) -> list[str]:
-        return _check(self, ("m", "b", "k", "md", "bd", "kd", "gv")) + _limit_problems(self)
+        return super().problems() + positive(self, ("gv",))
 
     def spec(self) -> dict:
         p = self
@@ -88,12 +65,6 @@ class TdaParams:
             "int_theta": -p.gv * p.k,
             "int_tau": p.gv * p.k / p.kd,
         }
-
-
-def _limit_problems(p) -> list[str]:
-    if not (math.isfinite(p.torque_limit) and p.torque_limit >= 0):
-        return [f"torque_limit = {p.torque_limit!r}: must be >= 0 (0 = no limit)"]
-    return []
 
 
 class _Path:

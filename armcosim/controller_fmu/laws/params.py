@@ -1,0 +1,34 @@
+"""What every law is told: the plant model, the desired admittance and a torque limit (Table I and
+case 1 by default), with the checks that name a bad parameter and its range."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+
+def positive(params, names) -> list[str]:
+    out = []
+    for name in names:
+        v = getattr(params, name)
+        if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
+            out.append(f"{name} = {v!r}: must be finite and > 0")
+    return out
+
+
+@dataclass
+class LawParams:
+    m: float = 1.2
+    b: float = 7.232
+    k: float = 10.0
+    md: float = 0.24
+    bd: float = 1.4464
+    kd: float = 2.0
+    torque_limit: float = 0.0  # N·m at the joint; 0: no limit
+
+    def problems(self) -> list[str]:
+        out = positive(self, ("m", "b", "k", "md", "bd", "kd"))
+        if not (isinstance(self.torque_limit, (int, float)) and math.isfinite(self.torque_limit)
+                and self.torque_limit >= 0):
+            out.append(f"torque_limit = {self.torque_limit!r}: must be >= 0 (0 = no limit)")
+        return out
