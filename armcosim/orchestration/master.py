@@ -2,20 +2,23 @@
 
 Per communication step k (t_k = k·h):
 1. events due at t_k are applied (set an FMU input, enable or disable an injected signal);
-2. Gauss-Seidel, in scenario order (controllers first): each FMU's inputs are gathered from the
-   latest outputs of their sources (+ seeded noise on the connection) and from the injected
-   signals, then it steps. A controller therefore samples the plant at t_k and the plant applies
-   that very u[k] over [t_k, t_k+1): zero delay, as a digital controller with ZOH output sees it.
-   Jacobi gathers every input from the outputs at t_k before any FMU steps: the plant then applies
-   u[k−1], one step of delay;
-3. the samples are stored in preallocated arrays and flushed to MCAP every ``flush_steps``.
+2. injected signals (human torque, disturbance, noise) are evaluated at t_k and written into the
+   FMUs they drive, and those FMUs' outputs are read: a direct feedthrough such as the torque
+   sensor then shows the torque of t_k;
+3. Gauss-Seidel, in scenario order (controllers first): each FMU's connected inputs are gathered
+   from the latest outputs of their sources (+ seeded noise on the connection), then it steps. A
+   controller therefore samples the plant at t_k and the plant applies that very u[k] over
+   [t_k, t_k+1): zero delay, as a digital controller with ZOH output sees it. Jacobi gathers every
+   connected input before any FMU steps: the plant then applies u[k−1], one step of delay;
+4. the samples are stored in preallocated arrays and flushed to MCAP every ``flush_steps``.
 
 Log times: a plant's outputs are logged at the time they refer to (state at t_k, read before its
 step k); a sampled controller's outputs after its step k (u[k] holds over [t_k, t_k+1)). Inputs are
 logged with the step whose interval they are applied over.
 
 A run that fails (an FMU error, a non-finite or diverging value) stops at once, keeps its log up to
-that step, and records the diagnosis in the log's ``result`` metadata.
+that step, and records the diagnosis in the log's ``result`` metadata. The master keeps the
+algorithm (here), the observers (the MCAP logger) and the manipulators (signals, noise) apart.
 """
 
 from __future__ import annotations
@@ -40,7 +43,7 @@ from .mcaplog import McapLogWriter
 from .scenario import Scenario
 from .signals import state_value, table
 
-DIVERGENCE_LIMIT = 1e4  # |value| of any logged plant signal beyond which the run is declared divergent
+DIVERGENCE_LIMIT = 1e4  # |value| of any plant output beyond which the run is declared divergent
 
 
 @dataclass
@@ -59,16 +62,253 @@ class RunResult:
         return self.sim_seconds / self.wall_seconds if self.wall_seconds > 0 else math.inf
 
 
+class Diverged(RuntimeError):
+    """A plant output left its bound or became non-finite."""
+
+
 @dataclass
 class _Participant:
+    """One FMU instance with its three ports: outputs, injected inputs, connected inputs."""
+
     name: str
-    inst: FmuInstance
-    sampled: bool
+    inst: FmuInstance | LocalInstance
+    sampled: bool  # a digital controller: its outputs hold over the step they were computed in
     out_port: object = None
     inj_port: object = None
     conn_port: object = None
-    sources: list = field(default_factory=list)
-    in_names: list = field(default_factory=list)
+    connections: list = field(default_factory=list)  # (input index, source values, source index, gain, noise)
+    buffer: np.ndarray | None = None
+
+
+@dataclass
+class _Injection:
+    """An injected signal: tabulated time terms, state-dependent terms, an optional operator."""
+
+    name: str
+    values: list
+    rates: list
+    state_terms: list
+    operator: Operator | None
+    on: bool
+    target: np.ndarray  # the injected-input values array of the driven FMU
+    index: int
+    rate_target: np.ndarray | None
+    rate_index: int
+    sources: list  # (ref, values array, index) of every output a state term or operator reads
+    buffer: np.ndarray | None = None
+
+
+def _split(ref: str) -> tuple[str, str]:
+    fmu, var = ref.split(".", 1)
+    return fmu, var
+
+
+def _start_values(scenario: Scenario, parameters: dict | None) -> tuple[dict, dict]:
+    """FMU start values (designs synthesised first, so a bad design fails before anything loads)."""
+    overrides: dict[str, dict] = {}
+    for key, value in (parameters or {}).items():
+        fmu, var = _split(key)
+        if fmu not in scenario.fmus:
+            raise ArmcosimError(f"parameter override {key!r}: no FMU named {fmu!r}")
+        overrides.setdefault(fmu, {})[var] = value
+    starts, designs = {}, {}
+    for name, entry in scenario.fmus.items():
+        params = dict(entry.parameters)
+        if entry.model == "ArmController":
+            gains, design = controller_parameters(entry, scenario.path.parent)
+            params = {**gains, **params}
+            designs[name] = design
+        params.update(overrides.get(name, {}))
+        starts[name] = params
+    return starts, designs
+
+
+def _open_log(path: Path, scenario: Scenario, seed: int, parameters: dict | None, designs: dict) -> McapLogWriter:
+    writer = McapLogWriter(path)
+    writer.add_metadata("run", {"scenario": scenario.name, "seed": seed, "step": scenario.step,
+                                "duration": scenario.duration, "algorithm": scenario.algorithm,
+                                "armcosim": __version__, "python": platform.python_version(),
+                                "numpy": np.__version__, "parameters": json.dumps(parameters or {})})
+    writer.add_attachment("scenario.toml", scenario.text.encode(), "application/toml")
+    for name, design in designs.items():
+        writer.add_attachment(f"design_{name}.json", json.dumps(design, indent=1).encode(), "application/json")
+    return writer
+
+
+class _Wiring:
+    """Ports, connections, injections and log channels of one run, built once before stepping."""
+
+    def __init__(self, scenario: Scenario, participants: dict[str, _Participant], rng, writer, rows: int):
+        N, h = scenario.steps, scenario.step
+        self.participants = participants
+        self.order = [participants[n] for n in scenario.order]
+        injected_in = {n: [] for n in participants}
+        connected_in = {n: [] for n in participants}
+        for c in scenario.connections:
+            dst, var = _split(c.target)
+            noise = (rng.standard_normal(N) * math.sqrt(c.noise_psd / h)).tolist() if c.noise_psd > 0 else [0.0] * N
+            connected_in[dst].append((var, c, noise))
+        tables = {}
+        for inj in scenario.injections:
+            tables[inj.name] = table(inj.terms, np.arange(N) * h, rng, h)
+            injected_in[_split(inj.target)[0]].append(_split(inj.target)[1])
+            if inj.rate_target:
+                injected_in[_split(inj.rate_target)[0]].append(_split(inj.rate_target)[1])
+        for name, p in participants.items():
+            names = injected_in[name] + [v for v, _, _ in connected_in[name]]
+            if len(set(names)) != len(names):
+                raise ArmcosimError(f"{scenario.path}: an input of {name} is driven twice ({names})")
+            p.inj_port = p.inst.port(injected_in[name])
+            p.conn_port = p.inst.port([v for v, _, _ in connected_in[name]])
+            p.out_port = p.inst.port(p.inst.real_outputs())
+        self.index = {(n, v): i for n, p in participants.items() for i, v in enumerate(p.out_port.names)}
+        for name, p in participants.items():
+            p.connections = []
+            for i, (_, c, noise) in enumerate(connected_in[name]):
+                src, var = _split(c.source)
+                if (src, var) not in self.index:
+                    raise ArmcosimError(f"{scenario.path}: {c.source!r} is not a Real output")
+                p.connections.append((i, participants[src].out_port.values, self.index[(src, var)], c.gain, noise))
+            fields = p.out_port.names + [n if n not in p.out_port.names else f"in_{n}"
+                                         for n in p.inj_port.names + p.conn_port.names]
+            writer.add_channel(f"/{name}", fields, f"armcosim/{scenario.fmus[name].model}")
+            p.buffer = np.zeros((rows, len(fields)))
+        self.injections = []
+        for inj in scenario.injections:
+            state_terms = [t for t in inj.terms if t.depends_on]
+            operator = Operator(inj.operator, h, rng) if inj.operator else None
+            refs = sorted({t.depends_on for t in state_terms} | ({operator.source} if operator else set()))
+            for ref in refs:
+                if _split(ref) not in self.index:
+                    raise ArmcosimError(f"{scenario.path}: {ref!r} is not a Real output")
+            tgt = participants[_split(inj.target)[0]]
+            rate_tgt, rate_index = None, -1
+            if inj.rate_target:
+                rp = participants[_split(inj.rate_target)[0]]
+                rate_tgt, rate_index = rp.inj_port.values, rp.inj_port.names.index(_split(inj.rate_target)[1])
+            value, rate = tables[inj.name]
+            j = _Injection(inj.name, value.tolist(), rate.tolist(), state_terms, operator, inj.enabled,
+                           tgt.inj_port.values, tgt.inj_port.names.index(_split(inj.target)[1]), rate_tgt,
+                           rate_index, [(ref, participants[_split(ref)[0]].out_port.values, self.index[_split(ref)])
+                                        for ref in refs])
+            fields = ["value", "rate"] if inj.rate_target else ["value"]
+            writer.add_channel(f"/{inj.name}", fields, "armcosim/Injection")
+            j.buffer = np.zeros((rows, len(fields)))
+            self.injections.append(j)
+        self.by_name = {j.name: j for j in self.injections}
+        bound = min(float(scenario.checks.get("theta_bound", DIVERGENCE_LIMIT)), DIVERGENCE_LIMIT)
+        self.limits = {p.name: np.array([bound if n.startswith("theta") else DIVERGENCE_LIMIT
+                                         for n in p.out_port.names]) for p in self.order if not p.sampled}
+
+    def buffers(self) -> dict[str, np.ndarray]:
+        return {**{f"/{p.name}": p.buffer for p in self.order}, **{f"/{j.name}": j.buffer for j in self.injections}}
+
+    def divergence(self, rows: int, first_step: int, h: float) -> str | None:
+        """The first plant output in the last ``rows`` samples that is non-finite or out of bounds."""
+        for p in self.order:
+            if p.sampled:
+                continue
+            block = p.buffer[:rows, :len(p.out_port.names)]
+            bad = ~np.isfinite(block) | (np.abs(block) > self.limits[p.name])
+            if bad.any():
+                r, c = np.argwhere(bad)[0]
+                return (f"t = {(first_step + r) * h:.3f} s: {p.name}.{p.out_port.names[c]} = {block[r, c]:.4g} "
+                        f"(diverged: beyond ±{self.limits[p.name][c]:g} or not finite)")
+        return None
+
+
+class _Stepper:
+    """The stepping loop; it keeps what it has done so that a failure still flushes every row."""
+
+    def __init__(self, scenario: Scenario, wiring: _Wiring, writer: McapLogWriter, rows: int, progress):
+        self.scenario, self.wiring, self.writer, self.rows, self.progress = scenario, wiring, writer, rows, progress
+        self.done = 0  # completed steps
+        self.row = 0  # completed steps not yet flushed
+
+    def flush(self) -> None:
+        rows, h = self.row, self.scenario.step
+        if rows:
+            first = self.done - rows
+            t_ns = np.round(np.arange(first, first + rows) * h * 1e9).astype(np.uint64)
+            self.writer.write_block(t_ns, {k: b[:rows] for k, b in self.wiring.buffers().items()})
+            problem = self.wiring.divergence(rows, first, h)
+            self.row = 0
+            if problem:
+                raise Diverged(problem)
+
+    def _apply(self, event) -> None:
+        for key, value in event.set.items():
+            fmu, var = _split(key)
+            self.wiring.participants[fmu].inst.set_value(var, value)
+        for n in event.enable:
+            self.wiring.by_name[n].on = True
+        for n in event.disable:
+            self.wiring.by_name[n].on = False
+
+    def run(self) -> None:
+        sc, w = self.scenario, self.wiring
+        h, N, B = sc.step, sc.steps, self.rows
+        events = list(sc.events)
+        event_steps = [int(math.floor(ev.time / h + 1e-9)) for ev in events]
+        ev_i = 0
+        jacobi = sc.algorithm == "jacobi"
+        plans = [(p, p.inst, p.connections, len(p.out_port.names), len(p.out_port.names) + len(p.inj_port.names),
+                  len(p.inj_port.names) > 0, p.sampled, p.buffer, p.inj_port, p.conn_port, p.out_port)
+                 for p in w.order]
+        injections = w.injections
+        progress = self.progress
+        for k in range(N):
+            t = k * h
+            row = self.row
+            while ev_i < len(events) and event_steps[ev_i] <= k:
+                self._apply(events[ev_i])
+                ev_i += 1
+            for j in injections:
+                if j.on:
+                    v = j.values[k]
+                    if j.sources:
+                        current = {ref: vals[si] for ref, vals, si in j.sources}
+                        if j.state_terms:
+                            v += state_value(j.state_terms, current, t)
+                        if j.operator is not None:
+                            v += j.operator.torque(t, current[j.operator.source])
+                    r = j.rates[k]
+                else:
+                    v = r = 0.0
+                j.target[j.index] = v
+                j.buffer[row, 0] = v
+                if j.rate_target is not None:
+                    j.rate_target[j.rate_index] = r
+                    j.buffer[row, 1] = r
+            for _p, inst, _conn, nout, nlog, pre, sampled, buf, inj_port, _cp, out_port in plans:
+                if pre:  # injected inputs first, so a feedthrough output shows their value at t_k
+                    inst.write(inj_port)
+                    inst.read(out_port)
+                    buf[row, nout:nlog] = inj_port.values
+                if not sampled:  # a plant's outputs at t_k, before it steps
+                    buf[row, :nout] = out_port.values
+            if jacobi:
+                for _p, _inst, conn, *_rest, conn_port, _op in plans:
+                    vals = conn_port.values
+                    for i, src_vals, si, gain, noise in conn:
+                        vals[i] = src_vals[si] * gain + noise[k]
+            for _p, inst, conn, nout, nlog, pre, sampled, buf, _ip, conn_port, out_port in plans:
+                vals = conn_port.values
+                if not jacobi:
+                    for i, src_vals, si, gain, noise in conn:
+                        vals[i] = src_vals[si] * gain + noise[k]
+                inst.exchange(conn_port, out_port, t, h, read=sampled or not pre)
+                if sampled:
+                    buf[row, :nout] = out_port.values
+                if conn:
+                    buf[row, nlog:] = vals
+            self.row = row + 1
+            self.done = k + 1
+            if self.row == B:
+                self.flush()
+                if progress:
+                    progress(self.done / N)
+        self.flush()
 
 
 def run(scenario: Scenario, out_dir: str | Path, fmu_dir: str | Path = "fmus", progress=None,
@@ -81,245 +321,46 @@ def run(scenario: Scenario, out_dir: str | Path, fmu_dir: str | Path = "fmus", p
     if backend not in ("fmu", "local"):
         raise ArmcosimError(f"backend = {backend!r}: allowed values are 'fmu' and 'local'")
     seed = scenario.seed if seed is None else seed
-    out_dir = Path(out_dir)
+    out_dir, fmu_dir = Path(out_dir), Path(fmu_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
-    fmu_dir = Path(fmu_dir)
     if backend == "fmu":
         build_all(fmu_dir, only_stale=True, progress=lambda s: None)
     models = {s.model: fmu_path(fmu_dir, s) for s in FMUS}
     log_path = out_dir / (log_name or f"{scenario.name}.mcap")
-    h, N = scenario.step, scenario.steps
-    rng = np.random.default_rng(seed)
-    overrides: dict[str, dict] = {}
-    for key, value in (parameters or {}).items():
-        fmu, var = key.split(".", 1)
-        if fmu not in scenario.fmus:
-            raise ArmcosimError(f"parameter override {key!r}: no FMU named {fmu!r}")
-        overrides.setdefault(fmu, {})[var] = value
-
-    # designs and parameters, before any FMU is loaded (a bad design fails here)
-    starts, designs = {}, {}
-    for name, entry in scenario.fmus.items():
-        params = dict(entry.parameters)
-        if entry.model == "ArmController":
-            gains, design = controller_parameters(entry, scenario.path.parent)
-            params = {**gains, **params}
-            designs[name] = design
-        params.update(overrides.get(name, {}))
-        starts[name] = params
-
-    writer = McapLogWriter(log_path)
-    writer.add_metadata("run", {"scenario": scenario.name, "seed": seed, "step": h, "duration": scenario.duration,
-                                "algorithm": scenario.algorithm, "armcosim": __version__,
-                                "python": platform.python_version(), "numpy": np.__version__,
-                                "parameters": json.dumps(parameters or {})})
-    writer.add_attachment("scenario.toml", scenario.text.encode(), "application/toml")
-    for name, design in designs.items():
-        writer.add_attachment(f"design_{name}.json", json.dumps(design, indent=1).encode(), "application/json")
-
+    starts, designs = _start_values(scenario, parameters)
+    writer = _open_log(log_path, scenario, seed, parameters, designs)
     participants: dict[str, _Participant] = {}
+    stepper = None
+    completed, diagnosis, loop_seconds = False, None, math.nan
     t_wall = time.perf_counter()
-    loop_seconds = math.nan
-    completed, diagnosis, k = False, None, 0
     try:
         for name in scenario.order:
             entry = scenario.fmus[name]
             inst = FmuInstance(models[entry.model], name) if backend == "fmu" else LocalInstance(entry.model, name)
-            inst.set_start(starts[name])
             participants[name] = _Participant(name, inst, entry.model == "ArmController")
-        # inputs of each FMU: connections and injections
-        inputs: dict[str, list[tuple[str, tuple]]] = {n: [] for n in participants}
-        for c in scenario.connections:
-            src, src_var = c.source.split(".")
-            dst, dst_var = c.target.split(".")
-            noise = (rng.standard_normal(N) * math.sqrt(c.noise_psd / h)) if c.noise_psd > 0 else None
-            inputs[dst].append((dst_var, ("conn", src, src_var, c.gain, noise)))
-        t_grid = np.arange(N) * h
-        injected = {}
-        for inj in scenario.injections:
-            value, rate = table(inj.terms, t_grid, rng, h)
-            state_terms = [t for t in inj.terms if t.depends_on]
-            operator = Operator(inj.operator, h, rng) if inj.operator else None
-            injected[inj.name] = {"value": value, "rate": rate, "state": state_terms, "on": inj.enabled,
-                                  "operator": operator, "current": 0.0, "current_rate": 0.0}
-            dst, dst_var = inj.target.split(".")
-            inputs[dst].append((dst_var, ("inj", inj.name, "value")))
-            if inj.rate_target:
-                rdst, rvar = inj.rate_target.split(".")
-                inputs[rdst].append((rvar, ("inj", inj.name, "rate")))
-        for name, p in participants.items():
-            names = [v for v, _ in inputs[name]]
-            if len(set(names)) != len(names):
-                raise ArmcosimError(f"{scenario.path}: an input of {name} is driven twice ({names})")
-            # injected inputs are known at t_k before anything steps; connected ones follow the sweep
-            injected_in = [(v, s) for v, s in inputs[name] if s[0] == "inj"]
-            connected_in = [(v, s) for v, s in inputs[name] if s[0] == "conn"]
-            p.inj_port = p.inst.port([v for v, _ in injected_in])
-            p.conn_port = p.inst.port([v for v, _ in connected_in])
-            p.sources = [s for _, s in injected_in + connected_in]
-            p.in_names = [v for v, _ in injected_in + connected_in]
-            p.out_port = p.inst.port(p.inst.real_outputs())
+            inst.set_start(starts[name])
+        wiring = _Wiring(scenario, participants, np.random.default_rng(seed), writer, flush_steps)
         for p in participants.values():
             p.inst.initialise(0.0, scenario.duration)
             p.inst.read(p.out_port)
-        # logging buffers
-        B = flush_steps
-        buffers = {}
-        for name, p in participants.items():
-            fields = p.out_port.names + [n if n not in p.out_port.names else f"in_{n}" for n in p.in_names]
-            writer.add_channel(f"/{name}", fields, f"armcosim/{scenario.fmus[name].model}")
-            buffers[name] = np.zeros((B, len(fields)))
-        for inj in scenario.injections:
-            fields = ["value", "rate"] if inj.rate_target else ["value"]
-            writer.add_channel(f"/{inj.name}", fields, "armcosim/Injection")
-            buffers[inj.name] = np.zeros((B, len(fields)))
-        order = [participants[n] for n in scenario.order]
-        outputs_index = {(n, v): i for n, p in participants.items() for i, v in enumerate(p.out_port.names)}
-        state_refs = sorted({t.depends_on for d in injected.values() for t in d["state"]}
-                            | {d["operator"].source for d in injected.values() if d["operator"]})
-        for ref in state_refs:
-            if tuple(ref.split(".")) not in outputs_index:
-                raise ArmcosimError(f"{scenario.path}: {ref!r} is not a Real output")
-        # each participant: its connections (source values, index, gain, noise) and its log slices
-        plans = []
-        for p in order:
-            conn = []
-            for i, src in enumerate(p.sources[len(p.inj_port.names):]):
-                _, sname, svar, gain, noise = src
-                noise_list = noise.tolist() if noise is not None else [0.0] * N
-                conn.append((i, participants[sname].out_port.values, outputs_index[(sname, svar)], gain, noise_list))
-            nout, ninj = len(p.out_port.names), len(p.inj_port.names)
-            plans.append((p, p.inst, conn, nout, nout + ninj, ninj > 0, p.sampled, buffers[p.name]))
-        # each injected signal: where its value (and slope) goes, and how it is computed at step k
-        inj_plans = []
-        for inj in scenario.injections:
-            d = injected[inj.name]
-            tgt = participants[inj.target.split(".")[0]]
-            tgt_i = tgt.inj_port.names.index(inj.target.split(".")[1])
-            rate_tgt = rate_i = None
-            if inj.rate_target:
-                rate_tgt = participants[inj.rate_target.split(".")[0]].inj_port.values
-                rate_i = participants[inj.rate_target.split(".")[0]].inj_port.names.index(inj.rate_target.split(".")[1])
-            src = [(ref, participants[ref.split(".")[0]].out_port.values, outputs_index[tuple(ref.split("."))])
-                   for ref in state_refs]
-            dynamic = bool(d["state"]) or d["operator"] is not None
-            inj_plans.append((d, src, dynamic, buffers[inj.name], tgt.inj_port.values, tgt_i, rate_tgt, rate_i,
-                              d["value"].tolist(), d["rate"].tolist()))
-        events = list(scenario.events)
-        ev_i = 0
-        jacobi = scenario.algorithm == "jacobi"
-        row = done = 0
-
-        def flush(rows: int) -> None:
-            if rows:
-                first = done - rows
-                t_ns = np.round(np.arange(first, first + rows) * h * 1e9).astype(np.uint64)
-                writer.write_block(t_ns, {f"/{n}": b[:rows] for n, b in buffers.items()})
-
-        # a plant angle beyond the scenario's theta_bound, or any plant output beyond DIVERGENCE_LIMIT
-        theta_bound = float(scenario.checks.get("theta_bound", DIVERGENCE_LIMIT))
-        limits = {p.name: np.array([min(theta_bound, DIVERGENCE_LIMIT) if n.startswith("theta") else DIVERGENCE_LIMIT
-                                    for n in p.out_port.names]) for p in order if not p.sampled}
-
-        def divergence(rows: int) -> str | None:
-            for p in order:
-                if p.sampled:
-                    continue
-                block = buffers[p.name][:rows, :len(p.out_port.names)]
-                bad = ~np.isfinite(block) | (np.abs(block) > limits[p.name])
-                if bad.any():
-                    r, c = np.argwhere(bad)[0]
-                    t_bad = (k - rows + 1 + r) * h
-                    return (f"t = {t_bad:.3f} s: {p.name}.{p.out_port.names[c]} = {block[r, c]:.4g} "
-                            f"(diverged: beyond ±{limits[p.name][c]:g} or not finite)")
-            return None
-
+        stepper = _Stepper(scenario, wiring, writer, flush_steps, progress)
         t_loop = time.perf_counter()
-        event_steps = [int(math.floor(ev.time / h + 1e-9)) for ev in events]
-        for k in range(N):
-            t = k * h
-            while ev_i < len(events) and event_steps[ev_i] <= k:
-                ev = events[ev_i]
-                for key, value in ev.set.items():
-                    fname, var = key.split(".")
-                    participants[fname].inst.set_value(var, value)
-                for n in ev.enable:
-                    injected[n]["on"] = True
-                for n in ev.disable:
-                    injected[n]["on"] = False
-                ev_i += 1
-            for d, src, dynamic, buf, tgt, ti, rtgt, ri, values, rates in inj_plans:
-                if d["on"]:
-                    v = values[k]
-                    if dynamic:
-                        current = {ref: vals[si] for ref, vals, si in src}
-                        if d["state"]:
-                            v += state_value(d["state"], current, t)
-                        if d["operator"] is not None:
-                            v += d["operator"].torque(t, current[d["operator"].source])
-                    r = rates[k]
-                else:
-                    v = r = 0.0
-                tgt[ti] = v
-                buf[row, 0] = v
-                if rtgt is not None:
-                    rtgt[ri] = r
-                    buf[row, 1] = r
-            for p, inst, _conn, nout, nlog, pre, sampled, buf in plans:
-                if pre:  # injected inputs first, so a feedthrough output shows their value at t_k
-                    inst.write(p.inj_port)
-                    inst.read(p.out_port)
-                    buf[row, nout:nlog] = p.inj_port.values
-                if not sampled:  # a plant's outputs at t_k, before it steps
-                    buf[row, :nout] = p.out_port.values
-            if jacobi:
-                for p, _inst, conn, *_ in plans:
-                    vals = p.conn_port.values
-                    for i, src_vals, si, gain, noise in conn:
-                        vals[i] = src_vals[si] * gain + noise[k]
-            for p, inst, conn, nout, nlog, pre, sampled, buf in plans:
-                vals = p.conn_port.values
-                if not jacobi:
-                    for i, src_vals, si, gain, noise in conn:
-                        vals[i] = src_vals[si] * gain + noise[k]
-                inst.exchange(p.conn_port, p.out_port, t, h, read=sampled or not pre)
-                if sampled:
-                    buf[row, :nout] = p.out_port.values
-                if conn:
-                    buf[row, nlog:] = vals
-            row += 1
-            done = k + 1
-            if row == B:
-                problem = divergence(row)
-                flush(row)
-                row = 0
-                if problem:
-                    raise _Diverged(problem)
-                if progress:
-                    progress((k + 1) / N)
-        problem = divergence(row) if row else None
-        flush(row)
-        row = 0
-        if problem:
-            raise _Diverged(problem)
-        completed = True
-        k = N
+        stepper.run()
         loop_seconds = time.perf_counter() - t_loop
-    except (_Diverged, FmuCallError) as exc:
-        diagnosis = str(exc)
-        flush(row) if "flush" in locals() else None
-    except KeyboardInterrupt:
-        diagnosis = f"interrupted at t = {k * h:.3f} s"
-        flush(row) if "flush" in locals() else None
+        completed = True
+    except (Diverged, FmuCallError, KeyboardInterrupt) as exc:
+        diagnosis = str(exc) if not isinstance(exc, KeyboardInterrupt) else "interrupted"
+        if stepper is not None:
+            try:
+                stepper.flush()  # keep every completed step
+            except Diverged as first:
+                diagnosis = str(first)
     finally:
+        done = stepper.done if stepper is not None else 0
         wall = time.perf_counter() - t_wall
-        writer.add_metadata("result", {"completed": str(completed).lower(), "steps": str(k + (0 if completed else 1)),
+        writer.add_metadata("result", {"completed": str(completed).lower(), "steps": str(done),
                                        "diagnosis": diagnosis or "", "wall_seconds": f"{wall:.3f}"})
         writer.close()
         for p in participants.values():
             p.inst.close()
-    return RunResult(log_path, k, completed, diagnosis, wall, k * h, designs, loop_seconds)
-
-
-class _Diverged(RuntimeError):
-    pass
+    return RunResult(log_path, done, completed, diagnosis, wall, done * scenario.step, designs, loop_seconds)
