@@ -83,6 +83,29 @@ class ArmPlant(GuardedSlave):
         ):
             self.add_real(name, unit, OUT, desc, getter=get)
         self._input_keys = {v.value_reference: v.name for v in self.vars.values() if v.name in self.inp}
+        order = ("theta", "omega", "theta_meas", "tau_meas", "u_applied")
+        self._output_index = {v.value_reference: order.index(v.name) for v in self.vars.values() if v.name in order}
+        self._fast_get: dict = {}
+
+    def _outputs(self) -> tuple:
+        """All outputs at once, in the order of ``_output_index``."""
+        arm = self.arm
+        return (arm.theta, arm.omega, quantise(arm.theta, self.encoder_resolution),
+                self.inp["tau"] + self.tau_offset, arm.applied)
+
+    def get_real(self, vrs):
+        """Outputs in one call on the hot path (one function instead of a getter each)."""
+        if self.arm is None:
+            return super().get_real(vrs)
+        key = tuple(vrs)
+        idx = self._fast_get.get(key)
+        if idx is None:
+            idx = [self._output_index.get(vr) for vr in vrs]
+            if None in idx:
+                return super().get_real(vrs)
+            self._fast_get[key] = idx
+        values = self._outputs()
+        return [values[i] for i in idx]
 
     def set_real(self, vrs, values):
         """Inputs go straight into ``self.inp``; anything else through the checked setters."""
