@@ -191,3 +191,19 @@ def test_a_design_json_sets_the_controller_gains(fmu_dir, tmp_path):
     c.exchange(inp, out, 0.0, 1e-3)
     assert out.values[1] == pytest.approx(K3 * 2.0, rel=1e-12) and K3 == pytest.approx(5.404, abs=1e-3)
     c.close()
+
+
+def test_fmpy_simulate_fmu_drives_the_plant_fmu_alone(fmu_dir):
+    """A tool other than our master: fmpy's own simulate_fmu with an input table."""
+    import control as ct
+    from fmpy import simulate_fmu
+
+    t = np.array([0.0, 6.0])
+    signals = np.array(list(zip(t, [3.0, 3.0], strict=True)), dtype=[("time", np.float64), ("u", np.float64)])
+    res = simulate_fmu(str(fmu_path(fmu_dir, FMUS[1])), start_time=0.0, stop_time=5.0, step_size=1e-3,
+                       output_interval=1e-3, start_values={"linear": True}, input=signals,
+                       output=["theta", "omega"])
+    sys = ct.ss([[0, 1], [-10 / 1.2, -7.232 / 1.2]], [[0], [1 / 1.2]], [[1, 0]], 0)
+    ref = ct.forced_response(sys, res["time"], 3.0 * np.ones_like(res["time"])).outputs
+    assert np.max(np.abs(res["theta"] - ref)) < 1e-6
+    assert res["theta"][-1] == pytest.approx(0.3, rel=0.01)  # θ(∞) = u / k
