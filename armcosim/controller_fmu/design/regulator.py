@@ -131,7 +131,8 @@ def _basis_system(plant, weights, K1, L, Al, Bl) -> tuple[ct.StateSpace, int]:
     return ct.ss(Abig, Bbig, np.vstack(rows), np.zeros((p * (n + 1), 3))), p
 
 
-def _youla_problem(plant, weights, K1, L, n, a, grid):
+def _youla_problem(plant, weights, K1, L, n, a):
+    """The basis system, the Laguerre chain, and μ2² = c0 + 2 bᵀq + ‖R q‖² as (c0, b, R)."""
     Al, Bl = laguerre(n, a)
     S, p = _basis_system(plant, weights, K1, L, Al, Bl)
     P = solve_continuous_lyapunov(S.A, -S.B[:, :2] @ S.B[:, :2].T)
@@ -140,25 +141,22 @@ def _youla_problem(plant, weights, K1, L, n, a, grid):
     c0, b, M = blocks[0, 0], blocks[0, 1:], blocks[1:, 1:]
     w, V = np.linalg.eigh((M + M.T) / 2)
     R = (V * np.sqrt(np.clip(w, 0, None))).T  # qᵀMq = ‖R q‖²
-    return S, p, Al, Bl, (c0, b, M, R), grid
+    return S, p, Al, Bl, (c0, b, R)
 
 
 def _solve_youla(S, p, n, quad, grid, gamma2, minimise_gamma=False):
-    c0, b, M, R = quad
+    """min μ2² s.t. σ(T_z1w1(jω_i)) ≤ γ2 on the grid (or min γ): second-order cones in q."""
+    c0, b, R = quad
     F = freqresp(ct.ss(S.A, S.B[:, 2:], S.C, S.D[:, 2:]), grid)[:, :, 0]  # (K, p(n+1))
     T0 = F[:, :p]
     Gk = F[:, p:].reshape(len(grid), n, p).transpose(0, 2, 1)  # (K, p, n)
     q = cp.Variable(n)
-    re = np.real(T0)[:, :, None], np.real(Gk)
-    im = np.imag(T0)[:, :, None], np.imag(Gk)
     t = cp.Variable() if minimise_gamma else gamma2
-    cons = []
     Gstack = np.concatenate([np.real(Gk), np.imag(Gk)], axis=1)  # (K, 2p, n)
     Tstack = np.concatenate([np.real(T0), np.imag(T0)], axis=1)  # (K, 2p)
     K = len(grid)
     expr = cp.reshape(Gstack.reshape(K * 2 * p, n) @ q, (K, 2 * p), order="C") + Tstack
-    cons.append(cp.norm(expr, 2, axis=1) <= t)
-    del re, im
+    cons = [cp.norm(expr, 2, axis=1) <= t]
     obj = cp.Minimize(t) if minimise_gamma else cp.Minimize(cp.sum_squares(R @ q) + 2 * b @ q + c0)
     prob = cp.Problem(obj, cons)
     try:
@@ -177,9 +175,10 @@ def _grid(plant, K1, L):
 
 
 def smallest_gamma2(plant, weights, K1, L, n: int = 12, a: float = 100.0) -> float:
-    """Lower estimate of the smallest achievable ‖T_z1w1‖∞ over Laguerre-Q of order n."""
+    """An achievable ‖T_z1w1‖∞ close to the smallest one: the certified norm of the Q (n Laguerre
+    terms) that minimises the peak on the grid."""
     grid = _grid(plant, K1, L)
-    S, p, Al, Bl, quad, grid = _youla_problem(plant, weights, K1, L, n, a, grid)
+    S, p, Al, Bl, quad = _youla_problem(plant, weights, K1, L, n, a)
     q = _solve_youla(S, p, n, quad, grid, None, minimise_gamma=True)
     if q is None:
         return float("nan")
@@ -193,7 +192,7 @@ def youla_regulator(
     """Convex mixed H2/H∞ design over Q = Σ qᵢ φᵢ (Laguerre, pole a, n terms)."""
     t0 = time.perf_counter()
     grid = _grid(plant, K1, L)
-    S, p, Al, Bl, quad, grid = _youla_problem(plant, weights, K1, L, n, a, grid)
+    S, p, Al, Bl, quad = _youla_problem(plant, weights, K1, L, n, a)
     target = gamma2 * (1 - margin)
     for _ in range(max_rounds):
         q = _solve_youla(S, p, n, quad, grid, target)
@@ -240,6 +239,7 @@ def _params_to_ss(theta: np.ndarray, nf: int) -> tuple[np.ndarray, np.ndarray, n
 
 
 def _ss_to_params(Af, Bf, Cf, nf: int) -> np.ndarray:
+    """Inverse of :func:`_params_to_ss` for a stable Q: pair the poles into quadratics."""
     tf = ct.ss2tf(ct.ss(Af, Bf, Cf, 0))
     num = np.asarray(tf.num[0][0], dtype=float)
     den = np.asarray(tf.den[0][0], dtype=float)
@@ -248,14 +248,12 @@ def _ss_to_params(Af, Bf, Cf, nf: int) -> np.ndarray:
     poles = np.roots(den)
     poles = poles[np.argsort(-np.abs(poles.imag))]
     theta = []
-    used = np.zeros(poles.size, bool)
     reals = [p for p in poles if abs(p.imag) < 1e-9]
     cplx = [p for p in poles if p.imag > 1e-9]
     pairs = [(p, np.conj(p)) for p in cplx]
     reals = sorted(reals, key=lambda r: r.real)
     while len(pairs) < nf // 2 and len(reals) >= 2:
         pairs.append((reals.pop(0), reals.pop(0)))
-    del used
     for p1, p2 in pairs:
         s, pr = -(p1 + p2).real, (p1 * p2).real
         theta += [np.log(max(s, 1e-3)), np.log(max(pr, 1e-3))]
