@@ -201,3 +201,22 @@ def test_stale_fmus_are_rebuilt(fmu_dir, tmp_path):
     (local / "ArmPlant.fmu").unlink()
     result = master.run(write(tmp_path, duration=0.1), tmp_path, local)
     assert result.completed and (local / "ArmPlant.fmu").exists()
+
+
+def test_the_official_mcap_reader_reads_the_log_with_its_index(fig10):
+    from mcap.reader import make_reader
+
+    result, log = fig10
+    with open(result.log_path, "rb") as fh:
+        reader = make_reader(fh)
+        summary = reader.get_summary()
+        assert summary.statistics.message_count == 40000 * len(log.topics)
+        schemas = {s.id: s for s in summary.schemas.values()}
+        for schema, channel, message in reader.iter_messages(topics=["/controller"], log_time_order=True):
+            assert schema.encoding == "ros2msg" and channel.message_encoding == "cdr"
+            fields = [line.split()[1] for line in schema.data.decode().splitlines()]
+            values = np.frombuffer(message.data[4:], dtype="<f8")
+            assert message.log_time == 0 and fields[0] == "u"
+            assert values[0] == log.signal("controller.u")[0]
+            break
+        assert len(schemas) == len(log.topics)
