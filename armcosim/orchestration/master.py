@@ -41,7 +41,7 @@ from .human import Operator
 from .local_instance import LocalInstance
 from .mcaplog import McapLogWriter
 from .scenario import Scenario
-from .signals import state_value, table
+from .signals import state_terms, table
 
 DIVERGENCE_LIMIT = 1e4  # |value| of any plant output beyond which the run is declared divergent
 
@@ -87,15 +87,17 @@ class _Injection:
     name: str
     values: list
     rates: list
-    state_terms: list
+    state_terms: list  # (StateTerm, values array, index) per term that reads a plant output
     operator: Operator | None
     on: bool
     target: np.ndarray  # the injected-input values array of the driven FMU
     index: int
     rate_target: np.ndarray | None
     rate_index: int
-    sources: list  # (ref, values array, index) of every output a state term or operator reads
+    operator_source: tuple | None  # (values array, index) of the output the operator sees
     buffer: np.ndarray | None = None
+    logged: list = field(default_factory=list)  # values of the steps not yet flushed (appending is cheap)
+    logged_rates: list = field(default_factory=list)
 
 
 def _split(ref: str) -> tuple[str, str]:
@@ -175,22 +177,25 @@ class _Wiring:
             p.buffer = np.zeros((rows, len(fields)))
         self.injections = []
         for inj in scenario.injections:
-            state_terms = [t for t in inj.terms if t.depends_on]
+            terms = state_terms(inj.terms)
             operator = Operator(inj.operator, h, rng) if inj.operator else None
-            refs = sorted({t.depends_on for t in state_terms} | ({operator.source} if operator else set()))
+            refs = sorted({t.source for t in terms} | ({operator.source} if operator else set()))
             for ref in refs:
                 if _split(ref) not in self.index:
                     raise ArmcosimError(f"{scenario.path}: {ref!r} is not a Real output")
+
+            def reading(ref):
+                return participants[_split(ref)[0]].out_port.values, self.index[_split(ref)]
+
             tgt = participants[_split(inj.target)[0]]
             rate_tgt, rate_index = None, -1
             if inj.rate_target:
                 rp = participants[_split(inj.rate_target)[0]]
                 rate_tgt, rate_index = rp.inj_port.values, rp.inj_port.names.index(_split(inj.rate_target)[1])
             value, rate = tables[inj.name]
-            j = _Injection(inj.name, value.tolist(), rate.tolist(), state_terms, operator, inj.enabled,
-                           tgt.inj_port.values, tgt.inj_port.names.index(_split(inj.target)[1]), rate_tgt,
-                           rate_index, [(ref, participants[_split(ref)[0]].out_port.values, self.index[_split(ref)])
-                                        for ref in refs])
+            j = _Injection(inj.name, value.tolist(), rate.tolist(), [(t, *reading(t.source)) for t in terms],
+                           operator, inj.enabled, tgt.inj_port.values, tgt.inj_port.names.index(_split(inj.target)[1]),
+                           rate_tgt, rate_index, reading(operator.source) if operator else None)
             fields = ["value", "rate"] if inj.rate_target else ["value"]
             writer.add_channel(f"/{inj.name}", fields, "armcosim/Injection")
             j.buffer = np.zeros((rows, len(fields)))
@@ -227,6 +232,13 @@ class _Stepper:
 
     def flush(self) -> None:
         rows, h = self.row, self.scenario.step
+        for j in self.wiring.injections:
+            if rows:
+                j.buffer[:rows, 0] = j.logged[:rows]
+                if j.rate_target is not None:
+                    j.buffer[:rows, 1] = j.logged_rates[:rows]
+            j.logged.clear()
+            j.logged_rates.clear()
         if rows:
             first = self.done - rows
             t_ns = np.round(np.arange(first, first + rows) * h * 1e9).astype(np.uint64)
@@ -255,7 +267,8 @@ class _Stepper:
         plans = [(p, p.inst, p.connections, len(p.out_port.names), len(p.out_port.names) + len(p.inj_port.names),
                   len(p.inj_port.names) > 0, p.sampled, p.buffer, p.inj_port, p.conn_port, p.out_port)
                  for p in w.order]
-        injections = w.injections
+        injections = [(j, j.values, j.rates, j.target, j.index, j.rate_target, j.rate_index, j.logged.append,
+                       j.logged_rates.append) for j in w.injections]
         progress = self.progress
         for k in range(N):
             t = k * h
@@ -263,23 +276,22 @@ class _Stepper:
             while ev_i < len(events) and event_steps[ev_i] <= k:
                 self._apply(events[ev_i])
                 ev_i += 1
-            for j in injections:
+            for j, values, rates, target, index, rate_target, rate_index, log, log_rate in injections:
                 if j.on:
-                    v = j.values[k]
-                    if j.sources:
-                        current = {ref: vals[si] for ref, vals, si in j.sources}
-                        if j.state_terms:
-                            v += state_value(j.state_terms, current, t)
-                        if j.operator is not None:
-                            v += j.operator.torque(t, current[j.operator.source])
-                    r = j.rates[k]
+                    v = values[k]
+                    for term, vals, si in j.state_terms:
+                        v += term.value(vals[si], t)
+                    if j.operator is not None:
+                        vals, si = j.operator_source
+                        v += j.operator.torque(t, vals[si])
+                    r = rates[k]
                 else:
                     v = r = 0.0
-                j.target[j.index] = v
-                j.buffer[row, 0] = v
-                if j.rate_target is not None:
-                    j.rate_target[j.rate_index] = r
-                    j.buffer[row, 1] = r
+                target[index] = v
+                log(v)
+                if rate_target is not None:
+                    rate_target[rate_index] = r
+                    log_rate(r)
             for _p, inst, _conn, nout, nlog, pre, sampled, buf, inj_port, _cp, out_port in plans:
                 if pre:  # injected inputs first, so a feedthrough output shows their value at t_k
                     inst.write(inj_port)

@@ -160,11 +160,22 @@ def table(terms: list[Term], t: np.ndarray, rng: np.random.Generator, step: floa
     return value, rate
 
 
-def state_value(terms: list[Term], outputs: dict[str, float], t: float) -> float:
-    total = 0.0
-    for term in terms:
-        s = term.spec
-        if term.kind in STATE_KINDS and float(s.get("start", 0.0)) <= t < float(s.get("stop", math.inf)):
-            x = outputs[s["of"]]
-            total += s["amplitude"] * (math.sin(x) if term.kind == "sin_of" else x)
-    return total
+@dataclass(frozen=True)
+class StateTerm:
+    """A term that reads a plant output each step: amplitude · sin(x) or amplitude · x."""
+
+    amplitude: float
+    sine: bool
+    start: float
+    stop: float
+    source: str
+
+    def value(self, x: float, t: float) -> float:
+        if not self.start <= t < self.stop:
+            return 0.0
+        return self.amplitude * (math.sin(x) if self.sine else x)
+
+
+def state_terms(terms: list[Term]) -> list[StateTerm]:
+    return [StateTerm(float(t.spec["amplitude"]), t.kind == "sin_of", float(t.spec.get("start", 0.0)),
+                      float(t.spec.get("stop", math.inf)), t.spec["of"]) for t in terms if t.kind in STATE_KINDS]
