@@ -52,8 +52,6 @@ def _design(args) -> int:
     for note in d["notes"]:
         print(f"  note: {note}")
     if args.plots:
-        from .controller_fmu.design.loops import Gains  # noqa: F401
-
         files = write_plots(frequency_data(plant, Weights(), desired, gains_from_json(d)), Path(args.plots))
         print("  plots: " + ", ".join(str(f) for f in files))
     if args.output:

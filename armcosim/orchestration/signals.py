@@ -114,11 +114,11 @@ def table(terms: list[Term], t: np.ndarray, rng: np.random.Generator, step: floa
     """Values and time derivatives of the time-only terms at the sample times t."""
     value = np.zeros_like(t)
     rate = np.zeros_like(t)
-    start = lambda s: float(s.get("start", 0.0))  # noqa: E731
     for term in terms:
         s = term.spec
-        on = (t >= start(s)) & (t < float(s.get("stop", math.inf)))
-        tt = t - start(s)
+        t0 = float(s.get("start", 0.0))
+        on = (t >= t0) & (t < float(s.get("stop", math.inf)))
+        tt = t - t0
         if term.kind == "constant":
             v, r = np.full_like(t, s["value"]), np.zeros_like(t)
         elif term.kind == "sine":
@@ -126,7 +126,7 @@ def table(terms: list[Term], t: np.ndarray, rng: np.random.Generator, step: floa
             v, r = a * np.sin(w * tt + ph) + float(s.get("offset", 0.0)), a * w * np.cos(w * tt + ph)
         elif term.kind == "chirp":
             a, f0, f1 = s["amplitude"], s["f0"], s["f1"]
-            dur = float(s.get("duration", t[-1] - start(s) if t.size else 1.0))
+            dur = float(s.get("duration", t[-1] - t0 if t.size else 1.0))
             beta = (f1 - f0) / max(dur, 1e-12)
             ttc = np.clip(tt, 0, dur)
             phase = 2 * math.pi * (f0 * ttc + 0.5 * beta * ttc**2)

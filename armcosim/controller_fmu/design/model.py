@@ -71,7 +71,7 @@ class Weights:
     D13: list = field(default_factory=lambda: [[0.0], [0.0], [1.0]])
 
     def validate(self) -> Weights:
-        self.b0  # noqa: B018 -- the properties check shape and finiteness
+        _ = self.b0, self.c11  # the properties check shape and finiteness
         if float((self.d13.T @ self.d13)[0, 0]) <= 0:
             raise ArmcosimError("D13 must be nonzero (D13ᵀD13 > 0): the LQR needs a penalty on u")
         if float((self.d30 @ self.d30.T)[0, 0]) <= 0:

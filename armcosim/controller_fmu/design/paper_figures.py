@@ -29,6 +29,10 @@ def _designs() -> dict:
     return out
 
 
+def fmt(v) -> str:
+    return "[" + " ".join(f"{x:.4f}" for x in np.ravel(v)) + "]"
+
+
 def write_paper_figures(folder: Path) -> tuple[list[Path], list[list[str]]]:
     import matplotlib
 
@@ -107,7 +111,6 @@ def write_paper_figures(folder: Path) -> tuple[list[Path], list[list[str]]]:
     plt.close(fig)
 
     c1, c2 = designs["case 1 (0.2 m, 0.2 b, 0.2 k)"], designs["case 2 (0.1 m, 0.5 b, 0.5 k)"]
-    fmt = lambda v: "[" + " ".join(f"{x:.4f}" for x in np.ravel(v)) + "]"  # noqa: E731
     rows = [["quantity", "armcosim", "paper", "note"],
             ["μ1", f"{c1['pac']['mu1']:.4f}", "0.0148", "published K1, L"],
             ["K2, K3 PAC case 1", f"{fmt(c1['pac']['K2'])}, {c1['pac']['K3']:.4f}", "[966.6743 42.4026], 4.0000", ""],
