@@ -87,11 +87,9 @@ def identify(log: RunLog, settle: float | None = None) -> dict:
 
 
 def bode_figure(data: dict, path: Path, title: str) -> Path:
-    import matplotlib
+    from ..plotting import pyplot, save
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
+    plt = pyplot()
     f = data["frequency_hz"]
     fig, (a1, a2) = plt.subplots(2, 1, sharex=True, figsize=(7, 6))
     a1.semilogx(f, 20 * np.log10(np.abs(data["identified"])), "ro", label="identified from the log")
@@ -105,11 +103,6 @@ def bode_figure(data: dict, path: Path, title: str) -> Path:
     a2.set_ylabel("phase (deg)")
     a2.set_xlabel("frequency (Hz)")
     a1.legend()
-    for a in (a1, a2):
-        a.grid(True, which="both", alpha=0.3)
     if "gap_db" in data:
         a1.set_title(f"{title}\nmax gap to Z̄2: {np.max(np.abs(data['gap_db'])):.3f} dB")
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return save(fig, path, (a1, a2))

@@ -13,23 +13,15 @@ from pathlib import Path
 
 import numpy as np
 
+from ..plotting import pyplot, save
 from .mcaplog import RunLog, read_log
 from .metrics import error_signal, phase_stats, phases, scenario_tables
 
 SHADES = ["#f2f2f2", "#e0ecf8", "#fbeee0", "#e6f4e6", "#f4e6f4", "#eeeeee"]
 
 
-def _plt():
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    return plt
-
-
 def time_figure(log: RunLog, path: Path, title: str) -> Path:
-    plt = _plt()
+    plt = pyplot()
     sc = scenario_tables(log)
     spec = sc.get("report", {})
     pairs = spec.get("angles", [["controller.theta_d", "plant.theta"]])
@@ -55,10 +47,7 @@ def time_figure(log: RunLog, path: Path, title: str) -> Path:
     for p in phases(log):
         axes[0].text(p["start"], axes[0].get_ylim()[1], " " + p["name"], fontsize=7, va="top")
     fig.suptitle(title)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return save(fig, path)
 
 
 def phase_table(log: RunLog) -> list[list[str]]:

@@ -95,11 +95,9 @@ def frequency_data(plant, weights, desired, g: Gains, omega: np.ndarray = OMEGA)
 
 def write_plots(data: dict, folder: Path, title: str = "") -> list[Path]:
     """Fig. 9- and Fig. 11-shaped PNGs plus the data as CSV."""
-    import matplotlib
+    from ...plotting import pyplot, save
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
+    plt = pyplot()
     folder.mkdir(parents=True, exist_ok=True)
     w = data["omega"] / (2 * np.pi)
     out = []
@@ -108,29 +106,20 @@ def write_plots(data: dict, folder: Path, title: str = "") -> list[Path]:
     a1.semilogx(w, data["Z2_mag_db"], "r", label=r"closed loop $\bar Z_2$")
     a1.set_ylabel("magnitude (dB)")
     a1.legend()
-    a1.grid(True, which="both", alpha=0.3)
     a2.semilogx(w, data["Z2d_phase_deg"], "k--")
     a2.semilogx(w, data["Z2_phase_deg"], "r")
     a2.axhline(90, color="grey", lw=0.8)
     a2.axhline(-90, color="grey", lw=0.8)
     a2.set_ylabel("phase (deg)")
     a2.set_xlabel("frequency (Hz)")
-    a2.grid(True, which="both", alpha=0.3)
     fig.suptitle(f"Fig. 9(a) admittance {title}")
-    fig.tight_layout()
-    out.append(folder / "fig9a_admittance.png")
-    fig.savefig(out[-1], dpi=120)
-    plt.close(fig)
+    out.append(save(fig, folder / "fig9a_admittance.png", (a1, a2), dpi=120))
     fig, ax = plt.subplots(figsize=(7, 4))
     ax.semilogx(w, data["sigma_uw2_db"], "b")
     ax.set_xlabel("frequency (Hz)")
     ax.set_ylabel(r"$\sigma(\bar T_{uw_2})$ (dB)")
-    ax.grid(True, which="both", alpha=0.3)
     ax.set_title(f"Fig. 9(b) control effort from the human torque {title}")
-    fig.tight_layout()
-    out.append(folder / "fig9b_sigma_uw2.png")
-    fig.savefig(out[-1], dpi=120)
-    plt.close(fig)
+    out.append(save(fig, folder / "fig9b_sigma_uw2.png", (ax,), dpi=120))
     fig, ax = plt.subplots(figsize=(7, 4))
     ax.semilogx(w, data["sigma_z1w1_open_db"], "k:", label="open loop (plant)")
     ax.semilogx(w, data["sigma_z1w1_nominal_db"], "g--", label="LQG + feedforward")
@@ -138,12 +127,8 @@ def write_plots(data: dict, folder: Path, title: str = "") -> list[Path]:
     ax.set_xlabel("frequency (Hz)")
     ax.set_ylabel(r"$\sigma_{max}(\bar T_{z_1w_1})$ (dB)")
     ax.legend()
-    ax.grid(True, which="both", alpha=0.3)
     ax.set_title(f"Fig. 11 disturbance to objective output {title}")
-    fig.tight_layout()
-    out.append(folder / "fig11_sigma_z1w1.png")
-    fig.savefig(out[-1], dpi=120)
-    plt.close(fig)
+    out.append(save(fig, folder / "fig11_sigma_z1w1.png", (ax,), dpi=120))
     keys = [k for k in data if k != "omega"]
     csv = folder / "frequency_data.csv"
     np.savetxt(csv, np.column_stack([data["omega"]] + [data[k] for k in keys]), delimiter=",",

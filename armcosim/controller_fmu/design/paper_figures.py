@@ -34,11 +34,9 @@ def fmt(v) -> str:
 
 
 def write_paper_figures(folder: Path) -> tuple[list[Path], list[list[str]]]:
-    import matplotlib
+    from ...plotting import pyplot, save
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
+    plt = pyplot()
     folder.mkdir(parents=True, exist_ok=True)
     plant, weights = Plant(), Weights()
     designs = _designs()
@@ -65,12 +63,7 @@ def write_paper_figures(folder: Path) -> tuple[list[Path], list[list[str]]]:
     a2.axhline(-90, color="grey", lw=0.6)
     a1.legend(fontsize=7)
     a1.set_title("Fig. 9(a): closed-loop admittance; dashed: desired")
-    for a in (a1, a2):
-        a.grid(True, which="both", alpha=0.3)
-    fig.tight_layout()
-    files.append(folder / "paper_fig9a.png")
-    fig.savefig(files[-1], dpi=110)
-    plt.close(fig)
+    files.append(save(fig, folder / "paper_fig9a.png", (a1, a2)))
 
     fig, ax = plt.subplots(figsize=(8, 4))
     label2 = "case 2 (0.1 m, 0.5 b, 0.5 k)"
@@ -82,12 +75,8 @@ def write_paper_figures(folder: Path) -> tuple[list[Path], list[list[str]]]:
     ax.set_xlabel("frequency (Hz)")
     ax.set_ylabel("σ(T̄_uw2) (dB)")
     ax.legend()
-    ax.grid(True, which="both", alpha=0.3)
     ax.set_title("Fig. 9(b): control effort from the human torque, case 2")
-    fig.tight_layout()
-    files.append(folder / "paper_fig9b.png")
-    fig.savefig(files[-1], dpi=110)
-    plt.close(fig)
+    files.append(save(fig, folder / "paper_fig9b.png", (ax,)))
 
     fig, ax = plt.subplots(figsize=(8, 4))
     d1 = designs["case 1 (0.2 m, 0.2 b, 0.2 k)"]["pac"]
@@ -103,12 +92,8 @@ def write_paper_figures(folder: Path) -> tuple[list[Path], list[list[str]]]:
     ax.set_xlabel("frequency (Hz)")
     ax.set_ylabel("σ_max(T̄_z1w1) (dB)")
     ax.legend(fontsize=8)
-    ax.grid(True, which="both", alpha=0.3)
     ax.set_title("Fig. 11: disturbance to objective output (grey: γ2 = 1.2)")
-    fig.tight_layout()
-    files.append(folder / "paper_fig11.png")
-    fig.savefig(files[-1], dpi=110)
-    plt.close(fig)
+    files.append(save(fig, folder / "paper_fig11.png", (ax,)))
 
     c1, c2 = designs["case 1 (0.2 m, 0.2 b, 0.2 k)"], designs["case 2 (0.1 m, 0.5 b, 0.5 k)"]
     rows = [["quantity", "armcosim", "paper", "note"],
