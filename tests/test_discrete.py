@@ -143,3 +143,22 @@ def test_the_eso_loop_is_linearly_unstable_with_the_load_while_the_proposed_stay
 
     assert radius("eso") > 1.0 > radius("complementary")
     assert radius("tda") < 1.0 and radius("nac") < 1.0
+
+
+def test_the_observer_is_fed_the_applied_torque_when_the_limit_is_active():
+    """With matching limits in controller and plant, saturation does not disturb the observer:
+    f stays 0 (it would not if the observer saw the unsaturated command)."""
+    residual = {}
+    for limit in (0.0, 20.0):
+        law = make_law("complementary", {"torque_limit": limit})
+        arm = Arm1Dof(ArmParams(linear=True, torque_limit=limit))
+        saturated, f_max = 0, 0.0
+        for k in range(3000):
+            tau = 15.0 * np.sin(2 * np.pi * 1.0 * k * 1e-3)  # held over each step
+            u = law.step(arm.theta, tau, True)
+            saturated += abs(u) >= limit > 0
+            f_max = max(f_max, abs(law.last["f"]))
+            arm.step(u, tau, 0.0, 1e-3)
+        residual[limit] = (saturated, f_max)
+    assert residual[20.0][0] > 100  # the limit was really active
+    assert residual[20.0][1] < 1e-9 and residual[0.0][1] < 1e-9
