@@ -16,6 +16,7 @@ T_z1w = T0 + T_z1u2 · Q · T_fw is affine in Q(s) = Cf (sI − Af)⁻¹ Bf (You
 from __future__ import annotations
 
 import time
+import warnings
 from dataclasses import dataclass
 
 import control as ct
@@ -301,7 +302,10 @@ def synthesize_regulator(
                 {"type": "ineq", "fun": lambda th, g=g: target - sigma_max(_w1_channel(loop(th)), g)},
                 {"type": "ineq", "fun": lambda th: -np.linalg.eigvals(loop(th).A).real - 1e-3},
             ]
-            res = minimize(cost, theta, method="SLSQP", constraints=cons, options={"maxiter": 200, "ftol": 1e-10})
+            with warnings.catch_warnings():  # trial points near instability warn; they are rejected anyway
+                warnings.simplefilter("ignore", RuntimeWarning)
+                res = minimize(cost, theta, method="SLSQP", constraints=cons,
+                               options={"maxiter": 200, "ftol": 1e-10})
             theta = res.x
             Af, Bf, Cf = _params_to_ss(theta * scale, nf)
             mu2, hinf = evaluate(plant, weights, K1, L, Af, Bf, Cf)
