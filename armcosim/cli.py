@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 from pathlib import Path
 
@@ -95,7 +96,7 @@ def _run(args) -> int:
                         parameters=_parse_sets(args.set), backend=args.backend)
     print(f"{result.log_path}: {result.steps} steps, {result.sim_seconds:g} s simulated in "
           f"{result.wall_seconds:.2f} s ({result.real_time_factor:.1f}x real time)")
-    if not args.no_report:
+    if not args.no_report and result.steps > 0:
         part = write_run_report(read_log(result.log_path), Path(args.output))
         print(f"{Path(args.output) / part['png']}")
         widths = [max(len(r[i]) for r in part["table"]) for i in range(len(part["table"][0]))]
@@ -248,6 +249,12 @@ def main(argv: list[str] | None = None) -> int:
     except (FileNotFoundError, PermissionError, IsADirectoryError) as exc:
         print(f"armcosim: error: {exc}", file=sys.stderr)
         return 2
+    except Exception as exc:  # a bug: say so in one line; ARMCOSIM_DEBUG=1 shows the traceback
+        if os.environ.get("ARMCOSIM_DEBUG"):
+            raise
+        print(f"armcosim: internal error: {type(exc).__name__}: {exc} (rerun with ARMCOSIM_DEBUG=1 for the "
+              "traceback and please report it)", file=sys.stderr)
+        return 3
 
 
 if __name__ == "__main__":

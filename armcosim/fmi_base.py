@@ -116,9 +116,11 @@ class GuardedSlave(Fmi2Slave):
             return
         try:
             self.initialise()
-        except Exception as exc:  # report, never raise into the host
+        except Exception as exc:
+            # logged for the host, and raised so that the call itself returns an error status
+            # (pythonfmu turns a Python exception into a non-OK status; it does not crash the host)
             self.fail(f"initialisation failed: {exc}")
-            return
+            raise RuntimeError(f"initialisation failed: {exc}") from None
         self._phase = "stepping"
 
     def do_step(self, current_time: float, step_size: float) -> bool:

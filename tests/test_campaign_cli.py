@@ -82,6 +82,23 @@ def test_cli_bad_input_is_one_line_and_exit_code_2(argv, match, capsys):
     assert len(err) == 1 and err[0].startswith("armcosim: error:") and match in err[0]
 
 
+def test_cli_refuses_a_file_that_is_not_mcap_and_an_unknown_parameter(tmp_path, fmu_dir, capsys):
+    bad = tmp_path / "bad.mcap"
+    bad.write_text("garbage")
+    assert main(["check", str(bad)]) == 2
+    assert "is not an MCAP file" in capsys.readouterr().err
+    assert main(["run", "fig10", "-o", str(tmp_path), "--fmus", str(fmu_dir), "--set", "controller.foo=1"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "has no variable 'foo'" in err[0]
+
+
+def test_cli_run_with_an_out_of_range_parameter_stops_and_names_it(tmp_path, fmu_dir, capsys):
+    assert main(["run", "fig10", "-o", str(tmp_path), "--fmus", str(fmu_dir), "--set", "controller.md=-1"]) == 1
+    err = capsys.readouterr().err
+    assert "controller" in err and "md = -1.0: must be finite and > 0" in err
+    assert (tmp_path / "fig10.mcap").is_file()
+
+
 def test_cli_run_and_check_end_to_end_with_junit(tmp_path, fmu_dir):
     path = tmp_path / "mini.toml"
     path.write_text(SCEN + "\n[checks]\nmax_error = 0.05\n")

@@ -15,6 +15,8 @@ import numpy as np
 from fmpy import extract, read_model_description
 from fmpy.fmi2 import FMU2Slave, fmi2CallbackFunctions, fmi2CallbackLoggerTYPE, fmi2Error
 
+from ..errors import ArmcosimError
+
 _EXTRACTED: dict[str, str] = {}
 
 
@@ -29,7 +31,9 @@ class FmuCallError(RuntimeError):
     """An FMU answered fmi2Error or worse; ``messages`` holds what it logged."""
 
     def __init__(self, instance: str, call: str, status: int, messages: list[str]):
-        detail = messages[-1] if messages else "no message"
+        # the FMU's own explanation, not pythonfmu's generic "Fatal py exception" that follows it
+        ours = [m for m in messages if m.startswith("[3]")]
+        detail = ours[-1] if ours else (messages[-1] if messages else "no message")
         super().__init__(f"{instance}: {call} returned status {status}: {detail}")
         self.instance, self.call, self.status, self.messages = instance, call, status, messages
 
@@ -59,12 +63,8 @@ class FmuInstance:
 
         self._callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
         self._callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
-        try:
-            from fmpy.logging import addLoggerProxy
-
-            addLoggerProxy(ctypes.byref(self._callbacks))
-        except Exception:  # the proxy only formats printf-style messages
-            pass
+        # no fmpy logger proxy: it keeps one global callback, so every instance's messages would land
+        # with the last instance created (pythonfmu passes plain strings, no printf arguments)
         self.fmu = FMU2Slave(guid=self.md.guid, unzipDirectory=_unzip(path),
                              modelIdentifier=self.md.coSimulation.modelIdentifier, instanceName=name)
         self.fmu.instantiate(callbacks=self._callbacks, loggingOn=True)
@@ -82,7 +82,8 @@ class FmuInstance:
 
     def check(self, name: str) -> None:
         if name not in self.variables:
-            raise KeyError(f"{self.name} has no variable {name!r}")
+            raise ArmcosimError(f"{self.name} ({self.md.modelName}) has no variable {name!r}; see "
+                                f"'fmpy info' of its FMU or the README for the variable names")
 
     def set_start(self, values: dict) -> None:
         """Set parameters/inputs before initialisation, each by its declared type."""

@@ -13,6 +13,7 @@ import numpy as np
 from pythonfmu import Boolean, Integer, Real, String
 from pythonfmu.enums import Fmi2Causality, Fmi2Status
 
+from ..errors import ArmcosimError
 from .fmu_instance import FmuCallError, Port
 
 SLAVES = {
@@ -43,7 +44,7 @@ class LocalInstance:
     def set_start(self, values: dict) -> None:
         for name, value in values.items():
             if name not in self.variables:
-                raise KeyError(f"{self.name} has no variable {name!r}")
+                raise ArmcosimError(f"{self.name} has no variable {name!r}; see the README for the variable names")
             var = self.variables[name]
             cast = {Real: float, Integer: int, Boolean: bool, String: str}[type(var)] if type(var) in (
                 Real, Integer, Boolean, String) else float

@@ -41,6 +41,8 @@ from mcap.records import (
 )
 from mcap.stream_reader import StreamReader
 
+from ..errors import ArmcosimError
+
 MAGIC = b"\x89MCAP0\r\n"
 CDR_HEADER = b"\x00\x01\x00\x00"  # little-endian plain CDR
 
@@ -262,7 +264,7 @@ def read_log(path: str | Path) -> RunLog:
                     complete = True
         except Exception as exc:  # a file cut short ends in a partial record: keep what came before it
             if records_read == 0:
-                raise ValueError(f"{path} is not an MCAP file: {exc}") from None
+                raise ArmcosimError(f"{path} is not an MCAP file: {exc}") from None
     topics = {}
     for chan_id, (topic, fields) in chan_fields.items():
         if chan_id not in data:
