@@ -117,6 +117,11 @@ def write_run_report(log: RunLog, out_dir: Path) -> dict:
     name = sc.get("name", log.path.stem)
     spec = sc.get("report", {})
     title = spec.get("title", sc.get("description", name))
+    if not any(fields["time"].size for fields in log.topics.values()):
+        diagnosis = log.metadata.get("result", {}).get("diagnosis", "no samples")
+        md = f"## {html.escape(title)}\n\nLog: `{log.path.name}` — STOPPED before the first step: {diagnosis}\n"
+        return {"name": name, "title": title, "png": None, "table": [], "compare": [], "extra": [], "bode": None,
+                "notes": "", "status": f"STOPPED: {diagnosis}", "md": md}
     png = time_figure(log, out_dir / f"{log.path.stem}.png", title)
     table = phase_table(log)
     compare = paper_rows(log)
@@ -182,7 +187,8 @@ def write_report(logs: list[Path], out_dir: Path, progress=None, design: bool = 
     body += design_html
     for p in parts:
         body.append(f"<h2>{html.escape(p['title'])}</h2><p>{html.escape(p['status'])}</p>")
-        body.append(f"<img src='{p['png']}' style='max-width:100%'>")
+        if p["png"]:
+            body.append(f"<img src='{p['png']}' style='max-width:100%'>")
         body.append(_html_table(p["table"]))
         if p["compare"]:
             rows = [["quantity", "simulated", "paper", "note"]] + p["compare"]
