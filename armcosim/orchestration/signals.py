@@ -147,8 +147,9 @@ def table(terms: list[Term], t: np.ndarray, rng: np.random.Generator, step: floa
         elif term.kind == "csv":
             ts, vs = _load_csv(s["file"])
             v = np.interp(tt, ts, vs)
-            r = np.interp(tt, ts[:-1], np.diff(vs) / np.diff(ts))
-            r = np.where((tt >= ts[0]) & (tt < ts[-1]), r, 0.0)
+            # the slope of the segment each sample falls in (piecewise linear signal)
+            seg = np.clip(np.searchsorted(ts, tt, side="right") - 1, 0, ts.size - 2)
+            r = np.where((tt >= ts[0]) & (tt < ts[-1]), (np.diff(vs) / np.diff(ts))[seg], 0.0)
         elif term.kind == "white":
             # white noise of two-sided PSD S sampled every step: per-sample variance S / step
             v = rng.standard_normal(t.size) * math.sqrt(s["psd"] / step)
