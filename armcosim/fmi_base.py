@@ -4,6 +4,7 @@ validated error reporting. Bundled into each FMU (pythonfmu and numpy are all it
 pythonfmu writes no units and enforces no call order; the Reference FMUs do both, so this module adds
 them: every Real carries a declared unit, and a slave refuses doStep before initialisation, after
 termination or after an error, answering fmi2Error with a logged message instead of crashing.
+Slave methods never let an exception reach pythonfmu: its exception path corrupted memory here.
 """
 
 from __future__ import annotations
@@ -117,10 +118,10 @@ class GuardedSlave(Fmi2Slave):
         try:
             self.initialise()
         except Exception as exc:
-            # logged for the host, and raised so that the call itself returns an error status
-            # (pythonfmu turns a Python exception into a non-OK status; it does not crash the host)
+            # logged for the host and the FMU refuses every later doStep with fmi2Error; never
+            # raised: an exception through pythonfmu's exitInitializationMode corrupted the host's
+            # memory here (a segmentation fault later, in unrelated code)
             self.fail(f"initialisation failed: {exc}")
-            raise RuntimeError(f"initialisation failed: {exc}") from None
         self._phase = "stepping"
 
     def do_step(self, current_time: float, step_size: float) -> bool:
