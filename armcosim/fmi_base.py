@@ -3,7 +3,8 @@ validated error reporting. Bundled into each FMU (pythonfmu and numpy are all it
 
 pythonfmu writes no units and enforces no call order; the Reference FMUs do both, so this module adds
 them: every Real carries a declared unit, and a slave refuses doStep before initialisation, after
-termination or after an error, answering fmi2Error with a logged message instead of crashing.
+termination or after an error, answering fmi2Discard (pythonfmu's status for a failed doStep) with
+a logged error.
 Slave methods never let an exception reach pythonfmu: its exception path corrupted memory here.
 """
 
@@ -68,7 +69,7 @@ class GuardedSlave(Fmi2Slave):
                                         setter=setter, start=start))
 
     def fail(self, message: str) -> bool:
-        """Log an error, refuse further steps, and return False (pythonfmu maps it to fmi2Error)."""
+        """Log an error, refuse further steps, and return False (pythonfmu maps it to fmi2Discard)."""
         self._phase = "failed"
         self.log(message, Fmi2Status.error)
         return False
@@ -118,7 +119,7 @@ class GuardedSlave(Fmi2Slave):
         try:
             self.initialise()
         except Exception as exc:
-            # logged for the host and the FMU refuses every later doStep with fmi2Error; never
+            # logged for the host and the FMU refuses every later doStep (fmi2Discard); never
             # raised: an exception through pythonfmu's exitInitializationMode corrupted the host's
             # memory here (a segmentation fault later, in unrelated code)
             self.fail(f"initialisation failed: {exc}")

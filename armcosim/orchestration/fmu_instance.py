@@ -28,7 +28,9 @@ def _unzip(path: Path) -> str:
 
 
 class FmuCallError(RuntimeError):
-    """An FMU answered fmi2Error or worse; ``messages`` holds what it logged."""
+    """An FMU answered a failure status (discard, error, fatal) or logged an error.
+
+    ``messages`` holds what it logged."""
 
     def __init__(self, instance: str, call: str, status: int, messages: list[str]):
         # the FMU's own explanation, not pythonfmu's generic "Fatal py exception" that follows it
