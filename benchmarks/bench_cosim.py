@@ -41,21 +41,49 @@ def bare_loop(sc) -> float:
     return time.perf_counter() - t0
 
 
+def fmi_floor(fmu_dir: str, sc) -> float:
+    """Only the seven FMI calls of a Gauss-Seidel step, on the real FMUs: no master, no log."""
+    from armcosim.orchestration.fmu_instance import FmuInstance
+
+    c = FmuInstance(f"{fmu_dir}/ArmController.fmu", "c")
+    p = FmuInstance(f"{fmu_dir}/ArmPlant.fmu", "p")
+    p.set_start({"linear": True})
+    ci, co = c.port(["theta_meas", "tau_meas"]), c.port(["u", "u1", "u2", "u3", "theta_d", "f"])
+    pinj, pu = p.port(["tau", "tau_rate", "d", "noise_torque"]), p.port(["u"])
+    po = p.port(["theta", "omega", "theta_meas", "tau_meas", "u_applied"])
+    c.initialise(0.0, sc.duration)
+    p.initialise(0.0, sc.duration)
+    h = sc.step
+    t0 = time.perf_counter()
+    for k in range(sc.steps):
+        t = k * h
+        p.write(pinj)
+        p.read(po)
+        c.exchange(ci, co, t, h)
+        p.exchange(pu, po, t, h, read=False)
+    elapsed = time.perf_counter() - t0
+    c.close()
+    p.close()
+    return elapsed
+
+
 def main(repeats: int = 5) -> None:
     sc = scenario.load("fig10")
     with tempfile.TemporaryDirectory() as tmp:
         build_all(f"{tmp}/fmus", progress=lambda s: None)
-        fmu, local, bare = [], [], []
+        fmu, local, bare, floor = [], [], [], []
         for _ in range(repeats):
             fmu.append(master.run(sc, tmp, f"{tmp}/fmus").loop_seconds)
             local.append(master.run(sc, tmp, f"{tmp}/fmus", backend="local").loop_seconds)
             bare.append(bare_loop(sc))
-    f, lo, b = (statistics.median(x) for x in (fmu, local, bare))
+            floor.append(fmi_floor(f"{tmp}/fmus", sc))
+    f, lo, b, fl = (statistics.median(x) for x in (fmu, local, bare, floor))
     print(f"Fig. 10, {sc.duration:g} s simulated at {1 / sc.step:g} Hz, median of {repeats} "
           f"(python {sys.version.split()[0]})")
     print(f"  FMU co-simulation + MCAP     {f:6.3f} s   {sc.duration / f:6.1f}x real time")
     print(f"  same slaves in process + MCAP{lo:6.3f} s   {sc.duration / lo:6.1f}x real time")
     print(f"  bare laws + plant, no log    {b:6.3f} s   {sc.duration / b:6.1f}x real time")
+    print(f"  the 7 FMI calls/step alone   {fl:6.3f} s   {sc.duration / fl:6.1f}x real time (slaves' code, no master)")
     print(f"  FMU / in-process slaves = {f / lo:.2f}   FMU / bare laws = {f / b:.2f}   goal: 40 s in <= 0.8 s -> "
           f"{f / 0.8:.2f} of budget")
 
