@@ -267,11 +267,11 @@ class _Stepper:
         plans = [(p, p.inst, p.connections, len(p.out_port.names), len(p.out_port.names) + len(p.inj_port.names),
                   len(p.inj_port.names) > 0, p.sampled, p.buffer, p.inj_port, p.conn_port, p.out_port)
                  for p in w.order]
-        if self.progress:
-            self.progress(0.0)
         injections = [(j, j.values, j.rates, j.target, j.index, j.rate_target, j.rate_index, j.logged.append,
                        j.logged_rates.append) for j in w.injections]
         progress = self.progress
+        if progress:
+            progress(0.0)
         for k in range(N):
             t = k * h
             row = self.row
