@@ -73,11 +73,24 @@ def _h2(A, B, C) -> float:
     return float(np.sqrt(max(np.trace(C @ P @ C.T), 0.0)))
 
 
+def _mu2(loop: ct.StateSpace) -> float:
+    """‖T̃_z1w0‖₂ of a :func:`fig7_loop` (inputs 0, 1 are w0)."""
+    return _h2(loop.A, loop.B[:, :2], loop.C)
+
+
+def _w1_channel(loop: ct.StateSpace) -> ct.StateSpace:
+    """The w1 → z1 channel of a :func:`fig7_loop` (input 2)."""
+    return ct.ss(loop.A, loop.B[:, 2:], loop.C, 0)
+
+
+def _loop_norms(loop: ct.StateSpace):
+    """(μ2, certified H∞ result of T_z1w1) of a :func:`fig7_loop`."""
+    return _mu2(loop), hinf_norm(_w1_channel(loop))
+
+
 def evaluate(plant, weights, K1, L, Af, Bf, Cf) -> tuple[float, float]:
     """(μ2, certified ‖T_z1w1‖∞) of Fig. 7 for a given regulator."""
-    sys = fig7_loop(plant, weights, K1, L, Af, Bf, Cf)
-    mu2 = _h2(sys.A, sys.B[:, :2], sys.C)
-    h = hinf_norm(ct.ss(sys.A, sys.B[:, 2:], sys.C, np.zeros((sys.noutputs, 1))))
+    mu2, h = _loop_norms(fig7_loop(plant, weights, K1, L, Af, Bf, Cf))
     return mu2, h.gamma
 
 
@@ -204,18 +217,12 @@ def youla_regulator(
                 f"(Youla, {n} Laguerre terms); choose gamma2 above it"
             )
         Cf = q.reshape(1, -1)
-        sys = fig7_loop(plant, weights, K1, L, Al, Bl, Cf)
-        h = hinf_norm(ct.ss(sys.A, sys.B[:, 2:], sys.C, np.zeros((sys.noutputs, 1))))
+        mu2, h = _loop_norms(fig7_loop(plant, weights, K1, L, Al, Bl, Cf))
         if h.gamma < gamma2:
-            mu2 = _h2(sys.A, sys.B[:, :2], sys.C)
             return RegulatorDesign(Al, Bl, Cf, mu2, h.gamma, "youla", time.perf_counter() - t0,
                                    {"laguerre_pole": a, "terms": n, "grid_points": int(grid.size)})
         grid = np.unique(np.concatenate([grid, [h.omega], h.omega * np.array([0.98, 1.02])]))
     raise ArmcosimError(f"the Youla design did not certify ‖T_z1w1‖∞ < gamma2 = {gamma2} in {max_rounds} rounds")
-
-
-def _w1_channel(sys: ct.StateSpace) -> ct.StateSpace:
-    return ct.ss(sys.A, sys.B[:, 2:], sys.C, 0)
 
 
 def _params_to_ss(theta: np.ndarray, nf: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -287,8 +294,7 @@ def synthesize_regulator(
         return fig7_loop(plant, weights, K1, L, *_params_to_ss(x * scale, nf))
 
     def cost(x):
-        s = loop(x)
-        h2 = _h2(s.A, s.B[:, :2], s.C)
+        h2 = _mu2(loop(x))
         return h2**2 if np.isfinite(h2) else 1e6
 
     best = None
@@ -308,13 +314,11 @@ def synthesize_regulator(
                                options={"maxiter": 200, "ftol": 1e-10})
             theta = res.x
             Af, Bf, Cf = _params_to_ss(theta * scale, nf)
-            mu2, hinf = evaluate(plant, weights, K1, L, Af, Bf, Cf)
-            if hinf < gamma2 and np.all(np.linalg.eigvals(Af).real < 0):
+            mu2, peak = _loop_norms(loop(theta))
+            if peak.gamma < gamma2 and np.all(np.linalg.eigvals(Af).real < 0):
                 if best is None or mu2 < best[0]:
-                    best = (mu2, hinf, Af, Bf, Cf)
+                    best = (mu2, peak.gamma, Af, Bf, Cf)
                 break
-            s = loop(theta)
-            peak = hinf_norm(ct.ss(s.A, s.B[:, 2:], s.C, 0))
             g = np.unique(np.concatenate([g, [peak.omega], peak.omega * np.array([0.97, 1.03])]))
         if best is not None and best[0] <= 0.2:
             break
