@@ -67,8 +67,8 @@ def design_optimal(
         K2 = (v[:2] * scale[:2]).reshape(1, 2)
         return fi_channels(fi_loop(plant, weights, desired, K1, K2, float(v[2] * scale[2])), nz)
 
-    gamma_pac, _ = evaluate(plant, weights, desired, K1, K2_0, K3_0)
-    best = (gamma_pac, K2_0, K3_0)
+    gamma_pac, passive_pac = evaluate(plant, weights, desired, K1, K2_0, K3_0)
+    best = (gamma_pac, K2_0, K3_0, passive_pac)  # certified γ1 and exact passivity of the best point
     x0 = np.concatenate([K2_0.ravel() / scale[:2], [K3_0 / scale[2]], [gamma_pac]])
     for _ in range(max_rounds):
         cons = [
@@ -84,12 +84,11 @@ def design_optimal(
         h = hinf_norm(ch["z1w2"])
         passive = positive_real(ch["z2w2"]).passive
         if passive and h.gamma < best[0]:
-            best = (h.gamma, K2, K3)
+            best = (h.gamma, K2, K3, True)
         if h.gamma <= x[3] * (1 + 1e-6) and passive:
             break
         # the grid missed a peak (or a non-passive band): add it and resolve from the best point
         grid = np.unique(np.concatenate([grid, [h.omega] if np.isfinite(h.omega) else []]))
         x0 = np.concatenate([best[1].ravel() / scale[:2], [best[2] / scale[2]], [best[0]]])
-    gamma1, K2, K3 = best
-    gamma_check, passive = evaluate(plant, weights, desired, K1, K2, K3)
-    return FeedforwardDesign(K2, K3, gamma_check, passive, "optimal")
+    gamma1, K2, K3, passive = best
+    return FeedforwardDesign(K2, K3, gamma1, passive, "optimal")
