@@ -22,7 +22,6 @@ def analyse(plant: Plant, weights: Weights, desired: DesiredAdmittance, g: Gains
     ch = full_loop_channels(full, nz)
     nominal = full_loop_channels(full_loop(plant, weights, desired, g, regulator_on=False), nz)
     fi = fi_channels(fi_loop(plant, weights, desired, g.K1, g.K2, g.K3), nz)
-    z2d = Z2d_error(plant, weights, desired, g)
     eig = np.linalg.eigvals(full.A)
     pr = positive_real(ch["z2w2"])
     return {
@@ -41,7 +40,7 @@ def analyse(plant: Plant, weights: Weights, desired: DesiredAdmittance, g: Gains
         "hinf_uw2": hinf_norm(ch["uw2"]).gamma,
         "passive": pr.passive,
         "passivity_reason": pr.reason,
-        "hinf_Z2_minus_Z2d": z2d,
+        "hinf_Z2_minus_Z2d": float(hinf_norm(_diff(fi["z2w2"], Z2d_system(desired))).gamma),
         "regulator_independent_admittance": float(hinf_norm(_diff(ch["z2w2"], fi["z2w2"])).gamma),
     }
 
@@ -68,8 +67,7 @@ def Z2d_system(desired: DesiredAdmittance):
 
 def Z2d_error(plant, weights, desired, g: Gains) -> float:
     """‖Z̄2 − Z2d‖∞: zero (to rounding) exactly when the PAC condition (13) holds."""
-    nz = weights.c11.shape[0]
-    fi = fi_channels(fi_loop(plant, weights, desired, g.K1, g.K2, g.K3), nz)
+    fi = fi_channels(fi_loop(plant, weights, desired, g.K1, g.K2, g.K3), weights.c11.shape[0])
     return float(hinf_norm(_diff(fi["z2w2"], Z2d_system(desired))).gamma)
 
 
