@@ -31,6 +31,7 @@ RUNTIME = [
     "controller_fmu/laws/complementary.py",
     "controller_fmu/laws/eso.py",
     "controller_fmu/laws/factory.py",
+    "controller_fmu/laws/outputs.py",
     "controller_fmu/laws/params.py",
     "controller_fmu/laws/transfer.py",
     "plant_fmu/__init__.py",

@@ -16,6 +16,8 @@ from xml.etree.ElementTree import Element, SubElement
 from pythonfmu import Fmi2Causality, Fmi2Slave, Fmi2Variability, Real
 from pythonfmu.enums import Fmi2Initial, Fmi2Status
 
+_INF = math.inf
+
 # unit name -> SI base-unit exponents (FMI 2 BaseUnit attributes)
 UNITS: dict[str, dict[str, int]] = {
     "1": {},
@@ -128,8 +130,8 @@ class GuardedSlave(Fmi2Slave):
     def do_step(self, current_time: float, step_size: float) -> bool:
         if self._phase != "stepping":
             return self.fail(f"fmi2DoStep called in state '{self._phase}': initialise the FMU first")
-        if not (math.isfinite(step_size) and step_size > 0 and math.isfinite(current_time)):
-            return self.fail(f"doStep(t={current_time}, h={step_size}): h must be finite and > 0")
+        if not (0.0 < step_size < _INF and -_INF < current_time < _INF):  # false for NaN too
+            return self.fail(f"doStep(t={current_time}, h={step_size}): t must be finite and h finite and > 0")
         try:
             return self.step(current_time, step_size)
         except Exception as exc:

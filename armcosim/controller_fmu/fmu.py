@@ -10,13 +10,14 @@ from __future__ import annotations
 
 import json
 import math
-import operator
+from math import isfinite
 
 from pythonfmu import Boolean, Fmi2Causality, Integer, String
 from pythonfmu.enums import Fmi2Initial, Fmi2Status, Fmi2Variability
 
 from armcosim.controller_fmu.laws import LAW_NAMES, make_law
 from armcosim.controller_fmu.laws.complementary import ComplementaryParams
+from armcosim.controller_fmu.laws.outputs import SampledLaw
 from armcosim.fmi_base import GuardedSlave
 
 NF_MAX = 12
@@ -50,11 +51,12 @@ class ArmController(GuardedSlave):
         self.theta_meas = 0.0
         self.tau_meas = 0.0
         self.regulator_on = True
-        self.out = {"u": 0.0, "u1": 0.0, "u2": 0.0, "u3": 0.0, "theta_d": 0.0, "f": 0.0}
+        self.held = [0.0] * len(SampledLaw.outputs)  # the last sample's outputs, held between samples
         self.fault = 0
         self.law = None
         self.start_time = 0.0
         self.samples = 0
+        self._h = 1e-3
 
         self.register_variable(String("law", causality=PAR, variability=Fmi2Variability.fixed,
                                       description=f"control law: {', '.join(LAW_NAMES)}",
@@ -109,25 +111,42 @@ class ArmController(GuardedSlave):
                                  ("u3", "N.m", "feedforward part K2 xd + K3 τ"),
                                  ("theta_d", "rad", "desired angle of the admittance model (8)"),
                                  ("f", "rad", "observer residual f = θ − C3 x̂")):
-            self.add_real(name, unit, OUT, desc, getter=lambda n=name: self.out[n])
-        self._output_names = {v.value_reference: v.name for v in self.vars.values() if v.name in self.out}
+            i = SampledLaw.outputs.index(name)
+            self.add_real(name, unit, OUT, desc, getter=lambda i=i: self.held[i])
+        self._output_index = {v.value_reference: SampledLaw.outputs.index(v.name) for v in self.vars.values()
+                              if v.name in SampledLaw.outputs}
         self._fast_get: dict = {}
+        self._input_names = {v.value_reference: v.name for v in self.vars.values()
+                             if v.name in ("theta_meas", "tau_meas")}
         self.register_variable(Integer("fault", causality=OUT, variability=Fmi2Variability.discrete,
                                        initial=Fmi2Initial.exact,
                                        description="0 ok; 1 non-finite input (u held at its last value)",
                                        getter=lambda: self.fault))
 
     def get_real(self, vrs):
-        """The law's outputs in one C-level lookup (the hot path at 1 kHz); the rest as usual."""
+        """The law's outputs without a getter call each (the hot path at 1 kHz); the rest as usual.
+
+        Asked for all six in their declared order, the held list itself is returned: pythonfmu only
+        reads it, and a law makes a new list every sample."""
         key = tuple(vrs)
-        getter = self._fast_get.get(key)
-        if getter is None:
-            names = [self._output_names.get(vr) for vr in vrs]
-            if None in names:
+        idx = self._fast_get.get(key)
+        if idx is None:
+            idx = [self._output_index.get(vr) for vr in vrs]
+            if None in idx:
                 return super().get_real(vrs)
-            getter = self._fast_get[key] = operator.itemgetter(*names) if len(names) > 1 else (
-                lambda d, n=names[0]: (d[n],))
-        return list(getter(self.out))
+            idx = self._fast_get[key] = () if idx == list(range(len(self.held))) else idx
+        held = self.held
+        return held if not idx else [held[i] for i in idx]
+
+    def set_real(self, vrs, values):
+        """The two measured inputs straight into their attributes; anything else through the checked setters."""
+        names = self._input_names
+        for vr, value in zip(vrs, values):
+            name = names.get(vr)
+            if name is None:
+                super().set_real([vr], [value])
+            else:
+                setattr(self, name, value)
 
     # ---- setters with validation ------------------------------------------------------------
     def _set_law(self, v: str) -> None:
@@ -195,6 +214,7 @@ class ArmController(GuardedSlave):
         if not h > 0:
             raise ValueError(f"sample_period = {h}: must be > 0")
         self.law = make_law(self.law_name, values, h)
+        self._h = h
         self.samples = 0
         self.fault = 0
 
@@ -202,17 +222,17 @@ class ArmController(GuardedSlave):
         self.start_time = float(start_time)
 
     def step(self, current_time: float, step_size: float) -> bool:
-        h = self.p["sample_period"]
-        end = current_time + step_size
-        if not (math.isfinite(self.theta_meas) and math.isfinite(self.tau_meas)):
+        theta, tau = self.theta_meas, self.tau_meas
+        if not (isfinite(theta) and isfinite(tau)):
             self.fault = 1
-            return self.fail(f"t = {current_time:.6f} s: non-finite input (theta_meas = {self.theta_meas}, "
-                             f"tau_meas = {self.tau_meas}); u is held at {self.out['u']}")
-        eps = 1e-6 * h
-        while self.start_time + self.samples * h < end - eps:
-            self.law.step(self.theta_meas, self.tau_meas, self.regulator_on)
-            self.out.update(self.law.last)
+            return self.fail(f"t = {current_time:.6f} s: non-finite input (theta_meas = {theta}, "
+                             f"tau_meas = {tau}); u is held at {self.held[0]}")
+        h, law = self._h, self.law
+        end = current_time + step_size - 1e-6 * h
+        while self.start_time + self.samples * h < end:  # every sample instant inside this step
+            law.step(theta, tau, self.regulator_on)
             self.samples += 1
+        self.held = law.values
         return True
 
 

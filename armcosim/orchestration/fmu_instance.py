@@ -1,13 +1,17 @@
-"""One FMU instance driven through fmpy, with preallocated value-reference and value arrays.
+"""One FMU instance driven through fmpy, with preallocated value-reference arrays and raw C calls.
 
 fmpy's convenience calls (``setReal``, ``getReal``) build ctypes arrays on every call; at 1 kHz
-that allocation is most of a step's cost. A ``Port`` binds a fixed list of variables once and
-then calls the FMU's C functions directly on numpy buffers, checking the returned status.
+that allocation is most of a step's cost. A ``Port`` binds a fixed list of variables once; the hot
+calls (:meth:`FmuInstance.calls`) take plain addresses, so the master can let ``fmi2GetReal`` write
+straight into its log rows. They are loaded through ``ctypes.PyDLL``: the GIL stays held across
+the call, which suits pythonfmu FMUs (they take it again at once to run their Python slave) and
+saves its release and re-acquisition on every call.
 """
 
 from __future__ import annotations
 
 import ctypes
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -42,13 +46,38 @@ class FmuCallError(RuntimeError):
 
 @dataclass
 class Port:
-    """A fixed set of Real variables read or written in one call."""
+    """A fixed set of Real variables read or written in one call.
+
+    ``handle`` is what the raw calls take as the value references (an address here, a list for
+    in-process slaves); ``values`` is a scratch buffer for the convenience calls."""
 
     names: list[str]
     vr: np.ndarray
     values: np.ndarray
-    _vr_ptr: object
-    _val_ptr: object
+    handle: object
+
+
+@dataclass(frozen=True)
+class RawCalls:
+    """An instance's hot FMI functions: ``set_real``/``get_real(comp, handle, n, address)`` and
+    ``do_step(comp, t, h, 1)``, each returning the FMI status (> 1 is a failure)."""
+
+    set_real: Callable
+    get_real: Callable
+    do_step: Callable
+    comp: object
+
+
+_VOID, _SIZE, _DOUBLE, _INT = ctypes.c_void_p, ctypes.c_size_t, ctypes.c_double, ctypes.c_int
+
+
+def _raw_functions(library_path: str) -> tuple[Callable, Callable, Callable]:
+    lib = ctypes.PyDLL(library_path)  # the same library fmpy loaded: dlopen returns its handle
+    set_real, get_real, do_step = lib.fmi2SetReal, lib.fmi2GetReal, lib.fmi2DoStep
+    for f in (set_real, get_real):
+        f.argtypes, f.restype = [_VOID, _VOID, _SIZE, _VOID], _INT
+    do_step.argtypes, do_step.restype = [_VOID, _DOUBLE, _DOUBLE, _INT], _INT
+    return set_real, get_real, do_step
 
 
 class FmuInstance:
@@ -70,9 +99,8 @@ class FmuInstance:
         self.fmu = FMU2Slave(guid=self.md.guid, unzipDirectory=_unzip(path),
                              modelIdentifier=self.md.coSimulation.modelIdentifier, instanceName=name)
         self.fmu.instantiate(callbacks=self._callbacks, loggingOn=True)
-        self._raw = self.fmu._functions
         self._comp = self.fmu.component
-        self._do_step = self._raw["fmi2DoStep"]
+        self._set, self._get, self._do_step = _raw_functions(self.fmu.dll._name)
         self.alive = True
 
     def _on_log(self, env, instance, status, category, message) -> None:
@@ -128,35 +156,30 @@ class FmuInstance:
             if self.variables[n].type != "Real":
                 raise TypeError(f"{self.name}.{n} is {self.variables[n].type}; ports carry Reals")
         vr = np.array([self.variables[n].valueReference for n in names], dtype=np.uint32)
-        values = np.zeros(len(names), dtype=np.float64)
-        return Port(list(names), vr, values, vr.ctypes.data_as(ctypes.POINTER(ctypes.c_uint)),
-                    values.ctypes.data_as(ctypes.POINTER(ctypes.c_double)))
+        return Port(list(names), vr, np.zeros(len(names), dtype=np.float64), vr.ctypes.data)
+
+    def calls(self, frame: np.ndarray) -> RawCalls:
+        """The raw hot calls; they work on any address, ``frame`` included."""
+        return RawCalls(self._set, self._get, self._do_step, self._comp)
 
     def write(self, port: Port) -> None:
-        if not port.vr.size:
-            return
-        status = self._raw["fmi2SetReal"](self._comp, port._vr_ptr, len(port.names), port._val_ptr)
-        if status > 1:
-            raise FmuCallError(self.name, "fmi2SetReal", status, self.messages)
+        if port.vr.size and self._set(self._comp, port.handle, port.vr.size, port.values.ctypes.data) > 1:
+            raise FmuCallError(self.name, "fmi2SetReal", fmi2Error, self.messages)
 
     def read(self, port: Port) -> None:
-        status = self._raw["fmi2GetReal"](self._comp, port._vr_ptr, len(port.names), port._val_ptr)
-        if status > 1:
-            raise FmuCallError(self.name, "fmi2GetReal", status, self.messages)
+        if self._get(self._comp, port.handle, port.vr.size, port.values.ctypes.data) > 1:
+            raise FmuCallError(self.name, "fmi2GetReal", fmi2Error, self.messages)
 
     def set_value(self, name: str, value) -> None:
         """Occasional writes (events): any type."""
         self.set_start({name: value})
 
     def exchange(self, inp: Port, out: Port, t: float, h: float, read: bool = True) -> None:
-        """The hot path: write inputs, step, read outputs — three C calls, statuses checked."""
-        raw, comp = self._raw, self._comp
-        if inp.vr.size and raw["fmi2SetReal"](comp, inp._vr_ptr, inp.vr.size, inp._val_ptr) > 1:
-            raise FmuCallError(self.name, "fmi2SetReal", 3, self.messages)
-        if self._do_step(comp, t, h, 1) > 1:
-            raise FmuCallError(self.name, f"fmi2DoStep(t={t:.6f})", 3, self.messages)
-        if read and raw["fmi2GetReal"](comp, out._vr_ptr, out.vr.size, out._val_ptr) > 1:
-            raise FmuCallError(self.name, "fmi2GetReal", 3, self.messages)
+        """Write inputs, step, read outputs, statuses checked."""
+        self.write(inp)
+        self.step(t, h)
+        if read:
+            self.read(out)
 
     def step(self, t: float, h: float) -> None:
         status = self._do_step(self._comp, t, h, 1)

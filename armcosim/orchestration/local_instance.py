@@ -14,7 +14,7 @@ from pythonfmu import Boolean, Integer, Real, String
 from pythonfmu.enums import Fmi2Causality, Fmi2Status
 
 from ..errors import ArmcosimError
-from .fmu_instance import FmuCallError, Port
+from .fmu_instance import FmuCallError, Port, RawCalls
 
 SLAVES = {
     "ArmController": ("armcosim.controller_fmu.fmu", "ArmController"),
@@ -66,20 +66,39 @@ class LocalInstance:
 
     def port(self, names: list[str]) -> Port:
         vr = np.array([self.variables[n].value_reference for n in names], dtype=np.uint32)
-        return Port(list(names), vr, np.zeros(len(names)), vr.tolist(), None)
+        return Port(list(names), vr, np.zeros(len(names)), vr.tolist())
+
+    def calls(self, frame: np.ndarray) -> RawCalls:
+        """The FMU's raw calls, emulated on ``frame``: an address is turned back into its offset."""
+        flat, base, slave = frame.reshape(-1), frame.ctypes.data, self.slave
+
+        def set_real(_comp, vrs, n, address) -> int:
+            i = (address - base) >> 3
+            slave.set_real(vrs, flat[i:i + n].tolist())
+            return 0
+
+        def get_real(_comp, vrs, n, address) -> int:
+            i = (address - base) >> 3
+            flat[i:i + n] = slave.get_real(vrs)
+            return 0
+
+        def do_step(_comp, t, h, _new_step) -> int:
+            return 0 if slave.do_step(t, h) else 3
+
+        return RawCalls(set_real, get_real, do_step, None)
 
     def read(self, port: Port) -> None:
-        port.values[:] = self.slave.get_real(port._vr_ptr)
+        port.values[:] = self.slave.get_real(port.handle)
+
+    def write(self, port: Port) -> None:
+        self.slave.set_real(port.handle, port.values.tolist())
 
     def exchange(self, inp: Port, out: Port, t: float, h: float, read: bool = True) -> None:
-        self.slave.set_real(inp._vr_ptr, inp.values.tolist())
+        self.write(inp)
         if not self.slave.do_step(t, h):
             raise FmuCallError(self.name, f"doStep(t={t:.6f})", 3, self._errors())
         if read:
-            out.values[:] = self.slave.get_real(out._vr_ptr)
-
-    def write(self, port: Port) -> None:
-        self.slave.set_real(port._vr_ptr, port.values.tolist())
+            self.read(out)
 
     def close(self) -> None:
         self.alive = False

@@ -36,7 +36,7 @@ from .. import __version__
 from ..build import FMUS, build_all, fmu_path
 from ..errors import ArmcosimError
 from .controllers import controller_parameters
-from .fmu_instance import FmuCallError, FmuInstance
+from .fmu_instance import FmuCallError, FmuInstance, Port
 from .human import Operator
 from .local_instance import LocalInstance
 from .mcaplog import McapLogWriter
@@ -68,36 +68,52 @@ class Diverged(RuntimeError):
 
 @dataclass
 class _Participant:
-    """One FMU instance with its three ports: outputs, injected inputs, connected inputs."""
+    """One FMU instance, its ports, and its columns in the frame: [outputs | injected | connected]."""
 
     name: str
     inst: FmuInstance | LocalInstance
     sampled: bool  # a digital controller: its outputs hold over the step they were computed in
-    out_port: object = None
-    inj_port: object = None
-    conn_port: object = None
-    connections: list = field(default_factory=list)  # (input index, source values, source index, gain, noise)
-    buffer: np.ndarray | None = None
+    out_port: Port | None = None
+    inj_port: Port | None = None
+    conn_port: Port | None = None
+    in_port: Port | None = None  # injected + connected in one write (a sampled participant's sweep)
+    col: int = 0  # its first column in the frame
+    fields: list = field(default_factory=list)
+    connections: list = field(default_factory=list)  # (input column, from this step?, source column, gain, noise)
+
+    @property
+    def out_col(self) -> int:
+        return self.col
+
+    @property
+    def inj_col(self) -> int:
+        return self.col + len(self.out_port.names)
+
+    @property
+    def conn_col(self) -> int:
+        return self.inj_col + len(self.inj_port.names)
 
 
 @dataclass
 class _Injection:
-    """An injected signal: tabulated time terms, state-dependent terms, an optional operator."""
+    """An injected signal: tabulated time terms, state-dependent terms, an optional operator.
+
+    ``values`` and ``rates`` are the tabulated part already switched by the events' enable and
+    disable (0 while off); only the state-dependent part is evaluated step by step."""
 
     name: str
-    values: list
-    rates: list
-    state_terms: list  # (StateTerm, values array, index) per term that reads a plant output
+    on: list  # per step: is the signal enabled
+    values: np.ndarray
+    rates: np.ndarray | None
+    state_terms: list  # (StateTerm, source column)
     operator: Operator | None
-    on: bool
-    target: np.ndarray  # the injected-input values array of the driven FMU
-    index: int
-    rate_target: np.ndarray | None
-    rate_index: int
-    operator_source: tuple | None  # (values array, index) of the output the operator sees
-    buffer: np.ndarray | None = None
-    logged: list = field(default_factory=list)  # values of the steps not yet flushed (appending is cheap)
-    logged_rates: list = field(default_factory=list)
+    operator_col: int
+    col: int  # the driven input's column
+    rate_col: int  # the driven rate input's column, or -1
+
+    @property
+    def dynamic(self) -> bool:
+        return bool(self.state_terms) or self.operator is not None
 
 
 def _split(ref: str) -> tuple[str, str]:
@@ -137,8 +153,25 @@ def _open_log(path: Path, scenario: Scenario, seed: int, parameters: dict | None
     return writer
 
 
+def _switched_on(scenario: Scenario, name: str, enabled: bool) -> np.ndarray:
+    """Per step, whether the injection ``name`` is on: its initial state, then the events in time order."""
+    on = np.full(scenario.steps, enabled)
+    for ev in scenario.events:
+        k = int(math.floor(ev.time / scenario.step + 1e-9))
+        if name in ev.enable:
+            on[k:] = True
+        if name in ev.disable:
+            on[k:] = False
+    return on
+
+
 class _Wiring:
-    """Ports, connections, injections and log channels of one run, built once before stepping."""
+    """Ports, connections, injections, the frame and the log channels of one run, built once.
+
+    The frame is the run's sample memory: one row per step of a flush block, one column per logged
+    signal. The FMUs' calls read and write its rows directly (fmi2GetReal writes the outputs into
+    the row that is logged), so the step loop copies nothing. Row −1 (the block's last row) holds
+    the previous step, and before the first step the initial outputs."""
 
     def __init__(self, scenario: Scenario, participants: dict[str, _Participant], rng, writer, rows: int):
         N, h = scenario.steps, scenario.step
@@ -156,68 +189,82 @@ class _Wiring:
             injected_in[_split(inj.target)[0]].append(_split(inj.target)[1])
             if inj.rate_target:
                 injected_in[_split(inj.rate_target)[0]].append(_split(inj.rate_target)[1])
+        col = 0
         for name, p in participants.items():
             names = injected_in[name] + [v for v, _, _ in connected_in[name]]
             if len(set(names)) != len(names):
                 raise ArmcosimError(f"{scenario.path}: an input of {name} is driven twice ({names})")
+            p.out_port = p.inst.port(p.inst.real_outputs())
             p.inj_port = p.inst.port(injected_in[name])
             p.conn_port = p.inst.port([v for v, _, _ in connected_in[name]])
-            p.out_port = p.inst.port(p.inst.real_outputs())
-        self.index = {(n, v): i for n, p in participants.items() for i, v in enumerate(p.out_port.names)}
+            p.in_port = p.inst.port(names)
+            p.col = col
+            p.fields = p.out_port.names + [n if n not in p.out_port.names else f"in_{n}" for n in names]
+            col += len(p.fields)
+            writer.add_channel(f"/{name}", p.fields, f"armcosim/{scenario.fmus[name].model}")
+        self.width = col
+        self.column = {(n, v): p.col + i for n, p in participants.items() for i, v in enumerate(p.out_port.names)}
+        position = {p.name: i for i, p in enumerate(self.order)}
+        jacobi = scenario.algorithm == "jacobi"
         for name, p in participants.items():
             p.connections = []
             for i, (_, c, noise) in enumerate(connected_in[name]):
                 src, var = _split(c.source)
-                if (src, var) not in self.index:
+                if (src, var) not in self.column:
                     raise ArmcosimError(f"{scenario.path}: {c.source!r} is not a Real output")
-                p.connections.append((i, participants[src].out_port.values, self.index[(src, var)], c.gain, noise))
-            fields = p.out_port.names + [n if n not in p.out_port.names else f"in_{n}"
-                                         for n in p.inj_port.names + p.conn_port.names]
-            writer.add_channel(f"/{name}", fields, f"armcosim/{scenario.fmus[name].model}")
-            p.buffer = np.zeros((rows, len(fields)))
+                source = participants[src]
+                # a plant is read at the start of the step; a controller's outputs of this step
+                # exist only once it has stepped, i.e. if it comes earlier in a Gauss-Seidel sweep
+                this_step = not source.sampled or (not jacobi and position[src] < position[name])
+                p.connections.append((p.conn_col + i, this_step, self.column[(src, var)], c.gain, noise))
         self.injections = []
         for inj in scenario.injections:
             terms = state_terms(inj.terms)
             operator = Operator(inj.operator, h, rng) if inj.operator else None
             refs = sorted({t.source for t in terms} | ({operator.source} if operator else set()))
             for ref in refs:
-                if _split(ref) not in self.index:
+                if _split(ref) not in self.column:
                     raise ArmcosimError(f"{scenario.path}: {ref!r} is not a Real output")
-
-            def reading(ref):
-                return participants[_split(ref)[0]].out_port.values, self.index[_split(ref)]
-
-            tgt = participants[_split(inj.target)[0]]
-            rate_tgt, rate_index = None, -1
+            tgt, var = _split(inj.target)
+            target = participants[tgt]
+            rate_col = -1
             if inj.rate_target:
-                rp = participants[_split(inj.rate_target)[0]]
-                rate_tgt, rate_index = rp.inj_port.values, rp.inj_port.names.index(_split(inj.rate_target)[1])
+                rp, rvar = _split(inj.rate_target)
+                rate_col = participants[rp].inj_col + participants[rp].inj_port.names.index(rvar)
+            on = _switched_on(scenario, inj.name, inj.enabled)
             value, rate = tables[inj.name]
-            j = _Injection(inj.name, value.tolist(), rate.tolist(), [(t, *reading(t.source)) for t in terms],
-                           operator, inj.enabled, tgt.inj_port.values, tgt.inj_port.names.index(_split(inj.target)[1]),
-                           rate_tgt, rate_index, reading(operator.source) if operator else None)
-            fields = ["value", "rate"] if inj.rate_target else ["value"]
-            writer.add_channel(f"/{inj.name}", fields, "armcosim/Injection")
-            j.buffer = np.zeros((rows, len(fields)))
+            j = _Injection(inj.name, on.tolist(), np.where(on, value, 0.0),
+                           np.where(on, rate, 0.0) if inj.rate_target else None,
+                           [(t, self.column[_split(t.source)]) for t in terms], operator,
+                           self.column[_split(operator.source)] if operator else -1,
+                           target.inj_col + target.inj_port.names.index(var), rate_col)
+            writer.add_channel(f"/{inj.name}", ["value", "rate"] if inj.rate_target else ["value"],
+                               "armcosim/Injection")
             self.injections.append(j)
-        self.by_name = {j.name: j for j in self.injections}
+        self.frame = np.zeros((rows, self.width))
         bound = min(float(scenario.checks.get("theta_bound", DIVERGENCE_LIMIT)), DIVERGENCE_LIMIT)
         self.limits = {p.name: np.array([bound if n.startswith("theta") else DIVERGENCE_LIMIT
                                          for n in p.out_port.names]) for p in self.order if not p.sampled}
 
-    def buffers(self) -> dict[str, np.ndarray]:
-        return {**{f"/{p.name}": p.buffer for p in self.order}, **{f"/{j.name}": j.buffer for j in self.injections}}
+    def blocks(self, rows: int) -> dict[str, np.ndarray]:
+        """The first ``rows`` rows of every log channel."""
+        f = self.frame[:rows]
+        out = {f"/{p.name}": f[:, p.col:p.col + len(p.fields)] for p in self.order}
+        for j in self.injections:
+            out[f"/{j.name}"] = f[:, [j.col, j.rate_col]] if j.rate_col >= 0 else f[:, j.col:j.col + 1]
+        return out
 
     def divergence(self, rows: int, first_step: int, h: float) -> str | None:
-        """The first plant output in the last ``rows`` samples that is non-finite or out of bounds."""
+        """The first plant output in the first ``rows`` rows that is non-finite or out of bounds."""
         for p in self.order:
             if p.sampled:
                 continue
-            block = p.buffer[:rows, :len(p.out_port.names)]
+            names = p.out_port.names
+            block = self.frame[:rows, p.out_col:p.out_col + len(names)]
             bad = ~np.isfinite(block) | (np.abs(block) > self.limits[p.name])
             if bad.any():
                 r, c = np.argwhere(bad)[0]
-                return (f"t = {(first_step + r) * h:.3f} s: {p.name}.{p.out_port.names[c]} = {block[r, c]:.4g} "
+                return (f"t = {(first_step + r) * h:.3f} s: {p.name}.{names[c]} = {block[r, c]:.4g} "
                         f"(diverged: beyond ±{self.limits[p.name][c]:g} or not finite)")
         return None
 
@@ -232,17 +279,10 @@ class _Stepper:
 
     def flush(self) -> None:
         rows, h = self.row, self.scenario.step
-        for j in self.wiring.injections:
-            if rows:
-                j.buffer[:rows, 0] = j.logged[:rows]
-                if j.rate_target is not None:
-                    j.buffer[:rows, 1] = j.logged_rates[:rows]
-            j.logged.clear()
-            j.logged_rates.clear()
         if rows:
             first = self.done - rows
             t_ns = np.round(np.arange(first, first + rows) * h * 1e9).astype(np.uint64)
-            self.writer.write_block(t_ns, {k: b[:rows] for k, b in self.wiring.buffers().items()})
+            self.writer.write_block(t_ns, self.wiring.blocks(rows))
             problem = self.wiring.divergence(rows, first, h)
             self.row = 0
             if problem:
@@ -252,70 +292,87 @@ class _Stepper:
         for key, value in event.set.items():
             fmu, var = _split(key)
             self.wiring.participants[fmu].inst.set_value(var, value)
-        for n in event.enable:
-            self.wiring.by_name[n].on = True
-        for n in event.disable:
-            self.wiring.by_name[n].on = False
+
+    def _tabulate(self, k: int) -> None:
+        """Write the tabulated injections of the block starting at step k into the frame at once."""
+        m = min(self.rows, self.scenario.steps - k)
+        frame = self.wiring.frame
+        for j in self.wiring.injections:
+            if not j.dynamic:
+                frame[:m, j.col] = j.values[k:k + m]
+            if j.rate_col >= 0:
+                frame[:m, j.rate_col] = j.rates[k:k + m]
 
     def run(self) -> None:
         sc, w = self.scenario, self.wiring
         h, N, B = sc.step, sc.steps, self.rows
-        events = list(sc.events)
-        event_steps = [int(math.floor(ev.time / h + 1e-9)) for ev in events]
+        frame = w.frame
+        rows = list(frame)  # one view per row, made once
+        base, stride = frame.ctypes.data, frame.strides[0]
+        addresses = [base + r * stride for r in range(B)]
+        calls = {p.name: p.inst.calls(frame) for p in w.order}
+        for p in w.order:  # the initial outputs go to row −1, the "previous step" of step 0
+            c = calls[p.name]
+            if c.get_real(c.comp, p.out_port.handle, len(p.out_port.names), addresses[-1] + 8 * p.out_col) > 1:
+                self._failed(p, "fmi2GetReal", 3, 0.0)
+        # plants: injected inputs written and outputs read at the start of the step (feedthrough)
+        pre = [(p, calls[p.name].set_real, calls[p.name].get_real, calls[p.name].comp, p.inj_port.handle,
+                len(p.inj_port.names), 8 * p.inj_col, p.out_port.handle, len(p.out_port.names), 8 * p.out_col)
+               for p in w.order if not p.sampled]
+        sweep = []
+        for p in w.order:
+            c = calls[p.name]
+            port, col = (p.in_port, p.inj_col) if p.sampled else (p.conn_port, p.conn_col)
+            sweep.append((p, c.set_real, c.do_step, c.get_real, c.comp, port.handle, len(port.names), 8 * col,
+                          p.sampled, p.out_port.handle, len(p.out_port.names), 8 * p.out_col, p.connections))
+        dynamic = [(j.on, j.values.tolist(), j.state_terms, j.operator, j.operator_col, j.col)
+                   for j in w.injections if j.dynamic]
+        events = [e for e in sc.events if e.set]
+        event_steps = [int(math.floor(ev.time / h + 1e-9)) for ev in events] + [N]
         ev_i = 0
         jacobi = sc.algorithm == "jacobi"
-        plans = [(p, p.inst, p.connections, len(p.out_port.names), len(p.out_port.names) + len(p.inj_port.names),
-                  len(p.inj_port.names) > 0, p.sampled, p.buffer, p.inj_port, p.conn_port, p.out_port)
-                 for p in w.order]
-        injections = [(j, j.values, j.rates, j.target, j.index, j.rate_target, j.rate_index, j.logged.append,
-                       j.logged_rates.append) for j in w.injections]
         progress = self.progress
         if progress:
             progress(0.0)
         for k in range(N):
-            t = k * h
             row = self.row
-            while ev_i < len(events) and event_steps[ev_i] <= k:
+            if row == 0:
+                self._tabulate(k)
+            t = k * h
+            r, a, prev = rows[row], addresses[row], rows[row - 1]
+            while event_steps[ev_i] <= k:
                 self._apply(events[ev_i])
                 ev_i += 1
-            for j, values, rates, target, index, rate_target, rate_index, log, log_rate in injections:
-                if j.on:
+            for on, values, terms, operator, operator_col, col in dynamic:
+                if on[k]:
                     v = values[k]
-                    for term, vals, si in j.state_terms:
-                        v += term.value(vals[si], t)
-                    if j.operator is not None:
-                        vals, si = j.operator_source
-                        v += j.operator.torque(t, vals[si])
-                    r = rates[k]
+                    for term, src in terms:
+                        v += term.value(prev[src], t)
+                    if operator is not None:
+                        v += operator.torque(t, prev[operator_col])
+                    r[col] = v
                 else:
-                    v = r = 0.0
-                target[index] = v
-                log(v)
-                if rate_target is not None:
-                    rate_target[rate_index] = r
-                    log_rate(r)
-            for _p, inst, _conn, nout, nlog, pre, sampled, buf, inj_port, _cp, out_port in plans:
-                if pre:  # injected inputs first, so a feedthrough output shows their value at t_k
-                    inst.write(inj_port)
-                    inst.read(out_port)
-                    buf[row, nout:nlog] = inj_port.values
-                if not sampled:  # a plant's outputs at t_k, before it steps
-                    buf[row, :nout] = out_port.values
+                    r[col] = 0.0
+            for p, set_real, get_real, comp, inj, n_inj, inj_off, out, n_out, out_off in pre:
+                if n_inj and set_real(comp, inj, n_inj, a + inj_off) > 1:
+                    self._failed(p, "fmi2SetReal", 3, t)
+                if get_real(comp, out, n_out, a + out_off) > 1:
+                    self._failed(p, "fmi2GetReal", 3, t)
             if jacobi:
-                for _p, _inst, conn, *_rest, conn_port, _op in plans:
-                    vals = conn_port.values
-                    for i, src_vals, si, gain, noise in conn:
-                        vals[i] = src_vals[si] * gain + noise[k]
-            for _p, inst, conn, nout, nlog, pre, sampled, buf, _ip, conn_port, out_port in plans:
-                vals = conn_port.values
+                for *_rest, conns in sweep:
+                    for dst, this_step, src, gain, noise in conns:
+                        r[dst] = (r if this_step else prev)[src] * gain + noise[k]
+            for p, set_real, do_step, get_real, comp, inp, n_in, in_off, sampled, out, n_out, out_off, conns in sweep:
                 if not jacobi:
-                    for i, src_vals, si, gain, noise in conn:
-                        vals[i] = src_vals[si] * gain + noise[k]
-                inst.exchange(conn_port, out_port, t, h, read=sampled or not pre)
-                if sampled:
-                    buf[row, :nout] = out_port.values
-                if conn:
-                    buf[row, nlog:] = vals
+                    for dst, this_step, src, gain, noise in conns:
+                        r[dst] = (r if this_step else prev)[src] * gain + noise[k]
+                if n_in and set_real(comp, inp, n_in, a + in_off) > 1:
+                    self._failed(p, "fmi2SetReal", 3, t)
+                status = do_step(comp, t, h, 1)
+                if status > 1:
+                    self._failed(p, f"fmi2DoStep(t={t:.6f})", status, t)
+                if sampled and get_real(comp, out, n_out, a + out_off) > 1:
+                    self._failed(p, "fmi2GetReal", 3, t)
             self.row = row + 1
             self.done = k + 1
             if self.row == B:
@@ -323,6 +380,10 @@ class _Stepper:
                 if progress:
                     progress(self.done / N)
         self.flush()
+
+    @staticmethod
+    def _failed(p: _Participant, call: str, status: int, t: float):
+        raise FmuCallError(p.name, call if "t=" in call else f"{call} at t = {t:.6f} s", status, p.inst.messages)
 
 
 def run(scenario: Scenario, out_dir: str | Path, fmu_dir: str | Path = "fmus", progress=None,
@@ -356,7 +417,6 @@ def run(scenario: Scenario, out_dir: str | Path, fmu_dir: str | Path = "fmus", p
         wiring = _Wiring(scenario, participants, np.random.default_rng(seed), writer, flush_steps)
         for p in participants.values():
             p.inst.initialise(0.0, scenario.duration)
-            p.inst.read(p.out_port)
         stepper = _Stepper(scenario, wiring, writer, flush_steps, progress)
         t_loop = time.perf_counter()
         stepper.run()

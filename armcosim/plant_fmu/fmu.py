@@ -87,11 +87,12 @@ class ArmPlant(GuardedSlave):
         self._output_index = {v.value_reference: order.index(v.name) for v in self.vars.values() if v.name in order}
         self._fast_get: dict = {}
 
-    def _outputs(self) -> tuple:
+    def _outputs(self) -> list:
         """All outputs at once, in the order of ``_output_index``."""
         arm = self.arm
-        return (arm.theta, arm.omega, quantise(arm.theta, self.encoder_resolution),
-                self.inp["tau"] + self.tau_offset, arm.applied)
+        theta, resolution = arm.theta, self.encoder_resolution
+        return [theta, arm.omega, quantise(theta, resolution) if resolution > 0 else theta,
+                self.inp["tau"] + self.tau_offset, arm.applied]
 
     def get_real(self, vrs):
         """Outputs in one call on the hot path (one function instead of a getter each)."""
@@ -103,9 +104,9 @@ class ArmPlant(GuardedSlave):
             idx = [self._output_index.get(vr) for vr in vrs]
             if None in idx:
                 return super().get_real(vrs)
-            self._fast_get[key] = idx
+            idx = self._fast_get[key] = () if idx == list(range(len(idx))) and len(idx) == 5 else idx
         values = self._outputs()
-        return [values[i] for i in idx]
+        return values if not idx else [values[i] for i in idx]
 
     def set_real(self, vrs, values):
         """Inputs go straight into ``self.inp``; anything else through the checked setters."""

@@ -25,6 +25,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ...numerics import acker_observer, zoh
+from .outputs import SampledLaw
 from .params import LawParams
 
 PAPER_AF = [[-348.7, 47.6, 119.6], [-151.9, 12.1, 259.8], [-532.0, 32.9, 65.0]]
@@ -62,10 +63,9 @@ class ComplementaryParams(LawParams):
         return out
 
 
-class ComplementaryLaw:
+class ComplementaryLaw(SampledLaw):
     """Observer + feedforward + robust regulator; ``step`` is one sample."""
 
-    outputs = ("u", "u1", "u2", "u3", "theta_d", "f")
 
     def __init__(self, params: ComplementaryParams, h: float = 1e-3):
         problems = params.problems()
@@ -104,14 +104,20 @@ class ComplementaryLaw:
         M[2:4, n + 1] = self.Gamd[:, 0]
         M[4:n, n] = self.Gamf[:, 0]
         self.M = M
-        Cy = np.zeros((3, n + 3))
+        # rows: u1, u2, K2 xd, and θ̂ and θd picked out, so that one product gives Python floats
+        Cy = np.zeros((5, n + 3))
         Cy[0, 0:2], Cy[1, 4:n], Cy[2, 2:4] = self.K1, self.Cf, self.K2
+        Cy[3, 0] = Cy[4, 2] = 1.0
         self.Cy = Cy
         self.reset()
 
     def reset(self) -> None:
-        self.z = np.zeros(self.n + 3)
-        self.last = dict.fromkeys(self.outputs, 0.0)
+        # two buffers for z, so that the update writes into the other one (no temporary, no copy)
+        self._z = (np.zeros(self.n + 3), np.zeros(self.n + 3))
+        self._heads = (self._z[0][:self.n], self._z[1][:self.n])
+        self._which = 0
+        self.z = self._z[0]
+        self.values = [0.0] * len(self.outputs)
         self.started = False
 
     @property
@@ -133,19 +139,22 @@ class ComplementaryLaw:
             # start observer and admittance model where the arm is, at rest: no kick at switch-on
             z[0] = z[2] = theta
             self.started = True
-        u1, u2, u3 = (self.Cy @ z).tolist()
+        u1, u2, u3, theta_hat, theta_d = (self.Cy @ z).tolist()
         if not regulator_on:
             u2 = 0.0
         u3 += self.K3 * tau
-        f = theta - z[0]
-        theta_d = z[2]
+        f = theta - theta_hat
         u = u1 + u2 + u3
         if self.limit > 0:
             u = min(max(u, -self.limit), self.limit)
         # advance x̂, xd, xf to k + 1; the observer sees the applied u and the measured τ
-        z[n], z[n + 1], z[n + 2] = f, tau, u
-        z[:n] = self.M @ z
-        self.last = {"u": u, "u1": u1, "u2": u2, "u3": u3, "theta_d": float(theta_d), "f": float(f)}
+        z[n] = f
+        z[n + 1] = tau
+        z[n + 2] = u
+        other = 1 - self._which
+        np.dot(self.M, z, out=self._heads[other])
+        self._which, self.z = other, self._z[other]
+        self.values = [u, u1, u2, u3, theta_d, f]  # in the order of ``outputs``
         return u
 
     def matrices(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:

@@ -13,6 +13,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ...numerics import acker_observer, zoh
+from .outputs import SampledLaw
 from .params import LawParams
 
 
@@ -38,8 +39,7 @@ def eso_matrices(m: float, b: float, k: float) -> tuple[np.ndarray, np.ndarray, 
     return Ae, Be, Ce
 
 
-class EsoLaw:
-    outputs = ("u", "u1", "u2", "u3", "theta_d", "f")
+class EsoLaw(SampledLaw):
 
     def __init__(self, params: EsoParams, h: float = 1e-3):
         problems = params.problems()
@@ -62,7 +62,7 @@ class EsoLaw:
     def reset(self) -> None:
         self.z = np.zeros(3)
         self.xd = np.zeros(2)
-        self.last = dict.fromkeys(self.outputs, 0.0)
+        self.values = [0.0] * len(self.outputs)
         self.started = False
 
     def matrices(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
@@ -94,5 +94,5 @@ class EsoLaw:
         theta_d = float(self.xd[0])
         self.z = self.Phi @ self.z + self.Gam[:, 0] * (u + tau) + self.Ld[:, 0] * f
         self.xd = self.Phid @ self.xd + self.Gamd[:, 0] * tau
-        self.last = {"u": u, "u1": u1, "u2": u2, "u3": u3, "theta_d": theta_d, "f": f}
+        self.values = [u, u1, u2, u3, theta_d, float(f)]  # in the order of ``outputs``
         return u

@@ -20,6 +20,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ...numerics import companion_row, zoh
+from .outputs import SampledLaw
 from .params import LawParams, positive
 
 
@@ -87,8 +88,7 @@ class _Path:
             self.x = self.Phi @ self.x + self.Gam[:, 0] * v
 
 
-class TransferLaw:
-    outputs = ("u", "u1", "u2", "u3", "theta_d", "f")
+class TransferLaw(SampledLaw):
 
     def __init__(self, params: NacParams | TdaParams, h: float = 1e-3):
         problems = params.problems()
@@ -109,7 +109,7 @@ class TransferLaw:
         self.integral = 0.0
         self.theta_prev: float | None = None
         self.theta0 = 0.0
-        self.last = dict.fromkeys(self.outputs, 0.0)
+        self.values = [0.0] * len(self.outputs)
 
     def matrices(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """The law as one discrete LTI system (no limit): states [ff path, fb path, integral, θ[k−1]],
@@ -155,5 +155,5 @@ class TransferLaw:
         self._desired.advance(tau)
         self.integral += h * (s["int_theta"] * theta + s["int_tau"] * tau)
         self.theta_prev = theta
-        self.last = {"u": u, "u1": u1, "u2": u2, "u3": u3, "theta_d": theta_d, "f": 0.0}
+        self.values = [u, u1, u2, u3, theta_d, 0.0]  # in the order of ``outputs``
         return u
