@@ -42,7 +42,8 @@ def bare_loop(sc) -> float:
 
 
 def fmi_floor(fmu_dir: str, sc) -> float:
-    """Only the seven FMI calls of a Gauss-Seidel step, on the real FMUs: no master, no log."""
+    """Only the seven FMI calls of a Gauss-Seidel step, on the real FMUs, made the way the master
+    makes them (raw calls on fixed addresses): no master logic, no log."""
     from armcosim.orchestration.fmu_instance import FmuInstance
 
     c = FmuInstance(f"{fmu_dir}/ArmController.fmu", "c")
@@ -53,14 +54,20 @@ def fmi_floor(fmu_dir: str, sc) -> float:
     po = p.port(["theta", "omega", "theta_meas", "tau_meas", "u_applied"])
     c.initialise(0.0, sc.duration)
     p.initialise(0.0, sc.duration)
+    row = np.zeros(18)  # the layout of one frame row: plant outputs, inputs, controller outputs, inputs
+    a = row.ctypes.data
+    cc, pc = c.calls(row), p.calls(row)
     h = sc.step
     t0 = time.perf_counter()
     for k in range(sc.steps):
         t = k * h
-        p.write(pinj)
-        p.read(po)
-        c.exchange(ci, co, t, h)
-        p.exchange(pu, po, t, h, read=False)
+        pc.set_real(pc.comp, pinj.handle, 4, a + 40)
+        pc.get_real(pc.comp, po.handle, 5, a)
+        cc.set_real(cc.comp, ci.handle, 2, a + 128)
+        cc.do_step(cc.comp, t, h, 1)
+        cc.get_real(cc.comp, co.handle, 6, a + 80)
+        pc.set_real(pc.comp, pu.handle, 1, a + 72)
+        pc.do_step(pc.comp, t, h, 1)
     elapsed = time.perf_counter() - t0
     c.close()
     p.close()

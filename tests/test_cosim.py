@@ -19,6 +19,7 @@ duration = {duration}
 step = {step}
 seed = {seed}
 algorithm = "{algorithm}"
+{top}
 [fmus.plant]
 model = "ArmPlant"
 parameters = {{ linear = true }}
@@ -41,14 +42,29 @@ name = "human"
 to = "plant.tau"
 {rate}
 signal = {{ kind = "sine", amplitude = 10.0, frequency = 0.5 }}
+{extra}
 [checks]
 max_error = 0.5
+"""
+
+SWITCHED_DISTURBANCE = """
+[[inputs]]
+name = "disturbance"
+to = "plant.d"
+enabled = false
+signal = [{ kind = "step", amplitude = -5.0 }, { kind = "sin_of", of = "plant.theta", amplitude = 30.0 }]
+[[events]]
+time = 1.0
+enable = ["disturbance"]
+[[events]]
+time = 2.5
+disable = ["disturbance"]
 """
 
 
 def write(tmp_path, **kw):
     values = dict(name="t", duration=4.0, step=1e-3, seed=1, algorithm="gauss-seidel", noise=0.0,
-                  controller='law = "complementary"', rate='rate_to = "plant.tau_rate"')
+                  controller='law = "complementary"', rate='rate_to = "plant.tau_rate"', top="", extra="")
     values.update(kw)
     path = tmp_path / f"{values['name']}.toml"
     path.write_text(LINEAR.format(**values))
@@ -71,6 +87,24 @@ def test_fig10_regulator_cuts_the_disturbed_error_at_least_threefold(fig10):
     # and it leaves the nominal performance alone: both nominal phases are tiny next to the disturbed
     assert s["nominal"].max_error < 0.01 * s["disturbed"].max_error
     assert s["nominal + regulator"].max_error <= 1.5 * s["nominal"].max_error
+
+
+def test_fig10_injections_reach_the_plant_as_the_paper_states_them(fig10):
+    # independent formulas of section V: τ = 10 sin(πt); w1 = −50 + 100 pulse(0.6 s, 0.3 s) + 30 sin θ from 20 s
+    _, log = fig10
+    t = log.time("plant")
+    assert np.allclose(t, np.arange(40000) * 1e-3, atol=1e-12, rtol=0)
+    assert np.max(np.abs(log.signal("plant.tau") - 10.0 * np.sin(np.pi * t))) < 1e-9
+    assert np.max(np.abs(log.signal("plant.tau_rate") - 10.0 * np.pi * np.cos(np.pi * t))) < 1e-9
+    assert np.array_equal(log.signal("human.value"), log.signal("plant.tau"))
+    d, theta = log.signal("plant.d"), log.signal("plant.theta")
+    late = t >= 20.0 - 1e-9
+    assert np.all(d[~late] == 0.0)
+    pulse = np.where(np.mod(t + 1e-9, 0.6) < 0.3, 100.0, 0.0)
+    expected = -50.0 + pulse[1:] + 30.0 * np.sin(theta[:-1])  # θ of the step before (README)
+    assert np.max(np.abs(d[1:][late[1:]] - expected[late[1:]])) < 1e-9
+    # unit-PSD process noise through B0: per-sample standard deviation 1.2e-3 / sqrt(h)
+    assert np.std(log.signal("plant.noise_torque")) == pytest.approx(1.2e-3 / np.sqrt(1e-3), rel=0.02)
 
 
 def test_fig10_log_has_the_named_fields_metadata_and_attachments(fig10):
@@ -124,6 +158,34 @@ def test_jacobi_adds_one_step_of_delay(fmu_dir, tmp_path):
     assert np.allclose(ja.signal("plant.u")[1:], ja.signal("controller.u")[:-1])  # plant applies u[k-1]
     assert np.allclose(gs.signal("plant.u"), u_gs)  # Gauss-Seidel: the same sample
     assert not np.allclose(u_applied_ja, u_gs)
+
+
+def test_a_controller_stepped_after_the_plant_acts_one_step_late(fmu_dir, tmp_path):
+    # Gauss-Seidel in the order plant -> controller: the plant can only apply the u of the step before
+    log = read_log(master.run(write(tmp_path, top='order = ["plant", "controller"]'), tmp_path, fmu_dir).log_path)
+    u, applied = log.signal("controller.u"), log.signal("plant.u")
+    assert applied[0] == 0.0 and np.array_equal(applied[1:], u[:-1])
+
+
+def test_switched_state_dependent_disturbance_is_logged_as_applied(fmu_dir, tmp_path):
+    log = read_log(master.run(write(tmp_path, extra=SWITCHED_DISTURBANCE), tmp_path, fmu_dir).log_path)
+    t, d, theta = log.time("plant"), log.signal("disturbance.value"), log.signal("plant.theta")
+    assert np.array_equal(d, log.signal("plant.d"))  # the channel is what the plant received
+    on = (t >= 1.0 - 1e-9) & (t < 2.5 - 1e-9)
+    assert np.all(d[~on] == 0.0) and on.sum() == 1500
+    # -5 + 30 sin θ, with θ read at the step before (it is written before the plant's read at t_k)
+    expected = -5.0 + 30.0 * np.sin(theta[:-1])
+    assert np.max(np.abs(d[1:][on[1:]] - expected[on[1:]])) < 1e-12
+
+
+def test_the_log_does_not_depend_on_the_flush_block(fmu_dir, tmp_path):
+    # the frame's row −1 carries the previous step across blocks, including a block of one row
+    sc = write(tmp_path, noise=1e-8, extra=SWITCHED_DISTURBANCE, algorithm="jacobi")
+    logs = [read_log(master.run(sc, tmp_path / str(n), fmu_dir, flush_steps=n).log_path) for n in (1, 7, 1000)]
+    for other in logs[1:]:
+        for topic, fields in logs[0].topics.items():
+            for name, values in fields.items():
+                assert np.array_equal(values, other.topics[topic][name]), f"{topic}.{name}"
 
 
 def test_seeded_runs_are_bit_for_bit_repeatable(fmu_dir, tmp_path):

@@ -3,14 +3,16 @@
 Per communication step k (t_k = k·h):
 1. events due at t_k are applied (set an FMU input, enable or disable an injected signal);
 2. injected signals (human torque, disturbance, noise) are evaluated at t_k and written into the
-   FMUs they drive, and those FMUs' outputs are read: a direct feedthrough such as the torque
-   sensor then shows the torque of t_k;
+   plants they drive, and the plants' outputs are read: a direct feedthrough such as the torque
+   sensor then shows the torque of t_k. A state-dependent term (30 sin θ, the operator model)
+   reads the outputs of the previous step, t_{k−1}, since it must be written before that read;
 3. Gauss-Seidel, in scenario order (controllers first): each FMU's connected inputs are gathered
    from the latest outputs of their sources (+ seeded noise on the connection), then it steps. A
    controller therefore samples the plant at t_k and the plant applies that very u[k] over
    [t_k, t_k+1): zero delay, as a digital controller with ZOH output sees it. Jacobi gathers every
    connected input before any FMU steps: the plant then applies u[k−1], one step of delay;
-4. the samples are stored in preallocated arrays and flushed to MCAP every ``flush_steps``.
+4. every FMI call reads or writes its values in the step's row of one preallocated frame, which
+   is what gets logged: nothing is copied per step, and the frame goes to MCAP every ``flush_steps``.
 
 Log times: a plant's outputs are logged at the time they refer to (state at t_k, read before its
 step k); a sampled controller's outputs after its step k (u[k] holds over [t_k, t_k+1)). Inputs are

@@ -142,7 +142,9 @@ def table(terms: list[Term], t: np.ndarray, rng: np.random.Generator, step: floa
         elif term.kind == "step":
             v, r = np.full_like(t, s["amplitude"]), np.zeros_like(t)
         elif term.kind == "pulse":
-            v = np.where(np.mod(tt, s["period"]) < s["width"], s["amplitude"], 0.0)
+            # a sample on a period's start belongs to the pulse: t = k h is not exact in binary, so
+            # the phase is taken a millionth of a step late (else mod(1.2, 0.6) = 0.5999… drops it)
+            v = np.where(np.mod(tt + 1e-6 * step, s["period"]) < s["width"], s["amplitude"], 0.0)
             r = np.zeros_like(t)
         elif term.kind == "csv":
             ts, vs = _load_csv(s["file"])
