@@ -5,7 +5,10 @@ pythonfmu writes no units and enforces no call order; the Reference FMUs do both
 them: every Real carries a declared unit, and a slave refuses doStep before initialisation, after
 termination or after an error, answering fmi2Discard (pythonfmu's status for a failed doStep) with
 a logged error.
-Slave methods never let an exception reach pythonfmu: its exception path corrupted memory here.
+Slave methods never let an exception reach pythonfmu: its exception path releases the slave's
+Python objects without forgetting them (``cleanPyObject``), so the instance's next call, even
+fmi2FreeInstance, uses freed memory. A bad value reference or a failing getter or setter is logged
+as an error instead, and the instance refuses every later doStep.
 """
 
 from __future__ import annotations
@@ -13,10 +16,11 @@ from __future__ import annotations
 import math
 from xml.etree.ElementTree import Element, SubElement
 
-from pythonfmu import Fmi2Causality, Fmi2Slave, Fmi2Variability, Real
+from pythonfmu import Boolean, Fmi2Causality, Fmi2Slave, Fmi2Variability, Integer, Real, String
 from pythonfmu.enums import Fmi2Initial, Fmi2Status
 
 _INF = math.inf
+_UNSEEN = object()
 
 # unit name -> SI base-unit exponents (FMI 2 BaseUnit attributes)
 UNITS: dict[str, dict[str, int]] = {
@@ -56,8 +60,10 @@ class GuardedSlave(Fmi2Slave):
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
         self._phase = "instantiated"  # -> initializing -> stepping -> terminated | failed
-        self._rget: dict | None = None
-        self._rset: dict | None = None
+        self._failure = ""  # the first error, repeated when a later doStep is refused
+        self.inp: dict[str, float] = {}  # the Real inputs declared with add_input
+        self._input_keys: dict[int, str] = {}  # their value references
+        self._picks: dict[tuple, tuple | list | None] = {}  # get_real requests answered by output_list
 
     # ---- helpers for subclasses -------------------------------------------------------------
     def add_real(self, name: str, unit: str, causality, description: str, getter=None, setter=None,
@@ -70,8 +76,17 @@ class GuardedSlave(Fmi2Slave):
                                         variability=variability, initial=initial, getter=getter,
                                         setter=setter, start=start))
 
+    def add_input(self, name: str, unit: str, description: str, start: float = 0.0) -> None:
+        """A Real input kept in ``self.inp[name]``, which ``set_real`` fills without a setter call."""
+        self.inp[name] = start
+        self.add_real(name, unit, Fmi2Causality.input, description, start=start,
+                      getter=lambda: self.inp[name], setter=lambda v: self.inp.__setitem__(name, float(v)))
+        self._input_keys[next(vr for vr, v in self.vars.items() if v.name == name)] = name
+
     def fail(self, message: str) -> bool:
         """Log an error, refuse further steps, and return False (pythonfmu maps it to fmi2Discard)."""
+        if self._phase != "failed":
+            self._failure = message
         self._phase = "failed"
         self.log(message, Fmi2Status.error)
         return False
@@ -85,27 +100,90 @@ class GuardedSlave(Fmi2Slave):
             return False
         return True
 
-    # ---- fast Real access: pythonfmu's loops do an ABC isinstance check per variable per call ----
-    def _real_tables(self) -> tuple[dict, dict]:
-        if self._rget is None:
-            self._rget = {vr: v.getter for vr, v in self.vars.items() if isinstance(v, Real)}
-            self._rset = {vr: v.setter for vr, v in self.vars.items() if isinstance(v, Real) and v.setter}
-        return self._rget, self._rset
+    # ---- Real access: inputs and outputs without a getter or setter call each on the hot path ----
+    # the Real outputs a subclass can give as one list (``output_list``), in this order
+    output_order: tuple[str, ...] = ()
+
+    def output_list(self) -> list | None:
+        """All of ``output_order`` at once (the 1 kHz hot path), or None to use the getters."""
+        return None
+
+    def _pick(self, vrs) -> tuple | list | None:
+        """Positions in ``output_list`` of a request, () for all of them in order, None if it asks
+        for anything else."""
+        index = {v.value_reference: self.output_order.index(v.name) for v in self.vars.values()
+                 if v.name in self.output_order}
+        idx = [index.get(vr) for vr in vrs]
+        picks = None if None in idx else (() if idx == list(range(len(self.output_order))) else idx)
+        self._picks[tuple(vrs)] = picks
+        return picks
 
     def get_real(self, vrs):
-        get = self._rget if self._rget is not None else self._real_tables()[0]
-        try:
-            return [float(get[vr]()) for vr in vrs]
-        except KeyError as exc:
-            raise TypeError(f"valueReference {exc.args[0]} is not a Real variable") from None
+        picks = self._picks.get(tuple(vrs), _UNSEEN)
+        if picks is _UNSEEN:
+            picks = self._pick(vrs)
+        if picks is not None:
+            values = self.output_list()
+            if values is not None:  # the whole list as it is: pythonfmu only reads it
+                return values if not picks else [values[i] for i in picks]
+        return self._get_values(vrs, Real, float, math.nan)
 
     def set_real(self, vrs, values):
-        put = self._rset if self._rset is not None else self._real_tables()[1]
-        try:
-            for vr, value in zip(vrs, values):
-                put[vr](value)
-        except KeyError as exc:
-            raise TypeError(f"valueReference {exc.args[0]} is not a settable Real (an output?)") from None
+        """Inputs declared with add_input straight into ``self.inp``; the rest through their checked setters."""
+        keys, inp = self._input_keys, self.inp
+        for vr, value in zip(vrs, values):
+            key = keys.get(vr)
+            if key is None:
+                self._set_values([vr], [value], Real)
+            else:
+                inp[key] = value
+
+    def get_integer(self, vrs):
+        return self._get_values(vrs, Integer, int, 0)
+
+    def get_boolean(self, vrs):
+        return self._get_values(vrs, Boolean, bool, False)
+
+    def get_string(self, vrs):
+        return self._get_values(vrs, String, str, "")
+
+    def set_integer(self, vrs, values):
+        self._set_values(vrs, values, Integer)
+
+    def set_boolean(self, vrs, values):
+        self._set_values(vrs, values, Boolean)
+
+    def set_string(self, vrs, values):
+        self._set_values(vrs, values, String)
+
+    def _get_values(self, vrs, kind, cast, placeholder) -> list:
+        """Values by their getters; a wrong reference or a failing getter is logged, never raised,
+        and answers ``placeholder`` so pythonfmu still gets one value per reference."""
+        out = []
+        for vr in vrs:
+            var = self.vars.get(vr)
+            try:
+                if not isinstance(var, kind):
+                    raise TypeError(f"valueReference {vr} is not a variable of type {kind.__name__}")
+                out.append(cast(var.getter()))
+            except Exception as exc:
+                self.fail(f"fmi2Get{kind.__name__}: {exc}")
+                out.append(placeholder)
+        return out
+
+    def _set_values(self, vrs, values, kind) -> None:
+        """Values through their setters; a wrong reference, an output or a failing setter is logged,
+        never raised."""
+        for vr, value in zip(vrs, values):
+            var = self.vars.get(vr)
+            try:
+                if not isinstance(var, kind):
+                    raise TypeError(f"valueReference {vr} is not a variable of type {kind.__name__}")
+                if var.setter is None or var.causality == Fmi2Causality.output:
+                    raise TypeError(f"{var.name} cannot be set (causality {var.causality.name})")
+                var.setter(value)
+            except Exception as exc:
+                self.fail(f"fmi2Set{kind.__name__}: {exc}")
 
     # ---- FMI life cycle ---------------------------------------------------------------------
     def enter_initialization_mode(self):
@@ -120,15 +198,15 @@ class GuardedSlave(Fmi2Slave):
             return
         try:
             self.initialise()
-        except Exception as exc:
-            # logged for the host and the FMU refuses every later doStep (fmi2Discard); never
-            # raised: an exception through pythonfmu's exitInitializationMode corrupted the host's
-            # memory here (a segmentation fault later, in unrelated code)
+        except Exception as exc:  # logged, never raised (see the module's docstring)
             self.fail(f"initialisation failed: {exc}")
+            return
         self._phase = "stepping"
 
     def do_step(self, current_time: float, step_size: float) -> bool:
         if self._phase != "stepping":
+            if self._phase == "failed":
+                return self.fail(f"fmi2DoStep refused: the FMU failed earlier ({self._failure})")
             return self.fail(f"fmi2DoStep called in state '{self._phase}': initialise the FMU first")
         if not (0.0 < step_size < _INF and -_INF < current_time < _INF):  # false for NaN too
             return self.fail(f"doStep(t={current_time}, h={step_size}): t must be finite and h finite and > 0")

@@ -252,6 +252,12 @@ def test_a_malformed_scenario_names_the_file_and_the_key(tmp_path, text, match):
     assert "bad.toml" in str(info.value)
 
 
+def test_a_connection_into_an_output_is_refused_before_the_run(fmu_dir, tmp_path):
+    sc = write(tmp_path, extra='[[connections]]\nfrom = "controller.theta_d"\nto = "plant.theta"\n')
+    with pytest.raises(ArmcosimError, match="plant.theta is driven but is not an input"):
+        master.run(sc, tmp_path, fmu_dir)
+
+
 def test_unknown_parameter_override_is_refused(fmu_dir, tmp_path):
     with pytest.raises(ArmcosimError, match="no FMU named"):
         master.run(write(tmp_path), tmp_path, fmu_dir, parameters={"robot.m": 1.0})

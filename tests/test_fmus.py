@@ -157,6 +157,43 @@ def test_parameters_cannot_change_after_initialisation(fmu_dir):
     c.close()
 
 
+def test_real_values_come_in_the_order_asked_and_outputs_cannot_be_set(fmu_dir):
+    # the slaves answer their outputs from one list on the hot path; any other request, in any
+    # order and mixed with parameters, goes through the getters and must give the same values
+    p = FmuInstance(fmu_path(fmu_dir, FMUS[1]), "p")
+    p.set_start({"linear": True, "theta0": 0.25, "omega0": -0.5, "tau_offset": 0.125})
+    before = p.port(["omega", "b", "theta"])
+    p.read(before)
+    assert before.values.tolist() == [-0.5, 7.232, 0.25]
+    p.initialise(0.0, 1.0)
+    inputs, outputs = p.port(["tau", "u"]), p.port(["theta", "omega", "theta_meas", "tau_meas", "u_applied"])
+    inputs.values[:] = [2.0, 3.0]
+    p.exchange(inputs, outputs, 0.0, 1e-3)
+    mixed = p.port(["u_applied", "m", "tau_meas", "theta", "theta"])
+    p.read(mixed)
+    theta, omega, theta_meas, tau_meas, u_applied = outputs.values.tolist()
+    assert mixed.values.tolist() == [u_applied, 1.2, tau_meas, theta, theta]
+    assert (theta_meas, tau_meas, u_applied) == (theta, 2.125, 3.0) and theta != 0.25
+    p.close()
+
+
+def test_a_bad_value_reference_is_an_error_not_a_crash(fmu_dir):
+    # logged as an error (pythonfmu's exception path would leave the instance with freed objects);
+    # the instance then refuses to step, naming the first error, and can still be freed
+    p = FmuInstance(fmu_path(fmu_dir, FMUS[1]), "p")
+    p.initialise(0.0, 1.0)
+    with pytest.raises(FmuCallError, match="theta cannot be set"):
+        p.write(p.port(["theta"]))
+    bogus = p.port(["theta"])
+    bogus.vr[:] = 9999
+    with pytest.raises(FmuCallError, match="valueReference 9999 is not a variable of type Real"):
+        p.read(bogus)
+    assert np.isnan(bogus.values[0])
+    with pytest.raises(FmuCallError, match=r"refused: the FMU failed earlier \(fmi2SetReal: theta cannot be set"):
+        p.step(0.0, 1e-3)
+    p.close()
+
+
 def test_two_controller_instances_in_one_process_stay_independent(fmu_dir):
     a, b = _controller(fmu_dir, "a"), _controller(fmu_dir, "b")
     b.set_start({"K3": 0.0})

@@ -48,8 +48,6 @@ class ArmController(GuardedSlave):
             self.Cf[i] = d.Cf[0][i]
             for j in range(self.nf):
                 self.Af[i][j] = d.Af[i][j]
-        self.theta_meas = 0.0
-        self.tau_meas = 0.0
         self.regulator_on = True
         self.held = [0.0] * len(SampledLaw.outputs)  # the last sample's outputs, held between samples
         self.fault = 0
@@ -97,10 +95,8 @@ class ArmController(GuardedSlave):
                           getter=lambda i=i: self.Bf[i], setter=lambda v, i=i: self._set_mat(self.Bf, i, v, "Bf"))
             self.add_real(f"Cf[{i + 1}]", "N.m", PAR, "regulator output matrix (u2 out)",
                           getter=lambda i=i: self.Cf[i], setter=lambda v, i=i: self._set_mat(self.Cf, i, v, "Cf"))
-        self.add_real("theta_meas", "rad", INP, "measured joint angle", start=0.0,
-                      getter=lambda: self.theta_meas, setter=lambda v: setattr(self, "theta_meas", v))
-        self.add_real("tau_meas", "N.m", INP, "measured human interaction torque", start=0.0,
-                      getter=lambda: self.tau_meas, setter=lambda v: setattr(self, "tau_meas", v))
+        self.add_input("theta_meas", "rad", "measured joint angle")
+        self.add_input("tau_meas", "N.m", "measured human interaction torque")
         self.register_variable(Boolean("regulator_on", causality=INP, start=True, variability=Fmi2Variability.discrete,
                                        description="adds the robust regulator output u2 to u",
                                        getter=lambda: self.regulator_on,
@@ -113,40 +109,16 @@ class ArmController(GuardedSlave):
                                  ("f", "rad", "observer residual f = θ − C3 x̂")):
             i = SampledLaw.outputs.index(name)
             self.add_real(name, unit, OUT, desc, getter=lambda i=i: self.held[i])
-        self._output_index = {v.value_reference: SampledLaw.outputs.index(v.name) for v in self.vars.values()
-                              if v.name in SampledLaw.outputs}
-        self._fast_get: dict = {}
-        self._input_names = {v.value_reference: v.name for v in self.vars.values()
-                             if v.name in ("theta_meas", "tau_meas")}
         self.register_variable(Integer("fault", causality=OUT, variability=Fmi2Variability.discrete,
                                        initial=Fmi2Initial.exact,
                                        description="0 ok; 1 non-finite input (u held at its last value)",
                                        getter=lambda: self.fault))
 
-    def get_real(self, vrs):
-        """The law's outputs without a getter call each (the hot path at 1 kHz); the rest as usual.
+    output_order = SampledLaw.outputs
 
-        Asked for all six in their declared order, the held list itself is returned: pythonfmu only
-        reads it, and a law makes a new list every sample."""
-        key = tuple(vrs)
-        idx = self._fast_get.get(key)
-        if idx is None:
-            idx = [self._output_index.get(vr) for vr in vrs]
-            if None in idx:
-                return super().get_real(vrs)
-            idx = self._fast_get[key] = () if idx == list(range(len(self.held))) else idx
-        held = self.held
-        return held if not idx else [held[i] for i in idx]
-
-    def set_real(self, vrs, values):
-        """The two measured inputs straight into their attributes; anything else through the checked setters."""
-        names = self._input_names
-        for vr, value in zip(vrs, values):
-            name = names.get(vr)
-            if name is None:
-                super().set_real([vr], [value])
-            else:
-                setattr(self, name, value)
+    def output_list(self) -> list:
+        """The held outputs; a law makes a new list every sample, so handing this one out is safe."""
+        return self.held
 
     # ---- setters with validation ------------------------------------------------------------
     def _set_law(self, v: str) -> None:
@@ -222,7 +194,7 @@ class ArmController(GuardedSlave):
         self.start_time = float(start_time)
 
     def step(self, current_time: float, step_size: float) -> bool:
-        theta, tau = self.theta_meas, self.tau_meas
+        theta, tau = self.inp["theta_meas"], self.inp["tau_meas"]
         if not (isfinite(theta) and isfinite(tau)):
             self.fault = 1
             return self.fail(f"t = {current_time:.6f} s: non-finite input (theta_meas = {theta}, "

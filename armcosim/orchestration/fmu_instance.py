@@ -162,13 +162,24 @@ class FmuInstance:
         """The raw hot calls; they work on any address, ``frame`` included."""
         return RawCalls(self._set, self._get, self._do_step, self._comp)
 
+    def causality(self, name: str) -> str:
+        self.check(name)
+        return self.variables[name].causality
+
+    def _checked(self, call: str, status: int, logged_before: int) -> None:
+        """A failure status, or an error the FMU logged during the call (pythonfmu cannot return
+        fmi2Error from fmi2SetReal without its fatal exception path, so our slaves log instead)."""
+        if status > 1 or any(m.startswith("[3]") for m in self.messages[logged_before:]):
+            raise FmuCallError(self.name, call, max(status, fmi2Error), self.messages)
+
     def write(self, port: Port) -> None:
-        if port.vr.size and self._set(self._comp, port.handle, port.vr.size, port.values.ctypes.data) > 1:
-            raise FmuCallError(self.name, "fmi2SetReal", fmi2Error, self.messages)
+        if port.vr.size:
+            n = len(self.messages)
+            self._checked("fmi2SetReal", self._set(self._comp, port.handle, port.vr.size, port.values.ctypes.data), n)
 
     def read(self, port: Port) -> None:
-        if self._get(self._comp, port.handle, port.vr.size, port.values.ctypes.data) > 1:
-            raise FmuCallError(self.name, "fmi2GetReal", fmi2Error, self.messages)
+        n = len(self.messages)
+        self._checked("fmi2GetReal", self._get(self._comp, port.handle, port.vr.size, port.values.ctypes.data), n)
 
     def set_value(self, name: str, value) -> None:
         """Occasional writes (events): any type."""

@@ -64,6 +64,11 @@ class LocalInstance:
         if self._errors():
             raise FmuCallError(self.name, "initialisation", 3, self._errors())
 
+    def causality(self, name: str) -> str:
+        if name not in self.variables:
+            raise ArmcosimError(f"{self.name} has no variable {name!r}; see the README for the variable names")
+        return self.variables[name].causality.name
+
     def port(self, names: list[str]) -> Port:
         vr = np.array([self.variables[n].value_reference for n in names], dtype=np.uint32)
         return Port(list(names), vr, np.zeros(len(names)), vr.tolist())

@@ -196,6 +196,10 @@ class _Wiring:
             names = injected_in[name] + [v for v, _, _ in connected_in[name]]
             if len(set(names)) != len(names):
                 raise ArmcosimError(f"{scenario.path}: an input of {name} is driven twice ({names})")
+            for var in names:
+                if p.inst.causality(var) != "input":
+                    raise ArmcosimError(f"{scenario.path}: {name}.{var} is driven but is not an input "
+                                        f"(causality {p.inst.causality(var)})")
             p.out_port = p.inst.port(p.inst.real_outputs())
             p.inj_port = p.inst.port(injected_in[name])
             p.conn_port = p.inst.port([v for v, _, _ in connected_in[name]])

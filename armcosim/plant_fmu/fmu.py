@@ -19,7 +19,7 @@ from armcosim.fmi_base import GuardedSlave
 from armcosim.plant_fmu.arm import Arm1Dof, ArmParams
 from armcosim.plant_fmu.sensors import quantise
 
-PAR, INP, OUT = Fmi2Causality.parameter, Fmi2Causality.input, Fmi2Causality.output
+PAR, OUT = Fmi2Causality.parameter, Fmi2Causality.output
 
 PARAM_INFO = {
     "m": ("kg.m2", "robot inertia m1 (Table I)"),
@@ -47,7 +47,6 @@ class ArmPlant(GuardedSlave):
         self.params = ArmParams()
         self.encoder_resolution = 0.0
         self.tau_offset = 0.0
-        self.inp = {"u": 0.0, "tau": 0.0, "tau_rate": 0.0, "d": 0.0, "noise_torque": 0.0}
         self.arm: Arm1Dof | None = None
         for name, (unit, desc) in PARAM_INFO.items():
             self.add_real(name, unit, PAR, desc, getter=lambda n=name: getattr(self.params, n),
@@ -70,8 +69,7 @@ class ArmPlant(GuardedSlave):
                                  ("tau_rate", "N.m/s", "slope of the human torque over the step (first-order hold)"),
                                  ("d", "N.m", "external disturbance torque, held"),
                                  ("noise_torque", "N.m", "process-noise torque, held")):
-            self.add_real(name, unit, INP, desc, start=0.0, getter=lambda n=name: self.inp[n],
-                          setter=lambda v, n=name: self.inp.__setitem__(n, float(v)))
+            self.add_input(name, unit, desc)
         for name, unit, desc, get in (
             ("theta", "rad", "true joint angle", lambda: self.arm.theta if self.arm else self.params.theta0),
             ("omega", "rad/s", "true joint velocity", lambda: self.arm.omega if self.arm else self.params.omega0),
@@ -82,42 +80,17 @@ class ArmPlant(GuardedSlave):
              lambda: self.arm.applied if self.arm else 0.0),
         ):
             self.add_real(name, unit, OUT, desc, getter=get)
-        self._input_keys = {v.value_reference: v.name for v in self.vars.values() if v.name in self.inp}
-        order = ("theta", "omega", "theta_meas", "tau_meas", "u_applied")
-        self._output_index = {v.value_reference: order.index(v.name) for v in self.vars.values() if v.name in order}
-        self._fast_get: dict = {}
 
-    def _outputs(self) -> list:
-        """All outputs at once, in the order of ``_output_index``."""
+    output_order = ("theta", "omega", "theta_meas", "tau_meas", "u_applied")
+
+    def output_list(self) -> list | None:
+        """All outputs at once, in ``output_order`` (before initialisation: the getters)."""
         arm = self.arm
+        if arm is None:
+            return None
         theta, resolution = arm.theta, self.encoder_resolution
         return [theta, arm.omega, quantise(theta, resolution) if resolution > 0 else theta,
                 self.inp["tau"] + self.tau_offset, arm.applied]
-
-    def get_real(self, vrs):
-        """Outputs in one call on the hot path (one function instead of a getter each)."""
-        if self.arm is None:
-            return super().get_real(vrs)
-        key = tuple(vrs)
-        idx = self._fast_get.get(key)
-        if idx is None:
-            idx = [self._output_index.get(vr) for vr in vrs]
-            if None in idx:
-                return super().get_real(vrs)
-            idx = self._fast_get[key] = () if idx == list(range(len(idx))) and len(idx) == 5 else idx
-        values = self._outputs()
-        return values if not idx else [values[i] for i in idx]
-
-    def set_real(self, vrs, values):
-        """Inputs go straight into ``self.inp``; anything else through the checked setters."""
-        keys = self._input_keys
-        inp = self.inp
-        for vr, value in zip(vrs, values):
-            key = keys.get(vr)
-            if key is None:
-                super().set_real([vr], [value])
-            else:
-                inp[key] = value
 
     def _theta_meas(self) -> float:
         theta = self.arm.theta if self.arm else self.params.theta0

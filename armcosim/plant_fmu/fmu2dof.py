@@ -12,7 +12,7 @@ from armcosim.fmi_base import GuardedSlave
 from armcosim.plant_fmu.arm import Arm2Dof, Arm2Params
 from armcosim.plant_fmu.sensors import quantise
 
-PAR, INP, OUT = Fmi2Causality.parameter, Fmi2Causality.input, Fmi2Causality.output
+PAR, OUT = Fmi2Causality.parameter, Fmi2Causality.output
 
 PARAM_INFO = {
     "m": ("kg.m2", "each joint's own inertia about its axis (Table I)"),
@@ -40,7 +40,6 @@ class ArmPlant2Dof(GuardedSlave):
         super().__init__(**kwargs)
         self.params = Arm2Params()
         self.encoder_resolution = 0.0
-        self.inp = {f"{n}{j}": 0.0 for n in ("u", "tau", "tau_rate", "d", "noise_torque") for j in (1, 2)}
         self.arm: Arm2Dof | None = None
         for name, (unit, desc) in PARAM_INFO.items():
             self.add_real(name, unit, PAR, desc, getter=lambda n=name: getattr(self.params, n),
@@ -52,10 +51,8 @@ class ArmPlant2Dof(GuardedSlave):
         self.add_real("encoder_resolution", "rad", PAR, "encoder quantum at each joint (0 = ideal)",
                       getter=lambda: self.encoder_resolution, setter=self._set_resolution)
         units = {"u": "N.m", "tau": "N.m", "tau_rate": "N.m/s", "d": "N.m", "noise_torque": "N.m"}
-        for name in self.inp:
-            self.add_real(name, units[name[:-1]], INP, f"{name[:-1]} at joint {name[-1]} (see the 1-DOF plant)",
-                          start=0.0, getter=lambda n=name: self.inp[n],
-                          setter=lambda v, n=name: self.inp.__setitem__(n, float(v)))
+        for name in (f"{n}{j}" for n in units for j in (1, 2)):
+            self.add_input(name, units[name[:-1]], f"{name[:-1]} at joint {name[-1]} (see the 1-DOF plant)")
         for j in (0, 1):
             self.add_real(f"theta{j + 1}", "rad", OUT, f"true angle of joint {j + 1}",
                           getter=lambda j=j: float(self.arm.x[j]) if self.arm else 0.0)
