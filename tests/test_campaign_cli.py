@@ -8,34 +8,17 @@ import subprocess
 import sys
 
 import pytest
+from loop_scenario import write_loop
 
 from armcosim.cli import main
 from armcosim.orchestration.campaign import parse_sweep, points, run_campaign
 
-SCEN = """
-name = "mini"
-duration = 0.5
-seed = 3
-[fmus.plant]
-model = "ArmPlant"
-parameters = { linear = true }
-[fmus.controller]
-model = "ArmController"
-[[connections]]
-from = "plant.theta_meas"
-to = "controller.theta_meas"
-noise_psd = 1e-10
-[[connections]]
-from = "plant.tau_meas"
-to = "controller.tau_meas"
-[[connections]]
-from = "controller.u"
-to = "plant.u"
-[[inputs]]
-name = "human"
-to = "plant.tau"
-signal = { kind = "sine", amplitude = 5.0, frequency = 1.0 }
-"""
+
+def _mini(directory, extra=""):
+    """A short noisy loop without a design section (the controller's default gains)."""
+    return write_loop(directory, name="mini", duration=0.5, seed=3, noise=1e-10, design="", rate="", extra=extra,
+                      human='{ kind = "sine", amplitude = 5.0, frequency = 1.0 }')
+
 
 
 def test_sweep_points_cover_the_grid_times_the_seeds():
@@ -46,8 +29,7 @@ def test_sweep_points_cover_the_grid_times_the_seeds():
 
 @pytest.mark.parametrize("engine", ["local", "dask"])
 def test_campaign_runs_every_point_and_tables_the_results(engine, tmp_path, fmu_dir):
-    path = tmp_path / "mini.toml"
-    path.write_text(SCEN)
+    path = _mini(tmp_path)
     table = run_campaign(str(path), tmp_path / engine, sweep={"controller.K3": [2.0, 4.0]}, monte_carlo=2,
                          engine=engine, workers=2, fmu_dir=str(fmu_dir), progress=lambda s: None)
     rows = list(csv.DictReader(open(table)))
@@ -100,8 +82,7 @@ def test_cli_run_with_an_out_of_range_parameter_stops_and_names_it(tmp_path, fmu
 
 
 def test_cli_run_and_check_end_to_end_with_junit(tmp_path, fmu_dir):
-    path = tmp_path / "mini.toml"
-    path.write_text(SCEN + "\n[checks]\nmax_error = 0.05\n")
+    path = _mini(tmp_path, extra="[checks]\nmax_error = 0.05")
     out = tmp_path / "out"
     res = subprocess.run([sys.executable, "-m", "armcosim", "run", str(path), "-o", str(out), "--fmus", str(fmu_dir)],
                          capture_output=True, text=True, timeout=120)

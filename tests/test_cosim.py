@@ -6,6 +6,7 @@ import shutil
 
 import numpy as np
 import pytest
+from loop_scenario import write_loop
 
 from armcosim.errors import ArmcosimError
 from armcosim.orchestration import master, scenario
@@ -13,40 +14,7 @@ from armcosim.orchestration.check import run_checks
 from armcosim.orchestration.mcaplog import read_log
 from armcosim.orchestration.metrics import phase_stats
 
-LINEAR = """
-name = "{name}"
-duration = {duration}
-step = {step}
-seed = {seed}
-algorithm = "{algorithm}"
-{top}
-[fmus.plant]
-model = "ArmPlant"
-parameters = {{ linear = true }}
-[fmus.controller]
-model = "ArmController"
-parameters = {{ {controller} }}
-design = {{ ratios = [0.2, 0.2, 0.2] }}
-[[connections]]
-from = "plant.theta_meas"
-to = "controller.theta_meas"
-noise_psd = {noise}
-[[connections]]
-from = "plant.tau_meas"
-to = "controller.tau_meas"
-[[connections]]
-from = "controller.u"
-to = "plant.u"
-[[inputs]]
-name = "human"
-to = "plant.tau"
-{rate}
-signal = {{ kind = "sine", amplitude = 10.0, frequency = 0.5 }}
-{extra}
-[checks]
-max_error = 0.5
-"""
-
+CHECKS = "[checks]\nmax_error = 0.5"
 SWITCHED_DISTURBANCE = """
 [[inputs]]
 name = "disturbance"
@@ -62,13 +30,8 @@ disable = ["disturbance"]
 """
 
 
-def write(tmp_path, **kw):
-    values = dict(name="t", duration=4.0, step=1e-3, seed=1, algorithm="gauss-seidel", noise=0.0,
-                  controller='law = "complementary"', rate='rate_to = "plant.tau_rate"', top="", extra="")
-    values.update(kw)
-    path = tmp_path / f"{values['name']}.toml"
-    path.write_text(LINEAR.format(**values))
-    return scenario.load(path)
+def write(tmp_path, **changes):
+    return scenario.load(write_loop(tmp_path, **changes))
 
 
 @pytest.fixture(scope="module")
@@ -168,7 +131,7 @@ def test_a_controller_stepped_after_the_plant_acts_one_step_late(fmu_dir, tmp_pa
 
 
 def test_switched_state_dependent_disturbance_is_logged_as_applied(fmu_dir, tmp_path):
-    log = read_log(master.run(write(tmp_path, extra=SWITCHED_DISTURBANCE), tmp_path, fmu_dir).log_path)
+    log = read_log(master.run(write(tmp_path, extra=SWITCHED_DISTURBANCE + CHECKS), tmp_path, fmu_dir).log_path)
     t, d, theta = log.time("plant"), log.signal("disturbance.value"), log.signal("plant.theta")
     assert np.array_equal(d, log.signal("plant.d"))  # the channel is what the plant received
     on = (t >= 1.0 - 1e-9) & (t < 2.5 - 1e-9)
@@ -180,7 +143,7 @@ def test_switched_state_dependent_disturbance_is_logged_as_applied(fmu_dir, tmp_
 
 def test_the_log_does_not_depend_on_the_flush_block(fmu_dir, tmp_path):
     # the frame's row −1 carries the previous step across blocks, including a block of one row
-    sc = write(tmp_path, noise=1e-8, extra=SWITCHED_DISTURBANCE, algorithm="jacobi")
+    sc = write(tmp_path, noise=1e-8, extra=SWITCHED_DISTURBANCE + CHECKS, algorithm="jacobi")
     logs = [read_log(master.run(sc, tmp_path / str(n), fmu_dir, flush_steps=n).log_path) for n in (1, 7, 1000)]
     for other in logs[1:]:
         for topic, fields in logs[0].topics.items():
@@ -253,7 +216,7 @@ def test_a_malformed_scenario_names_the_file_and_the_key(tmp_path, text, match):
 
 
 def test_a_connection_into_an_output_is_refused_before_the_run(fmu_dir, tmp_path):
-    sc = write(tmp_path, extra='[[connections]]\nfrom = "controller.theta_d"\nto = "plant.theta"\n')
+    sc = write(tmp_path, extra='[[connections]]\nfrom = "controller.theta_d"\nto = "plant.theta"\n' + CHECKS)
     with pytest.raises(ArmcosimError, match="plant.theta is driven but is not an input"):
         master.run(sc, tmp_path, fmu_dir)
 

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from loop_scenario import write_loop
 
 from armcosim.orchestration import master, scenario
 from armcosim.orchestration.mcaplog import read_log
@@ -16,32 +17,6 @@ from armcosim.orchestration.mcaplog import read_log
 libcosim = pytest.importorskip("libcosimpy.CosimExecution", reason="libcosimpy has wheels for Linux x86_64 only")
 
 STEPS = 500
-SCENARIO = """
-name = "constant_push"
-duration = 0.5
-step = 0.001
-seed = 1
-algorithm = "jacobi"
-[fmus.plant]
-model = "ArmPlant"
-parameters = { linear = true }
-[fmus.controller]
-model = "ArmController"
-parameters = { law = "complementary" }
-[[connections]]
-from = "plant.theta_meas"
-to = "controller.theta_meas"
-[[connections]]
-from = "plant.tau_meas"
-to = "controller.tau_meas"
-[[connections]]
-from = "controller.u"
-to = "plant.u"
-[[inputs]]
-name = "human"
-to = "plant.tau"
-signal = { kind = "constant", value = 5.0 }
-"""
 
 
 def _libcosim_run(fmu_dir) -> dict[str, np.ndarray]:
@@ -81,8 +56,9 @@ def _libcosim_run(fmu_dir) -> dict[str, np.ndarray]:
 
 
 def test_libcosim_runs_the_fmus_as_the_master_does(fmu_dir, tmp_path):
-    path = tmp_path / "constant_push.toml"
-    path.write_text(SCENARIO)
+    # the FMUs' default gains (no design section), a constant push, no noise, libcosim's Jacobi order
+    path = write_loop(tmp_path, name="constant_push", duration=STEPS * 1e-3, algorithm="jacobi", design="",
+                      rate="", extra="", human='{ kind = "constant", value = 5.0 }')
     log = read_log(master.run(scenario.load(path), tmp_path, fmu_dir).log_path)
     other = _libcosim_run(fmu_dir)
     theta = log.signal("plant.theta")
