@@ -92,3 +92,30 @@ def test_cli_run_and_check_end_to_end_with_junit(tmp_path, fmu_dir):
     assert main(["check", str(out / "mini.mcap"), "--junit", str(junit)]) == 0
     assert b'failures="0"' in junit.read_bytes()
     assert main(["check", str(out / "mini.mcap"), "--max-error", "1e-9"]) == 1
+
+
+def test_every_command_option_is_in_the_readme_and_every_documented_one_exists():
+    # the README's "Commands" block is the reference users read: it must match the parser both ways
+    import re
+    from pathlib import Path
+
+    from armcosim.cli import parser
+
+    text = Path(__file__).resolve().parents[1].joinpath("README.md").read_text(encoding="utf-8")
+    block = text.split("## Commands", 1)[1].split("```text", 1)[1].split("```", 1)[0]
+    documented: dict[str, set[str]] = {}
+    command = None
+    for line in block.splitlines():
+        words = line.split()
+        if words and words[0] == "armcosim":
+            command = words[1]
+            documented[command] = set()
+        if command:
+            documented[command] |= set(re.findall(r"(?<![\w-])(--?[a-z][\w-]*)", line))
+    sub = next(a for a in parser()._actions if a.dest == "command")
+    assert set(documented) == set(sub.choices)
+    for name, p in sub.choices.items():
+        actions = [a for a in p._actions if a.option_strings and "-h" not in a.option_strings]
+        missing = [a.option_strings for a in actions if not documented[name] & set(a.option_strings)]
+        unknown = documented[name] - {o for a in actions for o in a.option_strings}
+        assert not missing and not unknown, (name, missing, unknown)
