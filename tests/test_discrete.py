@@ -145,6 +145,36 @@ def test_the_eso_loop_is_linearly_unstable_with_the_load_while_the_proposed_stay
     assert radius("tda") < 1.0 and radius("nac") < 1.0
 
 
+def test_the_eso_instability_with_the_load_is_not_a_sampling_effect():
+    """The continuous ESO loop of eq. (30)-(31), built here from the paper's gains alone, is already
+    unstable on the loaded arm: its model's input gain 1/m is seven times the loaded arm's."""
+    m, b, k = 1.2, 7.232, 10.0
+    K1, Lx, Lw = np.array([-966.6743, -42.4026]), [370.96, 4.51e4], 2.38e6
+
+    def loop(M, K):
+        # states [θ, θ̇, θ̂, θ̂̇, ŵ1]; u = K1 x̂ − ŵ1 (τ = 0, xd = 0)
+        u = np.array([0.0, 0.0, K1[0], K1[1], -1.0])
+        A = np.zeros((5, 5))
+        A[0, 1] = 1.0
+        A[1] = u / M
+        A[1, 0] -= K / M
+        A[1, 1] -= b / M
+        A[2, 3] = 1.0
+        A[3] = u / m
+        A[3, 2] -= k / m
+        A[3, 3] -= b / m
+        A[3, 4] += 1.0 / m
+        for row, gain in ((2, Lx[0]), (3, Lx[1]), (4, Lw)):
+            A[row, 0] += gain
+            A[row, 2] -= gain
+        return np.linalg.eigvals(A)
+
+    assert np.max(loop(m, k).real) < -20  # on the nominal model (4): stable, as designed
+    loaded = loop(m + 8.8 * 0.91**2, k + 8.8 * 9.81 * 0.91)
+    worst = loaded[np.argmax(loaded.real)]
+    assert 1.5 < worst.real < 2.5 and abs(worst.imag) == pytest.approx(17.9, abs=0.3)
+
+
 def test_the_observer_is_fed_the_applied_torque_when_the_limit_is_active():
     """With matching limits in controller and plant, saturation does not disturb the observer:
     f stays 0 (it would not if the observer saw the unsaturated command)."""
