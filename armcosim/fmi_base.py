@@ -119,6 +119,7 @@ class GuardedSlave(Fmi2Slave):
         return picks
 
     def get_real(self, vrs):
+        """From ``output_list`` when the request is for outputs only; otherwise by the getters."""
         picks = self._picks.get(tuple(vrs), _UNSEEN)
         if picks is _UNSEEN:
             picks = self._pick(vrs)

@@ -319,8 +319,9 @@ class _Stepper:
         calls = {p.name: p.inst.calls(frame) for p in w.order}
         for p in w.order:  # the initial outputs go to row −1, the "previous step" of step 0
             c = calls[p.name]
-            if c.get_real(c.comp, p.out_port.handle, len(p.out_port.names), addresses[-1] + 8 * p.out_col) > 1:
-                self._failed(p, "fmi2GetReal", 3, 0.0)
+            if (status := c.get_real(c.comp, p.out_port.handle, len(p.out_port.names),
+                                     addresses[-1] + 8 * p.out_col)) > 1:
+                self._failed(p, "fmi2GetReal", status, 0.0)
         # plants: injected inputs written and outputs read at the start of the step (feedthrough)
         pre = [(p, calls[p.name].set_real, calls[p.name].get_real, calls[p.name].comp, p.inj_port.handle,
                 len(p.inj_port.names), 8 * p.inj_col, p.out_port.handle, len(p.out_port.names), 8 * p.out_col)
@@ -360,10 +361,10 @@ class _Stepper:
                 else:
                     r[col] = 0.0
             for p, set_real, get_real, comp, inj, n_inj, inj_off, out, n_out, out_off in pre:
-                if n_inj and set_real(comp, inj, n_inj, a + inj_off) > 1:
-                    self._failed(p, "fmi2SetReal", 3, t)
-                if get_real(comp, out, n_out, a + out_off) > 1:
-                    self._failed(p, "fmi2GetReal", 3, t)
+                if n_inj and (status := set_real(comp, inj, n_inj, a + inj_off)) > 1:
+                    self._failed(p, "fmi2SetReal", status, t)
+                if (status := get_real(comp, out, n_out, a + out_off)) > 1:
+                    self._failed(p, "fmi2GetReal", status, t)
             if jacobi:
                 for *_rest, conns in sweep:
                     for dst, this_step, src, gain, noise in conns:
@@ -372,13 +373,12 @@ class _Stepper:
                 if not jacobi:
                     for dst, this_step, src, gain, noise in conns:
                         r[dst] = (r if this_step else prev)[src] * gain + noise[k]
-                if n_in and set_real(comp, inp, n_in, a + in_off) > 1:
-                    self._failed(p, "fmi2SetReal", 3, t)
-                status = do_step(comp, t, h, 1)
-                if status > 1:
+                if n_in and (status := set_real(comp, inp, n_in, a + in_off)) > 1:
+                    self._failed(p, "fmi2SetReal", status, t)
+                if (status := do_step(comp, t, h, 1)) > 1:
                     self._failed(p, f"fmi2DoStep(t={t:.6f})", status, t)
-                if sampled and get_real(comp, out, n_out, a + out_off) > 1:
-                    self._failed(p, "fmi2GetReal", 3, t)
+                if sampled and (status := get_real(comp, out, n_out, a + out_off)) > 1:
+                    self._failed(p, "fmi2GetReal", status, t)
             self.row = row + 1
             self.done = k + 1
             if self.row == B:
