@@ -66,7 +66,6 @@ class ComplementaryParams(LawParams):
 class ComplementaryLaw(SampledLaw):
     """Observer + feedforward + robust regulator; ``step`` is one sample."""
 
-
     def __init__(self, params: ComplementaryParams, h: float = 1e-3):
         problems = params.problems()
         if problems:

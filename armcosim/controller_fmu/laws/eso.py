@@ -40,6 +40,7 @@ def eso_matrices(m: float, b: float, k: float) -> tuple[np.ndarray, np.ndarray, 
 
 
 class EsoLaw(SampledLaw):
+    """ESO + disturbance compensation + feedforward (eq. 30-31); ``step`` is one sample."""
 
     def __init__(self, params: EsoParams, h: float = 1e-3):
         problems = params.problems()

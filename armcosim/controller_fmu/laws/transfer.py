@@ -89,6 +89,7 @@ class _Path:
 
 
 class TransferLaw(SampledLaw):
+    """NAC or TDA as their transfer functions, backward difference for sθ; ``step`` is one sample."""
 
     def __init__(self, params: NacParams | TdaParams, h: float = 1e-3):
         problems = params.problems()
