@@ -1,4 +1,4 @@
-"""The one command line: ``armcosim design | build | run | check | report | campaign | scenarios``.
+"""The one command line: ``armcosim design | build | run | ssp | check | report | campaign | scenarios``.
 
 Bad input ends with one line ``armcosim: error: ...`` and exit code 2; a failed check or a run that
 stopped early exits 1; success exits 0.
@@ -110,6 +110,20 @@ def _run(args) -> int:
     return 0
 
 
+def _ssp(args) -> int:
+    from .orchestration import scenario
+    from .orchestration.ssp import write_ssp
+
+    sc = scenario.load(args.scenario)
+    export = write_ssp(sc, args.output or f"{sc.name}.ssp", args.fmus, parameters=_parse_sets(args.set))
+    print(f"{export.path}: the FMUs, their connections and start values of {sc.name}")
+    if export.left_out:
+        print("not in the archive (SSP describes structure, not test signals):")
+        for line in export.left_out:
+            print(f"  - {line}")
+    return 0
+
+
 def _check(args) -> int:
     from .orchestration.check import run_checks, write_junit
     from .orchestration.mcaplog import read_log
@@ -207,6 +221,12 @@ def parser() -> argparse.ArgumentParser:
     r.add_argument("--backend", choices=["fmu", "local"], default="fmu",
                    help="fmu: the built FMUs through fmpy; local: the same slaves in this process (bit-identical)")
     r.set_defaults(func=_run)
+    x = sub.add_parser("ssp", help="export a scenario's FMUs, connections and start values as an SSP archive")
+    x.add_argument("scenario", help="scenario file or built-in name")
+    x.add_argument("-o", "--output", help="the .ssp file (default SCENARIO.ssp)")
+    x.add_argument("--set", action="append", metavar="FMU.PARAM=VALUE", help="override an FMU parameter")
+    x.add_argument("--fmus", default="fmus", help="FMU folder; missing or stale FMUs are built")
+    x.set_defaults(func=_ssp)
     c = sub.add_parser("check", help="gate on a log: error per phase, stability, saturation, passivity")
     c.add_argument("log")
     c.add_argument("--max-error", type=float, nargs="+", help="rad; one value, or one per phase")

@@ -119,3 +119,12 @@ def test_every_command_option_is_in_the_readme_and_every_documented_one_exists()
         missing = [a.option_strings for a in actions if not documented[name] & set(a.option_strings)]
         unknown = documented[name] - {o for a in actions for o in a.option_strings}
         assert not missing and not unknown, (name, missing, unknown)
+
+
+def test_cli_ssp_writes_the_archive_and_refuses_another_suffix(tmp_path, fmu_dir, capsys):
+    out = tmp_path / "fig10.ssp"
+    assert main(["ssp", "fig10", "-o", str(out), "--fmus", str(fmu_dir)]) == 0
+    assert out.is_file() and "not in the archive" in capsys.readouterr().out
+    assert main(["ssp", "fig10", "-o", str(tmp_path / "fig10.zip"), "--fmus", str(fmu_dir)]) == 2
+    assert capsys.readouterr().err.strip() == (f"armcosim: error: output {tmp_path / 'fig10.zip'}: "
+                                               "an SSP archive must end in .ssp")

@@ -1,5 +1,6 @@
 """The FMUs in another FMI tool: libcosim (Open Simulation Platform, C++, through libcosimpy) loads
-them, connects them and steps them itself; its run must reproduce armcosim's master.
+them, connects them and steps them itself, wired by hand or from armcosim's SSP export; its runs
+must reproduce armcosim's master.
 
 libcosim's fixed-step algorithm transfers outputs after every step (Jacobi): the plant applies the
 controller's u of the step before. It is compared with the master run with ``algorithm = "jacobi"``.
@@ -7,24 +8,50 @@ controller's u of the step before. It is compared with the master run with ``alg
 
 from __future__ import annotations
 
+import zipfile
+from xml.etree import ElementTree
+
 import numpy as np
 import pytest
 from loop_scenario import write_loop
 
 from armcosim.orchestration import master, scenario
 from armcosim.orchestration.mcaplog import read_log
+from armcosim.orchestration.ssp import SSD, SSV, write_ssp
 
-libcosim = pytest.importorskip("libcosimpy.CosimExecution", reason="libcosimpy has wheels for Linux x86_64 only")
+pytest.importorskip("libcosimpy.CosimExecution", reason="libcosimpy has wheels for Linux x86_64 only")
 
 STEPS = 500
+SIGNALS = ("plant.theta", "plant.u", "controller.u", "controller.theta_d")
+PUSH = '{ kind = "constant", value = 5.0 }'
 
 
-def _libcosim_run(fmu_dir) -> dict[str, np.ndarray]:
-    """The same system built and stepped by libcosim alone; samples at t_k = k ms, k = 0..STEPS−1."""
+def _observe(ex, idx: dict[str, int]) -> dict[str, np.ndarray]:
+    """Run ``ex`` for STEPS steps of 1 ms; SIGNALS sampled at t_k = k ms, k = 0..STEPS−1."""
     from libcosimpy.CosimEnums import CosimVariableType
+    from libcosimpy.CosimObserver import CosimObserver
+
+    vr = {name: {v.name.decode(): v.reference for v in ex.slave_variables(i)} for name, i in idx.items()}
+    observer = CosimObserver.create_time_series()
+    ex.add_observer(observer)
+    for ref in SIGNALS:
+        name, var = ref.split(".")
+        observer.start_time_series(idx[name], vr[name][var], CosimVariableType.REAL)
+    assert ex.simulate_until(STEPS * 1_000_000)
+    out = {}
+    for ref in SIGNALS:
+        name, var = ref.split(".")
+        times, _, values = observer.time_series_real_samples(idx[name], vr[name][var], from_step=0,
+                                                             sample_count=STEPS + 1)
+        assert times[:3] == [0, 1_000_000, 2_000_000]
+        out[ref] = np.array(values)
+    return out
+
+
+def _wired_by_hand(fmu_dir) -> dict[str, np.ndarray]:
+    """The loop built with libcosim's own calls: FMUs, start values, connections."""
     from libcosimpy.CosimExecution import CosimExecution
     from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
-    from libcosimpy.CosimObserver import CosimObserver
     from libcosimpy.CosimSlave import CosimLocalSlave
 
     log_output_level(CosimLogLevel.WARNING)
@@ -38,35 +65,71 @@ def _libcosim_run(fmu_dir) -> dict[str, np.ndarray]:
                      ("controller.u", "plant.u")):
         (s, sv), (d, dv) = src.split("."), dst.split(".")
         assert ex.connect_real_variables(idx[s], vr[s][sv], idx[d], vr[d][dv]) == 0  # libcosim: 0 = success
-    observer = CosimObserver.create_time_series()
-    ex.add_observer(observer)
-    signals = ("plant.theta", "plant.u", "controller.u", "controller.theta_d")
-    for ref in signals:
-        name, var = ref.split(".")
-        observer.start_time_series(idx[name], vr[name][var], CosimVariableType.REAL)
-    assert ex.simulate_until(STEPS * 1_000_000)
-    out = {}
-    for ref in signals:
-        name, var = ref.split(".")
-        times, _, values = observer.time_series_real_samples(idx[name], vr[name][var], from_step=0,
-                                                             sample_count=STEPS + 1)
-        assert times[:3] == [0, 1_000_000, 2_000_000]
-        out[ref] = np.array(values)
-    return out
+    return _observe(ex, idx)
 
 
-def test_libcosim_runs_the_fmus_as_the_master_does(fmu_dir, tmp_path):
-    # the FMUs' default gains (no design section), a constant push, no noise, libcosim's Jacobi order
-    path = write_loop(tmp_path, name="constant_push", duration=STEPS * 1e-3, algorithm="jacobi", design="",
-                      rate="", extra="", human='{ kind = "constant", value = 5.0 }')
-    log = read_log(master.run(scenario.load(path), tmp_path, fmu_dir).log_path)
-    other = _libcosim_run(fmu_dir)
+def _from_ssp(path) -> dict[str, np.ndarray]:
+    from libcosimpy.CosimExecution import CosimExecution
+    from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
+
+    log_output_level(CosimLogLevel.WARNING)
+    ex = CosimExecution.from_ssp_file(str(path))
+    return _observe(ex, {s.name.decode(): s.index for s in ex.slave_infos()})
+
+
+def _assert_same_run(log, other) -> None:
     theta = log.signal("plant.theta")
     assert theta.size == STEPS and other["plant.theta"].size >= STEPS
-    # the arm moves (τ = 5 N·m towards θ = τ / kd = 2.5 rad) and both tools agree on every sample
-    assert theta[-1] > 0.3
     assert np.max(np.abs(other["plant.theta"][:STEPS] - theta)) < 1e-12
     # libcosim samples a step's outputs and the inputs it applied at the end of the step: one later
     for ref in ("plant.u", "controller.u", "controller.theta_d"):
         ours = log.signal(ref)
         assert np.max(np.abs(other[ref][1:STEPS] - ours[:STEPS - 1])) < 1e-9, ref
+
+
+def test_libcosim_runs_the_fmus_as_the_master_does(fmu_dir, tmp_path):
+    # the FMUs' default gains (no design section), a constant push, no noise, libcosim's Jacobi order
+    path = write_loop(tmp_path, name="constant_push", duration=STEPS * 1e-3, algorithm="jacobi", design="",
+                      rate="", extra="", human=PUSH)
+    log = read_log(master.run(scenario.load(path), tmp_path, fmu_dir).log_path)
+    assert log.signal("plant.theta")[-1] > 0.3  # the arm moves (τ = 5 N·m towards τ / kd = 2.5 rad)
+    _assert_same_run(log, _wired_by_hand(fmu_dir))
+
+
+def test_libcosim_loads_the_ssp_export_with_the_designed_gains(fmu_dir, tmp_path):
+    # a design unlike the FMUs' defaults: the run only matches if the SSP's parameter set is applied
+    path = write_loop(tmp_path, name="ssp_push", duration=STEPS * 1e-3, algorithm="jacobi", rate="", extra="",
+                      design='design = { ratios = [0.4, 0.3, 0.5], lqg = "optimal", regulator = "synthesize" }',
+                      human=PUSH)
+    sc = scenario.load(path)
+    export = write_ssp(sc, tmp_path / "ssp_push.ssp", fmu_dir)
+    assert export.left_out == []  # a constant push becomes plant.tau's start value
+    names = zipfile.ZipFile(export.path).namelist()
+    assert sorted(names) == ["SystemStructure.ssd", "resources/ArmController.fmu", "resources/ArmPlant.fmu"]
+    log = read_log(master.run(sc, tmp_path, fmu_dir).log_path)
+    other = _from_ssp(export.path)
+    _assert_same_run(log, other)
+    defaults = _wired_by_hand(fmu_dir)
+    assert np.max(np.abs(defaults["plant.theta"][:STEPS] - other["plant.theta"][:STEPS])) > 0.05
+
+
+def test_the_ssp_export_of_fig10_carries_the_gains_and_lists_what_it_cannot(fmu_dir, tmp_path):
+    sc = scenario.load("fig10")
+    export = write_ssp(sc, tmp_path / "fig10.ssp", fmu_dir)
+    root = ElementTree.fromstring(zipfile.ZipFile(export.path).read("SystemStructure.ssd"))
+    ns = {"ssd": SSD, "ssv": SSV}
+    values = {(comp.get("name"), par.get("name")): (par[0].tag.split("}")[1], par[0].get("value"))
+              for comp in root.iterfind("ssd:System/ssd:Elements/ssd:Component", ns)
+              for par in comp.iterfind(".//ssv:Parameter", ns)}
+    starts, _ = master.start_values(sc, None)
+    for name in ("K2[1]", "K2[2]", "Af[1,2]", "Cf[3]", "K3"):
+        kind, text = values[("controller", name)]
+        assert kind == "Real" and float(text) == starts["controller"][name], name
+    assert values[("controller", "regulator_on")] == ("Boolean", "false")  # the event at t = 0
+    assert values[("controller", "law")] == ("String", "complementary")
+    assert values[("plant", "linear")] == ("Boolean", "true")
+    left = "\n".join(export.left_out)
+    for what in ("'human' into plant.tau", "'disturbance'", "'process_noise'", "t = 10 s", "t = 20 s", "t = 30 s",
+                 "noise on plant.theta_meas", "Gauss-Seidel"):
+        assert what in left, what
+    assert len(export.left_out) == 8

@@ -123,7 +123,7 @@ def _split(ref: str) -> tuple[str, str]:
     return fmu, var
 
 
-def _start_values(scenario: Scenario, parameters: dict | None) -> tuple[dict, dict]:
+def start_values(scenario: Scenario, parameters: dict | None) -> tuple[dict, dict]:
     """FMU start values (designs synthesised first, so a bad design fails before anything loads)."""
     overrides: dict[str, dict] = {}
     for key, value in (parameters or {}).items():
@@ -408,7 +408,7 @@ def run(scenario: Scenario, out_dir: str | Path, fmu_dir: str | Path = "fmus", p
         build_all(fmu_dir, only_stale=True, progress=lambda s: None)
     models = {s.model: fmu_path(fmu_dir, s) for s in FMUS}
     log_path = out_dir / (log_name or f"{scenario.name}.mcap")
-    starts, designs = _start_values(scenario, parameters)
+    starts, designs = start_values(scenario, parameters)
     writer = _open_log(log_path, scenario, seed, parameters, designs)
     participants: dict[str, _Participant] = {}
     stepper = None
