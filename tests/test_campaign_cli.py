@@ -34,6 +34,8 @@ def test_campaign_runs_every_point_and_tables_the_results(engine, tmp_path, fmu_
                          engine=engine, workers=2, fmu_dir=str(fmu_dir), progress=lambda s: None)
     rows = list(csv.DictReader(open(table)))
     assert len(rows) == 4 and all(r["completed"] == "True" for r in rows)
+    journal = [json.loads(line) for line in (tmp_path / engine / "results.jsonl").read_text().splitlines()]
+    assert sorted(r["index"] for r in journal) == [0, 1, 2, 3]  # each run recorded as it finished
     assert all((tmp_path / engine / r["log"]).is_file() for r in rows)
     # same point, different seed: different noise, so different errors
     by = {(float(r["controller.K3"]), int(r["seed"])): float(r["max_error[run]"]) for r in rows}

@@ -73,42 +73,65 @@ def run_campaign(scenario_path: str, out_dir: Path, sweep: dict[str, list] | Non
                  progress=print, backend: str = "fmu") -> Path:
     from . import scenario
 
+    if engine not in ("local", "dask"):
+        raise ArmcosimError(f"engine = {engine!r}: allowed values are 'local' and 'dask'")
     sc = scenario.load(scenario_path)  # fail early on a bad file
     tasks = points(sweep or {}, monte_carlo, sc.seed)
     out_dir.mkdir(parents=True, exist_ok=True)
     build_all(fmu_dir, only_stale=True, progress=progress)
     path, fmus = str(sc.path), str(Path(fmu_dir).resolve())
-    rows = []
-    if engine == "local":
-        with ProcessPoolExecutor(max_workers=max(1, workers)) as pool:
-            futures = [pool.submit(run_one, path, t, str(out_dir), fmus, backend) for t in tasks]
-            for i, f in enumerate(as_completed(futures)):
-                rows.append(f.result())
-                progress(f"campaign: {i + 1}/{len(tasks)} runs done")
-    elif engine == "dask":
-        from dask.distributed import Client, LocalCluster
-        from dask.distributed import as_completed as dask_completed
+    rows: list[dict] = []
+    # every finished run is appended at once, so an interrupted campaign keeps what it has done
+    with open(out_dir / "results.jsonl", "w", encoding="utf-8") as journal:
+        def collect(task: dict, future, label: str) -> None:
+            try:
+                row = future.result()
+            except Exception as exc:  # the worker died or hit a bug: record it, go on with the others
+                row = {"index": task["index"], "point": task["point"], "seed": task["seed"], **task["parameters"],
+                       "completed": False, "diagnosis": f"worker failed: {type(exc).__name__}: {exc}", "log": ""}
+            rows.append(row)
+            journal.write(json.dumps(row, default=str) + "\n")
+            journal.flush()
+            progress(f"{label}: {len(rows)}/{len(tasks)} runs done")
 
-        cluster = None
-        if scheduler:
-            client = Client(scheduler)
-        else:
-            cluster = LocalCluster(n_workers=max(1, workers), threads_per_worker=1, processes=True,
-                                   dashboard_address=None)
-            client = Client(cluster)
         try:
-            futures = [client.submit(run_one, path, t, str(out_dir.resolve()), fmus, backend, pure=False)
-                       for t in tasks]
-            for i, f in enumerate(dask_completed(futures)):
-                rows.append(f.result())
-                progress(f"campaign (dask): {i + 1}/{len(tasks)} runs done")
+            if engine == "local":
+                with ProcessPoolExecutor(max_workers=max(1, workers)) as pool:
+                    futures = {pool.submit(run_one, path, t, str(out_dir), fmus, backend): t for t in tasks}
+                    for f in as_completed(futures):
+                        collect(futures[f], f, "campaign")
+            else:
+                _run_on_dask(tasks, path, out_dir, fmus, backend, workers, scheduler, collect)
         finally:
-            client.close()
-            if cluster is not None:
-                cluster.close()
+            _write_tables(rows, out_dir)
+    return out_dir / "results.csv"
+
+
+def _run_on_dask(tasks, path, out_dir: Path, fmus, backend, workers, scheduler, collect) -> None:
+    from dask.distributed import Client, LocalCluster
+    from dask.distributed import as_completed as dask_completed
+
+    cluster = None
+    if scheduler:
+        client = Client(scheduler)
     else:
-        raise ArmcosimError(f"engine = {engine!r}: allowed values are 'local' and 'dask'")
-    rows.sort(key=lambda r: r["index"])
+        cluster = LocalCluster(n_workers=max(1, workers), threads_per_worker=1, processes=True,
+                               dashboard_address=None)
+        client = Client(cluster)
+    try:
+        futures = {client.submit(run_one, path, t, str(out_dir.resolve()), fmus, backend, pure=False): t
+                   for t in tasks}
+        for f in dask_completed(list(futures)):
+            collect(futures[f], f, "campaign (dask)")
+    finally:
+        client.close()
+        if cluster is not None:
+            cluster.close()
+
+
+def _write_tables(rows: list[dict], out_dir: Path) -> None:
+    """results.csv and results.json, one row per run in task order."""
+    rows = sorted(rows, key=lambda r: r["index"])
     table = out_dir / "results.csv"
     fields = list(dict.fromkeys(k for r in rows for k in r))
     with open(table, "w", newline="", encoding="utf-8") as fh:
@@ -117,4 +140,3 @@ def run_campaign(scenario_path: str, out_dir: Path, sweep: dict[str, list] | Non
         for r in rows:
             w.writerow({k: (f"{v:.6g}" if isinstance(v, float) and math.isfinite(v) else v) for k, v in r.items()})
     (out_dir / "results.json").write_text(json.dumps(rows, indent=1, default=str))
-    return table
