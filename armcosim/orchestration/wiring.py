@@ -1,0 +1,199 @@
+"""What a run connects, and where each signal lives: the FMU participants with their ports, the
+connections, the injected signals and the frame, the run's sample memory, built once from a
+scenario before the first step (the master's algorithm is in ``master.py``).
+
+The frame has one row per step of a flush block and one column per logged signal; each
+participant owns the columns [outputs | injected inputs | connected inputs], in the order of its
+log channel, so an FMI call can read or write a whole group at a row's address.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..errors import ArmcosimError
+from .fmu_instance import FmuInstance, Port
+from .human import Operator
+from .local_instance import LocalInstance
+from .scenario import Scenario
+from .signals import state_terms, table
+
+DIVERGENCE_LIMIT = 1e4  # |value| of any plant output beyond which the run is declared divergent
+
+
+@dataclass
+class Participant:
+    """One FMU instance, its ports, and its columns in the frame: [outputs | injected | connected]."""
+
+    name: str
+    inst: FmuInstance | LocalInstance
+    sampled: bool  # a digital controller: its outputs hold over the step they were computed in
+    out_port: Port | None = None
+    inj_port: Port | None = None
+    conn_port: Port | None = None
+    in_port: Port | None = None  # injected + connected in one write (a sampled participant's sweep)
+    col: int = 0  # its first column in the frame
+    fields: list = field(default_factory=list)
+    connections: list = field(default_factory=list)  # (input column, from this step?, source column, gain, noise)
+
+    @property
+    def out_col(self) -> int:
+        return self.col
+
+    @property
+    def inj_col(self) -> int:
+        return self.col + len(self.out_port.names)
+
+    @property
+    def conn_col(self) -> int:
+        return self.inj_col + len(self.inj_port.names)
+
+
+@dataclass
+class InjectedSignal:
+    """An injected signal: tabulated time terms, state-dependent terms, an optional operator.
+
+    ``values`` and ``rates`` are the tabulated part already switched by the events' enable and
+    disable (0 while off); only the state-dependent part is evaluated step by step."""
+
+    name: str
+    on: list  # per step: is the signal enabled
+    values: np.ndarray
+    rates: np.ndarray | None
+    state_terms: list  # (StateTerm, source column)
+    operator: Operator | None
+    operator_col: int
+    col: int  # the driven input's column
+    rate_col: int  # the driven rate input's column, or -1
+
+    @property
+    def dynamic(self) -> bool:
+        return bool(self.state_terms) or self.operator is not None
+
+
+def split_ref(ref: str) -> tuple[str, str]:
+    fmu, var = ref.split(".", 1)
+    return fmu, var
+
+
+def switched_on(scenario: Scenario, name: str, enabled: bool) -> np.ndarray:
+    """Per step, whether the injection ``name`` is on: its initial state, then the events in time order."""
+    on = np.full(scenario.steps, enabled)
+    for ev in scenario.events:
+        k = int(math.floor(ev.time / scenario.step + 1e-9))
+        if name in ev.enable:
+            on[k:] = True
+        if name in ev.disable:
+            on[k:] = False
+    return on
+
+
+class Wiring:
+    """Ports, connections, injections, the frame and the log channels of one run, built once.
+
+    The frame is the run's sample memory: one row per step of a flush block, one column per logged
+    signal. The FMUs' calls read and write its rows directly (fmi2GetReal writes the outputs into
+    the row that is logged), so the step loop copies nothing. Row −1 (the block's last row) holds
+    the previous step, and before the first step the initial outputs."""
+
+    def __init__(self, scenario: Scenario, participants: dict[str, Participant], rng, writer, rows: int):
+        N, h = scenario.steps, scenario.step
+        self.participants = participants
+        self.order = [participants[n] for n in scenario.order]
+        injected_in = {n: [] for n in participants}
+        connected_in = {n: [] for n in participants}
+        for c in scenario.connections:
+            dst, var = split_ref(c.target)
+            noise = (rng.standard_normal(N) * math.sqrt(c.noise_psd / h)).tolist() if c.noise_psd > 0 else [0.0] * N
+            connected_in[dst].append((var, c, noise))
+        tables = {}
+        for inj in scenario.injections:
+            tables[inj.name] = table(inj.terms, np.arange(N) * h, rng, h)
+            injected_in[split_ref(inj.target)[0]].append(split_ref(inj.target)[1])
+            if inj.rate_target:
+                injected_in[split_ref(inj.rate_target)[0]].append(split_ref(inj.rate_target)[1])
+        col = 0
+        for name, p in participants.items():
+            names = injected_in[name] + [v for v, _, _ in connected_in[name]]
+            if len(set(names)) != len(names):
+                raise ArmcosimError(f"{scenario.path}: an input of {name} is driven twice ({names})")
+            for var in names:
+                if p.inst.causality(var) != "input":
+                    raise ArmcosimError(f"{scenario.path}: {name}.{var} is driven but is not an input "
+                                        f"(causality {p.inst.causality(var)})")
+            p.out_port = p.inst.port(p.inst.real_outputs())
+            p.inj_port = p.inst.port(injected_in[name])
+            p.conn_port = p.inst.port([v for v, _, _ in connected_in[name]])
+            p.in_port = p.inst.port(names)
+            p.col = col
+            p.fields = p.out_port.names + [n if n not in p.out_port.names else f"in_{n}" for n in names]
+            col += len(p.fields)
+            writer.add_channel(f"/{name}", p.fields, f"armcosim/{scenario.fmus[name].model}")
+        self.width = col
+        self.column = {(n, v): p.col + i for n, p in participants.items() for i, v in enumerate(p.out_port.names)}
+        position = {p.name: i for i, p in enumerate(self.order)}
+        jacobi = scenario.algorithm == "jacobi"
+        for name, p in participants.items():
+            p.connections = []
+            for i, (_, c, noise) in enumerate(connected_in[name]):
+                src, var = split_ref(c.source)
+                if (src, var) not in self.column:
+                    raise ArmcosimError(f"{scenario.path}: {c.source!r} is not a Real output")
+                source = participants[src]
+                # a plant is read at the start of the step; a controller's outputs of this step
+                # exist only once it has stepped, i.e. if it comes earlier in a Gauss-Seidel sweep
+                this_step = not source.sampled or (not jacobi and position[src] < position[name])
+                p.connections.append((p.conn_col + i, this_step, self.column[(src, var)], c.gain, noise))
+        self.injections: list[InjectedSignal] = []
+        for inj in scenario.injections:
+            terms = state_terms(inj.terms)
+            operator = Operator(inj.operator, h, rng) if inj.operator else None
+            refs = sorted({t.source for t in terms} | ({operator.source} if operator else set()))
+            for ref in refs:
+                if split_ref(ref) not in self.column:
+                    raise ArmcosimError(f"{scenario.path}: {ref!r} is not a Real output")
+            tgt, var = split_ref(inj.target)
+            target = participants[tgt]
+            rate_col = -1
+            if inj.rate_target:
+                rp, rvar = split_ref(inj.rate_target)
+                rate_col = participants[rp].inj_col + participants[rp].inj_port.names.index(rvar)
+            on = switched_on(scenario, inj.name, inj.enabled)
+            value, rate = tables[inj.name]
+            j = InjectedSignal(inj.name, on.tolist(), np.where(on, value, 0.0),
+                           np.where(on, rate, 0.0) if inj.rate_target else None,
+                           [(t, self.column[split_ref(t.source)]) for t in terms], operator,
+                           self.column[split_ref(operator.source)] if operator else -1,
+                           target.inj_col + target.inj_port.names.index(var), rate_col)
+            writer.add_channel(f"/{inj.name}", ["value", "rate"] if inj.rate_target else ["value"],
+                               "armcosim/Injection")
+            self.injections.append(j)
+        self.frame = np.zeros((rows, self.width))
+        bound = min(float(scenario.checks.get("theta_bound", DIVERGENCE_LIMIT)), DIVERGENCE_LIMIT)
+        self.limits = {p.name: np.array([bound if n.startswith("theta") else DIVERGENCE_LIMIT
+                                         for n in p.out_port.names]) for p in self.order if not p.sampled}
+
+    def blocks(self, rows: int) -> dict[str, np.ndarray]:
+        """The first ``rows`` rows of every log channel."""
+        f = self.frame[:rows]
+        out = {f"/{p.name}": f[:, p.col:p.col + len(p.fields)] for p in self.order}
+        for j in self.injections:
+            out[f"/{j.name}"] = f[:, [j.col, j.rate_col]] if j.rate_col >= 0 else f[:, j.col:j.col + 1]
+        return out
+
+    def divergence(self, rows: int, first_step: int, h: float) -> str | None:
+        """The first plant output in the first ``rows`` rows that is non-finite or out of bounds."""
+        for p in self.order:
+            if p.sampled:
+                continue
+            names = p.out_port.names
+            block = self.frame[:rows, p.out_col:p.out_col + len(names)]
+            bad = ~np.isfinite(block) | (np.abs(block) > self.limits[p.name])
+            if bad.any():
+                r, c = np.argwhere(bad)[0]
+                return (f"t = {(first_step + r) * h:.3f} s: {p.name}.{names[c]} = {block[r, c]:.4g} "
+                        f"(diverged: beyond ±{self.limits[p.name][c]:g} or not finite)")
+        return None
