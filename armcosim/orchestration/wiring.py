@@ -164,10 +164,10 @@ class Wiring:
             on = switched_on(scenario, inj.name, inj.enabled)
             value, rate = tables[inj.name]
             j = InjectedSignal(inj.name, on.tolist(), np.where(on, value, 0.0),
-                           np.where(on, rate, 0.0) if inj.rate_target else None,
-                           [(t, self.column[split_ref(t.source)]) for t in terms], operator,
-                           self.column[split_ref(operator.source)] if operator else -1,
-                           target.inj_col + target.inj_port.names.index(var), rate_col)
+                               np.where(on, rate, 0.0) if inj.rate_target else None,
+                               [(t, self.column[split_ref(t.source)]) for t in terms], operator,
+                               self.column[split_ref(operator.source)] if operator else -1,
+                               target.inj_col + target.inj_port.names.index(var), rate_col)
             writer.add_channel(f"/{inj.name}", ["value", "rate"] if inj.rate_target else ["value"],
                                "armcosim/Injection")
             self.injections.append(j)
