@@ -44,8 +44,9 @@ def time_figure(log: RunLog, path: Path, title: str) -> Path:
     axes[2].set_ylabel("torque (N·m)")
     axes[2].set_xlabel("time (s)")
     axes[2].legend(loc="upper right", fontsize=7)
-    for p in phases(log):
-        axes[0].text(p["start"], axes[0].get_ylim()[1], " " + p["name"], fontsize=7, va="top")
+    for p in phases(log):  # above the frame, clear of the curves and the legend
+        axes[0].text(p["start"], 1.01, " " + p["name"], fontsize=7, va="bottom",
+                     transform=axes[0].get_xaxis_transform())
     fig.suptitle(title)
     return save(fig, path)
 
