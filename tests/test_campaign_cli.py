@@ -42,6 +42,14 @@ def test_campaign_runs_every_point_and_tables_the_results(engine, tmp_path, fmu_
     assert by[(2.0, 3)] != by[(2.0, 4)]
 
 
+def test_a_point_the_fmu_refuses_is_a_row_with_its_reason_and_the_others_run(tmp_path, fmu_dir):
+    table = run_campaign(str(_mini(tmp_path)), tmp_path / "c", sweep={"controller.K3": ["abc", 4.0]},
+                         workers=2, fmu_dir=str(fmu_dir), progress=lambda s: None)
+    bad, good = list(csv.DictReader(open(table)))
+    assert bad["completed"] == "False" and "K3" in bad["diagnosis"] and "returned status 3" in bad["diagnosis"]
+    assert good["completed"] == "True" and float(good["max_error[run]"]) > 0
+
+
 def test_cli_design_writes_json_with_the_documented_keys(tmp_path, capsys):
     out = tmp_path / "d.json"
     assert main(["design", "-o", str(out)]) == 0
@@ -59,6 +67,7 @@ def test_cli_design_writes_json_with_the_documented_keys(tmp_path, capsys):
     (["design", "--m", "-1"], "plant m"),
     (["run", "no_such_scenario"], "not found"),
     (["check", "missing.mcap"], "not found"),
+    (["run", "fig10", "--seed", "-1"], "seed = -1: must be an integer >= 0"),
 ])
 def test_cli_bad_input_is_one_line_and_exit_code_2(argv, match, capsys):
     assert main(argv) == 2

@@ -62,9 +62,10 @@ def run_one(scenario_path: str, task: dict, out_dir: str, fmu_dir: str, backend:
         return {**row, "completed": False, "diagnosis": str(exc), "log": ""}
     row.update({"completed": res.completed, "diagnosis": res.diagnosis or "", "log": name,
                 "wall_seconds": round(res.wall_seconds, 3)})
-    for st in phase_stats(read_log(res.log_path)):
-        row[f"max_error[{st.name}]"] = st.max_error
-        row[f"rms_error[{st.name}]"] = st.rms_error
+    if res.steps:  # a run refused at its start (a bad parameter) has no samples to judge
+        for st in phase_stats(read_log(res.log_path)):
+            row[f"max_error[{st.name}]"] = st.max_error
+            row[f"rms_error[{st.name}]"] = st.rms_error
     return row
 
 

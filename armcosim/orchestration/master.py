@@ -225,6 +225,8 @@ def run(scenario: Scenario, out_dir: str | Path, fmu_dir: str | Path = "fmus", p
     if backend not in ("fmu", "local"):
         raise ArmcosimError(f"backend = {backend!r}: allowed values are 'fmu' and 'local'")
     seed = scenario.seed if seed is None else seed
+    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+        raise ArmcosimError(f"seed = {seed!r}: must be an integer >= 0")
     out_dir, fmu_dir = Path(out_dir), Path(fmu_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     if backend == "fmu":
