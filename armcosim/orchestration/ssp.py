@@ -20,6 +20,7 @@ from ..build import FMUS, build_all, fmu_path
 from ..errors import ArmcosimError
 from .master import start_values
 from .scenario import Scenario
+from .wiring import split_ref
 
 SSD = "http://ssp-standard.org/SSP1/SystemStructureDescription"
 SSC = "http://ssp-standard.org/SSP1/SystemStructureCommon"
@@ -86,40 +87,39 @@ def _units(root: Element, descriptions: list) -> None:
         SubElement(u, f"{{{SSC}}}BaseUnit", **exps)
 
 
-def write_ssp(scenario: Scenario, path: str | Path, fmu_dir: str | Path = "fmus",
-              parameters: dict | None = None) -> SspExport:
-    """Write ``scenario`` as an .ssp archive; FMUs that are missing or stale are built first."""
-    path = Path(path)
-    if path.suffix != ".ssp":
-        raise ArmcosimError(f"output {path}: an SSP archive must end in .ssp")
-    build_all(fmu_dir, only_stale=True, progress=lambda s: None)
-    models = {s.model: fmu_path(fmu_dir, s) for s in FMUS}
+def _starts_and_gaps(scenario: Scenario, parameters: dict | None) -> tuple[dict, list[str]]:
+    """Every FMU's start values (constant signals and events at t = 0 folded in), and what SSP cannot
+    carry, one line each."""
     starts, _ = start_values(scenario, parameters)
-    export = SspExport(path)
+    left_out = []
     for inj in scenario.injections:
         value = _constant(inj)
-        fmu, var = inj.target.split(".", 1)
         touched = any(inj.name in ev.enable or inj.name in ev.disable for ev in scenario.events)
         if value is not None and inj.enabled and not touched:
+            fmu, var = split_ref(inj.target)
             starts[fmu][var] = value
         else:
-            export.left_out.append(f"injected signal {inj.name!r} into {inj.target} (drive it in the receiving tool)")
+            left_out.append(f"injected signal {inj.name!r} into {inj.target} (drive it in the receiving tool)")
     for ev in scenario.events:
         if ev.time == 0.0:
             for key, value in ev.set.items():
-                fmu, var = key.split(".", 1)
+                fmu, var = split_ref(key)
                 starts[fmu][var] = value
         elif ev.set or ev.enable or ev.disable:
             what = [f"set {ev.set}"] * bool(ev.set) + [f"enable {ev.enable}"] * bool(ev.enable) + \
                 [f"disable {ev.disable}"] * bool(ev.disable)
-            export.left_out.append(f"event at t = {ev.time:g} s: {', '.join(what)}")
+            left_out.append(f"event at t = {ev.time:g} s: {', '.join(what)}")
     for c in scenario.connections:
         if c.noise_psd > 0:
-            export.left_out.append(f"noise on {c.source} -> {c.target} (PSD {c.noise_psd:g})")
+            left_out.append(f"noise on {c.source} -> {c.target} (PSD {c.noise_psd:g})")
     if scenario.algorithm == "gauss-seidel":
-        export.left_out.append("the Gauss-Seidel order: SSP names no algorithm, and libcosim's fixed-step one "
-                               "steps every FMU on the outputs of the step before (armcosim's 'jacobi')")
+        left_out.append("the Gauss-Seidel order: SSP names no algorithm, and libcosim's fixed-step one "
+                        "steps every FMU on the outputs of the step before (armcosim's 'jacobi')")
+    return starts, left_out
 
+
+def _ssd(scenario: Scenario, starts: dict, models: dict) -> bytes:
+    """SystemStructure.ssd: components with connectors and start values, connections, units, step."""
     root = Element(f"{{{SSD}}}SystemStructureDescription", version="1.0", name=scenario.name)
     system = SubElement(root, f"{{{SSD}}}System", name=scenario.name, description=scenario.description or scenario.name)
     elements = SubElement(system, f"{{{SSD}}}Elements")
@@ -131,7 +131,7 @@ def write_ssp(scenario: Scenario, path: str | Path, fmu_dir: str | Path = "fmus"
         _component(elements, name, model, md, starts[name])
     connections = SubElement(system, f"{{{SSD}}}Connections")
     for c in scenario.connections:
-        (se, sc), (ee, ec) = c.source.split(".", 1), c.target.split(".", 1)
+        (se, sc), (ee, ec) = split_ref(c.source), split_ref(c.target)
         conn = SubElement(connections, f"{{{SSD}}}Connection", startElement=se, startConnector=sc,
                           endElement=ee, endConnector=ec)
         if c.gain != 1.0:
@@ -143,10 +143,22 @@ def write_ssp(scenario: Scenario, path: str | Path, fmu_dir: str | Path = "fmus"
     SubElement(SubElement(annotation, f"{{{OSP}}}Algorithm"), f"{{{OSP}}}FixedStepAlgorithm",
                baseStepSize=repr(scenario.step))
     indent(root)
-    ssd = b'<?xml version="1.0" encoding="UTF-8"?>\n' + tostring(root, encoding="utf-8")
+    return b'<?xml version="1.0" encoding="UTF-8"?>\n' + tostring(root, encoding="utf-8")
+
+
+def write_ssp(scenario: Scenario, path: str | Path, fmu_dir: str | Path = "fmus",
+              parameters: dict | None = None) -> SspExport:
+    """Write ``scenario`` as an .ssp archive; FMUs that are missing or stale are built first."""
+    path = Path(path)
+    if path.suffix != ".ssp":
+        raise ArmcosimError(f"output {path}: an SSP archive must end in .ssp")
+    build_all(fmu_dir, only_stale=True, progress=lambda s: None)
+    models = {s.model: fmu_path(fmu_dir, s) for s in FMUS}
+    starts, left_out = _starts_and_gaps(scenario, parameters)
+    ssd = _ssd(scenario, starts, models)
     path.parent.mkdir(parents=True, exist_ok=True)
     with zipfile.ZipFile(path, "w", zipfile.ZIP_DEFLATED) as z:
         z.writestr("SystemStructure.ssd", ssd)
         for model in sorted({scenario.fmus[n].model for n in scenario.order}):
             z.write(models[model], f"resources/{model}.fmu")
-    return export
+    return SspExport(path, left_out)
