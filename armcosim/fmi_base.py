@@ -229,7 +229,24 @@ class GuardedSlave(Fmi2Slave):
                 SubElement(u, "BaseUnit", attrib={k: str(v) for k, v in UNITS[name].items()})
         index = list(root).index(root.find("CoSimulation")) + 1
         root.insert(index, units)
+        self._declare_dependencies(root)
         return root
+
+    # outputs -> the inputs they follow without a doStep (a sensor's feedthrough); every output not
+    # listed depends on none. None: not declared, so hosts must assume every output depends on every input
+    output_dependencies: dict[str, tuple[str, ...]] | None = None
+
+    def _declare_dependencies(self, root: Element) -> None:
+        """Exact ``dependencies`` in ModelStructure/Outputs: hosts then know that, say, the
+        controller's u changes only in doStep (no algebraic loop) and what a feedthrough is."""
+        if self.output_dependencies is None:
+            return
+        names = [sv.get("name") for sv in root.find("ModelVariables")]
+        position = {name: i + 1 for i, name in enumerate(names)}  # FMI indices start at 1
+        for unknown in root.find("ModelStructure/Outputs"):
+            name = names[int(unknown.get("index")) - 1]
+            inputs = self.output_dependencies.get(name, ())
+            unknown.set("dependencies", " ".join(str(position[v]) for v in inputs))
 
     # ---- for subclasses ---------------------------------------------------------------------
     def initialise(self) -> None:  # pragma: no cover - abstract

@@ -64,8 +64,8 @@ def test_fig10_injections_reach_the_plant_as_the_paper_states_them(fig10):
     late = t >= 20.0 - 1e-9
     assert np.all(d[~late] == 0.0)
     pulse = np.where(np.mod(t + 1e-9, 0.6) < 0.3, 100.0, 0.0)
-    expected = -50.0 + pulse[1:] + 30.0 * np.sin(theta[:-1])  # θ of the step before (README)
-    assert np.max(np.abs(d[1:][late[1:]] - expected[late[1:]])) < 1e-9
+    expected = -50.0 + pulse + 30.0 * np.sin(theta)  # sampled with θ at the same t_k
+    assert np.max(np.abs(d[late] - expected[late])) < 1e-9
     # unit-PSD process noise through B0: per-sample standard deviation 1.2e-3 / sqrt(h)
     assert np.std(log.signal("plant.noise_torque")) == pytest.approx(1.2e-3 / np.sqrt(1e-3), rel=0.02)
 
@@ -136,9 +136,32 @@ def test_switched_state_dependent_disturbance_is_logged_as_applied(fmu_dir, tmp_
     assert np.array_equal(d, log.signal("plant.d"))  # the channel is what the plant received
     on = (t >= 1.0 - 1e-9) & (t < 2.5 - 1e-9)
     assert np.all(d[~on] == 0.0) and on.sum() == 1500
-    # -5 + 30 sin θ, with θ read at the step before (it is written before the plant's read at t_k)
-    expected = -5.0 + 30.0 * np.sin(theta[:-1])
-    assert np.max(np.abs(d[1:][on[1:]] - expected[on[1:]])) < 1e-12
+    # -5 + 30 sin θ with the θ of the same t_k (the plant is read before the signal is written)
+    expected = -5.0 + 30.0 * np.sin(theta)
+    assert np.max(np.abs(d[on] - expected[on])) < 1e-12
+
+
+def test_a_state_dependent_signal_into_a_feedthrough_input_sees_the_plant_at_the_same_step(fmu_dir, tmp_path):
+    # plant.tau feeds the torque sensor: the plant is read once more before the signal is written,
+    # so τ = 20 sin θ(t_k) and the sensor shows that same τ at t_k
+    human = '[{ kind = "constant", value = 2.0 }, { kind = "sin_of", of = "plant.theta", amplitude = 20.0 }]'
+    log = read_log(master.run(write(tmp_path, human=human, rate=""), tmp_path, fmu_dir).log_path)
+    tau, theta = log.signal("plant.tau"), log.signal("plant.theta")
+    assert np.max(np.abs(theta)) > 0.05
+    assert np.max(np.abs(tau - (2.0 + 20.0 * np.sin(theta)))) < 1e-12
+    assert np.array_equal(log.signal("plant.tau_meas"), tau)
+
+
+def test_the_fmus_declare_which_inputs_their_outputs_follow(fmu_dir):
+    from fmpy import read_model_description
+
+    deps = {}
+    for model in ("ArmController", "ArmPlant", "ArmPlant2Dof"):
+        md = read_model_description(str(fmu_dir / f"{model}.fmu"))
+        deps.update({(model, u.variable.name): sorted(v.name for v in u.dependencies) for u in md.outputs})
+    assert all(d == [] for (m, _), d in deps.items() if m == "ArmController")  # u changes only in doStep
+    assert deps[("ArmPlant", "tau_meas")] == ["tau"] and deps[("ArmPlant", "theta")] == []
+    assert deps[("ArmPlant2Dof", "tau2_meas")] == ["tau2"] and deps[("ArmPlant2Dof", "u1_applied")] == []
 
 
 def test_the_log_does_not_depend_on_the_flush_block(fmu_dir, tmp_path):

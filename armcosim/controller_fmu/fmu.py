@@ -115,6 +115,7 @@ class ArmController(GuardedSlave):
                                        getter=lambda: self.fault))
 
     output_order = SampledLaw.outputs
+    output_dependencies: dict = {}  # a sampled controller: its outputs change only in doStep
 
     def output_list(self) -> list:
         """The held outputs; a law makes a new list every sample, so handing this one out is safe."""

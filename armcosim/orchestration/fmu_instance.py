@@ -162,6 +162,16 @@ class FmuInstance:
         """The raw hot calls; they work on any address, ``frame`` included."""
         return RawCalls(self._set, self._get, self._do_step, self._comp)
 
+    def feedthrough(self) -> set[str] | None:
+        """The inputs some output follows without a doStep, from ModelStructure; None when an
+        output declares no dependencies (it may then depend on every input)."""
+        out: set[str] = set()
+        for unknown in self.md.outputs:
+            if unknown.dependencies is None:
+                return None
+            out.update(v.name for v in unknown.dependencies)
+        return out
+
     def causality(self, name: str) -> str:
         self.check(name)
         return self.variables[name].causality

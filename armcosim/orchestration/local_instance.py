@@ -64,6 +64,10 @@ class LocalInstance:
         if self._errors():
             raise FmuCallError(self.name, "initialisation", 3, self._errors())
 
+    def feedthrough(self) -> set[str] | None:
+        deps = self.slave.output_dependencies
+        return None if deps is None else {v for inputs in deps.values() for v in inputs}
+
     def causality(self, name: str) -> str:
         if name not in self.variables:
             raise ArmcosimError(f"{self.name} has no variable {name!r}; see the README for the variable names")

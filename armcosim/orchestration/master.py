@@ -4,8 +4,11 @@ Per communication step k (t_k = k·h):
 1. events due at t_k are applied (set an FMU input, enable or disable an injected signal);
 2. injected signals (human torque, disturbance, noise) are evaluated at t_k and written into the
    plants they drive, and the plants' outputs are read: a direct feedthrough such as the torque
-   sensor then shows the torque of t_k. A state-dependent term (30 sin θ, the operator model)
-   reads the outputs of the previous step, t_{k−1}, since it must be written before that read;
+   sensor then shows the torque of t_k. A state-dependent signal (30 sin θ, the operator model)
+   sees its plant at t_k: into an input that no output follows (the FMUs declare their output
+   dependencies) it is written with the sweep, after the read; into a feedthrough input, or into an
+   FMU that declares nothing, its plant is read once more before the write. One that reads a
+   controller sees that controller's latest outputs, those of t_{k−1};
 3. Gauss-Seidel, in scenario order (controllers first): each FMU's connected inputs are gathered
    from the latest outputs of their sources (+ seeded noise on the connection), then it steps. A
    controller therefore samples the plant at t_k and the plant applies that very u[k] over
@@ -98,6 +101,21 @@ def _open_log(path: Path, scenario: Scenario, seed: int, parameters: dict | None
     return writer
 
 
+def _evaluate(signals: list, k: int, t: float, r, prev) -> None:
+    """The state-dependent injected signals of step k into row ``r``: tabulated part, terms and
+    operator, reading each source at this step (a plant already read) or at the step before."""
+    for on, values, terms, operator, operator_col, operator_now, col in signals:
+        if on[k]:
+            v = values[k]
+            for term, src, now in terms:
+                v += term.value((r if now else prev)[src], t)
+            if operator is not None:
+                v += operator.torque(t, (r if operator_now else prev)[operator_col])
+            r[col] = v
+        else:
+            r[col] = 0.0
+
+
 class _Stepper:
     """The stepping loop; it keeps what it has done so that a failure still flushes every row."""
 
@@ -146,17 +164,26 @@ class _Stepper:
                                      addresses[-1] + 8 * p.out_col)) > 1:
                 self._failed(p, "fmi2GetReal", status, 0.0)
         # plants: injected inputs written and outputs read at the start of the step (feedthrough)
-        pre = [(p, calls[p.name].set_real, calls[p.name].get_real, calls[p.name].comp, p.inj_port.handle,
-                len(p.inj_port.names), 8 * p.inj_col, p.out_port.handle, len(p.out_port.names), 8 * p.out_col)
+        pre = [(p, calls[p.name].set_real, calls[p.name].get_real, calls[p.name].comp, p.pre_port.handle,
+                len(p.pre_port.names), 8 * p.pre_col, p.out_port.handle, len(p.out_port.names), 8 * p.out_col)
                for p in w.order if not p.sampled]
-        sweep = []
-        for p in w.order:
-            c = calls[p.name]
-            port, col = (p.in_port, p.inj_col) if p.sampled else (p.conn_port, p.conn_col)
-            sweep.append((p, c.set_real, c.do_step, c.get_real, c.comp, port.handle, len(port.names), 8 * col,
-                          p.sampled, p.out_port.handle, len(p.out_port.names), 8 * p.out_col, p.connections))
-        dynamic = [(j.on, j.values.tolist(), j.state_terms, j.operator, j.operator_col, j.col)
-                   for j in w.injections if j.dynamic]
+        sweep = [(p, calls[p.name].set_real, calls[p.name].do_step, calls[p.name].get_real, calls[p.name].comp,
+                  p.sweep_port.handle, len(p.sweep_port.names), 8 * p.sweep_col, p.sampled, p.out_port.handle,
+                  len(p.out_port.names), 8 * p.out_col, p.connections) for p in w.order]
+
+        def evaluation(signals):
+            return [(j.on, j.values.tolist(), j.state_terms, j.operator, j.operator_col, j.operator_now, j.col)
+                    for j in signals]
+
+        # state-dependent signals see the plants at t_k: one written with the sweep reads the row
+        # the plants were just read into; one into a feedthrough input (written before the read)
+        # needs its plants read once more first (a feedthrough output then shows the step before)
+        early_signals = [j for j in w.injections if j.dynamic and not j.late]
+        early, late = evaluation(early_signals), evaluation([j for j in w.injections if j.dynamic and j.late])
+        read_first = sorted({n for j in early_signals for n in j.reads})
+        state_reads = [(w.participants[n], calls[n].get_real, calls[n].comp, w.participants[n].out_port.handle,
+                        len(w.participants[n].out_port.names), 8 * w.participants[n].out_col) for n in read_first]
+        any_on = [any(j.on[k] for j in early_signals) for k in range(N)] if state_reads else [False] * N
         events = [e for e in sc.events if e.set]
         event_steps = [int(math.floor(ev.time / h + 1e-9)) for ev in events] + [N]
         ev_i = 0
@@ -173,21 +200,19 @@ class _Stepper:
             while event_steps[ev_i] <= k:
                 self._apply(events[ev_i])
                 ev_i += 1
-            for on, values, terms, operator, operator_col, col in dynamic:
-                if on[k]:
-                    v = values[k]
-                    for term, src in terms:
-                        v += term.value(prev[src], t)
-                    if operator is not None:
-                        v += operator.torque(t, prev[operator_col])
-                    r[col] = v
-                else:
-                    r[col] = 0.0
+            if any_on[k]:
+                for p, get_real, comp, out, n_out, out_off in state_reads:
+                    if (status := get_real(comp, out, n_out, a + out_off)) > 1:
+                        self._failed(p, "fmi2GetReal", status, t)
+            if early:
+                _evaluate(early, k, t, r, prev)
             for p, set_real, get_real, comp, inj, n_inj, inj_off, out, n_out, out_off in pre:
                 if n_inj and (status := set_real(comp, inj, n_inj, a + inj_off)) > 1:
                     self._failed(p, "fmi2SetReal", status, t)
                 if (status := get_real(comp, out, n_out, a + out_off)) > 1:
                     self._failed(p, "fmi2GetReal", status, t)
+            if late:
+                _evaluate(late, k, t, r, prev)
             if jacobi:
                 for *_rest, conns in sweep:
                     for dst, this_step, src, gain, noise in conns:

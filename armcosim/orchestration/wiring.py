@@ -26,15 +26,22 @@ DIVERGENCE_LIMIT = 1e4  # |value| of any plant output beyond which the run is de
 
 @dataclass
 class Participant:
-    """One FMU instance, its ports, and its columns in the frame: [outputs | injected | connected]."""
+    """One FMU instance, its ports, and its columns in the frame:
+    [outputs | injected before the read | injected with the sweep | connected].
+
+    A plant's injected inputs are written before its outputs are read at t_k (the torque sensor's
+    feedthrough then shows τ(t_k)); a state-dependent signal into an input that no output follows
+    is written with the sweep instead, after the read, so it sees the plant at t_k at no extra call.
+    A sampled participant gets all its inputs in the sweep."""
 
     name: str
     inst: FmuInstance | LocalInstance
     sampled: bool  # a digital controller: its outputs hold over the step they were computed in
     out_port: Port | None = None
-    inj_port: Port | None = None
+    pre_port: Port | None = None  # injected, written before the outputs are read
+    late_port: Port | None = None  # injected, written with the sweep
     conn_port: Port | None = None
-    in_port: Port | None = None  # injected + connected in one write (a sampled participant's sweep)
+    sweep_port: Port | None = None  # what the sweep writes before doStep
     col: int = 0  # its first column in the frame
     fields: list = field(default_factory=list)
     connections: list = field(default_factory=list)  # (input column, from this step?, source column, gain, noise)
@@ -44,12 +51,20 @@ class Participant:
         return self.col
 
     @property
-    def inj_col(self) -> int:
+    def pre_col(self) -> int:
         return self.col + len(self.out_port.names)
 
     @property
     def conn_col(self) -> int:
-        return self.inj_col + len(self.inj_port.names)
+        return self.pre_col + len(self.pre_port.names) + len(self.late_port.names)
+
+    @property
+    def sweep_col(self) -> int:
+        return self.pre_col if self.sampled else self.pre_col + len(self.pre_port.names)
+
+    def input_col(self, var: str) -> int:
+        names = self.pre_port.names + self.late_port.names + self.conn_port.names
+        return self.pre_col + names.index(var)
 
 
 @dataclass
@@ -63,9 +78,12 @@ class InjectedSignal:
     on: list  # per step: is the signal enabled
     values: np.ndarray
     rates: np.ndarray | None
-    state_terms: list  # (StateTerm, source column)
+    state_terms: list  # (StateTerm, source column, read at this step?)
     operator: Operator | None
     operator_col: int
+    operator_now: bool  # the operator's source is read at this step (a plant), else the step before
+    late: bool  # written with the sweep (after the plants are read), not before the read
+    reads: list  # the plants whose outputs at t_k it needs before the read (when not late)
     col: int  # the driven input's column
     rate_col: int  # the driven rate input's column, or -1
 
@@ -110,14 +128,21 @@ class Wiring:
             noise = (rng.standard_normal(N) * math.sqrt(c.noise_psd / h)).tolist() if c.noise_psd > 0 else [0.0] * N
             connected_in[dst].append((var, c, noise))
         tables = {}
+        late_in = {n: [] for n in participants}
+        late = {}  # injection name -> written with the sweep
         for inj in scenario.injections:
             tables[inj.name] = table(inj.terms, np.arange(N) * h, rng, h)
-            injected_in[split_ref(inj.target)[0]].append(split_ref(inj.target)[1])
+            tgt, var = split_ref(inj.target)
+            target = participants[tgt]
+            feedthrough = target.inst.feedthrough()
+            dynamic = bool(state_terms(inj.terms)) or inj.operator is not None
+            late[inj.name] = dynamic and (target.sampled or (feedthrough is not None and var not in feedthrough))
+            (late_in if late[inj.name] else injected_in)[tgt].append(var)
             if inj.rate_target:
                 injected_in[split_ref(inj.rate_target)[0]].append(split_ref(inj.rate_target)[1])
         col = 0
         for name, p in participants.items():
-            names = injected_in[name] + [v for v, _, _ in connected_in[name]]
+            names = injected_in[name] + late_in[name] + [v for v, _, _ in connected_in[name]]
             if len(set(names)) != len(names):
                 raise ArmcosimError(f"{scenario.path}: an input of {name} is driven twice ({names})")
             for var in names:
@@ -125,9 +150,10 @@ class Wiring:
                     raise ArmcosimError(f"{scenario.path}: {name}.{var} is driven but is not an input "
                                         f"(causality {p.inst.causality(var)})")
             p.out_port = p.inst.port(p.inst.real_outputs())
-            p.inj_port = p.inst.port(injected_in[name])
+            p.pre_port = p.inst.port(injected_in[name])
+            p.late_port = p.inst.port(late_in[name])
             p.conn_port = p.inst.port([v for v, _, _ in connected_in[name]])
-            p.in_port = p.inst.port(names)
+            p.sweep_port = p.inst.port(names if p.sampled else late_in[name] + p.conn_port.names)
             p.col = col
             p.fields = p.out_port.names + [n if n not in p.out_port.names else f"in_{n}" for n in names]
             col += len(p.fields)
@@ -160,14 +186,20 @@ class Wiring:
             rate_col = -1
             if inj.rate_target:
                 rp, rvar = split_ref(inj.rate_target)
-                rate_col = participants[rp].inj_col + participants[rp].inj_port.names.index(rvar)
+                rate_col = participants[rp].input_col(rvar)
             on = switched_on(scenario, inj.name, inj.enabled)
             value, rate = tables[inj.name]
+
+            def now(ref: str) -> bool:  # a plant's outputs at t_k can be read before its inputs are written
+                return not participants[split_ref(ref)[0]].sampled
+
             j = InjectedSignal(inj.name, on.tolist(), np.where(on, value, 0.0),
                                np.where(on, rate, 0.0) if inj.rate_target else None,
-                               [(t, self.column[split_ref(t.source)]) for t in terms], operator,
+                               [(t, self.column[split_ref(t.source)], now(t.source)) for t in terms], operator,
                                self.column[split_ref(operator.source)] if operator else -1,
-                               target.inj_col + target.inj_port.names.index(var), rate_col)
+                               operator is not None and now(operator.source), late[inj.name],
+                               [] if late[inj.name] else sorted({split_ref(ref)[0] for ref in refs if now(ref)}),
+                               target.input_col(var), rate_col)
             writer.add_channel(f"/{inj.name}", ["value", "rate"] if inj.rate_target else ["value"],
                                "armcosim/Injection")
             self.injections.append(j)

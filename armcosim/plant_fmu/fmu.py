@@ -82,6 +82,7 @@ class ArmPlant(GuardedSlave):
             self.add_real(name, unit, OUT, desc, getter=get)
 
     output_order = ("theta", "omega", "theta_meas", "tau_meas", "u_applied")
+    output_dependencies = {"tau_meas": ("tau",)}  # the torque sensor; the rest follow the state
 
     def output_list(self) -> list | None:
         """All outputs at once, in ``output_order`` (before initialisation: the getters)."""

@@ -35,6 +35,7 @@ PARAM_INFO = {
 class ArmPlant2Dof(GuardedSlave):
     author = "armcosim"
     description = "Two-joint robot arm with the load at the end of link 2; sensors included"
+    output_dependencies = {"tau1_meas": ("tau1",), "tau2_meas": ("tau2",)}  # the torque sensors
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
