@@ -11,11 +11,16 @@ import csv
 import itertools
 import json
 import math
+import multiprocessing
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
 
 from ..build import build_all
 from ..errors import ArmcosimError
+
+# workers start as fresh interpreters: forking a process that already runs threads (BLAS, Dask,
+# libcosim) can deadlock, and Python 3.14 no longer forks by default either
+_CONTEXT = multiprocessing.get_context("spawn")
 
 
 def parse_sweep(items: list[str] | None) -> dict[str, list]:
@@ -97,7 +102,7 @@ def run_campaign(scenario_path: str, out_dir: Path, sweep: dict[str, list] | Non
 
         try:
             if engine == "local":
-                with ProcessPoolExecutor(max_workers=max(1, workers)) as pool:
+                with ProcessPoolExecutor(max_workers=max(1, workers), mp_context=_CONTEXT) as pool:
                     futures = {pool.submit(run_one, path, t, str(out_dir), fmus, backend): t for t in tasks}
                     for f in as_completed(futures):
                         collect(futures[f], f, "campaign")
