@@ -187,56 +187,78 @@ class Arm2Params:
 
 
 class Arm2Dof:
-    """Two coupled joints; ``step(u, tau, d, h)`` with 2-vectors, inputs held over h."""
+    """Two coupled joints; ``step(u, tau, d, h)`` with 2-vectors, inputs held over h.
+
+    The state is kept as four floats and the 2×2 mass matrix solved in closed form: at this size
+    numpy's per-call overhead is most of the cost (an RK4 step ran 10× slower on arrays)."""
 
     def __init__(self, params: Arm2Params):
         problems = params.problems()
         if problems:
             raise ValueError("; ".join(problems))
-        self.p = params
+        self.p = p = params
+        mass = p.link_mass
+        self._a = mass * p.link1 * p.lc + p.load_mass * p.link1 * p.link2  # coupling inertia
+        self._m22 = p.m + p.load_mass * p.link2**2
+        self._m11 = p.m + self._m22 + (mass + p.load_mass) * p.link1**2  # without the 2 a cos q2 term
+        self._g1 = p.k + (mass + p.load_mass) * G * p.link1
+        self._g2 = p.k + p.load_mass * G * p.link2
         self.reset()
 
     def reset(self) -> None:
-        self.x = np.array([self.p.theta1_0, self.p.theta2_0, 0.0, 0.0])
-        self.applied = np.zeros(2)
+        self.q1, self.q2, self.w1, self.w2 = float(self.p.theta1_0), float(self.p.theta2_0), 0.0, 0.0
+        self.applied = (0.0, 0.0)
+
+    @property
+    def x(self) -> np.ndarray:
+        """The state [θ1, θ2, θ̇1, θ̇2]."""
+        return np.array([self.q1, self.q2, self.w1, self.w2])
 
     def mass_matrix(self, q2: float) -> np.ndarray:
-        p = self.p
-        mass = p.link_mass
-        a = mass * p.link1 * p.lc + p.load_mass * p.link1 * p.link2
-        m22 = p.m + p.load_mass * p.link2**2
-        m11 = p.m + m22 + (mass + p.load_mass) * p.link1**2 + 2 * a * math.cos(q2)
-        m12 = m22 + a * math.cos(q2)
-        return np.array([[m11, m12], [m12, m22]])
+        c = self._a * math.cos(q2)
+        return np.array([[self._m11 + 2 * c, self._m22 + c], [self._m22 + c, self._m22]])
 
-    def deriv(self, x: np.ndarray, torque: np.ndarray) -> np.ndarray:
+    def accel(self, q1: float, q2: float, w1: float, w2: float, t1: float, t2: float) -> tuple[float, float]:
+        """θ̈ from M(q) θ̈ = τ + friction − b θ̇ − Coriolis − gravity, M solved in closed form."""
         p = self.p
-        q1, q2, w1, w2 = x
-        mass = p.link_mass
-        a = mass * p.link1 * p.lc + p.load_mass * p.link1 * p.link2
-        s2 = math.sin(q2)
-        coriolis = np.array([-a * s2 * (2 * w1 * w2 + w2 * w2), a * s2 * w1 * w1])
-        g2 = (p.k + p.load_mass * G * p.link2) * math.sin(q1 + q2)
-        g1 = (p.k + (mass + p.load_mass) * G * p.link1) * math.sin(q1) + g2
-        fr = np.array([friction_torque(w, p.coulomb, p.stribeck, p.v_stribeck, p.v_smooth) for w in (w1, w2)])
-        rhs = torque + fr - p.b * np.array([w1, w2]) - coriolis - np.array([g1, g2])
-        acc = np.linalg.solve(self.mass_matrix(q2), rhs)
-        return np.array([w1, w2, acc[0], acc[1]])
+        a, m22 = self._a, self._m22
+        c2, s2 = math.cos(q2), math.sin(q2)
+        m11, m12 = self._m11 + 2 * a * c2, m22 + a * c2
+        g2 = self._g2 * math.sin(q1 + q2)
+        g1 = self._g1 * math.sin(q1) + g2
+        r1 = t1 - p.b * w1 + a * s2 * (2 * w1 * w2 + w2 * w2) - g1
+        r2 = t2 - p.b * w2 - a * s2 * w1 * w1 - g2
+        if p.coulomb or p.stribeck:
+            r1 += friction_torque(w1, p.coulomb, p.stribeck, p.v_stribeck, p.v_smooth)
+            r2 += friction_torque(w2, p.coulomb, p.stribeck, p.v_stribeck, p.v_smooth)
+        det = m11 * m22 - m12 * m12
+        return (m22 * r1 - m12 * r2) / det, (m11 * r2 - m12 * r1) / det
 
-    def step(self, u: np.ndarray, tau: np.ndarray, d: np.ndarray, h: float, tau_rate=(0.0, 0.0)) -> None:
-        u = np.array([saturate(float(v), self.p.torque_limit) for v in u])
-        self.applied = u
-        torque = u + np.asarray(tau, dtype=float) + np.asarray(d, dtype=float)
-        rate = np.asarray(tau_rate, dtype=float)
+    def step(self, u, tau, d, h: float, tau_rate=(0.0, 0.0)) -> None:
+        limit = self.p.torque_limit
+        u1, u2 = saturate(float(u[0]), limit), saturate(float(u[1]), limit)
+        self.applied = (u1, u2)
+        c1, c2 = u1 + float(tau[0]) + float(d[0]), u2 + float(tau[1]) + float(d[1])
+        r1, r2 = float(tau_rate[0]), float(tau_rate[1])
         n = self.p.substeps
         dt = h / n
-        x = self.x
-        f = self.deriv
+        half = 0.5 * dt
+        q1, q2, w1, w2 = self.q1, self.q2, self.w1, self.w2
+        f = self.accel
         for i in range(n):
-            t0 = torque + rate * i * dt
-            k1 = f(x, t0)
-            k2 = f(x + 0.5 * dt * k1, t0 + rate * 0.5 * dt)
-            k3 = f(x + 0.5 * dt * k2, t0 + rate * 0.5 * dt)
-            k4 = f(x + dt * k3, t0 + rate * dt)
-            x = x + dt / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
-        self.x = x
+            s = i * dt  # the human torque ramps over the step (first-order hold)
+            a1, a2 = c1 + r1 * s, c2 + r2 * s
+            m1, m2 = a1 + r1 * half, a2 + r2 * half
+            e1, e2 = a1 + r1 * dt, a2 + r2 * dt
+            k1a, k1b = f(q1, q2, w1, w2, a1, a2)
+            k2a, k2b = f(q1 + half * w1, q2 + half * w2, w1 + half * k1a, w2 + half * k1b, m1, m2)
+            v1, v2 = w1 + half * k1a, w2 + half * k1b
+            k3a, k3b = f(q1 + half * v1, q2 + half * v2, w1 + half * k2a, w2 + half * k2b, m1, m2)
+            u1_, u2_ = w1 + half * k2a, w2 + half * k2b
+            k4a, k4b = f(q1 + dt * u1_, q2 + dt * u2_, w1 + dt * k3a, w2 + dt * k3b, e1, e2)
+            y1, y2 = w1 + dt * k3a, w2 + dt * k3b
+            q1 += dt / 6.0 * (w1 + 2 * v1 + 2 * u1_ + y1)
+            q2 += dt / 6.0 * (w2 + 2 * v2 + 2 * u2_ + y2)
+            w1 += dt / 6.0 * (k1a + 2 * k2a + 2 * k3a + k4a)
+            w2 += dt / 6.0 * (k1b + 2 * k2b + 2 * k3b + k4b)
+        self.q1, self.q2, self.w1, self.w2 = q1, q2, w1, w2

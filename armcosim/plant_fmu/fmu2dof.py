@@ -55,17 +55,27 @@ class ArmPlant2Dof(GuardedSlave):
         for name in (f"{n}{j}" for n in units for j in (1, 2)):
             self.add_input(name, units[name[:-1]], f"{name[:-1]} at joint {name[-1]} (see the 1-DOF plant)")
         for j in (0, 1):
-            self.add_real(f"theta{j + 1}", "rad", OUT, f"true angle of joint {j + 1}",
-                          getter=lambda j=j: float(self.arm.x[j]) if self.arm else 0.0)
-            self.add_real(f"omega{j + 1}", "rad/s", OUT, f"true velocity of joint {j + 1}",
-                          getter=lambda j=j: float(self.arm.x[j + 2]) if self.arm else 0.0)
-            self.add_real(f"theta{j + 1}_meas", "rad", OUT, f"encoder reading of joint {j + 1}",
-                          getter=lambda j=j: quantise(float(self.arm.x[j]) if self.arm else 0.0,
-                                                      self.encoder_resolution))
-            self.add_real(f"tau{j + 1}_meas", "N.m", OUT, f"torque-sensor reading at joint {j + 1}",
-                          getter=lambda j=j: self.inp[f"tau{j + 1}"])
-            self.add_real(f"u{j + 1}_applied", "N.m", OUT, f"torque applied at joint {j + 1}",
-                          getter=lambda j=j: float(self.arm.applied[j]) if self.arm else 0.0)
+            for i, (name, unit, desc) in enumerate((
+                    (f"theta{j + 1}", "rad", f"true angle of joint {j + 1}"),
+                    (f"omega{j + 1}", "rad/s", f"true velocity of joint {j + 1}"),
+                    (f"theta{j + 1}_meas", "rad", f"encoder reading of joint {j + 1}"),
+                    (f"tau{j + 1}_meas", "N.m", f"torque-sensor reading at joint {j + 1}"),
+                    (f"u{j + 1}_applied", "N.m", f"torque applied at joint {j + 1}"))):
+                self.add_real(name, unit, OUT, desc, getter=lambda k=5 * j + i: self.output_list()[k])
+
+    output_order = tuple(f"{n}{j}{s}" for j in (1, 2) for n, s in (("theta", ""), ("omega", ""), ("theta", "_meas"),
+                                                                    ("tau", "_meas"), ("u", "_applied")))
+
+    def output_list(self) -> list:
+        """All outputs, in ``output_order`` (before initialisation: the initial angles, at rest)."""
+        arm, r = self.arm, self.encoder_resolution
+        q = (arm.q1, arm.q2) if arm else (self.params.theta1_0, self.params.theta2_0)
+        w = (arm.w1, arm.w2) if arm else (0.0, 0.0)
+        applied = arm.applied if arm else (0.0, 0.0)
+        out = []
+        for j in (0, 1):
+            out += [q[j], w[j], quantise(q[j], r), self.inp[f"tau{j + 1}"], applied[j]]
+        return out
 
     def _set(self, name: str, v) -> None:
         if self.guard_parameter(name, float(v)):
@@ -77,8 +87,7 @@ class ArmPlant2Dof(GuardedSlave):
             self.encoder_resolution = float(v)
 
     def initialise(self) -> None:
-        self.arm = Arm2Dof(self.params)
-        self.arm.x[0], self.arm.x[1] = self.params.theta1_0, self.params.theta2_0
+        self.arm = Arm2Dof(self.params)  # starts at theta1_0, theta2_0
 
     def step(self, current_time: float, step_size: float) -> bool:
         bad = [n for n, v in self.inp.items() if not math.isfinite(v)]
