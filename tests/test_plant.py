@@ -70,3 +70,19 @@ def test_encoder_quantisation():
     assert q == pytest.approx(9.587379924285257e-05)
     assert quantise(0.1234567, q) == pytest.approx(round(0.1234567 / q) * q)
     assert abs(quantise(0.1234567, q) - 0.1234567) <= q / 2
+
+
+def test_two_joint_accelerations_solve_the_mass_matrix_equation():
+    # the closed-form 2x2 solve against numpy's, on the equation of motion written out here
+    p = Arm2Params(coulomb=1.0, stribeck=1.5)
+    arm = Arm2Dof(p)
+    a = p.link_mass * p.link1 * p.lc + p.load_mass * p.link1 * p.link2
+    rng = np.random.default_rng(4)
+    for q1, q2, w1, w2, t1, t2 in rng.standard_normal((50, 6)) * [1.0, 1.0, 2.0, 2.0, 20.0, 20.0]:
+        g2 = (p.k + p.load_mass * G * p.link2) * math.sin(q1 + q2)
+        g1 = (p.k + (p.link_mass + p.load_mass) * G * p.link1) * math.sin(q1) + g2
+        coriolis = np.array([-a * math.sin(q2) * (2 * w1 * w2 + w2**2), a * math.sin(q2) * w1**2])
+        friction = np.array([friction_torque(w, 1.0, 1.5, p.v_stribeck, p.v_smooth) for w in (w1, w2)])
+        rhs = np.array([t1, t2]) + friction - p.b * np.array([w1, w2]) - coriolis - np.array([g1, g2])
+        expected = np.linalg.solve(arm.mass_matrix(q2), rhs)
+        assert np.allclose(arm.accel(q1, q2, w1, w2, t1, t2), expected, rtol=1e-12, atol=1e-12)
