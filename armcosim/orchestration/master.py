@@ -150,19 +150,10 @@ class _Stepper:
             if j.rate_col >= 0:
                 frame[:m, j.rate_col] = j.rates[k:k + m]
 
-    def run(self) -> None:
-        sc, w = self.scenario, self.wiring
-        h, N, B = sc.step, sc.steps, self.rows
-        frame = w.frame
-        rows = list(frame)  # one view per row, made once
-        base, stride = frame.ctypes.data, frame.strides[0]
-        addresses = [base + r * stride for r in range(B)]
-        calls = {p.name: p.inst.calls(frame) for p in w.order}
-        for p in w.order:  # the initial outputs go to row −1, the "previous step" of step 0
-            c = calls[p.name]
-            if (status := c.get_real(c.comp, p.out_port.handle, len(p.out_port.names),
-                                     addresses[-1] + 8 * p.out_col)) > 1:
-                self._failed(p, "fmi2GetReal", status, 0.0)
+    def _plan(self, calls: dict) -> tuple:
+        """What the loop calls, flattened into tuples once: the plants' reads before the sweep, the
+        sweep, the state-dependent signals before and after the reads, and the extra reads."""
+        w, N = self.wiring, self.scenario.steps
         # plants: injected inputs written and outputs read at the start of the step (feedthrough)
         pre = [(p, calls[p.name].set_real, calls[p.name].get_real, calls[p.name].comp, p.pre_port.handle,
                 len(p.pre_port.names), 8 * p.pre_col, p.out_port.handle, len(p.out_port.names), 8 * p.out_col)
@@ -184,6 +175,22 @@ class _Stepper:
         state_reads = [(w.participants[n], calls[n].get_real, calls[n].comp, w.participants[n].out_port.handle,
                         len(w.participants[n].out_port.names), 8 * w.participants[n].out_col) for n in read_first]
         any_on = [any(j.on[k] for j in early_signals) for k in range(N)] if state_reads else [False] * N
+        return pre, sweep, early, late, state_reads, any_on
+
+    def run(self) -> None:
+        sc, w = self.scenario, self.wiring
+        h, N, B = sc.step, sc.steps, self.rows
+        frame = w.frame
+        rows = list(frame)  # one view per row, made once
+        base, stride = frame.ctypes.data, frame.strides[0]
+        addresses = [base + r * stride for r in range(B)]
+        calls = {p.name: p.inst.calls(frame) for p in w.order}
+        for p in w.order:  # the initial outputs go to row −1, the "previous step" of step 0
+            c = calls[p.name]
+            if (status := c.get_real(c.comp, p.out_port.handle, len(p.out_port.names),
+                                     addresses[-1] + 8 * p.out_col)) > 1:
+                self._failed(p, "fmi2GetReal", status, 0.0)
+        pre, sweep, early, late, state_reads, any_on = self._plan(calls)
         events = [e for e in sc.events if e.set]
         event_steps = [int(math.floor(ev.time / h + 1e-9)) for ev in events] + [N]
         ev_i = 0
