@@ -152,3 +152,13 @@ def test_the_readme_script_example_runs(tmp_path, fmu_dir, monkeypatch):
     exec(compile(code, "README.md", "exec"), namespace)
     assert namespace["result"].completed and all(c.passed for c in namespace["checks"])
     assert 0.01 < abs(namespace["error"]).max() < 0.5  # the disturbed phases of Fig. 10
+
+
+def test_a_closed_pipe_is_not_an_error():
+    # `armcosim scenarios | head -0`: the reader is gone before the first line (the command takes
+    # far longer to start than this takes to close), so the first write meets a broken pipe
+    proc = subprocess.Popen([sys.executable, "-m", "armcosim", "scenarios"], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE)
+    proc.stdout.close()
+    assert proc.wait(timeout=60) == 0
+    assert b"error" not in proc.stderr.read()
