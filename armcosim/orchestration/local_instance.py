@@ -43,8 +43,7 @@ class LocalInstance:
 
     def set_start(self, values: dict) -> None:
         for name, value in values.items():
-            if name not in self.variables:
-                raise ArmcosimError(f"{self.name} has no variable {name!r}; see the README for the variable names")
+            self.check(name)
             var = self.variables[name]
             cast = {Real: float, Integer: int, Boolean: bool, String: str}[type(var)] if type(var) in (
                 Real, Integer, Boolean, String) else float
@@ -68,9 +67,12 @@ class LocalInstance:
         deps = self.slave.output_dependencies
         return None if deps is None else {v for inputs in deps.values() for v in inputs}
 
-    def causality(self, name: str) -> str:
+    def check(self, name: str) -> None:
         if name not in self.variables:
             raise ArmcosimError(f"{self.name} has no variable {name!r}; see the README for the variable names")
+
+    def causality(self, name: str) -> str:
+        self.check(name)
         return self.variables[name].causality.name
 
     def port(self, names: list[str]) -> Port:
