@@ -171,9 +171,9 @@ class _Stepper:
         # needs its plants read once more first (a feedthrough output then shows the step before)
         early_signals = [j for j in w.injections if j.dynamic and not j.late]
         early, late = evaluation(early_signals), evaluation([j for j in w.injections if j.dynamic and j.late])
-        read_first = sorted({n for j in early_signals for n in j.reads})
-        state_reads = [(w.participants[n], calls[n].get_real, calls[n].comp, w.participants[n].out_port.handle,
-                        len(w.participants[n].out_port.names), 8 * w.participants[n].out_col) for n in read_first]
+        read_first = [w.participants[n] for n in sorted({n for j in early_signals for n in j.reads})]
+        state_reads = [(p, calls[p.name].get_real, calls[p.name].comp, p.out_port.handle, len(p.out_port.names),
+                        8 * p.out_col) for p in read_first]
         any_on = [any(j.on[k] for j in early_signals) for k in range(N)] if state_reads else [False] * N
         return pre, sweep, early, late, state_reads, any_on
 
