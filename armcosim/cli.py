@@ -73,15 +73,14 @@ def _build(args) -> int:
 
 
 def _parse_sets(items: list[str]) -> dict:
+    from .orchestration.parameters import parse_value, split_assignment
+
     out = {}
     for item in items or []:
-        if "=" not in item:
-            raise ArmcosimError(f"--set {item!r}: use fmu.parameter=value")
-        key, value = item.split("=", 1)
-        try:
-            out[key] = json.loads(value)
-        except json.JSONDecodeError:
-            out[key] = value
+        key, value = split_assignment("--set", item, "fmu.parameter=value (true/false for Booleans)")
+        if key in out:
+            raise ArmcosimError(f"--set {item!r}: {key} is set twice")
+        out[key] = parse_value(value)
     return out
 
 
@@ -101,7 +100,7 @@ def _run(args) -> int:
         print(f"{Path(args.output) / part['png']}")
         widths = [max(len(r[i]) for r in part["table"]) for i in range(len(part["table"][0]))]
         for row in part["table"]:
-            print("  " + "  ".join(c.ljust(w) for c, w in zip(row, widths)))
+            print("  " + "  ".join(c.ljust(w) for c, w in zip(row, widths, strict=True)))
         for row in part["compare"]:
             print(f"  {row[0]}: simulated {row[1]}, paper {row[2]}")
     if not result.completed:
@@ -125,15 +124,19 @@ def _ssp(args) -> int:
 
 
 def _check(args) -> int:
-    from .orchestration.check import run_checks, write_junit
+    from .orchestration.check import run_checks, unreadable, write_junit
     from .orchestration.mcaplog import read_log
 
     if not Path(args.log).is_file():
         raise ArmcosimError(f"log {args.log!r} not found")
-    log = read_log(args.log)
-    results = run_checks(log, max_error=args.max_error if args.max_error else None, max_torque=args.max_torque,
-                         theta_bound=args.theta_bound, settle=args.settle,
-                         passivity_tolerance=args.passivity_tolerance, admittance_gap_db=args.admittance_gap_db)
+    try:
+        log = read_log(args.log)
+    except ArmcosimError as exc:  # not a log at all: a failed check, so CI sees it in JUnit too
+        results = unreadable(Path(args.log), str(exc))
+    else:
+        results = run_checks(log, max_error=args.max_error, max_torque=args.max_torque,
+                             theta_bound=args.theta_bound, settle=args.settle,
+                             passivity_tolerance=args.passivity_tolerance, admittance_gap_db=args.admittance_gap_db)
     for r in results:
         print(f"{'PASS' if r.passed else 'FAIL'}  {r.name}: {r.message}")
     if args.junit:

@@ -132,7 +132,8 @@ class GuardedSlave(Fmi2Slave):
     def set_real(self, vrs, values):
         """Inputs declared with add_input straight into ``self.inp``; the rest through their checked setters."""
         keys, inp = self._input_keys, self.inp
-        for vr, value in zip(vrs, values):
+        # pythonfmu builds both lists from one nvr; strict=True could only raise into its exception path
+        for vr, value in zip(vrs, values, strict=False):
             key = keys.get(vr)
             if key is None:
                 self._set_values([vr], [value], Real)
@@ -175,7 +176,7 @@ class GuardedSlave(Fmi2Slave):
     def _set_values(self, vrs, values, kind) -> None:
         """Values through their setters; a wrong reference, an output or a failing setter is logged,
         never raised."""
-        for vr, value in zip(vrs, values):
+        for vr, value in zip(vrs, values, strict=False):  # equal lengths by construction (see set_real)
             var = self.vars.get(vr)
             try:
                 if not isinstance(var, kind):

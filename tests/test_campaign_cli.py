@@ -11,6 +11,7 @@ import pytest
 from loop_scenario import write_loop
 
 from armcosim.cli import main
+from armcosim.errors import ArmcosimError
 from armcosim.orchestration.campaign import parse_sweep, points, run_campaign
 
 
@@ -42,12 +43,14 @@ def test_campaign_runs_every_point_and_tables_the_results(engine, tmp_path, fmu_
     assert by[(2.0, 3)] != by[(2.0, 4)]
 
 
-def test_a_point_the_fmu_refuses_is_a_row_with_its_reason_and_the_others_run(tmp_path, fmu_dir):
-    table = run_campaign(str(_mini(tmp_path)), tmp_path / "c", sweep={"controller.K3": ["abc", 4.0]},
-                         workers=2, fmu_dir=str(fmu_dir), progress=lambda s: None)
-    bad, good = list(csv.DictReader(open(table)))
-    assert bad["completed"] == "False" and "K3" in bad["diagnosis"] and "returned status 3" in bad["diagnosis"]
-    assert good["completed"] == "True" and float(good["max_error[run]"]) > 0
+def test_a_sweep_point_the_fmu_would_refuse_stops_the_campaign_before_any_run(tmp_path, fmu_dir):
+    with pytest.raises(ArmcosimError, match=r"--sweep controller.K3: = 'abc' must be a number"):
+        run_campaign(str(_mini(tmp_path)), tmp_path / "c", sweep={"controller.K3": ["abc", 4.0]},
+                     workers=2, fmu_dir=str(fmu_dir), progress=lambda s: None)
+    with pytest.raises(ArmcosimError, match=r"--sweep controller: md = -1.0: must be finite and > 0"):
+        run_campaign(str(_mini(tmp_path)), tmp_path / "c", sweep={"controller.md": [0.24, -1.0]},
+                     workers=2, fmu_dir=str(fmu_dir), progress=lambda s: None)
+    assert not (tmp_path / "c" / "results.jsonl").exists()
 
 
 def test_cli_design_writes_json_with_the_documented_keys(tmp_path, capsys):
@@ -78,18 +81,19 @@ def test_cli_bad_input_is_one_line_and_exit_code_2(argv, match, capsys):
 def test_cli_refuses_a_file_that_is_not_mcap_and_an_unknown_parameter(tmp_path, fmu_dir, capsys):
     bad = tmp_path / "bad.mcap"
     bad.write_text("garbage")
-    assert main(["check", str(bad)]) == 2
-    assert "is not an MCAP file" in capsys.readouterr().err
+    junit = tmp_path / "bad.xml"
+    assert main(["check", str(bad), "--junit", str(junit)]) == 1  # a failed check, not a usage error
+    assert "FAIL  log integrity" in capsys.readouterr().out and "is not an MCAP file" in junit.read_text()
     assert main(["run", "fig10", "-o", str(tmp_path), "--fmus", str(fmu_dir), "--set", "controller.foo=1"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "has no variable 'foo'" in err[0]
 
 
-def test_cli_run_with_an_out_of_range_parameter_stops_and_names_it(tmp_path, fmu_dir, capsys):
-    assert main(["run", "fig10", "-o", str(tmp_path), "--fmus", str(fmu_dir), "--set", "controller.md=-1"]) == 1
-    err = capsys.readouterr().err
-    assert "controller" in err and "md = -1.0: must be finite and > 0" in err
-    assert (tmp_path / "fig10.mcap").is_file()
+def test_cli_run_with_an_out_of_range_parameter_is_refused_before_the_run(tmp_path, fmu_dir, capsys):
+    assert main(["run", "fig10", "-o", str(tmp_path), "--fmus", str(fmu_dir), "--set", "controller.md=-1"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "override controller: md = -1.0: must be finite and > 0" in err[0]
+    assert not (tmp_path / "fig10.mcap").exists()  # no run, so no empty log
 
 
 def test_cli_run_and_check_end_to_end_with_junit(tmp_path, fmu_dir):

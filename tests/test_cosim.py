@@ -223,8 +223,8 @@ def test_a_log_cut_short_is_readable_up_to_its_last_chunk(fig10, tmp_path):
 
 
 @pytest.mark.parametrize("text,match", [
-    ("duration = -1\n[fmus.p]\nmodel='ArmPlant'", "duration > 0"),
-    ("duration = 1\n[fmus.p]\nmodel='Robot'", "fmus.p: model = 'Robot'"),
+    ("duration = -1\n[fmus.p]\nmodel='ArmPlant'", "duration: = -1 must be > 0"),
+    ("duration = 1\n[fmus.p]\nmodel='Robot'", "fmus.p.model: = 'Robot'; allowed: ArmController"),
     ("duration = 1\n[fmus.p]\nmodel='ArmPlant'\n[[inputs]]\nname='h'\nto='p.tau'\nsignal={kind='saw'}",
      "inputs\\[0\\].signal"),
     ("duration = 1\n[fmus.p]\nmodel='ArmPlant'\n[[connections]]\nfrom='q.theta'\nto='p.u'", "connections\\[0\\].from"),
@@ -239,9 +239,8 @@ def test_a_malformed_scenario_names_the_file_and_the_key(tmp_path, text, match):
 
 
 def test_a_connection_into_an_output_is_refused_before_the_run(fmu_dir, tmp_path):
-    sc = write(tmp_path, extra='[[connections]]\nfrom = "controller.theta_d"\nto = "plant.theta"\n' + CHECKS)
-    with pytest.raises(ArmcosimError, match="plant.theta is driven but is not an input"):
-        master.run(sc, tmp_path, fmu_dir)
+    with pytest.raises(ArmcosimError, match=r"connections\[3\].to: plant.theta is an output; expected input"):
+        write(tmp_path, extra='[[connections]]\nfrom = "controller.theta_d"\nto = "plant.theta"\n' + CHECKS)
 
 
 def test_unknown_parameter_override_is_refused(fmu_dir, tmp_path):

@@ -7,8 +7,8 @@ import math
 import numpy as np
 import pytest
 
-from armcosim.errors import ArmcosimError
 from armcosim.orchestration.human import Operator, validate_operator
+from armcosim.orchestration.schema import Problems
 
 BASE = {"source": "plant.theta_meas", "stiffness": 8.0, "damping": 0.0, "delay": 0.03, "torque_limit": 20.0}
 
@@ -43,7 +43,14 @@ def test_sine_target_ramps_in():
 
 
 def test_a_bad_operator_is_refused_with_the_key():
-    with pytest.raises(ArmcosimError, match="'delay'"):
-        validate_operator({**BASE, "delay": -1, "target": {"kind": "sine"}}, {"plant": None}, "inputs.human.operator")
-    with pytest.raises(ArmcosimError, match="target"):
-        validate_operator({**BASE, "target": {"kind": "jump"}}, {"plant": None}, "inputs.human.operator")
+    p = Problems("f.toml")
+    validate_operator({**BASE, "delay": -1, "target": {"kind": "sine"}}, {"plant": None}, "inputs[0].operator", p)
+    assert "inputs[0].operator.delay: = -1 must be >= 0" in p.items
+    assert "inputs[0].operator.target.frequency: missing (a number)" in p.items
+    p = Problems("f.toml")
+    validate_operator({**BASE, "target": {"kind": "jump"}}, {"plant": None}, "inputs[0].operator", p)
+    assert p.items == ["inputs[0].operator.target.kind: = 'jump'; allowed: sine, lift"]
+    p = Problems("f.toml")
+    validate_operator({**BASE, "target": {"kind": "lift", "to": -1.0, "duration": 0.0}}, {"plant": None},
+                      "inputs[0].operator", p)
+    assert p.items == ["inputs[0].operator.target.duration: = 0.0 must be > 0"]

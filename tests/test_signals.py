@@ -69,8 +69,8 @@ def test_state_terms_read_an_output():
     assert term.value(math.pi / 2, 1.0) == pytest.approx(30.0) and term.source == "plant.theta"
 
 
-@pytest.mark.parametrize("spec,match", [({"kind": "saw"}, "kind = 'saw'"),
-                                        ({"kind": "sine", "amplitude": 1.0}, "missing key 'frequency'"),
+@pytest.mark.parametrize("spec,match", [({"kind": "saw"}, "kind: = 'saw'; allowed"),
+                                        ({"kind": "sine", "amplitude": 1.0}, "frequency: missing"),
                                         ({"kind": "pulse", "amplitude": 1, "period": 0.1, "width": 0.2}, "width"),
                                         ({"kind": "white", "psd": -1.0}, "psd"),
                                         ({"kind": "sine", "amplitude": float("nan"), "frequency": 1.0}, "finite")])

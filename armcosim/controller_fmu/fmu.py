@@ -21,6 +21,7 @@ from armcosim.controller_fmu.laws.outputs import SampledLaw
 from armcosim.fmi_base import GuardedSlave
 
 NF_MAX = 12
+SAMPLE_PERIOD_RANGE = (1e-5, 1.0)  # s; a shorter period would make a 1 ms step take 100+ law samples
 PAR, INP, OUT = Fmi2Causality.parameter, Fmi2Causality.input, Fmi2Causality.output
 
 
@@ -184,8 +185,9 @@ class ArmController(GuardedSlave):
         values["Bf"] = [[self.Bf[i]] for i in range(nf)] if nf else [[0.0]]
         values["Cf"] = [self.Cf[:nf]] if nf else [[0.0]]
         h = self.p["sample_period"]
-        if not h > 0:
-            raise ValueError(f"sample_period = {h}: must be > 0")
+        if not SAMPLE_PERIOD_RANGE[0] <= h <= SAMPLE_PERIOD_RANGE[1]:
+            raise ValueError(f"sample_period = {h}: must be within {SAMPLE_PERIOD_RANGE[0]:g}.."
+                             f"{SAMPLE_PERIOD_RANGE[1]:g} s")
         self.law = make_law(self.law_name, values, h)
         self._h = h
         self.samples = 0

@@ -17,6 +17,7 @@ from pathlib import Path
 
 from ..build import build_all
 from ..errors import ArmcosimError
+from .parameters import override_problems
 
 # workers start as fresh interpreters: forking a process that already runs threads (BLAS, Dask,
 # libcosim) can deadlock, and Python 3.14 no longer forks by default either
@@ -24,18 +25,16 @@ _CONTEXT = multiprocessing.get_context("spawn")
 
 
 def parse_sweep(items: list[str] | None) -> dict[str, list]:
+    from .parameters import parse_value, split_assignment
+
     out = {}
     for item in items or []:
-        if "=" not in item or "." not in item.split("=")[0]:
-            raise ArmcosimError(f"--sweep {item!r}: use fmu.parameter=v1,v2,...")
-        key, values = item.split("=", 1)
-        parsed = []
-        for v in values.split(","):
-            try:
-                parsed.append(json.loads(v))
-            except json.JSONDecodeError:
-                parsed.append(v)
-        out[key] = parsed
+        key, values = split_assignment("--sweep", item, "fmu.parameter=v1,v2,...")
+        if key in out:
+            raise ArmcosimError(f"--sweep {item!r}: {key} is swept twice; give all its values in one --sweep")
+        if not values.strip():
+            raise ArmcosimError(f"--sweep {item!r}: no values; use fmu.parameter=v1,v2,...")
+        out[key] = [parse_value(v) for v in values.split(",")]
     return out
 
 
@@ -47,7 +46,8 @@ def points(sweep: dict[str, list], monte_carlo: int, base_seed: int) -> list[dic
     out = []
     for i, combo in enumerate(combos):
         for j in range(monte_carlo):
-            out.append({"index": len(out), "point": i, "seed": base_seed + j, "parameters": dict(zip(keys, combo))})
+            out.append({"index": len(out), "point": i, "seed": base_seed + j,
+                        "parameters": dict(zip(keys, combo, strict=True))})
     return out
 
 
@@ -83,6 +83,10 @@ def run_campaign(scenario_path: str, out_dir: Path, sweep: dict[str, list] | Non
         raise ArmcosimError(f"engine = {engine!r}: allowed values are 'local' and 'dask'")
     sc = scenario.load(scenario_path)  # fail early on a bad file
     tasks = points(sweep or {}, monte_carlo, sc.seed)
+    problems = sorted({problem for t in tasks if t["seed"] == sc.seed
+                       for problem in override_problems(sc.fmus, t["parameters"], "--sweep")})
+    if problems:
+        raise ArmcosimError("; ".join(problems))
     out_dir.mkdir(parents=True, exist_ok=True)
     build_all(fmu_dir, only_stale=True, progress=progress)
     path, fmus = str(sc.path), str(Path(fmu_dir).resolve())

@@ -30,7 +30,7 @@ def run_checks(log: RunLog, max_error: list[float] | float | None = None, max_to
                passivity_tolerance: float | None = None, admittance_gap_db: float | None = None) -> list[CheckResult]:
     """Thresholds from arguments, else from the scenario's [checks] table (attached to the log)."""
     cfg = scenario_tables(log).get("checks", {})
-    results: list[CheckResult] = []
+    results: list[CheckResult] = [integrity_check(log)]
     info = log.metadata.get("result", {})
     completed = info.get("completed", "false") == "true" and log.complete
     results.append(CheckResult("run completed", completed, float(info.get("steps", "nan") or "nan"), math.nan,
@@ -58,14 +58,17 @@ def run_checks(log: RunLog, max_error: list[float] | float | None = None, max_to
                                f"max |{worst_name or 'theta'}| = {worst:.4g} rad (limit {bound:g})"))
     # admittance error per phase
     limits = max_error if max_error is not None else cfg.get("max_error")
+    samples = sum(fields["time"].size for fields in log.topics.values())
+    results.append(CheckResult("samples logged", samples > 0, float(samples), math.nan,
+                               f"{samples} samples" if samples else "the log holds no samples"))
     try:
         stats = phase_stats(log, settle=settle)
     except KeyError as exc:
         stats = []
         results.append(CheckResult("admittance error", False, math.nan, math.nan, str(exc)))
     if limits is not None and stats:
-        limits = limits if isinstance(limits, list) else [limits] * len(stats)
-        for st, lim in zip(stats, limits):
+        limits = per_phase(limits, [st.name for st in stats])
+        for st, lim in zip(stats, limits, strict=True):
             ok = math.isfinite(st.max_error) and st.max_error <= float(lim)
             results.append(CheckResult(f"error: {st.name}", ok, st.max_error, float(lim),
                                        f"max |e| = {st.max_error:.4g} rad, RMS {st.rms_error:.3g} (limit {lim:g})"))
@@ -93,6 +96,29 @@ def run_checks(log: RunLog, max_error: list[float] | float | None = None, max_to
 
         results.append(passivity_check(log, float(tol), cfg))
     return results
+
+
+def per_phase(limits, names: list[str]) -> list[float]:
+    """One limit for every phase, or one per phase; any other count is an error (never truncated)."""
+    values = list(limits) if isinstance(limits, (list, tuple)) else [limits]
+    if len(values) == 1:
+        return values * len(names)
+    if len(values) != len(names):
+        raise ArmcosimError(f"max_error: {len(values)} limits for {len(names)} phases ({', '.join(names)}); "
+                            "give one limit for all phases or one per phase")
+    return values
+
+
+def integrity_check(log: RunLog) -> CheckResult:
+    """The log file itself: every CRC, the footer, the summary against the data."""
+    ok = not log.problems
+    return CheckResult("log integrity", ok, float(len(log.problems)), 0.0,
+                       "CRCs, footer and summary consistent" if ok else "; ".join(log.problems))
+
+
+def unreadable(path: Path, reason: str) -> list[CheckResult]:
+    """The result of checking a file that is not a readable log at all."""
+    return [CheckResult("log integrity", False, math.nan, 0.0, reason)]
 
 
 def junit_xml(results: list[CheckResult], suite: str) -> bytes:

@@ -18,22 +18,45 @@ import math
 
 import numpy as np
 
-from ..errors import ArmcosimError
+from . import schema
+from .schema import Problems
 
 TARGETS = ("sine", "lift")
 
 
-def validate_operator(spec: dict, fmus: dict, where: str) -> None:
-    src = spec.get("source")
-    if not isinstance(src, str) or src.split(".")[0] not in fmus:
-        raise ArmcosimError(f"{where}: 'source' must be 'fmu.output' (the angle the operator sees)")
-    target = spec.get("target", {})
-    if target.get("kind") not in TARGETS:
-        raise ArmcosimError(f"{where}.target: kind must be one of {', '.join(TARGETS)}")
+TARGET_KEYS = {"sine": ("amplitude", "frequency", "ramp"), "lift": ("from", "to", "start", "duration")}
+OPERATOR_KEYS = ("source", "stiffness", "damping", "delay", "torque_limit", "feedforward_inertia", "tremor_std",
+                 "target")
+
+
+def validate_operator(spec, fmus: dict, where: str, problems: Problems) -> None:
+    """Every key of an ``operator`` table checked; problems recorded, not raised."""
+    p = problems
+    if not isinstance(spec, dict):
+        p.add(where, f"= {schema.describe(spec)} must be a table")
+        return
+    schema.keys(p, spec, OPERATOR_KEYS, where)
+    src = schema.string(p, spec, "source", where)
+    if src and (src.count(".") != 1 or src.split(".")[0] not in fmus):
+        p.add(schema.join(where, "source"), f"= {src!r} must be 'fmu.output' with fmu one of {', '.join(fmus)}")
     for key in ("stiffness", "damping", "delay", "torque_limit"):
-        v = spec.get(key)
-        if not isinstance(v, (int, float)) or not math.isfinite(v) or v < 0:
-            raise ArmcosimError(f"{where}: '{key}' = {v!r} must be a finite number >= 0")
+        schema.number(p, spec, key, where, ge=0.0)
+    schema.number(p, spec, "feedforward_inertia", where, 0.0)
+    schema.number(p, spec, "tremor_std", where, 0.0, ge=0.0)
+    target = schema.table(p, spec, "target", where, required=True)
+    w = schema.join(where, "target")
+    kind = schema.string(p, target, "kind", w, choices=TARGETS) if target else ""
+    if kind:
+        schema.keys(p, target, ("kind", *TARGET_KEYS[kind]), w)
+    if kind == "sine":
+        schema.number(p, target, "amplitude", w)
+        schema.number(p, target, "frequency", w, gt=0.0)
+        schema.number(p, target, "ramp", w, 1.0, ge=0.0)
+    elif kind == "lift":
+        schema.number(p, target, "from", w, 0.0)
+        schema.number(p, target, "to", w)
+        schema.number(p, target, "start", w, 0.0, ge=0.0)
+        schema.number(p, target, "duration", w, gt=0.0)
 
 
 class Operator:

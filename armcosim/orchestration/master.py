@@ -45,6 +45,7 @@ from .controllers import controller_parameters
 from .fmu_instance import FmuCallError, FmuInstance
 from .local_instance import LocalInstance
 from .mcaplog import McapLogWriter
+from .parameters import override_problems, parameter_problems
 from .scenario import Scenario
 from .wiring import Participant, Wiring, split_ref
 
@@ -71,11 +72,12 @@ class Diverged(RuntimeError):
 
 def start_values(scenario: Scenario, parameters: dict | None) -> tuple[dict, dict]:
     """FMU start values (designs synthesised first, so a bad design fails before anything loads)."""
+    problems = override_problems(scenario.fmus, parameters or {}, "override")
+    if problems:
+        raise ArmcosimError("; ".join(problems))
     overrides: dict[str, dict] = {}
     for key, value in (parameters or {}).items():
         fmu, var = split_ref(key)
-        if fmu not in scenario.fmus:
-            raise ArmcosimError(f"parameter override {key!r}: no FMU named {fmu!r}")
         overrides.setdefault(fmu, {})[var] = value
     starts, designs = {}, {}
     for name, entry in scenario.fmus.items():
@@ -86,6 +88,10 @@ def start_values(scenario: Scenario, parameters: dict | None) -> tuple[dict, dic
             designs[name] = design
         params.update(overrides.get(name, {}))
         starts[name] = params
+    problems = [problem for name, entry in scenario.fmus.items()
+                for problem in parameter_problems(entry.model, starts[name], f"fmus.{name}")]
+    if problems:
+        raise ArmcosimError(f"{scenario.path}: start values refused before the run: " + "; ".join(problems))
     return starts, designs
 
 

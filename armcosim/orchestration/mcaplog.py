@@ -15,10 +15,12 @@ reason.
 
 from __future__ import annotations
 
+import io
 import json
+import struct
 import time
 import zlib
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import lz4.frame
@@ -32,7 +34,6 @@ from mcap.records import (
     Chunk,
     ChunkIndex,
     DataEnd,
-    Footer,
     Header,
     Metadata,
     MetadataIndex,
@@ -62,7 +63,8 @@ class McapLogWriter:
         self.path = Path(path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
         self._fh = open(self.path, "wb")
-        self._fh.write(MAGIC)
+        self._crc = 0  # CRC-32 of the data section so far (MCAP DataEnd.data_section_crc)
+        self._out(MAGIC)
         self._write_record(Header(profile="", library=library))
         self._schemas: list[Schema] = []
         self._channels: dict[str, _Chan] = {}
@@ -74,12 +76,16 @@ class McapLogWriter:
         self._end = 0
         self.closed = False
 
+    def _out(self, data: bytes) -> None:
+        self._crc = zlib.crc32(data, self._crc)
+        self._fh.write(data)
+
     def _write_record(self, record) -> tuple[int, int]:
         b = RecordBuilder()
         record.write(b)
         data = b.end()
         offset = self._fh.tell()
-        self._fh.write(data)
+        self._out(data)
         return offset, len(data)
 
     def add_channel(self, topic: str, fields: list[str], schema_name: str) -> str:
@@ -153,7 +159,7 @@ class McapLogWriter:
         b.write(compressed)
         b.finish_record()
         chunk = b.end()
-        self._fh.write(chunk)
+        self._out(chunk)
         index_start = self._fh.tell()
         index_offsets = {}
         for chan_id, idx in indexes:
@@ -162,8 +168,8 @@ class McapLogWriter:
             head = np.zeros(1, dtype=[("op", "u1"), ("len", "<u8"), ("chan", "<u2"), ("rl", "<u4")])
             head["op"], head["len"] = int(Opcode.MESSAGE_INDEX), 6 + len(body)
             head["chan"], head["rl"] = chan_id, len(body)
-            self._fh.write(head.tobytes())
-            self._fh.write(body)
+            self._out(head.tobytes())
+            self._out(body)
         self._chunk_indexes.append(ChunkIndex(
             message_start_time=start, message_end_time=end, chunk_start_offset=chunk_offset,
             chunk_length=len(chunk), message_index_offsets=index_offsets,
@@ -172,24 +178,29 @@ class McapLogWriter:
         self._fh.flush()
 
     def close(self) -> None:
+        """DataEnd with the data section's CRC, the summary, and a footer with the summary's CRC:
+        a reader can then tell any changed byte from a good log."""
         if self.closed:
             return
-        self._write_record(DataEnd(data_section_crc=0))
+        self._write_record(DataEnd(data_section_crc=self._crc))
         summary_start = self._fh.tell()
+        summary = RecordBuilder()
         for s in self._schemas:
-            self._write_record(s)
+            s.write(summary)
         for c in self._channels.values():
-            self._write_record(Channel(id=c.id, topic=c.topic, message_encoding="cdr", schema_id=c.schema_id,
-                                       metadata={}))
-        self._write_record(Statistics(
+            Channel(id=c.id, topic=c.topic, message_encoding="cdr", schema_id=c.schema_id, metadata={}).write(summary)
+        Statistics(
             message_count=sum(self._counts.values()), schema_count=len(self._schemas),
             channel_count=len(self._channels), attachment_count=len(self._attachment_indexes),
             metadata_count=len(self._metadata_indexes), chunk_count=len(self._chunk_indexes),
             message_start_time=self._start or 0, message_end_time=self._end,
-            channel_message_counts=dict(self._counts)))
+            channel_message_counts=dict(self._counts)).write(summary)
         for rec in [*self._chunk_indexes, *self._attachment_indexes, *self._metadata_indexes]:
-            self._write_record(rec)
-        self._write_record(Footer(summary_start=summary_start, summary_offset_start=0, summary_crc=0))
+            rec.write(summary)
+        body = summary.end()
+        footer = struct.pack("<BQQQ", Opcode.FOOTER, 8 + 8 + 4, summary_start, 0)
+        self._fh.write(body)
+        self._fh.write(footer + struct.pack("<I", zlib.crc32(footer, zlib.crc32(body))))
         self._fh.write(MAGIC)
         self._fh.close()
         self.closed = True
@@ -204,6 +215,7 @@ class RunLog:
     metadata: dict[str, dict[str, str]]
     attachments: dict[str, bytes]
     complete: bool  # False: the file ends before its footer (run killed); data up to the last chunk
+    problems: list[str] = field(default_factory=list)  # integrity: CRCs, truncation, summary mismatches
 
     def signal(self, ref: str) -> np.ndarray:
         """``topic.field`` (topic without the leading slash)."""
@@ -234,64 +246,132 @@ class RunLog:
         return out
 
 
+FOOTER_SIZE = 1 + 8 + 8 + 8 + 4  # opcode, length, summary_start, summary_offset_start, summary_crc
+DATA_END_SIZE = 1 + 8 + 4
+
+
+def _end_problems(buf: bytes) -> tuple[bool, list[str]]:
+    """(complete, problems) from the file's end: footer, closing magic and both section CRCs.
+
+    The data-section CRC covers every byte before DataEnd (magic, header, metadata, attachments,
+    chunks, indexes) and the summary CRC the rest, so any changed byte is found."""
+    if len(buf) < 2 * len(MAGIC) + FOOTER_SIZE or not buf.endswith(MAGIC):
+        return False, ["the file ends before its footer and closing magic (truncated: the run was killed, "
+                       "the disk filled or the copy is incomplete)"]
+    op, length, summary_start, _, summary_crc = struct.unpack_from("<BQQQI", buf, len(buf) - len(MAGIC) - FOOTER_SIZE)
+    if op != Opcode.FOOTER or length != FOOTER_SIZE - 9:
+        return False, ["the footer record is damaged"]
+    end = len(buf) - len(MAGIC) - 4  # the summary CRC covers the summary and the footer up to the CRC
+    if not len(MAGIC) + DATA_END_SIZE <= summary_start <= end:
+        return False, [f"the footer's summary offset {summary_start} lies outside the file"]
+    problems = []
+    if summary_crc and zlib.crc32(buf[summary_start:end]) != summary_crc:
+        problems.append("the summary section's CRC does not match (the index or statistics were changed)")
+    data_end = summary_start - DATA_END_SIZE
+    if buf[data_end] != Opcode.DATA_END:
+        problems.append("no DataEnd record where the footer says the data section ends")
+    else:
+        (data_crc,) = struct.unpack_from("<I", buf, data_end + 9)
+        if data_crc and zlib.crc32(buf[:data_end]) != data_crc:
+            problems.append("the data section's CRC does not match: a byte of the log was changed")
+    return True, problems
+
+
 def read_log(path: str | Path) -> RunLog:
-    """Read every message; a file cut short is read up to its last complete chunk."""
+    """Read every message and check the file: CRCs of every chunk and of both sections, summary
+    statistics against what was read. What is wrong goes to ``RunLog.problems``; a chunk whose CRC
+    fails is left out (its values are not trusted); a file cut short is read up to its last
+    complete chunk."""
     path = Path(path)
+    try:
+        buf = path.read_bytes()
+    except OSError as exc:
+        raise ArmcosimError(f"cannot read log {str(path)!r}: {exc.strerror}") from None
+    if not buf.startswith(MAGIC):
+        raise ArmcosimError(f"{path} is not an MCAP file (it does not start with the MCAP magic)")
+    complete, problems = _end_problems(buf)
     schemas: dict[int, tuple[str, ...]] = {}
     chan_fields: dict[int, tuple[str, tuple[str, ...]]] = {}
     data: dict[int, list[bytes]] = {}
     times: dict[int, list[np.ndarray]] = {}
     metadata, attachments = {}, {}
-    complete = False
-    records_read = 0
-    with open(path, "rb") as fh:
-        reader = StreamReader(fh, skip_magic=False, emit_chunks=True)
-        try:
-            for rec in reader.records:
-                records_read += 1
-                if isinstance(rec, Schema):
-                    fields = tuple(line.split()[1] for line in rec.data.decode().splitlines() if line.strip())
-                    schemas[rec.id] = fields
-                elif isinstance(rec, Channel):
-                    chan_fields[rec.id] = (rec.topic.lstrip("/"), schemas.get(rec.schema_id, ()))
-                elif isinstance(rec, Chunk):
-                    _decode_chunk(rec, chan_fields, data, times)
-                elif isinstance(rec, Metadata):
-                    metadata[rec.name] = dict(rec.metadata)
-                elif isinstance(rec, Attachment):
-                    attachments[rec.name] = bytes(rec.data)
-                elif isinstance(rec, Footer):
-                    complete = True
-        except Exception as exc:  # a file cut short ends in a partial record: keep what came before it
-            if records_read == 0:
-                raise ArmcosimError(f"{path} is not an MCAP file: {exc}") from None
+    statistics = None
+    chunks = 0
+    reader = StreamReader(io.BytesIO(buf), skip_magic=False, emit_chunks=True)
+    try:
+        for rec in reader.records:
+            if isinstance(rec, Schema):
+                fields = tuple(line.split()[1] for line in rec.data.decode().splitlines() if line.strip())
+                schemas.setdefault(rec.id, fields)
+            elif isinstance(rec, Channel):
+                chan_fields.setdefault(rec.id, (rec.topic.lstrip("/"), schemas.get(rec.schema_id, ())))
+            elif isinstance(rec, Chunk):
+                chunks += 1
+                problem = _decode_chunk(rec, chan_fields, data, times)
+                if problem:
+                    problems.append(f"chunk {chunks} ({rec.message_start_time * 1e-9:.3f}–"
+                                    f"{rec.message_end_time * 1e-9:.3f} s): {problem}; its messages are left out")
+            elif isinstance(rec, Metadata):
+                metadata[rec.name] = dict(rec.metadata)
+            elif isinstance(rec, Attachment):
+                attachments[rec.name] = bytes(rec.data)
+            elif isinstance(rec, Statistics):
+                statistics = rec
+    except Exception as exc:  # a file cut short or damaged ends in a bad record: keep what came before it
+        if complete:
+            problems.append(f"a record could not be read ({type(exc).__name__}: {exc})")
     topics = {}
+    counts = {}
     for chan_id, (topic, fields) in chan_fields.items():
         if chan_id not in data:
             topics[topic] = {"time": np.zeros(0), **{f: np.zeros(0) for f in fields}}
+            counts[chan_id] = 0
             continue
         raw = b"".join(data[chan_id])
         arr = np.frombuffer(raw, dtype="<f8").reshape(-1, len(fields)) if fields else np.zeros((0, 0))
         t = np.concatenate(times[chan_id]) * 1e-9
+        counts[chan_id] = t.size
         topics[topic] = {"time": t, **{f: arr[:, i].copy() for i, f in enumerate(fields)}}
-    return RunLog(path, topics, metadata, attachments, complete)
+    if complete and statistics is None:
+        problems.append("the summary has no statistics record")
+    elif statistics is not None:
+        if statistics.chunk_count != chunks:
+            problems.append(f"the summary lists {statistics.chunk_count} chunks; the file holds {chunks}")
+        for chan_id, n in sorted(statistics.channel_message_counts.items()):
+            if counts.get(chan_id, 0) != n:
+                topic = chan_fields.get(chan_id, (f"channel {chan_id}",))[0]
+                problems.append(f"/{topic}: the summary counts {n} messages; {counts.get(chan_id, 0)} were read")
+    return RunLog(path, topics, metadata, attachments, complete, problems)
 
 
-def _decode_chunk(chunk, chan_fields, data, times) -> None:
-    """Decode a chunk's message records; runs of same-channel records are sliced with numpy."""
-    if chunk.compression == "lz4":
-        raw = lz4.frame.decompress(chunk.data)
-    elif chunk.compression == "":
-        raw = chunk.data
-    else:
-        import zstandard
+def _decode_chunk(chunk, chan_fields, data, times) -> str | None:
+    """Decode a chunk's message records (runs of same-channel records sliced with numpy), or say
+    why not: nothing of a chunk that fails its CRC or does not parse is kept."""
+    try:
+        if chunk.compression == "lz4":
+            raw = lz4.frame.decompress(chunk.data)
+        elif chunk.compression == "":
+            raw = chunk.data
+        elif chunk.compression == "zstd":
+            import zstandard
 
-        raw = zstandard.ZstdDecompressor().decompress(chunk.data, max_output_size=chunk.uncompressed_size)
+            raw = zstandard.ZstdDecompressor().decompress(chunk.data, max_output_size=chunk.uncompressed_size)
+        else:
+            return f"unknown compression {chunk.compression!r}"
+    except Exception as exc:
+        return f"cannot be decompressed ({type(exc).__name__})"
+    if len(raw) != chunk.uncompressed_size:
+        return f"{len(raw)} bytes after decompression, {chunk.uncompressed_size} declared"
+    if chunk.uncompressed_crc and zlib.crc32(raw) != chunk.uncompressed_crc:
+        return "CRC mismatch (the chunk was changed)"
     buf = np.frombuffer(raw, dtype=np.uint8)
     pos, n = 0, len(raw)
+    new_times, new_data = [], []
     while pos + 9 <= n:
         op = raw[pos]
         length = int.from_bytes(raw[pos + 1:pos + 9], "little")
+        if pos + 9 + length > n:
+            return f"a record at byte {pos} runs past the chunk's end"
         if op != Opcode.MESSAGE:
             pos += 9 + length
             continue
@@ -306,6 +386,12 @@ def _decode_chunk(chunk, chan_fields, data, times) -> None:
         same = (block[:, 0] == op) & np.all(block[:, 1:11] == block[0, 1:11], axis=1)
         k = rows if same.all() else int(np.argmin(same))
         block = block[:k]
-        times.setdefault(chan_id, []).append(block[:, 15:23].copy().view("<u8").ravel().astype(np.float64))
-        data.setdefault(chan_id, []).append(block[:, 35:].tobytes())
+        new_times.append((chan_id, block[:, 15:23].copy().view("<u8").ravel().astype(np.float64)))
+        new_data.append((chan_id, block[:, 35:].tobytes()))
         pos += k * stride
+    if pos != n:
+        return f"{n - pos} bytes at its end are not a whole record"
+    for (chan_id, t), (_, values) in zip(new_times, new_data, strict=True):
+        times.setdefault(chan_id, []).append(t)
+        data.setdefault(chan_id, []).append(values)
+    return None

@@ -30,7 +30,7 @@ def expression(log: RunLog, expr: str) -> np.ndarray:
     """Evaluate 'a.b', 'a.b - c.d' or 'a.b + c.d' on the log's signals."""
     parts = re.split(r"\s*([+-])\s*", expr.strip())
     value = log.signal(parts[0]).copy()
-    for op, ref in zip(parts[1::2], parts[2::2]):
+    for op, ref in zip(parts[1::2], parts[2::2], strict=True):
         value = value - log.signal(ref) if op == "-" else value + log.signal(ref)
     return value
 

@@ -7,12 +7,15 @@ malformed scenario never starts a run. See ``scenarios/fig10.toml`` for the anno
 from __future__ import annotations
 
 import math
+import re
 import sys
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
 
 from ..errors import ArmcosimError
+from . import schema
+from .schema import Problems
 from .signals import Term, parse_terms
 
 if sys.version_info >= (3, 11):
@@ -99,120 +102,393 @@ def resolve(name_or_path: str) -> Path:
     raise ArmcosimError(f"scenario {name_or_path!r} not found (built-in: {', '.join(builtin_scenarios())})")
 
 
-def _need(table: dict, key: str, kind, where: str):
-    if key not in table:
-        raise ArmcosimError(f"{where}: missing key '{key}'")
-    v = table[key]
-    if kind is float:
-        if not isinstance(v, (int, float)) or isinstance(v, bool) or not math.isfinite(v):
-            raise ArmcosimError(f"{where}: '{key}' = {v!r} must be a finite number")
-        return float(v)
-    if not isinstance(v, kind):
-        raise ArmcosimError(f"{where}: '{key}' must be of type {kind.__name__}")
-    return v
+NAME_PATTERN = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.-]{0,99}")
+STEP_RANGE = (1e-5, 1.0)  # s: the communication step; below it a run of any length is hopeless
+TOP_KEYS = ("name", "description", "duration", "step", "seed", "algorithm", "order", "fmus", "connections",
+            "inputs", "events", "phases", "checks", "report")
+DESIGN_KEYS = ("file", "plant", "ratios", "desired", "lqg", "feedforward", "regulator", "nf", "gamma2", "seed")
+CHECK_KEYS = ("error", "torque", "settle", "max_error", "max_torque", "theta_bound", "passivity_tolerance",
+              "passivity_phases", "admittance_gap_db", "identify_settle", "port_torque", "port_velocity",
+              "port_angle", "md", "kd")
+COMPARE_KEYS = {
+    "max_error": ("phase",), "ratio": ("numerator", "denominator"), "max_abs": ("signal",),
+    "max_abs_diff": ("a", "b", "from"), "work": ("quantity",),
+}
+WORK_QUANTITIES = ("t_A", "t_B", "W_h", "W_r", "W_q_paper_formula", "W_q_load_physics", "W_q_link_physics",
+                   "max_abs_tau")
+WORKLOAD_KEYS = ("theta_A", "theta_B", "load_mass", "load_arm", "k", "angle", "human", "robot", "velocity")
+REPORT_KEYS = ("title", "notes", "identify", "angles", "torques", "workload", "compare")
 
 
-def _ref(value, fmus: dict, where: str) -> str:
-    if not isinstance(value, str) or value.count(".") != 1 or value.split(".")[0] not in fmus:
-        raise ArmcosimError(f"{where}: {value!r} must be 'fmu.variable' with fmu one of {', '.join(fmus)}")
+def _ref(p: Problems, value, names, path: str) -> str:
+    """'fmu.variable' with fmu one of ``names``; '' (after recording why) otherwise."""
+    if not isinstance(value, str) or value.count(".") != 1 or value.split(".")[0] not in names:
+        p.add(path, f"= {schema.describe(value)} must be 'name.variable' with name one of {', '.join(names)}")
+        return ""
     return value
 
 
-def load(name_or_path: str | Path) -> Scenario:
+def _variable(p: Problems, ref: str, fmus: dict, path: str, causalities: tuple[str, ...]) -> None:
+    """The variable part of an FMU reference exists and has one of ``causalities``."""
+    from .parameters import catalogue
+
+    if not ref:
+        return
+    fmu, var = ref.split(".")
+    cat = catalogue(fmus[fmu].model)
+    if var not in cat:
+        p.add(path, f"{fmus[fmu].model} {fmu!r} has no variable {var!r}")
+    elif cat[var][1] not in causalities:
+        p.add(path, f"{ref} is an {cat[var][1]}; expected {' or '.join(causalities)}")
+
+
+def _expression(p: Problems, value, names, path: str) -> None:
+    if not isinstance(value, str):
+        p.add(path, f"= {schema.describe(value)} must be a string such as 'controller.theta_d - plant.theta'")
+        return
+    for ref in re.split(r"\s*[+-]\s*", value.strip()):
+        _ref(p, ref, names, path)
+
+
+def load(name_or_path: str | Path, check_parameters: bool = True) -> Scenario:
+    """Read and check a scenario; every problem in the file is reported at once (ArmcosimError).
+
+    ``check_parameters`` also checks the FMU parameters by a dry initialisation of the slaves (the
+    evaluators, which only read the tables of a finished run, skip it)."""
     path = resolve(str(name_or_path))
-    text = path.read_text(encoding="utf-8")
-    where0 = str(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except UnicodeDecodeError as exc:
+        raise ArmcosimError(f"{path}: not a UTF-8 TOML file ({exc.reason} at byte {exc.start})") from None
+    except OSError as exc:
+        raise ArmcosimError(f"{path}: cannot read it ({exc.strerror})") from None
     try:
         raw = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
-        raise ArmcosimError(f"{where0}: not valid TOML: {exc}") from None
-    known = {"name", "description", "duration", "step", "seed", "algorithm", "order", "fmus", "connections",
-             "inputs", "events", "phases", "checks", "report"}
-    unknown = sorted(set(raw) - known)
-    if unknown:
-        raise ArmcosimError(f"{where0}: unknown key(s) {', '.join(unknown)}; allowed: {', '.join(sorted(known))}")
-    duration = _need(raw, "duration", float, where0)
-    step = float(raw.get("step", 1e-3))
-    if not (duration > 0 and 0 < step <= duration):
-        raise ArmcosimError(f"{where0}: need duration > 0 and 0 < step <= duration (got {duration}, {step})")
-    seed = raw.get("seed", 0)
-    if not isinstance(seed, int) or seed < 0:
-        raise ArmcosimError(f"{where0}: 'seed' must be an integer >= 0")
-    algorithm = raw.get("algorithm", "gauss-seidel")
-    if algorithm not in ALGORITHMS:
-        raise ArmcosimError(f"{where0}: algorithm = {algorithm!r}; allowed: {', '.join(ALGORITHMS)}")
+        raise ArmcosimError(f"{path}: not valid TOML: {exc}") from None
+    except RecursionError:
+        raise ArmcosimError(f"{path}: not valid TOML: nested too deeply") from None
+    return parse(raw, text, path, check_parameters)
+
+
+def parse(raw: dict, text: str, path: Path, check_parameters: bool = True) -> Scenario:
+    """The scenario in the tables ``raw`` (the TOML ``text`` of file ``path``), every key checked."""
+    p = Problems(str(path))
+    schema.keys(p, raw, TOP_KEYS, "")
+    name = schema.string(p, raw, "name", "", path.stem)
+    if name and not NAME_PATTERN.fullmatch(name):
+        p.add("name", f"= {name!r} must be a file name: letters, digits, '_', '-', '.' (it names the log in -o)")
+    description = schema.string(p, raw, "description", "", "")
+    duration = schema.number(p, raw, "duration", "", gt=0.0)
+    step = schema.number(p, raw, "step", "", 1e-3, ge=STEP_RANGE[0], le=STEP_RANGE[1])
+    if math.isfinite(duration) and math.isfinite(step):
+        n = round(duration / step)
+        if step > duration:
+            p.add("step", f"= {step:g} s exceeds the duration ({duration:g} s)")
+        elif abs(n * step - duration) > 1e-9 * max(duration, 1.0):
+            p.add("step", f"= {step:g} s does not divide the duration {duration:g} s "
+                          f"({duration / step:.6g} steps); choose a duration that is a whole number of steps")
+    seed = schema.integer(p, raw, "seed", "", 0, ge=0, le=2**63 - 1)
+    algorithm = schema.string(p, raw, "algorithm", "", "gauss-seidel", choices=ALGORITHMS)
+    fmus = _fmus(p, raw, path.parent)
+    order = _order(p, raw, fmus)
+    connections = _connections(p, raw, fmus)
+    injections = _injections(p, raw, fmus, path.parent)
+    names = {inj.name for inj in injections}
+    events = _events(p, raw, fmus, names, duration)
+    phases = _phases(p, raw, duration)
+    topics = list(fmus) + sorted(names)
+    checks = _checks(p, raw, topics, phases)
+    report = _report(p, raw, topics, phases)
+    if check_parameters and not p.items:
+        for fmu_name, entry in fmus.items():
+            from .parameters import parameter_problems
+
+            for problem in parameter_problems(entry.model, entry.parameters, f"fmus.{fmu_name}.parameters"):
+                p.items.append(problem)
+    p.raise_if_any()
+    return Scenario(
+        name=name, description=description, path=path, duration=duration, step=step, seed=seed,
+        algorithm=algorithm, order=order, fmus=fmus, connections=connections, injections=injections,
+        events=events, phases=phases, checks=checks, report=report, text=text,
+    )
+
+
+def _fmus(p: Problems, raw: dict, base_dir: Path) -> dict[str, FmuEntry]:
     fmus: dict[str, FmuEntry] = {}
-    for name, entry in _need(raw, "fmus", dict, where0).items():
-        w = f"{where0}: fmus.{name}"
-        model = _need(entry, "model", str, w)
-        if model not in MODELS:
-            raise ArmcosimError(f"{w}: model = {model!r}; allowed: {', '.join(MODELS)}")
-        params = entry.get("parameters", {})
-        if not isinstance(params, dict):
-            raise ArmcosimError(f"{w}.parameters must be a table")
-        design = entry.get("design")
-        if design is not None and model != "ArmController":
-            raise ArmcosimError(f"{w}: 'design' applies to ArmController only")
-        if isinstance(design, str):
-            design = {"file": design}
-        fmus[name] = FmuEntry(name, model, dict(params), design)
-    order = raw.get("order", [n for n, f in fmus.items() if f.model == "ArmController"]
-                    + [n for n, f in fmus.items() if f.model != "ArmController"])
-    if sorted(order) != sorted(fmus):
-        raise ArmcosimError(f"{where0}: 'order' must list every FMU once ({', '.join(fmus)})")
-    connections = []
-    for i, c in enumerate(raw.get("connections", [])):
-        w = f"{where0}: connections[{i}]"
-        conn = Connection(_ref(c.get("from"), fmus, f"{w}.from"), _ref(c.get("to"), fmus, f"{w}.to"),
-                          float(c.get("noise_psd", 0.0)), float(c.get("gain", 1.0)))
-        if conn.noise_psd < 0:
-            raise ArmcosimError(f"{w}: noise_psd must be >= 0")
-        connections.append(conn)
-    injections = []
-    for i, inj in enumerate(raw.get("inputs", [])):
-        w = f"{where0}: inputs[{i}]"
-        name = _need(inj, "name", str, w)
+    table = schema.table(p, raw, "fmus", "", required=True)
+    if "fmus" in raw and isinstance(raw["fmus"], dict) and not table:
+        p.add("fmus", "is empty: a scenario needs at least one FMU")
+    for name, entry in table.items():
+        w = f"fmus.{name}"
+        if not NAME_PATTERN.fullmatch(name) or "." in name:
+            p.add(w, "an FMU name must be letters, digits, '_' or '-' (it prefixes 'name.variable')")
+        if not isinstance(entry, dict):
+            p.add(w, f"= {schema.describe(entry)} must be a table")
+            continue
+        schema.keys(p, entry, ("model", "parameters", "design"), w)
+        model = schema.string(p, entry, "model", w, choices=MODELS)
+        params = schema.table(p, entry, "parameters", w)
+        design = None
+        if "design" in entry:
+            if model and model != "ArmController":
+                p.add(f"{w}.design", "applies to ArmController only")
+            design = _design(p, entry["design"], f"{w}.design", base_dir)
+        if model:
+            fmus[name] = FmuEntry(name, model, dict(params), design)
+    return fmus
+
+
+def _design(p: Problems, design, w: str, base_dir: Path) -> dict | None:
+    from ..controller_fmu.design.choices import FEEDFORWARD, LQG, NF_RANGE, REGULATORS
+
+    if isinstance(design, str):
+        design = {"file": design}
+    if not isinstance(design, dict):
+        p.add(w, f"= {schema.describe(design)} must be a design file name or a table ({', '.join(DESIGN_KEYS)})")
+        return None
+    schema.keys(p, design, DESIGN_KEYS, w)
+    if "file" in design:
+        file = schema.string(p, design, "file", w)
+        if others := sorted(set(design) - {"file"}):
+            p.add(w, f"'file' takes the gains from the file; {', '.join(others)} would be ignored")
+        if file:
+            target = Path(file) if Path(file).is_absolute() else base_dir / file
+            if not target.is_file():
+                p.add(f"{w}.file", f"design file {str(target)!r} not found")
+        return dict(design)
+    plant = schema.table(p, design, "plant", w)
+    schema.keys(p, plant, ("m", "b", "k"), f"{w}.plant")
+    for key in ("m", "b", "k"):
+        schema.number(p, plant, key, f"{w}.plant", None, gt=0.0)
+    if "ratios" in design and "desired" in design:
+        p.add(w, "give 'ratios' or 'desired', not both")
+    if "ratios" in design:
+        ratios = schema.array(p, design, "ratios", w)
+        if isinstance(design["ratios"], list) and len(ratios) != 3:
+            p.add(f"{w}.ratios", f"has {len(ratios)} entries; it must be [md/m, bd/b, kd/k]")
+        for i, r in enumerate(ratios):
+            if problem := schema.number_problem(r, gt=0.0):
+                p.add(f"{w}.ratios[{i}]", problem)
+    desired = schema.table(p, design, "desired", w)
+    schema.keys(p, desired, ("md", "bd", "kd"), f"{w}.desired")
+    for key in ("md", "bd", "kd") if "desired" in design else ():
+        schema.number(p, desired, key, f"{w}.desired", gt=0.0)
+    lqg = schema.string(p, design, "lqg", w, "paper", choices=LQG)
+    schema.string(p, design, "feedforward", w, "pac", choices=FEEDFORWARD)
+    regulator = schema.string(p, design, "regulator", w, "paper", choices=REGULATORS)
+    if regulator == "paper" and lqg != "paper":
+        p.add(f"{w}.regulator", "'paper' (eq. 24) goes with lqg = 'paper': it was designed for those K1, L")
+    schema.integer(p, design, "nf", w, 3, ge=NF_RANGE[0], le=NF_RANGE[1])
+    schema.number(p, design, "gamma2", w, 1.2, gt=0.0)
+    schema.integer(p, design, "seed", w, 0, ge=0, le=2**32 - 1)
+    return dict(design)
+
+
+def _order(p: Problems, raw: dict, fmus: dict) -> list[str]:
+    default = ([n for n, f in fmus.items() if f.model == "ArmController"]
+               + [n for n, f in fmus.items() if f.model != "ArmController"])
+    if "order" not in raw:
+        return default
+    order = schema.array(p, raw, "order", "")
+    if isinstance(raw["order"], list) and sorted(map(str, order)) != sorted(fmus):
+        p.add("order", f"= {schema.describe(order)} must list every FMU once ({', '.join(fmus)})")
+        return default
+    return list(order)
+
+
+def _connections(p: Problems, raw: dict, fmus: dict) -> list[Connection]:
+    out = []
+    targets: dict[str, str] = {}
+    for i, c in enumerate(schema.array(p, raw, "connections", "", of=dict)):
+        w = f"connections[{i}]"
+        schema.keys(p, c, ("from", "to", "noise_psd", "gain"), w)
+        src = _ref(p, c.get("from"), list(fmus), f"{w}.from")
+        dst = _ref(p, c.get("to"), list(fmus), f"{w}.to")
+        if src:
+            _variable(p, src, fmus, f"{w}.from", ("output",))
+        if dst:
+            _variable(p, dst, fmus, f"{w}.to", ("input",))
+            if dst in targets:
+                p.add(f"{w}.to", f"{dst} is already driven by {targets[dst]}")
+            targets[dst] = src
+        noise = schema.number(p, c, "noise_psd", w, 0.0, ge=0.0)
+        gain = schema.number(p, c, "gain", w, 1.0)
+        out.append(Connection(src, dst, noise, gain))
+    return out
+
+
+def _injections(p: Problems, raw: dict, fmus: dict, base_dir: Path) -> list[Injection]:
+    from .human import validate_operator
+
+    out = []
+    for i, inj in enumerate(schema.array(p, raw, "inputs", "", of=dict)):
+        w = f"inputs[{i}]"
+        schema.keys(p, inj, ("name", "to", "rate_to", "enabled", "signal", "operator"), w)
+        name = schema.string(p, inj, "name", w)
+        if name and (not NAME_PATTERN.fullmatch(name) or "." in name):
+            p.add(f"{w}.name", f"= {name!r} must be letters, digits, '_' or '-' (it names a log channel)")
+        elif name in fmus:
+            p.add(f"{w}.name", f"= {name!r} is also an FMU name (both name log channels)")
         operator = inj.get("operator")
         if operator is None and "signal" not in inj:
-            raise ArmcosimError(f"{w}: needs 'signal' (or 'operator')")
-        terms = parse_terms(inj.get("signal", []), f"{w}.signal", path.parent)
-        for t in terms:
-            if t.depends_on:
-                _ref(t.depends_on, fmus, f"{w}.signal.of")
+            p.add(w, "needs 'signal' (or 'operator')")
+        terms = parse_terms(inj.get("signal", []), f"{w}.signal", base_dir, p)
+        for j, t in enumerate(terms):
+            if t.depends_on and isinstance(t.depends_on, str):
+                of = _ref(p, t.depends_on, list(fmus), f"{w}.signal.of")
+                _variable(p, of, fmus, f"{w}.signal[{j}].of" if isinstance(inj.get("signal"), list) else
+                          f"{w}.signal.of", ("output",))
+        if operator is not None:
+            validate_operator(operator, fmus, f"{w}.operator", p)
+            if isinstance(operator, dict) and isinstance(operator.get("source"), str) \
+                    and operator["source"].split(".")[0] in fmus and operator["source"].count(".") == 1:
+                _variable(p, operator["source"], fmus, f"{w}.operator.source", ("output",))
+        target = _ref(p, inj.get("to"), list(fmus), f"{w}.to")
+        _variable(p, target, fmus, f"{w}.to", ("input",))
         rate = inj.get("rate_to")
-        injections.append(Injection(name, _ref(inj.get("to"), fmus, f"{w}.to"),
-                                    _ref(rate, fmus, f"{w}.rate_to") if rate else None, terms,
-                                    bool(inj.get("enabled", True)), operator))
-    names = {inj.name for inj in injections}
-    if len(names) != len(injections):
-        raise ArmcosimError(f"{where0}: input names must be unique")
-    if operator_inputs := [inj for inj in injections if inj.operator is not None]:
-        from .human import validate_operator
+        rate_target = _ref(p, rate, list(fmus), f"{w}.rate_to") if rate is not None else None
+        if rate_target:
+            _variable(p, rate_target, fmus, f"{w}.rate_to", ("input",))
+        enabled = schema.boolean(p, inj, "enabled", w, True)
+        out.append(Injection(name, target, rate_target or None, terms, enabled,
+                             operator if isinstance(operator, dict) else None))
+    names = [inj.name for inj in out]
+    for dup in sorted({n for n in names if names.count(n) > 1}):
+        p.add("inputs", f"name {dup!r} is used more than once (input names must be unique)")
+    return out
 
-        for inj in operator_inputs:
-            validate_operator(inj.operator, fmus, f"{where0}: inputs.{inj.name}.operator")
-    events = []
-    for i, ev in enumerate(raw.get("events", [])):
-        w = f"{where0}: events[{i}]"
-        t = _need(ev, "time", float, w)
-        if not 0 <= t <= duration:
-            raise ArmcosimError(f"{w}: time = {t} must be within [0, duration]")
-        sets = ev.get("set", {})
-        for key in sets:
-            _ref(key, fmus, f"{w}.set")
+
+def _events(p: Problems, raw: dict, fmus: dict, names: set[str], duration: float) -> list[Event]:
+    out = []
+    for i, ev in enumerate(schema.array(p, raw, "events", "", of=dict)):
+        w = f"events[{i}]"
+        schema.keys(p, ev, ("time", "set", "enable", "disable"), w)
+        t = schema.number(p, ev, "time", w, ge=0.0, le=duration if math.isfinite(duration) else None)
+        sets = schema.table(p, ev, "set", w)
+        for key, value in sets.items():
+            ref = _ref(p, key, list(fmus), f"{w}.set.{key}")
+            if ref:
+                from .parameters import catalogue, value_problem
+
+                _variable(p, ref, fmus, f"{w}.set.{key}", ("input",))
+                fmu, var = ref.split(".")
+                kind = catalogue(fmus[fmu].model).get(var, ("", ""))[0]
+                if problem := value_problem(kind, value):
+                    p.add(f"{w}.set.{key}", problem)
+        lists = {}
         for key in ("enable", "disable"):
-            for n in ev.get(key, []):
+            lists[key] = schema.array(p, ev, key, w)
+            for n in lists[key]:
                 if n not in names:
-                    raise ArmcosimError(f"{w}.{key}: {n!r} is not an input name ({', '.join(sorted(names))})")
-        events.append(Event(t, dict(sets), list(ev.get("enable", [])), list(ev.get("disable", []))))
-    events.sort(key=lambda e: e.time)
-    phases = raw.get("phases", [{"name": "run", "start": 0.0}])
-    for i, ph in enumerate(phases):
-        _need(ph, "start", float, f"{where0}: phases[{i}]")
-        ph.setdefault("name", f"phase {i + 1}")
-    return Scenario(
-        name=str(raw.get("name", path.stem)), description=str(raw.get("description", "")), path=path,
-        duration=duration, step=step, seed=seed, algorithm=algorithm, order=list(order), fmus=fmus,
-        connections=connections, injections=injections, events=events, phases=phases,
-        checks=dict(raw.get("checks", {})), report=dict(raw.get("report", {})), text=text,
-    )
+                    p.add(f"{w}.{key}", f"{schema.describe(n)} is not an input name ({', '.join(sorted(names))})")
+        out.append(Event(t, dict(sets), list(lists["enable"]), list(lists["disable"])))
+    out.sort(key=lambda e: e.time if math.isfinite(e.time) else 0.0)
+    return out
+
+
+def _phases(p: Problems, raw: dict, duration: float) -> list[dict]:
+    if "phases" not in raw:
+        return [{"name": "run", "start": 0.0}]
+    out = []
+    items = schema.array(p, raw, "phases", "", of=dict)
+    if isinstance(raw["phases"], list) and not raw["phases"]:
+        p.add("phases", "is empty; leave it out for one phase over the whole run")
+    last = -math.inf
+    for i, ph in enumerate(items):
+        w = f"phases[{i}]"
+        schema.keys(p, ph, ("name", "start"), w)
+        start = schema.number(p, ph, "start", w, ge=0.0)
+        if math.isfinite(start):
+            if math.isfinite(duration) and start >= duration:
+                p.add(f"{w}.start", f"= {start:g} must be before the end of the run ({duration:g} s)")
+            if start <= last:
+                p.add(f"{w}.start", f"= {start:g} must be after the previous phase's start ({last:g})")
+            last = start
+        out.append({"name": schema.string(p, ph, "name", w, f"phase {i + 1}"), "start": start})
+    if out and out[0]["start"] != 0.0 and math.isfinite(out[0]["start"]):
+        p.add("phases[0].start", "must be 0: the phases cover the whole run")
+    phase_names = [ph["name"] for ph in out]
+    for dup in sorted({n for n in phase_names if phase_names.count(n) > 1}):
+        p.add("phases", f"name {dup!r} is used more than once")
+    return out
+
+
+def _checks(p: Problems, raw: dict, topics: list[str], phases: list[dict]) -> dict:
+    checks = schema.table(p, raw, "checks", "")
+    schema.keys(p, checks, CHECK_KEYS, "checks")
+    if "error" in checks:
+        _expression(p, checks["error"], topics, "checks.error")
+    for key in ("torque", "port_torque", "port_velocity", "port_angle"):
+        if key in checks:
+            _ref(p, checks[key], topics, f"checks.{key}")
+    for key in ("settle", "identify_settle", "passivity_tolerance"):
+        schema.number(p, checks, key, "checks", None, ge=0.0)
+    for key in ("max_torque", "theta_bound", "admittance_gap_db", "md", "kd"):
+        schema.number(p, checks, key, "checks", None, gt=0.0)
+    if "max_error" in checks:
+        limits = checks["max_error"]
+        if isinstance(limits, list):
+            if len(limits) not in (1, len(phases)):
+                p.add("checks.max_error", f"has {len(limits)} limits for {len(phases)} phases "
+                                          f"({', '.join(ph['name'] for ph in phases)}): give one, or one per phase")
+            for i, lim in enumerate(limits):
+                if problem := schema.number_problem(lim, gt=0.0):
+                    p.add(f"checks.max_error[{i}]", problem)
+        elif problem := schema.number_problem(limits, gt=0.0):
+            p.add("checks.max_error", problem)
+    names = [ph["name"] for ph in phases]
+    for n in schema.array(p, checks, "passivity_phases", "checks"):
+        if n not in names:
+            p.add("checks.passivity_phases", f"{schema.describe(n)} is not a phase ({', '.join(names)})")
+    return dict(checks)
+
+
+def _report(p: Problems, raw: dict, topics: list[str], phases: list[dict]) -> dict:
+    report = schema.table(p, raw, "report", "")
+    schema.keys(p, report, REPORT_KEYS, "report")
+    schema.string(p, report, "title", "report", "")
+    schema.string(p, report, "notes", "report", "")
+    schema.boolean(p, report, "identify", "report", False)
+    for i, pair in enumerate(schema.array(p, report, "angles", "report")):
+        if not (isinstance(pair, list) and len(pair) == 2):
+            p.add(f"report.angles[{i}]", "must be a pair ['desired.angle', 'plant.angle']")
+            continue
+        for ref in pair:
+            _ref(p, ref, topics, f"report.angles[{i}]")
+    for i, ref in enumerate(schema.array(p, report, "torques", "report")):
+        _ref(p, ref, topics, f"report.torques[{i}]")
+    workload = schema.table(p, report, "workload", "report")
+    schema.keys(p, workload, WORKLOAD_KEYS, "report.workload")
+    for key in ("theta_A", "theta_B"):
+        schema.number(p, workload, key, "report.workload", None)
+    for key in ("load_mass", "load_arm", "k"):
+        schema.number(p, workload, key, "report.workload", None, ge=0.0)
+    for key in ("angle", "human", "robot", "velocity"):
+        if key in workload:
+            _ref(p, workload[key], topics, f"report.workload.{key}")
+    names = [ph["name"] for ph in phases]
+    for i, item in enumerate(schema.array(p, report, "compare", "report", of=dict)):
+        w = f"report.compare[{i}]"
+        kind = schema.string(p, item, "kind", w, "max_error", choices=tuple(COMPARE_KEYS))
+        if not kind:
+            continue
+        schema.keys(p, item, ("kind", "label", "paper", "note", *COMPARE_KEYS[kind]), w)
+        schema.string(p, item, "label", w, "")
+        schema.string(p, item, "note", w, "")
+        schema.number(p, item, "paper", w, None)
+        for key in ("phase", "numerator", "denominator"):
+            if key in COMPARE_KEYS[kind] and (key in item or kind == "ratio"):
+                value = schema.string(p, item, key, w)
+                if value and value not in names:
+                    p.add(f"{w}.{key}", f"= {value!r} is not a phase ({', '.join(names)})")
+        for key in ("signal", "a", "b"):
+            if key in COMPARE_KEYS[kind]:
+                _ref(p, item.get(key), topics, f"{w}.{key}")
+        if kind == "max_abs_diff":
+            schema.number(p, item, "from", w, 0.0, ge=0.0)
+        if kind == "work":
+            schema.string(p, item, "quantity", w, choices=WORK_QUANTITIES)
+            if "workload" not in report:
+                p.add(w, "kind 'work' needs a [report] workload table")
+    return dict(report)

@@ -16,6 +16,8 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import ArmcosimError
+from . import schema
+from .schema import Problems
 
 TIME_KINDS = ("constant", "sine", "chirp", "multisine", "step", "pulse", "csv", "white")
 STATE_KINDS = ("sin_of", "gain_of")
@@ -31,74 +33,116 @@ class Term:
         return self.spec.get("of") if self.kind in STATE_KINDS else None
 
 
-def _num(spec: dict, key: str, where: str, default=None, positive: bool = False) -> float:
-    if key not in spec:
-        if default is None:
-            raise ArmcosimError(f"{where}: missing key '{key}'")
-        return float(default)
-    v = spec[key]
-    if not isinstance(v, (int, float)) or isinstance(v, bool) or not math.isfinite(v):
-        raise ArmcosimError(f"{where}: '{key}' = {v!r} must be a finite number")
-    if positive and v <= 0:
-        raise ArmcosimError(f"{where}: '{key}' = {v!r} must be > 0")
-    return float(v)
+# keys each kind takes besides 'kind', 'start' and 'stop'
+TERM_KEYS = {
+    "constant": ("value",),
+    "sine": ("amplitude", "frequency", "phase", "offset"),
+    "chirp": ("amplitude", "f0", "f1", "duration"),
+    "multisine": ("amplitude", "frequencies", "phases"),
+    "step": ("amplitude",),
+    "pulse": ("amplitude", "period", "width"),
+    "csv": ("file",),
+    "white": ("psd",),
+    "sin_of": ("amplitude", "of"),
+    "gain_of": ("amplitude", "of"),
+}
 
 
-def parse_terms(raw, where: str, base_dir: Path | None = None) -> list[Term]:
+def parse_terms(raw, where: str, base_dir: Path | None = None, problems: Problems | None = None) -> list[Term]:
+    """Signal terms of one input, every key checked; problems go to ``problems`` (or raise at once)."""
+    p = problems if problems is not None else Problems("")
     items = raw if isinstance(raw, list) else [raw]
     terms = []
     for i, item in enumerate(items):
-        w = f"{where}[{i}]" if isinstance(raw, list) else where
+        w = schema.join(where, i) if isinstance(raw, list) else where
         if not isinstance(item, dict) or "kind" not in item:
-            raise ArmcosimError(f"{w}: each signal term needs a 'kind' ({', '.join(TIME_KINDS + STATE_KINDS)})")
+            p.add(w, f"each signal term needs a 'kind' ({', '.join(TIME_KINDS + STATE_KINDS)})")
+            continue
         kind = item["kind"]
-        if kind not in TIME_KINDS + STATE_KINDS:
-            raise ArmcosimError(f"{w}: kind = {kind!r}; allowed: {', '.join(TIME_KINDS + STATE_KINDS)}")
+        if kind not in TERM_KEYS:
+            p.add(schema.join(w, "kind"), f"= {schema.describe(kind)}; allowed: {', '.join(TERM_KEYS)}")
+            continue
+        schema.keys(p, item, ("kind", "start", "stop", *TERM_KEYS[kind]), w)
         spec = dict(item)
-        # validate eagerly so that a bad scenario fails before any run
-        if kind == "sine":
-            _num(spec, "amplitude", w), _num(spec, "frequency", w, positive=True)
+        start = schema.number(p, item, "start", w, 0.0, ge=0.0)
+        if "stop" in item:
+            schema.number(p, item, "stop", w, None, gt=start if math.isfinite(start) else None)
+        if kind in ("sine", "chirp", "multisine", "step", "pulse", "sin_of", "gain_of"):
+            schema.number(p, item, "amplitude", w)
+        if kind == "constant":
+            schema.number(p, item, "value", w)
+        elif kind == "sine":
+            schema.number(p, item, "frequency", w, gt=0.0)
+            schema.number(p, item, "phase", w, 0.0)
+            schema.number(p, item, "offset", w, 0.0)
         elif kind == "chirp":
-            _num(spec, "amplitude", w), _num(spec, "f0", w, positive=True), _num(spec, "f1", w, positive=True)
+            schema.number(p, item, "f0", w, gt=0.0)
+            schema.number(p, item, "f1", w, gt=0.0)
+            schema.number(p, item, "duration", w, None, gt=0.0)
         elif kind == "multisine":
-            if not isinstance(spec.get("frequencies"), list) or not spec["frequencies"]:
-                raise ArmcosimError(f"{w}: 'frequencies' must be a non-empty list of Hz")
-            _num(spec, "amplitude", w)
-        elif kind == "step":
-            _num(spec, "amplitude", w)
+            freqs = schema.array(p, item, "frequencies", w, required=True)
+            if "frequencies" in item and not freqs:
+                p.add(schema.join(w, "frequencies"), "must be a non-empty array of frequencies (Hz)")
+            for j, f in enumerate(freqs):
+                if problem := schema.number_problem(f, gt=0.0):
+                    p.add(f"{schema.join(w, 'frequencies')}[{j}]", problem)
+            if "phases" in item:
+                phases = schema.array(p, item, "phases", w)
+                if isinstance(item["phases"], list) and len(phases) != len(freqs):
+                    p.add(schema.join(w, "phases"), f"has {len(phases)} entries; 'frequencies' has {len(freqs)}")
+                for j, ph in enumerate(phases):
+                    if problem := schema.number_problem(ph):
+                        p.add(f"{schema.join(w, 'phases')}[{j}]", problem)
         elif kind == "pulse":
-            _num(spec, "amplitude", w), _num(spec, "period", w, positive=True), _num(spec, "width", w, positive=True)
-            if spec["width"] > spec["period"]:
-                raise ArmcosimError(f"{w}: 'width' must not exceed 'period'")
+            period = schema.number(p, item, "period", w, gt=0.0)
+            width = schema.number(p, item, "width", w, gt=0.0)
+            if math.isfinite(period) and math.isfinite(width) and width > period:
+                p.add(schema.join(w, "width"), f"= {width:g} must not exceed 'period' ({period:g})")
         elif kind == "white":
-            if _num(spec, "psd", w) < 0:
-                raise ArmcosimError(f"{w}: 'psd' must be >= 0")
-        elif kind == "constant":
-            _num(spec, "value", w)
+            schema.number(p, item, "psd", w, ge=0.0)
         elif kind == "csv":
-            path = Path(spec.get("file", ""))
-            if base_dir is not None and not path.is_absolute():
-                path = base_dir / path
-            if not path.is_file():
-                raise ArmcosimError(f"{w}: csv file {str(path)!r} not found")
-            spec["file"] = str(path)
+            name = schema.string(p, item, "file", w)
+            if name:
+                path = Path(name)
+                if base_dir is not None and not path.is_absolute():
+                    path = base_dir / path
+                if not path.is_file():
+                    p.add(schema.join(w, "file"), f"csv file {str(path)!r} not found")
+                else:
+                    try:
+                        _load_csv(str(path))
+                        spec["file"] = str(path)
+                    except ArmcosimError as exc:
+                        p.add(schema.join(w, "file"), str(exc))
         elif kind in STATE_KINDS:
-            _num(spec, "amplitude", w)
-            if not isinstance(spec.get("of"), str) or "." not in spec["of"]:
-                raise ArmcosimError(f"{w}: 'of' must name an output as 'fmu.variable'")
+            of = schema.string(p, item, "of", w)
+            if of and of.count(".") != 1:
+                p.add(schema.join(w, "of"), f"= {of!r} must name an output as 'fmu.variable'")
         terms.append(Term(kind, spec))
+    if problems is None:
+        p.raise_if_any()
     return terms
 
 
 def _load_csv(path: str) -> tuple[np.ndarray, np.ndarray]:
-    with open(path, newline="", encoding="utf-8") as fh:
-        rows = [r for r in csv.reader(fh) if r and not r[0].startswith("#")]
+    """A 'time, value' table; header and '#' comment rows are skipped."""
     try:
-        data = np.array([[float(x) for x in r[:2]] for r in rows if _is_number(r[0])])
+        with open(path, newline="", encoding="utf-8") as fh:
+            rows = [r for r in csv.reader(fh) if r and not r[0].lstrip().startswith("#")]
+    except UnicodeDecodeError as exc:
+        raise ArmcosimError(f"{path}: not UTF-8 text ({exc.reason} at byte {exc.start})") from None
+    numeric = [r for r in rows if _is_number(r[0])]
+    short = [i for i, r in enumerate(numeric) if len(r) < 2]
+    if short:
+        raise ArmcosimError(f"{path}: rows must be 'time, value' (row {short[0] + 1} has one column)")
+    try:
+        data = np.array([[float(x) for x in r[:2]] for r in numeric], dtype=float).reshape(-1, 2)
     except ValueError:
         raise ArmcosimError(f"{path}: rows must be 'time, value' numbers") from None
-    if data.ndim != 2 or data.shape[0] < 2 or np.any(np.diff(data[:, 0]) <= 0):
+    if data.shape[0] < 2 or np.any(np.diff(data[:, 0]) <= 0):
         raise ArmcosimError(f"{path}: needs at least two rows with strictly increasing time")
+    if not np.all(np.isfinite(data)):
+        raise ArmcosimError(f"{path}: times and values must be finite numbers")
     return data[:, 0], data[:, 1]
 
 

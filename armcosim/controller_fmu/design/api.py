@@ -10,6 +10,7 @@ import numpy as np
 from ... import __version__
 from ...errors import ArmcosimError
 from .analysis import analyse
+from .choices import FEEDFORWARD, REGULATORS
 from .comparison import PAPER_ESO_LW, PAPER_ESO_LX, eso_gains
 from .discretize import as_json, discrete_laws
 from .feedforward import design_optimal, design_pac
@@ -17,10 +18,6 @@ from .loops import Gains
 from .lqg import design_lqg
 from .model import DesiredAdmittance, Plant, Weights
 from .regulator import paper_regulator, synthesize_regulator, youla_regulator
-
-FEEDFORWARD = ("pac", "optimal")
-REGULATORS = ("paper", "synthesize", "youla", "none")
-LQG = ("paper", "optimal")
 
 
 def _check_desired(plant: Plant, desired: DesiredAdmittance) -> list[str]:

@@ -12,4 +12,4 @@ class SampledLaw:
     @property
     def last(self) -> dict[str, float]:
         """The outputs of the last sample by name."""
-        return dict(zip(self.outputs, self.values))
+        return dict(zip(self.outputs, self.values, strict=True))
