@@ -13,10 +13,35 @@ import sys
 from pathlib import Path
 
 from .errors import ArmcosimError
+from .files import write_text
 from .progress import Progress
+
+# ranges of the design inputs: within them the synthesis is numerically sound (or says which step failed)
+DESIGN_RANGES = {"m": (1e-6, 1e6), "b": (1e-6, 1e6), "k": (1e-6, 1e6), "ratios": (1e-3, 1e3),
+                 "desired": (1e-9, 1e9), "gamma2": (1e-6, 1e6), "nf": (1, 12), "seed": (0, 2**32 - 1),
+                 "timeout": (0.1, 86400.0)}
+
+
+def _in_range(option: str, value, key: str | None = None) -> None:
+    lo, hi = DESIGN_RANGES[key or option.lstrip("-")]
+    if not (value == value and lo <= value <= hi):  # value == value is False for NaN
+        raise ArmcosimError(f"{option} = {value!r}: allowed range is {lo:g} .. {hi:g}")
+
+
+def _check_design_args(args) -> None:
+    for name in ("m", "b", "k", "gamma2", "nf", "seed", "timeout"):
+        _in_range(f"--{name}", getattr(args, name))
+    for option in ("ratios", "desired"):
+        for value in getattr(args, option) or []:
+            _in_range(f"--{option}", value)
+    if args.plots and Path(args.plots).exists() and not Path(args.plots).is_dir():
+        raise ArmcosimError(f"--plots {args.plots!r}: is a file; give a folder for the PNG and CSV files")
+    if args.output and Path(args.output).is_dir():
+        raise ArmcosimError(f"-o {args.output!r}: is a folder; give the JSON file's name")
 
 
 def _design(args) -> int:
+    _check_design_args(args)
     from .controller_fmu.design.analysis import frequency_data, write_plots
     from .controller_fmu.design.api import design_controller, gains_from_json
     from .controller_fmu.design.model import DesiredAdmittance, Plant, Weights
@@ -30,7 +55,7 @@ def _design(args) -> int:
     lqg = args.lqg or ("paper" if (args.m, args.b, args.k) == (1.2, 7.232, 10.0) else "optimal")
     regulator = args.regulator or ("paper" if lqg == "paper" else "synthesize")
     d = design_controller(plant, Weights(), desired, lqg=lqg, feedforward=args.feedforward, regulator=regulator,
-                          nf=args.nf, gamma2=args.gamma2, seed=args.seed)
+                          nf=args.nf, gamma2=args.gamma2, seed=args.seed, timeout=args.timeout)
     a = d["analysis"]
     print(f"plant m={plant.m:g} b={plant.b:g} k={plant.k:g}; desired md={desired.md:.4g} bd={desired.bd:.4g} "
           f"kd={desired.kd:.4g}; lqg={lqg} feedforward={args.feedforward} regulator={regulator}")
@@ -56,7 +81,7 @@ def _design(args) -> int:
         files = write_plots(frequency_data(plant, Weights(), desired, gains_from_json(d)), Path(args.plots))
         print("  plots: " + ", ".join(str(f) for f in files))
     if args.output:
-        Path(args.output).write_text(json.dumps(d, indent=1, default=float))
+        write_text(args.output, json.dumps(d, indent=1, default=float))
         print(f"  wrote {args.output}")
     return 0
 
@@ -207,6 +232,8 @@ def parser() -> argparse.ArgumentParser:
     d.add_argument("--nf", type=int, default=3, help="regulator order for --regulator synthesize (1..12)")
     d.add_argument("--gamma2", type=float, default=1.2, help="H-infinity bound on T_z1w1 (eq. 20)")
     d.add_argument("--seed", type=int, default=0, help="seed of the synthesis' random restarts")
+    d.add_argument("--timeout", type=float, default=120.0,
+                   help="s, time budget of --regulator synthesize (default 120)")
     d.add_argument("--plots", metavar="DIR", help="write Fig. 9 / Fig. 11 PNGs and CSV data here")
     d.add_argument("-o", "--output", metavar="JSON", help="write the design here")
     d.set_defaults(func=_design)
@@ -272,8 +299,9 @@ def main(argv: list[str] | None = None) -> int:
     except ArmcosimError as exc:
         print(f"armcosim: error: {exc}", file=sys.stderr)
         return 2
-    except (FileNotFoundError, PermissionError, IsADirectoryError) as exc:
-        print(f"armcosim: error: {exc}", file=sys.stderr)
+    except OSError as exc:  # the user's environment: a missing folder, a full or read-only disk
+        where = f"{exc.filename}: " if exc.filename else ""
+        print(f"armcosim: error: {where}{exc.strerror or exc}", file=sys.stderr)
         return 2
     except Exception as exc:  # a bug: say so in one line; ARMCOSIM_DEBUG=1 shows the traceback
         if os.environ.get("ARMCOSIM_DEBUG"):

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from .files import replacing
+
 
 def pyplot():
     """matplotlib.pyplot on the Agg backend (no display needed, in CI or on a server)."""
@@ -20,6 +22,9 @@ def save(fig, path: Path, axes=(), dpi: int = 110) -> Path:
     for ax in axes:
         ax.grid(True, which="both", alpha=0.3)
     fig.tight_layout()
-    fig.savefig(path, dpi=dpi)
-    pyplot().close(fig)
+    try:
+        with replacing(path) as tmp:
+            fig.savefig(tmp, dpi=dpi, format="png")
+    finally:
+        pyplot().close(fig)
     return Path(path)

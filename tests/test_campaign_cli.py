@@ -64,10 +64,16 @@ def test_cli_design_writes_json_with_the_documented_keys(tmp_path, capsys):
 
 
 @pytest.mark.parametrize("argv,match", [
-    (["design", "--ratios", "0", "0.2", "0.2"], "md = 0.0"),
-    (["design", "--ratios", "nan", "0.2", "0.2"], "md = nan"),
+    (["design", "--ratios", "0", "0.2", "0.2"], "--ratios = 0.0: allowed range is 0.001 .. 1000"),
+    (["design", "--ratios", "nan", "0.2", "0.2"], "--ratios = nan: allowed range"),
+    (["design", "--desired", "0.24", "1.4", "-2"], "--desired = -2.0: allowed range"),
+    (["design", "--m", "1e-308"], "--m = 1e-308: allowed range is 1e-06 .. 1e+06"),
+    (["design", "--seed", "-1"], "--seed = -1: allowed range is 0 .. "),
+    (["design", "--nf", "13"], "--nf = 13: allowed range is 1 .. 12"),
+    (["design", "--regulator", "synthesize", "--nf", "12", "--timeout", "0.5"], "stopped at its time budget (0.5 s"),
+    (["design", "--plots", __file__], "is a file; give a folder"),
     (["design", "--regulator", "youla", "--gamma2", "0.9"], "smallest achievable"),
-    (["design", "--m", "-1"], "plant m"),
+    (["design", "--m", "-1"], "--m = -1.0: allowed range"),
     (["run", "no_such_scenario"], "not found"),
     (["check", "missing.mcap"], "not found"),
     (["run", "fig10", "--seed", "-1"], "seed = -1: must be an integer >= 0"),

@@ -17,6 +17,7 @@ from pathlib import Path
 
 from ..build import build_all
 from ..errors import ArmcosimError
+from ..files import replacing, write_text
 from .parameters import override_problems
 
 # workers start as fresh interpreters: forking a process that already runs threads (BLAS, Dask,
@@ -144,9 +145,9 @@ def _write_tables(rows: list[dict], out_dir: Path) -> None:
     rows = sorted(rows, key=lambda r: r["index"])
     table = out_dir / "results.csv"
     fields = list(dict.fromkeys(k for r in rows for k in r))
-    with open(table, "w", newline="", encoding="utf-8") as fh:
+    with replacing(table) as tmp, open(tmp, "w", newline="", encoding="utf-8") as fh:
         w = csv.DictWriter(fh, fieldnames=fields)
         w.writeheader()
         for r in rows:
             w.writerow({k: (f"{v:.6g}" if isinstance(v, float) and math.isfinite(v) else v) for k, v in r.items()})
-    (out_dir / "results.json").write_text(json.dumps(rows, indent=1, default=str))
+    write_text(out_dir / "results.json", json.dumps(rows, indent=1, default=str))

@@ -12,6 +12,7 @@ from xml.etree.ElementTree import Element, SubElement, tostring
 import numpy as np
 
 from ..errors import ArmcosimError
+from ..files import write_bytes
 from .mcaplog import RunLog
 from .metrics import phase_stats, scenario_tables
 
@@ -59,13 +60,13 @@ def run_checks(log: RunLog, max_error: list[float] | float | None = None, max_to
     # admittance error per phase
     limits = max_error if max_error is not None else cfg.get("max_error")
     samples = sum(fields["time"].size for fields in log.topics.values())
-    results.append(CheckResult("samples logged", samples > 0, float(samples), math.nan,
-                               f"{samples} samples" if samples else "the log holds no samples"))
+    results.append(CheckResult("messages logged", samples > 0, float(samples), math.nan,
+                               f"{samples} messages" if samples else "the log holds no messages"))
     try:
         stats = phase_stats(log, settle=settle)
-    except KeyError as exc:
+    except (KeyError, ArmcosimError) as exc:
         stats = []
-        results.append(CheckResult("admittance error", False, math.nan, math.nan, str(exc)))
+        results.append(CheckResult("admittance error", False, math.nan, math.nan, _reason(exc)))
     if limits is not None and stats:
         limits = per_phase(limits, [st.name for st in stats])
         for st, lim in zip(stats, limits, strict=True):
@@ -88,14 +89,23 @@ def run_checks(log: RunLog, max_error: list[float] | float | None = None, max_to
             results.append(CheckResult("identified admittance", gap <= float(gap_limit), gap, float(gap_limit),
                                        f"max |identified / Z̄2| = {gap:.3f} dB over {data['frequency_hz'][0]:g}–"
                                        f"{data['frequency_hz'][-1]:g} Hz (limit {float(gap_limit):g} dB)"))
-        except (ArmcosimError, KeyError) as exc:
-            results.append(CheckResult("identified admittance", False, math.nan, float(gap_limit), str(exc)))
+        except (ArmcosimError, KeyError, ValueError, IndexError) as exc:  # too few samples, a missing signal
+            results.append(CheckResult("identified admittance", False, math.nan, float(gap_limit), _reason(exc)))
     tol = passivity_tolerance if passivity_tolerance is not None else cfg.get("passivity_tolerance")
     if tol is not None:
         from .passivity_observer import passivity_check
 
-        results.append(passivity_check(log, float(tol), cfg))
+        try:
+            results.append(passivity_check(log, float(tol), cfg))
+        except (ArmcosimError, KeyError, ValueError, IndexError) as exc:
+            results.append(CheckResult("passivity observer", False, math.nan, -float(tol), _reason(exc)))
     return results
+
+
+def _reason(exc: Exception) -> str:
+    """An evaluator's failure as a check message (KeyError quotes its text)."""
+    text = exc.args[0] if isinstance(exc, KeyError) and exc.args else str(exc)
+    return f"cannot be evaluated on this log: {text}"
 
 
 def per_phase(limits, names: list[str]) -> list[float]:
@@ -135,4 +145,4 @@ def junit_xml(results: list[CheckResult], suite: str) -> bytes:
 
 
 def write_junit(results: list[CheckResult], path: Path, suite: str) -> None:
-    Path(path).write_bytes(junit_xml(results, suite))
+    write_bytes(path, junit_xml(results, suite))

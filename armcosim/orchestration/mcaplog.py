@@ -226,7 +226,10 @@ class RunLog:
             raise KeyError(f"{ref!r} is not in {self.path} (topics: {', '.join(self.topics)})") from None
 
     def time(self, topic: str) -> np.ndarray:
-        return self.topics[topic]["time"]
+        try:
+            return self.topics[topic]["time"]
+        except KeyError:
+            raise KeyError(f"channel /{topic} is not in {self.path} (topics: {', '.join(self.topics)})") from None
 
     @property
     def scenario_text(self) -> str | None:

@@ -48,7 +48,11 @@ class PhaseStats:
 def phases(log: RunLog) -> list[dict]:
     sc = scenario_tables(log)
     ph = sc.get("phases") or [{"name": "run", "start": 0.0}]
-    duration = float(sc.get("duration", log.time(next(iter(log.topics)))[-1]))
+    if "duration" in sc:
+        duration = float(sc["duration"])
+    else:  # a log without its scenario: the phases end with the last sample
+        ends = [fields["time"][-1] for fields in log.topics.values() if fields["time"].size]
+        duration = max(ends, default=0.0)
     out = []
     for i, p in enumerate(ph):
         end = float(ph[i + 1]["start"]) if i + 1 < len(ph) else duration

@@ -13,6 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..files import write_text
 from ..plotting import pyplot, save
 from .mcaplog import RunLog, read_log
 from .metrics import error_signal, phase_stats, phases, scenario_tables
@@ -154,7 +155,7 @@ def write_run_report(log: RunLog, out_dir: Path) -> dict:
                "Identified admittance at the excited frequencies:", "", _md_table(extra), ""]
     if spec.get("notes"):
         md += [spec["notes"].strip(), ""]
-    (out_dir / f"{log.path.stem}.md").write_text("\n".join(md), encoding="utf-8")
+    write_text(out_dir / f"{log.path.stem}.md", "\n".join(md))
     return {"name": name, "title": title, "png": png.name, "table": table, "compare": compare, "extra": extra,
             "bode": bode.name if bode is not None else None,
             "notes": spec.get("notes", ""), "status": status, "md": "\n".join(md)}
@@ -183,7 +184,7 @@ def write_report(logs: list[Path], out_dir: Path, progress=None, design: bool = 
     md = ["# armcosim report", "", "Simulated results beside the paper's figures and numbers. A simulation is not "
           "the physical rig: see each section's note for what it lacks.", ""]
     md += design_md + [p["md"] for p in parts]
-    (out_dir / "report.md").write_text("\n".join(md), encoding="utf-8")
+    write_text(out_dir / "report.md", "\n".join(md))
     body = ["<h1>armcosim report</h1><p>Simulated results beside the paper's figures and numbers.</p>"]
     body += design_html
     for p in parts:
@@ -204,7 +205,7 @@ def write_report(logs: list[Path], out_dir: Path, progress=None, design: bool = 
              "td,th{border:1px solid #ccc;padding:3px 8px}table{border-collapse:collapse;margin:8px 0}</style>")
     page = (f"<!doctype html><html><head><meta charset='utf-8'><title>armcosim report</title>{style}</head>"
             f"<body>{''.join(body)}</body></html>")
-    (out_dir / "index.html").write_text(page, encoding="utf-8")
+    write_text(out_dir / "index.html", page)
     return out_dir / "report.md"
 
 

@@ -32,7 +32,7 @@ def _check_desired(plant: Plant, desired: DesiredAdmittance) -> list[str]:
 
 def design_controller(plant: Plant, weights: Weights, desired: DesiredAdmittance, lqg: str = "paper",
                       feedforward: str = "pac", regulator: str = "paper", nf: int = 3, gamma2: float = 1.2,
-                      seed: int = 0) -> dict:
+                      seed: int = 0, timeout: float = 120.0) -> dict:
     """All gains and their analysis as a JSON-ready dict (lists, floats, bools)."""
     plant.validate()
     weights.validate()
@@ -44,32 +44,48 @@ def design_controller(plant: Plant, weights: Weights, desired: DesiredAdmittance
     if not (isinstance(gamma2, (int, float)) and math.isfinite(gamma2) and gamma2 > 0):
         raise ArmcosimError(f"gamma2 = {gamma2!r}: must be a finite number > 0")
     timings = {}
-    t = time.perf_counter()
-    lq = design_lqg(plant, weights, lqg)
-    timings["lqg"] = time.perf_counter() - t
-    t = time.perf_counter()
-    ff = (design_pac if feedforward == "pac" else design_optimal)(plant, weights, desired, lq.K1)
-    timings["feedforward"] = time.perf_counter() - t
-    t = time.perf_counter()
+    where = f"m = {plant.m:g}, b = {plant.b:g}, k = {plant.k:g}"
+
+    def step(name: str, fn, *args, **kwargs):
+        """One design step, timed; a numerical failure becomes one line naming the step."""
+        t = time.perf_counter()
+        try:
+            return fn(*args, **kwargs)
+        except ArmcosimError:
+            raise
+        except Exception as exc:  # LinAlgError, slycot's errors, ...: say which step, for which plant
+            text = " ".join(str(exc).split())[:200] or "no message"
+            raise ArmcosimError(f"design step '{name}' failed for {where}: {type(exc).__name__}: {text}") from None
+        finally:
+            timings[name] = time.perf_counter() - t
+
+    lq = step("lqg", design_lqg, plant, weights, lqg)
+    ff = step("feedforward", design_pac if feedforward == "pac" else design_optimal, plant, weights, desired, lq.K1)
     if regulator == "paper":
         if lqg != "paper":
             raise ArmcosimError("--regulator paper goes with --lqg paper (eq. 24 was designed for those K1, L)")
-        reg = paper_regulator(plant, weights, lq.K1, lq.L)
+        reg = step("regulator", paper_regulator, plant, weights, lq.K1, lq.L)
     elif regulator == "synthesize":
-        reg = synthesize_regulator(plant, weights, lq.K1, lq.L, nf=nf, gamma2=gamma2, seed=seed)
+        reg = step("regulator", synthesize_regulator, plant, weights, lq.K1, lq.L, nf=nf, gamma2=gamma2, seed=seed,
+                   timeout=timeout)
     elif regulator == "youla":
-        reg = youla_regulator(plant, weights, lq.K1, lq.L, gamma2=gamma2)
+        reg = step("regulator", youla_regulator, plant, weights, lq.K1, lq.L, gamma2=gamma2)
     else:
         reg = None
-    timings["regulator"] = time.perf_counter() - t
+        timings["regulator"] = 0.0
     if reg is None:
         Af, Bf, Cf = -np.eye(1), np.zeros((1, 1)), np.zeros((1, 1))
     else:
         Af, Bf, Cf = reg.Af, reg.Bf, reg.Cf
     g = Gains(lq.K1, lq.L, ff.K2, ff.K3, Af, Bf, Cf)
-    t = time.perf_counter()
-    result = analyse(plant, weights, desired, g)
-    timings["analysis"] = time.perf_counter() - t
+    result = step("analysis", analyse, plant, weights, desired, g)
+    infinite = [key for key in ("mu1", "gamma1", "mu2", "hinf_z1w1") if not math.isfinite(result[key])]
+    if infinite or not result["stable"]:
+        raise ArmcosimError(f"design for {where} is not usable: "
+                            + (f"{', '.join(infinite)} infinite" if infinite else "")
+                            + ("; " if infinite and not result["stable"] else "")
+                            + ("" if result["stable"] else "the closed loop of eq. (22) is not internally stable")
+                            + " (the plant is numerically too stiff or too light for these weights)")
     Lx, Lw = eso_gains(plant)
     out = {
         "armcosim": __version__,

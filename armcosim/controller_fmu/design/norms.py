@@ -121,6 +121,10 @@ def hinf_norm(sys: ct.StateSpace, rtol: float = 1e-7, max_rounds: int = 8) -> Hi
             )
             if -res.fun > best_gamma:
                 best_gamma, best_omega = float(-res.fun), float(10.0**res.x)
+        if best_gamma == 0.0:
+            # zero at every one of the 600+ sampled frequencies: a rational function of degree n that
+            # vanishes at more than 2n points is identically zero (an exact cancellation, e.g. PAC)
+            return HinfResult(0.0, float("nan"), True)
         crossings = _hamiltonian_crossings(A, B, C, D, best_gamma * (1.0 + rtol))
         if crossings.size == 0:
             return HinfResult(best_gamma, best_omega, True)

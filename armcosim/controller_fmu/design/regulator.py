@@ -270,14 +270,24 @@ def _ss_to_params(Af, Bf, Cf, nf: int) -> np.ndarray:
     return np.concatenate([theta, num])
 
 
+class _OutOfTime(Exception):
+    """Raised inside the optimiser's cost function when the synthesis' time budget is spent."""
+
+
 def synthesize_regulator(
     plant, weights, K1, L, nf: int = 3, gamma2: float = 1.2, seed: int = 0, max_rounds: int = 8,
-    starts: int = 4,
+    starts: int = 4, timeout: float = 120.0,
 ) -> RegulatorDesign:
-    """Reduced-order nf regulator: Youla → balanced truncation → SLSQP polish with H∞ cutting planes."""
+    """Reduced-order nf regulator: Youla → balanced truncation → SLSQP polish with H∞ cutting planes.
+
+    ``timeout`` (s) bounds the whole search: the optimiser's cost function checks the clock, so a
+    hard order stops with one line instead of running for many minutes."""
     if not (isinstance(nf, int) and 1 <= nf <= 12):
         raise ArmcosimError(f"nf = {nf!r} is not allowed: the regulator order must be an integer 1..12")
+    if not (isinstance(timeout, (int, float)) and timeout > 0):
+        raise ArmcosimError(f"timeout = {timeout!r}: must be a number of seconds > 0")
     t0 = time.perf_counter()
+    deadline = t0 + timeout
     rng = np.random.default_rng(seed)
     youla = youla_regulator(plant, weights, K1, L, gamma2)
     qsys = ct.ss(youla.Af, youla.Bf, youla.Cf, 0)
@@ -294,6 +304,8 @@ def synthesize_regulator(
         return fig7_loop(plant, weights, K1, L, *_params_to_ss(x * scale, nf))
 
     def cost(x):
+        if time.perf_counter() > deadline:
+            raise _OutOfTime
         h2 = _mu2(loop(x))
         return h2**2 if np.isfinite(h2) else 1e6
 
@@ -310,8 +322,14 @@ def synthesize_regulator(
             ]
             with warnings.catch_warnings():  # trial points near instability warn; they are rejected anyway
                 warnings.simplefilter("ignore", RuntimeWarning)
-                res = minimize(cost, theta, method="SLSQP", constraints=cons,
-                               options={"maxiter": 200, "ftol": 1e-10})
+                try:
+                    res = minimize(cost, theta, method="SLSQP", constraints=cons,
+                                   options={"maxiter": 200, "ftol": 1e-10})
+                except _OutOfTime:
+                    raise ArmcosimError(
+                        f"regulator synthesis of order {nf} stopped at its time budget ({timeout:g} s, --timeout) "
+                        f"after {starts_tried} start(s); raise --timeout, or try a lower --nf or --regulator youla"
+                    ) from None
             theta = res.x
             Af, Bf, Cf = _params_to_ss(theta * scale, nf)
             mu2, peak = _loop_norms(loop(theta))
