@@ -7,6 +7,7 @@ import shutil
 import numpy as np
 import pytest
 from loop_scenario import write_loop
+from readme_numbers import check
 
 from armcosim.errors import ArmcosimError
 from armcosim.orchestration import master, scenario
@@ -52,6 +53,15 @@ def test_fig10_regulator_cuts_the_disturbed_error_at_least_threefold(fig10):
     assert s["nominal + regulator"].max_error <= 1.5 * s["nominal"].max_error
 
 
+def test_fig10_readme_table_and_ratio_are_what_the_run_gives(fig10):
+    stats = {s.name: s for s in phase_stats(fig10[1])}
+    for label, phase in (("nominal \\(u = u1 \\+ u3\\)", "nominal"), ("\\+ regulator", "nominal + regulator"),
+                         ("disturbed", "disturbed"), ("disturbed \\+ regulator", "disturbed + regulator")):
+        check(rf"\n\| {label} \| {{n}} \| {{n}} \|", stats[phase].max_error, stats[phase].rms_error)
+    check(r"The regulator cuts the disturbed error {n}×",
+          stats["disturbed"].max_error / stats["disturbed + regulator"].max_error)
+
+
 def test_fig10_injections_reach_the_plant_as_the_paper_states_them(fig10):
     # independent formulas of section V: τ = 10 sin(πt); w1 = −50 + 100 pulse(0.6 s, 0.3 s) + 30 sin θ from 20 s
     _, log = fig10
@@ -94,7 +104,20 @@ def test_fmu_cosimulation_equals_the_in_process_run(fmu_dir, tmp_path):
     b = read_log(master.run(sc, tmp_path / "b", fmu_dir, backend="local").log_path)
     for topic, fields in a.topics.items():
         for name, values in fields.items():
-            assert np.max(np.abs(values - b.topics[topic][name])) <= 1e-9, f"{topic}.{name}"
+            assert np.array_equal(values, b.topics[topic][name]), f"{topic}.{name}"  # bit for bit
+
+
+def test_connection_noise_has_the_variance_its_psd_gives(fmu_dir, tmp_path):
+    """noise_psd S on a connection: white noise of per-sample variance S / h added to the source."""
+    psd, h = 1e-6, 1e-3
+    log = read_log(master.run(write(tmp_path, noise=psd), tmp_path, fmu_dir).log_path)
+    noise = log.signal("controller.theta_meas") - log.signal("plant.theta_meas")
+    n = noise.size
+    assert n == 4000
+    variance = float(np.mean(noise**2))
+    # the sample variance of n Gaussian samples has relative standard deviation sqrt(2 / n) = 2.2 %
+    assert variance == pytest.approx(psd / h, rel=5 * np.sqrt(2 / n))
+    assert abs(float(np.mean(noise))) < 5 * np.sqrt(psd / h / n)
 
 
 def test_without_noise_and_disturbance_u2_stays_zero(fmu_dir, tmp_path):

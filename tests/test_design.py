@@ -22,6 +22,7 @@ from armcosim.controller_fmu.design.model import DesiredAdmittance, Plant, Weigh
 from armcosim.controller_fmu.design.norms import freqresp, hinf_norm, sigma_max
 from armcosim.controller_fmu.design.passivity import positive_real
 from armcosim.controller_fmu.design.regulator import (
+    fig7_loop,
     paper_regulator,
     smallest_gamma2,
     synthesize_regulator,
@@ -104,6 +105,33 @@ def test_paper_regulator_numbers():
     d = design_controller(PLANT, WEIGHTS, CASE1)
     assert d["analysis"]["hinf_z1w1_open_loop"] == pytest.approx(100.0, rel=1e-9)  # 40 dB
     assert d["stable"] and d["passive"]
+
+
+def independent_norms(reg) -> tuple[float, float]:
+    """(μ2, ‖T_z1w1‖∞) of a regulator's Fig. 7 loop without the project's norm routines: the H2
+    norm from scipy's Lyapunov solver, the H∞ norm as the peak over the 400 000-point grid."""
+    from scipy.linalg import solve_continuous_lyapunov
+
+    loop = fig7_loop(PLANT, WEIGHTS, PAPER_K1, PAPER_L, reg.Af, reg.Bf, reg.Cf)
+    A, B, C = np.asarray(loop.A), np.asarray(loop.B), np.asarray(loop.C)
+    assert np.all(np.linalg.eigvals(A).real < 0)
+    P = solve_continuous_lyapunov(A, -B[:, :2] @ B[:, :2].T)
+    return float(np.sqrt(np.trace(C @ P @ C.T))), dense_peak(ct.ss(A, B[:, 2:], C, 0))
+
+
+@pytest.mark.parametrize("method", ["paper", "synthesize", "youla"])
+def test_regulator_norms_agree_with_an_independent_dense_grid(method):
+    reg = {"paper": lambda: paper_regulator(PLANT, WEIGHTS, PAPER_K1, PAPER_L),
+           "synthesize": lambda: synthesize_regulator(PLANT, WEIGHTS, PAPER_K1, PAPER_L, nf=3, gamma2=1.2, seed=0),
+           "youla": lambda: youla_regulator(PLANT, WEIGHTS, PAPER_K1, PAPER_L, gamma2=1.2, n=12)}[method]()
+    mu2, peak = independent_norms(reg)
+    assert reg.mu2 == pytest.approx(mu2, rel=1e-9)
+    # the grid can only miss a peak, never exceed it: the certified norm is at least the grid's and
+    # within the grid's resolution (2.3e-5 per point in log ω) of it
+    assert peak <= reg.hinf_z1w1 * (1 + 1e-9)
+    assert reg.hinf_z1w1 == pytest.approx(peak, rel=1e-5)
+    if method != "paper":
+        assert peak < 1.2  # the bound gamma2 holds by the independent measure too
 
 
 def test_own_reduced_order_regulator_is_feasible_reproducible_and_near_the_paper():

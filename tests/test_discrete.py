@@ -116,13 +116,15 @@ def test_every_discrete_law_is_stable_on_model_4_and_renders_Z2d_at_low_frequenc
     assert np.allclose(np.abs(ours), np.abs(z2d), rtol=0.03), np.abs(ours) / np.abs(z2d)
 
 
-def test_discrete_matrices_step_like_the_law():
-    law = make_law("tda", {})
+@pytest.mark.parametrize("name", ["complementary", "pd", "nac", "tda", "eso"])
+def test_discrete_matrices_step_like_the_law(name):
+    """matrices() (used by the stability and admittance analyses) is the law that step() runs."""
+    law = make_law(name, {})
     A, B, C, D = law.matrices()
     rng = np.random.default_rng(3)
-    inputs = rng.standard_normal((200, 2))
+    inputs = rng.standard_normal((200, 2)) * [0.01, 1.0]
+    inputs[0, 0] = 0.0  # the laws start their states at the first angle: with θ[0] = 0 that is x = 0
     x = np.zeros(A.shape[0])
-    x[-1] = inputs[0, 0]  # the law takes θ[−1] = θ[0]: no derivative kick at start
     for v in inputs:
         u_law = law.step(v[0], v[1])
         u_ss = (C @ x + D @ v).item()

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from readme_numbers import check
 
 from armcosim.cli import main
 from armcosim.orchestration import master, scenario
@@ -89,11 +90,51 @@ def test_two_dof_runs_two_controller_instances_side_by_side(out, fmu_dir):
     assert not np.allclose(log.signal("controller1.u"), log.signal("controller2.u"))
 
 
-def test_one_command_reports_all_scenarios(tmp_path, fmu_dir):
+def test_one_command_reports_all_scenarios(tmp_path, fmu_dir, fig12):
     assert main(["report", "--scenarios", "all", "-o", str(tmp_path), "--fmus", str(fmu_dir)]) == 0
     text = (tmp_path / "report.md").read_text()
     for needle in ("0.3118", "0.0454", "0.0496", "0.0302", "1.8376", "113.789", "82.9307", "0.0545", "0.0382",
                    "4.0274", "5.6985", "STOPPED"):
         assert needle in text, needle
-    assert (tmp_path / "index.html").is_file()
+    # the simulated numbers beside the paper's, as the runs give them (not only the paper's, copied)
+    for law, paper in (("proposed", "0.0302"), ("tda", "0.0454"), ("nac", "0.3118")):
+        row = f"| maximum admittance error (rad) | {_swing_error(fig12[law][1]):.4g} | {paper} |"
+        assert row in text, row
+    page = (tmp_path / "index.html").read_text()
+    assert page.count("<img ") == page.count(' alt="') >= len(scenario.builtin_scenarios())
     assert len(list(tmp_path.glob("*.png"))) >= len(scenario.builtin_scenarios())
+
+
+def _swing_error(log) -> float:
+    return next(s for s in phase_stats(log) if s.name == "swing").max_error
+
+
+def test_the_readme_table_of_section_v_c_is_what_the_runs_give(fig12, out, fmu_dir):
+    check(r"`fig12_proposed` max admittance error \| {n} rad", _swing_error(fig12["proposed"][1]))
+    check(r"`fig12_tda` \| {n} rad", _swing_error(fig12["tda"][1]))
+    check(r"`fig12_nac` \| {n} rad", _swing_error(fig12["nac"][1]))
+    eso = fig12["eso"][0]
+    check(r"`fig12_eso` \| diverges at t ≈ {n} s", eso.steps * 1e-3)
+    _, lift = run("fig13_workload", out, fmu_dir, log_name="readme13.mcap")
+    w = workload(lift)
+    check(r"`fig13_workload` W_h, W_r \(A→B\) \| {n} J, {n} J \(human {n} %\)", w["W_h"], w["W_r"],
+          100 * w["W_h"] / w["W_r"])
+    check(r"load potential, paper's formula / eq\. \(1\) physics \| {n} J / {n} J", w["W_q_paper_formula"],
+          w["W_q_load_physics"])
+    _, two = run("fig14_2dof", out, fmu_dir, log_name="readme14.mcap")
+    m = two.time("plant") >= 5.0
+    errors = [np.max(np.abs(two.signal(f"controller{j}.theta_d")[m] - two.signal(f"plant.theta{j}")[m]))
+              for j in (1, 2)]
+    check(r"`fig14_2dof` max errors joint 1, 2 \| {n}, {n} rad", *errors)
+    check(r"`fig14_2dof` max interaction torques \| {n}, {n} N·m",
+          *(np.max(np.abs(two.signal(f"human{j}.value"))) for j in (1, 2)))
+    _, ident = run("admittance_id", out, fmu_dir, log_name="readme_id.mcap")
+    data = identify(ident)
+    check(r"`admittance_id` identified τ→θ̇ vs Z̄2, 0\.2–8 Hz \| ≤ {n} dB, ≤ {n}°",
+          np.max(np.abs(data["gap_db"])), np.max(np.abs(data["gap_deg"])))
+    _, good = run("passivity_probe", out, fmu_dir, log_name="readme_good.mcap")
+    _, bad = run("passivity_probe", out, fmu_dir, log_name="readme_bad.mcap", parameters={"controller.K2[2]": 0.0})
+    observer = {name: next(r for r in run_checks(log) if r.name == "passivity observer")
+                for name, log in (("good", good), ("bad", bad))}
+    assert observer["good"].passed and observer["good"].value >= -0.01  # README: ≥ 0 J (within the tolerance)
+    check(r"`K2\[2\]=0` \| ≥ 0 J / {n} J \(flagged\)", observer["bad"].value)

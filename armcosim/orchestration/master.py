@@ -134,12 +134,14 @@ class _Stepper:
         rows, h = self.row, self.scenario.step
         if rows:
             first = self.done - rows
-            t_ns = np.round(np.arange(first, first + rows) * h * 1e9).astype(np.uint64)
-            self.writer.write_block(t_ns, self.wiring.blocks(rows))
             problem = self.wiring.divergence(rows, first, h)
+            keep = rows if problem is None else problem[0] + 1  # nothing after the step that diverged
+            t_ns = np.round(np.arange(first, first + keep) * h * 1e9).astype(np.uint64)
+            self.writer.write_block(t_ns, self.wiring.blocks(keep))
             self.row = 0
             if problem:
-                raise Diverged(problem)
+                self.done = first + keep
+                raise Diverged(problem[1])
 
     def _apply(self, event) -> None:
         for key, value in event.set.items():

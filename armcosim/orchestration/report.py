@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import html
 import math
+import urllib.parse
 from pathlib import Path
 
 import numpy as np
@@ -112,6 +113,13 @@ def _html_table(rows: list[list[str]]) -> str:
     return f"<table><tr>{head}</tr>{body}</table>"
 
 
+def _img(file: str, alt: str) -> str:
+    """An <img> whose file name is URL-quoted and whose attributes are escaped: a log or scenario
+    name is user text and must not become markup."""
+    src = html.escape(urllib.parse.quote(file), quote=True)
+    return f'<img src="{src}" alt="{html.escape(alt, quote=True)}" style="max-width:100%">'
+
+
 def write_run_report(log: RunLog, out_dir: Path) -> dict:
     """PNG + tables for one log; returns the pieces for a combined report."""
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -123,7 +131,8 @@ def write_run_report(log: RunLog, out_dir: Path) -> dict:
         diagnosis = log.metadata.get("result", {}).get("diagnosis", "no samples")
         md = f"## {html.escape(title)}\n\nLog: `{log.path.name}` — STOPPED before the first step: {diagnosis}\n"
         return {"name": name, "title": title, "png": None, "table": [], "compare": [], "extra": [], "bode": None,
-                "notes": "", "status": f"STOPPED: {diagnosis}", "md": md}
+                "notes": "", "status": f"STOPPED: {diagnosis}", "md": md, "log": log.path.name,
+                "seed": log.info.get("seed", "?")}
     png = time_figure(log, out_dir / f"{log.path.stem}.png", title)
     table = phase_table(log)
     compare = paper_rows(log)
@@ -158,7 +167,8 @@ def write_run_report(log: RunLog, out_dir: Path) -> dict:
     write_text(out_dir / f"{log.path.stem}.md", "\n".join(md))
     return {"name": name, "title": title, "png": png.name, "table": table, "compare": compare, "extra": extra,
             "bode": bode.name if bode is not None else None,
-            "notes": spec.get("notes", ""), "status": status, "md": "\n".join(md)}
+            "notes": spec.get("notes", ""), "status": status, "md": "\n".join(md), "log": log.path.name,
+            "seed": log.info.get("seed", "?")}
 
 
 def write_report(logs: list[Path], out_dir: Path, progress=None, design: bool = True) -> Path:
@@ -175,7 +185,7 @@ def write_report(logs: list[Path], out_dir: Path, progress=None, design: bool = 
         design_md = ["## Design (section V.A–B, Fig. 9, Fig. 11)", "", _md_table(rows), ""]
         design_md += [f"![{f.stem}]({f.name})" for f in files] + [""]
         design_html = ["<h2>Design (section V.A–B, Fig. 9, Fig. 11)</h2>", _html_table(rows)]
-        design_html += [f"<img src='{f.name}' style='max-width:100%'>" for f in files]
+        design_html += [_img(f.name, f.stem.replace("_", " ")) for f in files]
     parts = []
     for i, path in enumerate(logs):
         if progress:
@@ -188,15 +198,16 @@ def write_report(logs: list[Path], out_dir: Path, progress=None, design: bool = 
     body = ["<h1>armcosim report</h1><p>Simulated results beside the paper's figures and numbers.</p>"]
     body += design_html
     for p in parts:
-        body.append(f"<h2>{html.escape(p['title'])}</h2><p>{html.escape(p['status'])}</p>")
+        body.append(f"<h2>{html.escape(p['title'])}</h2><p>Log <code>{html.escape(p['log'])}</code>, seed "
+                    f"{html.escape(str(p['seed']))}: {html.escape(p['status'])}</p>")
         if p["png"]:
-            body.append(f"<img src='{p['png']}' style='max-width:100%'>")
+            body.append(_img(p["png"], f"time response of {p['name']}"))
         body.append(_html_table(p["table"]))
         if p["compare"]:
             rows = [["quantity", "simulated", "paper", "note"]] + p["compare"]
             body.append("<h3>Beside the paper</h3>" + _html_table(rows))
         if p["bode"]:
-            body.append(f"<img src='{p['bode']}' style='max-width:100%'>")
+            body.append(_img(p["bode"], f"identified admittance of {p['name']} against the design"))
         if p["extra"]:
             body.append("<h3>Details</h3>" + _html_table(p["extra"]))
         if p["notes"]:

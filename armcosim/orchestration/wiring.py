@@ -216,8 +216,9 @@ class Wiring:
             out[f"/{j.name}"] = f[:, [j.col, j.rate_col]] if j.rate_col >= 0 else f[:, j.col:j.col + 1]
         return out
 
-    def divergence(self, rows: int, first_step: int, h: float) -> str | None:
-        """The first plant output in the first ``rows`` rows that is non-finite or out of bounds."""
+    def divergence(self, rows: int, first_step: int, h: float) -> tuple[int, str] | None:
+        """(row, message) of the first plant output in the first ``rows`` rows that is non-finite
+        or out of bounds, or None."""
         for p in self.order:
             if p.sampled:
                 continue
@@ -226,6 +227,6 @@ class Wiring:
             bad = ~np.isfinite(block) | (np.abs(block) > self.limits[p.name])
             if bad.any():
                 r, c = np.argwhere(bad)[0]
-                return (f"t = {(first_step + r) * h:.3f} s: {p.name}.{names[c]} = {block[r, c]:.4g} "
-                        f"(diverged: beyond ±{self.limits[p.name][c]:g} or not finite)")
+                return int(r), (f"t = {(first_step + r) * h:.3f} s: {p.name}.{names[c]} = {block[r, c]:.4g} "
+                                f"(diverged: beyond ±{self.limits[p.name][c]:g} or not finite)")
         return None
