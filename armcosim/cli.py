@@ -214,9 +214,16 @@ def _scenarios(args) -> int:
     return 0
 
 
+class _Parser(argparse.ArgumentParser):
+    """argparse with the project's one-line errors (argparse prints the whole usage first)."""
+
+    def error(self, message: str):
+        self.exit(2, f"armcosim: error: {self.prog}: {message} (see '{self.prog} --help')\n")
+
+
 def parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="armcosim", description=__doc__.splitlines()[0])
-    sub = p.add_subparsers(dest="command", required=True)
+    p = _Parser(prog="armcosim", description=__doc__.splitlines()[0])
+    sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
     d = sub.add_parser("design", help="synthesise and analyse the controller gains")
     d.add_argument("--m", type=float, default=1.2, help="plant inertia (Table I: 1.2)")
     d.add_argument("--b", type=float, default=7.232, help="plant damping (7.232)")

@@ -22,8 +22,13 @@ else:  # pragma: no cover
 
 
 def scenario_tables(log: RunLog) -> dict:
-    text = log.scenario_text
-    return tomllib.loads(text) if text else {}
+    """The tables of the scenario attached to the log; {} when there is none or it is damaged
+    (a damaged log already fails its integrity check)."""
+    try:
+        text = log.scenario_text
+        return tomllib.loads(text) if text else {}
+    except (UnicodeDecodeError, tomllib.TOMLDecodeError, RecursionError):
+        return {}
 
 
 def expression(log: RunLog, expr: str) -> np.ndarray:
