@@ -98,6 +98,47 @@ def test_fig10_checks_pass_and_a_stricter_limit_fails(fig10):
     assert not all(r.passed for r in run_checks(log, max_error=0.01))
 
 
+def test_one_max_error_applies_to_every_phase_and_a_count_that_fits_no_phase_is_refused(fig10, capsys):
+    from armcosim.cli import main
+
+    log = fig10[1]
+    errors = [r for r in run_checks(log, max_error=[0.002]) if r.name.startswith("error: ")]
+    assert [r.passed for r in errors] == [True, True, False, False]  # all four phases judged
+    with pytest.raises(ArmcosimError, match="2 limits for 4 phases"):
+        run_checks(log, max_error=[0.002, 0.5])
+    assert main(["check", str(log.path), "--max-error", "0.002"]) == 1
+    assert "8 passed, 2 failed" in capsys.readouterr().out
+    assert main(["check", str(log.path), "--max-error", "0.002", "0.5"]) == 2
+
+
+def test_the_html_report_escapes_names_it_did_not_choose(fig10, tmp_path):
+    from armcosim.orchestration.report import write_report
+
+    nasty = tmp_path / "x'><b>#1.mcap"
+    shutil.copy(fig10[1].path, nasty)
+    page = (write_report([nasty], tmp_path / "r", design=False).parent / "index.html").read_text()
+    assert "<b>" not in page and "x&#x27;&gt;&lt;b&gt;" in page
+    assert 'src="x%27%3E%3Cb%3E%231.png"' in page and (tmp_path / "r" / "x'><b>#1.png").is_file()
+
+
+def test_a_log_with_no_samples_is_a_failed_check_with_junit(tmp_path, capsys):
+    from armcosim.cli import main
+    from armcosim.orchestration.mcaplog import McapLogWriter
+
+    writer = McapLogWriter(tmp_path / "empty.mcap")  # what a run refused at its first step leaves
+    writer.add_attachment("scenario.toml", scenario.load("fig10").text.encode())
+    writer.add_channel("/plant", ["theta", "omega"], "armcosim/ArmPlant")
+    writer.add_channel("/controller", ["theta_d", "u"], "armcosim/ArmController")
+    writer.add_metadata("result", {"completed": "false", "steps": "0", "diagnosis": "refused"})
+    writer.close()
+    junit = tmp_path / "empty.xml"
+    code = main(["check", str(tmp_path / "empty.mcap"), "--junit", str(junit), "--passivity-tolerance", "0.1",
+                 "--admittance-gap-db", "1"])
+    out = capsys.readouterr().out
+    assert code == 1 and "FAIL  messages logged: the log holds no messages" in out
+    assert "FAIL  passivity observer: cannot be evaluated" in out and junit.read_text().count("<failure") >= 6
+
+
 def test_fmu_cosimulation_equals_the_in_process_run(fmu_dir, tmp_path):
     sc = write(tmp_path, noise=1e-12)
     a = read_log(master.run(sc, tmp_path / "a", fmu_dir).log_path)

@@ -185,6 +185,23 @@ def test_a_corrupted_or_truncated_log_never_passes_check(small_log, tmp_path, da
     assert not next(r for r in results if r.name == "log integrity").passed
 
 
+def test_a_damaged_chunk_is_left_out_and_named(small_log, tmp_path):
+    """The chunk CRC guards logs whose footer is gone too (a killed run): no altered value is read."""
+    good = read_log_bytes(small_log, tmp_path / "good.mcap")
+    name = small_log.index(b"\x03\x00\x00\x00lz4")  # the first chunk's compression field
+    for where in (name + 4 + 3 + 8 + 500, name - 4):  # a byte of its records; its CRC field
+        bad = bytearray(small_log[:-200])  # no footer: the section CRCs cannot help
+        bad[where] ^= 0xFF
+        log = read_log_bytes(bytes(bad), tmp_path / "bad.mcap")
+        assert any(p.startswith("chunk 1 (") and "left out" in p for p in log.problems), log.problems
+        assert log.topics["plant"]["theta"].size == good.topics["plant"]["theta"].size - 1000
+
+
+def read_log_bytes(data: bytes, path: Path):
+    path.write_bytes(data)
+    return read_log(path)
+
+
 def test_check_exits_1_with_junit_on_a_damaged_log(small_log, tmp_path, capsys):
     bad = bytearray(small_log)
     bad[len(bad) // 2] ^= 0x10

@@ -61,7 +61,7 @@ def settable(causality: str) -> bool:
     return causality in ("parameter", "input")
 
 
-def parameter_problems(model: str, values: dict, path: str) -> list[str]:
+def parameter_problems(model: str, values: dict, path: str, dry_run: bool = True) -> list[str]:
     """Everything wrong with ``values`` as start values of ``model``, each as 'path.name: why'.
 
     Names, types and causality first; only when those are right, a dry initialisation of the slave
@@ -80,7 +80,7 @@ def parameter_problems(model: str, values: dict, path: str) -> list[str]:
             out.append(f"{where}: is an {causality}; only parameters and inputs take start values")
         elif problem := value_problem(kind, value):
             out.append(f"{where}: {problem}")
-    if out:
+    if out or not dry_run:
         return out
     return [f"{path}: {message}" for message in dry_initialise(model, values)]
 

@@ -200,12 +200,12 @@ def parse(raw: dict, text: str, path: Path, check_parameters: bool = True) -> Sc
     topics = list(fmus) + sorted(names)
     checks = _checks(p, raw, topics, phases)
     report = _report(p, raw, topics, phases)
-    if check_parameters and not p.items:
-        for fmu_name, entry in fmus.items():
-            from .parameters import parameter_problems
+    if check_parameters:  # names and types always; the slaves' range checks once the rest is sound
+        from .parameters import parameter_problems
 
-            for problem in parameter_problems(entry.model, entry.parameters, f"fmus.{fmu_name}.parameters"):
-                p.items.append(problem)
+        dry_run = not p.items
+        for fmu_name, entry in fmus.items():
+            p.items += parameter_problems(entry.model, entry.parameters, f"fmus.{fmu_name}.parameters", dry_run)
     p.raise_if_any()
     return Scenario(
         name=name, description=description, path=path, duration=duration, step=step, seed=seed,
@@ -380,7 +380,7 @@ def _events(p: Problems, raw: dict, fmus: dict, names: set[str], duration: float
         for key in ("enable", "disable"):
             lists[key] = schema.array(p, ev, key, w)
             for n in lists[key]:
-                if n not in names:
+                if not isinstance(n, str) or n not in names:
                     p.add(f"{w}.{key}", f"{schema.describe(n)} is not an input name ({', '.join(sorted(names))})")
         out.append(Event(t, dict(sets), list(lists["enable"]), list(lists["disable"])))
     out.sort(key=lambda e: e.time if math.isfinite(e.time) else 0.0)
@@ -439,7 +439,7 @@ def _checks(p: Problems, raw: dict, topics: list[str], phases: list[dict]) -> di
             p.add("checks.max_error", problem)
     names = [ph["name"] for ph in phases]
     for n in schema.array(p, checks, "passivity_phases", "checks"):
-        if n not in names:
+        if not isinstance(n, str) or n not in names:
             p.add("checks.passivity_phases", f"{schema.describe(n)} is not a phase ({', '.join(names)})")
     return dict(checks)
 

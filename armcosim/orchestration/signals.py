@@ -59,7 +59,7 @@ def parse_terms(raw, where: str, base_dir: Path | None = None, problems: Problem
             p.add(w, f"each signal term needs a 'kind' ({', '.join(TIME_KINDS + STATE_KINDS)})")
             continue
         kind = item["kind"]
-        if kind not in TERM_KEYS:
+        if not isinstance(kind, str) or kind not in TERM_KEYS:
             p.add(schema.join(w, "kind"), f"= {schema.describe(kind)}; allowed: {', '.join(TERM_KEYS)}")
             continue
         schema.keys(p, item, ("kind", "start", "stop", *TERM_KEYS[kind]), w)

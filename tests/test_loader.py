@@ -1,0 +1,94 @@
+"""The strict scenario loader: each case of the CI-gate issue is refused at load with the key path
+and one line, before anything runs; several problems are reported together."""
+
+from __future__ import annotations
+
+import pytest
+
+from armcosim.errors import ArmcosimError
+from armcosim.orchestration import scenario
+
+FIG10 = scenario.resolve("fig10").read_text(encoding="utf-8")
+
+
+def load_with(tmp_path, old: str, new: str, name: str = "s.toml"):
+    assert old in FIG10, old
+    path = tmp_path / name
+    path.write_text(FIG10.replace(old, new, 1), encoding="utf-8")
+    return scenario.load(path)
+
+
+CASES = [
+    ("max_error = [", "max_eror = [", r"checks.max_eror: unknown key; did you mean 'max_error'\?"),
+    ("parameters = { linear = true }", "parametrs = { linear = true }",
+     r"fmus.plant.parametrs: unknown key; did you mean 'parameters'\?"),
+    ("noise_psd = 1e-12", "noise_pds = 1e-12", r"connections\[0\].noise_pds: unknown key"),
+    ('{ kind = "step", amplitude = -50.0 }', '{ kind = "step", amplitude = -50.0, strat = 1.0 }',
+     r"inputs\[1\].signal\[0\].strat: unknown key; did you mean 'start'\?"),
+    ("linear = true", 'linear = "no"', r"fmus.plant.parameters.linear: = 'no' must be true or false"),
+    ("enabled = false", 'enabled = "false"', r"inputs\[1\].enabled: = 'false' must be true or false"),
+    ('law = "complementary"', 'law = "complementary", nf = 1.5', r"parameters.nf: = 1.5 must be an integer"),
+    ("noise_psd = 1e-12", "noise_psd = nan", r"connections\[0\].noise_psd: = nan must be finite"),
+    ("duration = 40.0", "duration = 40.0005", r"step: = 0.001 s does not divide the duration 40.0005 s"),
+    ("step = 0.001 ", 'step = "0.001" ', r"step: = '0.001' must be a number"),
+    ("step = 0.001 ", "step = true ", r"step: = true must be a number"),
+    ('{ kind = "step", amplitude = -50.0 }', '{ kind = "step", amplitude = -50.0, start = nan }',
+     r"signal\[0\].start: = nan must be finite"),
+    ('{ kind = "step", amplitude = -50.0 }', '{ kind = "step", amplitude = -50.0, start = 5.0, stop = 1.0 }',
+     r"signal\[0\].stop: = 1.0 must be > 5"),
+    ('law = "complementary"', 'law = "bogus"', r"fmus.controller.parameters: law = 'bogus': allowed values are"),
+    ('law = "complementary"', 'law = "complementary", m = -1.0', r"m = -1.0: must be finite and > 0"),
+    ('law = "complementary"', 'law = "complementary", sample_period = 1e-9', r"sample_period = 1e-09: must be"),
+    ('name = "fig10"', 'name = "../../x"', r"name: = '../../x' must be a file name"),
+    ('design = { ratios = [0.2, 0.2, 0.2], lqg = "paper", feedforward = "pac", regulator = "paper" }',
+     "design = 5", r"fmus.controller.design: = 5 must be a design file name or a table"),
+    ("max_error = [0.002, 0.002, 0.5, 0.1]", "max_error = [0.002, 0.5]", r"checks.max_error: has 2 limits for 4"),
+    ('to = "plant.d"', 'to = "plant.theta"', r"inputs\[1\].to: plant.theta is an output; expected input"),
+    ('set = { "controller.regulator_on" = true }', 'set = { "controller.regulator_on" = 1.0 }',
+     r"events\[1\].set.controller.regulator_on: = 1.0 must be true or false"),
+]
+
+
+@pytest.mark.parametrize("old,new,match", CASES, ids=[c[2][:40] for c in CASES])
+def test_each_bad_scenario_is_refused_naming_the_key(tmp_path, old, new, match):
+    with pytest.raises(ArmcosimError, match=match) as info:
+        load_with(tmp_path, old, new)
+    assert str(info.value).startswith(str(tmp_path / "s.toml")) and "\n" not in str(info.value)
+
+
+def test_all_problems_come_in_one_message(tmp_path):
+    path = tmp_path / "s.toml"
+    path.write_text(FIG10.replace("max_error = [", "max_eror = [").replace("linear = true", 'linear = "no"')
+                    .replace("noise_psd = 1e-12", "noise_pds = 1e-12"), encoding="utf-8")
+    with pytest.raises(ArmcosimError, match="3 problems") as info:
+        scenario.load(path)
+    for key in ("checks.max_eror", "fmus.plant.parameters.linear", "connections[0].noise_pds"):
+        assert key in str(info.value)
+
+
+def test_no_fmus_and_report_typos_are_refused(tmp_path):
+    path = tmp_path / "s.toml"
+    path.write_text("duration = 1.0\nfmus = {}\n", encoding="utf-8")
+    with pytest.raises(ArmcosimError, match="fmus: is empty"):
+        scenario.load(path)
+    with pytest.raises(ArmcosimError, match=r"report.compre: unknown key; did you mean 'compare'\?"):
+        load_with(tmp_path, "[checks]", "[report]\ncompre = 1\n[checks]")
+
+
+def test_a_csv_signal_that_is_not_a_table_is_refused_at_load(tmp_path):
+    (tmp_path / "one.csv").write_text("0\n1\n2\n")
+    (tmp_path / "latin.csv").write_bytes(b"t,v\n0,1\n1,2\n# caf\xe9\n")
+    for name, match in (("one.csv", "one column"), ("latin.csv", "not UTF-8")):
+        with pytest.raises(ArmcosimError, match=match):
+            load_with(tmp_path, '{ kind = "sine", amplitude = 10.0, frequency = 0.5 }',
+                      f'{{ kind = "csv", file = "{name}" }}')
+
+
+def test_a_file_that_is_not_toml_is_one_line(tmp_path):
+    path = tmp_path / "x.toml"
+    path.write_bytes(b"PK\x03\x04\x14\x00 binary \xff\xfe")
+    with pytest.raises(ArmcosimError, match="not a UTF-8 TOML file"):
+        scenario.load(path)
+    path.write_text("a = " + "[" * 5000 + "]" * 5000)
+    with pytest.raises(ArmcosimError, match="not valid TOML"):
+        scenario.load(path)
