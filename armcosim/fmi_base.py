@@ -21,6 +21,7 @@ from pythonfmu.enums import Fmi2Initial, Fmi2Status
 
 _INF = math.inf
 _UNSEEN = object()
+MAX_STEP = 1.0  # s: the longest communication step a slave takes (a longer one is refused, not guessed)
 
 # unit name -> SI base-unit exponents (FMI 2 BaseUnit attributes)
 UNITS: dict[str, dict[str, int]] = {
@@ -61,6 +62,7 @@ class GuardedSlave(Fmi2Slave):
         super().__init__(**kwargs)
         self._phase = "instantiated"  # -> initializing -> stepping -> terminated | failed
         self._failure = ""  # the first error, repeated when a later doStep is refused
+        self._t_next = -_INF  # where the last step ended: time may not go backwards
         self.inp: dict[str, float] = {}  # the Real inputs declared with add_input
         self._input_keys: dict[int, str] = {}  # their value references
         self._picks: dict[tuple, tuple | list | None] = {}  # get_real requests answered by output_list
@@ -90,6 +92,12 @@ class GuardedSlave(Fmi2Slave):
         self._phase = "failed"
         self.log(message, Fmi2Status.error)
         return False
+
+    def log(self, msg: str, status=Fmi2Status.ok, category=None, debug=None) -> None:
+        """Log with every '%' doubled: pythonfmu hands the text to the host's logger as its printf
+        format string (FMI 2 says it is one), so a user's '%s%n' in, say, ``law`` must not become a
+        conversion that reads or writes the host's memory."""
+        super().log(str(msg).replace("%", "%%"), status, category)
 
     def guard_parameter(self, name: str, value: float) -> bool:
         if self._phase not in ("instantiated", "initializing"):
@@ -210,12 +218,18 @@ class GuardedSlave(Fmi2Slave):
             if self._phase == "failed":
                 return self.fail(f"fmi2DoStep refused: the FMU failed earlier ({self._failure})")
             return self.fail(f"fmi2DoStep called in state '{self._phase}': initialise the FMU first")
-        if not (0.0 < step_size < _INF and -_INF < current_time < _INF):  # false for NaN too
-            return self.fail(f"doStep(t={current_time}, h={step_size}): t must be finite and h finite and > 0")
+        if not (0.0 < step_size <= MAX_STEP and -_INF < current_time < _INF):  # false for NaN too
+            return self.fail(f"doStep(t={current_time}, h={step_size}): t must be finite and h within "
+                             f"(0, {MAX_STEP:g}] s")
+        if current_time < self._t_next - 1e-9 * max(1.0, abs(self._t_next)):
+            return self.fail(f"doStep(t={current_time}): time went backwards (the last step ended at "
+                             f"t = {self._t_next}); FMUstate rollback is not supported")
         try:
-            return self.step(current_time, step_size)
+            ok = self.step(current_time, step_size)
         except Exception as exc:
             return self.fail(f"doStep at t = {current_time:.6f} s failed: {exc}")
+        self._t_next = current_time + step_size
+        return ok
 
     def terminate(self):
         self._phase = "terminated"

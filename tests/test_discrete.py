@@ -56,13 +56,21 @@ def test_plant_linear_mode_is_the_exact_solution_of_model_4_with_a_ramp_input():
 
 def test_rk4_nonlinear_mode_converges_with_substeps():
     def final(n):
-        arm = Arm1Dof(ArmParams(substeps=n))
-        for _ in range(10):
-            arm.step(20.0, 0.0, 0.0, 0.05)  # a coarse step, so the integration error shows
+        arm = Arm1Dof(ArmParams(substeps=n, load_mass=30.0))
+        for _ in range(500):
+            arm.step(200.0, 0.0, 0.0, 1e-3)  # at the longest RK4 step (1 ms), so the error shows
         return arm.theta
 
-    e4, e8 = abs(final(4) - final(64)), abs(final(8) - final(64))
-    assert e8 < e4 / 8  # fourth order: halving dt cuts the error ~16x
+    e1, e2 = abs(final(1) - final(64)), abs(final(2) - final(64))
+    assert 0 < e2 < e1 / 8  # fourth order: halving dt cuts the error ~16x
+
+
+def test_a_long_communication_step_is_integrated_in_rk4_steps_of_at_most_1_ms():
+    one, many = Arm1Dof(ArmParams(substeps=1)), Arm1Dof(ArmParams(substeps=1))
+    one.step(20.0, 0.0, 0.0, 0.5)
+    for _ in range(500):
+        many.step(20.0, 0.0, 0.0, 1e-3)
+    assert one.theta == pytest.approx(many.theta, rel=1e-12, abs=1e-15) and abs(one.theta) > 0.01
 
 
 def test_discrete_complementary_loop_is_stable_and_renders_Z2_below_10_hz():

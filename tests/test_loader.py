@@ -44,6 +44,8 @@ CASES = [
      "design = 5", r"fmus.controller.design: = 5 must be a design file name or a table"),
     ("max_error = [0.002, 0.002, 0.5, 0.1]", "max_error = [0.002, 0.5]", r"checks.max_error: has 2 limits for 4"),
     ('to = "plant.d"', 'to = "plant.theta"', r"inputs\[1\].to: plant.theta is an output; expected input"),
+    ('to = "controller.tau_meas"', 'to = "controller.regulator_on"',
+     r"connections\[1\].to: controller.regulator_on is a Boolean; only Real variables can be connected"),
     ('set = { "controller.regulator_on" = true }', 'set = { "controller.regulator_on" = 1.0 }',
      r"events\[1\].set.controller.regulator_on: = 1.0 must be true or false"),
 ]

@@ -112,7 +112,8 @@ class ArmController(GuardedSlave):
             self.add_real(name, unit, OUT, desc, getter=lambda i=i: self.held[i])
         self.register_variable(Integer("fault", causality=OUT, variability=Fmi2Variability.discrete,
                                        initial=Fmi2Initial.exact,
-                                       description="0 ok; 1 non-finite input (u held at its last value)",
+                                       description="0 ok; 1 non-finite input, 2 non-finite output "
+                                                   "(u held at its last value)",
                                        getter=lambda: self.fault))
 
     output_order = SampledLaw.outputs
@@ -207,7 +208,12 @@ class ArmController(GuardedSlave):
         while self.start_time + self.samples * h < end:  # every sample instant inside this step
             law.step(theta, tau, self.regulator_on)
             self.samples += 1
-        self.held = law.values
+        values = law.values
+        if not isfinite(values[0]):  # an overflowing gain or state: never hand out NaN with OK
+            self.fault = 2
+            return self.fail(f"t = {current_time:.6f} s: the control law's output u = {values[0]} is not finite "
+                             f"(theta_meas = {theta}, tau_meas = {tau}); u is held at {self.held[0]}")
+        self.held = values
         return True
 
 

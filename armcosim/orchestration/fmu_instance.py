@@ -104,7 +104,8 @@ class FmuInstance:
         self.alive = True
 
     def _on_log(self, env, instance, status, category, message) -> None:
-        text = message.decode("utf-8", "replace") if message else ""
+        # the FMUs send printf format strings with '%' doubled (see fmi_base.GuardedSlave.log)
+        text = message.decode("utf-8", "replace").replace("%%", "%") if message else ""
         self.messages.append(f"[{status}] {text}")
 
     def real_outputs(self) -> list[str]:

@@ -33,10 +33,11 @@ class LocalInstance:
 
     @property
     def messages(self) -> list[str]:
-        return [f"[{m.status.value}] {m.msg}" for m in self.slave.log_queue]
+        return [f"[{m.status.value}] {m.msg.replace('%%', '%')}" for m in self.slave.log_queue]
 
     def _errors(self) -> list[str]:
-        return [f"[{m.status.value}] {m.msg}" for m in self.slave.log_queue if m.status >= Fmi2Status.error]
+        return [f"[{m.status.value}] {m.msg.replace('%%', '%')}" for m in self.slave.log_queue
+                if m.status >= Fmi2Status.error]
 
     def real_outputs(self) -> list[str]:
         return [v.name for v in self.slave.vars.values() if v.causality == Fmi2Causality.output and isinstance(v, Real)]

@@ -99,7 +99,7 @@ def dry_initialise(model: str, values: dict) -> list[str]:
     out = []
     for message in slave.log_queue:
         if message.status >= Fmi2Status.error:
-            text = message.msg.removeprefix("initialisation failed: ")
+            text = message.msg.replace("%%", "%").removeprefix("initialisation failed: ")
             out.extend(part.strip() for part in text.split("; "))
     return out
 

@@ -128,8 +128,10 @@ def _ref(p: Problems, value, names, path: str) -> str:
     return value
 
 
-def _variable(p: Problems, ref: str, fmus: dict, path: str, causalities: tuple[str, ...]) -> None:
-    """The variable part of an FMU reference exists and has one of ``causalities``."""
+def _variable(p: Problems, ref: str, fmus: dict, path: str, causalities: tuple[str, ...],
+              real: bool = True) -> None:
+    """The variable part of an FMU reference exists, has one of ``causalities`` and, where
+    ``real``, is a Real (connections, signals and the operator carry Reals)."""
     from .parameters import catalogue
 
     if not ref:
@@ -140,6 +142,9 @@ def _variable(p: Problems, ref: str, fmus: dict, path: str, causalities: tuple[s
         p.add(path, f"{fmus[fmu].model} {fmu!r} has no variable {var!r}")
     elif cat[var][1] not in causalities:
         p.add(path, f"{ref} is an {cat[var][1]}; expected {' or '.join(causalities)}")
+    elif real and cat[var][0] != "Real":
+        p.add(path, f"{ref} is a {cat[var][0]}; only Real variables can be connected or driven by a signal "
+                    "(set a Boolean or Integer input with [[events]])")
 
 
 def _expression(p: Problems, value, names, path: str) -> None:
@@ -371,7 +376,7 @@ def _events(p: Problems, raw: dict, fmus: dict, names: set[str], duration: float
             if ref:
                 from .parameters import catalogue, value_problem
 
-                _variable(p, ref, fmus, f"{w}.set.{key}", ("input",))
+                _variable(p, ref, fmus, f"{w}.set.{key}", ("input",), real=False)
                 fmu, var = ref.split(".")
                 kind = catalogue(fmus[fmu].model).get(var, ("", ""))[0]
                 if problem := value_problem(kind, value):

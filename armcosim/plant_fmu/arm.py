@@ -21,6 +21,12 @@ import numpy as np
 from ..numerics import expm
 
 G = 9.8  # the paper uses g = 9.8 m/s²
+MAX_RK4_STEP = 1e-3  # s: a longer communication step is cut into RK4 steps no longer than this
+
+
+def rk4_steps(h: float, substeps: int) -> int:
+    """RK4 steps for a communication step h: ``substeps``, more if each would exceed MAX_RK4_STEP."""
+    return max(substeps, math.ceil(h / MAX_RK4_STEP - 1e-9))
 
 
 def friction_torque(v: float, coulomb: float, stribeck: float, v_stribeck: float, v_smooth: float) -> float:
@@ -129,7 +135,7 @@ class Arm1Dof:
             self.theta = Phi[0] * th + Phi[1] * om + Gam0[0] * torque + Gam1[0] * tau_rate
             self.omega = Phi[2] * th + Phi[3] * om + Gam0[1] * torque + Gam1[1] * tau_rate
             return
-        n = self.p.substeps
+        n = rk4_steps(h, self.p.substeps)
         dt = h / n
         th, om = self.theta, self.omega
         f = self.accel
@@ -240,7 +246,7 @@ class Arm2Dof:
         self.applied = (u1, u2)
         c1, c2 = u1 + float(tau[0]) + float(d[0]), u2 + float(tau[1]) + float(d[1])
         r1, r2 = float(tau_rate[0]), float(tau_rate[1])
-        n = self.p.substeps
+        n = rk4_steps(h, self.p.substeps)
         dt = h / n
         half = 0.5 * dt
         q1, q2, w1, w2 = self.q1, self.q2, self.w1, self.w2
