@@ -101,10 +101,10 @@ class GuardedSlave(Fmi2Slave):
 
     def guard_parameter(self, name: str, value: float) -> bool:
         if self._phase not in ("instantiated", "initializing"):
-            self.log(f"{name} is a fixed parameter: it can be set only before initialisation ends", Fmi2Status.error)
+            self.fail(f"{name} is a fixed parameter: it can be set only before initialisation ends")
             return False
         if isinstance(value, float) and not math.isfinite(value):
-            self.log(f"{name} = {value!r}: must be finite", Fmi2Status.error)
+            self.fail(f"{name} = {value!r}: must be finite")
             return False
         return True
 
@@ -198,13 +198,15 @@ class GuardedSlave(Fmi2Slave):
     # ---- FMI life cycle ---------------------------------------------------------------------
     def enter_initialization_mode(self):
         if self._phase != "instantiated":
-            self.log(f"fmi2EnterInitializationMode called in state {self._phase}", Fmi2Status.error)
+            if self._phase != "failed":  # a failed instance has said why already
+                self.fail(f"fmi2EnterInitializationMode called in state {self._phase}")
             return
         self._phase = "initializing"
 
     def exit_initialization_mode(self):
         if self._phase != "initializing":
-            self.log(f"fmi2ExitInitializationMode called in state {self._phase}", Fmi2Status.error)
+            if self._phase != "failed":
+                self.fail(f"fmi2ExitInitializationMode called in state {self._phase}")
             return
         try:
             self.initialise()

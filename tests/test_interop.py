@@ -133,3 +133,35 @@ def test_the_ssp_export_of_fig10_carries_the_gains_and_lists_what_it_cannot(fmu_
                  "noise on plant.theta_meas", "Gauss-Seidel"):
         assert what in left, what
     assert len(export.left_out) == 8
+
+
+FORMAT_PROBE = """
+import sys
+from libcosimpy.CosimExecution import CosimExecution
+from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
+from libcosimpy.CosimSlave import CosimLocalSlave
+
+log_output_level(CosimLogLevel.TRACE)
+ex = CosimExecution.from_step_size(1_000_000)
+i = ex.add_local_slave(CosimLocalSlave(fmu_path=sys.argv[1], instance_name="controller"))
+vr = {v.name.decode(): v.reference for v in ex.slave_variables(i)}
+ex.string_initial_value(i, vr["law"], sys.argv[2])
+ok = ex.simulate_until(10_000_000)
+print("simulated:", ok)
+"""
+
+
+@pytest.mark.parametrize("text", ["%s%n%s%s%s%s%s%s", "%999999999s%n", "100% %x %p %%"])
+def test_a_user_string_with_printf_conversions_does_not_crash_libcosim(fmu_dir, tmp_path, text):
+    """The controller logs the bad ``law`` it was given; libcosim formats log messages with printf,
+    so an unescaped '%n' would write through a garbage pointer. It must fail the run, not the host."""
+    import subprocess
+    import sys
+
+    script = tmp_path / "probe.py"
+    script.write_text(FORMAT_PROBE)
+    res = subprocess.run([sys.executable, str(script), str(fmu_dir / "ArmController.fmu"), text],
+                         capture_output=True, text=True, timeout=120)
+    assert res.returncode == 0, (res.returncode, res.stderr[-2000:])
+    assert "simulated: False" in res.stdout  # the FMU refused the law and the run
+    assert f"law = '{text}'" in res.stdout + res.stderr  # libcosim printed the message, '%' intact

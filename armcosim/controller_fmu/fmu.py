@@ -13,7 +13,7 @@ import math
 from math import isfinite
 
 from pythonfmu import Boolean, Fmi2Causality, Integer, String
-from pythonfmu.enums import Fmi2Initial, Fmi2Status, Fmi2Variability
+from pythonfmu.enums import Fmi2Initial, Fmi2Variability
 
 from armcosim.controller_fmu.laws import LAW_NAMES, make_law
 from armcosim.controller_fmu.laws.complementary import ComplementaryParams
@@ -127,7 +127,7 @@ class ArmController(GuardedSlave):
     def _set_law(self, v: str) -> None:
         if self.guard_parameter("law", 0.0):
             if v not in LAW_NAMES:
-                self.log(f"law = {v!r}: allowed values are {', '.join(LAW_NAMES)}", Fmi2Status.error)
+                self.fail(f"law = {v!r}: allowed values are {', '.join(LAW_NAMES)}")
                 return
             self.law_name = v
 
@@ -150,7 +150,7 @@ class ArmController(GuardedSlave):
     def _set_nf(self, v: int) -> None:
         if self.guard_parameter("nf", float(v)):
             if not 0 <= int(v) <= NF_MAX:
-                self.log(f"nf = {v}: allowed range is 0..{NF_MAX}", Fmi2Status.error)
+                self.fail(f"nf = {v}: allowed range is 0..{NF_MAX}")
                 return
             self.nf = int(v)
 
