@@ -318,5 +318,22 @@ def main(argv: list[str] | None = None) -> int:
         return 3
 
 
+def exit_now(code: int) -> None:
+    """End the process with ``code``. Once a pythonfmu FMU has been loaded here, skip the
+    interpreter's finalisation: pythonfmu's libraries can corrupt the heap while Python shuts down
+    (glibc aborts, exit 134, after the result was printed: 4 in 10 runs of a test module here, 0 in
+    12 with this exit). Everything is written and closed before: logs, tables, the streams."""
+    sys.stdout.flush()
+    sys.stderr.flush()
+    if "armcosim.orchestration.fmu_instance" in sys.modules and os.environ.get("ARMCOSIM_FULL_EXIT") != "1":
+        os._exit(code)
+    sys.exit(code)
+
+
+def run() -> None:
+    """The console entry point: ``main`` and then :func:`exit_now`."""
+    exit_now(main())
+
+
 if __name__ == "__main__":
-    sys.exit(main())
+    run()

@@ -244,3 +244,53 @@ def test_fmpy_simulate_fmu_drives_the_plant_fmu_alone(fmu_dir):
     ref = ct.forced_response(sys, res["time"], 3.0 * np.ones_like(res["time"])).outputs
     assert np.max(np.abs(res["theta"] - ref)) < 1e-6
     assert res["theta"][-1] == pytest.approx(0.3, rel=0.01)  # θ(∞) = u / k
+
+
+ODD_CHARACTERS = "@ü#%?'\";,$![+&=日 "
+UNDER_ODD_TMPDIR = """
+import sys, tempfile
+from pathlib import Path
+from armcosim.orchestration import master, scenario
+sc = scenario.load(sys.argv[1])
+for i, char in enumerate(sys.argv[3]):
+    odd = Path(sys.argv[2]) / f"tmp{char}dir"
+    odd.mkdir()
+    tempfile.tempdir = str(odd)  # as TMPDIR would set it
+    res = master.run(sc, odd.parent / "o", sys.argv[4], log_name=f"{i}.mcap")
+    left = [p.name for p in odd.iterdir()]
+    print(repr(char), res.steps, res.completed, left)
+"""
+
+
+def test_a_run_under_a_temp_folder_that_needs_percent_encoding_works_and_leaves_nothing(fmu_dir, tmp_path):
+    """pythonfmu decodes no URI escape but %20 and crashed its host (rc 139) on the rest: the master
+    unpacks where no escape is needed, and removes what it unpacked. One process for every
+    character, so that a crash shows as its return code."""
+    import subprocess
+    import sys
+
+    from loop_scenario import write_loop
+
+    script = tmp_path / "odd.py"
+    script.write_text(UNDER_ODD_TMPDIR)
+    scenario_file = write_loop(tmp_path, duration=0.2)
+    res = subprocess.run([sys.executable, str(script), str(scenario_file), str(tmp_path), ODD_CHARACTERS,
+                          str(fmu_dir)], capture_output=True, text=True, timeout=300)
+    assert res.returncode == 0, res.stderr[-800:]
+    lines = res.stdout.strip().splitlines()
+    assert lines == [f"{char!r} 200 True []" for char in ODD_CHARACTERS]
+
+
+def test_instances_leave_sys_path_and_the_temp_folder_as_they_found_them(fmu_dir):
+    import sys
+    import tempfile
+    from pathlib import Path
+
+    before_path = list(sys.path)
+    before_tmp = set(Path(tempfile.gettempdir()).glob("armcosim-*"))
+    for i in range(20):
+        for model in FMUS:
+            inst = FmuInstance(fmu_path(fmu_dir, model), f"i{i}")
+            inst.close()
+    assert sys.path == before_path
+    assert set(Path(tempfile.gettempdir()).glob("armcosim-*")) == before_tmp

@@ -10,7 +10,13 @@ saves its release and re-acquisition on every call.
 
 from __future__ import annotations
 
+import atexit
 import ctypes
+import os
+import re
+import shutil
+import tempfile
+import weakref
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -21,14 +27,26 @@ from fmpy.fmi2 import FMU2Slave, fmi2CallbackFunctions, fmi2CallbackLoggerTYPE, 
 
 from ..errors import ArmcosimError
 
-_EXTRACTED: dict[str, str] = {}
+# characters a path may hold and still be its own file URI: pythonfmu's fmi2Instantiate decodes no
+# percent-escape but %20 and crashes its host on any other (TMPDIR=/tmp/ci@2 was a segfault)
+_URI_SAFE = re.compile(r"[A-Za-z0-9/._-]+")
 
 
-def _unzip(path: Path) -> str:
-    key = f"{path.resolve()}:{path.stat().st_mtime_ns}"
-    if key not in _EXTRACTED:
-        _EXTRACTED[key] = extract(str(path))
-    return _EXTRACTED[key]
+def unpack_root() -> str:
+    """A folder for unpacked FMUs whose path needs no percent-encoding: the temp folder, else
+    /tmp or /var/tmp; an error naming TMPDIR when none of them will do."""
+    for candidate in (tempfile.gettempdir(), "/tmp", "/var/tmp"):
+        path = os.path.abspath(candidate)
+        if _URI_SAFE.fullmatch(path) and os.path.isdir(path) and os.access(path, os.W_OK):
+            return path
+    raise ArmcosimError(f"no folder to unpack FMUs into: the temp folder {tempfile.gettempdir()!r} needs "
+                        "percent-encoding in a file URI, which pythonfmu FMUs cannot decode; set TMPDIR to a "
+                        "path of letters, digits, '/', '.', '_' and '-'")
+
+
+def unpack(path: Path, parent: str) -> str:
+    """Extract an FMU into a new folder under ``parent`` (removed by whoever made ``parent``)."""
+    return extract(str(path), unzipdir=tempfile.mkdtemp(prefix=f"{path.stem}-", dir=parent))
 
 
 class FmuCallError(RuntimeError):
@@ -80,9 +98,28 @@ def _raw_functions(library_path: str) -> tuple[Callable, Callable, Callable]:
     return set_real, get_real, do_step
 
 
+_ALIVE: weakref.WeakSet = weakref.WeakSet()
+
+
+@atexit.register
+def _free_instances_left_open() -> None:
+    """Free every instance still open while Python still runs: a pythonfmu instance freed later,
+    by the library's destructors after the interpreter has finalised, corrupts the heap (glibc's
+    "corrupted double-linked list", exit 134, after the run had printed its result)."""
+    for inst in list(_ALIVE):
+        inst.close()
+
+
 class FmuInstance:
-    def __init__(self, path: str | Path, name: str):
+    """One instance of an FMU. ``unpacked`` is the folder the FMU was extracted to; without it the
+    instance extracts its own copy and removes it when closed."""
+
+    def __init__(self, path: str | Path, name: str, unpacked: str | None = None):
         path = Path(path)
+        self._own_folder = None
+        if unpacked is None:
+            self._own_folder = tempfile.mkdtemp(prefix="armcosim-", dir=unpack_root())
+            unpacked = unpack(path, self._own_folder)
         self.name = name
         self.path = path
         self.md = read_model_description(str(path))
@@ -96,12 +133,13 @@ class FmuInstance:
         self._callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
         # no fmpy logger proxy: it keeps one global callback, so every instance's messages would land
         # with the last instance created (pythonfmu passes plain strings, no printf arguments)
-        self.fmu = FMU2Slave(guid=self.md.guid, unzipDirectory=_unzip(path),
+        self.fmu = FMU2Slave(guid=self.md.guid, unzipDirectory=unpacked,
                              modelIdentifier=self.md.coSimulation.modelIdentifier, instanceName=name)
         self.fmu.instantiate(callbacks=self._callbacks, loggingOn=True)
         self._comp = self.fmu.component
         self._set, self._get, self._do_step = _raw_functions(self.fmu.dll._name)
         self.alive = True
+        _ALIVE.add(self)
 
     def _on_log(self, env, instance, status, category, message) -> None:
         # the FMUs send printf format strings with '%' doubled (see fmi_base.GuardedSlave.log)
@@ -220,3 +258,5 @@ class FmuInstance:
             self.fmu.freeInstance()
         except Exception:
             pass
+        if self._own_folder:
+            shutil.rmtree(self._own_folder, ignore_errors=True)

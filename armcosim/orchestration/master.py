@@ -32,6 +32,8 @@ from __future__ import annotations
 import json
 import math
 import platform
+import shutil
+import tempfile
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -42,7 +44,7 @@ from .. import __version__
 from ..build import FMUS, build_all, fmu_path
 from ..errors import ArmcosimError
 from .controllers import controller_parameters
-from .fmu_instance import FmuCallError, FmuInstance
+from .fmu_instance import FmuCallError, FmuInstance, unpack, unpack_root
 from .local_instance import LocalInstance
 from .mcaplog import McapLogWriter
 from .parameters import override_problems, parameter_problems
@@ -279,10 +281,18 @@ def run(scenario: Scenario, out_dir: str | Path, fmu_dir: str | Path = "fmus", p
     stepper = None
     completed, diagnosis, loop_seconds = False, None, math.nan
     t_wall = time.perf_counter()
+    # each model unpacked once per run, where pythonfmu can load it, and removed after the run
+    scratch = tempfile.mkdtemp(prefix="armcosim-run-", dir=unpack_root()) if backend == "fmu" else None
+    unpacked: dict[str, str] = {}
     try:
         for name in scenario.order:
             entry = scenario.fmus[name]
-            inst = FmuInstance(models[entry.model], name) if backend == "fmu" else LocalInstance(entry.model, name)
+            if backend == "fmu":
+                if entry.model not in unpacked:
+                    unpacked[entry.model] = unpack(models[entry.model], scratch)
+                inst = FmuInstance(models[entry.model], name, unpacked[entry.model])
+            else:
+                inst = LocalInstance(entry.model, name)
             participants[name] = Participant(name, inst, entry.model == "ArmController")
             inst.set_start(starts[name])
         wiring = Wiring(scenario, participants, np.random.default_rng(seed), writer, flush_steps)
@@ -308,4 +318,6 @@ def run(scenario: Scenario, out_dir: str | Path, fmu_dir: str | Path = "fmus", p
         writer.close()
         for p in participants.values():
             p.inst.close()
+        if scratch:
+            shutil.rmtree(scratch, ignore_errors=True)
     return RunResult(log_path, done, completed, diagnosis, wall, done * scenario.step, designs, loop_seconds)
