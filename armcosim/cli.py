@@ -9,6 +9,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import signal
 import sys
 from pathlib import Path
 
@@ -120,7 +121,7 @@ def _run(args) -> int:
                         parameters=_parse_sets(args.set), backend=args.backend)
     print(f"{result.log_path}: {result.steps} steps, {result.sim_seconds:g} s simulated in "
           f"{result.wall_seconds:.2f} s ({result.real_time_factor:.1f}x real time)")
-    if not args.no_report and result.steps > 0:
+    if not args.no_report and result.steps > 0 and not result.interrupted:
         part = write_run_report(read_log(result.log_path), Path(args.output))
         print(f"{Path(args.output) / part['png']}")
         widths = [max(len(r[i]) for r in part["table"]) for i in range(len(part["table"][0]))]
@@ -130,7 +131,7 @@ def _run(args) -> int:
             print(f"  {row[0]}: simulated {row[1]}, paper {row[2]}")
     if not result.completed:
         print(f"armcosim: run stopped: {result.diagnosis} (log kept: {result.log_path})", file=sys.stderr)
-        return 1
+        return 130 if result.interrupted else 1
     return 0
 
 
@@ -300,6 +301,9 @@ def main(argv: list[str] | None = None) -> int:
     args = parser().parse_args(argv)
     try:
         return args.func(args)
+    except KeyboardInterrupt:  # outside a run's loop (a run stops cleanly by itself, see master.run)
+        print("armcosim: interrupted", file=sys.stderr)
+        return 130
     except BrokenPipeError:  # the reader went away (`armcosim scenarios | head`): not an error
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())  # no second error at exit
         return 0
@@ -330,8 +334,14 @@ def exit_now(code: int) -> None:
     sys.exit(code)
 
 
+def _terminate(number, frame):
+    raise KeyboardInterrupt  # SIGTERM as Ctrl-C: one line and exit 130, outputs closed on the way
+
+
 def run() -> None:
-    """The console entry point: ``main`` and then :func:`exit_now`."""
+    """The console entry point: ``main`` and then :func:`exit_now`; SIGTERM ends it as SIGINT does
+    (a run in progress stops between two steps and keeps its log, see ``master.run``)."""
+    signal.signal(signal.SIGTERM, _terminate)
     exit_now(main())
 
 

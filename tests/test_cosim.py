@@ -337,3 +337,30 @@ def test_the_official_mcap_reader_reads_the_log_with_its_index(fig10):
             assert values[0] == log.signal("controller.u")[0]
             break
         assert len(schemas) == len(log.topics)
+
+
+@pytest.mark.parametrize("sig,extra", [("SIGINT", 0.0), ("SIGTERM", 0.05), ("SIGINT", 0.13), ("SIGTERM", 0.21)])
+def test_a_signal_during_a_run_stops_it_between_steps_and_keeps_a_valid_log(fmu_dir, tmp_path, sig, extra):
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    proc = subprocess.Popen([sys.executable, "-m", "armcosim", "run", "fig10", "-o", str(tmp_path), "--fmus",
+                             str(fmu_dir)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    lines = []
+    for line in proc.stderr:  # wait until the loop runs: its progress says so
+        lines.append(line)
+        if "25%" in line:
+            break
+    time.sleep(extra)
+    proc.send_signal(getattr(signal, sig))
+    out, err = proc.communicate(timeout=60)
+    errors = [x for x in (lines + err.splitlines(keepends=True)) if not x.startswith("run fig10")]
+    assert proc.returncode == 130, errors
+    assert len(errors) == 1 and errors[0].startswith(f"armcosim: run stopped: interrupted by {sig} at t = ")
+    log = read_log(tmp_path / "fig10.mcap")
+    assert log.complete and not log.problems  # footer, CRCs: a valid file with every step done
+    steps = int(log.metadata["result"]["steps"])
+    assert 10_000 <= steps < 40_000 and log.topics["plant"]["time"].size == steps
+    assert log.metadata["result"]["diagnosis"] == f"interrupted by {sig} at t = {steps * 1e-3:.3f} s"

@@ -33,7 +33,9 @@ import json
 import math
 import platform
 import shutil
+import signal
 import tempfile
+import threading
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -62,6 +64,7 @@ class RunResult:
     sim_seconds: float
     designs: dict = field(default_factory=dict)
     loop_seconds: float = math.nan  # the stepping loop alone (no FMU loading, no design)
+    interrupted: bool = False  # stopped by SIGINT / SIGTERM
 
     @property
     def real_time_factor(self) -> float:
@@ -70,6 +73,36 @@ class RunResult:
 
 class Diverged(RuntimeError):
     """A plant output left its bound or became non-finite."""
+
+
+class Interrupted(RuntimeError):
+    """SIGINT or SIGTERM arrived: the run stops between two steps, never inside an FMU call."""
+
+
+class _StopSignals:
+    """While a run lasts, SIGINT and SIGTERM only raise a flag that the loop reads between steps:
+    a KeyboardInterrupt raised inside an FMU call would take pythonfmu's fatal-exception path
+    (freed objects used later). Only in the main thread, where Python delivers signals."""
+
+    SIGNALS = ("SIGINT", "SIGTERM")
+
+    def __init__(self):
+        self.received: str | None = None
+        self._previous: dict = {}
+
+    def __enter__(self):
+        if threading.current_thread() is threading.main_thread():
+            for name in self.SIGNALS:
+                number = getattr(signal, name)
+                self._previous[number] = signal.signal(number, self._on_signal)
+        return self
+
+    def _on_signal(self, number, frame) -> None:
+        self.received = signal.Signals(number).name
+
+    def __exit__(self, *exc) -> None:
+        for number, handler in self._previous.items():
+            signal.signal(number, handler)
 
 
 def start_values(scenario: Scenario, parameters: dict | None) -> tuple[dict, dict]:
@@ -127,8 +160,10 @@ def _evaluate(signals: list, k: int, t: float, r, prev) -> None:
 class _Stepper:
     """The stepping loop; it keeps what it has done so that a failure still flushes every row."""
 
-    def __init__(self, scenario: Scenario, wiring: Wiring, writer: McapLogWriter, rows: int, progress):
+    def __init__(self, scenario: Scenario, wiring: Wiring, writer: McapLogWriter, rows: int, progress,
+                 stop: _StopSignals | None = None):
         self.scenario, self.wiring, self.writer, self.rows, self.progress = scenario, wiring, writer, rows, progress
+        self.stop = stop or _StopSignals()
         self.done = 0  # completed steps
         self.row = 0  # completed steps not yet flushed
 
@@ -208,7 +243,10 @@ class _Stepper:
         progress = self.progress
         if progress:
             progress(0.0)
+        stop = self.stop
         for k in range(N):
+            if stop.received:
+                raise Interrupted(f"interrupted by {stop.received} at t = {k * h:.3f} s")
             row = self.row
             if row == 0:
                 self._tabulate(k)
@@ -263,7 +301,14 @@ def run(scenario: Scenario, out_dir: str | Path, fmu_dir: str | Path = "fmus", p
     """Run one scenario; ``parameters`` overrides FMU parameters as {"fmu.name": value}.
 
     ``backend`` 'fmu' loads the built FMUs through fmpy; 'local' drives the same slave classes in
-    this process (the reference the FMU run must reproduce)."""
+    this process (the reference the FMU run must reproduce). SIGINT and SIGTERM stop the run
+    between two steps; its log is closed with what was done and the result says so."""
+    with _StopSignals() as stop:
+        return _run(scenario, out_dir, fmu_dir, progress, seed, parameters, log_name, flush_steps, backend, stop)
+
+
+def _run(scenario, out_dir, fmu_dir, progress, seed, parameters, log_name, flush_steps, backend,
+         stop: _StopSignals) -> RunResult:
     if backend not in ("fmu", "local"):
         raise ArmcosimError(f"backend = {backend!r}: allowed values are 'fmu' and 'local'")
     seed = scenario.seed if seed is None else seed
@@ -279,7 +324,7 @@ def run(scenario: Scenario, out_dir: str | Path, fmu_dir: str | Path = "fmus", p
     writer = _open_log(log_path, scenario, seed, parameters, designs)
     participants: dict[str, Participant] = {}
     stepper = None
-    completed, diagnosis, loop_seconds = False, None, math.nan
+    completed, diagnosis, loop_seconds, interrupted = False, None, math.nan, False
     t_wall = time.perf_counter()
     # each model unpacked once per run, where pythonfmu can load it, and removed after the run
     scratch = tempfile.mkdtemp(prefix="armcosim-run-", dir=unpack_root()) if backend == "fmu" else None
@@ -298,13 +343,14 @@ def run(scenario: Scenario, out_dir: str | Path, fmu_dir: str | Path = "fmus", p
         wiring = Wiring(scenario, participants, np.random.default_rng(seed), writer, flush_steps)
         for p in participants.values():
             p.inst.initialise(0.0, scenario.duration)
-        stepper = _Stepper(scenario, wiring, writer, flush_steps, progress)
+        stepper = _Stepper(scenario, wiring, writer, flush_steps, progress, stop)
         t_loop = time.perf_counter()
         stepper.run()
         loop_seconds = time.perf_counter() - t_loop
         completed = True
-    except (Diverged, FmuCallError, KeyboardInterrupt) as exc:
+    except (Diverged, FmuCallError, Interrupted, KeyboardInterrupt) as exc:
         diagnosis = str(exc) if not isinstance(exc, KeyboardInterrupt) else "interrupted"
+        interrupted = isinstance(exc, (Interrupted, KeyboardInterrupt))
         if stepper is not None:
             try:
                 stepper.flush()  # keep every completed step
@@ -320,4 +366,5 @@ def run(scenario: Scenario, out_dir: str | Path, fmu_dir: str | Path = "fmus", p
             p.inst.close()
         if scratch:
             shutil.rmtree(scratch, ignore_errors=True)
-    return RunResult(log_path, done, completed, diagnosis, wall, done * scenario.step, designs, loop_seconds)
+    return RunResult(log_path, done, completed, diagnosis, wall, done * scenario.step, designs, loop_seconds,
+                     interrupted)
