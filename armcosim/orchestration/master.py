@@ -174,8 +174,12 @@ class _Stepper:
             problem = self.wiring.divergence(rows, first, h)
             keep = rows if problem is None else problem[0] + 1  # nothing after the step that diverged
             t_ns = np.round(np.arange(first, first + keep) * h * 1e9).astype(np.uint64)
-            self.writer.write_block(t_ns, self.wiring.blocks(keep))
             self.row = 0
+            try:
+                self.writer.write_block(t_ns, self.wiring.blocks(keep))
+            except OSError:
+                self.done = first  # the log holds the steps before this block, and says so
+                raise
             if problem:
                 self.done = first + keep
                 raise Diverged(problem[1])
@@ -325,6 +329,7 @@ def _run(scenario, out_dir, fmu_dir, progress, seed, parameters, log_name, flush
     participants: dict[str, Participant] = {}
     stepper = None
     completed, diagnosis, loop_seconds, interrupted = False, None, math.nan, False
+    disk_error: OSError | None = None
     t_wall = time.perf_counter()
     # each model unpacked once per run, where pythonfmu can load it, and removed after the run
     scratch = tempfile.mkdtemp(prefix="armcosim-run-", dir=unpack_root()) if backend == "fmu" else None
@@ -356,15 +361,27 @@ def _run(scenario, out_dir, fmu_dir, progress, seed, parameters, log_name, flush
                 stepper.flush()  # keep every completed step
             except Diverged as first:
                 diagnosis = str(first)
+            except OSError as exc:
+                disk_error = exc
+    except OSError as exc:  # the log cannot be written (full or read-only disk): stop, keep what is there
+        disk_error = exc
+        diagnosis = f"the log could not be written ({exc.strerror or exc})"
     finally:
         done = stepper.done if stepper is not None else 0
         wall = time.perf_counter() - t_wall
-        writer.add_metadata("result", {"completed": str(completed).lower(), "steps": str(done),
-                                       "diagnosis": diagnosis or "", "wall_seconds": f"{wall:.3f}"})
-        writer.close()
+        try:
+            writer.add_metadata("result", {"completed": str(completed).lower(), "steps": str(done),
+                                           "diagnosis": diagnosis or "", "wall_seconds": f"{wall:.3f}"})
+            writer.close()
+        except OSError as exc:
+            writer.abandon()
+            disk_error = disk_error or exc
         for p in participants.values():
             p.inst.close()
         if scratch:
             shutil.rmtree(scratch, ignore_errors=True)
+    if disk_error is not None:
+        raise OSError(disk_error.errno, f"{disk_error.strerror or disk_error}: the run stopped at "
+                      f"t = {done * scenario.step:.3f} s; the log keeps the {done} steps before it", str(log_path))
     return RunResult(log_path, done, completed, diagnosis, wall, done * scenario.step, designs, loop_seconds,
                      interrupted)

@@ -62,7 +62,7 @@ class McapLogWriter:
     def __init__(self, path: str | Path, library: str = "armcosim"):
         self.path = Path(path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
-        self._fh = open(self.path, "wb")
+        self._fh = open(self.path, "wb", buffering=0)  # unbuffered: a full disk shows at the write itself
         self._crc = 0  # CRC-32 of the data section so far (MCAP DataEnd.data_section_crc)
         self._out(MAGIC)
         self._write_record(Header(profile="", library=library))
@@ -78,7 +78,7 @@ class McapLogWriter:
 
     def _out(self, data: bytes) -> None:
         self._crc = zlib.crc32(data, self._crc)
-        self._fh.write(data)
+        _write_all(self._fh, data)
 
     def _write_record(self, record) -> tuple[int, int]:
         b = RecordBuilder()
@@ -113,7 +113,23 @@ class McapLogWriter:
                                                         media_type=media_type))
 
     def write_block(self, times_ns: np.ndarray, blocks: dict[str, np.ndarray]) -> None:
-        """One chunk: for each channel, rows of ``blocks[topic]`` (n x fields) at ``times_ns``."""
+        """One chunk: for each channel, rows of ``blocks[topic]`` (n x fields) at ``times_ns``.
+
+        All or nothing: when the disk refuses it (full, read-only), the file is cut back to the end
+        of the previous chunk, so that ``close`` can still write a valid summary and footer."""
+        good, crc, counts = self._fh.tell(), self._crc, dict(self._counts)
+        span = (self._start, self._end)
+        try:
+            self._write_block(times_ns, blocks)
+        except OSError:
+            self._fh.truncate(good)
+            self._fh.seek(good)
+            self._crc, self._counts, (self._start, self._end) = crc, counts, span
+            if self._chunk_indexes and self._chunk_indexes[-1].chunk_start_offset >= good:
+                self._chunk_indexes.pop()
+            raise
+
+    def _write_block(self, times_ns: np.ndarray, blocks: dict[str, np.ndarray]) -> None:
         n = int(times_ns.size)
         if n == 0:
             return
@@ -175,13 +191,21 @@ class McapLogWriter:
             chunk_length=len(chunk), message_index_offsets=index_offsets,
             message_index_length=self._fh.tell() - index_start, compression="lz4",
             compressed_size=len(compressed), uncompressed_size=len(records)))
-        self._fh.flush()
 
     def close(self) -> None:
         """DataEnd with the data section's CRC, the summary, and a footer with the summary's CRC:
         a reader can then tell any changed byte from a good log."""
         if self.closed:
             return
+        data_end = self._fh.tell()
+        try:
+            self._close_at(data_end)
+        except OSError:
+            self._fh.truncate(data_end)  # no half summary: a file that says it is truncated
+            self.abandon()
+            raise
+
+    def _close_at(self, data_end: int) -> None:
         self._write_record(DataEnd(data_section_crc=self._crc))
         summary_start = self._fh.tell()
         summary = RecordBuilder()
@@ -199,11 +223,26 @@ class McapLogWriter:
             rec.write(summary)
         body = summary.end()
         footer = struct.pack("<BQQQ", Opcode.FOOTER, 8 + 8 + 4, summary_start, 0)
-        self._fh.write(body)
-        self._fh.write(footer + struct.pack("<I", zlib.crc32(footer, zlib.crc32(body))))
-        self._fh.write(MAGIC)
+        _write_all(self._fh, body + footer + struct.pack("<I", zlib.crc32(footer, zlib.crc32(body))) + MAGIC)
         self._fh.close()
         self.closed = True
+
+    def abandon(self) -> None:
+        """Close without a summary (when even that cannot be written): the file stays readable up
+        to its last complete chunk, and readers report it as truncated."""
+        if not self.closed:
+            self._fh.close()
+            self.closed = True
+
+
+def _write_all(fh, data: bytes) -> None:
+    """An unbuffered write may write less than asked; the rest, or an OSError, follows."""
+    view = memoryview(data)
+    while view:
+        n = fh.write(view)
+        if n is None or n <= 0:
+            raise OSError(28, "No space left on device")
+        view = view[n:]
 
 
 @dataclass

@@ -1,0 +1,80 @@
+"""Full and read-only disks: nothing produced is lost, nothing half-written is left, one line each.
+
+Needs a small tmpfs, which root can mount (CI runs as root); elsewhere the tests say why they skip."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+
+import pytest
+
+from armcosim.orchestration.mcaplog import read_log
+
+
+@pytest.fixture
+def small_disk(tmp_path):
+    """A 3 MB tmpfs: fig10's log (12 MB) fills it after about 11 s of simulated time."""
+    where = tmp_path / "disk"
+    where.mkdir()
+    if os.geteuid() != 0:
+        pytest.skip("mounting a small tmpfs needs root (CI runs as root)")
+    res = subprocess.run(["mount", "-t", "tmpfs", "-o", "size=3m", "tmpfs", str(where)], capture_output=True,
+                         text=True)
+    if res.returncode:
+        pytest.skip(f"cannot mount a tmpfs here: {res.stderr.strip()}")
+    yield where
+    subprocess.run(["umount", "-l", str(where)], check=False)
+
+
+def armcosim(*args, cwd=None):
+    return subprocess.run([sys.executable, "-m", "armcosim", *args], capture_output=True, text=True, timeout=300,
+                          cwd=cwd)
+
+
+def errors(res) -> list[str]:
+    return [x for x in res.stderr.splitlines() if not x.startswith("run ")]
+
+
+def test_a_run_that_fills_the_disk_keeps_a_valid_log_of_what_it_flushed(small_disk, fmu_dir):
+    res = armcosim("run", "fig10", "-o", str(small_disk), "--fmus", str(fmu_dir), "--no-report")
+    assert res.returncode == 2 and len(errors(res)) == 1, res.stderr
+    assert "No space left on device: the run stopped at t = " in errors(res)[0]
+    log = read_log(small_disk / "fig10.mcap")
+    assert log.complete and not log.problems  # a footer, and every CRC right
+    steps = int(log.metadata["result"]["steps"])
+    assert 1000 <= steps < 40_000 and steps % 1000 == 0 and log.topics["plant"]["time"].size == steps
+    assert "No space left on device" in log.metadata["result"]["diagnosis"]
+    check = armcosim("check", str(small_disk / "fig10.mcap"))
+    assert check.returncode == 1 and "FAIL  run completed" in check.stdout
+
+
+def test_a_design_or_junit_on_a_full_disk_leaves_no_truncated_file(small_disk, tmp_path):
+    filler = small_disk / "filler"
+    with open(filler, "wb") as fh:  # fill the disk but for a few kB
+        try:
+            while True:
+                fh.write(b"\0" * 65536)
+        except OSError:
+            pass
+    res = armcosim("design", "-o", str(small_disk / "d.json"), "--plots", str(small_disk / "plots"))
+    assert res.returncode == 2 and errors(res)[-1].startswith("armcosim: error: ")
+    assert "No space left on device" in errors(res)[-1] and len(errors(res)) == 1
+    leftovers = [p for p in small_disk.rglob("*") if p.is_file() and p != filler]
+    assert all(p.stat().st_size > 0 and not p.name.endswith(".part") for p in leftovers), leftovers
+    assert not (small_disk / "d.json").exists()
+
+
+def test_a_read_only_output_folder_is_one_line(tmp_path, fmu_dir):
+    ro = tmp_path / "ro"
+    ro.mkdir()
+    if os.geteuid() != 0:
+        pytest.skip("a read-only mount needs root (CI runs as root)")
+    if subprocess.run(["mount", "-t", "tmpfs", "-o", "ro,size=1m", "tmpfs", str(ro)]).returncode:
+        pytest.skip("cannot mount a read-only tmpfs here")
+    try:
+        res = armcosim("run", "fig10", "-o", str(ro), "--fmus", str(fmu_dir), "--no-report")
+        assert res.returncode == 2 and errors(res) == [f"armcosim: error: {ro / 'fig10.mcap'}: Read-only file system"]
+    finally:
+        subprocess.run(["umount", "-l", str(ro)], check=False)
