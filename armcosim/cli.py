@@ -330,6 +330,7 @@ def exit_now(code: int) -> None:
     sys.stdout.flush()
     sys.stderr.flush()
     if "armcosim.orchestration.fmu_instance" in sys.modules and os.environ.get("ARMCOSIM_FULL_EXIT") != "1":
+        sys.modules["armcosim.orchestration.fmu_instance"].remove_unpacked()  # atexit will not run
         os._exit(code)
     sys.exit(code)
 

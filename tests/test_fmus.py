@@ -281,16 +281,35 @@ def test_a_run_under_a_temp_folder_that_needs_percent_encoding_works_and_leaves_
     assert lines == [f"{char!r} 200 True []" for char in ODD_CHARACTERS]
 
 
-def test_instances_leave_sys_path_and_the_temp_folder_as_they_found_them(fmu_dir):
+def test_instances_leave_sys_path_as_they_found_it_and_share_one_unpacked_copy(fmu_dir):
     import sys
-    import tempfile
-    from pathlib import Path
+
+    from armcosim.orchestration import fmu_instance
 
     before_path = list(sys.path)
-    before_tmp = set(Path(tempfile.gettempdir()).glob("armcosim-*"))
     for i in range(20):
         for model in FMUS:
             inst = FmuInstance(fmu_path(fmu_dir, model), f"i{i}")
             inst.close()
     assert sys.path == before_path
-    assert set(Path(tempfile.gettempdir()).glob("armcosim-*")) == before_tmp
+    folders = {v for k, v in fmu_instance._UNPACKED.items() if k.startswith(str(fmu_dir.resolve()))}
+    assert len(folders) == len(FMUS)  # one copy per FMU for the whole process, so one library each
+
+
+@pytest.mark.parametrize("entry", [["-m", "armcosim", "run"], ["-c", "import sys; from armcosim.cli import main; "
+                                                                     "sys.exit(main(['run'] + sys.argv[1:]))"]])
+def test_a_process_removes_what_it_unpacked(fmu_dir, tmp_path, entry):
+    """The console entry (which skips finalisation) and a plain Python exit (atexit) both clean up."""
+    import os
+    import subprocess
+    import sys
+
+    from loop_scenario import write_loop
+
+    own_tmp = tmp_path / "tmp"
+    own_tmp.mkdir()
+    res = subprocess.run([sys.executable, *entry, str(write_loop(tmp_path, duration=0.1)), "-o", str(tmp_path / "o"),
+                          "--fmus", str(fmu_dir), "--no-report"], capture_output=True, text=True, timeout=120,
+                         env={**os.environ, "TMPDIR": str(own_tmp)})
+    assert res.returncode == 0, res.stderr[-500:]
+    assert list(own_tmp.iterdir()) == []

@@ -44,9 +44,31 @@ def unpack_root() -> str:
                         "path of letters, digits, '/', '.', '_' and '-'")
 
 
-def unpack(path: Path, parent: str) -> str:
-    """Extract an FMU into a new folder under ``parent`` (removed by whoever made ``parent``)."""
-    return extract(str(path), unzipdir=tempfile.mkdtemp(prefix=f"{path.stem}-", dir=parent))
+_UNPACKED: dict[str, str] = {}  # FMU file (path, size, mtime) -> where this process unpacked it
+_SCRATCH: list[str] = []  # this process's folder of unpacked FMUs
+
+
+def unpacked(path: Path) -> str:
+    """The folder this process unpacked ``path`` into, unpacking it the first time: every run and
+    instance of one FMU shares one copy, so its library is loaded once (a new copy per run would be
+    a new library in memory each time)."""
+    stat = path.stat()
+    key = f"{path.resolve()}:{stat.st_size}:{stat.st_mtime_ns}"
+    if key not in _UNPACKED:
+        if not _SCRATCH:
+            _SCRATCH.append(tempfile.mkdtemp(prefix="armcosim-", dir=unpack_root()))
+        folder = tempfile.mkdtemp(prefix=f"{path.stem}-", dir=_SCRATCH[0])
+        _UNPACKED[key] = extract(str(path), unzipdir=folder)
+    return _UNPACKED[key]
+
+
+@atexit.register
+def remove_unpacked() -> None:
+    """Remove what this process unpacked (at exit; ``cli.exit_now`` calls it before leaving)."""
+    for folder in _SCRATCH:
+        shutil.rmtree(folder, ignore_errors=True)
+    _SCRATCH.clear()
+    _UNPACKED.clear()
 
 
 class FmuCallError(RuntimeError):
@@ -111,15 +133,10 @@ def _free_instances_left_open() -> None:
 
 
 class FmuInstance:
-    """One instance of an FMU. ``unpacked`` is the folder the FMU was extracted to; without it the
-    instance extracts its own copy and removes it when closed."""
+    """One instance of an FMU, unpacked once per process (see :func:`unpacked`)."""
 
-    def __init__(self, path: str | Path, name: str, unpacked: str | None = None):
+    def __init__(self, path: str | Path, name: str):
         path = Path(path)
-        self._own_folder = None
-        if unpacked is None:
-            self._own_folder = tempfile.mkdtemp(prefix="armcosim-", dir=unpack_root())
-            unpacked = unpack(path, self._own_folder)
         self.name = name
         self.path = path
         self.md = read_model_description(str(path))
@@ -133,7 +150,7 @@ class FmuInstance:
         self._callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
         # no fmpy logger proxy: it keeps one global callback, so every instance's messages would land
         # with the last instance created (pythonfmu passes plain strings, no printf arguments)
-        self.fmu = FMU2Slave(guid=self.md.guid, unzipDirectory=unpacked,
+        self.fmu = FMU2Slave(guid=self.md.guid, unzipDirectory=unpacked(path),
                              modelIdentifier=self.md.coSimulation.modelIdentifier, instanceName=name)
         self.fmu.instantiate(callbacks=self._callbacks, loggingOn=True)
         self._comp = self.fmu.component
@@ -258,5 +275,3 @@ class FmuInstance:
             self.fmu.freeInstance()
         except Exception:
             pass
-        if self._own_folder:
-            shutil.rmtree(self._own_folder, ignore_errors=True)

@@ -32,9 +32,7 @@ from __future__ import annotations
 import json
 import math
 import platform
-import shutil
 import signal
-import tempfile
 import threading
 import time
 from dataclasses import dataclass, field
@@ -46,7 +44,7 @@ from .. import __version__
 from ..build import FMUS, build_all, fmu_path
 from ..errors import ArmcosimError
 from .controllers import controller_parameters
-from .fmu_instance import FmuCallError, FmuInstance, unpack, unpack_root
+from .fmu_instance import FmuCallError, FmuInstance
 from .local_instance import LocalInstance
 from .mcaplog import McapLogWriter
 from .parameters import override_problems, parameter_problems
@@ -331,18 +329,10 @@ def _run(scenario, out_dir, fmu_dir, progress, seed, parameters, log_name, flush
     completed, diagnosis, loop_seconds, interrupted = False, None, math.nan, False
     disk_error: OSError | None = None
     t_wall = time.perf_counter()
-    # each model unpacked once per run, where pythonfmu can load it, and removed after the run
-    scratch = tempfile.mkdtemp(prefix="armcosim-run-", dir=unpack_root()) if backend == "fmu" else None
-    unpacked: dict[str, str] = {}
     try:
         for name in scenario.order:
             entry = scenario.fmus[name]
-            if backend == "fmu":
-                if entry.model not in unpacked:
-                    unpacked[entry.model] = unpack(models[entry.model], scratch)
-                inst = FmuInstance(models[entry.model], name, unpacked[entry.model])
-            else:
-                inst = LocalInstance(entry.model, name)
+            inst = FmuInstance(models[entry.model], name) if backend == "fmu" else LocalInstance(entry.model, name)
             participants[name] = Participant(name, inst, entry.model == "ArmController")
             inst.set_start(starts[name])
         wiring = Wiring(scenario, participants, np.random.default_rng(seed), writer, flush_steps)
@@ -378,8 +368,6 @@ def _run(scenario, out_dir, fmu_dir, progress, seed, parameters, log_name, flush
             disk_error = disk_error or exc
         for p in participants.values():
             p.inst.close()
-        if scratch:
-            shutil.rmtree(scratch, ignore_errors=True)
     if disk_error is not None:
         raise OSError(disk_error.errno, f"{disk_error.strerror or disk_error}: the run stopped at "
                       f"t = {done * scenario.step:.3f} s; the log keeps the {done} steps before it", str(log_path))

@@ -104,6 +104,7 @@ def resolve(name_or_path: str) -> Path:
 
 NAME_PATTERN = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.-]{0,99}")
 STEP_RANGE = (1e-5, 1.0)  # s: the communication step; below it a run of any length is hopeless
+MAX_STEPS = 10_000_000  # steps per run: the master tabulates the injected signals for the whole run
 TOP_KEYS = ("name", "description", "duration", "step", "seed", "algorithm", "order", "fmus", "connections",
             "inputs", "events", "phases", "checks", "report")
 DESIGN_KEYS = ("file", "plant", "ratios", "desired", "lqg", "feedforward", "regulator", "nf", "gamma2", "seed")
@@ -187,10 +188,13 @@ def parse(raw: dict, text: str, path: Path, check_parameters: bool = True) -> Sc
     duration = schema.number(p, raw, "duration", "", gt=0.0)
     step = schema.number(p, raw, "step", "", 1e-3, ge=STEP_RANGE[0], le=STEP_RANGE[1])
     if math.isfinite(duration) and math.isfinite(step):
-        n = round(duration / step)
-        if step > duration:
+        n = duration / step
+        if n > MAX_STEPS:
+            p.add("duration", f"= {duration:g} s is {n:.3g} steps of {step:g} s; a run holds at most "
+                              f"{MAX_STEPS:,} steps (split it into several runs)")
+        elif step > duration:
             p.add("step", f"= {step:g} s exceeds the duration ({duration:g} s)")
-        elif abs(n * step - duration) > 1e-9 * max(duration, 1.0):
+        elif abs(round(n) * step - duration) > 1e-9 * max(duration, 1.0):
             p.add("step", f"= {step:g} s does not divide the duration {duration:g} s "
                           f"({duration / step:.6g} steps); choose a duration that is a whole number of steps")
     seed = schema.integer(p, raw, "seed", "", 0, ge=0, le=2**63 - 1)
