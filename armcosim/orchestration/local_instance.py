@@ -7,27 +7,19 @@ to measure what FMI costs. Same interface as :class:`FmuInstance`.
 
 from __future__ import annotations
 
-import importlib
-
 import numpy as np
 from pythonfmu import Boolean, Integer, Real, String
 from pythonfmu.enums import Fmi2Causality, Fmi2Status
 
 from ..errors import ArmcosimError
 from .fmu_instance import FmuCallError, Port, RawCalls
-
-SLAVES = {
-    "ArmController": ("armcosim.controller_fmu.fmu", "ArmController"),
-    "ArmPlant": ("armcosim.plant_fmu.fmu", "ArmPlant"),
-    "ArmPlant2Dof": ("armcosim.plant_fmu.fmu2dof", "ArmPlant2Dof"),
-}
+from .parameters import new_slave
 
 
 class LocalInstance:
     def __init__(self, model: str, name: str):
-        module, cls = SLAVES[model]
         self.name = name
-        self.slave = getattr(importlib.import_module(module), cls)(instance_name=name)
+        self.slave = new_slave(model, name)
         self.variables = {v.name: v for v in self.slave.vars.values()}
         self.alive = True
 
