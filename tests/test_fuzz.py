@@ -197,6 +197,19 @@ def test_a_damaged_chunk_is_left_out_and_named(small_log, tmp_path):
         assert log.topics["plant"]["theta"].size == good.topics["plant"]["theta"].size - 1000
 
 
+def test_a_schema_that_no_longer_fits_its_messages_is_a_failed_check_not_a_crash(small_log, tmp_path):
+    """Found by the long profile: a flipped bit merged two field names of a schema, the channel's
+    messages no longer fitted it and the error expression met arrays of different lengths."""
+    bad = bytearray(small_log)
+    newline = small_log.index(b"\nfloat64 ")
+    bad[newline] ^= 0x02  # '\n' -> '\x08': two fields become one
+    log = read_log_bytes(bytes(bad), tmp_path / "schema.mcap")
+    assert any("its schema says" in p for p in log.problems), log.problems
+    results = run_checks(log)
+    assert not next(r for r in results if r.name == "log integrity").passed
+    assert not all(r.passed for r in results)
+
+
 def read_log_bytes(data: bytes, path: Path):
     path.write_bytes(data)
     return read_log(path)

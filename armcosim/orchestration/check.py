@@ -64,7 +64,7 @@ def run_checks(log: RunLog, max_error: list[float] | float | None = None, max_to
                                f"{samples} messages" if samples else "the log holds no messages"))
     try:
         stats = phase_stats(log, settle=settle)
-    except (KeyError, ArmcosimError) as exc:
+    except (KeyError, ArmcosimError, ValueError, IndexError) as exc:  # a damaged log's signals may not line up
         stats = []
         results.append(CheckResult("admittance error", False, math.nan, math.nan, _reason(exc)))
     if limits is not None and stats:

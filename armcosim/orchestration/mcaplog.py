@@ -420,9 +420,8 @@ def _decode_chunk(chunk, chan_fields, data, times) -> str | None:
         chan_id = int.from_bytes(raw[pos + 9:pos + 11], "little")
         fields = chan_fields.get(chan_id, ("", ()))[1]
         stride = 9 + length
-        if length != 26 + 8 * len(fields):  # not one of ours: skip it
-            pos += stride
-            continue
+        if length != 26 + 8 * len(fields):  # not what its channel's schema says: nothing here is trusted
+            return f"a message of channel {chan_id} has {length} bytes, its schema says {26 + 8 * len(fields)}"
         rows = (n - pos) // stride
         block = buf[pos:pos + rows * stride].reshape(rows, stride)
         same = (block[:, 0] == op) & np.all(block[:, 1:11] == block[0, 1:11], axis=1)

@@ -36,7 +36,10 @@ def expression(log: RunLog, expr: str) -> np.ndarray:
     parts = re.split(r"\s*([+-])\s*", expr.strip())
     value = log.signal(parts[0]).copy()
     for op, ref in zip(parts[1::2], parts[2::2], strict=True):
-        value = value - log.signal(ref) if op == "-" else value + log.signal(ref)
+        other = log.signal(ref)
+        if other.shape != value.shape:
+            raise ArmcosimError(f"{expr!r}: {parts[0]} has {value.size} samples and {ref} {other.size}")
+        value = value - other if op == "-" else value + other
     return value
 
 
