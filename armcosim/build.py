@@ -20,6 +20,7 @@ from pathlib import Path
 
 from . import __version__
 from .errors import ArmcosimError
+from .files import replacing
 
 PKG = Path(__file__).resolve().parent
 RUNTIME = [
@@ -100,9 +101,12 @@ def build_one(spec: FmuSpec, dest: Path) -> Path:
         script.write_text(_rewrite_imports((PKG / spec.script).read_text(encoding="utf-8"), package), encoding="utf-8")
         info = tmp / "build_info.json"
         info.write_text(json.dumps({"source_hash": digest, "armcosim": __version__, "package": package}))
-        out = FmuBuilder.build_FMU(script, dest=fmu_path(dest, spec), project_files=[pkg_dir, info],
-                                   needsExecutionTool="true")
-    return Path(out)
+        built = FmuBuilder.build_FMU(script, dest=tmp / "out", project_files=[pkg_dir, info],
+                                     needsExecutionTool="true")
+        final = fmu_path(dest, spec)
+        with replacing(final) as part:  # never a half-written FMU where a stale-check would trust it
+            shutil.copyfile(built, part)
+    return final
 
 
 def validate(path: Path) -> list[str]:

@@ -13,19 +13,42 @@ import pytest
 from armcosim.orchestration.mcaplog import read_log
 
 
-@pytest.fixture
-def small_disk(tmp_path):
-    """A 3 MB tmpfs: fig10's log (12 MB) fills it after about 11 s of simulated time."""
-    where = tmp_path / "disk"
+def _tmpfs(where, size: str):
     where.mkdir()
     if os.geteuid() != 0:
         pytest.skip("mounting a small tmpfs needs root (CI runs as root)")
-    res = subprocess.run(["mount", "-t", "tmpfs", "-o", "size=3m", "tmpfs", str(where)], capture_output=True,
+    res = subprocess.run(["mount", "-t", "tmpfs", "-o", f"size={size}", "tmpfs", str(where)], capture_output=True,
                          text=True)
     if res.returncode:
         pytest.skip(f"cannot mount a tmpfs here: {res.stderr.strip()}")
-    yield where
-    subprocess.run(["umount", "-l", str(where)], check=False)
+    return where
+
+
+@pytest.fixture
+def small_disk(tmp_path):
+    """A 3 MB tmpfs: fig10's log (12 MB) fills it after about 11 s of simulated time."""
+    yield _tmpfs(tmp_path / "disk", "3m")
+    subprocess.run(["umount", "-l", str(tmp_path / "disk")], check=False)
+
+
+@pytest.fixture
+def tiny_disk(tmp_path):
+    """A 1 MB tmpfs: one FMU (≈ 0.75 MB) fits, the second does not."""
+    yield _tmpfs(tmp_path / "tiny", "1m")
+    subprocess.run(["umount", "-l", str(tmp_path / "tiny")], check=False)
+
+
+def test_build_and_ssp_on_a_full_disk_leave_whole_files_or_none(tiny_disk, fmu_dir):
+    from zipfile import ZipFile
+
+    res = armcosim("build", "--dest", str(tiny_disk / "fmus"))
+    assert res.returncode == 2 and errors(res)[-1].endswith("No space left on device"), res.stderr
+    built = list((tiny_disk / "fmus").iterdir())
+    assert [p.name for p in built] == ["ArmController.fmu"]  # the one that fitted, whole
+    assert ZipFile(built[0]).testzip() is None
+    res = armcosim("ssp", "fig10", "-o", str(tiny_disk / "f.ssp"), "--fmus", str(fmu_dir))  # ≈ 0.25 MB left
+    assert res.returncode == 2 and errors(res) == [f"armcosim: error: {tiny_disk / 'f.ssp'}: No space left on device"]
+    assert [p.name for p in tiny_disk.rglob("*") if p.is_file()] == ["ArmController.fmu"]
 
 
 def armcosim(*args, cwd=None):

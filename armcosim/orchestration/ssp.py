@@ -18,6 +18,7 @@ from fmpy import read_model_description
 
 from ..build import FMUS, build_all, fmu_path
 from ..errors import ArmcosimError
+from ..files import replacing
 from .master import start_values
 from .scenario import Scenario
 from .wiring import split_ref
@@ -157,7 +158,7 @@ def write_ssp(scenario: Scenario, path: str | Path, fmu_dir: str | Path = "fmus"
     starts, left_out = _starts_and_gaps(scenario, parameters)
     ssd = _ssd(scenario, starts, models)
     path.parent.mkdir(parents=True, exist_ok=True)
-    with zipfile.ZipFile(path, "w", zipfile.ZIP_DEFLATED) as z:
+    with replacing(path) as part, zipfile.ZipFile(part, "w", zipfile.ZIP_DEFLATED) as z:
         z.writestr("SystemStructure.ssd", ssd)
         for model in sorted({scenario.fmus[n].model for n in scenario.order}):
             z.write(models[model], f"resources/{model}.fmu")
