@@ -158,7 +158,7 @@ def _check(args) -> int:
     try:
         log = read_log(args.log)
     except ArmcosimError as exc:  # not a log at all: a failed check, so CI sees it in JUnit too
-        results = unreadable(Path(args.log), str(exc))
+        results = unreadable(str(exc))
     else:
         results = run_checks(log, max_error=args.max_error, max_torque=args.max_torque,
                              theta_bound=args.theta_bound, settle=args.settle,

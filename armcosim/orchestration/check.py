@@ -16,6 +16,10 @@ from ..files import write_bytes
 from .mcaplog import RunLog
 from .metrics import phase_stats, scenario_tables
 
+# what an evaluator raises on a log it cannot judge (a missing signal, too few samples, signals of
+# a damaged log that do not line up): the check then fails and says why, it never crashes
+EVALUATION_ERRORS = (ArmcosimError, KeyError, ValueError, IndexError)
+
 
 @dataclass
 class CheckResult:
@@ -64,7 +68,7 @@ def run_checks(log: RunLog, max_error: list[float] | float | None = None, max_to
                                f"{samples} messages" if samples else "the log holds no messages"))
     try:
         stats = phase_stats(log, settle=settle)
-    except (KeyError, ArmcosimError, ValueError, IndexError) as exc:  # a damaged log's signals may not line up
+    except EVALUATION_ERRORS as exc:
         stats = []
         results.append(CheckResult("admittance error", False, math.nan, math.nan, _reason(exc)))
     if limits is not None and stats:
@@ -89,7 +93,7 @@ def run_checks(log: RunLog, max_error: list[float] | float | None = None, max_to
             results.append(CheckResult("identified admittance", gap <= float(gap_limit), gap, float(gap_limit),
                                        f"max |identified / Z̄2| = {gap:.3f} dB over {data['frequency_hz'][0]:g}–"
                                        f"{data['frequency_hz'][-1]:g} Hz (limit {float(gap_limit):g} dB)"))
-        except (ArmcosimError, KeyError, ValueError, IndexError) as exc:  # too few samples, a missing signal
+        except EVALUATION_ERRORS as exc:
             results.append(CheckResult("identified admittance", False, math.nan, float(gap_limit), _reason(exc)))
     tol = passivity_tolerance if passivity_tolerance is not None else cfg.get("passivity_tolerance")
     if tol is not None:
@@ -97,7 +101,7 @@ def run_checks(log: RunLog, max_error: list[float] | float | None = None, max_to
 
         try:
             results.append(passivity_check(log, float(tol), cfg))
-        except (ArmcosimError, KeyError, ValueError, IndexError) as exc:
+        except EVALUATION_ERRORS as exc:
             results.append(CheckResult("passivity observer", False, math.nan, -float(tol), _reason(exc)))
     return results
 
@@ -126,7 +130,7 @@ def integrity_check(log: RunLog) -> CheckResult:
                        "CRCs, footer and summary consistent" if ok else "; ".join(log.problems))
 
 
-def unreadable(path: Path, reason: str) -> list[CheckResult]:
+def unreadable(reason: str) -> list[CheckResult]:
     """The result of checking a file that is not a readable log at all."""
     return [CheckResult("log integrity", False, math.nan, 0.0, reason)]
 
