@@ -197,11 +197,15 @@ def _report(args) -> int:
 
 
 def _campaign(args) -> int:
-    from .orchestration.campaign import parse_sweep, run_campaign
+    from .orchestration.campaign import CampaignInterrupted, parse_sweep, run_campaign
 
-    result = run_campaign(args.scenario, Path(args.output), sweep=parse_sweep(args.sweep),
-                          monte_carlo=args.monte_carlo, engine=args.engine, workers=args.workers,
-                          fmu_dir=args.fmus, scheduler=args.scheduler, progress=print, backend=args.backend)
+    try:
+        result = run_campaign(args.scenario, Path(args.output), sweep=parse_sweep(args.sweep),
+                              monte_carlo=args.monte_carlo, engine=args.engine, workers=args.workers,
+                              fmu_dir=args.fmus, scheduler=args.scheduler, progress=print, backend=args.backend)
+    except CampaignInterrupted as exc:
+        print(f"armcosim: {exc}", file=sys.stderr)
+        return 130
     print(f"wrote {result}")
     return 0
 

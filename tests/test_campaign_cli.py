@@ -172,3 +172,23 @@ def test_a_closed_pipe_is_not_an_error():
     proc.stdout.close()
     assert proc.wait(timeout=60) == 0
     assert b"error" not in proc.stderr.read()
+
+
+def test_sigint_stops_a_campaign_records_the_runs_in_flight_and_exits_130(tmp_path, fmu_dir):
+    import signal
+
+    proc = subprocess.Popen([sys.executable, "-m", "armcosim", "campaign", str(_mini(tmp_path)), "--monte-carlo", "20",
+                             "-o", str(tmp_path / "c"), "--fmus", str(fmu_dir), "--workers", "2"],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    for line in proc.stdout:  # the first run is done: the campaign is under way
+        if "runs done" in line:
+            break
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=120)
+    rows = list(csv.DictReader(open(tmp_path / "c" / "results.csv")))
+    journal = (tmp_path / "c" / "results.jsonl").read_text().splitlines()
+    assert proc.returncode == 130, err
+    assert err.strip().splitlines()[-1] == (f"armcosim: campaign interrupted: {len(rows)} of 20 runs recorded in "
+                                            f"{tmp_path / 'c' / 'results.csv'}")
+    assert 1 <= len(rows) < 20 and len(journal) == len(rows)
+    assert all(r["completed"] == "True" for r in rows)  # runs in flight were finished, not cut

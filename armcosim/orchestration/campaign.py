@@ -25,6 +25,10 @@ from .parameters import override_problems
 _CONTEXT = multiprocessing.get_context("spawn")
 
 
+class CampaignInterrupted(RuntimeError):
+    """SIGINT or SIGTERM stopped a campaign; the runs done (and those in flight) are in its tables."""
+
+
 def parse_sweep(items: list[str] | None) -> dict[str, list]:
     from .parameters import parse_value, split_assignment
 
@@ -105,16 +109,29 @@ def run_campaign(scenario_path: str, out_dir: Path, sweep: dict[str, list] | Non
             journal.flush()
             progress(f"{label}: {len(rows)}/{len(tasks)} runs done")
 
+        interrupted = False
         try:
             if engine == "local":
                 with ProcessPoolExecutor(max_workers=max(1, workers), mp_context=_CONTEXT) as pool:
                     futures = {pool.submit(run_one, path, t, str(out_dir), fmus, backend): t for t in tasks}
-                    for f in as_completed(futures):
-                        collect(futures[f], f, "campaign")
+                    pending = set(futures)
+                    try:
+                        for f in as_completed(futures):
+                            pending.discard(f)
+                            collect(futures[f], f, "campaign")
+                    except KeyboardInterrupt:  # SIGINT/SIGTERM: no new runs; those in flight end and are recorded
+                        interrupted = True
+                        for f in pending:
+                            f.cancel()
+                        for f in [f for f in pending if not f.cancelled()]:
+                            collect(futures[f], f, "campaign (interrupted)")
             else:
                 _run_on_dask(tasks, path, out_dir, fmus, backend, workers, scheduler, collect)
         finally:
             _write_tables(rows, out_dir)
+    if interrupted:
+        raise CampaignInterrupted(f"campaign interrupted: {len(rows)} of {len(tasks)} runs recorded in "
+                                  f"{out_dir / 'results.csv'}")
     return out_dir / "results.csv"
 
 
