@@ -199,13 +199,24 @@ def _report(args) -> int:
 def _campaign(args) -> int:
     from .orchestration.campaign import CampaignInterrupted, parse_sweep, run_campaign
 
+    engine = args.engine or ("dask" if args.scheduler else "local")
+    if args.scheduler and engine != "dask":
+        raise ArmcosimError("--scheduler needs --engine dask (or no --engine: a scheduler implies Dask)")
+    if args.scheduler and args.workers is not None:
+        raise ArmcosimError("--workers does not apply with --scheduler: the cluster's workers run the campaign")
     try:
         result = run_campaign(args.scenario, Path(args.output), sweep=parse_sweep(args.sweep),
-                              monte_carlo=args.monte_carlo, engine=args.engine, workers=args.workers,
+                              monte_carlo=args.monte_carlo, engine=engine, workers=args.workers or 2,
                               fmu_dir=args.fmus, scheduler=args.scheduler, progress=print, backend=args.backend)
     except CampaignInterrupted as exc:
         print(f"armcosim: {exc}", file=sys.stderr)
         return 130
+    rows = json.loads((result.parent / "results.json").read_text(encoding="utf-8"))
+    bad = [r for r in rows if not (r.get("completed") and r.get("checks_passed"))]
+    print(f"{len(rows)} runs: {len(rows) - len(bad)} completed and passed their checks, {len(bad)} did not")
+    if bad and not args.allow_failures:
+        print(f"wrote {result}")
+        return 1
     print(f"wrote {result}")
     return 0
 
@@ -289,9 +300,11 @@ def parser() -> argparse.ArgumentParser:
     cp.add_argument("scenario")
     cp.add_argument("--sweep", action="append", metavar="FMU.PARAM=V1,V2,...", help="a swept parameter")
     cp.add_argument("--monte-carlo", type=int, default=1, metavar="N", help="seeds per point")
-    cp.add_argument("--engine", choices=["local", "dask"], default="local")
-    cp.add_argument("--workers", type=int, default=2)
-    cp.add_argument("--scheduler", help="address of a running Dask scheduler (engine dask)")
+    cp.add_argument("--engine", choices=["local", "dask"], help="local process pool (default) or Dask")
+    cp.add_argument("--workers", type=int, help="local workers or LocalCluster workers (default 2)")
+    cp.add_argument("--scheduler", help="address of a running Dask scheduler (implies --engine dask)")
+    cp.add_argument("--allow-failures", action="store_true",
+                    help="exit 0 even when runs failed or their checks failed")
     cp.add_argument("-o", "--output", default="campaign")
     cp.add_argument("--fmus", default="fmus")
     cp.add_argument("--backend", choices=["fmu", "local"], default="fmu", help="as for 'run'")

@@ -192,3 +192,33 @@ def test_sigint_stops_a_campaign_records_the_runs_in_flight_and_exits_130(tmp_pa
                                             f"{tmp_path / 'c' / 'results.csv'}")
     assert 1 <= len(rows) < 20 and len(journal) == len(rows)
     assert all(r["completed"] == "True" for r in rows)  # runs in flight were finished, not cut
+
+
+def test_a_campaign_exits_1_when_a_run_fails_its_checks_unless_failures_are_allowed(tmp_path, fmu_dir, capsys):
+    strict = _mini(tmp_path, extra="[checks]\nmax_error = 1e-9")  # no run can meet it
+    argv = ["campaign", str(strict), "--monte-carlo", "2", "-o", str(tmp_path / "c"), "--fmus", str(fmu_dir),
+            "--workers", "1"]
+    assert main(argv) == 1
+    assert "2 runs: 0 completed and passed their checks, 2 did not" in capsys.readouterr().out
+    rows = list(csv.DictReader(open(tmp_path / "c" / "results.csv")))
+    assert [r["checks_passed"] for r in rows] == ["False", "False"] and all(r["completed"] == "True" for r in rows)
+    assert all(r["checks_failed"] == "error: run" for r in rows)  # the same verdict as `armcosim check`
+    assert main(["check", str(tmp_path / "c" / rows[0]["log"])]) == 1
+    assert main([*argv, "--allow-failures"]) == 0
+    assert main(["campaign", str(_mini(tmp_path)), "-o", str(tmp_path / "ok"), "--fmus", str(fmu_dir),
+                 "--workers", "1"]) == 0
+
+
+def test_scheduler_options_that_conflict_or_a_scheduler_that_does_not_answer_are_one_line(tmp_path, capsys):
+    kept = tmp_path / "c" / "results.csv"
+    kept.parent.mkdir()
+    kept.write_text("from an earlier campaign\n")
+    base = ["campaign", str(_mini(tmp_path)), "-o", str(kept.parent), "--fmus", str(tmp_path / "fmus")]
+    assert main([*base, "--scheduler", "tcp://127.0.0.1:9", "--engine", "local"]) == 2
+    assert main([*base, "--scheduler", "tcp://127.0.0.1:9", "--workers", "3"]) == 2
+    assert main([*base, "--scheduler", "tcp://127.0.0.1:9"]) == 2  # nothing listens on port 9
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err[0] == "armcosim: error: --scheduler needs --engine dask (or no --engine: a scheduler implies Dask)"
+    assert err[1].startswith("armcosim: error: --workers does not apply with --scheduler")
+    assert err[2].startswith("armcosim: error: --scheduler tcp://127.0.0.1:9: no Dask scheduler answered within 10 s")
+    assert len(err) == 3 and kept.read_text() == "from an earlier campaign\n"  # the old tables untouched

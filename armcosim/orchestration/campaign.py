@@ -59,6 +59,7 @@ def points(sweep: dict[str, list], monte_carlo: int, base_seed: int) -> list[dic
 def run_one(scenario_path: str, task: dict, out_dir: str, fmu_dir: str, backend: str = "fmu") -> dict:
     """One campaign run (executed in a worker process)."""
     from . import master, scenario
+    from .check import run_checks
     from .mcaplog import read_log
     from .metrics import phase_stats
 
@@ -69,11 +70,16 @@ def run_one(scenario_path: str, task: dict, out_dir: str, fmu_dir: str, backend:
         res = master.run(sc, out_dir, fmu_dir, seed=task["seed"], parameters=task["parameters"], log_name=name,
                          backend=backend)
     except ArmcosimError as exc:
-        return {**row, "completed": False, "diagnosis": str(exc), "log": ""}
+        return {**row, "completed": False, "diagnosis": str(exc), "log": "", "checks_passed": False,
+                "checks_failed": "run refused"}
     row.update({"completed": res.completed, "diagnosis": res.diagnosis or "", "log": name,
                 "wall_seconds": round(res.wall_seconds, 3)})
+    log = read_log(res.log_path)
+    checks = run_checks(log)  # the scenario's [checks], as `armcosim check` judges the log
+    row["checks_passed"] = all(c.passed for c in checks)
+    row["checks_failed"] = "; ".join(c.name for c in checks if not c.passed)
     if res.steps:  # a run refused at its start (a bad parameter) has no samples to judge
-        for st in phase_stats(read_log(res.log_path)):
+        for st in phase_stats(log):
             row[f"max_error[{st.name}]"] = st.max_error
             row[f"rms_error[{st.name}]"] = st.rms_error
     return row
@@ -95,6 +101,8 @@ def run_campaign(scenario_path: str, out_dir: Path, sweep: dict[str, list] | Non
     out_dir.mkdir(parents=True, exist_ok=True)
     build_all(fmu_dir, only_stale=True, progress=progress)
     path, fmus = str(sc.path), str(Path(fmu_dir).resolve())
+    # the scheduler first: one that cannot be reached must not cost the tables of an earlier campaign
+    dask = _dask_client(workers, scheduler) if engine == "dask" else None
     rows: list[dict] = []
     # every finished run is appended at once, so an interrupted campaign keeps what it has done
     with open(out_dir / "results.jsonl", "w", encoding="utf-8") as journal:
@@ -126,7 +134,7 @@ def run_campaign(scenario_path: str, out_dir: Path, sweep: dict[str, list] | Non
                         for f in [f for f in pending if not f.cancelled()]:
                             collect(futures[f], f, "campaign (interrupted)")
             else:
-                _run_on_dask(tasks, path, out_dir, fmus, backend, workers, scheduler, collect)
+                _run_on_dask(dask, tasks, path, out_dir, fmus, backend, collect)
         finally:
             _write_tables(rows, out_dir)
     if interrupted:
@@ -135,17 +143,27 @@ def run_campaign(scenario_path: str, out_dir: Path, sweep: dict[str, list] | Non
     return out_dir / "results.csv"
 
 
-def _run_on_dask(tasks, path, out_dir: Path, fmus, backend, workers, scheduler, collect) -> None:
+SCHEDULER_TIMEOUT = 10  # s: how long a campaign waits for the scheduler at --scheduler to answer
+
+
+def _dask_client(workers: int, scheduler: str | None):
+    """(client, cluster): a client of the scheduler at ``scheduler``, or of a new LocalCluster."""
     from dask.distributed import Client, LocalCluster
+
+    if scheduler:
+        try:
+            return Client(scheduler, timeout=f"{SCHEDULER_TIMEOUT}s"), None
+        except (OSError, ValueError) as exc:  # TimeoutError is an OSError; a malformed address a ValueError
+            raise ArmcosimError(f"--scheduler {scheduler}: no Dask scheduler answered within {SCHEDULER_TIMEOUT} s "
+                                f"({type(exc).__name__}: {' '.join(str(exc).split())[:160]})") from None
+    cluster = LocalCluster(n_workers=max(1, workers), threads_per_worker=1, processes=True, dashboard_address=None)
+    return Client(cluster), cluster
+
+
+def _run_on_dask(dask, tasks, path, out_dir: Path, fmus, backend, collect) -> None:
     from dask.distributed import as_completed as dask_completed
 
-    cluster = None
-    if scheduler:
-        client = Client(scheduler)
-    else:
-        cluster = LocalCluster(n_workers=max(1, workers), threads_per_worker=1, processes=True,
-                               dashboard_address=None)
-        client = Client(cluster)
+    client, cluster = dask
     try:
         futures = {client.submit(run_one, path, t, str(out_dir.resolve()), fmus, backend, pure=False): t
                    for t in tasks}
