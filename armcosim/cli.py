@@ -214,11 +214,8 @@ def _campaign(args) -> int:
     rows = json.loads((result.parent / "results.json").read_text(encoding="utf-8"))
     bad = [r for r in rows if not (r.get("completed") and r.get("checks_passed"))]
     print(f"{len(rows)} runs: {len(rows) - len(bad)} completed and passed their checks, {len(bad)} did not")
-    if bad and not args.allow_failures:
-        print(f"wrote {result}")
-        return 1
     print(f"wrote {result}")
-    return 0
+    return 1 if bad and not args.allow_failures else 0
 
 
 def _scenarios(args) -> int:

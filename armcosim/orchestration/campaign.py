@@ -63,7 +63,7 @@ def run_one(scenario_path: str, task: dict, out_dir: str, fmu_dir: str, backend:
     from .mcaplog import read_log
     from .metrics import phase_stats
 
-    sc = scenario.load(scenario_path)
+    sc = scenario.load(scenario_path, check_parameters=False)  # master.run checks the start values
     name = f"{sc.name}_{task['index']:04d}.mcap"
     row = {"index": task["index"], "point": task["point"], "seed": task["seed"], **task["parameters"]}
     try:

@@ -16,7 +16,6 @@ import os
 import re
 import shutil
 import tempfile
-import weakref
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -120,18 +119,6 @@ def _raw_functions(library_path: str) -> tuple[Callable, Callable, Callable]:
     return set_real, get_real, do_step
 
 
-_ALIVE: weakref.WeakSet = weakref.WeakSet()
-
-
-@atexit.register
-def _free_instances_left_open() -> None:
-    """Free every instance still open while Python still runs: a pythonfmu instance freed later,
-    by the library's destructors after the interpreter has finalised, corrupts the heap (glibc's
-    "corrupted double-linked list", exit 134, after the run had printed its result)."""
-    for inst in list(_ALIVE):
-        inst.close()
-
-
 class FmuInstance:
     """One instance of an FMU, unpacked once per process (see :func:`unpacked`)."""
 
@@ -156,7 +143,6 @@ class FmuInstance:
         self._comp = self.fmu.component
         self._set, self._get, self._do_step = _raw_functions(self.fmu.dll._name)
         self.alive = True
-        _ALIVE.add(self)
 
     def _on_log(self, env, instance, status, category, message) -> None:
         # the FMUs send printf format strings with '%' doubled (see fmi_base.GuardedSlave.log)

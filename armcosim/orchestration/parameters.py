@@ -11,9 +11,11 @@ from __future__ import annotations
 
 import difflib
 import importlib
+import json
 import math
 from functools import cache
 
+from ..errors import ArmcosimError
 from .schema import describe
 
 SLAVES = {
@@ -107,8 +109,6 @@ def dry_initialise(model: str, values: dict) -> list[str]:
 def parse_value(text: str):
     """A command-line value: JSON (3, 1.5, true, "x") where it parses, else the text as a string
     (so ``law=nac`` works); the FMU's variable type then decides whether it is acceptable."""
-    import json
-
     try:
         return json.loads(text)
     except (json.JSONDecodeError, RecursionError):
@@ -117,8 +117,6 @@ def parse_value(text: str):
 
 def split_assignment(option: str, item: str, form: str) -> tuple[str, str]:
     """'fmu.name=value' -> ('fmu.name', 'value'), or one line naming the option and the form."""
-    from ..errors import ArmcosimError
-
     key, eq, value = item.partition("=")
     fmu, dot, name = key.partition(".")
     if not (eq and dot and fmu.strip() and name.strip() and "." not in name):
