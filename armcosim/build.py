@@ -1,17 +1,24 @@
-"""Build the FMUs into ``fmus/`` with pythonfmu, bundling the numpy-only runtime under unique names.
+"""Build the pythonfmu FMUs into ``fmus/``: each slave of ``armcosim/fmus/<Model>/`` with exactly
+the part of ``armcosim/runtime/`` that it imports.
 
-pythonfmu FMUs share one Python interpreter per process, so two FMUs that bundle a package of the
-same name would silently share (or clash over) one copy. Each FMU therefore gets the runtime
-sources copied into a package named after its role and a hash of those sources
-(``acs_controller_1a2b3c4d``), and its slave script's ``armcosim.`` imports are rewritten to it.
-The same hash, stored in ``resources/build_info.json``, tells whether an FMU is stale.
+pythonfmu FMUs share one Python interpreter per process, so two FMUs that bundled a package of the
+same name would silently share (or clash over) one copy. Each FMU therefore carries its runtime
+modules as a package named after its role and a hash of its sources (``acs_controller_1a2b3c4d``).
+Which modules go in is read from the code: the slave's ``armcosim.runtime`` imports and, from
+there, the runtime's own relative imports. The modules are copied unchanged; only the slave's
+import statements are pointed at the package, located by the parser, never by a text search.
+
+A short prologue in the slave script takes the FMU's resources folder off the host's ``sys.path``
+again (pythonfmu's binary puts it first to import the script) and loads the runtime package by its
+location: the host's packages, its own pythonfmu among them, are never shadowed. The same hash,
+stored in ``resources/build_info.json``, tells whether an FMU is stale.
 """
 
 from __future__ import annotations
 
+import ast
 import hashlib
 import json
-import re
 import shutil
 import tempfile
 import zipfile
@@ -23,43 +30,149 @@ from .errors import ArmcosimError
 from .files import replacing
 
 PKG = Path(__file__).resolve().parent
-RUNTIME = [
-    "__init__.py",
-    "numerics.py",
-    "fmi_base.py",
-    "controller_fmu/__init__.py",
-    "controller_fmu/laws/__init__.py",
-    "controller_fmu/laws/complementary.py",
-    "controller_fmu/laws/eso.py",
-    "controller_fmu/laws/factory.py",
-    "controller_fmu/laws/outputs.py",
-    "controller_fmu/laws/params.py",
-    "controller_fmu/laws/transfer.py",
-    "plant_fmu/__init__.py",
-    "plant_fmu/arm.py",
-    "plant_fmu/sensors.py",
-]
+RUNTIME = PKG / "runtime"
+RUNTIME_MODULE = "armcosim.runtime"
 
 
 @dataclass(frozen=True)
 class FmuSpec:
+    """One FMU: its role (the bundled package's prefix) and model name (its folder in ``fmus/``)."""
+
     role: str
     model: str
-    script: str
+
+    @property
+    def script(self) -> Path:
+        return PKG / "fmus" / self.model / "slave.py"
 
 
 FMUS = (
-    FmuSpec("controller", "ArmController", "controller_fmu/fmu.py"),
-    FmuSpec("plant", "ArmPlant", "plant_fmu/fmu.py"),
-    FmuSpec("plant2dof", "ArmPlant2Dof", "plant_fmu/fmu2dof.py"),
+    FmuSpec("controller", "ArmController"),
+    FmuSpec("plant", "ArmPlant"),
+    FmuSpec("plant2dof", "ArmPlant2Dof"),
 )
+
+PROLOGUE = '''
+# -- added by 'armcosim build': load the bundled runtime without touching the host's packages --
+def _armcosim_bootstrap(package):
+    """pythonfmu's binary has just put this FMU's resources folder first on sys.path to import this
+    script: take it off again and load the runtime package (and, only if the host has none, the
+    bundled pythonfmu) by location, so the host's own packages keep their priority."""
+    import importlib.util
+    import os
+    import sys
+
+    found = [p for p in sys.path if isinstance(p, str) and os.path.isdir(os.path.join(p, package))]
+    # an unpacked FMU's resources folder (pythonfmu's builder, which also imports this script, keeps its own)
+    sys.path[:] = [p for p in sys.path if not (p in found and os.path.isfile(os.path.join(p, "slavemodule.txt")))]
+
+    def load(name, folder):
+        spec = importlib.util.spec_from_file_location(name, os.path.join(folder, name, "__init__.py"),
+                                                      submodule_search_locations=[os.path.join(folder, name)])
+        module = importlib.util.module_from_spec(spec)
+        sys.modules[name] = module
+        spec.loader.exec_module(module)
+
+    if package not in sys.modules:
+        if not found:
+            raise ImportError(package + ": not found in this FMU's resources folder")
+        load(package, found[0])
+    if "pythonfmu" not in sys.modules and found:
+        try:
+            host_has_one = importlib.util.find_spec("pythonfmu") is not None
+        except ImportError:
+            host_has_one = False
+        if not host_has_one:
+            load("pythonfmu", found[0])
+
+
+_armcosim_bootstrap({package!r})
+del _armcosim_bootstrap
+# -- end of the prologue --
+'''
+
+
+def _module_file(module: str) -> Path:
+    """The file of a runtime module given as a dotted path below ``armcosim.runtime``."""
+    parts = module.split(".") if module else []
+    base = RUNTIME.joinpath(*parts)
+    if (base / "__init__.py").is_file():
+        return base / "__init__.py"
+    if base.with_suffix(".py").is_file():
+        return base.with_suffix(".py")
+    raise ArmcosimError(f"armcosim.runtime.{module}: no such runtime module")
+
+
+def _runtime_imports(path: Path) -> set[str]:
+    """The runtime modules (dotted, below ``armcosim.runtime``) that one file imports directly."""
+    tree = ast.parse(path.read_text(encoding="utf-8"))
+    inside = path.is_relative_to(RUNTIME)
+    here = path.relative_to(RUNTIME).parent.parts if inside else ()
+    found = set()
+    for node in ast.walk(tree):
+        if not isinstance(node, ast.ImportFrom):
+            continue
+        if node.level == 0:
+            if node.module == RUNTIME_MODULE or (node.module or "").startswith(RUNTIME_MODULE + "."):
+                if inside:
+                    raise ArmcosimError(f"{path}: the runtime imports itself by relative imports only")
+                base = node.module[len(RUNTIME_MODULE) + 1:]
+            else:
+                continue
+        elif inside:
+            up = here[: len(here) - (node.level - 1)] if node.level > 1 else here
+            base = ".".join([*up, *(node.module.split(".") if node.module else [])])
+        else:
+            continue
+        found.add(base)
+        for alias in node.names:  # ``from .laws import complementary`` names a submodule
+            sub = f"{base}.{alias.name}" if base else alias.name
+            try:
+                _module_file(sub)
+                found.add(sub)
+            except ArmcosimError:
+                pass
+    return found
+
+
+def runtime_closure(spec: FmuSpec) -> list[Path]:
+    """Every runtime file the slave needs: its imports, theirs, and the packages they sit in."""
+    todo, seen = list(_runtime_imports(spec.script)), set()
+    while todo:
+        module = todo.pop()
+        if module in seen:
+            continue
+        seen.add(module)
+        parts = module.split(".") if module else []
+        for i in range(len(parts)):  # the enclosing packages run first on import
+            todo.append(".".join(parts[:i]))
+        todo.extend(_runtime_imports(_module_file(module)))
+    return sorted({_module_file(m) for m in seen} | {RUNTIME / "__init__.py"})
+
+
+def slave_script(spec: FmuSpec, package: str) -> str:
+    """The slave's text with its runtime imports pointed at ``package`` and the prologue before them."""
+    text = spec.script.read_text(encoding="utf-8")
+    lines = text.splitlines(keepends=True)
+    tree = ast.parse(text)
+    for node in tree.body:
+        if isinstance(node, ast.ImportFrom) and node.level == 0 and (node.module or "").startswith(RUNTIME_MODULE):
+            for i in range(node.lineno - 1, node.end_lineno):
+                lines[i] = lines[i].replace(RUNTIME_MODULE, package, 1)
+    first = next(n for n in tree.body
+                 if not (isinstance(n, ast.Expr) and isinstance(n.value, ast.Constant))  # the docstring
+                 and not (isinstance(n, ast.ImportFrom) and n.module == "__future__"))
+    at = first.lineno - 1
+    return "".join(lines[:at]) + PROLOGUE.format(package=package) + "\n" + "".join(lines[at:])
 
 
 def source_hash(spec: FmuSpec) -> str:
+    """A digest of everything that goes into one FMU (a changed runtime file rebuilds it)."""
     h = hashlib.sha256(__version__.encode())
-    for rel in [*RUNTIME, spec.script]:
-        h.update(rel.encode())
-        h.update((PKG / rel).read_bytes())
+    h.update(PROLOGUE.encode())
+    for path in [*runtime_closure(spec), spec.script]:
+        h.update(str(path.relative_to(PKG)).encode())
+        h.update(path.read_bytes())
     return h.hexdigest()[:10]
 
 
@@ -79,11 +192,8 @@ def is_stale(dest: Path, spec: FmuSpec) -> bool:
     return info.get("source_hash") != source_hash(spec)
 
 
-def _rewrite_imports(text: str, package: str) -> str:
-    return re.sub(r"\barmcosim\.", f"{package}.", text)
-
-
 def build_one(spec: FmuSpec, dest: Path) -> Path:
+    """Build one FMU into ``dest`` (written whole, then renamed into place)."""
     from pythonfmu import FmuBuilder
 
     digest = source_hash(spec)
@@ -93,12 +203,12 @@ def build_one(spec: FmuSpec, dest: Path) -> Path:
     with tempfile.TemporaryDirectory(prefix="armcosim_build_") as tmp:
         tmp = Path(tmp)
         pkg_dir = tmp / package
-        for rel in RUNTIME:
-            target = pkg_dir / rel
+        for path in runtime_closure(spec):
+            target = pkg_dir / path.relative_to(RUNTIME)
             target.parent.mkdir(parents=True, exist_ok=True)
-            target.write_text(_rewrite_imports((PKG / rel).read_text(encoding="utf-8"), package), encoding="utf-8")
+            shutil.copyfile(path, target)
         script = tmp / f"{package}_slave.py"
-        script.write_text(_rewrite_imports((PKG / spec.script).read_text(encoding="utf-8"), package), encoding="utf-8")
+        script.write_text(slave_script(spec, package), encoding="utf-8")
         info = tmp / "build_info.json"
         info.write_text(json.dumps({"source_hash": digest, "armcosim": __version__, "package": package}))
         built = FmuBuilder.build_FMU(script, dest=tmp / "out", project_files=[pkg_dir, info],

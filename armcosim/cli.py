@@ -43,9 +43,9 @@ def _check_design_args(args) -> None:
 
 def _design(args) -> int:
     _check_design_args(args)
-    from .controller_fmu.design.analysis import frequency_data, write_plots
-    from .controller_fmu.design.api import design_controller, gains_from_json
-    from .controller_fmu.design.model import DesiredAdmittance, Plant, Weights
+    from .design.analysis import frequency_data, write_plots
+    from .design.api import design_controller, gains_from_json
+    from .design.model import DesiredAdmittance, Plant, Weights
 
     plant = Plant(args.m, args.b, args.k).validate()
     if args.desired:

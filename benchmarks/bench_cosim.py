@@ -16,9 +16,9 @@ import time
 import numpy as np
 
 from armcosim.build import build_all
-from armcosim.controller_fmu.laws import make_law
 from armcosim.orchestration import master, scenario
-from armcosim.plant_fmu.arm import Arm1Dof, ArmParams
+from armcosim.runtime.laws import make_law
+from armcosim.runtime.plant.arm import Arm1Dof, ArmParams
 
 
 def bare_loop(sc) -> float:

@@ -9,11 +9,11 @@ from __future__ import annotations
 import statistics
 import time
 
-from armcosim.controller_fmu.design.api import design_controller
-from armcosim.controller_fmu.design.feedforward import design_optimal, design_pac
-from armcosim.controller_fmu.design.lqg import design_lqg
-from armcosim.controller_fmu.design.model import DesiredAdmittance, Plant, Weights
-from armcosim.controller_fmu.design.regulator import synthesize_regulator, youla_regulator
+from armcosim.design.api import design_controller
+from armcosim.design.feedforward import design_optimal, design_pac
+from armcosim.design.lqg import design_lqg
+from armcosim.design.model import DesiredAdmittance, Plant, Weights
+from armcosim.design.regulator import synthesize_regulator, youla_regulator
 
 P, W = Plant(), Weights()
 CASE1, CASE2 = DesiredAdmittance.from_ratios(P, 0.2, 0.2, 0.2), DesiredAdmittance.from_ratios(P, 0.1, 0.5, 0.5)

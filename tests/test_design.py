@@ -6,8 +6,8 @@ import control as ct
 import numpy as np
 import pytest
 
-from armcosim.controller_fmu.design.api import design_controller
-from armcosim.controller_fmu.design.comparison import (
+from armcosim.design.api import design_controller
+from armcosim.design.comparison import (
     PAPER_ESO_LW,
     PAPER_ESO_LX,
     closed_loop_admittance_transfer,
@@ -15,13 +15,13 @@ from armcosim.controller_fmu.design.comparison import (
     nac_tf,
     tda_tf,
 )
-from armcosim.controller_fmu.design.feedforward import design_optimal, design_pac, evaluate
-from armcosim.controller_fmu.design.loops import Gains, fi_channels, fi_loop
-from armcosim.controller_fmu.design.lqg import PAPER_K1, PAPER_L, design_lqg
-from armcosim.controller_fmu.design.model import DesiredAdmittance, Plant, Weights
-from armcosim.controller_fmu.design.norms import freqresp, hinf_norm, sigma_max
-from armcosim.controller_fmu.design.passivity import positive_real
-from armcosim.controller_fmu.design.regulator import (
+from armcosim.design.feedforward import design_optimal, design_pac, evaluate
+from armcosim.design.loops import Gains, fi_channels, fi_loop
+from armcosim.design.lqg import PAPER_K1, PAPER_L, design_lqg
+from armcosim.design.model import DesiredAdmittance, Plant, Weights
+from armcosim.design.norms import freqresp, hinf_norm, sigma_max
+from armcosim.design.passivity import positive_real
+from armcosim.design.regulator import (
     fig7_loop,
     paper_regulator,
     smallest_gamma2,
@@ -178,7 +178,7 @@ def test_nac_and_tda_render_the_desired_admittance_in_continuous_time(law):
 
 def test_pd_like_law_loses_pac():
     g = Gains(PAPER_K1, PAPER_L, -PAPER_K1, 0.0, -np.eye(1), np.zeros((1, 1)), np.zeros((1, 1)))
-    from armcosim.controller_fmu.design.analysis import Z2d_error
+    from armcosim.design.analysis import Z2d_error
 
     assert Z2d_error(PLANT, WEIGHTS, CASE1, g) > 0.05  # PAC gives ~1e-15
 

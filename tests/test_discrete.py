@@ -8,9 +8,9 @@ import numpy as np
 import pytest
 from scipy.linalg import expm as scipy_expm
 
-from armcosim.controller_fmu.laws import ComplementaryLaw, ComplementaryParams, make_law
-from armcosim.numerics import acker_observer, companion_row, expm, zoh
-from armcosim.plant_fmu.arm import Arm1Dof, ArmParams
+from armcosim.runtime.laws import ComplementaryLaw, ComplementaryParams, make_law
+from armcosim.runtime.numerics import acker_observer, companion_row, expm, zoh
+from armcosim.runtime.plant.arm import Arm1Dof, ArmParams
 
 rng = np.random.default_rng(0)
 
@@ -110,9 +110,9 @@ def test_law_parameters_are_validated_with_names():
 
 @pytest.mark.parametrize("law", ["complementary", "nac", "tda", "eso"])
 def test_every_discrete_law_is_stable_on_model_4_and_renders_Z2d_at_low_frequency(law):
-    from armcosim.controller_fmu.design.api import design_controller
-    from armcosim.controller_fmu.design.discretize import closed_loop_admittance, discrete_laws
-    from armcosim.controller_fmu.design.model import DesiredAdmittance, Plant, Weights
+    from armcosim.design.api import design_controller
+    from armcosim.design.discretize import closed_loop_admittance, discrete_laws
+    from armcosim.design.model import DesiredAdmittance, Plant, Weights
 
     plant = Plant()
     design = design_controller(plant, Weights(), DesiredAdmittance.from_ratios(plant, 0.2, 0.2, 0.2))
@@ -143,8 +143,8 @@ def test_discrete_matrices_step_like_the_law(name):
 def test_the_eso_loop_is_linearly_unstable_with_the_load_while_the_proposed_stays_stable():
     """Why fig12_eso diverges: linearised with the 8.8 kg load (inertia 1.2 + 8.8·0.91², stiffness
     10 + 8.8·9.8·0.91), the ESO loop has a pole outside the unit circle; the proposed one does not."""
-    from armcosim.controller_fmu.design.discretize import closed_loop_admittance, discrete_law
-    from armcosim.controller_fmu.design.model import Plant
+    from armcosim.design.discretize import closed_loop_admittance, discrete_law
+    from armcosim.design.model import Plant
 
     loaded = Plant(1.2 + 8.8 * 0.91**2, 7.232, 10.0 + 8.8 * 9.8 * 0.91)
 

@@ -104,8 +104,8 @@ def test_fmus_run_in_a_clean_python_with_fmpy_and_numpy_only(fmu_dir, tmp_path):
     data = json.loads(res.stdout.strip().splitlines()[-1])
     assert data["modules"] == ["pythonfmu"] or all(m.startswith("pythonfmu") for m in data["modules"])
     # the same loop in process with the plain laws
-    from armcosim.controller_fmu.laws import make_law
-    from armcosim.plant_fmu.arm import Arm1Dof, ArmParams
+    from armcosim.runtime.laws import make_law
+    from armcosim.runtime.plant.arm import Arm1Dof, ArmParams
 
     law, arm = make_law("complementary", {}), Arm1Dof(ArmParams(linear=True))
     ref = []

@@ -7,8 +7,8 @@ import math
 import numpy as np
 import pytest
 
-from armcosim.plant_fmu.arm import Arm1Dof, Arm2Dof, Arm2Params, ArmParams, G, friction_torque
-from armcosim.plant_fmu.sensors import encoder_resolution, quantise
+from armcosim.runtime.plant.arm import Arm1Dof, Arm2Dof, Arm2Params, ArmParams, G, friction_torque
+from armcosim.runtime.plant.sensors import encoder_resolution, quantise
 
 
 def test_one_joint_conserves_energy_without_damping():

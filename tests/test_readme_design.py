@@ -7,12 +7,12 @@ import numpy as np
 import pytest
 from readme_numbers import check, readme_text
 
-from armcosim.controller_fmu.design.api import design_controller
-from armcosim.controller_fmu.design.comparison import eso_gains
-from armcosim.controller_fmu.design.feedforward import design_optimal, design_pac, evaluate
-from armcosim.controller_fmu.design.lqg import PAPER_K1, PAPER_L, design_lqg
-from armcosim.controller_fmu.design.model import DesiredAdmittance, Plant, Weights
-from armcosim.controller_fmu.design.regulator import (
+from armcosim.design.api import design_controller
+from armcosim.design.comparison import eso_gains
+from armcosim.design.feedforward import design_optimal, design_pac, evaluate
+from armcosim.design.lqg import PAPER_K1, PAPER_L, design_lqg
+from armcosim.design.model import DesiredAdmittance, Plant, Weights
+from armcosim.design.regulator import (
     paper_regulator,
     smallest_gamma2,
     synthesize_regulator,

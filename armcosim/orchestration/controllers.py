@@ -8,8 +8,8 @@ from pathlib import Path
 
 import numpy as np
 
-from ..controller_fmu.design.api import design_controller, gains_from_json
-from ..controller_fmu.design.model import DesiredAdmittance, Plant, Weights
+from ..design.api import design_controller, gains_from_json
+from ..design.model import DesiredAdmittance, Plant, Weights
 from ..errors import ArmcosimError
 
 

@@ -54,10 +54,10 @@ def identify(log: RunLog, settle: float | None = None) -> dict:
     out = {"frequency_hz": freqs, "identified": G}
     design = next(iter(log.design.values()), None)
     if design is not None:
-        from ..controller_fmu.design.api import gains_from_json
-        from ..controller_fmu.design.loops import fi_channels, fi_loop
-        from ..controller_fmu.design.model import DesiredAdmittance, Plant, Weights
-        from ..controller_fmu.design.norms import freqresp
+        from ..design.api import gains_from_json
+        from ..design.loops import fi_channels, fi_loop
+        from ..design.model import DesiredAdmittance, Plant, Weights
+        from ..design.norms import freqresp
 
         plant = Plant(**design["plant"])
         desired = DesiredAdmittance(**design["desired"])

@@ -19,9 +19,9 @@ from ..errors import ArmcosimError
 from .schema import describe
 
 SLAVES = {
-    "ArmController": ("armcosim.controller_fmu.fmu", "ArmController"),
-    "ArmPlant": ("armcosim.plant_fmu.fmu", "ArmPlant"),
-    "ArmPlant2Dof": ("armcosim.plant_fmu.fmu2dof", "ArmPlant2Dof"),
+    "ArmController": ("armcosim.fmus.ArmController.slave", "ArmController"),
+    "ArmPlant": ("armcosim.fmus.ArmPlant.slave", "ArmPlant"),
+    "ArmPlant2Dof": ("armcosim.fmus.ArmPlant2Dof.slave", "ArmPlant2Dof"),
 }
 
 

@@ -177,7 +177,7 @@ def write_report(logs: list[Path], out_dir: Path, progress=None, design: bool = 
     out_dir.mkdir(parents=True, exist_ok=True)
     design_md, design_html = [], []
     if design:
-        from ..controller_fmu.design.paper_figures import write_paper_figures
+        from ..design.paper_figures import write_paper_figures
 
         if progress:
             progress("report: design figures (Fig. 9, Fig. 11)")

@@ -249,7 +249,7 @@ def _fmus(p: Problems, raw: dict, base_dir: Path) -> dict[str, FmuEntry]:
 
 
 def _design(p: Problems, design, w: str, base_dir: Path) -> dict | None:
-    from ..controller_fmu.design.choices import FEEDFORWARD, LQG, NF_RANGE, REGULATORS
+    from ..design.choices import FEEDFORWARD, LQG, NF_RANGE, REGULATORS
 
     if isinstance(design, str):
         design = {"file": design}

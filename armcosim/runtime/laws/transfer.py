@@ -19,9 +19,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ...numerics import companion_row, zoh
-from .outputs import SampledLaw
+from ..numerics import companion_row, zoh
 from .params import LawParams, positive
+from .sampled import SampledLaw
 
 
 @dataclass

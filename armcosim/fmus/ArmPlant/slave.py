@@ -15,9 +15,9 @@ from dataclasses import fields
 from pythonfmu import Boolean, Fmi2Causality, Integer
 from pythonfmu.enums import Fmi2Variability
 
-from armcosim.fmi_base import GuardedSlave
-from armcosim.plant_fmu.arm import Arm1Dof, ArmParams
-from armcosim.plant_fmu.sensors import quantise
+from armcosim.runtime.fmi_base import GuardedSlave
+from armcosim.runtime.plant.arm import Arm1Dof, ArmParams
+from armcosim.runtime.plant.sensors import quantise
 
 PAR, OUT = Fmi2Causality.parameter, Fmi2Causality.output
 

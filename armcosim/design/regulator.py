@@ -25,7 +25,7 @@ import numpy as np
 from scipy.linalg import solve_continuous_lyapunov
 from scipy.optimize import minimize
 
-from ...errors import ArmcosimError
+from ..errors import ArmcosimError
 from .model import Plant, Weights
 from .norms import freqresp, hinf_norm, sigma_max
 

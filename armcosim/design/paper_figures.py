@@ -34,7 +34,7 @@ def fmt(v) -> str:
 
 
 def write_paper_figures(folder: Path) -> tuple[list[Path], list[list[str]]]:
-    from ...plotting import pyplot, save
+    from ..plotting import pyplot, save
 
     plt = pyplot()
     folder.mkdir(parents=True, exist_ok=True)

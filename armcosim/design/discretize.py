@@ -10,8 +10,8 @@ from __future__ import annotations
 import control as ct
 import numpy as np
 
-from ...numerics import zoh
-from ..laws import LAW_NAMES, make_law
+from ..runtime.laws import LAW_NAMES, make_law
+from ..runtime.numerics import zoh
 from .model import Plant
 
 

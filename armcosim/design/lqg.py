@@ -12,7 +12,7 @@ from dataclasses import dataclass
 import control as ct
 import numpy as np
 
-from ...errors import ArmcosimError
+from ..errors import ArmcosimError
 from .loops import fig6_loop
 from .model import Plant, Weights
 from .norms import h2_norm

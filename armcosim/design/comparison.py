@@ -12,7 +12,7 @@ import math
 import control as ct
 import numpy as np
 
-from ..laws.eso import eso_matrices
+from ..runtime.laws.eso import eso_matrices
 from .model import DesiredAdmittance, Plant
 
 PAPER_ESO_LX = np.array([370.96, 4.51e4])

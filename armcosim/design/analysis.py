@@ -93,7 +93,7 @@ def frequency_data(plant, weights, desired, g: Gains, omega: np.ndarray = OMEGA)
 
 def write_plots(data: dict, folder: Path, title: str = "") -> list[Path]:
     """Fig. 9- and Fig. 11-shaped PNGs plus the data as CSV."""
-    from ...plotting import pyplot, save
+    from ..plotting import pyplot, save
 
     plt = pyplot()
     folder.mkdir(parents=True, exist_ok=True)

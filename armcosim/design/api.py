@@ -7,8 +7,8 @@ import time
 
 import numpy as np
 
-from ... import __version__
-from ...errors import ArmcosimError
+from .. import __version__
+from ..errors import ArmcosimError
 from .analysis import analyse
 from .choices import FEEDFORWARD, REGULATORS
 from .comparison import PAPER_ESO_LW, PAPER_ESO_LX, eso_gains

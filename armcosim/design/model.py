@@ -12,7 +12,7 @@ from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
-from ...errors import ArmcosimError
+from ..errors import ArmcosimError
 
 
 def _check_positive(name: str, value: float) -> None:

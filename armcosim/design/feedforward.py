@@ -13,7 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.optimize import minimize
 
-from ...errors import ArmcosimError
+from ..errors import ArmcosimError
 from .loops import fi_channels, fi_loop
 from .model import DesiredAdmittance, Plant, Weights
 from .norms import hinf_norm, sigma_max

@@ -14,8 +14,6 @@ as an error instead, and the instance refuses every later doStep.
 from __future__ import annotations
 
 import math
-import os
-import sys
 from xml.etree.ElementTree import Element, SubElement
 
 from pythonfmu import Boolean, Fmi2Causality, Fmi2Slave, Fmi2Variability, Integer, Real, String
@@ -42,16 +40,6 @@ UNITS: dict[str, dict[str, int]] = {
 }
 
 
-def _forget_resources_path(resources) -> None:
-    """pythonfmu puts the FMU's resources folder on the host's ``sys.path`` at every instantiation
-    (300 instances, 300 entries); once the slave's code is imported nothing needs it there."""
-    # only an unpacked FMU's resources folder: not in process, not pythonfmu's builder (it cleans up)
-    if not isinstance(resources, str) or os.path.basename(os.path.normpath(resources)) != "resources":
-        return
-    real = os.path.realpath(resources)
-    sys.path[:] = [p for p in sys.path if not (isinstance(p, str) and os.path.realpath(p) == real)]
-
-
 class UnitReal(Real):
     """A Real with a unit (pythonfmu's Real has none)."""
 
@@ -72,7 +60,6 @@ class GuardedSlave(Fmi2Slave):
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
-        _forget_resources_path(self.resources)
         self._phase = "instantiated"  # -> initializing -> stepping -> terminated | failed
         self._failure = ""  # the first error, repeated when a later doStep is refused
         self._t_next = -_INF  # where the last step ended: time may not go backwards

@@ -24,9 +24,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ...numerics import acker_observer, zoh
-from .outputs import SampledLaw
+from ..numerics import acker_observer, zoh
 from .params import LawParams
+from .sampled import SampledLaw
 
 PAPER_AF = [[-348.7, 47.6, 119.6], [-151.9, 12.1, 259.8], [-532.0, 32.9, 65.0]]
 PAPER_BF = [[-4643.4], [-3204.9], [-6373.7]]

@@ -15,10 +15,10 @@ from math import isfinite
 from pythonfmu import Boolean, Fmi2Causality, Integer, String
 from pythonfmu.enums import Fmi2Initial, Fmi2Variability
 
-from armcosim.controller_fmu.laws import LAW_NAMES, make_law
-from armcosim.controller_fmu.laws.complementary import ComplementaryParams
-from armcosim.controller_fmu.laws.outputs import SampledLaw
-from armcosim.fmi_base import GuardedSlave
+from armcosim.runtime.fmi_base import GuardedSlave
+from armcosim.runtime.laws import LAW_NAMES, make_law
+from armcosim.runtime.laws.complementary import ComplementaryParams
+from armcosim.runtime.laws.sampled import SampledLaw
 
 NF_MAX = 12
 SAMPLE_PERIOD_RANGE = (1e-5, 1.0)  # s; a shorter period would make a 1 ms step take 100+ law samples

@@ -12,9 +12,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ...numerics import acker_observer, zoh
-from .outputs import SampledLaw
+from ..numerics import acker_observer, zoh
 from .params import LawParams
+from .sampled import SampledLaw
 
 
 @dataclass

@@ -1,1 +1,0 @@
-"""Controller side: design (synthesis and analysis), discrete control laws, and the controller FMU."""

@@ -1,0 +1,1 @@
+"""The ArmController FMU: its slave, README and reference output."""

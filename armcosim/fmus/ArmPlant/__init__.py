@@ -1,0 +1,1 @@
+"""The ArmPlant FMU: its slave, README and reference output."""

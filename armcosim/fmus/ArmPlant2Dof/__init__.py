@@ -1,0 +1,1 @@
+"""The ArmPlant2Dof FMU: its slave, README and reference output."""
