@@ -99,7 +99,7 @@ def _build(args) -> int:
 
 
 def _parse_sets(items: list[str]) -> dict:
-    from .orchestration.parameters import parse_value, split_assignment
+    from .fmus.catalogue import parse_value, split_assignment
 
     out = {}
     for item in items or []:
@@ -111,9 +111,10 @@ def _parse_sets(items: list[str]) -> dict:
 
 
 def _run(args) -> int:
-    from .orchestration import master, scenario
-    from .orchestration.mcaplog import read_log
-    from .orchestration.report import write_run_report
+    from . import scenario
+    from .cosim import master
+    from .evaluation.report import write_run_report
+    from .mcaplog import read_log
 
     sc = scenario.load(args.scenario)
     progress = Progress(f"run {sc.name}")
@@ -136,8 +137,8 @@ def _run(args) -> int:
 
 
 def _ssp(args) -> int:
-    from .orchestration import scenario
-    from .orchestration.ssp import write_ssp
+    from . import scenario
+    from .ssp import write_ssp
 
     sc = scenario.load(args.scenario)
     export = write_ssp(sc, args.output or f"{sc.name}.ssp", args.fmus, parameters=_parse_sets(args.set))
@@ -150,8 +151,8 @@ def _ssp(args) -> int:
 
 
 def _check(args) -> int:
-    from .orchestration.check import run_checks, unreadable, write_junit
-    from .orchestration.mcaplog import read_log
+    from .evaluation.check import run_checks, unreadable, write_junit
+    from .mcaplog import read_log
 
     if not Path(args.log).is_file():
         raise ArmcosimError(f"log {args.log!r} not found")
@@ -173,8 +174,9 @@ def _check(args) -> int:
 
 
 def _report(args) -> int:
-    from .orchestration import master, scenario
-    from .orchestration.report import write_report
+    from . import scenario
+    from .cosim import master
+    from .evaluation.report import write_report
 
     logs = [Path(p) for p in args.logs]
     out = Path(args.output)
@@ -197,7 +199,7 @@ def _report(args) -> int:
 
 
 def _campaign(args) -> int:
-    from .orchestration.campaign import CampaignInterrupted, parse_sweep, run_campaign
+    from .campaign import CampaignInterrupted, parse_sweep, run_campaign
 
     engine = args.engine or ("dask" if args.scheduler else "local")
     if args.scheduler and engine != "dask":
@@ -219,7 +221,7 @@ def _campaign(args) -> int:
 
 
 def _scenarios(args) -> int:
-    from .orchestration import scenario
+    from . import scenario
 
     for name in scenario.builtin_scenarios():
         sc = scenario.load(name)
@@ -343,8 +345,8 @@ def exit_now(code: int) -> None:
     12 with this exit). Everything is written and closed before: logs, tables, the streams."""
     sys.stdout.flush()
     sys.stderr.flush()
-    if "armcosim.orchestration.fmu_instance" in sys.modules and os.environ.get("ARMCOSIM_FULL_EXIT") != "1":
-        sys.modules["armcosim.orchestration.fmu_instance"].remove_unpacked()  # atexit will not run
+    if "armcosim.cosim.fmu_instance" in sys.modules and os.environ.get("ARMCOSIM_FULL_EXIT") != "1":
+        sys.modules["armcosim.cosim.fmu_instance"].remove_unpacked()  # atexit will not run
         os._exit(code)
     sys.exit(code)
 

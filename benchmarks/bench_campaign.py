@@ -14,7 +14,7 @@ import time
 from pathlib import Path
 
 from armcosim.build import build_all
-from armcosim.orchestration.campaign import run_campaign
+from armcosim.campaign import run_campaign
 
 RUNS = 6
 

@@ -15,8 +15,9 @@ import time
 
 import numpy as np
 
+from armcosim import scenario
 from armcosim.build import build_all
-from armcosim.orchestration import master, scenario
+from armcosim.cosim import master
 from armcosim.runtime.laws import make_law
 from armcosim.runtime.plant.arm import Arm1Dof, ArmParams
 
@@ -44,7 +45,7 @@ def bare_loop(sc) -> float:
 def fmi_floor(fmu_dir: str, sc) -> float:
     """Only the seven FMI calls of a Gauss-Seidel step, on the real FMUs, made the way the master
     makes them (raw calls on fixed addresses): no master logic, no log."""
-    from armcosim.orchestration.fmu_instance import FmuInstance
+    from armcosim.cosim.fmu_instance import FmuInstance
 
     c = FmuInstance(f"{fmu_dir}/ArmController.fmu", "c")
     p = FmuInstance(f"{fmu_dir}/ArmPlant.fmu", "p")

@@ -31,7 +31,7 @@ def main() -> None:
     ap.add_argument("--fmus", default="fmus")
     args = ap.parse_args()
     from armcosim.build import FMUS, build_all, fmu_path
-    from armcosim.orchestration.fmu_instance import FmuInstance
+    from armcosim.cosim.fmu_instance import FmuInstance
 
     build_all(args.fmus, only_stale=True, progress=lambda s: None)
     for spec in FMUS:

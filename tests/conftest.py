@@ -30,6 +30,6 @@ def pytest_unconfigure(config):
     if "code" in _STATUS and os.environ.get("ARMCOSIM_FULL_EXIT") != "1":
         sys.stdout.flush()
         sys.stderr.flush()
-        if "armcosim.orchestration.fmu_instance" in sys.modules:
-            sys.modules["armcosim.orchestration.fmu_instance"].remove_unpacked()
+        if "armcosim.cosim.fmu_instance" in sys.modules:
+            sys.modules["armcosim.cosim.fmu_instance"].remove_unpacked()
         os._exit(_STATUS["code"])

@@ -10,9 +10,9 @@ import sys
 import pytest
 from loop_scenario import write_loop
 
+from armcosim.campaign import parse_sweep, points, run_campaign
 from armcosim.cli import main
 from armcosim.errors import ArmcosimError
-from armcosim.orchestration.campaign import parse_sweep, points, run_campaign
 
 
 def _mini(directory, extra=""):

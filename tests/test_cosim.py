@@ -9,11 +9,12 @@ import pytest
 from loop_scenario import write_loop
 from readme_numbers import check
 
+from armcosim import scenario
+from armcosim.cosim import master
 from armcosim.errors import ArmcosimError
-from armcosim.orchestration import master, scenario
-from armcosim.orchestration.check import run_checks
-from armcosim.orchestration.mcaplog import read_log
-from armcosim.orchestration.metrics import phase_stats
+from armcosim.evaluation.check import run_checks
+from armcosim.evaluation.metrics import phase_stats
+from armcosim.mcaplog import read_log
 
 CHECKS = "[checks]\nmax_error = 0.5"
 SWITCHED_DISTURBANCE = """
@@ -112,7 +113,7 @@ def test_one_max_error_applies_to_every_phase_and_a_count_that_fits_no_phase_is_
 
 
 def test_the_html_report_escapes_names_it_did_not_choose(fig10, tmp_path):
-    from armcosim.orchestration.report import write_report
+    from armcosim.evaluation.report import write_report
 
     nasty = tmp_path / "x'><b>#1.mcap"
     shutil.copy(fig10[1].path, nasty)
@@ -123,7 +124,7 @@ def test_the_html_report_escapes_names_it_did_not_choose(fig10, tmp_path):
 
 def test_a_log_with_no_samples_is_a_failed_check_with_junit(tmp_path, capsys):
     from armcosim.cli import main
-    from armcosim.orchestration.mcaplog import McapLogWriter
+    from armcosim.mcaplog import McapLogWriter
 
     writer = McapLogWriter(tmp_path / "empty.mcap")  # what a run refused at its first step leaves
     writer.add_attachment("scenario.toml", scenario.load("fig10").text.encode())
@@ -257,7 +258,7 @@ def test_a_diverging_run_stops_cleanly_keeps_its_log_and_fails_the_check(fmu_dir
 
 
 def test_check_fails_on_a_nan_in_the_log(fig10, tmp_path):
-    from armcosim.orchestration.mcaplog import McapLogWriter
+    from armcosim.mcaplog import McapLogWriter
 
     _, log = fig10
     w = McapLogWriter(tmp_path / "nan.mcap")

@@ -10,7 +10,7 @@ import sys
 
 import pytest
 
-from armcosim.orchestration.mcaplog import read_log
+from armcosim.mcaplog import read_log
 
 
 def _tmpfs(where, size: str):

@@ -7,13 +7,14 @@ import numpy as np
 import pytest
 from readme_numbers import check
 
+from armcosim import scenario
 from armcosim.cli import main
-from armcosim.orchestration import master, scenario
-from armcosim.orchestration.check import run_checks
-from armcosim.orchestration.identify import identify
-from armcosim.orchestration.mcaplog import read_log
-from armcosim.orchestration.metrics import phase_stats
-from armcosim.orchestration.workload import workload
+from armcosim.cosim import master
+from armcosim.evaluation.check import run_checks
+from armcosim.evaluation.identify import identify
+from armcosim.evaluation.metrics import phase_stats
+from armcosim.evaluation.workload import workload
+from armcosim.mcaplog import read_log
 
 
 @pytest.fixture(scope="module")

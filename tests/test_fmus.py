@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 from armcosim.build import FMUS, fmu_path, is_stale, validate
-from armcosim.orchestration.fmu_instance import FmuCallError, FmuInstance
+from armcosim.cosim.fmu_instance import FmuCallError, FmuInstance
 
 
 def test_fmpy_validation_reports_no_problem(fmu_dir):
@@ -250,7 +250,8 @@ ODD_CHARACTERS = "@ü#%?'\";,$![+&=日 "
 UNDER_ODD_TMPDIR = """
 import sys, tempfile
 from pathlib import Path
-from armcosim.orchestration import master, scenario
+from armcosim import scenario
+from armcosim.cosim import master
 sc = scenario.load(sys.argv[1])
 for i, char in enumerate(sys.argv[3]):
     odd = Path(sys.argv[2]) / f"tmp{char}dir"
@@ -284,7 +285,7 @@ def test_a_run_under_a_temp_folder_that_needs_percent_encoding_works_and_leaves_
 def test_instances_leave_sys_path_as_they_found_it_and_share_one_unpacked_copy(fmu_dir):
     import sys
 
-    from armcosim.orchestration import fmu_instance
+    from armcosim.cosim import fmu_instance
 
     before_path = list(sys.path)
     for i in range(20):

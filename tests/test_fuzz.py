@@ -19,13 +19,14 @@ hypothesis = pytest.importorskip("hypothesis", reason="hypothesis is in the test
 from hypothesis import HealthCheck, assume, given, settings  # noqa: E402
 from hypothesis import strategies as st  # noqa: E402
 
+from armcosim import scenario  # noqa: E402
+from armcosim.campaign import parse_sweep  # noqa: E402
 from armcosim.cli import _parse_sets, main  # noqa: E402
+from armcosim.cosim import master  # noqa: E402
 from armcosim.errors import ArmcosimError  # noqa: E402
-from armcosim.orchestration import master, scenario  # noqa: E402
-from armcosim.orchestration.campaign import parse_sweep  # noqa: E402
-from armcosim.orchestration.check import run_checks  # noqa: E402
-from armcosim.orchestration.mcaplog import read_log  # noqa: E402
-from armcosim.orchestration.parameters import override_problems  # noqa: E402
+from armcosim.evaluation.check import run_checks  # noqa: E402
+from armcosim.fmus.catalogue import override_problems  # noqa: E402
+from armcosim.mcaplog import read_log  # noqa: E402
 
 if sys.version_info >= (3, 11):
     import tomllib

@@ -7,8 +7,8 @@ import math
 import numpy as np
 import pytest
 
-from armcosim.orchestration.human import Operator, validate_operator
-from armcosim.orchestration.schema import Problems
+from armcosim.scenario.operator import Operator, validate_operator
+from armcosim.scenario.schema import Problems
 
 BASE = {"source": "plant.theta_meas", "stiffness": 8.0, "damping": 0.0, "delay": 0.03, "torque_limit": 20.0}
 

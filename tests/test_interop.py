@@ -15,9 +15,10 @@ import numpy as np
 import pytest
 from loop_scenario import write_loop
 
-from armcosim.orchestration import master, scenario
-from armcosim.orchestration.mcaplog import read_log
-from armcosim.orchestration.ssp import SSD, SSV, write_ssp
+from armcosim import scenario
+from armcosim.cosim import master
+from armcosim.mcaplog import read_log
+from armcosim.ssp import SSD, SSV, write_ssp
 
 pytest.importorskip("libcosimpy.CosimExecution", reason="libcosimpy has wheels for Linux x86_64 only")
 

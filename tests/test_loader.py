@@ -5,8 +5,8 @@ from __future__ import annotations
 
 import pytest
 
+from armcosim import scenario
 from armcosim.errors import ArmcosimError
-from armcosim.orchestration import scenario
 
 FIG10 = scenario.resolve("fig10").read_text(encoding="utf-8")
 

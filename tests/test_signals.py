@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from armcosim.errors import ArmcosimError
-from armcosim.orchestration.signals import parse_terms, state_terms, table
+from armcosim.scenario.signals import parse_terms, state_terms, table
 
 H = 1e-3
 T = np.arange(20000) * H

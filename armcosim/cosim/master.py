@@ -43,12 +43,12 @@ import numpy as np
 from .. import __version__
 from ..build import FMUS, build_all, fmu_path
 from ..errors import ArmcosimError
-from .controllers import controller_parameters
+from ..fmus.catalogue import override_problems, parameter_problems
+from ..mcaplog import McapLogWriter
+from ..scenario import Scenario
 from .fmu_instance import FmuCallError, FmuInstance
 from .local_instance import LocalInstance
-from .mcaplog import McapLogWriter
-from .parameters import override_problems, parameter_problems
-from .scenario import Scenario
+from .start_values import controller_parameters
 from .wiring import Participant, Wiring, split_ref
 
 

@@ -15,8 +15,8 @@ from pathlib import Path
 import numpy as np
 
 from ..files import write_text
+from ..mcaplog import RunLog, read_log
 from ..plotting import pyplot, save
-from .mcaplog import RunLog, read_log
 from .metrics import error_signal, phase_stats, phases, scenario_tables
 
 SHADES = ["#f2f2f2", "#e0ecf8", "#fbeee0", "#e6f4e6", "#f4e6f4", "#eeeeee"]

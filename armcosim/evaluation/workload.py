@@ -16,7 +16,7 @@ import math
 import numpy as np
 
 from ..errors import ArmcosimError
-from .mcaplog import RunLog
+from ..mcaplog import RunLog
 from .metrics import scenario_tables, work
 
 G = 9.8

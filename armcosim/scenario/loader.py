@@ -86,7 +86,7 @@ class Scenario:
 
 
 def builtin_scenarios() -> list[str]:
-    folder = resources.files("armcosim.orchestration") / "scenarios"
+    folder = resources.files("armcosim") / "scenarios"
     return sorted(p.name[:-5] for p in folder.iterdir() if p.name.endswith(".toml"))
 
 
@@ -95,7 +95,7 @@ def resolve(name_or_path: str) -> Path:
     p = Path(name_or_path)
     if p.is_file():
         return p
-    folder = resources.files("armcosim.orchestration") / "scenarios"
+    folder = resources.files("armcosim") / "scenarios"
     candidate = folder / (p.name if p.suffix == ".toml" else f"{p.name}.toml")
     if candidate.is_file():
         return Path(str(candidate))
@@ -133,7 +133,7 @@ def _variable(p: Problems, ref: str, fmus: dict, path: str, causalities: tuple[s
               real: bool = True) -> None:
     """The variable part of an FMU reference exists, has one of ``causalities`` and, where
     ``real``, is a Real (connections, signals and the operator carry Reals)."""
-    from .parameters import catalogue
+    from ..fmus.catalogue import catalogue
 
     if not ref:
         return
@@ -210,7 +210,7 @@ def parse(raw: dict, text: str, path: Path, check_parameters: bool = True) -> Sc
     checks = _checks(p, raw, topics, phases)
     report = _report(p, raw, topics, phases)
     if check_parameters:  # names and types always; the slaves' range checks once the rest is sound
-        from .parameters import parameter_problems
+        from ..fmus.catalogue import parameter_problems
 
         dry_run = not p.items
         for fmu_name, entry in fmus.items():
@@ -328,7 +328,7 @@ def _connections(p: Problems, raw: dict, fmus: dict) -> list[Connection]:
 
 
 def _injections(p: Problems, raw: dict, fmus: dict, base_dir: Path) -> list[Injection]:
-    from .human import validate_operator
+    from .operator import validate_operator
 
     out = []
     for i, inj in enumerate(schema.array(p, raw, "inputs", "", of=dict)):
@@ -378,7 +378,7 @@ def _events(p: Problems, raw: dict, fmus: dict, names: set[str], duration: float
         for key, value in sets.items():
             ref = _ref(p, key, list(fmus), f"{w}.set.{key}")
             if ref:
-                from .parameters import catalogue, value_problem
+                from ..fmus.catalogue import catalogue, value_problem
 
                 _variable(p, ref, fmus, f"{w}.set.{key}", ("input",), real=False)
                 fmu, var = ref.split(".")

@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import ArmcosimError
-from .mcaplog import RunLog
+from ..mcaplog import RunLog
 from .metrics import scenario_tables
 
 

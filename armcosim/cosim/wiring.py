@@ -15,11 +15,11 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..errors import ArmcosimError
+from ..scenario import Scenario
+from ..scenario.operator import Operator
+from ..scenario.signals import state_terms, table
 from .fmu_instance import FmuInstance, Port
-from .human import Operator
 from .local_instance import LocalInstance
-from .scenario import Scenario
-from .signals import state_terms, table
 
 DIVERGENCE_LIMIT = 1e4  # |value| of any plant output beyond which the run is declared divergent
 

@@ -15,8 +15,8 @@ import math
 
 import numpy as np
 
+from ..mcaplog import RunLog
 from .check import CheckResult
-from .mcaplog import RunLog
 from .metrics import phases, scenario_tables
 
 

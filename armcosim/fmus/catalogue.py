@@ -16,7 +16,7 @@ import math
 from functools import cache
 
 from ..errors import ArmcosimError
-from .schema import describe
+from ..scenario.schema import describe
 
 SLAVES = {
     "ArmController": ("armcosim.fmus.ArmController.slave", "ArmController"),

@@ -13,7 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import ArmcosimError
-from .mcaplog import RunLog
+from ..mcaplog import RunLog
 
 if sys.version_info >= (3, 11):
     import tomllib

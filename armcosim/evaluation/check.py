@@ -13,7 +13,7 @@ import numpy as np
 
 from ..errors import ArmcosimError
 from ..files import write_bytes
-from .mcaplog import RunLog
+from ..mcaplog import RunLog
 from .metrics import phase_stats, scenario_tables
 
 # what an evaluator raises on a log it cannot judge (a missing signal, too few samples, signals of
@@ -97,7 +97,7 @@ def run_checks(log: RunLog, max_error: list[float] | float | None = None, max_to
             results.append(CheckResult("identified admittance", False, math.nan, float(gap_limit), _reason(exc)))
     tol = passivity_tolerance if passivity_tolerance is not None else cfg.get("passivity_tolerance")
     if tol is not None:
-        from .passivity_observer import passivity_check
+        from .passivity import passivity_check
 
         try:
             results.append(passivity_check(log, float(tol), cfg))

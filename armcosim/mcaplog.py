@@ -42,7 +42,7 @@ from mcap.records import (
 )
 from mcap.stream_reader import StreamReader
 
-from ..errors import ArmcosimError
+from .errors import ArmcosimError
 
 MAGIC = b"\x89MCAP0\r\n"
 CDR_HEADER = b"\x00\x01\x00\x00"  # little-endian plain CDR

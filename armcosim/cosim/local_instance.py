@@ -12,8 +12,8 @@ from pythonfmu import Boolean, Integer, Real, String
 from pythonfmu.enums import Fmi2Causality, Fmi2Status
 
 from ..errors import ArmcosimError
+from ..fmus.catalogue import new_slave
 from .fmu_instance import FmuCallError, Port, RawCalls
-from .parameters import new_slave
 
 
 class LocalInstance:

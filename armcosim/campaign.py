@@ -15,10 +15,10 @@ import multiprocessing
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
 
-from ..build import build_all
-from ..errors import ArmcosimError
-from ..files import replacing, write_text
-from .parameters import override_problems
+from .build import build_all
+from .errors import ArmcosimError
+from .files import replacing, write_text
+from .fmus.catalogue import override_problems
 
 # workers start as fresh interpreters: forking a process that already runs threads (BLAS, Dask,
 # libcosim) can deadlock, and Python 3.14 no longer forks by default either
@@ -30,7 +30,7 @@ class CampaignInterrupted(RuntimeError):
 
 
 def parse_sweep(items: list[str] | None) -> dict[str, list]:
-    from .parameters import parse_value, split_assignment
+    from .fmus.catalogue import parse_value, split_assignment
 
     out = {}
     for item in items or []:
@@ -58,10 +58,11 @@ def points(sweep: dict[str, list], monte_carlo: int, base_seed: int) -> list[dic
 
 def run_one(scenario_path: str, task: dict, out_dir: str, fmu_dir: str, backend: str = "fmu") -> dict:
     """One campaign run (executed in a worker process)."""
-    from . import master, scenario
-    from .check import run_checks
+    from . import scenario
+    from .cosim import master
+    from .evaluation.check import run_checks
+    from .evaluation.metrics import phase_stats
     from .mcaplog import read_log
-    from .metrics import phase_stats
 
     sc = scenario.load(scenario_path, check_parameters=False)  # master.run checks the start values
     name = f"{sc.name}_{task['index']:04d}.mcap"

@@ -1,1 +1,0 @@
-"""Orchestration: scenarios, the fmpy master, injected signals, MCAP logs, checks, reports, campaigns."""

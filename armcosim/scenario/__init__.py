@@ -1,0 +1,26 @@
+"""What a run is: the scenario file (TOML) read strictly into objects, with the signals and the
+operator model that drive it.
+
+``load`` checks every key and value and reports all problems at once; the co-simulation, the
+evaluation and the campaigns all work from the objects it returns (the evaluation rebuilds them
+from the scenario text that every log carries).
+"""
+
+from .loader import (
+    ALGORITHMS,
+    MAX_STEPS,
+    MODELS,
+    STEP_RANGE,
+    Connection,
+    Event,
+    FmuEntry,
+    Injection,
+    Scenario,
+    builtin_scenarios,
+    load,
+    parse,
+    resolve,
+)
+
+__all__ = ["ALGORITHMS", "MAX_STEPS", "MODELS", "STEP_RANGE", "Connection", "Event", "FmuEntry", "Injection",
+           "Scenario", "builtin_scenarios", "load", "parse", "resolve"]
