@@ -16,6 +16,7 @@ from pathlib import Path
 from .errors import ArmcosimError
 from .files import write_text
 from .progress import Progress
+from .runtime import paper
 
 # ranges of the design inputs: within them the synthesis is numerically sound (or says which step failed)
 DESIGN_RANGES = {"m": (1e-6, 1e6), "b": (1e-6, 1e6), "k": (1e-6, 1e6), "ratios": (1e-3, 1e3),
@@ -44,8 +45,9 @@ def _check_design_args(args) -> None:
 def _design(args) -> int:
     _check_design_args(args)
     from .design.analysis import frequency_data, write_plots
-    from .design.api import design_controller, gains_from_json
     from .design.model import DesiredAdmittance, Plant, Weights
+    from .design.pipeline import design_controller, gains_from_json
+    from .runtime.design_file import law_parameters
 
     plant = Plant(args.m, args.b, args.k).validate()
     if args.desired:
@@ -53,15 +55,16 @@ def _design(args) -> int:
     else:
         desired = DesiredAdmittance.from_ratios(plant, *args.ratios)
     desired.validate()
-    lqg = args.lqg or ("paper" if (args.m, args.b, args.k) == (1.2, 7.232, 10.0) else "optimal")
+    lqg = args.lqg or ("paper" if (args.m, args.b, args.k) == (paper.M, paper.B, paper.K) else "optimal")
     regulator = args.regulator or ("paper" if lqg == "paper" else "synthesize")
     d = design_controller(plant, Weights(), desired, lqg=lqg, feedforward=args.feedforward, regulator=regulator,
                           nf=args.nf, gamma2=args.gamma2, seed=args.seed, timeout=args.timeout)
     a = d["analysis"]
     print(f"plant m={plant.m:g} b={plant.b:g} k={plant.k:g}; desired md={desired.md:.4g} bd={desired.bd:.4g} "
           f"kd={desired.kd:.4g}; lqg={lqg} feedforward={args.feedforward} regulator={regulator}")
+    flat = law_parameters(d)
     rows = [
-        ("K1", d["K1"]), ("L", d["L"]), ("K2", d["K2"]), ("K3", d["K3"]),
+        ("K1", flat["K1"]), ("L", flat["L"]), ("K2", flat["K2"]), ("K3", flat["K3"]),
         ("mu1 = ||T_z1w0||2 (LQG)", a["mu1"]), ("gamma1 = ||T_z1w2||inf", a["gamma1"]),
         ("mu2 = ||T~_z1w0||2 (with regulator)", a["mu2"]), ("||T_z1w1||inf with regulator", a["hinf_z1w1"]),
         ("||T_z1w1||inf without regulator", a["hinf_z1w1_without_regulator"]),
@@ -240,11 +243,11 @@ def parser() -> argparse.ArgumentParser:
     p = _Parser(prog="armcosim", description=__doc__.splitlines()[0])
     sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
     d = sub.add_parser("design", help="synthesise and analyse the controller gains")
-    d.add_argument("--m", type=float, default=1.2, help="plant inertia (Table I: 1.2)")
-    d.add_argument("--b", type=float, default=7.232, help="plant damping (7.232)")
-    d.add_argument("--k", type=float, default=10.0, help="plant stiffness (10)")
+    d.add_argument("--m", type=float, default=paper.M, help=f"plant inertia (Table I: {paper.M:g})")
+    d.add_argument("--b", type=float, default=paper.B, help=f"plant damping ({paper.B:g})")
+    d.add_argument("--k", type=float, default=paper.K, help=f"plant stiffness ({paper.K:g})")
     g = d.add_mutually_exclusive_group()
-    g.add_argument("--ratios", type=float, nargs=3, default=[0.2, 0.2, 0.2], metavar=("RM", "RB", "RK"),
+    g.add_argument("--ratios", type=float, nargs=3, default=list(paper.DESIRED_RATIOS), metavar=("RM", "RB", "RK"),
                    help="desired md, bd, kd as fractions of m, b, k (default 0.2 0.2 0.2)")
     g.add_argument("--desired", type=float, nargs=3, metavar=("MD", "BD", "KD"), help="absolute md, bd, kd")
     d.add_argument("--lqg", choices=["paper", "optimal"], help="published or exact Riccati K1, L")

@@ -25,7 +25,7 @@ from pathlib import Path
 
 import lz4.frame
 import numpy as np
-from mcap.data_stream import RecordBuilder
+from mcap.data_stream import ReadDataStream, RecordBuilder
 from mcap.opcode import Opcode
 from mcap.records import (
     Attachment,
@@ -40,7 +40,6 @@ from mcap.records import (
     Schema,
     Statistics,
 )
-from mcap.stream_reader import StreamReader
 
 from .errors import ArmcosimError
 
@@ -319,6 +318,29 @@ def _end_problems(buf: bytes) -> tuple[bool, list[str]]:
     return True, problems
 
 
+_READ = {Opcode.SCHEMA: Schema, Opcode.CHANNEL: Channel, Opcode.CHUNK: Chunk, Opcode.METADATA: Metadata,
+         Opcode.ATTACHMENT: Attachment, Opcode.STATISTICS: Statistics}
+
+
+def _records(buf: bytes):
+    """The top-level records a reader needs, parsed by mcap's record classes; the rest (message
+    indexes, chunk and attachment indexes) are stepped over by their length: every chunk is read
+    whole anyway, and parsing the 40 000 index entries of a Fig. 10 log took longer than the data."""
+    pos, n = len(MAGIC), len(buf)
+    view = memoryview(buf)
+    while pos + 9 <= n:
+        op = buf[pos]
+        end = pos + 9 + int.from_bytes(view[pos + 1:pos + 9], "little")
+        if end > n:
+            raise ValueError(f"the record at byte {pos} runs past the end of the file")
+        if op in _READ:
+            yield _READ[op].read(ReadDataStream(io.BytesIO(view[pos + 9:end])))
+        if op == Opcode.FOOTER:
+            return
+        pos = end
+    raise ValueError("the file ends inside its records")
+
+
 def read_log(path: str | Path) -> RunLog:
     """Read every message and check the file: CRCs of every chunk and of both sections, summary
     statistics against what was read. What is wrong goes to ``RunLog.problems``; a chunk whose CRC
@@ -339,9 +361,8 @@ def read_log(path: str | Path) -> RunLog:
     metadata, attachments = {}, {}
     statistics = None
     chunks = 0
-    reader = StreamReader(io.BytesIO(buf), skip_magic=False, emit_chunks=True)
     try:
-        for rec in reader.records:
+        for rec in _records(buf):
             if isinstance(rec, Schema):
                 fields = tuple(line.split()[1] for line in rec.data.decode().splitlines() if line.strip())
                 schemas.setdefault(rec.id, fields)

@@ -17,11 +17,10 @@ from xml.etree.ElementTree import Element, SubElement, indent, register_namespac
 from fmpy import read_model_description
 
 from .build import FMUS, build_all, fmu_path
-from .cosim.master import start_values
-from .cosim.wiring import split_ref
+from .cosim.start_values import start_values
 from .errors import ArmcosimError
 from .files import replacing
-from .scenario import Scenario
+from .scenario import Scenario, split_ref
 
 SSD = "http://ssp-standard.org/SSP1/SystemStructureDescription"
 SSC = "http://ssp-standard.org/SSP1/SystemStructureCommon"

@@ -9,10 +9,10 @@ from __future__ import annotations
 import statistics
 import time
 
-from armcosim.design.api import design_controller
 from armcosim.design.feedforward import design_optimal, design_pac
 from armcosim.design.lqg import design_lqg
 from armcosim.design.model import DesiredAdmittance, Plant, Weights
+from armcosim.design.pipeline import design_controller
 from armcosim.design.regulator import synthesize_regulator, youla_regulator
 
 P, W = Plant(), Weights()

@@ -57,9 +57,10 @@ def test_cli_design_writes_json_with_the_documented_keys(tmp_path, capsys):
     out = tmp_path / "d.json"
     assert main(["design", "-o", str(out)]) == 0
     d = json.loads(out.read_text())
-    for key in ("K1", "L", "K2", "K3", "Af", "Bf", "Cf", "mu1", "gamma1", "mu2", "hinf_z1w1", "passive", "stable",
-                "inputs"):
+    for key in ("mu1", "gamma1", "mu2", "hinf_z1w1", "passive", "stable", "inputs", "plant", "desired", "analysis"):
         assert key in d
+    assert sorted(d["gains"]) == sorted(("K1", "L", "K2", "K3", "Af", "Bf", "Cf"))
+    assert not {"K1", "Af"} & set(d)  # each gain stored once
     assert "mu2" in capsys.readouterr().out
 
 

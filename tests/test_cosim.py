@@ -88,7 +88,9 @@ def test_fig10_log_has_the_named_fields_metadata_and_attachments(fig10):
     assert log.topics["plant"]["theta"].size == 40000 and "human" in log.topics and "disturbance" in log.topics
     assert log.info["seed"] == "1" and "armcosim" in log.info
     assert "scenario.toml" in log.attachments
-    assert log.design["design_controller"]["mu2"] == pytest.approx(0.1893, rel=0.005)
+    design = log.design["design_controller"]
+    assert design["gains"]["K3"] == 4.0 and design["gains"]["Af"][0] == [-348.7, 47.6, 119.6]
+    assert "closed form" in design["source"]  # the paper's gains and eq. (13): no design library needed
     t = log.time("plant")
     assert np.allclose(np.diff(t), 1e-3)
 

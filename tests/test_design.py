@@ -6,8 +6,7 @@ import control as ct
 import numpy as np
 import pytest
 
-from armcosim.design.api import design_controller
-from armcosim.design.comparison import (
+from armcosim.design.comparison_laws import (
     PAPER_ESO_LW,
     PAPER_ESO_LX,
     closed_loop_admittance_transfer,
@@ -21,6 +20,7 @@ from armcosim.design.lqg import PAPER_K1, PAPER_L, design_lqg
 from armcosim.design.model import DesiredAdmittance, Plant, Weights
 from armcosim.design.norms import freqresp, hinf_norm, sigma_max
 from armcosim.design.passivity import positive_real
+from armcosim.design.pipeline import design_controller
 from armcosim.design.regulator import (
     fig7_loop,
     paper_regulator,
@@ -197,5 +197,26 @@ def test_wrong_weight_shapes_name_the_matrix():
 
 def test_md_equal_to_m_is_allowed_and_noted():
     d = design_controller(PLANT, WEIGHTS, DesiredAdmittance(PLANT.m, 0.2 * PLANT.b, 0.2 * PLANT.k))
-    assert d["K3"] == pytest.approx(0.0, abs=1e-12)
+    assert d["gains"]["K3"] == pytest.approx(0.0, abs=1e-12)
     assert any("md = m" in n for n in d["notes"])
+
+
+@pytest.mark.parametrize("spec", [{}, {"ratios": [0.5, 0.3, 0.1]}, {"desired": {"md": 0.6, "bd": 2.0, "kd": 3.0}},
+                                  {"regulator": "none"}])
+def test_the_closed_form_gains_of_a_run_equal_the_design_librarys_bit_for_bit(spec):
+    """A run computes the paper's gains with eq. (13) without the design library; design_controller,
+    which takes the long way, must give exactly the same numbers."""
+    from armcosim.cosim.start_values import closed_form, synthesised
+
+    fast, full = closed_form(spec), synthesised(spec)
+    assert fast["gains"] == full["gains"]
+    assert fast["plant"] == full["plant"] and fast["desired"] == full["desired"]
+
+
+def test_closed_form_is_not_taken_where_the_design_library_is_needed():
+    from armcosim.cosim.start_values import closed_form
+
+    for spec in ({"lqg": "optimal"}, {"feedforward": "optimal"}, {"regulator": "youla"}):
+        assert closed_form(spec) is None
+    with pytest.raises(ArmcosimError, match="Table I"):
+        closed_form({"plant": {"m": 2.0}})

@@ -110,9 +110,9 @@ def test_law_parameters_are_validated_with_names():
 
 @pytest.mark.parametrize("law", ["complementary", "nac", "tda", "eso"])
 def test_every_discrete_law_is_stable_on_model_4_and_renders_Z2d_at_low_frequency(law):
-    from armcosim.design.api import design_controller
     from armcosim.design.discretize import closed_loop_admittance, discrete_laws
     from armcosim.design.model import DesiredAdmittance, Plant, Weights
+    from armcosim.design.pipeline import design_controller
 
     plant = Plant()
     design = design_controller(plant, Weights(), DesiredAdmittance.from_ratios(plant, 0.2, 0.2, 0.2))

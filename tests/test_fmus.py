@@ -219,7 +219,7 @@ def test_a_design_json_sets_the_controller_gains(fmu_dir, tmp_path):
 
     design = tmp_path / "case2.json"
     assert main(["design", "--ratios", "0.1", "0.5", "0.5", "--feedforward", "optimal", "-o", str(design)]) == 0
-    K3 = json.loads(design.read_text())["K3"]
+    K3 = json.loads(design.read_text())["gains"]["K3"]
     c = _controller(fmu_dir)
     c.set_start({"design_file": str(design)})
     c.initialise(0.0, 1.0)

@@ -7,11 +7,11 @@ import numpy as np
 import pytest
 from readme_numbers import check, readme_text
 
-from armcosim.design.api import design_controller
-from armcosim.design.comparison import eso_gains
+from armcosim.design.comparison_laws import eso_gains
 from armcosim.design.feedforward import design_optimal, design_pac, evaluate
 from armcosim.design.lqg import PAPER_K1, PAPER_L, design_lqg
 from armcosim.design.model import DesiredAdmittance, Plant, Weights
+from armcosim.design.pipeline import design_controller
 from armcosim.design.regulator import (
     paper_regulator,
     smallest_gamma2,

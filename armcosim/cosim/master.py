@@ -43,13 +43,12 @@ import numpy as np
 from .. import __version__
 from ..build import FMUS, build_all, fmu_path
 from ..errors import ArmcosimError
-from ..fmus.catalogue import override_problems, parameter_problems
 from ..mcaplog import McapLogWriter
-from ..scenario import Scenario
+from ..scenario import Scenario, split_ref
 from .fmu_instance import FmuCallError, FmuInstance
 from .local_instance import LocalInstance
-from .start_values import controller_parameters
-from .wiring import Participant, Wiring, split_ref
+from .start_values import start_values
+from .wiring import Participant, Wiring
 
 
 @dataclass
@@ -101,31 +100,6 @@ class _StopSignals:
     def __exit__(self, *exc) -> None:
         for number, handler in self._previous.items():
             signal.signal(number, handler)
-
-
-def start_values(scenario: Scenario, parameters: dict | None) -> tuple[dict, dict]:
-    """FMU start values (designs synthesised first, so a bad design fails before anything loads)."""
-    problems = override_problems(scenario.fmus, parameters or {}, "override")
-    if problems:
-        raise ArmcosimError("; ".join(problems))
-    overrides: dict[str, dict] = {}
-    for key, value in (parameters or {}).items():
-        fmu, var = split_ref(key)
-        overrides.setdefault(fmu, {})[var] = value
-    starts, designs = {}, {}
-    for name, entry in scenario.fmus.items():
-        params = dict(entry.parameters)
-        if entry.model == "ArmController":
-            gains, design = controller_parameters(entry, scenario.path.parent)
-            params = {**gains, **params}
-            designs[name] = design
-        params.update(overrides.get(name, {}))
-        starts[name] = params
-    problems = [problem for name, entry in scenario.fmus.items()
-                for problem in parameter_problems(entry.model, starts[name], f"fmus.{name}")]
-    if problems:
-        raise ArmcosimError(f"{scenario.path}: start values refused before the run: " + "; ".join(problems))
-    return starts, designs
 
 
 def _open_log(path: Path, scenario: Scenario, seed: int, parameters: dict | None, designs: dict) -> McapLogWriter:

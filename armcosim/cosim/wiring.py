@@ -15,7 +15,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..errors import ArmcosimError
-from ..scenario import Scenario
+from ..scenario import Scenario, split_ref
 from ..scenario.operator import Operator
 from ..scenario.signals import state_terms, table
 from .fmu_instance import FmuInstance, Port
@@ -90,11 +90,6 @@ class InjectedSignal:
     @property
     def dynamic(self) -> bool:
         return bool(self.state_terms) or self.operator is not None
-
-
-def split_ref(ref: str) -> tuple[str, str]:
-    fmu, var = ref.split(".", 1)
-    return fmu, var
 
 
 def switched_on(scenario: Scenario, name: str, enabled: bool) -> np.ndarray:

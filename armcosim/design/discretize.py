@@ -10,16 +10,10 @@ from __future__ import annotations
 import control as ct
 import numpy as np
 
+from ..runtime.design_file import law_parameters
 from ..runtime.laws import LAW_NAMES, make_law
 from ..runtime.numerics import zoh
 from .model import Plant
-
-
-def law_parameters(design: dict) -> dict:
-    """Flat law parameters (as the FMU holds them) from an ``armcosim design`` dict."""
-    g = design["gains"]
-    return {**design["plant"], **design["desired"], "K1": np.ravel(g["K1"]).tolist(), "L": np.ravel(g["L"]).tolist(),
-            "K2": np.ravel(g["K2"]).tolist(), "K3": g["K3"], "Af": g["Af"], "Bf": g["Bf"], "Cf": g["Cf"]}
 
 
 def discrete_law(name: str, values: dict, h: float = 1e-3) -> ct.StateSpace:

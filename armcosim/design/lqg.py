@@ -13,12 +13,13 @@ import control as ct
 import numpy as np
 
 from ..errors import ArmcosimError
+from ..runtime import paper
 from .loops import fig6_loop
 from .model import Plant, Weights
 from .norms import h2_norm
 
-PAPER_K1 = np.array([[-966.6743, -42.4026]])
-PAPER_L = np.array([[39.3831], [778.6601]])
+PAPER_K1 = np.array([paper.K1])
+PAPER_L = np.array([paper.L]).T
 
 
 @dataclass(frozen=True)
@@ -55,7 +56,7 @@ def design_lqg(plant: Plant, weights: Weights, gains: str = "paper") -> LqgDesig
     if gains == "optimal":
         K1, L = optimal_gains(plant, weights)
     elif gains == "paper":
-        if (plant.m, plant.b, plant.k) != (1.2, 7.232, 10.0) or weights != Weights():
+        if (plant.m, plant.b, plant.k) != (paper.M, paper.B, paper.K) or weights != Weights():
             raise ArmcosimError("--lqg paper holds only for Table I and eq. (23); use --lqg optimal")
         K1, L = PAPER_K1.copy(), PAPER_L.copy()
     else:

@@ -13,6 +13,7 @@ from dataclasses import asdict, dataclass, field
 import numpy as np
 
 from ..errors import ArmcosimError
+from ..runtime import paper
 
 
 def _check_positive(name: str, value: float) -> None:
@@ -38,9 +39,9 @@ def _as_matrix(name: str, value, shape: tuple[int, int]) -> np.ndarray:
 class Plant:
     """Linear model (4) of one joint: m θ̈ + b θ̇ + k θ = u + τ + d (Table I defaults)."""
 
-    m: float = 1.2
-    b: float = 7.232
-    k: float = 10.0
+    m: float = paper.M
+    b: float = paper.B
+    k: float = paper.K
 
     def validate(self) -> Plant:
         for name in ("m", "b", "k"):

@@ -8,10 +8,10 @@ from pathlib import Path
 import numpy as np
 
 from .analysis import Z2d_system
-from .api import design_controller, gains_from_json
 from .loops import fi_channels, fi_loop, full_loop, full_loop_channels, open_loop_z1w1
 from .model import DesiredAdmittance, Plant, Weights
 from .norms import freqresp, singular_values
+from .pipeline import design_controller, gains_from_json
 
 CASES = {"case 1 (0.2 m, 0.2 b, 0.2 k)": (0.2, 0.2, 0.2), "case 2 (0.1 m, 0.5 b, 0.5 k)": (0.1, 0.5, 0.5)}
 
@@ -96,13 +96,17 @@ def write_paper_figures(folder: Path) -> tuple[list[Path], list[list[str]]]:
     files.append(save(fig, folder / "paper_fig11.png", (ax,)))
 
     c1, c2 = designs["case 1 (0.2 m, 0.2 b, 0.2 k)"], designs["case 2 (0.1 m, 0.5 b, 0.5 k)"]
+
+    def feedforward(d: dict) -> str:
+        return f"{fmt(d['gains']['K2'])}, {d['gains']['K3']:.4f}"
+
     rows = [["quantity", "armcosim", "paper", "note"],
             ["μ1", f"{c1['pac']['mu1']:.4f}", "0.0148", "published K1, L"],
-            ["K2, K3 PAC case 1", f"{fmt(c1['pac']['K2'])}, {c1['pac']['K3']:.4f}", "[966.6743 42.4026], 4.0000", ""],
-            ["K2, K3 PAC case 2", f"{fmt(c2['pac']['K2'])}, {c2['pac']['K3']:.4f}", "[926.6743 13.4746], 9.0000", ""],
-            ["K2, K3 eq. (19) case 1", f"{fmt(c1['optimal']['K2'])}, {c1['optimal']['K3']:.4f}",
+            ["K2, K3 PAC case 1", feedforward(c1['pac']), "[966.6743 42.4026], 4.0000", ""],
+            ["K2, K3 PAC case 2", feedforward(c2['pac']), "[926.6743 13.4746], 9.0000", ""],
+            ["K2, K3 eq. (19) case 1", feedforward(c1['optimal']),
              "[966.5966 42.3581], 3.9998", f"γ1 = {c1['optimal']['gamma1']:.5f}; flat directions"],
-            ["K2, K3 eq. (19) case 2", f"{fmt(c2['optimal']['K2'])}, {c2['optimal']['K3']:.4f}",
+            ["K2, K3 eq. (19) case 2", feedforward(c2['optimal']),
              "[918.6723 13.8093], 5.4040", f"γ1 = {c2['optimal']['gamma1']:.5f}"],
             ["μ2, ‖T_z1w1‖∞ (paper regulator)", f"{c1['pac']['mu2']:.4f}, {c1['pac']['hinf_z1w1']:.4f}", "0.1893, 1.19",
              "the paper's 1.19 is a value at the bound 1.2"],

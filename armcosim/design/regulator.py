@@ -26,12 +26,13 @@ from scipy.linalg import solve_continuous_lyapunov
 from scipy.optimize import minimize
 
 from ..errors import ArmcosimError
+from ..runtime import paper
 from .model import Plant, Weights
 from .norms import freqresp, hinf_norm, sigma_max
 
-PAPER_AF = np.array([[-348.7, 47.6, 119.6], [-151.9, 12.1, 259.8], [-532.0, 32.9, 65.0]])
-PAPER_BF = np.array([[-4643.4], [-3204.9], [-6373.7]])
-PAPER_CF = np.array([[394.3, 77.6, 215.1]])
+PAPER_AF = np.array(paper.AF)
+PAPER_BF = np.array(paper.BF)
+PAPER_CF = np.array(paper.CF)
 
 
 @dataclass(frozen=True)

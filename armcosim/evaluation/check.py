@@ -5,7 +5,6 @@ the command exits 1 if any fails and can write JUnit XML."""
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 from pathlib import Path
 from xml.etree.ElementTree import Element, SubElement, tostring
 
@@ -14,20 +13,10 @@ import numpy as np
 from ..errors import ArmcosimError
 from ..files import write_bytes
 from ..mcaplog import RunLog
+from .identify import identify
 from .metrics import phase_stats, scenario_tables
-
-# what an evaluator raises on a log it cannot judge (a missing signal, too few samples, signals of
-# a damaged log that do not line up): the check then fails and says why, it never crashes
-EVALUATION_ERRORS = (ArmcosimError, KeyError, ValueError, IndexError)
-
-
-@dataclass
-class CheckResult:
-    name: str
-    passed: bool
-    value: float
-    limit: float
-    message: str
+from .passivity import passivity_check
+from .results import EVALUATION_ERRORS, CheckResult
 
 
 def run_checks(log: RunLog, max_error: list[float] | float | None = None, max_torque: float | None = None,
@@ -85,8 +74,6 @@ def run_checks(log: RunLog, max_error: list[float] | float | None = None, max_to
                                    f"max |u| = {peak:.4g} N·m (limit {float(torque_limit):g})"))
     gap_limit = admittance_gap_db if admittance_gap_db is not None else cfg.get("admittance_gap_db")
     if gap_limit is not None:
-        from .identify import identify
-
         try:
             data = identify(log)
             gap = float(np.max(np.abs(data["gap_db"])))
@@ -97,8 +84,6 @@ def run_checks(log: RunLog, max_error: list[float] | float | None = None, max_to
             results.append(CheckResult("identified admittance", False, math.nan, float(gap_limit), _reason(exc)))
     tol = passivity_tolerance if passivity_tolerance is not None else cfg.get("passivity_tolerance")
     if tol is not None:
-        from .passivity import passivity_check
-
         try:
             results.append(passivity_check(log, float(tol), cfg))
         except EVALUATION_ERRORS as exc:

@@ -54,10 +54,10 @@ def identify(log: RunLog, settle: float | None = None) -> dict:
     out = {"frequency_hz": freqs, "identified": G}
     design = next(iter(log.design.values()), None)
     if design is not None:
-        from ..design.api import gains_from_json
         from ..design.loops import fi_channels, fi_loop
         from ..design.model import DesiredAdmittance, Plant, Weights
         from ..design.norms import freqresp
+        from ..design.pipeline import gains_from_json
 
         plant = Plant(**design["plant"])
         desired = DesiredAdmittance(**design["desired"])

@@ -16,8 +16,8 @@ import math
 import numpy as np
 
 from ..mcaplog import RunLog
-from .check import CheckResult
 from .metrics import phases, scenario_tables
+from .results import CheckResult
 
 
 def _desired(log: RunLog, cfg: dict) -> tuple[float, float]:

@@ -20,7 +20,9 @@ from .loader import (
     load,
     parse,
     resolve,
+    split_ref,
 )
 
 __all__ = ["ALGORITHMS", "MAX_STEPS", "MODELS", "STEP_RANGE", "Connection", "Event", "FmuEntry", "Injection",
-           "Scenario", "builtin_scenarios", "load", "parse", "resolve"]
+           "Scenario", "builtin_scenarios", "load", "parse", "resolve",
+           "split_ref"]

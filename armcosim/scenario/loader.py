@@ -85,6 +85,12 @@ class Scenario:
         return int(round(self.duration / self.step))
 
 
+def split_ref(ref: str) -> tuple[str, str]:
+    """'fmu.variable' -> ('fmu', 'variable')."""
+    fmu, var = ref.split(".", 1)
+    return fmu, var
+
+
 def builtin_scenarios() -> list[str]:
     folder = resources.files("armcosim") / "scenarios"
     return sorted(p.name[:-5] for p in folder.iterdir() if p.name.endswith(".toml"))

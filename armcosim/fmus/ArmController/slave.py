@@ -9,12 +9,12 @@ written by ``armcosim design`` (parameter ``design_file``) or the individual par
 from __future__ import annotations
 
 import json
-import math
 from math import isfinite
 
 from pythonfmu import Boolean, Fmi2Causality, Integer, String
 from pythonfmu.enums import Fmi2Initial, Fmi2Variability
 
+from armcosim.runtime import design_file, paper
 from armcosim.runtime.fmi_base import GuardedSlave
 from armcosim.runtime.laws import LAW_NAMES, make_law
 from armcosim.runtime.laws.complementary import ComplementaryParams
@@ -36,7 +36,7 @@ class ArmController(GuardedSlave):
         self.design_file = ""
         self.p = {
             "m": d.m, "b": d.b, "k": d.k, "md": d.md, "bd": d.bd, "kd": d.kd, "K3": d.K3,
-            "Gv": 70.0, "gv": 70.0, "observer_pole": -40.0 * math.pi, "torque_limit": 0.0,
+            "Gv": paper.NAC_GV, "gv": paper.TDA_GV, "observer_pole": paper.ESO_POLE, "torque_limit": 0.0,
             "sample_period": 1e-3,
         }
         self.vec = {"K1": list(d.K1), "L": list(d.L), "K2": list(d.K2)}
@@ -158,23 +158,21 @@ class ArmController(GuardedSlave):
     def _load_design_file(self) -> None:
         with open(self.design_file, encoding="utf-8") as fh:
             d = json.load(fh)
-        gains = d.get("gains", d)
-        self.vec["K1"] = [float(x) for x in _flat(gains["K1"])]
-        self.vec["L"] = [float(x) for x in _flat(gains["L"])]
-        self.vec["K2"] = [float(x) for x in _flat(gains["K2"])]
-        self.p["K3"] = float(gains["K3"])
-        Af = gains["Af"]
+        law = design_file.law_parameters(d)
+        for name in ("K1", "L", "K2"):
+            self.vec[name] = law[name]
+        Af = law["Af"]
         if len(Af) > NF_MAX:
             raise ValueError(f"design_file regulator order {len(Af)} exceeds {NF_MAX}")
         self.nf = len(Af)
         for i in range(self.nf):
-            self.Bf[i] = float(_flat(gains["Bf"])[i])
-            self.Cf[i] = float(_flat(gains["Cf"])[i])
+            self.Bf[i] = law["Bf"][i][0]
+            self.Cf[i] = law["Cf"][0][i]
             for j in range(self.nf):
-                self.Af[i][j] = float(Af[i][j])
-        for key in ("m", "b", "k", "md", "bd", "kd"):
-            if key in d.get("plant", {}) or key in d.get("desired", {}):
-                self.p[key] = float({**d.get("plant", {}), **d.get("desired", {})}[key])
+                self.Af[i][j] = Af[i][j]
+        for key in ("K3", *design_file.MODEL_NAMES):
+            if key in law:
+                self.p[key] = law[key]
 
     def initialise(self) -> None:
         if self.design_file:
@@ -215,10 +213,3 @@ class ArmController(GuardedSlave):
                              f"(theta_meas = {theta}, tau_meas = {tau}); u is held at {self.held[0]}")
         self.held = values
         return True
-
-
-def _flat(x) -> list:
-    out = []
-    for item in x:
-        out.extend(_flat(item) if isinstance(item, (list, tuple)) else [item])
-    return out

@@ -24,26 +24,23 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from .. import paper
 from ..numerics import acker_observer, zoh
 from .params import LawParams
 from .sampled import SampledLaw
-
-PAPER_AF = [[-348.7, 47.6, 119.6], [-151.9, 12.1, 259.8], [-532.0, 32.9, 65.0]]
-PAPER_BF = [[-4643.4], [-3204.9], [-6373.7]]
-PAPER_CF = [[394.3, 77.6, 215.1]]
 
 
 @dataclass
 class ComplementaryParams(LawParams):
     """Plant model, desired admittance and gains; defaults are the paper's case-1 design."""
 
-    K1: list = field(default_factory=lambda: [-966.6743, -42.4026])
-    L: list = field(default_factory=lambda: [39.3831, 778.6601])
-    K2: list = field(default_factory=lambda: [966.6743, 42.4026])
-    K3: float = 4.0
-    Af: list = field(default_factory=lambda: [row[:] for row in PAPER_AF])
-    Bf: list = field(default_factory=lambda: [row[:] for row in PAPER_BF])
-    Cf: list = field(default_factory=lambda: [row[:] for row in PAPER_CF])
+    K1: list = field(default_factory=lambda: list(paper.K1))
+    L: list = field(default_factory=lambda: list(paper.L))
+    K2: list = field(default_factory=lambda: list(paper.K2))
+    K3: float = paper.K3
+    Af: list = field(default_factory=lambda: [list(row) for row in paper.AF])
+    Bf: list = field(default_factory=lambda: [list(row) for row in paper.BF])
+    Cf: list = field(default_factory=lambda: [list(row) for row in paper.CF])
 
     def problems(self) -> list[str]:
         """Everything wrong with these parameters, as messages that name the parameter."""

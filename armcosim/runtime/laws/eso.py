@@ -12,6 +12,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from .. import paper
 from ..numerics import acker_observer, zoh
 from .params import LawParams
 from .sampled import SampledLaw
@@ -19,10 +20,10 @@ from .sampled import SampledLaw
 
 @dataclass
 class EsoParams(LawParams):
-    K1: list = field(default_factory=lambda: [-966.6743, -42.4026])
-    K2: list = field(default_factory=lambda: [966.6743, 42.4026])
-    K3: float = 4.0
-    observer_pole: float = -40.0 * math.pi  # rad/s, triple
+    K1: list = field(default_factory=lambda: list(paper.K1))
+    K2: list = field(default_factory=lambda: list(paper.K2))
+    K3: float = paper.K3
+    observer_pole: float = paper.ESO_POLE  # rad/s, triple
 
     def problems(self) -> list[str]:
         out = super().problems()

@@ -6,6 +6,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from .. import paper
+
 
 def positive(params, names) -> list[str]:
     out = []
@@ -18,12 +20,12 @@ def positive(params, names) -> list[str]:
 
 @dataclass
 class LawParams:
-    m: float = 1.2
-    b: float = 7.232
-    k: float = 10.0
-    md: float = 0.24
-    bd: float = 1.4464
-    kd: float = 2.0
+    m: float = paper.M
+    b: float = paper.B
+    k: float = paper.K
+    md: float = paper.MD
+    bd: float = paper.BD
+    kd: float = paper.KD
     torque_limit: float = 0.0  # N·m at the joint; 0: no limit
 
     def problems(self) -> list[str]:

@@ -19,6 +19,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .. import paper
 from ..numerics import companion_row, zoh
 from .params import LawParams, positive
 from .sampled import SampledLaw
@@ -26,7 +27,7 @@ from .sampled import SampledLaw
 
 @dataclass
 class NacParams(LawParams):
-    Gv: float = 70.0
+    Gv: float = paper.NAC_GV
 
     def problems(self) -> list[str]:
         return super().problems() + positive(self, ("Gv",))
@@ -47,7 +48,7 @@ class NacParams(LawParams):
 
 @dataclass
 class TdaParams(LawParams):
-    gv: float = 70.0
+    gv: float = paper.TDA_GV
 
     def problems(self) -> list[str]:
         return super().problems() + positive(self, ("gv",))

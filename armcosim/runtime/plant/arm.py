@@ -18,6 +18,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .. import paper
 from ..numerics import expm
 
 G = 9.8  # the paper uses g = 9.8 m/s²
@@ -43,9 +44,9 @@ def saturate(u: float, limit: float) -> float:
 
 @dataclass
 class ArmParams:
-    m: float = 1.2
-    b: float = 7.232
-    k: float = 10.0
+    m: float = paper.M
+    b: float = paper.B
+    k: float = paper.K
     load_mass: float = 8.8
     load_arm: float = 0.91
     load_inertia: float = -1.0  # < 0: point mass, m2 = m̃2 l2²
@@ -155,9 +156,9 @@ class Arm1Dof:
 
 @dataclass
 class Arm2Params:
-    m: float = 1.2  # each joint's own inertia about its axis (Table I)
-    b: float = 7.232
-    k: float = 10.0  # each link's gravity stiffness m̃ g lc
+    m: float = paper.M  # each joint's own inertia about its axis (Table I)
+    b: float = paper.B
+    k: float = paper.K  # each link's gravity stiffness m̃ g lc
     lc: float = 0.3  # centre of mass of each link from its joint (m)
     link1: float = 0.455  # length of link 1 (m): the elbow
     link2: float = 0.455  # length of link 2 (m): the load

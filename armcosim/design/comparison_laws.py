@@ -7,26 +7,25 @@ tested against.
 
 from __future__ import annotations
 
-import math
-
 import control as ct
 import numpy as np
 
+from ..runtime import paper
 from ..runtime.laws.eso import eso_matrices
 from .model import DesiredAdmittance, Plant
 
-PAPER_ESO_LX = np.array([370.96, 4.51e4])
-PAPER_ESO_LW = 2.38e6
+PAPER_ESO_LX = np.array(paper.ESO_LX)
+PAPER_ESO_LW = paper.ESO_LW
 
 
-def eso_gains(plant: Plant, pole: float = -40.0 * math.pi) -> tuple[np.ndarray, float]:
+def eso_gains(plant: Plant, pole: float = paper.ESO_POLE) -> tuple[np.ndarray, float]:
     """Lx (2) and Lw with all three error poles of eq. (30) at ``pole`` (Ackermann on the dual)."""
     Ae, _, Ce = eso_matrices(plant.m, plant.b, plant.k)
     Le = np.asarray(ct.acker(Ae.T, Ce.T, [pole] * 3)).ravel()
     return Le[:2].copy(), float(Le[2])
 
 
-def nac_tf(plant: Plant, desired: DesiredAdmittance, Gv: float = 70.0) -> tuple[ct.TransferFunction, float]:
+def nac_tf(plant: Plant, desired: DesiredAdmittance, Gv: float = paper.NAC_GV) -> tuple[ct.TransferFunction, float]:
     """(G_f, G_v) of eq. (27): u = G_f τ − G_v s θ."""
     m, b, k = plant.m, plant.b, plant.k
     md, bd, kd = desired.md, desired.bd, desired.kd
@@ -34,7 +33,7 @@ def nac_tf(plant: Plant, desired: DesiredAdmittance, Gv: float = 70.0) -> tuple[
     return Gf, Gv
 
 
-def tda_tf(plant: Plant, desired: DesiredAdmittance, gv: float = 70.0) -> tuple[ct.TransferFunction, ...]:
+def tda_tf(plant: Plant, desired: DesiredAdmittance, gv: float = paper.TDA_GV) -> tuple[ct.TransferFunction, ...]:
     """(feedforward F(s), velocity gain G_v(s)) of eq. (29): u = F τ − G_v s θ."""
     s = ct.tf("s")
     Z2o = s / (plant.m * s**2 + plant.b * s + plant.k)

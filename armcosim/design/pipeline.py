@@ -9,9 +9,11 @@ import numpy as np
 
 from .. import __version__
 from ..errors import ArmcosimError
+from ..runtime import paper
+from ..runtime.design_file import law_parameters
 from .analysis import analyse
 from .choices import FEEDFORWARD, REGULATORS
-from .comparison import PAPER_ESO_LW, PAPER_ESO_LX, eso_gains
+from .comparison_laws import PAPER_ESO_LW, PAPER_ESO_LX, eso_gains
 from .discretize import as_json, discrete_laws
 from .feedforward import design_optimal, design_pac
 from .loops import Gains
@@ -97,15 +99,13 @@ def design_controller(plant: Plant, weights: Weights, desired: DesiredAdmittance
                     "D13": weights.d13.tolist()},
         "gains": {"K1": g.K1.tolist(), "L": g.L.tolist(), "K2": g.K2.tolist(), "K3": float(g.K3),
                   "Af": np.asarray(Af).tolist(), "Bf": np.asarray(Bf).tolist(), "Cf": np.asarray(Cf).tolist()},
-        "K1": g.K1.ravel().tolist(), "L": g.L.ravel().tolist(), "K2": g.K2.ravel().tolist(), "K3": float(g.K3),
-        "Af": np.asarray(Af).tolist(), "Bf": np.asarray(Bf).ravel().tolist(), "Cf": np.asarray(Cf).ravel().tolist(),
         "mu1": result["mu1"], "gamma1": result["gamma1"], "mu2": result["mu2"],
         "hinf_z1w1": result["hinf_z1w1"], "passive": result["passive"], "stable": result["stable"],
         "analysis": result,
         "regulator_synthesis": None if reg is None else {"method": reg.method, "seconds": reg.seconds,
                                                          **{k: v for k, v in reg.details.items()}},
         "comparison": {"eso_Lx": Lx.tolist(), "eso_Lw": Lw, "paper_eso_Lx": PAPER_ESO_LX.tolist(),
-                       "paper_eso_Lw": PAPER_ESO_LW, "nac_Gv": 70.0, "tda_gv": 70.0},
+                       "paper_eso_Lw": PAPER_ESO_LW, "nac_Gv": paper.NAC_GV, "tda_gv": paper.TDA_GV},
         "notes": _check_desired(plant, desired),
         "seconds": timings,
     }
@@ -116,12 +116,12 @@ def design_controller(plant: Plant, weights: Weights, desired: DesiredAdmittance
 
 
 def gains_from_json(d: dict) -> Gains:
-    gains = d.get("gains", d)
+    """The gains of a design dict as matrices (read through ``runtime.design_file``, the one reader)."""
     try:
-        return Gains(np.array(gains["K1"], dtype=float).reshape(1, 2), np.array(gains["L"], dtype=float).reshape(2, 1),
-                     np.array(gains["K2"], dtype=float).reshape(1, 2), float(gains["K3"]),
-                     np.atleast_2d(np.array(gains["Af"], dtype=float)),
-                     np.array(gains["Bf"], dtype=float).reshape(-1, 1),
-                     np.array(gains["Cf"], dtype=float).reshape(1, -1))
-    except (KeyError, ValueError, TypeError) as exc:
-        raise ArmcosimError(f"design file: gains missing or malformed ({exc})") from None
+        g = law_parameters(d)
+        return Gains(np.array(g["K1"]).reshape(1, 2), np.array(g["L"]).reshape(2, 1), np.array(g["K2"]).reshape(1, 2),
+                     g["K3"], np.atleast_2d(np.array(g["Af"])), np.array(g["Bf"]).reshape(-1, 1),
+                     np.array(g["Cf"]).reshape(1, -1))
+    except (ValueError, TypeError) as exc:
+        raise ArmcosimError(str(exc) if str(exc).startswith("design file") else
+                            f"design file: gains malformed ({exc})") from None
