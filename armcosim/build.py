@@ -167,10 +167,12 @@ def slave_script(spec: FmuSpec, package: str) -> str:
 
 
 def source_hash(spec: FmuSpec) -> str:
-    """A digest of everything that goes into one FMU (a changed runtime file rebuilds it)."""
+    """A digest of everything that can go into one FMU: the whole runtime folder, the slave, the
+    prologue. A change anywhere in the runtime rebuilds every FMU; in exchange, telling whether an
+    FMU is stale (at every run) reads files and parses none."""
     h = hashlib.sha256(__version__.encode())
     h.update(PROLOGUE.encode())
-    for path in [*runtime_closure(spec), spec.script]:
+    for path in [*sorted(RUNTIME.rglob("*.py")), spec.script]:
         h.update(str(path.relative_to(PKG)).encode())
         h.update(path.read_bytes())
     return h.hexdigest()[:10]

@@ -114,6 +114,15 @@ def _parse_sets(items: list[str]) -> dict:
 
 
 def _run(args) -> int:
+    if args.no_report:
+        return _run_with(args, None)
+    from .plotting import FigureHelper
+
+    with FigureHelper() as figures:  # started first: it imports matplotlib while the run goes on
+        return _run_with(args, figures)
+
+
+def _run_with(args, figures) -> int:
     from . import scenario
     from .cosim import master
     from .evaluation.report import write_run_report
@@ -126,7 +135,7 @@ def _run(args) -> int:
     print(f"{result.log_path}: {result.steps} steps, {result.sim_seconds:g} s simulated in "
           f"{result.wall_seconds:.2f} s ({result.real_time_factor:.1f}x real time)")
     if not args.no_report and result.steps > 0 and not result.interrupted:
-        part = write_run_report(read_log(result.log_path), Path(args.output))
+        part = write_run_report(read_log(result.log_path), Path(args.output), figures)
         print(f"{Path(args.output) / part['png']}")
         widths = [max(len(r[i]) for r in part["table"]) for i in range(len(part["table"][0]))]
         for row in part["table"]:

@@ -1,30 +1,84 @@
-"""The few lines every figure of the project shares: a headless backend and a uniform finish."""
+"""The few lines every figure of the project shares: figures without pyplot and a uniform finish.
+
+Figures are made as ``matplotlib.figure.Figure`` objects, never through pyplot: no display and no
+global figure registry are involved (headless in CI or on a server), nothing needs closing, and
+``armcosim run`` does not pay pyplot's import (a quarter of a second here).
+"""
 
 from __future__ import annotations
 
+import multiprocessing
+import os
+import signal
+from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures.process import BrokenProcessPool
 from pathlib import Path
 
 from .files import replacing
 
 
-def pyplot():
-    """matplotlib.pyplot on the Agg backend (no display needed, in CI or on a server)."""
-    import matplotlib
+def subplots(nrows: int = 1, ncols: int = 1, figsize: tuple[float, float] = (8, 5), **kwargs):
+    """(figure, axes) as ``pyplot.subplots`` returns them, on a figure of its own."""
+    from matplotlib.figure import Figure
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    return plt
+    fig = Figure(figsize=figsize)
+    return fig, fig.subplots(nrows, ncols, **kwargs)
 
 
 def save(fig, path: Path, axes=(), dpi: int = 110) -> Path:
-    """Grid the given axes, lay out, write the PNG and free the figure."""
+    """Grid the given axes, lay out and write the PNG (whole, or not at all)."""
     for ax in axes:
         ax.grid(True, which="both", alpha=0.3)
     fig.tight_layout()
-    try:
-        with replacing(path) as tmp:
-            fig.savefig(tmp, dpi=dpi, format="png")
-    finally:
-        pyplot().close(fig)
+    with replacing(path) as tmp:
+        fig.savefig(tmp, dpi=dpi, format="png")
     return Path(path)
+
+
+def _helper_start() -> None:
+    """In the helper: Ctrl-C is the caller's to handle (a helper's traceback would only be noise),
+    and matplotlib is imported at once, while the caller is still busy."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    import matplotlib.figure  # noqa: F401
+
+
+def _nothing() -> None:
+    """A first task, so that the helper process starts (and imports matplotlib) right away."""
+
+
+class FigureHelper:
+    """Draws figures in a helper process started at once, so that matplotlib's import (0.4 s
+    here) runs on the second core while the caller co-simulates; where processes cannot be
+    forked, or on one core, or if the helper dies, the figure is drawn in this process instead.
+
+    ``draw(fn, *args)`` returns what ``fn(*args)`` returns (``fn`` must be a module-level
+    function); its exceptions are raised here, as if it had run here."""
+
+    def __init__(self) -> None:
+        self._pool: ProcessPoolExecutor | None = None
+        if "fork" in multiprocessing.get_all_start_methods() and (os.cpu_count() or 1) > 1:
+            try:
+                self._pool = ProcessPoolExecutor(1, mp_context=multiprocessing.get_context("fork"),
+                                                 initializer=_helper_start)
+                self._pool.submit(_nothing)
+            except OSError:  # no processes left to fork: draw here
+                self._pool = None
+
+    def draw(self, fn, *args):
+        if self._pool is not None:
+            try:
+                return self._pool.submit(fn, *args).result()
+            except BrokenProcessPool:
+                self._pool = None
+        return fn(*args)
+
+    def close(self) -> None:
+        if self._pool is not None:
+            self._pool.shutdown(wait=False, cancel_futures=True)  # it ends on its own; no need to wait
+            self._pool = None
+
+    def __enter__(self) -> FigureHelper:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()

@@ -93,13 +93,12 @@ def frequency_data(plant, weights, desired, g: Gains, omega: np.ndarray = OMEGA)
 
 def write_plots(data: dict, folder: Path, title: str = "") -> list[Path]:
     """Fig. 9- and Fig. 11-shaped PNGs plus the data as CSV."""
-    from ..plotting import pyplot, save
+    from ..plotting import save, subplots
 
-    plt = pyplot()
     folder.mkdir(parents=True, exist_ok=True)
     w = data["omega"] / (2 * np.pi)
     out = []
-    fig, (a1, a2) = plt.subplots(2, 1, sharex=True, figsize=(7, 6))
+    fig, (a1, a2) = subplots(2, 1, sharex=True, figsize=(7, 6))
     a1.semilogx(w, data["Z2d_mag_db"], "k--", label="desired $Z_{2d}$")
     a1.semilogx(w, data["Z2_mag_db"], "r", label=r"closed loop $\bar Z_2$")
     a1.set_ylabel("magnitude (dB)")
@@ -112,13 +111,13 @@ def write_plots(data: dict, folder: Path, title: str = "") -> list[Path]:
     a2.set_xlabel("frequency (Hz)")
     fig.suptitle(f"Fig. 9(a) admittance {title}")
     out.append(save(fig, folder / "fig9a_admittance.png", (a1, a2), dpi=120))
-    fig, ax = plt.subplots(figsize=(7, 4))
+    fig, ax = subplots(figsize=(7, 4))
     ax.semilogx(w, data["sigma_uw2_db"], "b")
     ax.set_xlabel("frequency (Hz)")
     ax.set_ylabel(r"$\sigma(\bar T_{uw_2})$ (dB)")
     ax.set_title(f"Fig. 9(b) control effort from the human torque {title}")
     out.append(save(fig, folder / "fig9b_sigma_uw2.png", (ax,), dpi=120))
-    fig, ax = plt.subplots(figsize=(7, 4))
+    fig, ax = subplots(figsize=(7, 4))
     ax.semilogx(w, data["sigma_z1w1_open_db"], "k:", label="open loop (plant)")
     ax.semilogx(w, data["sigma_z1w1_nominal_db"], "g--", label="LQG + feedforward")
     ax.semilogx(w, data["sigma_z1w1_db"], "r", label="with robust regulator")

@@ -34,16 +34,15 @@ def fmt(v) -> str:
 
 
 def write_paper_figures(folder: Path) -> tuple[list[Path], list[list[str]]]:
-    from ..plotting import pyplot, save
+    from ..plotting import save, subplots
 
-    plt = pyplot()
     folder.mkdir(parents=True, exist_ok=True)
     plant, weights = Plant(), Weights()
     designs = _designs()
     w = np.logspace(-2, 3.5, 500)
     f = w / (2 * np.pi)
     files = []
-    fig, (a1, a2) = plt.subplots(2, 1, sharex=True, figsize=(8, 6.5))
+    fig, (a1, a2) = subplots(2, 1, sharex=True, figsize=(8, 6.5))
     colours = {"case 1 (0.2 m, 0.2 b, 0.2 k)": "tab:blue", "case 2 (0.1 m, 0.5 b, 0.5 k)": "tab:red"}
     for label in CASES:
         col = colours[label]
@@ -65,7 +64,7 @@ def write_paper_figures(folder: Path) -> tuple[list[Path], list[list[str]]]:
     a1.set_title("Fig. 9(a): closed-loop admittance; dashed: desired")
     files.append(save(fig, folder / "paper_fig9a.png", (a1, a2)))
 
-    fig, ax = plt.subplots(figsize=(8, 4))
+    fig, ax = subplots(figsize=(8, 4))
     label2 = "case 2 (0.1 m, 0.5 b, 0.5 k)"
     desired2 = DesiredAdmittance(**designs[label2]["pac"]["desired"])
     for ff, style in (("pac", ":"), ("optimal", "-")):
@@ -78,7 +77,7 @@ def write_paper_figures(folder: Path) -> tuple[list[Path], list[list[str]]]:
     ax.set_title("Fig. 9(b): control effort from the human torque, case 2")
     files.append(save(fig, folder / "paper_fig9b.png", (ax,)))
 
-    fig, ax = plt.subplots(figsize=(8, 4))
+    fig, ax = subplots(figsize=(8, 4))
     d1 = designs["case 1 (0.2 m, 0.2 b, 0.2 k)"]["pac"]
     desired1 = DesiredAdmittance(**d1["desired"])
     ax.semilogx(f, 20 * np.log10(singular_values(open_loop_z1w1(plant, weights), w)[:, 0]), "k:", label="open loop")

@@ -87,11 +87,10 @@ def identify(log: RunLog, settle: float | None = None) -> dict:
 
 
 def bode_figure(data: dict, path: Path, title: str) -> Path:
-    from ..plotting import pyplot, save
+    from ..plotting import save, subplots
 
-    plt = pyplot()
     f = data["frequency_hz"]
-    fig, (a1, a2) = plt.subplots(2, 1, sharex=True, figsize=(7, 6))
+    fig, (a1, a2) = subplots(2, 1, sharex=True, figsize=(7, 6))
     a1.semilogx(f, 20 * np.log10(np.abs(data["identified"])), "ro", label="identified from the log")
     if "Z2" in data:
         a1.semilogx(f, 20 * np.log10(np.abs(data["Z2"])), "b-", label=r"design $\bar Z_2$")

@@ -16,19 +16,18 @@ import numpy as np
 
 from ..files import write_text
 from ..mcaplog import RunLog, read_log
-from ..plotting import pyplot, save
+from ..plotting import save, subplots
 from .metrics import error_signal, phase_stats, phases, scenario_tables
 
 SHADES = ["#f2f2f2", "#e0ecf8", "#fbeee0", "#e6f4e6", "#f4e6f4", "#eeeeee"]
 
 
 def time_figure(log: RunLog, path: Path, title: str) -> Path:
-    plt = pyplot()
     sc = scenario_tables(log)
     spec = sc.get("report", {})
     pairs = spec.get("angles", [["controller.theta_d", "plant.theta"]])
     torques = spec.get("torques", ["controller.u"])
-    fig, axes = plt.subplots(3, 1, sharex=True, figsize=(9, 7))
+    fig, axes = subplots(3, 1, sharex=True, figsize=(9, 7))
     for ax in axes:
         for i, p in enumerate(phases(log)):
             ax.axvspan(p["start"], p["end"], color=SHADES[i % len(SHADES)], zorder=0)
@@ -120,8 +119,14 @@ def _img(file: str, alt: str) -> str:
     return f'<img src="{src}" alt="{html.escape(alt, quote=True)}" style="max-width:100%">'
 
 
-def write_run_report(log: RunLog, out_dir: Path) -> dict:
-    """PNG + tables for one log; returns the pieces for a combined report."""
+def draw_time_figure(log_path: Path, path: Path, title: str) -> Path:
+    """``time_figure`` of the log at ``log_path`` (what a figure helper process is given)."""
+    return time_figure(read_log(log_path), path, title)
+
+
+def write_run_report(log: RunLog, out_dir: Path, figures=None) -> dict:
+    """PNG + tables for one log; returns the pieces for a combined report. ``figures`` (a
+    ``plotting.FigureHelper``) draws the time figure in its helper process."""
     out_dir.mkdir(parents=True, exist_ok=True)
     sc = scenario_tables(log)
     name = sc.get("name", log.path.stem)
@@ -133,7 +138,8 @@ def write_run_report(log: RunLog, out_dir: Path) -> dict:
         return {"name": name, "title": title, "png": None, "table": [], "compare": [], "extra": [], "bode": None,
                 "notes": "", "status": f"STOPPED: {diagnosis}", "md": md, "log": log.path.name,
                 "seed": log.info.get("seed", "?")}
-    png = time_figure(log, out_dir / f"{log.path.stem}.png", title)
+    png_path = out_dir / f"{log.path.stem}.png"
+    png = figures.draw(draw_time_figure, log.path, png_path, title) if figures else time_figure(log, png_path, title)
     table = phase_table(log)
     compare = paper_rows(log)
     result = log.metadata.get("result", {})

@@ -1,0 +1,50 @@
+"""`armcosim run fig10` timed as a whole process, from outside, against a baseline command in the
+same run (interleaved, pair by pair, because the machine is noisy).
+
+Goal (issue 10): the whole process in ≤ 1.5 s. The baseline by default is the same command with
+``--no-report`` (what the figure and table cost); give another with ``--baseline``, e.g. an older
+checkout: ``--baseline "env PYTHONPATH=/path/to/old python -m armcosim run fig10 -o /tmp/b --fmus /tmp/fb"``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import shlex
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+
+
+def wall(cmd: list[str], cwd: str) -> float:
+    """Seconds from start to exit of one process (run outside the checkout: ``-m`` puts the working
+    directory first on sys.path, which would shadow a baseline given by PYTHONPATH)."""
+    t = time.perf_counter()
+    subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, cwd=cwd)
+    return time.perf_counter() - t
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("-n", type=int, default=7, help="pairs of runs (default 7)")
+    ap.add_argument("--baseline", help="the command B (default: the same run with --no-report)")
+    args = ap.parse_args()
+    with tempfile.TemporaryDirectory() as tmp:
+        fmus = f"{tmp}/fmus"
+        subprocess.run([sys.executable, "-m", "armcosim", "build", "--dest", fmus], check=True,
+                       stdout=subprocess.DEVNULL, cwd=tmp)
+        a = [sys.executable, "-m", "armcosim", "run", "fig10", "-o", f"{tmp}/a", "--fmus", fmus]
+        b = shlex.split(args.baseline) if args.baseline else [*a[:-4], "-o", f"{tmp}/b", "--fmus", fmus, "--no-report"]
+        wall(a, tmp), wall(b, tmp)  # warm the caches
+        pairs = [(wall(a, tmp), wall(b, tmp)) for _ in range(args.n)]
+    ta, tb = [p[0] for p in pairs], [p[1] for p in pairs]
+    ratio = [x / y for x, y in pairs]
+    print(f"A  armcosim run fig10 (whole process)  min {min(ta):.3f}  median {statistics.median(ta):.3f}  "
+          f"max {max(ta):.3f} s   goal <= 1.5 s: {'met' if statistics.median(ta) <= 1.5 else 'NOT met'}")
+    print(f"B  {' '.join(b[2:])[:60]:<36}  min {min(tb):.3f}  median {statistics.median(tb):.3f}  max {max(tb):.3f} s")
+    print(f"A/B  min {min(ratio):.3f}  median {statistics.median(ratio):.3f}  max {max(ratio):.3f}")
+
+
+if __name__ == "__main__":
+    main()
