@@ -101,6 +101,16 @@ def _build(args) -> int:
     return 0
 
 
+def _reference(args) -> int:
+    from .build import build_all
+    from .fmus.reference import write_references
+
+    build_all(args.fmus, only_stale=True, progress=print)
+    for path in write_references(Path(args.fmus), Path(args.dest)):
+        print(path)
+    return 0
+
+
 def _parse_sets(items: list[str]) -> dict:
     from .fmus.catalogue import parse_value, split_assignment
 
@@ -275,6 +285,11 @@ def parser() -> argparse.ArgumentParser:
     b.add_argument("--dest", default="fmus", help="output folder (default fmus/)")
     b.add_argument("--force", action="store_true", help="rebuild even if up to date")
     b.set_defaults(func=_build)
+    f = sub.add_parser("reference", help="write each FMU's standard run: <dest>/<Model>/input.csv, reference.csv")
+    f.add_argument("--dest", default="references",
+                   help="output folder (default references/; the committed ones: armcosim/fmus)")
+    f.add_argument("--fmus", default="fmus", help="FMU folder; missing or stale FMUs are built")
+    f.set_defaults(func=_reference)
     r = sub.add_parser("run", help="co-simulate a scenario, write MCAP, a plot and a table")
     r.add_argument("scenario", help="scenario file or built-in name (see 'armcosim scenarios')")
     r.add_argument("-o", "--output", default="out", help="output folder (default out/)")

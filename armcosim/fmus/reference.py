@@ -1,0 +1,98 @@
+"""The reference output of each FMU, in the Reference-FMUs way: a short standard run of the FMU
+alone, with its inputs in ``input.csv`` and its outputs in ``reference.csv`` beside its slave.
+
+The run uses fmpy's own ``simulate_fmu`` (not armcosim's master) with the FMU's default
+parameters, a 1 ms step for 2 s and outputs every 10 ms; a user of another FMI tool can replay ``input.csv`` and compare
+with ``reference.csv``. The tests rerun it on freshly built FMUs and compare to 1e-12.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from ..files import write_text
+
+HERE = Path(__file__).resolve().parent
+STEP, STOP, OUTPUT_INTERVAL = 1e-3, 2.0, 0.01
+
+
+@dataclass(frozen=True)
+class StandardRun:
+    """A model's standard run: each input rises linearly from its value at 0 to its value at STOP
+    (an input table of two rows, which every tool interpolates the same way); the inputs not named
+    keep their start values."""
+
+    model: str
+    inputs: dict  # name -> (value at 0, value at STOP)
+
+    def input_table(self, fmu: Path) -> np.ndarray:
+        """Every input of the FMU (so that no tool has to guess one): the named ones as given, the
+        others at their start values."""
+        from fmpy import read_model_description
+
+        inputs = [v for v in read_model_description(str(fmu)).modelVariables if v.causality == "input"]
+        unknown = sorted(set(self.inputs) - {v.name for v in inputs})
+        if unknown:
+            raise ValueError(f"{self.model}: no input named {', '.join(unknown)}")
+        table = np.zeros(2, dtype=[("time", np.float64)] +
+                         [(v.name, np.bool_ if v.type == "Boolean" else np.float64) for v in inputs])
+        table["time"] = (0.0, STOP)
+        for v in inputs:
+            start = v.start in ("true", "1", True) if v.type == "Boolean" else float(v.start or 0.0)
+            table[v.name] = self.inputs.get(v.name, (start, start))
+        return table
+
+
+STANDARD_RUNS = {
+    "ArmController": StandardRun("ArmController", {"theta_meas": (0.0, 0.1), "tau_meas": (2.0, 2.0)}),
+    "ArmPlant": StandardRun("ArmPlant", {"tau": (3.0, 3.0), "u": (0.0, 4.0)}),
+    "ArmPlant2Dof": StandardRun("ArmPlant2Dof", {"tau1": (2.0, 2.0), "tau2": (1.0, 1.0)}),
+}
+
+
+def real_outputs(fmu: Path) -> list[str]:
+    from fmpy import read_model_description
+
+    md = read_model_description(str(fmu))
+    return [v.name for v in md.modelVariables if v.causality == "output" and v.type == "Real"]
+
+
+def simulate(model: str, fmu: Path) -> np.ndarray:
+    """The standard run of one FMU through fmpy's simulate_fmu: time and every Real output."""
+    from fmpy import simulate_fmu
+
+    return simulate_fmu(str(fmu), start_time=0.0, stop_time=STOP, step_size=STEP, output_interval=OUTPUT_INTERVAL,
+                        input=STANDARD_RUNS[model].input_table(fmu), output=real_outputs(fmu),
+                        logger=lambda *args: None)
+
+
+def to_csv(table: np.ndarray) -> str:
+    """Every value in round-trip precision (17 significant digits): 1e-12 comparisons mean something."""
+    names = table.dtype.names
+    lines = [",".join(names)]
+    lines += [",".join(repr(float(row[n])) if table.dtype[n] != np.bool_ else str(int(row[n])) for n in names)
+              for row in table]
+    return "\n".join(lines) + "\n"
+
+
+def read_csv(path: Path) -> np.ndarray:
+    return np.genfromtxt(path, delimiter=",", names=True)
+
+
+def write_references(fmu_dir: Path, dest: Path) -> list[Path]:
+    """Write ``<dest>/<Model>/input.csv`` and ``reference.csv`` from the FMUs in ``fmu_dir``."""
+    from ..build import FMUS, fmu_path
+
+    written = []
+    for spec in FMUS:
+        folder = Path(dest) / spec.model
+        folder.mkdir(parents=True, exist_ok=True)
+        fmu = fmu_path(fmu_dir, spec)
+        for name, table in (("input.csv", STANDARD_RUNS[spec.model].input_table(fmu)),
+                            ("reference.csv", simulate(spec.model, fmu))):
+            write_text(folder / name, to_csv(table))
+            written.append(folder / name)
+    return written
