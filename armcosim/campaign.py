@@ -89,6 +89,44 @@ def run_one(scenario_path: str, task: dict, out_dir: str, fmu_dir: str, backend:
 def run_campaign(scenario_path: str, out_dir: Path, sweep: dict[str, list] | None = None, monte_carlo: int = 1,
                  engine: str = "local", workers: int = 2, fmu_dir: str = "fmus", scheduler: str | None = None,
                  progress=print, backend: str = "fmu") -> Path:
+    """Run a sweep × Monte Carlo campaign of one scenario and write its results table.
+
+    Parameters
+    ----------
+    scenario_path : str
+        A scenario file or built-in name.
+    out_dir : Path
+        Folder of the logs and of ``results.csv`` / ``results.json``.
+    sweep : dict, optional
+        ``{"fmu.parameter": [values...]}``; the runs are the product of all lists.
+    monte_carlo : int
+        Seeds per sweep point (the scenario's seed, then the following ones).
+    engine : {'local', 'dask'}
+        A local process pool or a Dask cluster.
+    workers : int
+        Processes of the local pool, or of the Dask LocalCluster when no scheduler is given.
+    fmu_dir : str
+        Folder of the built FMUs (built first if missing or stale).
+    scheduler : str, optional
+        Address of a running Dask scheduler (``engine='dask'``).
+    progress : callable
+        Called with one line per finished run.
+    backend : {'fmu', 'local'}
+        As in ``armcosim.cosim.master.run``.
+
+    Returns
+    -------
+    Path
+        The ``results.csv`` written; each row has the run's parameters, seed, completion, metrics
+        and the scenario's checks (``checks_passed``, ``checks_failed``).
+
+    Raises
+    ------
+    ArmcosimError
+        A bad scenario, sweep key or value, before anything is submitted.
+    CampaignInterrupted
+        SIGINT or SIGTERM; the runs done are in the tables.
+    """
     from . import scenario
 
     if engine not in ("local", "dask"):

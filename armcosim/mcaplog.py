@@ -345,7 +345,23 @@ def read_log(path: str | Path) -> RunLog:
     """Read every message and check the file: CRCs of every chunk and of both sections, summary
     statistics against what was read. What is wrong goes to ``RunLog.problems``; a chunk whose CRC
     fails is left out (its values are not trusted); a file cut short is read up to its last
-    complete chunk."""
+    complete chunk.
+
+    Parameters
+    ----------
+    path : str or Path
+        An MCAP log written by armcosim.
+
+    Returns
+    -------
+    RunLog
+        Signals by topic and field, metadata, attachments, completeness and the problems found.
+
+    Raises
+    ------
+    ArmcosimError
+        The file cannot be read or is not MCAP at all.
+    """
     path = Path(path)
     try:
         buf = path.read_bytes()

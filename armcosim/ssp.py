@@ -148,7 +148,24 @@ def _ssd(scenario: Scenario, starts: dict, models: dict) -> bytes:
 
 def write_ssp(scenario: Scenario, path: str | Path, fmu_dir: str | Path = "fmus",
               parameters: dict | None = None) -> SspExport:
-    """Write ``scenario`` as an .ssp archive; FMUs that are missing or stale are built first."""
+    """Write a scenario as an SSP archive (SSD, the FMUs, start values as an SSV).
+
+    Parameters
+    ----------
+    scenario : Scenario
+        From ``armcosim.scenario.load``.
+    path : str or Path
+        The archive to write; it must end in ``.ssp``.
+    fmu_dir : str or Path
+        Folder of the built FMUs; missing or stale ones are built first.
+    parameters : dict, optional
+        FMU parameters that override the scenario's, as ``{"controller.K3": 4.0}``.
+
+    Returns
+    -------
+    SspExport
+        The archive's path and what SSP could not carry.
+    """
     path = Path(path)
     if path.suffix != ".ssp":
         raise ArmcosimError(f"output {path}: an SSP archive must end in .ssp")

@@ -274,11 +274,45 @@ class _Stepper:
 def run(scenario: Scenario, out_dir: str | Path, fmu_dir: str | Path = "fmus", progress=None,
         seed: int | None = None, parameters: dict | None = None, log_name: str | None = None,
         flush_steps: int = 1000, backend: str = "fmu") -> RunResult:
-    """Run one scenario; ``parameters`` overrides FMU parameters as {"fmu.name": value}.
+    """Co-simulate one scenario at its fixed step and log every step to MCAP.
 
-    ``backend`` 'fmu' loads the built FMUs through fmpy; 'local' drives the same slave classes in
-    this process (the reference the FMU run must reproduce). SIGINT and SIGTERM stop the run
-    between two steps; its log is closed with what was done and the result says so."""
+    SIGINT and SIGTERM stop the run between two steps; its log is closed with what was done and
+    the result says so. A failing FMU call or a diverging plant stops it too, keeping its log.
+
+    Parameters
+    ----------
+    scenario : Scenario
+        What to run, from ``armcosim.scenario.load``.
+    out_dir : str or Path
+        Folder of the log (created if missing).
+    fmu_dir : str or Path
+        Folder of the built FMUs; missing or stale ones are built first.
+    progress : callable, optional
+        Called with the fraction done (0..1) after every flushed block.
+    seed : int, optional
+        Seed of every injected noise; the scenario's own by default.
+    parameters : dict, optional
+        FMU parameters that override the scenario's, as ``{"controller.K3": 4.0}``.
+    log_name : str, optional
+        File name of the log; ``<scenario name>.mcap`` by default.
+    flush_steps : int
+        Steps per MCAP chunk (and per row block of the frame).
+    backend : {'fmu', 'local'}
+        'fmu' loads the built FMUs through fmpy; 'local' drives the same slave classes in this
+        process (the reference the FMU run must reproduce bit for bit).
+
+    Returns
+    -------
+    RunResult
+        The log's path, the steps done, whether it completed, the diagnosis and the timings.
+
+    Raises
+    ------
+    ArmcosimError
+        A bad scenario value or start value, before anything is loaded.
+    OSError
+        The log could not be written (full or read-only disk); the log keeps the steps before.
+    """
     with _StopSignals() as stop:
         return _run(scenario, out_dir, fmu_dir, progress, seed, parameters, log_name, flush_steps, backend, stop)
 

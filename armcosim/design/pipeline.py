@@ -35,7 +35,44 @@ def _check_desired(plant: Plant, desired: DesiredAdmittance) -> list[str]:
 def design_controller(plant: Plant, weights: Weights, desired: DesiredAdmittance, lqg: str = "paper",
                       feedforward: str = "pac", regulator: str = "paper", nf: int = 3, gamma2: float = 1.2,
                       seed: int = 0, timeout: float = 120.0) -> dict:
-    """All gains and their analysis as a JSON-ready dict (lists, floats, bools)."""
+    """Synthesise every gain of the complementary controller and prove what they achieve.
+
+    Parameters
+    ----------
+    plant : Plant
+        Model (4) of the joint: m, b, k (Table I by default).
+    weights : Weights
+        The weights of eq. (23): B0, D30, C11, D13.
+    desired : DesiredAdmittance
+        The desired md, bd, kd, for example ``DesiredAdmittance.from_ratios(plant, 0.2, 0.2, 0.2)``.
+    lqg : {'paper', 'optimal'}
+        K1, L as published (Table I and eq. 23 only) or the exact Riccati gains of eq. (18).
+    feedforward : {'pac', 'optimal'}
+        K2, K3 by the PAC condition (13) or the passivity-constrained H∞ problem (19).
+    regulator : {'paper', 'synthesize', 'youla', 'none'}
+        The robust regulator Af, Bf, Cf: eq. (24) as published, the reduced-order synthesis of
+        eq. (20), the convex Youla design, or none.
+    nf : int
+        Regulator order for ``regulator='synthesize'`` (1..12).
+    gamma2 : float
+        The H∞ bound on T_z1w1 of eq. (20).
+    seed : int
+        Seed of the synthesis' random restarts.
+    timeout : float
+        Seconds the regulator synthesis may take before it stops with an error naming the budget.
+
+    Returns
+    -------
+    dict
+        JSON-ready: ``gains`` (K1, L, K2, K3, Af, Bf, Cf, each once), ``plant``, ``desired``,
+        ``weights``, ``inputs``, ``analysis`` (certified H2/H∞ norms, passivity, stability),
+        the discretised laws and the timings of each step.
+
+    Raises
+    ------
+    ArmcosimError
+        A bad input (naming it and its range) or a numerical failure (naming the design step).
+    """
     plant.validate()
     weights.validate()
     desired.validate()

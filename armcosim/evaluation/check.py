@@ -22,7 +22,34 @@ from .results import EVALUATION_ERRORS, CheckResult
 def run_checks(log: RunLog, max_error: list[float] | float | None = None, max_torque: float | None = None,
                theta_bound: float | None = None, settle: float | None = None,
                passivity_tolerance: float | None = None, admittance_gap_db: float | None = None) -> list[CheckResult]:
-    """Thresholds from arguments, else from the scenario's [checks] table (attached to the log)."""
+    """The checks a CI pipeline gates on, judged from a log alone.
+
+    Every limit comes from the argument when given, else from the scenario's ``[checks]`` table
+    (the scenario travels in the log). Log integrity, completion, finite and bounded signals and
+    the presence of samples are always checked.
+
+    Parameters
+    ----------
+    log : RunLog
+        From ``armcosim.mcaplog.read_log``.
+    max_error : float or list of float, optional
+        Limit on max |θd − θ| (rad): one for every phase, or one per phase.
+    max_torque : float, optional
+        Limit on the peak |u| (N·m).
+    theta_bound : float, optional
+        Bound on every angle (rad); 10 by default.
+    settle : float, optional
+        Seconds at the start of each phase left out of the error check.
+    passivity_tolerance : float, optional
+        How far below zero the passivity observer's energy may go (J).
+    admittance_gap_db : float, optional
+        Limit on the identified admittance's gap to the design's Z̄2 (dB).
+
+    Returns
+    -------
+    list of CheckResult
+        One per check, failed ones included (a check that cannot be evaluated fails, saying why).
+    """
     cfg = scenario_tables(log).get("checks", {})
     results: list[CheckResult] = [integrity_check(log)]
     info = log.metadata.get("result", {})

@@ -165,8 +165,23 @@ def _expression(p: Problems, value, names, path: str) -> None:
 def load(name_or_path: str | Path, check_parameters: bool = True) -> Scenario:
     """Read and check a scenario; every problem in the file is reported at once (ArmcosimError).
 
-    ``check_parameters`` also checks the FMU parameters by a dry initialisation of the slaves (the
-    evaluators, which only read the tables of a finished run, skip it)."""
+    Parameters
+    ----------
+    name_or_path : str or Path
+        A built-in scenario's name (``armcosim scenarios`` lists them) or a TOML file.
+    check_parameters : bool
+        Also check the FMU parameters by a dry initialisation of the slaves (the evaluators,
+        which only read the tables of a finished run, skip it).
+
+    Returns
+    -------
+    Scenario
+
+    Raises
+    ------
+    ArmcosimError
+        Every problem of the file in one message, each with its key path.
+    """
     path = resolve(str(name_or_path))
     try:
         text = path.read_text(encoding="utf-8")

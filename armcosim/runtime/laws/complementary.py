@@ -61,7 +61,21 @@ class ComplementaryParams(LawParams):
 
 
 class ComplementaryLaw(SampledLaw):
-    """Observer + feedforward + robust regulator; ``step`` is one sample."""
+    """The complementary controller (eq. 9) as a sampled law: observer, feedforward and robust
+    regulator, discretised exactly by ZOH; ``step`` is one sample.
+
+    Parameters
+    ----------
+    params : ComplementaryParams
+        Model, desired admittance and gains (the paper's case 1 by default).
+    h : float
+        Sample period (s).
+
+    Raises
+    ------
+    ValueError
+        A parameter out of its range, named.
+    """
 
     def __init__(self, params: ComplementaryParams, h: float = 1e-3):
         problems = params.problems()
@@ -129,7 +143,17 @@ class ComplementaryLaw(SampledLaw):
         return self.z[4:self.n]
 
     def step(self, theta: float, tau: float, regulator_on: bool = True) -> float:
-        """One sample: returns the torque u[k] to hold over the next step (after the limit)."""
+        """One sample: the torque u[k] to hold over the next step (after the limit).
+
+        Parameters
+        ----------
+        theta : float
+            Measured angle (rad).
+        tau : float
+            Measured human torque (N·m).
+        regulator_on : bool
+            Whether the robust regulator's u2 is added.
+        """
         z, n = self.z, self.n
         if not self.started:
             # start observer and admittance model where the arm is, at rest: no kick at switch-on

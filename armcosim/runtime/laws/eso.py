@@ -41,7 +41,21 @@ def eso_matrices(m: float, b: float, k: float) -> tuple[np.ndarray, np.ndarray, 
 
 
 class EsoLaw(SampledLaw):
-    """ESO + disturbance compensation + feedforward (eq. 30-31); ``step`` is one sample."""
+    """The ESO controller of the comparison (eq. 30–31): extended-state observer, disturbance
+    compensation and feedforward; ``step`` is one sample.
+
+    Parameters
+    ----------
+    params : EsoParams
+        Model, desired admittance, gains and the observer's triple pole.
+    h : float
+        Sample period (s).
+
+    Raises
+    ------
+    ValueError
+        A parameter out of its range, named.
+    """
 
     def __init__(self, params: EsoParams, h: float = 1e-3):
         problems = params.problems()

@@ -17,7 +17,22 @@ def _pick(cls, values: dict):
 
 
 def make_law(name: str, values: dict, h: float = 1e-3):
-    """Build a law from a flat dict of parameters (extra keys are ignored: the FMU holds all)."""
+    """Build a law from a flat dict of parameters (extra keys are ignored: the FMU holds all).
+
+    Parameters
+    ----------
+    name : {'complementary', 'pd', 'nac', 'tda', 'eso'}
+        The law; 'pd' is the PD-like law of Remark 4 (K2 = −K1, K3 = 0, no regulator).
+    values : dict
+        Parameters by name (m, b, k, md, bd, kd, K1, L, K2, K3, Af, Bf, Cf, Gv, gv, ...).
+    h : float
+        Sample period (s).
+
+    Returns
+    -------
+    SampledLaw
+        Its ``step(theta, tau, regulator_on)`` returns the torque of one sample.
+    """
     if name == "complementary":
         return ComplementaryLaw(_pick(ComplementaryParams, values), h)
     if name == "pd":

@@ -90,7 +90,21 @@ class _Path:
 
 
 class TransferLaw(SampledLaw):
-    """NAC or TDA as their transfer functions, backward difference for sθ; ``step`` is one sample."""
+    """NAC (eq. 26–27) or TDA (eq. 29) as their transfer functions, with a backward difference
+    for sθ; ``step`` is one sample.
+
+    Parameters
+    ----------
+    params : NacParams or TdaParams
+        Model, desired admittance and the velocity gain Gv (NAC) or bandwidth gv (TDA).
+    h : float
+        Sample period (s).
+
+    Raises
+    ------
+    ValueError
+        A parameter out of its range, named.
+    """
 
     def __init__(self, params: NacParams | TdaParams, h: float = 1e-3):
         problems = params.problems()

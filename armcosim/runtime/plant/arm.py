@@ -85,7 +85,19 @@ class ArmParams:
 
 
 class Arm1Dof:
-    """One joint; ``step(u, tau, d, h)`` advances the state by h with all inputs held."""
+    """One joint with its load, eq. (1), or model (4) in ``linear`` mode; ``step`` advances the
+    state over one communication step.
+
+    Parameters
+    ----------
+    params : ArmParams
+        Table I, the load, friction, torque limit, initial state and the mode.
+
+    Raises
+    ------
+    ValueError
+        A parameter out of its range, named.
+    """
 
     def __init__(self, params: ArmParams):
         problems = params.problems()
@@ -126,7 +138,21 @@ class Arm1Dof:
         return self._zoh[1], self._zoh[2], self._zoh[3]
 
     def step(self, u: float, tau: float, d: float, h: float, tau_rate: float = 0.0) -> None:
-        """Advance by h; u and d are held, the human torque ramps as τ + tau_rate·(t − t_k)."""
+        """Advance by h; u and d are held, the human torque ramps as τ + tau_rate·(t − t_k).
+
+        Parameters
+        ----------
+        u : float
+            Motor torque command (N·m), saturated at the torque limit.
+        tau : float
+            Human torque at the start of the step (N·m).
+        d : float
+            Disturbance and process-noise torque (N·m).
+        h : float
+            Step (s).
+        tau_rate : float
+            Slope of the human torque over the step (N·m/s).
+        """
         u = saturate(u, self.p.torque_limit)
         self.applied = u
         torque = u + tau + d
@@ -194,10 +220,21 @@ class Arm2Params:
 
 
 class Arm2Dof:
-    """Two coupled joints; ``step(u, tau, d, h)`` with 2-vectors, inputs held over h.
+    """Two coupled joints (Fig. 8 right); ``step`` takes 2-vectors, inputs held over the step.
 
     The state is kept as four floats and the 2×2 mass matrix solved in closed form: at this size
-    numpy's per-call overhead is most of the cost (an RK4 step ran 10× slower on arrays)."""
+    numpy's per-call overhead is most of the cost (an RK4 step ran 10× slower on arrays).
+
+    Parameters
+    ----------
+    params : Arm2Params
+        Each joint's Table I values, the link geometry, the load, friction and the torque limit.
+
+    Raises
+    ------
+    ValueError
+        A parameter out of its range, named.
+    """
 
     def __init__(self, params: Arm2Params):
         problems = params.problems()
@@ -242,6 +279,21 @@ class Arm2Dof:
         return (m22 * r1 - m12 * r2) / det, (m11 * r2 - m12 * r1) / det
 
     def step(self, u, tau, d, h: float, tau_rate=(0.0, 0.0)) -> None:
+        """Advance by h, each input a 2-vector (joint 1, joint 2).
+
+        Parameters
+        ----------
+        u : sequence of float
+            Motor torque commands (N·m), each saturated at the torque limit.
+        tau : sequence of float
+            Human torques at the start of the step (N·m).
+        d : sequence of float
+            Disturbance and process-noise torques (N·m).
+        h : float
+            Step (s).
+        tau_rate : sequence of float
+            Slopes of the human torques over the step (N·m/s).
+        """
         limit = self.p.torque_limit
         u1, u2 = saturate(float(u[0]), limit), saturate(float(u[1]), limit)
         self.applied = (u1, u2)
