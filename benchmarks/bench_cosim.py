@@ -57,7 +57,7 @@ def fmi_floor(fmu_dir: str, sc) -> float:
     p.initialise(0.0, sc.duration)
     row = np.zeros(18)  # the layout of one frame row: plant outputs, inputs, controller outputs, inputs
     a = row.ctypes.data
-    cc, pc = c.calls(row), p.calls(row)
+    cc, pc = c.calls(), p.calls()
     h = sc.step
     t0 = time.perf_counter()
     for k in range(sc.steps):

@@ -232,9 +232,12 @@ def test_the_fmus_declare_which_inputs_their_outputs_follow(fmu_dir):
 
 
 def test_the_log_does_not_depend_on_the_flush_block(fmu_dir, tmp_path):
-    # the frame's row −1 carries the previous step across blocks, including a block of one row
+    # a block's last row carries the previous step into the next block's first row; a block of one
+    # row would make "previous" and "current" the same row, so it is refused
     sc = write(tmp_path, noise=1e-8, extra=SWITCHED_DISTURBANCE + CHECKS, algorithm="jacobi")
-    logs = [read_log(master.run(sc, tmp_path / str(n), fmu_dir, flush_steps=n).log_path) for n in (1, 7, 1000)]
+    with pytest.raises(ArmcosimError, match="flush_steps = 1: must be an integer >= 2"):
+        master.run(sc, tmp_path / "one", fmu_dir, flush_steps=1)
+    logs = [read_log(master.run(sc, tmp_path / str(n), fmu_dir, flush_steps=n).log_path) for n in (2, 7, 1000)]
     for other in logs[1:]:
         for topic, fields in logs[0].topics.items():
             for name, values in fields.items():
@@ -367,3 +370,23 @@ def test_a_signal_during_a_run_stops_it_between_steps_and_keeps_a_valid_log(fmu_
     steps = int(log.metadata["result"]["steps"])
     assert 10_000 <= steps < 40_000 and log.topics["plant"]["time"].size == steps
     assert log.metadata["result"]["diagnosis"] == f"interrupted by {sig} at t = {steps * 1e-3:.3f} s"
+
+
+def test_the_loop_unpacks_each_plan_by_its_field_names():
+    """The stepping loop unpacks its plans into locals (for speed); the names must be the
+    NamedTuple's own fields in their order, so a reordered field cannot be read as another."""
+    import ast
+    import inspect
+    import textwrap
+
+    from armcosim.cosim import master, wiring
+
+    plans = {cls.__name__: cls._fields for cls in (master.PlantRead, master.SweepStep, master.StateRead,
+                                                   master.SignalPlan, wiring.Link)}
+    unpacked = []
+    for fn in (master._Stepper.run, master._evaluate):
+        for node in ast.walk(ast.parse(textwrap.dedent(inspect.getsource(fn)))):
+            if isinstance(node, ast.For) and isinstance(node.target, ast.Tuple) and len(node.target.elts) >= 5:
+                unpacked.append(tuple(e.id for e in node.target.elts))
+    assert len(unpacked) == 6
+    assert all(names in plans.values() for names in unpacked), set(unpacked) - set(plans.values())

@@ -11,9 +11,11 @@ from xml.etree import ElementTree
 
 import numpy as np
 import pytest
+from drive import Driver
 
 from armcosim.build import FMUS, fmu_path, is_stale, validate
-from armcosim.cosim.fmu_instance import FmuCallError, FmuInstance
+from armcosim.cosim.fmu_instance import FmuInstance
+from armcosim.cosim.instance import FmuCallError
 
 
 def test_fmpy_validation_reports_no_problem(fmu_dir):
@@ -123,7 +125,7 @@ def _controller(fmu_dir, name="c"):
 def test_do_step_before_initialisation_is_refused_with_a_message(fmu_dir):
     c = _controller(fmu_dir)
     with pytest.raises(FmuCallError, match="initialise the FMU first"):
-        c.step(0.0, 1e-3)
+        Driver(c).step(0.0, 1e-3)
     c.close()
 
 
@@ -131,9 +133,8 @@ def test_nan_input_returns_an_error_status_and_a_logged_message(fmu_dir):
     c = _controller(fmu_dir)
     c.initialise(0.0, 1.0)
     inp, out = c.port(["theta_meas", "tau_meas"]), c.port(["u"])
-    inp.values[:] = [float("nan"), 0.0]
     with pytest.raises(FmuCallError, match="non-finite input"):
-        c.exchange(inp, out, 0.0, 1e-3)
+        Driver(c).exchange(inp, [float("nan"), 0.0], out, 0.0, 1e-3)
     c.close()
 
 
@@ -162,17 +163,13 @@ def test_real_values_come_in_the_order_asked_and_outputs_cannot_be_set(fmu_dir):
     # order and mixed with parameters, goes through the getters and must give the same values
     p = FmuInstance(fmu_path(fmu_dir, FMUS[1]), "p")
     p.set_start({"linear": True, "theta0": 0.25, "omega0": -0.5, "tau_offset": 0.125})
-    before = p.port(["omega", "b", "theta"])
-    p.read(before)
-    assert before.values.tolist() == [-0.5, 7.232, 0.25]
+    d = Driver(p)
+    assert d.read(p.port(["omega", "b", "theta"])) == [-0.5, 7.232, 0.25]
     p.initialise(0.0, 1.0)
     inputs, outputs = p.port(["tau", "u"]), p.port(["theta", "omega", "theta_meas", "tau_meas", "u_applied"])
-    inputs.values[:] = [2.0, 3.0]
-    p.exchange(inputs, outputs, 0.0, 1e-3)
-    mixed = p.port(["u_applied", "m", "tau_meas", "theta", "theta"])
-    p.read(mixed)
-    theta, omega, theta_meas, tau_meas, u_applied = outputs.values.tolist()
-    assert mixed.values.tolist() == [u_applied, 1.2, tau_meas, theta, theta]
+    theta, omega, theta_meas, tau_meas, u_applied = d.exchange(inputs, [2.0, 3.0], outputs, 0.0, 1e-3)
+    mixed = d.read(p.port(["u_applied", "m", "tau_meas", "theta", "theta"]))
+    assert mixed == [u_applied, 1.2, tau_meas, theta, theta]
     assert (theta_meas, tau_meas, u_applied) == (theta, 2.125, 3.0) and theta != 0.25
     p.close()
 
@@ -182,15 +179,16 @@ def test_a_bad_value_reference_is_an_error_not_a_crash(fmu_dir):
     # the instance then refuses to step, naming the first error, and can still be freed
     p = FmuInstance(fmu_path(fmu_dir, FMUS[1]), "p")
     p.initialise(0.0, 1.0)
+    d = Driver(p)
     with pytest.raises(FmuCallError, match="theta cannot be set"):
-        p.write(p.port(["theta"]))
+        d.write(p.port(["theta"]), [0.0])
     bogus = p.port(["theta"])
     bogus.vr[:] = 9999
     with pytest.raises(FmuCallError, match="valueReference 9999 is not a variable of type Real"):
-        p.read(bogus)
-    assert np.isnan(bogus.values[0])
+        d.read(bogus)
+    assert np.isnan(d.row[0, 32])
     with pytest.raises(FmuCallError, match=r"refused: the FMU failed earlier \(fmi2SetReal: theta cannot be set"):
-        p.step(0.0, 1e-3)
+        d.step(0.0, 1e-3)
     p.close()
 
 
@@ -201,15 +199,14 @@ def test_two_controller_instances_in_one_process_stay_independent(fmu_dir):
         inst.initialise(0.0, 1.0)
     ia, oa = a.port(["theta_meas", "tau_meas"]), a.port(["u", "theta_d"])
     ib, ob = b.port(["theta_meas", "tau_meas"]), b.port(["u", "theta_d"])
-    ia.values[:] = [0.0, 5.0]
-    ib.values[:] = [0.0, 5.0]
-    a.exchange(ia, oa, 0.0, 1e-3)
-    b.exchange(ib, ob, 0.0, 1e-3)
-    assert oa.values[0] == pytest.approx(20.0) and ob.values[0] == pytest.approx(0.0)  # u3 = K3 τ
+    da, db = Driver(a), Driver(b)
+    ua = da.exchange(ia, [0.0, 5.0], oa, 0.0, 1e-3)
+    ub = db.exchange(ib, [0.0, 5.0], ob, 0.0, 1e-3)
+    assert ua[0] == pytest.approx(20.0) and ub[0] == pytest.approx(0.0)  # u3 = K3 τ
     for k in range(1, 100):
-        a.exchange(ia, oa, k * 1e-3, 1e-3)
-    b.exchange(ib, ob, 1e-3, 1e-3)
-    assert oa.values[1] > 10 * ob.values[1] > 0  # a's desired model advanced 100 samples, b's 2
+        ua = da.exchange(ia, [0.0, 5.0], oa, k * 1e-3, 1e-3)
+    ub = db.exchange(ib, [0.0, 5.0], ob, 1e-3, 1e-3)
+    assert ua[1] > 10 * ub[1] > 0  # a's desired model advanced 100 samples, b's 2
     a.close()
     b.close()
 
@@ -224,9 +221,8 @@ def test_a_design_json_sets_the_controller_gains(fmu_dir, tmp_path):
     c.set_start({"design_file": str(design)})
     c.initialise(0.0, 1.0)
     inp, out = c.port(["theta_meas", "tau_meas"]), c.port(["u", "u3"])
-    inp.values[:] = [0.0, 2.0]
-    c.exchange(inp, out, 0.0, 1e-3)
-    assert out.values[1] == pytest.approx(K3 * 2.0, rel=1e-12) and K3 == pytest.approx(5.404, abs=1e-3)
+    u3 = Driver(c).exchange(inp, [0.0, 2.0], out, 0.0, 1e-3)[1]
+    assert u3 == pytest.approx(K3 * 2.0, rel=1e-12) and K3 == pytest.approx(5.404, abs=1e-3)
     c.close()
 
 

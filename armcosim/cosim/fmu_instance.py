@@ -5,7 +5,8 @@ that allocation is most of a step's cost. A ``Port`` binds a fixed list of varia
 calls (:meth:`FmuInstance.calls`) take plain addresses, so the master can let ``fmi2GetReal`` write
 straight into its log rows. They are loaded through ``ctypes.PyDLL``: the GIL stays held across
 the call, which suits pythonfmu FMUs (they take it again at once to run their Python slave) and
-saves its release and re-acquisition on every call.
+saves its release and re-acquisition on every call. The library is the one fmpy loads: its path
+is worked out here and handed to fmpy, so both load the same file (``dlopen`` returns one handle).
 """
 
 from __future__ import annotations
@@ -17,14 +18,14 @@ import re
 import shutil
 import tempfile
 from collections.abc import Callable
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-from fmpy import extract, read_model_description
-from fmpy.fmi2 import FMU2Slave, fmi2CallbackFunctions, fmi2CallbackLoggerTYPE, fmi2Error
+from fmpy import extract, platform, read_model_description, sharedLibraryExtension
+from fmpy.fmi2 import FMU2Slave, fmi2CallbackFunctions, fmi2CallbackLoggerTYPE
 
 from ..errors import ArmcosimError
+from .instance import FMI_ERROR, FmuCallError, LoggedMessage, Port, RawCalls, errors
 
 # characters a path may hold and still be its own file URI: pythonfmu's fmi2Instantiate decodes no
 # percent-escape but %20 and crashes its host on any other (TMPDIR=/tmp/ci@2 was a segfault)
@@ -70,43 +71,6 @@ def remove_unpacked() -> None:
     _UNPACKED.clear()
 
 
-class FmuCallError(RuntimeError):
-    """An FMU answered a failure status (discard, error, fatal) or logged an error.
-
-    ``messages`` holds what it logged."""
-
-    def __init__(self, instance: str, call: str, status: int, messages: list[str]):
-        # the FMU's own explanation, not pythonfmu's generic "Fatal py exception" that follows it
-        ours = [m for m in messages if m.startswith("[3]")]
-        detail = ours[-1] if ours else (messages[-1] if messages else "no message")
-        super().__init__(f"{instance}: {call} returned status {status}: {detail}")
-        self.instance, self.call, self.status, self.messages = instance, call, status, messages
-
-
-@dataclass
-class Port:
-    """A fixed set of Real variables read or written in one call.
-
-    ``handle`` is what the raw calls take as the value references (an address here, a list for
-    in-process slaves); ``values`` is a scratch buffer for the convenience calls."""
-
-    names: list[str]
-    vr: np.ndarray
-    values: np.ndarray
-    handle: object
-
-
-@dataclass(frozen=True)
-class RawCalls:
-    """An instance's hot FMI functions: ``set_real``/``get_real(comp, handle, n, address)`` and
-    ``do_step(comp, t, h, 1)``, each returning the FMI status (> 1 is a failure)."""
-
-    set_real: Callable
-    get_real: Callable
-    do_step: Callable
-    comp: object
-
-
 _VOID, _SIZE, _DOUBLE, _INT = ctypes.c_void_p, ctypes.c_size_t, ctypes.c_double, ctypes.c_int
 
 
@@ -128,7 +92,7 @@ class FmuInstance:
         self.path = path
         self.md = read_model_description(str(path))
         self.variables = {v.name: v for v in self.md.modelVariables}
-        self.messages: list[str] = []
+        self.messages: list[LoggedMessage] = []
         self._callbacks = fmi2CallbackFunctions()
         self._callbacks.logger = fmi2CallbackLoggerTYPE(self._on_log)
         from fmpy.fmi2 import calloc, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE, free
@@ -137,17 +101,20 @@ class FmuInstance:
         self._callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
         # no fmpy logger proxy: it keeps one global callback, so every instance's messages would land
         # with the last instance created (pythonfmu passes plain strings, no printf arguments)
-        self.fmu = FMU2Slave(guid=self.md.guid, unzipDirectory=unpacked(path),
-                             modelIdentifier=self.md.coSimulation.modelIdentifier, instanceName=name)
+        folder, identifier = unpacked(path), self.md.coSimulation.modelIdentifier
+        library = os.path.join(os.path.abspath(folder), "binaries", platform, identifier + sharedLibraryExtension)
+        self.fmu = FMU2Slave(guid=self.md.guid, unzipDirectory=folder, modelIdentifier=identifier,
+                             instanceName=name, libraryPath=library)
         self.fmu.instantiate(callbacks=self._callbacks, loggingOn=True)
         self._comp = self.fmu.component
-        self._set, self._get, self._do_step = _raw_functions(self.fmu.dll._name)
+        self._set, self._get, self._do_step = _raw_functions(library)
+        self._ports: list[np.ndarray] = []
         self.alive = True
 
     def _on_log(self, env, instance, status, category, message) -> None:
         # the FMUs send printf format strings with '%' doubled (see fmi_base.GuardedSlave.log)
         text = message.decode("utf-8", "replace").replace("%%", "%") if message else ""
-        self.messages.append(f"[{status}] {text}")
+        self.messages.append(LoggedMessage(int(status), text))
 
     def real_outputs(self) -> list[str]:
         return [v.name for v in self.md.modelVariables if v.causality == "output" and v.type == "Real"]
@@ -173,24 +140,25 @@ class FmuInstance:
                 elif kind == "String":
                     self.fmu.setString(vr, [str(value)])
             except Exception as exc:
-                raise FmuCallError(self.name, f"set {name}", fmi2Error, self.messages or [str(exc)]) from None
-            if self.messages and self.messages[-1].startswith("[3]"):
-                raise FmuCallError(self.name, f"set {name} = {value!r}", fmi2Error, self.messages)
+                raise FmuCallError(self.name, f"set {name}", FMI_ERROR,
+                                   self.messages or [LoggedMessage(FMI_ERROR, str(exc))]) from None
+            if errors(self.messages[-1:]):
+                raise FmuCallError(self.name, f"set {name} = {value!r}", FMI_ERROR, self.messages)
 
     def initialise(self, start_time: float, stop_time: float) -> None:
         try:
             self.fmu.setupExperiment(startTime=start_time, stopTime=stop_time)
             self.fmu.enterInitializationMode()
         except Exception:
-            raise FmuCallError(self.name, "initialisation", fmi2Error, self.messages) from None
-        if self.messages and self.messages[-1].startswith("[3]"):
-            raise FmuCallError(self.name, "initialisation", fmi2Error, self.messages)
+            raise FmuCallError(self.name, "initialisation", FMI_ERROR, self.messages) from None
+        if errors(self.messages[-1:]):
+            raise FmuCallError(self.name, "initialisation", FMI_ERROR, self.messages)
         try:
             self.fmu.exitInitializationMode()
         except Exception:
-            raise FmuCallError(self.name, "initialisation", fmi2Error, self.messages) from None
-        if any(m.startswith("[3]") for m in self.messages):
-            raise FmuCallError(self.name, "initialisation", fmi2Error, self.messages)
+            raise FmuCallError(self.name, "initialisation", FMI_ERROR, self.messages) from None
+        if errors(self.messages):
+            raise FmuCallError(self.name, "initialisation", FMI_ERROR, self.messages)
 
     def port(self, names: list[str]) -> Port:
         for n in names:
@@ -198,10 +166,11 @@ class FmuInstance:
             if self.variables[n].type != "Real":
                 raise TypeError(f"{self.name}.{n} is {self.variables[n].type}; ports carry Reals")
         vr = np.array([self.variables[n].valueReference for n in names], dtype=np.uint32)
-        return Port(list(names), vr, np.zeros(len(names), dtype=np.float64), vr.ctypes.data)
+        self._ports.append(vr)  # the handle is its address: keep the array alive with the instance
+        return Port(list(names), vr, vr.ctypes.data)
 
-    def calls(self, frame: np.ndarray) -> RawCalls:
-        """The raw hot calls; they work on any address, ``frame`` included."""
+    def calls(self) -> RawCalls:
+        """The FMU's own fmi2SetReal, fmi2GetReal and fmi2DoStep, on its component."""
         return RawCalls(self._set, self._get, self._do_step, self._comp)
 
     def feedthrough(self) -> set[str] | None:
@@ -218,36 +187,9 @@ class FmuInstance:
         self.check(name)
         return self.variables[name].causality
 
-    def _checked(self, call: str, status: int, logged_before: int) -> None:
-        """A failure status, or an error the FMU logged during the call (pythonfmu cannot return
-        fmi2Error from fmi2SetReal without its fatal exception path, so our slaves log instead)."""
-        if status > 1 or any(m.startswith("[3]") for m in self.messages[logged_before:]):
-            raise FmuCallError(self.name, call, max(status, fmi2Error), self.messages)
-
-    def write(self, port: Port) -> None:
-        if port.vr.size:
-            n = len(self.messages)
-            self._checked("fmi2SetReal", self._set(self._comp, port.handle, port.vr.size, port.values.ctypes.data), n)
-
-    def read(self, port: Port) -> None:
-        n = len(self.messages)
-        self._checked("fmi2GetReal", self._get(self._comp, port.handle, port.vr.size, port.values.ctypes.data), n)
-
     def set_value(self, name: str, value) -> None:
         """Occasional writes (events): any type."""
         self.set_start({name: value})
-
-    def exchange(self, inp: Port, out: Port, t: float, h: float, read: bool = True) -> None:
-        """Write inputs, step, read outputs, statuses checked."""
-        self.write(inp)
-        self.step(t, h)
-        if read:
-            self.read(out)
-
-    def step(self, t: float, h: float) -> None:
-        status = self._do_step(self._comp, t, h, 1)
-        if status > 1:
-            raise FmuCallError(self.name, f"fmi2DoStep(t={t:.6f})", status, self.messages)
 
     def close(self) -> None:
         if not self.alive:

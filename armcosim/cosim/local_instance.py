@@ -2,21 +2,26 @@
 
 Used as the reference that the FMU co-simulation must reproduce (it runs the very laws and plant
 code, minus the FMI C layer, the bundling under unique names and the value-reference transport), and
-to measure what FMI costs. Same interface as :class:`FmuInstance`.
+to measure what FMI costs. It implements the same ``Instance`` protocol as ``FmuInstance``, the
+raw calls included: they take the same addresses, which are read and written through numpy views.
 """
 
 from __future__ import annotations
 
+import ctypes
+
 import numpy as np
 from pythonfmu import Boolean, Integer, Real, String
-from pythonfmu.enums import Fmi2Causality, Fmi2Status
+from pythonfmu.enums import Fmi2Causality
 
 from ..errors import ArmcosimError
 from ..fmus.catalogue import new_slave
-from .fmu_instance import FmuCallError, Port, RawCalls
+from .instance import FMI_ERROR, FMI_OK, FmuCallError, LoggedMessage, Port, RawCalls, errors
 
 
 class LocalInstance:
+    """One slave of ``model`` in this process, named ``name``."""
+
     def __init__(self, model: str, name: str):
         self.name = name
         self.slave = new_slave(model, name)
@@ -24,12 +29,8 @@ class LocalInstance:
         self.alive = True
 
     @property
-    def messages(self) -> list[str]:
-        return [f"[{m.status.value}] {m.msg.replace('%%', '%')}" for m in self.slave.log_queue]
-
-    def _errors(self) -> list[str]:
-        return [f"[{m.status.value}] {m.msg.replace('%%', '%')}" for m in self.slave.log_queue
-                if m.status >= Fmi2Status.error]
+    def messages(self) -> list[LoggedMessage]:
+        return [LoggedMessage(int(m.status.value), m.msg.replace("%%", "%")) for m in self.slave.log_queue]
 
     def real_outputs(self) -> list[str]:
         return [v.name for v in self.slave.vars.values() if v.causality == Fmi2Causality.output and isinstance(v, Real)]
@@ -38,13 +39,13 @@ class LocalInstance:
         for name, value in values.items():
             self.check(name)
             var = self.variables[name]
-            cast = {Real: float, Integer: int, Boolean: bool, String: str}[type(var)] if type(var) in (
-                Real, Integer, Boolean, String) else float
+            cast = {Real: float, Integer: int, Boolean: bool, String: str}.get(type(var), float)
             if var.setter is None:
-                raise FmuCallError(self.name, f"set {name}", 3, [f"{name} cannot be set"])
+                raise FmuCallError(self.name, f"set {name}", FMI_ERROR,
+                                   [LoggedMessage(FMI_ERROR, f"{name} cannot be set")])
             var.setter(cast(value))
-            if self._errors():
-                raise FmuCallError(self.name, f"set {name} = {value!r}", 3, self._errors())
+            if errors(self.messages):
+                raise FmuCallError(self.name, f"set {name} = {value!r}", FMI_ERROR, errors(self.messages))
 
     def set_value(self, name: str, value) -> None:
         self.set_start({name: value})
@@ -53,8 +54,8 @@ class LocalInstance:
         self.slave.setup_experiment(start_time, stop_time, None)
         self.slave.enter_initialization_mode()
         self.slave.exit_initialization_mode()
-        if self._errors():
-            raise FmuCallError(self.name, "initialisation", 3, self._errors())
+        if errors(self.messages):
+            raise FmuCallError(self.name, "initialisation", FMI_ERROR, errors(self.messages))
 
     def feedthrough(self) -> set[str] | None:
         deps = self.slave.output_dependencies
@@ -70,39 +71,31 @@ class LocalInstance:
 
     def port(self, names: list[str]) -> Port:
         vr = np.array([self.variables[n].value_reference for n in names], dtype=np.uint32)
-        return Port(list(names), vr, np.zeros(len(names)), vr.tolist())
+        return Port(list(names), vr, vr.tolist())
 
-    def calls(self, frame: np.ndarray) -> RawCalls:
-        """The FMU's raw calls, emulated on ``frame``: an address is turned back into its offset."""
-        flat, base, slave = frame.reshape(-1), frame.ctypes.data, self.slave
+    def calls(self) -> RawCalls:
+        """The FMU's raw calls, emulated: ``n`` float64 values at ``address`` as a numpy view (one
+        per address and length, made once: the master's addresses are fixed rows of its frame)."""
+        slave, views = self.slave, {}
+
+        def view(address: int, n: int) -> np.ndarray:
+            key = (address, n)
+            if key not in views:
+                views[key] = np.ctypeslib.as_array((ctypes.c_double * n).from_address(address))
+            return views[key]
 
         def set_real(_comp, vrs, n, address) -> int:
-            i = (address - base) >> 3
-            slave.set_real(vrs, flat[i:i + n].tolist())
-            return 0
+            slave.set_real(vrs, view(address, n).tolist())
+            return FMI_OK
 
         def get_real(_comp, vrs, n, address) -> int:
-            i = (address - base) >> 3
-            flat[i:i + n] = slave.get_real(vrs)
-            return 0
+            view(address, n)[:] = slave.get_real(vrs)
+            return FMI_OK
 
         def do_step(_comp, t, h, _new_step) -> int:
-            return 0 if slave.do_step(t, h) else 3
+            return FMI_OK if slave.do_step(t, h) else FMI_ERROR
 
         return RawCalls(set_real, get_real, do_step, None)
-
-    def read(self, port: Port) -> None:
-        port.values[:] = self.slave.get_real(port.handle)
-
-    def write(self, port: Port) -> None:
-        self.slave.set_real(port.handle, port.values.tolist())
-
-    def exchange(self, inp: Port, out: Port, t: float, h: float, read: bool = True) -> None:
-        self.write(inp)
-        if not self.slave.do_step(t, h):
-            raise FmuCallError(self.name, f"doStep(t={t:.6f})", 3, self._errors())
-        if read:
-            self.read(out)
 
     def close(self) -> None:
         self.alive = False

@@ -37,6 +37,7 @@ import threading
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
 
@@ -45,7 +46,8 @@ from ..build import FMUS, build_all, fmu_path
 from ..errors import ArmcosimError
 from ..mcaplog import McapLogWriter
 from ..scenario import Scenario, split_ref
-from .fmu_instance import FmuCallError, FmuInstance
+from .fmu_instance import FmuInstance
+from .instance import FMI_WARNING, FmuCallError, column_offset, row_addresses
 from .local_instance import LocalInstance
 from .start_values import start_values
 from .wiring import Participant, Wiring
@@ -114,7 +116,64 @@ def _open_log(path: Path, scenario: Scenario, seed: int, parameters: dict | None
     return writer
 
 
-def _evaluate(signals: list, k: int, t: float, r, prev) -> None:
+class PlantRead(NamedTuple):
+    """A plant at the start of step k: its injected inputs written, then its outputs read."""
+
+    p: Participant
+    set_real: object
+    get_real: object
+    comp: object
+    injected: object  # port handle of the injected inputs
+    n_injected: int
+    injected_offset: int  # bytes from the row's address
+    outputs: object
+    n_outputs: int
+    outputs_offset: int
+
+
+class SweepStep(NamedTuple):
+    """One participant's turn in the sweep: its connected inputs gathered and written, doStep,
+    and (a sampled controller) its outputs read."""
+
+    p: Participant
+    set_real: object
+    do_step: object
+    get_real: object
+    comp: object
+    inputs: object
+    n_inputs: int
+    inputs_offset: int
+    sampled: bool
+    outputs: object
+    n_outputs: int
+    outputs_offset: int
+    connections: list  # of wiring.Link
+
+
+class StateRead(NamedTuple):
+    """A plant read once more before a state-dependent signal into a feedthrough input."""
+
+    p: Participant
+    get_real: object
+    comp: object
+    outputs: object
+    n_outputs: int
+    outputs_offset: int
+
+
+class SignalPlan(NamedTuple):
+    """A state-dependent injected signal as the loop evaluates it."""
+
+    on: list
+    values: list
+    terms: list  # (term, source column, read at this step?)
+    operator: object
+    operator_col: int
+    operator_now: bool
+    col: int
+
+
+def _evaluate(signals: list[SignalPlan], k: int, t: float, r, prev) -> None:
     """The state-dependent injected signals of step k into row ``r``: tabulated part, terms and
     operator, reading each source at this step (a plant already read) or at the step before."""
     for on, values, terms, operator, operator_col, operator_now, col in signals:
@@ -172,20 +231,22 @@ class _Stepper:
                 frame[:m, j.rate_col] = j.rates[k:k + m]
 
     def _plan(self, calls: dict) -> tuple:
-        """What the loop calls, flattened into tuples once: the plants' reads before the sweep, the
-        sweep, the state-dependent signals before and after the reads, and the extra reads."""
+        """What the loop calls, bound once: the plants' reads before the sweep, the sweep, the
+        state-dependent signals before and after the reads, and the extra reads."""
         w, N = self.wiring, self.scenario.steps
         # plants: injected inputs written and outputs read at the start of the step (feedthrough)
-        pre = [(p, calls[p.name].set_real, calls[p.name].get_real, calls[p.name].comp, p.pre_port.handle,
-                len(p.pre_port.names), 8 * p.pre_col, p.out_port.handle, len(p.out_port.names), 8 * p.out_col)
+        pre = [PlantRead(p, calls[p.name].set_real, calls[p.name].get_real, calls[p.name].comp, p.pre_port.handle,
+                         len(p.pre_port.names), column_offset(p.pre_col), p.out_port.handle, len(p.out_port.names),
+                         column_offset(p.out_col))
                for p in w.order if not p.sampled]
-        sweep = [(p, calls[p.name].set_real, calls[p.name].do_step, calls[p.name].get_real, calls[p.name].comp,
-                  p.sweep_port.handle, len(p.sweep_port.names), 8 * p.sweep_col, p.sampled, p.out_port.handle,
-                  len(p.out_port.names), 8 * p.out_col, p.connections) for p in w.order]
+        sweep = [SweepStep(p, calls[p.name].set_real, calls[p.name].do_step, calls[p.name].get_real,
+                           calls[p.name].comp, p.sweep_port.handle, len(p.sweep_port.names),
+                           column_offset(p.sweep_col), p.sampled, p.out_port.handle, len(p.out_port.names),
+                           column_offset(p.out_col), p.connections) for p in w.order]
 
         def evaluation(signals):
-            return [(j.on, j.values.tolist(), j.state_terms, j.operator, j.operator_col, j.operator_now, j.col)
-                    for j in signals]
+            return [SignalPlan(j.on, j.values.tolist(), j.state_terms, j.operator, j.operator_col, j.operator_now,
+                               j.col) for j in signals]
 
         # state-dependent signals see the plants at t_k: one written with the sweep reads the row
         # the plants were just read into; one into a feedthrough input (written before the read)
@@ -193,8 +254,8 @@ class _Stepper:
         early_signals = [j for j in w.injections if j.dynamic and not j.late]
         early, late = evaluation(early_signals), evaluation([j for j in w.injections if j.dynamic and j.late])
         read_first = [w.participants[n] for n in sorted({n for j in early_signals for n in j.reads})]
-        state_reads = [(p, calls[p.name].get_real, calls[p.name].comp, p.out_port.handle, len(p.out_port.names),
-                        8 * p.out_col) for p in read_first]
+        state_reads = [StateRead(p, calls[p.name].get_real, calls[p.name].comp, p.out_port.handle,
+                                 len(p.out_port.names), column_offset(p.out_col)) for p in read_first]
         any_on = [any(j.on[k] for j in early_signals) for k in range(N)] if state_reads else [False] * N
         return pre, sweep, early, late, state_reads, any_on
 
@@ -203,13 +264,12 @@ class _Stepper:
         h, N, B = sc.step, sc.steps, self.rows
         frame = w.frame
         rows = list(frame)  # one view per row, made once
-        base, stride = frame.ctypes.data, frame.strides[0]
-        addresses = [base + r * stride for r in range(B)]
-        calls = {p.name: p.inst.calls(frame) for p in w.order}
-        for p in w.order:  # the initial outputs go to row −1, the "previous step" of step 0
+        addresses = row_addresses(frame)
+        calls = {p.name: p.inst.calls() for p in w.order}
+        for p in w.order:  # the initial outputs go to the last row, the "previous step" of step 0
             c = calls[p.name]
             if (status := c.get_real(c.comp, p.out_port.handle, len(p.out_port.names),
-                                     addresses[-1] + 8 * p.out_col)) > 1:
+                                     addresses[B - 1] + column_offset(p.out_col))) > FMI_WARNING:
                 self._failed(p, "fmi2GetReal", status, 0.0)
         pre, sweep, early, late, state_reads, any_on = self._plan(calls)
         events = [e for e in sc.events if e.set]
@@ -220,6 +280,7 @@ class _Stepper:
         if progress:
             progress(0.0)
         stop = self.stop
+        failing = FMI_WARNING  # statuses above it fail (a local: read 7 times a step)
         for k in range(N):
             if stop.received:
                 raise Interrupted(f"interrupted by {stop.received} at t = {k * h:.3f} s")
@@ -227,36 +288,43 @@ class _Stepper:
             if row == 0:
                 self._tabulate(k)
             t = k * h
-            r, a, prev = rows[row], addresses[row], rows[row - 1]
+            # the previous step's row: the one before, or for the first row the block's last, which
+            # still holds the step before this block (flush_steps >= 2 keeps the two apart)
+            r, a, prev = rows[row], addresses[row], rows[row - 1 if row else B - 1]
             while event_steps[ev_i] <= k:
                 self._apply(events[ev_i])
                 ev_i += 1
+            # each plan is unpacked into local names, exactly its NamedTuple's fields in their order
+            # (tests/test_cosim.py checks that): locals are what keeps this loop at its speed
             if any_on[k]:
-                for p, get_real, comp, out, n_out, out_off in state_reads:
-                    if (status := get_real(comp, out, n_out, a + out_off)) > 1:
+                for p, get_real, comp, outputs, n_outputs, outputs_offset in state_reads:
+                    if (status := get_real(comp, outputs, n_outputs, a + outputs_offset)) > failing:
                         self._failed(p, "fmi2GetReal", status, t)
             if early:
                 _evaluate(early, k, t, r, prev)
-            for p, set_real, get_real, comp, inj, n_inj, inj_off, out, n_out, out_off in pre:
-                if n_inj and (status := set_real(comp, inj, n_inj, a + inj_off)) > 1:
+            for (p, set_real, get_real, comp, injected, n_injected, injected_offset, outputs, n_outputs,
+                 outputs_offset) in pre:
+                if n_injected and (status := set_real(comp, injected, n_injected,
+                                                      a + injected_offset)) > failing:
                     self._failed(p, "fmi2SetReal", status, t)
-                if (status := get_real(comp, out, n_out, a + out_off)) > 1:
+                if (status := get_real(comp, outputs, n_outputs, a + outputs_offset)) > failing:
                     self._failed(p, "fmi2GetReal", status, t)
             if late:
                 _evaluate(late, k, t, r, prev)
-            if jacobi:
-                for *_rest, conns in sweep:
-                    for dst, this_step, src, gain, noise in conns:
+            if jacobi:  # every connected input gathered before anything steps
+                for step in sweep:
+                    for dst, this_step, src, gain, noise in step.connections:
                         r[dst] = (r if this_step else prev)[src] * gain + noise[k]
-            for p, set_real, do_step, get_real, comp, inp, n_in, in_off, sampled, out, n_out, out_off, conns in sweep:
-                if not jacobi:
-                    for dst, this_step, src, gain, noise in conns:
+            for (p, set_real, do_step, get_real, comp, inputs, n_inputs, inputs_offset, sampled, outputs, n_outputs,
+                 outputs_offset, connections) in sweep:
+                if not jacobi:  # Gauss-Seidel: each gathers what the earlier ones just computed
+                    for dst, this_step, src, gain, noise in connections:
                         r[dst] = (r if this_step else prev)[src] * gain + noise[k]
-                if n_in and (status := set_real(comp, inp, n_in, a + in_off)) > 1:
+                if n_inputs and (status := set_real(comp, inputs, n_inputs, a + inputs_offset)) > failing:
                     self._failed(p, "fmi2SetReal", status, t)
-                if (status := do_step(comp, t, h, 1)) > 1:
+                if (status := do_step(comp, t, h, 1)) > failing:
                     self._failed(p, f"fmi2DoStep(t={t:.6f})", status, t)
-                if sampled and (status := get_real(comp, out, n_out, a + out_off)) > 1:
+                if sampled and (status := get_real(comp, outputs, n_outputs, a + outputs_offset)) > failing:
                     self._failed(p, "fmi2GetReal", status, t)
             self.row = row + 1
             self.done = k + 1
@@ -296,7 +364,7 @@ def run(scenario: Scenario, out_dir: str | Path, fmu_dir: str | Path = "fmus", p
     log_name : str, optional
         File name of the log; ``<scenario name>.mcap`` by default.
     flush_steps : int
-        Steps per MCAP chunk (and per row block of the frame).
+        Steps per MCAP chunk (and per row block of the frame), at least 2.
     backend : {'fmu', 'local'}
         'fmu' loads the built FMUs through fmpy; 'local' drives the same slave classes in this
         process (the reference the FMU run must reproduce bit for bit).
@@ -321,6 +389,9 @@ def _run(scenario, out_dir, fmu_dir, progress, seed, parameters, log_name, flush
          stop: _StopSignals) -> RunResult:
     if backend not in ("fmu", "local"):
         raise ArmcosimError(f"backend = {backend!r}: allowed values are 'fmu' and 'local'")
+    if isinstance(flush_steps, bool) or not isinstance(flush_steps, int) or flush_steps < 2:
+        raise ArmcosimError(f"flush_steps = {flush_steps!r}: must be an integer >= 2 (a block holds the step "
+                            "before its first row in its last)")
     seed = scenario.seed if seed is None else seed
     if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
         raise ArmcosimError(f"seed = {seed!r}: must be an integer >= 0")

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from typing import NamedTuple
 
 import numpy as np
 
@@ -18,8 +19,7 @@ from ..errors import ArmcosimError
 from ..scenario import Scenario, split_ref
 from ..scenario.operator import Operator
 from ..scenario.signals import state_terms, table
-from .fmu_instance import FmuInstance, Port
-from .local_instance import LocalInstance
+from .instance import Instance, Port
 
 DIVERGENCE_LIMIT = 1e4  # |value| of any plant output beyond which the run is declared divergent
 
@@ -35,7 +35,7 @@ class Participant:
     A sampled participant gets all its inputs in the sweep."""
 
     name: str
-    inst: FmuInstance | LocalInstance
+    inst: Instance
     sampled: bool  # a digital controller: its outputs hold over the step they were computed in
     out_port: Port | None = None
     pre_port: Port | None = None  # injected, written before the outputs are read
@@ -44,7 +44,7 @@ class Participant:
     sweep_port: Port | None = None  # what the sweep writes before doStep
     col: int = 0  # its first column in the frame
     fields: list = field(default_factory=list)
-    connections: list = field(default_factory=list)  # (input column, from this step?, source column, gain, noise)
+    connections: list = field(default_factory=list)  # of Link
 
     @property
     def out_col(self) -> int:
@@ -65,6 +65,16 @@ class Participant:
     def input_col(self, var: str) -> int:
         names = self.pre_port.names + self.late_port.names + self.conn_port.names
         return self.pre_col + names.index(var)
+
+
+class Link(NamedTuple):
+    """A connection as the loop applies it: row[dst] = (this row or the previous)[src] · gain + noise[k]."""
+
+    dst: int  # the input's column
+    this_step: bool  # the source's value of this step (a plant read, an earlier controller), else the last
+    src: int  # the source output's column
+    gain: float
+    noise: list  # per step
 
 
 @dataclass
@@ -167,7 +177,7 @@ class Wiring:
                 # a plant is read at the start of the step; a controller's outputs of this step
                 # exist only once it has stepped, i.e. if it comes earlier in a Gauss-Seidel sweep
                 this_step = not source.sampled or (not jacobi and position[src] < position[name])
-                p.connections.append((p.conn_col + i, this_step, self.column[(src, var)], c.gain, noise))
+                p.connections.append(Link(p.conn_col + i, this_step, self.column[(src, var)], c.gain, noise))
         self.injections: list[InjectedSignal] = []
         for inj in scenario.injections:
             terms = state_terms(inj.terms)
