@@ -254,6 +254,7 @@ class RunLog:
     attachments: dict[str, bytes]
     complete: bool  # False: the file ends before its footer (run killed); data up to the last chunk
     problems: list[str] = field(default_factory=list)  # integrity: CRCs, truncation, summary mismatches
+    derived: dict = field(default_factory=dict, repr=False, compare=False)  # what readers computed once
 
     def signal(self, ref: str) -> np.ndarray:
         """``topic.field`` (topic without the leading slash)."""

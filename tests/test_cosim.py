@@ -390,3 +390,23 @@ def test_the_loop_unpacks_each_plan_by_its_field_names():
                 unpacked.append(tuple(e.id for e in node.target.elts))
     assert len(unpacked) == 6
     assert all(names in plans.values() for names in unpacked), set(unpacked) - set(plans.values())
+
+
+def test_evaluators_read_the_loaders_own_scenario_rebuilt_from_the_log(fig10, tmp_path):
+    """The evaluation works from the loader's objects, rebuilt offline from the TOML the log
+    carries: here from a copy of the log in another folder, where no file it names exists."""
+    import shutil
+
+    from armcosim.evaluation.check import run_checks
+    from armcosim.evaluation.metrics import check_setting, log_scenario
+
+    result, _ = fig10
+    copy = tmp_path / "elsewhere" / "fig10.mcap"
+    copy.parent.mkdir()
+    shutil.copyfile(result.log_path, copy)
+    log = read_log(copy)
+    sc, original = log_scenario(log), scenario.load("fig10")
+    assert isinstance(sc, scenario.Scenario)
+    assert (sc.name, sc.phases, sc.checks, sc.duration) == (original.name, original.phases, original.checks, 40.0)
+    assert check_setting(log, "error") == "controller.theta_d - plant.theta"  # the one default
+    assert [c.passed for c in run_checks(log)] == [c.passed for c in run_checks(read_log(result.log_path))]

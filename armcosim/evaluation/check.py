@@ -14,7 +14,7 @@ from ..errors import ArmcosimError
 from ..files import write_bytes
 from ..mcaplog import RunLog
 from .identify import identify
-from .metrics import phase_stats, scenario_tables
+from .metrics import check_setting, log_scenario, phase_stats
 from .passivity import passivity_check
 from .results import EVALUATION_ERRORS, CheckResult
 
@@ -50,7 +50,8 @@ def run_checks(log: RunLog, max_error: list[float] | float | None = None, max_to
     list of CheckResult
         One per check, failed ones included (a check that cannot be evaluated fails, saying why).
     """
-    cfg = scenario_tables(log).get("checks", {})
+    sc = log_scenario(log)
+    cfg = sc.checks if sc else {}  # what the scenario asks to check; defaults from check_setting
     results: list[CheckResult] = [integrity_check(log)]
     info = log.metadata.get("result", {})
     completed = info.get("completed", "false") == "true" and log.complete
@@ -58,7 +59,7 @@ def run_checks(log: RunLog, max_error: list[float] | float | None = None, max_to
                                "run finished" if completed else
                                f"run stopped early: {info.get('diagnosis') or 'log has no footer (killed?)'}"))
     # stability: everything finite and bounded
-    bound = float(theta_bound if theta_bound is not None else cfg.get("theta_bound", 10.0))
+    bound = float(theta_bound if theta_bound is not None else check_setting(log, "theta_bound"))
     worst, worst_name = 0.0, ""
     finite = True
     for topic, fields in log.topics.items():
@@ -112,7 +113,7 @@ def run_checks(log: RunLog, max_error: list[float] | float | None = None, max_to
     tol = passivity_tolerance if passivity_tolerance is not None else cfg.get("passivity_tolerance")
     if tol is not None:
         try:
-            results.append(passivity_check(log, float(tol), cfg))
+            results.append(passivity_check(log, float(tol)))
         except EVALUATION_ERRORS as exc:
             results.append(CheckResult("passivity observer", False, math.nan, -float(tol), _reason(exc)))
     return results

@@ -15,18 +15,17 @@ import numpy as np
 
 from ..errors import ArmcosimError
 from ..mcaplog import RunLog
-from .metrics import scenario_tables
+from .metrics import check_setting, log_scenario
 
 
 def excited_frequencies(log: RunLog) -> np.ndarray:
-    sc = scenario_tables(log)
-    for inj in sc.get("inputs", []):
-        terms = inj.get("signal", [])
-        for term in terms if isinstance(terms, list) else [terms]:
-            if term.get("kind") == "multisine":
-                return np.asarray(term["frequencies"], dtype=float)
-            if term.get("kind") == "sine":
-                return np.array([float(term["frequency"])])
+    sc = log_scenario(log)
+    for inj in sc.injections if sc else []:
+        for term in inj.terms:
+            if term.kind == "multisine":
+                return np.asarray(term.spec["frequencies"], dtype=float)
+            if term.kind == "sine":
+                return np.array([float(term.spec["frequency"])])
     raise ArmcosimError("this log's scenario has no sine or multisine input to identify from")
 
 
@@ -40,11 +39,9 @@ def response_at(t: np.ndarray, x: np.ndarray, freqs: np.ndarray) -> np.ndarray:
 
 
 def identify(log: RunLog, settle: float | None = None) -> dict:
-    sc = scenario_tables(log)
-    cfg = sc.get("checks", {})
-    settle = float(cfg.get("identify_settle", 2.0)) if settle is None else settle
-    tau_ref = cfg.get("port_torque", "plant.tau")
-    vel_ref = cfg.get("port_velocity", "plant.omega")
+    settle = float(check_setting(log, "identify_settle")) if settle is None else settle
+    tau_ref = check_setting(log, "port_torque")
+    vel_ref = check_setting(log, "port_velocity")
     t = log.time(tau_ref.split(".")[0])
     m = t >= settle
     if m.sum() < 100:

@@ -9,11 +9,14 @@ import math
 import re
 import sys
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 
 from ..errors import ArmcosimError
 from ..mcaplog import RunLog
+from ..scenario import Scenario, parse
+from ..scenario.loader import CHECK_DEFAULTS, WORKLOAD_DEFAULTS
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -21,14 +24,38 @@ else:  # pragma: no cover
     import tomli as tomllib
 
 
-def scenario_tables(log: RunLog) -> dict:
-    """The tables of the scenario attached to the log; {} when there is none or it is damaged
-    (a damaged log already fails its integrity check)."""
-    try:
-        text = log.scenario_text
-        return tomllib.loads(text) if text else {}
-    except (UnicodeDecodeError, tomllib.TOMLDecodeError, RecursionError):
-        return {}
+def log_scenario(log: RunLog) -> Scenario | None:
+    """The scenario the log ran, rebuilt by the loader from the TOML the log carries (offline: no
+    file it names is opened); None when there is none or it no longer parses (a damaged log
+    already fails its integrity check). Computed once per log."""
+    if "scenario" not in log.derived:
+        sc = None
+        try:
+            text = log.scenario_text
+            if text:
+                name = log.info.get("scenario") or log.path.stem
+                sc = parse(tomllib.loads(text), text, Path(f"{name}.toml"), check_parameters=False, offline=True)
+        except (UnicodeDecodeError, tomllib.TOMLDecodeError, RecursionError, ArmcosimError):
+            sc = None
+        log.derived["scenario"] = sc
+    return log.derived["scenario"]
+
+
+def check_setting(log: RunLog, key: str):
+    """A [checks] value of the log's scenario, or the evaluators' one default."""
+    sc = log_scenario(log)
+    return sc.check_setting(key) if sc else CHECK_DEFAULTS.get(key)
+
+
+def workload_setting(log: RunLog, key: str):
+    sc = log_scenario(log)
+    return sc.workload_setting(key) if sc else WORKLOAD_DEFAULTS[key]
+
+
+def report_table(log: RunLog) -> dict:
+    """The log's scenario's [report] table ({} without one)."""
+    sc = log_scenario(log)
+    return sc.report if sc else {}
 
 
 def expression(log: RunLog, expr: str) -> np.ndarray:
@@ -54,34 +81,28 @@ class PhaseStats:
 
 
 def phases(log: RunLog) -> list[dict]:
-    sc = scenario_tables(log)
-    ph = sc.get("phases") or [{"name": "run", "start": 0.0}]
-    if "duration" in sc:
-        duration = float(sc["duration"])
+    """The scenario's phases with their ends; one phase over the samples for a log without one."""
+    sc = log_scenario(log)
+    if sc is not None:
+        ph, duration = sc.phases, sc.duration
     else:  # a log without its scenario: the phases end with the last sample
         ends = [fields["time"][-1] for fields in log.topics.values() if fields["time"].size]
-        duration = max(ends, default=0.0)
-    out = []
-    for i, p in enumerate(ph):
-        end = float(ph[i + 1]["start"]) if i + 1 < len(ph) else duration
-        out.append({"name": p.get("name", f"phase {i + 1}"), "start": float(p["start"]), "end": end})
-    return out
+        ph, duration = [{"name": "run", "start": 0.0}], max(ends, default=0.0)
+    return [{"name": p["name"], "start": float(p["start"]),
+             "end": float(ph[i + 1]["start"]) if i + 1 < len(ph) else duration} for i, p in enumerate(ph)]
 
 
 def error_signal(log: RunLog, expr: str | None = None) -> tuple[np.ndarray, np.ndarray]:
-    sc = scenario_tables(log)
-    expr = expr or sc.get("checks", {}).get("error", "controller.theta_d - plant.theta")
+    expr = expr or check_setting(log, "error")
     first = expr.split(".")[0].strip()
     return log.time(first), expression(log, expr)
 
 
 def phase_stats(log: RunLog, settle: float | None = None, error: str | None = None,
                 torque: str | None = None) -> list[PhaseStats]:
-    sc = scenario_tables(log)
-    checks = sc.get("checks", {})
-    settle = float(checks.get("settle", 0.0)) if settle is None else settle
+    settle = float(check_setting(log, "settle")) if settle is None else settle
     t, e = error_signal(log, error)
-    u = log.signal(torque or checks.get("torque", "controller.u"))
+    u = log.signal(torque or check_setting(log, "torque"))
     stats = []
     for p in phases(log):
         m = (t >= p["start"] + settle) & (t < p["end"])

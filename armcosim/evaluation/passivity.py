@@ -16,35 +16,37 @@ import math
 import numpy as np
 
 from ..mcaplog import RunLog
-from .metrics import phases, scenario_tables
+from .metrics import check_setting, log_scenario, phases
 from .results import CheckResult
 
 
-def _desired(log: RunLog, cfg: dict) -> tuple[float, float]:
+def _desired(log: RunLog) -> tuple[float, float]:
+    """md, kd of the design the log carries, else of its [checks] (the paper's case 1 by default)."""
     for design in log.design.values():
         d = design.get("desired", {})
         if "md" in d:
             return float(d["md"]), float(d["kd"])
-    return float(cfg.get("md", 0.24)), float(cfg.get("kd", 2.0))
+    return float(check_setting(log, "md")), float(check_setting(log, "kd"))
 
 
-def dissipation(log: RunLog, cfg: dict | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def dissipation(log: RunLog) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(t, W, D) on the log's samples."""
-    cfg = cfg or scenario_tables(log).get("checks", {})
-    tau = log.signal(cfg.get("port_torque", "plant.tau"))
-    omega = log.signal(cfg.get("port_velocity", "plant.omega"))
-    theta = log.signal(cfg.get("port_angle", "plant.theta"))
-    t = log.time(cfg.get("port_torque", "plant.tau").split(".")[0])
+    torque = check_setting(log, "port_torque")
+    tau = log.signal(torque)
+    omega = log.signal(check_setting(log, "port_velocity"))
+    theta = log.signal(check_setting(log, "port_angle"))
+    t = log.time(torque.split(".")[0])
     power = tau * omega
     W = np.concatenate([[0.0], np.cumsum(0.5 * (power[1:] + power[:-1]) * np.diff(t))])
-    md, kd = _desired(log, cfg)
+    md, kd = _desired(log)
     D = W - (0.5 * md * omega**2 + 0.5 * kd * theta**2)
     return t, W, D
 
 
-def passivity_check(log: RunLog, tolerance: float, cfg: dict) -> CheckResult:
-    t, W, D = dissipation(log, cfg)
-    watch = cfg.get("passivity_phases")
+def passivity_check(log: RunLog, tolerance: float) -> CheckResult:
+    t, W, D = dissipation(log)
+    sc = log_scenario(log)
+    watch = sc.checks.get("passivity_phases") if sc else None
     ph = phases(log)
     names = [p["name"] for p in ph] if watch is None else list(watch)
     mask = np.zeros_like(t, dtype=bool)

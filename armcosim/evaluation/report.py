@@ -17,14 +17,13 @@ import numpy as np
 from ..files import write_text
 from ..mcaplog import RunLog, read_log
 from ..plotting import save, subplots
-from .metrics import error_signal, phase_stats, phases, scenario_tables
+from .metrics import error_signal, log_scenario, phase_stats, phases, report_table
 
 SHADES = ["#f2f2f2", "#e0ecf8", "#fbeee0", "#e6f4e6", "#f4e6f4", "#eeeeee"]
 
 
 def time_figure(log: RunLog, path: Path, title: str) -> Path:
-    sc = scenario_tables(log)
-    spec = sc.get("report", {})
+    spec = report_table(log)
     pairs = spec.get("angles", [["controller.theta_d", "plant.theta"]])
     torques = spec.get("torques", ["controller.u"])
     fig, axes = subplots(3, 1, sharex=True, figsize=(9, 7))
@@ -62,7 +61,7 @@ def phase_table(log: RunLog) -> list[list[str]]:
 
 def paper_rows(log: RunLog) -> list[list[str]]:
     """Rows 'quantity | simulated | paper | note' for the numbers a scenario's [report] names."""
-    spec = scenario_tables(log).get("report", {})
+    spec = report_table(log)
     rows = []
     stats = phase_stats(log)
     for item in spec.get("compare", []):
@@ -84,7 +83,7 @@ def paper_rows(log: RunLog) -> list[list[str]]:
         elif kind == "work":
             from .workload import workload
 
-            sim = workload(log, spec)[item["quantity"]]
+            sim = workload(log)[item["quantity"]]
         else:
             continue
         paper = item.get("paper")
@@ -128,10 +127,10 @@ def write_run_report(log: RunLog, out_dir: Path, figures=None) -> dict:
     """PNG + tables for one log; returns the pieces for a combined report. ``figures`` (a
     ``plotting.FigureHelper``) draws the time figure in its helper process."""
     out_dir.mkdir(parents=True, exist_ok=True)
-    sc = scenario_tables(log)
-    name = sc.get("name", log.path.stem)
-    spec = sc.get("report", {})
-    title = spec.get("title", sc.get("description", name))
+    sc = log_scenario(log)
+    name = sc.name if sc else log.path.stem
+    spec = report_table(log)
+    title = spec.get("title", (sc.description if sc else "") or name)
     if not any(fields["time"].size for fields in log.topics.values()):
         diagnosis = log.metadata.get("result", {}).get("diagnosis", "no samples")
         md = f"## {html.escape(title)}\n\nLog: `{log.path.name}` — STOPPED before the first step: {diagnosis}\n"
@@ -158,7 +157,7 @@ def write_run_report(log: RunLog, out_dir: Path, figures=None) -> dict:
     if spec.get("workload"):
         from .workload import workload_rows
 
-        extra = workload_rows(log, spec)
+        extra = workload_rows(log)
     md = [f"## {html.escape(title)}", "", f"Log: `{log.path.name}` — seed {log.info.get('seed', '?')} — {status}", "",
           f"![{name}]({png.name})", "", _md_table(table), ""]
     if compare:

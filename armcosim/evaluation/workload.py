@@ -17,7 +17,7 @@ import numpy as np
 
 from ..errors import ArmcosimError
 from ..mcaplog import RunLog
-from .metrics import scenario_tables, work
+from .metrics import work, workload_setting
 
 G = 9.8
 
@@ -37,18 +37,19 @@ def crossing_time(t: np.ndarray, theta: np.ndarray, level: float, start: float =
     return float(tt[i - 1] + (level - th[i - 1]) * (tt[i] - tt[i - 1]) / (th[i] - th[i - 1]))
 
 
-def workload(log: RunLog, spec: dict | None = None) -> dict[str, float]:
-    spec = spec if spec is not None else scenario_tables(log).get("report", {})
-    w = spec.get("workload", {})
-    theta_a, theta_b = float(w.get("theta_A", 0.0911)), float(w.get("theta_B", -1.2293))
-    angle, torque_h, torque_r, velocity = (w.get("angle", "plant.theta"), w.get("human", "plant.tau"),
-                                           w.get("robot", "plant.u_applied"), w.get("velocity", "plant.omega"))
+def workload(log: RunLog) -> dict[str, float]:
+    """The works of Fig. 13 between the points A and B of the log's scenario (report.workload)."""
+    def w(key):
+        return workload_setting(log, key)
+
+    theta_a, theta_b = float(w("theta_A")), float(w("theta_B"))
+    angle, torque_h, torque_r, velocity = w("angle"), w("human"), w("robot"), w("velocity")
     t = log.time(angle.split(".")[0])
     theta = log.signal(angle)
     t_a = crossing_time(t, theta, theta_a)
     t_b = crossing_time(t, theta, theta_b, start=t_a)
-    load_mass, load_arm = float(w.get("load_mass", 8.8)), float(w.get("load_arm", 0.91))
-    link_k = float(w.get("k", 10.0))
+    load_mass, load_arm = float(w("load_mass")), float(w("load_arm"))
+    link_k = float(w("k"))
     mgl = load_mass * G * load_arm
     return {
         "t_A": t_a,
@@ -62,8 +63,8 @@ def workload(log: RunLog, spec: dict | None = None) -> dict[str, float]:
     }
 
 
-def workload_rows(log: RunLog, spec: dict) -> list[list[str]]:
-    w = workload(log, spec)
+def workload_rows(log: RunLog) -> list[list[str]]:
+    w = workload(log)
     paper = {"W_h": 1.8376, "W_r": 113.7887, "W_q_paper_formula": 82.9307}
     rows = [["quantity", "simulated", "paper", "note"]]
     notes = {

@@ -14,6 +14,7 @@ from importlib import resources
 from pathlib import Path
 
 from ..errors import ArmcosimError
+from ..runtime import paper
 from . import schema
 from .schema import Problems
 from .signals import Term, parse_terms
@@ -84,6 +85,14 @@ class Scenario:
     def steps(self) -> int:
         return int(round(self.duration / self.step))
 
+    def check_setting(self, key: str):
+        """A ``[checks]`` value, or what every evaluator assumes where the table says nothing."""
+        return self.checks.get(key, CHECK_DEFAULTS.get(key))
+
+    def workload_setting(self, key: str):
+        """A ``report.workload`` value, or the paper's (Fig. 13)."""
+        return self.report.get("workload", {}).get(key, WORKLOAD_DEFAULTS[key])
+
 
 def split_ref(ref: str) -> tuple[str, str]:
     """'fmu.variable' -> ('fmu', 'variable')."""
@@ -117,6 +126,17 @@ DESIGN_KEYS = ("file", "plant", "ratios", "desired", "lqg", "feedforward", "regu
 CHECK_KEYS = ("error", "torque", "settle", "max_error", "max_torque", "theta_bound", "passivity_tolerance",
               "passivity_phases", "admittance_gap_db", "identify_settle", "port_torque", "port_velocity",
               "port_angle", "md", "kd")
+# what an evaluator assumes where [checks] says nothing: here, once, for every evaluator
+CHECK_DEFAULTS = {
+    "error": "controller.theta_d - plant.theta", "torque": "controller.u", "settle": 0.0, "theta_bound": 10.0,
+    "identify_settle": 2.0, "port_torque": "plant.tau", "port_velocity": "plant.omega", "port_angle": "plant.theta",
+    "md": paper.MD, "kd": paper.KD,
+}
+# the Fig. 13 workload's points A and B and its signals (report.workload), as the paper gives them
+WORKLOAD_DEFAULTS = {
+    "theta_A": 0.0911, "theta_B": -1.2293, "load_mass": 8.8, "load_arm": 0.91, "k": paper.K,
+    "angle": "plant.theta", "human": "plant.tau", "robot": "plant.u_applied", "velocity": "plant.omega",
+}
 COMPARE_KEYS = {
     "max_error": ("phase",), "ratio": ("numerator", "denominator"), "max_abs": ("signal",),
     "max_abs_diff": ("a", "b", "from"), "work": ("quantity",),
@@ -139,10 +159,10 @@ def _variable(p: Problems, ref: str, fmus: dict, path: str, causalities: tuple[s
               real: bool = True) -> None:
     """The variable part of an FMU reference exists, has one of ``causalities`` and, where
     ``real``, is a Real (connections, signals and the operator carry Reals)."""
+    if not ref or p.offline:
+        return
     from ..fmus.catalogue import catalogue
 
-    if not ref:
-        return
     fmu, var = ref.split(".")
     cat = catalogue(fmus[fmu].model)
     if var not in cat:
@@ -198,9 +218,12 @@ def load(name_or_path: str | Path, check_parameters: bool = True) -> Scenario:
     return parse(raw, text, path, check_parameters)
 
 
-def parse(raw: dict, text: str, path: Path, check_parameters: bool = True) -> Scenario:
-    """The scenario in the tables ``raw`` (the TOML ``text`` of file ``path``), every key checked."""
-    p = Problems(str(path))
+def parse(raw: dict, text: str, path: Path, check_parameters: bool = True, offline: bool = False) -> Scenario:
+    """The scenario in the tables ``raw`` (the TOML ``text`` of file ``path``), every key checked.
+
+    ``offline`` reads a scenario that a log carries: the files it names and the FMUs' variables
+    are not consulted (the run that wrote the log already checked them)."""
+    p = Problems(str(path), offline=offline)
     schema.keys(p, raw, TOP_KEYS, "")
     name = schema.string(p, raw, "name", "", path.stem)
     if name and not NAME_PATTERN.fullmatch(name):
@@ -230,7 +253,7 @@ def parse(raw: dict, text: str, path: Path, check_parameters: bool = True) -> Sc
     topics = list(fmus) + sorted(names)
     checks = _checks(p, raw, topics, phases)
     report = _report(p, raw, topics, phases)
-    if check_parameters:  # names and types always; the slaves' range checks once the rest is sound
+    if check_parameters and not offline:  # names and types always; the slaves' range checks once the rest is sound
         from ..fmus.catalogue import parameter_problems
 
         dry_run = not p.items
@@ -282,7 +305,7 @@ def _design(p: Problems, design, w: str, base_dir: Path) -> dict | None:
         file = schema.string(p, design, "file", w)
         if others := sorted(set(design) - {"file"}):
             p.add(w, f"'file' takes the gains from the file; {', '.join(others)} would be ignored")
-        if file:
+        if file and not p.offline:
             target = Path(file) if Path(file).is_absolute() else base_dir / file
             if not target.is_file():
                 p.add(f"{w}.file", f"design file {str(target)!r} not found")
@@ -398,7 +421,7 @@ def _events(p: Problems, raw: dict, fmus: dict, names: set[str], duration: float
         sets = schema.table(p, ev, "set", w)
         for key, value in sets.items():
             ref = _ref(p, key, list(fmus), f"{w}.set.{key}")
-            if ref:
+            if ref and not p.offline:
                 from ..fmus.catalogue import catalogue, value_problem
 
                 _variable(p, ref, fmus, f"{w}.set.{key}", ("input",), real=False)

@@ -28,6 +28,9 @@ class Problems:
 
     where: str
     items: list[str] = field(default_factory=list)
+    # a scenario carried by a log: nothing outside its text is consulted (no file it names, no FMU
+    # catalogue), so that evaluating a log needs neither the files nor the co-simulation
+    offline: bool = False
 
     def add(self, path: str, message: str) -> None:
         self.items.append(f"{path}: {message}" if path else message)

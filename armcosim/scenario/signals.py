@@ -102,7 +102,7 @@ def parse_terms(raw, where: str, base_dir: Path | None = None, problems: Problem
             schema.number(p, item, "psd", w, ge=0.0)
         elif kind == "csv":
             name = schema.string(p, item, "file", w)
-            if name:
+            if name and not p.offline:
                 path = Path(name)
                 if base_dir is not None and not path.is_absolute():
                     path = base_dir / path
