@@ -244,6 +244,9 @@ def _write_all(fh, data: bytes) -> None:
         view = view[n:]
 
 
+BASE_ATTACHMENT = "base:"  # attachment name prefix of the base scenarios a run's scenario builds on
+
+
 @dataclass
 class RunLog:
     """A log read back: per topic a dict of field -> array, plus times (s), metadata, attachments."""
@@ -274,6 +277,12 @@ class RunLog:
     def scenario_text(self) -> str | None:
         raw = self.attachments.get("scenario.toml")
         return raw.decode() if raw else None
+
+    @property
+    def scenario_bases(self) -> dict[str, str]:
+        """The texts of the base scenarios the run's scenario builds on (name -> TOML)."""
+        return {name[len(BASE_ATTACHMENT):]: raw.decode() for name, raw in self.attachments.items()
+                if name.startswith(BASE_ATTACHMENT)}
 
     @property
     def info(self) -> dict[str, str]:

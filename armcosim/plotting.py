@@ -10,6 +10,8 @@ from __future__ import annotations
 import multiprocessing
 import os
 import signal
+import threading
+import time
 from concurrent.futures import ProcessPoolExecutor
 from concurrent.futures.process import BrokenProcessPool
 from pathlib import Path
@@ -35,10 +37,18 @@ def save(fig, path: Path, axes=(), dpi: int = 110) -> Path:
     return Path(path)
 
 
-def _helper_start() -> None:
+def _helper_start(parent: int) -> None:
     """In the helper: Ctrl-C is the caller's to handle (a helper's traceback would only be noise),
-    and matplotlib is imported at once, while the caller is still busy."""
+    the helper ends when its caller is gone (killed, say: a forked helper would otherwise wait for
+    work forever, holding the caller's stdout open), and matplotlib is imported at once."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+    def watch() -> None:
+        while os.getppid() == parent:
+            time.sleep(0.5)
+        os._exit(0)
+
+    threading.Thread(target=watch, daemon=True).start()
     import matplotlib.figure  # noqa: F401
 
 
@@ -59,7 +69,7 @@ class FigureHelper:
         if "fork" in multiprocessing.get_all_start_methods() and (os.cpu_count() or 1) > 1:
             try:
                 self._pool = ProcessPoolExecutor(1, mp_context=multiprocessing.get_context("fork"),
-                                                 initializer=_helper_start)
+                                                 initializer=_helper_start, initargs=(os.getpid(),))
                 self._pool.submit(_nothing)
             except OSError:  # no processes left to fork: draw here
                 self._pool = None
@@ -74,7 +84,7 @@ class FigureHelper:
 
     def close(self) -> None:
         if self._pool is not None:
-            self._pool.shutdown(wait=False, cancel_futures=True)  # it ends on its own; no need to wait
+            self._pool.shutdown(wait=True, cancel_futures=True)  # the helper holds our stdout: it must end first
             self._pool = None
 
     def __enter__(self) -> FigureHelper:

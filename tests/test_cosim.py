@@ -410,3 +410,36 @@ def test_evaluators_read_the_loaders_own_scenario_rebuilt_from_the_log(fig10, tm
     assert (sc.name, sc.phases, sc.checks, sc.duration) == (original.name, original.phases, original.checks, 40.0)
     assert check_setting(log, "error") == "controller.theta_d - plant.theta"  # the one default
     assert [c.passed for c in run_checks(log)] == [c.passed for c in run_checks(read_log(result.log_path))]
+
+
+def test_a_killed_run_leaves_no_figure_helper_behind(fmu_dir, tmp_path):
+    """The figure helper is forked from the run; killed with its caller (SIGKILL: no clean-up at
+    all) it must end on its own instead of waiting for work, holding the caller's pipes open."""
+    import signal
+    import subprocess
+    import sys
+    import time
+    from pathlib import Path
+
+    proc = subprocess.Popen([sys.executable, "-m", "armcosim", "run", "fig10", "-o", str(tmp_path), "--fmus",
+                             str(fmu_dir)], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    for line in proc.stderr:
+        if "25%" in line:
+            break
+    proc.send_signal(signal.SIGKILL)
+    proc.wait(timeout=30)
+
+    def alive() -> list[str]:
+        found = []
+        for cmdline in Path("/proc").glob("[0-9]*/cmdline"):
+            try:
+                if str(tmp_path).encode() in cmdline.read_bytes():
+                    found.append(cmdline.parent.name)
+            except OSError:
+                pass
+        return found
+
+    deadline = time.monotonic() + 5.0
+    while alive() and time.monotonic() < deadline:
+        time.sleep(0.2)
+    assert alive() == []

@@ -96,3 +96,54 @@ def test_a_file_that_is_not_toml_is_one_line(tmp_path):
     path.write_text("a = " + "[" * 5000 + "]" * 5000)
     with pytest.raises(ArmcosimError, match="not valid TOML"):
         scenario.load(path)
+
+
+def test_a_base_is_merged_table_by_table_and_arrays_replace():
+    from armcosim.scenario.loader import merged
+
+    base = {"a": 1, "t": {"x": 1, "y": {"p": 1, "q": 2}}, "arr": [1, 2]}
+    expected = {"a": 1, "t": {"x": 1, "y": {"p": 1, "q": 3}}, "arr": [9]}
+    assert merged(base, {"t": {"y": {"q": 3}}, "arr": [9]}) == expected
+
+
+def test_the_fig12_scenarios_share_their_base_and_differ_in_the_law_only():
+    loaded = {law: scenario.load(f"fig12_{law}") for law in ("proposed", "nac", "tda", "eso")}
+    laws = {name: sc.fmus["controller"].parameters for name, sc in loaded.items()}
+    assert laws["nac"] == {"law": "nac", "torque_limit": 150.0}  # merged over the base's parameters
+    assert laws["proposed"]["law"] == "complementary"
+    for sc in loaded.values():
+        assert sc.bases.keys() == {"_fig12_base.toml"}
+        assert sc.duration == 20.0 and sc.checks["max_error"] == [1.0, 0.1] and len(sc.connections) == 3
+        assert sc.fmus["controller"].design == {"ratios": [0.2, 0.2, 0.2]}
+    assert "_fig12_base" not in scenario.builtin_scenarios()
+
+
+@pytest.mark.parametrize("base,match", [
+    ('"missing.toml"', "cannot read base scenario"),
+    ('"s.toml"', "bases form a loop"),
+    ("3", "must be the file name of a base scenario"),
+])
+def test_a_bad_base_is_refused_in_one_line(tmp_path, base, match):
+    (tmp_path / "s.toml").write_text(f"base = {base}\nduration = 1.0\n[fmus.p]\nmodel = \"ArmPlant\"\n")
+    with pytest.raises(ArmcosimError, match=match):
+        scenario.load(tmp_path / "s.toml")
+
+
+def test_a_log_carries_its_base_so_it_is_judged_without_the_file(tmp_path, fmu_dir):
+    import shutil
+
+    from armcosim.cosim import master
+    from armcosim.evaluation.metrics import log_scenario
+    from armcosim.mcaplog import read_log
+
+    base = tmp_path / "base.toml"
+    base.write_text(scenario.resolve("fig10").read_text().replace('name = "fig10"', 'name = "based"'))
+    (tmp_path / "s.toml").write_text('base = "base.toml"\n[checks]\nmax_torque = 1000.0\n')
+    sc = scenario.load(tmp_path / "s.toml")
+    log_path = master.run(sc, tmp_path / "out", fmu_dir).log_path
+    base.unlink()
+    copy = tmp_path / "copy.mcap"
+    shutil.copyfile(log_path, copy)
+    rebuilt = log_scenario(read_log(copy))
+    assert rebuilt is not None and rebuilt.checks["max_torque"] == 1000.0 and rebuilt.duration == 40.0
+    assert rebuilt.phases == sc.phases

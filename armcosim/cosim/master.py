@@ -44,7 +44,7 @@ import numpy as np
 from .. import __version__
 from ..build import FMUS, build_all, fmu_path
 from ..errors import ArmcosimError
-from ..mcaplog import McapLogWriter
+from ..mcaplog import BASE_ATTACHMENT, McapLogWriter
 from ..scenario import Scenario, split_ref
 from .fmu_instance import FmuInstance
 from .instance import FMI_WARNING, FmuCallError, column_offset, row_addresses
@@ -111,6 +111,8 @@ def _open_log(path: Path, scenario: Scenario, seed: int, parameters: dict | None
                                 "armcosim": __version__, "python": platform.python_version(),
                                 "numpy": np.__version__, "parameters": json.dumps(parameters or {})})
     writer.add_attachment("scenario.toml", scenario.text.encode(), "application/toml")
+    for name, text in scenario.bases.items():  # what the scenario builds on, so the log stands alone
+        writer.add_attachment(f"{BASE_ATTACHMENT}{name}", text.encode(), "application/toml")
     for name, design in designs.items():
         writer.add_attachment(f"design_{name}.json", json.dumps(design, indent=1).encode(), "application/json")
     return writer

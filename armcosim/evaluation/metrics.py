@@ -34,7 +34,8 @@ def log_scenario(log: RunLog) -> Scenario | None:
             text = log.scenario_text
             if text:
                 name = log.info.get("scenario") or log.path.stem
-                sc = parse(tomllib.loads(text), text, Path(f"{name}.toml"), check_parameters=False, offline=True)
+                sc = parse(tomllib.loads(text), text, Path(f"{name}.toml"), check_parameters=False, offline=True,
+                           bases=log.scenario_bases)
         except (UnicodeDecodeError, tomllib.TOMLDecodeError, RecursionError, ArmcosimError):
             sc = None
         log.derived["scenario"] = sc

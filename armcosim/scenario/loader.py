@@ -80,6 +80,7 @@ class Scenario:
     checks: dict
     report: dict
     text: str
+    bases: dict[str, str] = field(default_factory=dict)  # the base files it builds on: name -> TOML text
 
     @property
     def steps(self) -> int:
@@ -101,8 +102,9 @@ def split_ref(ref: str) -> tuple[str, str]:
 
 
 def builtin_scenarios() -> list[str]:
+    """The built-in scenarios' names (files starting with '_' are bases that others build on)."""
     folder = resources.files("armcosim") / "scenarios"
-    return sorted(p.name[:-5] for p in folder.iterdir() if p.name.endswith(".toml"))
+    return sorted(p.name[:-5] for p in folder.iterdir() if p.name.endswith(".toml") and not p.name.startswith("_"))
 
 
 def resolve(name_or_path: str) -> Path:
@@ -120,8 +122,9 @@ def resolve(name_or_path: str) -> Path:
 NAME_PATTERN = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.-]{0,99}")
 STEP_RANGE = (1e-5, 1.0)  # s: the communication step; below it a run of any length is hopeless
 MAX_STEPS = 10_000_000  # steps per run: the master tabulates the injected signals for the whole run
-TOP_KEYS = ("name", "description", "duration", "step", "seed", "algorithm", "order", "fmus", "connections",
+TOP_KEYS = ("base", "name", "description", "duration", "step", "seed", "algorithm", "order", "fmus", "connections",
             "inputs", "events", "phases", "checks", "report")
+MAX_BASES = 8  # a chain of bases longer than this is surely a mistake
 DESIGN_KEYS = ("file", "plant", "ratios", "desired", "lqg", "feedforward", "regulator", "nf", "gamma2", "seed")
 CHECK_KEYS = ("error", "torque", "settle", "max_error", "max_torque", "theta_bound", "passivity_tolerance",
               "passivity_phases", "admittance_gap_db", "identify_settle", "port_torque", "port_velocity",
@@ -218,12 +221,63 @@ def load(name_or_path: str | Path, check_parameters: bool = True) -> Scenario:
     return parse(raw, text, path, check_parameters)
 
 
-def parse(raw: dict, text: str, path: Path, check_parameters: bool = True, offline: bool = False) -> Scenario:
+def merged(base: dict, own: dict) -> dict:
+    """``own`` over ``base``: tables merge key by key, at every depth; anything else (a number, a
+    string, an array such as [[connections]] or [[phases]]) replaces the base's whole."""
+    out = dict(base)
+    for key, value in own.items():
+        out[key] = merged(out[key], value) if isinstance(value, dict) and isinstance(out.get(key), dict) else value
+    return out
+
+
+def _with_bases(p: Problems, raw: dict, base_dir: Path, bases: dict[str, str] | None) -> tuple[dict, dict]:
+    """The tables with their ``base`` chain merged in, and the base texts used (name -> text).
+
+    A base is a partial scenario, named by a path relative to the file that names it; a log carries
+    the texts (``bases``), so a scenario read back from a log needs no file."""
+    used: dict[str, str] = {}
+    chain = [raw]
+    while "base" in chain[-1]:
+        name = chain[-1]["base"]
+        if not isinstance(name, str) or not name:
+            p.add("base", f"= {schema.describe(name)} must be the file name of a base scenario")
+            return raw, used
+        if name in used or len(used) >= MAX_BASES:
+            p.add("base", f"{name!r}: bases form a loop or a chain longer than {MAX_BASES}")
+            return raw, used
+        if bases is not None:
+            if name not in bases:
+                p.add("base", f"{name!r}: its text is not carried with the scenario")
+                return raw, used
+            text = bases[name]
+        else:
+            target = base_dir / name
+            try:
+                text = target.read_text(encoding="utf-8")
+            except (OSError, UnicodeDecodeError) as exc:
+                p.add("base", f"cannot read base scenario {str(target)!r} ({getattr(exc, 'strerror', None) or exc})")
+                return raw, used
+        try:
+            chain.append(tomllib.loads(text))
+        except (tomllib.TOMLDecodeError, RecursionError) as exc:
+            p.add("base", f"{name!r} is not valid TOML: {exc}")
+            return raw, used
+        used[name] = text
+    out: dict = {}
+    for tables in reversed(chain):
+        out = merged(out, {k: v for k, v in tables.items() if k != "base"})
+    return out, used
+
+
+def parse(raw: dict, text: str, path: Path, check_parameters: bool = True, offline: bool = False,
+          bases: dict[str, str] | None = None) -> Scenario:
     """The scenario in the tables ``raw`` (the TOML ``text`` of file ``path``), every key checked.
 
     ``offline`` reads a scenario that a log carries: the files it names and the FMUs' variables
-    are not consulted (the run that wrote the log already checked them)."""
+    are not consulted (the run that wrote the log already checked them). ``bases`` gives the texts
+    of its base files (a log carries them); without it they are read beside ``path``."""
     p = Problems(str(path), offline=offline)
+    raw, used_bases = _with_bases(p, raw, path.parent, bases)
     schema.keys(p, raw, TOP_KEYS, "")
     name = schema.string(p, raw, "name", "", path.stem)
     if name and not NAME_PATTERN.fullmatch(name):
@@ -263,7 +317,7 @@ def parse(raw: dict, text: str, path: Path, check_parameters: bool = True, offli
     return Scenario(
         name=name, description=description, path=path, duration=duration, step=step, seed=seed,
         algorithm=algorithm, order=order, fmus=fmus, connections=connections, injections=injections,
-        events=events, phases=phases, checks=checks, report=report, text=text,
+        events=events, phases=phases, checks=checks, report=report, text=text, bases=used_bases,
     )
 
 
