@@ -443,3 +443,39 @@ def test_a_killed_run_leaves_no_figure_helper_behind(fmu_dir, tmp_path):
     while alive() and time.monotonic() < deadline:
         time.sleep(0.2)
     assert alive() == []
+
+
+class _Collector:
+    """A second observer: keeps in memory what the log gets."""
+
+    def __init__(self):
+        self.channels, self.metadata, self.attachments, self.blocks, self.closed = {}, {}, {}, [], False
+
+    def add_channel(self, topic, fields, schema_name):
+        self.channels[topic] = list(fields)
+
+    def add_metadata(self, name, data):
+        self.metadata[name] = dict(data)
+
+    def add_attachment(self, name, data, media_type="text/plain", log_time=0):
+        self.attachments[name] = data
+
+    def write_block(self, times_ns, blocks):
+        self.blocks.append((times_ns.copy(), {k: v.copy() for k, v in blocks.items()}))
+
+    def close(self):
+        self.closed = True
+
+    def abandon(self):
+        self.closed = True
+
+
+def test_a_second_observer_sees_exactly_what_the_log_gets(fmu_dir, tmp_path):
+    sc = write(tmp_path, noise=1e-8)
+    extra = _Collector()
+    log = read_log(master.run(sc, tmp_path / "out", fmu_dir, observers=[extra]).log_path)
+    assert extra.closed and extra.metadata["result"]["completed"] == "true"
+    assert set(extra.attachments) == set(log.attachments)
+    theta = np.concatenate([b["/plant"][:, extra.channels["/plant"].index("theta")] for _, b in extra.blocks])
+    assert np.array_equal(theta, log.signal("plant.theta"))
+    assert np.array_equal(np.concatenate([t for t, _ in extra.blocks]) * 1e-9, log.time("plant"))

@@ -49,6 +49,7 @@ from ..scenario import Scenario, split_ref
 from .fmu_instance import FmuInstance
 from .instance import FMI_WARNING, FmuCallError, column_offset, row_addresses
 from .local_instance import LocalInstance
+from .observers import Observer, Observers
 from .start_values import start_values
 from .wiring import Participant, Wiring
 
@@ -104,8 +105,8 @@ class _StopSignals:
             signal.signal(number, handler)
 
 
-def _open_log(path: Path, scenario: Scenario, seed: int, parameters: dict | None, designs: dict) -> McapLogWriter:
-    writer = McapLogWriter(path)
+def _describe(writer: Observer, scenario: Scenario, seed: int, parameters: dict | None, designs: dict) -> None:
+    """What every observer learns before the first step: the run's metadata and attachments."""
     writer.add_metadata("run", {"scenario": scenario.name, "seed": seed, "step": scenario.step,
                                 "duration": scenario.duration, "algorithm": scenario.algorithm,
                                 "armcosim": __version__, "python": platform.python_version(),
@@ -115,7 +116,6 @@ def _open_log(path: Path, scenario: Scenario, seed: int, parameters: dict | None
         writer.add_attachment(f"{BASE_ATTACHMENT}{name}", text.encode(), "application/toml")
     for name, design in designs.items():
         writer.add_attachment(f"design_{name}.json", json.dumps(design, indent=1).encode(), "application/json")
-    return writer
 
 
 class PlantRead(NamedTuple):
@@ -193,7 +193,7 @@ def _evaluate(signals: list[SignalPlan], k: int, t: float, r, prev) -> None:
 class _Stepper:
     """The stepping loop; it keeps what it has done so that a failure still flushes every row."""
 
-    def __init__(self, scenario: Scenario, wiring: Wiring, writer: McapLogWriter, rows: int, progress,
+    def __init__(self, scenario: Scenario, wiring: Wiring, writer: Observer, rows: int, progress,
                  stop: _StopSignals | None = None):
         self.scenario, self.wiring, self.writer, self.rows, self.progress = scenario, wiring, writer, rows, progress
         self.stop = stop or _StopSignals()
@@ -343,7 +343,7 @@ class _Stepper:
 
 def run(scenario: Scenario, out_dir: str | Path, fmu_dir: str | Path = "fmus", progress=None,
         seed: int | None = None, parameters: dict | None = None, log_name: str | None = None,
-        flush_steps: int = 1000, backend: str = "fmu") -> RunResult:
+        flush_steps: int = 1000, backend: str = "fmu", observers: list[Observer] | None = None) -> RunResult:
     """Co-simulate one scenario at its fixed step and log every step to MCAP.
 
     SIGINT and SIGTERM stop the run between two steps; its log is closed with what was done and
@@ -370,6 +370,9 @@ def run(scenario: Scenario, out_dir: str | Path, fmu_dir: str | Path = "fmus", p
     backend : {'fmu', 'local'}
         'fmu' loads the built FMUs through fmpy; 'local' drives the same slave classes in this
         process (the reference the FMU run must reproduce bit for bit).
+    observers : list of Observer, optional
+        More observers beside the MCAP log (see ``cosim.observers``): each gets the run's
+        channels, metadata, attachments and every flushed block, as the log does.
 
     Returns
     -------
@@ -384,11 +387,12 @@ def run(scenario: Scenario, out_dir: str | Path, fmu_dir: str | Path = "fmus", p
         The log could not be written (full or read-only disk); the log keeps the steps before.
     """
     with _StopSignals() as stop:
-        return _run(scenario, out_dir, fmu_dir, progress, seed, parameters, log_name, flush_steps, backend, stop)
+        return _run(scenario, out_dir, fmu_dir, progress, seed, parameters, log_name, flush_steps, backend, stop,
+                    observers or [])
 
 
 def _run(scenario, out_dir, fmu_dir, progress, seed, parameters, log_name, flush_steps, backend,
-         stop: _StopSignals) -> RunResult:
+         stop: _StopSignals, extra_observers: list) -> RunResult:
     if backend not in ("fmu", "local"):
         raise ArmcosimError(f"backend = {backend!r}: allowed values are 'fmu' and 'local'")
     if isinstance(flush_steps, bool) or not isinstance(flush_steps, int) or flush_steps < 2:
@@ -404,7 +408,8 @@ def _run(scenario, out_dir, fmu_dir, progress, seed, parameters, log_name, flush
     models = {s.model: fmu_path(fmu_dir, s) for s in FMUS}
     log_path = out_dir / (log_name or f"{scenario.name}.mcap")
     starts, designs = start_values(scenario, parameters)
-    writer = _open_log(log_path, scenario, seed, parameters, designs)
+    writer = Observers([McapLogWriter(log_path), *extra_observers])  # the log first: a full disk stops the run
+    _describe(writer, scenario, seed, parameters, designs)
     participants: dict[str, Participant] = {}
     stepper = None
     completed, diagnosis, loop_seconds, interrupted = False, None, math.nan, False

@@ -1,0 +1,64 @@
+"""Observers, in libcosim's sense: what watches a run without changing it. The master hands every
+observer the run's description (channels, metadata, attachments) and each flushed block of rows;
+the MCAP logger (``mcaplog.McapLogWriter``) is one. Another one (a live plot, a CSV writer, a
+check that stops a campaign early) is passed to ``master.run(observers=[...])``; the stepping
+loop does not change.
+"""
+
+from __future__ import annotations
+
+from typing import Protocol
+
+import numpy as np
+
+
+class Observer(Protocol):
+    def add_channel(self, topic: str, fields: list[str], schema_name: str) -> object:
+        """A log channel: ``topic`` ('/plant'), its fields in column order, a schema name."""
+
+    def add_metadata(self, name: str, data: dict[str, str]) -> None:
+        """A named record of strings ('run' before the first step, 'result' after the last)."""
+
+    def add_attachment(self, name: str, data: bytes, media_type: str = "text/plain", log_time: int = 0) -> None:
+        """A file that travels with the run (the scenario, its bases, the designs)."""
+
+    def write_block(self, times_ns: np.ndarray, blocks: dict[str, np.ndarray]) -> None:
+        """Rows of every channel for the log times ``times_ns`` (ns), one array per topic."""
+
+    def close(self) -> None:
+        """The run is over (completed or not): finish."""
+
+    def abandon(self) -> None:
+        """Closing failed (a full disk): give up without raising."""
+
+
+class Observers:
+    """Several observers as one: each call goes to each, in order (the MCAP logger first, so a
+    full disk stops the run before anything else sees the block)."""
+
+    def __init__(self, observers: list[Observer]):
+        self.observers = list(observers)
+
+    def add_channel(self, topic: str, fields: list[str], schema_name: str) -> None:
+        for o in self.observers:
+            o.add_channel(topic, fields, schema_name)
+
+    def add_metadata(self, name: str, data: dict[str, str]) -> None:
+        for o in self.observers:
+            o.add_metadata(name, data)
+
+    def add_attachment(self, name: str, data: bytes, media_type: str = "text/plain", log_time: int = 0) -> None:
+        for o in self.observers:
+            o.add_attachment(name, data, media_type, log_time)
+
+    def write_block(self, times_ns: np.ndarray, blocks: dict[str, np.ndarray]) -> None:
+        for o in self.observers:
+            o.write_block(times_ns, blocks)
+
+    def close(self) -> None:
+        for o in self.observers:
+            o.close()
+
+    def abandon(self) -> None:
+        for o in self.observers:
+            o.abandon()
