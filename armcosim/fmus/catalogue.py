@@ -15,8 +15,7 @@ import json
 import math
 from functools import cache
 
-from ..errors import ArmcosimError
-from ..scenario.schema import describe
+from ..errors import ArmcosimError, describe
 
 SLAVES = {
     "ArmController": ("armcosim.fmus.ArmController.slave", "ArmController"),

@@ -17,7 +17,7 @@ import math
 from collections.abc import Iterable
 from dataclasses import dataclass, field
 
-from ..errors import ArmcosimError
+from ..errors import ArmcosimError, describe
 
 _MISSING = object()
 
@@ -48,14 +48,6 @@ def join(path: str, key: str | int) -> str:
     if isinstance(key, int):
         return f"{path}[{key}]"
     return f"{path}.{key}" if path else key
-
-
-def describe(value) -> str:
-    """A value as the user wrote it (TOML spelling for booleans), short."""
-    if isinstance(value, bool):
-        return "true" if value else "false"
-    text = repr(value)
-    return text if len(text) <= 40 else text[:37] + "..."
 
 
 def keys(p: Problems, table: dict, allowed: Iterable[str], path: str) -> None:
