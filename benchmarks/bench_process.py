@@ -9,6 +9,7 @@ checkout: ``--baseline "env PYTHONPATH=/path/to/old python -m armcosim run fig10
 from __future__ import annotations
 
 import argparse
+import os
 import shlex
 import statistics
 import subprocess
@@ -17,11 +18,16 @@ import tempfile
 import time
 
 
+# Python's default: compiled modules are cached (this machine sets PYTHONDONTWRITEBYTECODE, which
+# makes every process compile every module again; --no-bytecode-cache measures that instead)
+ENV = {k: v for k, v in os.environ.items() if k != "PYTHONDONTWRITEBYTECODE"}
+
+
 def wall(cmd: list[str], cwd: str) -> float:
     """Seconds from start to exit of one process (run outside the checkout: ``-m`` puts the working
     directory first on sys.path, which would shadow a baseline given by PYTHONPATH)."""
     t = time.perf_counter()
-    subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, cwd=cwd)
+    subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, cwd=cwd, env=ENV)
     return time.perf_counter() - t
 
 
@@ -29,11 +35,15 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("-n", type=int, default=7, help="pairs of runs (default 7)")
     ap.add_argument("--baseline", help="the command B (default: the same run with --no-report)")
+    ap.add_argument("--no-bytecode-cache", action="store_true",
+                    help="keep PYTHONDONTWRITEBYTECODE if set (every process compiles every module)")
     args = ap.parse_args()
+    if args.no_bytecode_cache:
+        ENV.update(os.environ)
     with tempfile.TemporaryDirectory() as tmp:
         fmus = f"{tmp}/fmus"
         subprocess.run([sys.executable, "-m", "armcosim", "build", "--dest", fmus], check=True,
-                       stdout=subprocess.DEVNULL, cwd=tmp)
+                       stdout=subprocess.DEVNULL, cwd=tmp, env=ENV)
         a = [sys.executable, "-m", "armcosim", "run", "fig10", "-o", f"{tmp}/a", "--fmus", fmus]
         b = shlex.split(args.baseline) if args.baseline else [*a[:-4], "-o", f"{tmp}/b", "--fmus", fmus, "--no-report"]
         wall(a, tmp), wall(b, tmp)  # warm the caches

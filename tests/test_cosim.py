@@ -379,12 +379,12 @@ def test_the_loop_unpacks_each_plan_by_its_field_names():
     import inspect
     import textwrap
 
-    from armcosim.cosim import master, wiring
+    from armcosim.cosim import manipulators, master, wiring
 
     plans = {cls.__name__: cls._fields for cls in (master.PlantRead, master.SweepStep, master.StateRead,
-                                                   master.SignalPlan, wiring.Link)}
+                                                   manipulators.SignalPlan, wiring.Link)}
     unpacked = []
-    for fn in (master._Stepper.run, master._evaluate):
+    for fn in (master._Stepper.run, manipulators.evaluate):
         for node in ast.walk(ast.parse(textwrap.dedent(inspect.getsource(fn)))):
             if isinstance(node, ast.For) and isinstance(node.target, ast.Tuple) and len(node.target.elts) >= 5:
                 unpacked.append(tuple(e.id for e in node.target.elts))

@@ -49,6 +49,7 @@ from ..scenario import Scenario, split_ref
 from .fmu_instance import FmuInstance
 from .instance import FMI_WARNING, FmuCallError, column_offset, row_addresses
 from .local_instance import LocalInstance
+from .manipulators import SignalPlan, evaluate
 from .observers import Observer, Observers
 from .start_values import start_values
 from .wiring import Participant, Wiring
@@ -161,33 +162,6 @@ class StateRead(NamedTuple):
     outputs: object
     n_outputs: int
     outputs_offset: int
-
-
-class SignalPlan(NamedTuple):
-    """A state-dependent injected signal as the loop evaluates it."""
-
-    on: list
-    values: list
-    terms: list  # (term, source column, read at this step?)
-    operator: object
-    operator_col: int
-    operator_now: bool
-    col: int
-
-
-def _evaluate(signals: list[SignalPlan], k: int, t: float, r, prev) -> None:
-    """The state-dependent injected signals of step k into row ``r``: tabulated part, terms and
-    operator, reading each source at this step (a plant already read) or at the step before."""
-    for on, values, terms, operator, operator_col, operator_now, col in signals:
-        if on[k]:
-            v = values[k]
-            for term, src, now in terms:
-                v += term.value((r if now else prev)[src], t)
-            if operator is not None:
-                v += operator.torque(t, (r if operator_now else prev)[operator_col])
-            r[col] = v
-        else:
-            r[col] = 0.0
 
 
 class _Stepper:
@@ -303,7 +277,7 @@ class _Stepper:
                     if (status := get_real(comp, outputs, n_outputs, a + outputs_offset)) > failing:
                         self._failed(p, "fmi2GetReal", status, t)
             if early:
-                _evaluate(early, k, t, r, prev)
+                evaluate(early, k, t, r, prev)
             for (p, set_real, get_real, comp, injected, n_injected, injected_offset, outputs, n_outputs,
                  outputs_offset) in pre:
                 if n_injected and (status := set_real(comp, injected, n_injected,
@@ -312,7 +286,7 @@ class _Stepper:
                 if (status := get_real(comp, outputs, n_outputs, a + outputs_offset)) > failing:
                     self._failed(p, "fmi2GetReal", status, t)
             if late:
-                _evaluate(late, k, t, r, prev)
+                evaluate(late, k, t, r, prev)
             if jacobi:  # every connected input gathered before anything steps
                 for step in sweep:
                     for dst, this_step, src, gain, noise in step.connections:

@@ -20,6 +20,7 @@ from ..scenario import Scenario, split_ref
 from ..scenario.operator import Operator
 from ..scenario.signals import state_terms, table
 from .instance import Instance, Port
+from .manipulators import InjectedSignal, switched_on
 
 DIVERGENCE_LIMIT = 1e4  # |value| of any plant output beyond which the run is declared divergent
 
@@ -75,43 +76,6 @@ class Link(NamedTuple):
     src: int  # the source output's column
     gain: float
     noise: list  # per step
-
-
-@dataclass
-class InjectedSignal:
-    """An injected signal: tabulated time terms, state-dependent terms, an optional operator.
-
-    ``values`` and ``rates`` are the tabulated part already switched by the events' enable and
-    disable (0 while off); only the state-dependent part is evaluated step by step."""
-
-    name: str
-    on: list  # per step: is the signal enabled
-    values: np.ndarray
-    rates: np.ndarray | None
-    state_terms: list  # (StateTerm, source column, read at this step?)
-    operator: Operator | None
-    operator_col: int
-    operator_now: bool  # the operator's source is read at this step (a plant), else the step before
-    late: bool  # written with the sweep (after the plants are read), not before the read
-    reads: list  # the plants whose outputs at t_k it needs before the read (when not late)
-    col: int  # the driven input's column
-    rate_col: int  # the driven rate input's column, or -1
-
-    @property
-    def dynamic(self) -> bool:
-        return bool(self.state_terms) or self.operator is not None
-
-
-def switched_on(scenario: Scenario, name: str, enabled: bool) -> np.ndarray:
-    """Per step, whether the injection ``name`` is on: its initial state, then the events in time order."""
-    on = np.full(scenario.steps, enabled)
-    for ev in scenario.events:
-        k = int(math.floor(ev.time / scenario.step + 1e-9))
-        if name in ev.enable:
-            on[k:] = True
-        if name in ev.disable:
-            on[k:] = False
-    return on
 
 
 class Wiring:
