@@ -57,19 +57,40 @@ def points(sweep: dict[str, list], monte_carlo: int, base_seed: int) -> list[dic
 
 
 def run_one(scenario_path: str, task: dict, out_dir: str, fmu_dir: str, backend: str = "fmu") -> dict:
-    """One campaign run (executed in a worker process)."""
+    """One campaign run on this machine's disk (a local worker process)."""
     from . import scenario
+
+    sc = scenario.load(scenario_path, check_parameters=False)  # master.run checks the start values
+    return _run_and_judge(sc, task, out_dir, fmu_dir, backend, build=True)
+
+
+def run_shipped(bundle, task: dict, backend: str = "fmu") -> tuple[dict, bytes]:
+    """One campaign run on a worker that shares no disk with the client: from the bundle's bytes
+    only (unpacked once per worker), into a scratch folder; the log comes back as bytes."""
+    import tempfile
+
+    from . import scenario, shipping
+
+    path, fmus = shipping.unpacked(bundle)
+    sc = scenario.load(path, check_parameters=False)
+    with tempfile.TemporaryDirectory(prefix="armcosim-run-") as out:
+        row = _run_and_judge(sc, task, out, str(fmus), backend, build=False)
+        data = (Path(out) / row["log"]).read_bytes() if row.get("log") else b""
+    return row, data
+
+
+def _run_and_judge(sc, task: dict, out_dir: str, fmu_dir: str, backend: str, build: bool) -> dict:
+    """Run one task and judge its log as ``armcosim check`` would: the results row."""
     from .cosim import master
     from .evaluation.check import run_checks
     from .evaluation.metrics import phase_stats
     from .mcaplog import read_log
 
-    sc = scenario.load(scenario_path, check_parameters=False)  # master.run checks the start values
     name = f"{sc.name}_{task['index']:04d}.mcap"
     row = {"index": task["index"], "point": task["point"], "seed": task["seed"], **task["parameters"]}
     try:
         res = master.run(sc, out_dir, fmu_dir, seed=task["seed"], parameters=task["parameters"], log_name=name,
-                         backend=backend)
+                         backend=backend, build=build)
     except ArmcosimError as exc:
         return {**row, "completed": False, "diagnosis": str(exc), "log": "", "checks_passed": False,
                 "checks_failed": "run refused"}
@@ -173,7 +194,9 @@ def run_campaign(scenario_path: str, out_dir: Path, sweep: dict[str, list] | Non
                         for f in [f for f in pending if not f.cancelled()]:
                             collect(futures[f], f, "campaign (interrupted)")
             else:
-                _run_on_dask(dask, tasks, path, out_dir, fmus, backend, collect)
+                from .shipping import bundle
+
+                _run_on_dask(dask, tasks, bundle(sc, Path(fmus)), out_dir, backend, collect)
         finally:
             _write_tables(rows, out_dir)
     if interrupted:
@@ -199,15 +222,32 @@ def _dask_client(workers: int, scheduler: str | None):
     return Client(cluster), cluster
 
 
-def _run_on_dask(dask, tasks, path, out_dir: Path, fmus, backend, collect) -> None:
+class _Received:
+    """A Dask run's result as the collector wants it: the row, once its log is written here."""
+
+    def __init__(self, future, out_dir: Path):
+        self.future, self.out_dir = future, out_dir
+
+    def result(self) -> dict:
+        from .files import write_bytes
+
+        row, data = self.future.result()
+        if row.get("log") and data:
+            write_bytes(self.out_dir / row["log"], data)  # whole, or not at all
+        return row
+
+
+def _run_on_dask(dask, tasks, shipped, out_dir: Path, backend, collect) -> None:
+    """Every task on the cluster, shared-nothing: the bundle (FMUs, scenario, its files) goes to
+    the workers once, through Dask; each log comes back as bytes and is written into ``out_dir``."""
     from dask.distributed import as_completed as dask_completed
 
     client, cluster = dask
     try:
-        futures = {client.submit(run_one, path, t, str(out_dir.resolve()), fmus, backend, pure=False): t
-                   for t in tasks}
+        [bundle] = client.scatter([shipped], broadcast=True, hash=False)
+        futures = {client.submit(run_shipped, bundle, t, backend, pure=False): t for t in tasks}
         for f in dask_completed(list(futures)):
-            collect(futures[f], f, "campaign (dask)")
+            collect(futures[f], _Received(f, out_dir), "campaign (dask)")
     finally:
         client.close()
         if cluster is not None:

@@ -17,7 +17,6 @@ import sys
 import tempfile
 import time
 
-
 # Python's default: compiled modules are cached (this machine sets PYTHONDONTWRITEBYTECODE, which
 # makes every process compile every module again; --no-bytecode-cache measures that instead)
 ENV = {k: v for k, v in os.environ.items() if k != "PYTHONDONTWRITEBYTECODE"}

@@ -147,3 +147,10 @@ def test_a_log_carries_its_base_so_it_is_judged_without_the_file(tmp_path, fmu_d
     rebuilt = log_scenario(read_log(copy))
     assert rebuilt is not None and rebuilt.checks["max_torque"] == 1000.0 and rebuilt.duration == 40.0
     assert rebuilt.phases == sc.phases
+
+
+def test_a_missing_scenario_file_is_an_error_not_the_builtin_of_that_name(tmp_path):
+    for missing in (str(tmp_path / "fig10.toml"), "my/fig10.toml", "fig10.toml"):
+        with pytest.raises(ArmcosimError, match="scenario file .* not found"):
+            scenario.load(missing)
+    assert scenario.load("fig10").name == "fig10"

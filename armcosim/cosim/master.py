@@ -317,7 +317,8 @@ class _Stepper:
 
 def run(scenario: Scenario, out_dir: str | Path, fmu_dir: str | Path = "fmus", progress=None,
         seed: int | None = None, parameters: dict | None = None, log_name: str | None = None,
-        flush_steps: int = 1000, backend: str = "fmu", observers: list[Observer] | None = None) -> RunResult:
+        flush_steps: int = 1000, backend: str = "fmu", observers: list[Observer] | None = None,
+        build: bool = True) -> RunResult:
     """Co-simulate one scenario at its fixed step and log every step to MCAP.
 
     SIGINT and SIGTERM stop the run between two steps; its log is closed with what was done and
@@ -347,6 +348,9 @@ def run(scenario: Scenario, out_dir: str | Path, fmu_dir: str | Path = "fmus", p
     observers : list of Observer, optional
         More observers beside the MCAP log (see ``cosim.observers``): each gets the run's
         channels, metadata, attachments and every flushed block, as the log does.
+    build : bool
+        Build missing or stale FMUs first; False runs the FMUs in ``fmu_dir`` as they are (a
+        campaign worker runs the FMUs the client sent) and refuses to start if one is missing.
 
     Returns
     -------
@@ -362,11 +366,11 @@ def run(scenario: Scenario, out_dir: str | Path, fmu_dir: str | Path = "fmus", p
     """
     with _StopSignals() as stop:
         return _run(scenario, out_dir, fmu_dir, progress, seed, parameters, log_name, flush_steps, backend, stop,
-                    observers or [])
+                    observers or [], build)
 
 
 def _run(scenario, out_dir, fmu_dir, progress, seed, parameters, log_name, flush_steps, backend,
-         stop: _StopSignals, extra_observers: list) -> RunResult:
+         stop: _StopSignals, extra_observers: list, build: bool) -> RunResult:
     if backend not in ("fmu", "local"):
         raise ArmcosimError(f"backend = {backend!r}: allowed values are 'fmu' and 'local'")
     if isinstance(flush_steps, bool) or not isinstance(flush_steps, int) or flush_steps < 2:
@@ -377,9 +381,11 @@ def _run(scenario, out_dir, fmu_dir, progress, seed, parameters, log_name, flush
         raise ArmcosimError(f"seed = {seed!r}: must be an integer >= 0")
     out_dir, fmu_dir = Path(out_dir), Path(fmu_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
-    if backend == "fmu":
-        build_all(fmu_dir, only_stale=True, progress=lambda s: None)
     models = {s.model: fmu_path(fmu_dir, s) for s in FMUS}
+    if backend == "fmu" and build:
+        build_all(fmu_dir, only_stale=True, progress=lambda s: None)
+    elif backend == "fmu" and (missing := [str(p) for p in models.values() if not p.is_file()]):
+        raise ArmcosimError(f"FMUs missing: {', '.join(missing)} (and this run may not build them)")
     log_path = out_dir / (log_name or f"{scenario.name}.mcap")
     starts, designs = start_values(scenario, parameters)
     writer = Observers([McapLogWriter(log_path), *extra_observers])  # the log first: a full disk stops the run

@@ -108,12 +108,15 @@ def builtin_scenarios() -> list[str]:
 
 
 def resolve(name_or_path: str) -> Path:
-    """A path, or the name of a built-in scenario (``fig10``)."""
+    """A path, or the name of a built-in scenario (``fig10``). A path that does not exist is an
+    error, never a built-in of the same name: ``my/fig10.toml`` missing must not run ``fig10``."""
     p = Path(name_or_path)
     if p.is_file():
         return p
+    if p.suffix == ".toml" or len(p.parts) > 1:
+        raise ArmcosimError(f"scenario file {name_or_path!r} not found")
     folder = resources.files("armcosim") / "scenarios"
-    candidate = folder / (p.name if p.suffix == ".toml" else f"{p.name}.toml")
+    candidate = folder / f"{p.name}.toml"
     if candidate.is_file():
         return Path(str(candidate))
     raise ArmcosimError(f"scenario {name_or_path!r} not found (built-in: {', '.join(builtin_scenarios())})")

@@ -1,0 +1,107 @@
+"""What a campaign run needs, carried to a worker that shares no disk with the client: the FMUs'
+bytes, the scenario's text and its bases, and the files it names (CSV signals, design JSON), each
+by its path relative to the scenario. The worker unpacks a bundle once into a folder of its own
+(named by the content's hash), runs there, and sends the log's bytes back; it never reads the
+client's paths and never builds an FMU.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import shutil
+import tempfile
+from dataclasses import dataclass, field
+from pathlib import Path, PurePosixPath
+
+from .build import FMUS, fmu_path
+from .errors import ArmcosimError
+from .scenario import Scenario
+
+
+@dataclass(frozen=True)
+class Bundle:
+    """A scenario and everything it refers to, as bytes; ``digest`` names its content."""
+
+    name: str  # the scenario file's name
+    files: dict[str, bytes]  # path relative to the scenario's folder -> content (the scenario itself included)
+    fmus: dict[str, bytes] = field(default_factory=dict)  # model name -> FMU bytes
+    digest: str = ""
+
+
+def _relative(sc: Scenario, path: str | Path, what: str) -> str:
+    p = Path(path)
+    rel = Path(os.path.relpath(p, sc.path.parent)) if p.is_absolute() else p
+    if p.is_absolute() and not p.resolve().is_relative_to(sc.path.parent.resolve()):
+        raise ArmcosimError(f"{sc.path}: {what} {str(p)!r} lies outside the scenario's folder; a worker that "
+                            "shares no disk with this machine gets files by their place beside the scenario")
+    return PurePosixPath(*rel.parts).as_posix()
+
+
+def referenced_files(sc: Scenario) -> dict[str, Path]:
+    """The files a scenario names, by their path relative to it (the bases come as texts)."""
+    out: dict[str, Path] = {}
+    for inj in sc.injections:
+        for term in inj.terms:
+            if term.kind == "csv":
+                out[_relative(sc, term.spec["file"], "csv file")] = Path(term.spec["file"])
+    for name, entry in sc.fmus.items():
+        if entry.design and "file" in entry.design:
+            file = Path(entry.design["file"])
+            target = file if file.is_absolute() else sc.path.parent / file
+            out[_relative(sc, target, f"fmus.{name}.design file")] = target
+    return out
+
+
+def bundle(sc: Scenario, fmu_dir: Path) -> Bundle:
+    """Everything a run of ``sc`` needs, read on the client."""
+    files = {sc.path.name: sc.text.encode()}
+    files.update({name: text.encode() for name, text in sc.bases.items()})
+    files.update({rel: path.read_bytes() for rel, path in referenced_files(sc).items()})
+    fmus = {spec.model: fmu_path(fmu_dir, spec).read_bytes() for spec in FMUS}
+    h = hashlib.sha256()
+    for key in sorted(files):
+        h.update(key.encode() + b"\0" + hashlib.sha256(files[key]).digest())
+    for key in sorted(fmus):
+        h.update(key.encode() + b"\0" + hashlib.sha256(fmus[key]).digest())
+    return Bundle(sc.path.name, files, fmus, h.hexdigest()[:16])
+
+
+_UNPACKED: dict[str, Path] = {}
+
+
+def unpacked(b: Bundle) -> tuple[Path, Path]:
+    """(scenario file, FMU folder) of a bundle in this process's scratch space, written once per
+    content: every run of a campaign on this worker reuses them."""
+    if b.digest not in _UNPACKED:
+        root = Path(tempfile.mkdtemp(prefix=f"armcosim-bundle-{b.digest}-"))
+        depth = max((PurePosixPath(k).parts.count("..") for k in b.files), default=0)
+        home = root.joinpath(*[f"d{i}" for i in range(depth)])  # room for bases named '../x.toml'
+        for rel, data in b.files.items():
+            target = (home / rel).resolve()
+            if not target.is_relative_to(root.resolve()):
+                raise ArmcosimError(f"{rel!r}: a bundled file must stay inside the bundle")
+            target.parent.mkdir(parents=True, exist_ok=True)
+            target.write_bytes(data)
+        fmus = root / "fmus"
+        fmus.mkdir()
+        for spec in FMUS:
+            fmu_path(fmus, spec).write_bytes(b.fmus[spec.model])
+        _UNPACKED[b.digest] = home
+    home = _UNPACKED[b.digest]
+    return home / b.name, _fmu_folder(home)
+
+
+def _fmu_folder(home: Path) -> Path:
+    """The FMU folder of the bundle whose scenario folder is ``home``."""
+    root = home
+    while not (root / "fmus").is_dir():
+        root = root.parent
+    return root / "fmus"
+
+
+def forget_all() -> None:
+    """Remove every unpacked bundle of this process."""
+    for home in _UNPACKED.values():
+        shutil.rmtree(_fmu_folder(home).parent, ignore_errors=True)
+    _UNPACKED.clear()
