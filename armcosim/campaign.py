@@ -12,6 +12,7 @@ import itertools
 import json
 import math
 import multiprocessing
+import time
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
 
@@ -109,7 +110,7 @@ def _run_and_judge(sc, task: dict, out_dir: str, fmu_dir: str, backend: str, bui
 
 def run_campaign(scenario_path: str, out_dir: Path, sweep: dict[str, list] | None = None, monte_carlo: int = 1,
                  engine: str = "local", workers: int = 2, fmu_dir: str = "fmus", scheduler: str | None = None,
-                 progress=print, backend: str = "fmu") -> Path:
+                 progress=print, backend: str = "fmu", fresh: bool = False) -> Path:
     """Run a sweep × Monte Carlo campaign of one scenario and write its results table.
 
     Parameters
@@ -134,6 +135,9 @@ def run_campaign(scenario_path: str, out_dir: Path, sweep: dict[str, list] | Non
         Called with one line per finished run.
     backend : {'fmu', 'local'}
         As in ``armcosim.cosim.master.run``.
+    fresh : bool
+        Start over in an ``out_dir`` that holds this campaign already; without it the campaign
+        resumes: runs recorded as done (with their log in place) are kept, the rest are run.
 
     Returns
     -------
@@ -158,14 +162,22 @@ def run_campaign(scenario_path: str, out_dir: Path, sweep: dict[str, list] | Non
                        for problem in override_problems(sc.fmus, t["parameters"], "--sweep")})
     if problems:
         raise ArmcosimError("; ".join(problems))
+    identity = _identity(sc, tasks, backend)
+    kept = [] if fresh else _resumable(out_dir, identity)
+    done = {r["index"] for r in kept}
+    todo = [t for t in tasks if t["index"] not in done]
     out_dir.mkdir(parents=True, exist_ok=True)
     build_all(fmu_dir, only_stale=True, progress=progress)
     path, fmus = str(sc.path), str(Path(fmu_dir).resolve())
     # the scheduler first: one that cannot be reached must not cost the tables of an earlier campaign
-    dask = _dask_client(workers, scheduler) if engine == "dask" else None
-    rows: list[dict] = []
+    dask = _dask_client(workers, scheduler) if engine == "dask" and todo else None
+    if kept:
+        progress(f"resuming: {len(kept)} of {len(tasks)} runs already done in {out_dir}")
+    write_text(out_dir / "campaign.json", json.dumps(identity, indent=1))
+    write_text(out_dir / "results.jsonl", "".join(json.dumps(r, default=str) + "\n" for r in kept))
+    rows: list[dict] = list(kept)
     # every finished run is appended at once, so an interrupted campaign keeps what it has done
-    with open(out_dir / "results.jsonl", "w", encoding="utf-8") as journal:
+    with open(out_dir / "results.jsonl", "a", encoding="utf-8") as journal:
         def collect(task: dict, future, label: str) -> None:
             try:
                 row = future.result()
@@ -175,13 +187,16 @@ def run_campaign(scenario_path: str, out_dir: Path, sweep: dict[str, list] | Non
             rows.append(row)
             journal.write(json.dumps(row, default=str) + "\n")
             journal.flush()
-            progress(f"{label}: {len(rows)}/{len(tasks)} runs done")
+            progress(progress_line(label, len(rows) - len(kept), len(todo), len(rows), len(tasks),
+                                   sum(not (r.get("completed") and r.get("checks_passed", True)) for r in rows),
+                                   time.monotonic() - started))
 
         interrupted = False
+        started = time.monotonic()
         try:
             if engine == "local":
                 with ProcessPoolExecutor(max_workers=max(1, workers), mp_context=_CONTEXT) as pool:
-                    futures = {pool.submit(run_one, path, t, str(out_dir), fmus, backend): t for t in tasks}
+                    futures = {pool.submit(run_one, path, t, str(out_dir), fmus, backend): t for t in todo}
                     pending = set(futures)
                     try:
                         for f in as_completed(futures):
@@ -193,16 +208,66 @@ def run_campaign(scenario_path: str, out_dir: Path, sweep: dict[str, list] | Non
                             f.cancel()
                         for f in [f for f in pending if not f.cancelled()]:
                             collect(futures[f], f, "campaign (interrupted)")
-            else:
+            elif todo:
                 from .shipping import bundle
 
-                _run_on_dask(dask, tasks, bundle(sc, Path(fmus)), out_dir, backend, collect)
+                _run_on_dask(dask, todo, bundle(sc, Path(fmus)), out_dir, backend, collect)
         finally:
             _write_tables(rows, out_dir)
     if interrupted:
         raise CampaignInterrupted(f"campaign interrupted: {len(rows)} of {len(tasks)} runs recorded in "
                                   f"{out_dir / 'results.csv'}")
     return out_dir / "results.csv"
+
+
+def progress_line(label: str, new: int, todo: int, done: int, total: int, failed: int, elapsed: float) -> str:
+    """One line per finished run: how far, how many failed, the time spent and what is left
+    (estimated from the runs of this session)."""
+    left = elapsed / new * (todo - new) if new else float("nan")
+    eta = f", about {left:.0f} s left" if new and todo > new else ""
+    return f"{label}: {done}/{total} runs done, {failed} failed or failing their checks, {elapsed:.1f} s{eta}"
+
+
+def _identity(sc, tasks: list[dict], backend: str) -> dict:
+    """What makes two campaigns the same one: the scenario's content, the runs, the backend."""
+    import hashlib
+
+    h = hashlib.sha256(sc.text.encode())
+    for name in sorted(sc.bases):
+        h.update(name.encode() + b"\0" + sc.bases[name].encode())
+    return {"scenario": sc.name, "scenario_sha256": h.hexdigest(), "backend": backend,
+            "tasks": [[t["index"], t["point"], t["seed"], t["parameters"]] for t in tasks]}
+
+
+def _resumable(out_dir: Path, identity: dict) -> list[dict]:
+    """The rows of ``out_dir``'s earlier run of this very campaign that need not run again: those
+    that ended (completed, or stopped by the run itself) with their log in place. A run whose
+    worker failed runs again. Another campaign in ``out_dir`` is an error, not overwritten."""
+    marker = out_dir / "campaign.json"
+    if not marker.is_file():
+        return []
+    try:
+        earlier = json.loads(marker.read_text(encoding="utf-8"))
+    except (OSError, json.JSONDecodeError):
+        earlier = None
+    if earlier != json.loads(json.dumps(identity, default=str)):
+        raise ArmcosimError(f"-o {out_dir} holds another campaign (a different scenario, sweep, seeds or backend); "
+                            "give --fresh to start over there, or another -o")
+    rows = []
+    try:
+        lines = (out_dir / "results.jsonl").read_text(encoding="utf-8").splitlines()
+    except OSError:
+        lines = []
+    for line in lines:
+        try:
+            row = json.loads(line)
+        except json.JSONDecodeError:
+            continue  # a line cut short by a kill: that run runs again
+        worker_failed = str(row.get("diagnosis", "")).startswith("worker failed")
+        log_ok = not row.get("log") or ((out_dir / row["log"]).is_file() and (out_dir / row["log"]).stat().st_size)
+        if not worker_failed and log_ok and row.get("index") not in {r["index"] for r in rows}:
+            rows.append(row)
+    return rows
 
 
 SCHEDULER_TIMEOUT = 10  # s: how long a campaign waits for the scheduler at --scheduler to answer

@@ -231,7 +231,8 @@ def _campaign(args) -> int:
     try:
         result = run_campaign(args.scenario, Path(args.output), sweep=parse_sweep(args.sweep),
                               monte_carlo=args.monte_carlo, engine=engine, workers=args.workers or 2,
-                              fmu_dir=args.fmus, scheduler=args.scheduler, progress=print, backend=args.backend)
+                              fmu_dir=args.fmus, scheduler=args.scheduler, progress=print, backend=args.backend,
+                              fresh=args.fresh)
     except CampaignInterrupted as exc:
         print(f"armcosim: {exc}", file=sys.stderr)
         return 130
@@ -331,6 +332,8 @@ def parser() -> argparse.ArgumentParser:
     cp.add_argument("--scheduler", help="address of a running Dask scheduler (implies --engine dask)")
     cp.add_argument("--allow-failures", action="store_true",
                     help="exit 0 even when runs failed or their checks failed")
+    cp.add_argument("--fresh", action="store_true",
+                    help="start over in an -o that holds this campaign (default: resume, keeping the runs done)")
     cp.add_argument("-o", "--output", default="campaign")
     cp.add_argument("--fmus", default="fmus")
     cp.add_argument("--backend", choices=["fmu", "local"], default="fmu", help="as for 'run'")

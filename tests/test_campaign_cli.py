@@ -223,3 +223,31 @@ def test_scheduler_options_that_conflict_or_a_scheduler_that_does_not_answer_are
     assert err[1].startswith("armcosim: error: --workers does not apply with --scheduler")
     assert err[2].startswith("armcosim: error: --scheduler tcp://127.0.0.1:9: no Dask scheduler answered within 10 s")
     assert len(err) == 3 and kept.read_text() == "from an earlier campaign\n"  # the old tables untouched
+
+
+def test_a_rerun_into_the_same_folder_resumes_and_another_campaign_there_is_refused(tmp_path, fmu_dir):
+    path, out, lines = _mini(tmp_path), tmp_path / "c", []
+    sweep = {"controller.K3": [2.0, 4.0]}
+
+    def campaign(**kw):
+        return run_campaign(str(path), out, sweep=kw.pop("sweep", sweep), workers=2, fmu_dir=str(fmu_dir),
+                            progress=lines.append, **kw)
+
+    campaign()
+    logs = {p.name: p.stat().st_mtime_ns for p in out.glob("*.mcap")}
+    assert len(logs) == 2
+    campaign()  # nothing left to do: no run, the logs untouched, the tables whole
+    assert "resuming: 2 of 2 runs already done" in lines[-1] or any("resuming: 2 of 2" in x for x in lines)
+    assert {p.name: p.stat().st_mtime_ns for p in out.glob("*.mcap")} == logs
+    assert len(list(csv.DictReader(open(out / "results.csv")))) == 2
+    journal = (out / "results.jsonl").read_text().splitlines()
+    (out / "results.jsonl").write_text(journal[0] + "\n")  # as if killed after the first run
+    campaign()
+    rows = list(csv.DictReader(open(out / "results.csv")))
+    assert sorted(int(r["index"]) for r in rows) == [0, 1] and all(r["completed"] == "True" for r in rows)
+    changed = [n for n, t in logs.items() if (out / n).stat().st_mtime_ns != t]
+    assert len(changed) == 1  # only the run the journal had lost ran again
+    with pytest.raises(ArmcosimError, match="holds another campaign"):
+        campaign(sweep={"controller.K3": [3.0]})
+    campaign(sweep={"controller.K3": [3.0]}, fresh=True)
+    assert len(list(csv.DictReader(open(out / "results.csv")))) == 1
