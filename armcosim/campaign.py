@@ -12,6 +12,7 @@ import itertools
 import json
 import math
 import multiprocessing
+import sys
 import time
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
@@ -24,6 +25,10 @@ from .fmus.catalogue import override_problems
 # workers start as fresh interpreters: forking a process that already runs threads (BLAS, Dask,
 # libcosim) can deadlock, and Python 3.14 no longer forks by default either
 _CONTEXT = multiprocessing.get_context("spawn")
+# each pythonfmu instantiation leaves some memory behind in its process (their binary re-executes
+# the slave script): a local worker is replaced after this many runs, so memory stays bounded
+RUNS_PER_WORKER = 50
+_RECYCLE = {"max_tasks_per_child": RUNS_PER_WORKER} if sys.version_info >= (3, 11) else {}
 
 
 class CampaignInterrupted(RuntimeError):
@@ -195,7 +200,7 @@ def run_campaign(scenario_path: str, out_dir: Path, sweep: dict[str, list] | Non
         started = time.monotonic()
         try:
             if engine == "local":
-                with ProcessPoolExecutor(max_workers=max(1, workers), mp_context=_CONTEXT) as pool:
+                with ProcessPoolExecutor(max_workers=max(1, workers), mp_context=_CONTEXT, **_RECYCLE) as pool:
                     futures = {pool.submit(run_one, path, t, str(out_dir), fmus, backend): t for t in todo}
                     pending = set(futures)
                     try:
@@ -211,9 +216,15 @@ def run_campaign(scenario_path: str, out_dir: Path, sweep: dict[str, list] | Non
             elif todo:
                 from .shipping import bundle
 
-                _run_on_dask(dask, todo, bundle(sc, Path(fmus)), out_dir, backend, collect)
+                interrupted = _run_on_dask(dask, todo, bundle(sc, Path(fmus)), out_dir, backend, collect)
         finally:
             _write_tables(rows, out_dir)
+    from .evaluation.campaign_figure import distribution_figure
+
+    figure = distribution_figure(sorted(rows, key=lambda r: r["index"]), out_dir / "results.png",
+                                 f"campaign of {sc.name}: {len(rows)} runs")
+    if figure:
+        progress(f"wrote {figure}")
     if interrupted:
         raise CampaignInterrupted(f"campaign interrupted: {len(rows)} of {len(tasks)} runs recorded in "
                                   f"{out_dir / 'results.csv'}")
@@ -302,17 +313,30 @@ class _Received:
         return row
 
 
-def _run_on_dask(dask, tasks, shipped, out_dir: Path, backend, collect) -> None:
+def _run_on_dask(dask, tasks, shipped, out_dir: Path, backend, collect) -> bool:
     """Every task on the cluster, shared-nothing: the bundle (FMUs, scenario, its files) goes to
-    the workers once, through Dask; each log comes back as bytes and is written into ``out_dir``."""
+    the workers once, through Dask; each log comes back as bytes and is written into ``out_dir``.
+    SIGINT/SIGTERM cancels what has not finished on the cluster (nothing keeps running there to
+    write logs no table lists), records what has, and returns True."""
     from dask.distributed import as_completed as dask_completed
 
     client, cluster = dask
+    collected = set()
     try:
         [bundle] = client.scatter([shipped], broadcast=True, hash=False)
         futures = {client.submit(run_shipped, bundle, t, backend, pure=False): t for t in tasks}
-        for f in dask_completed(list(futures)):
-            collect(futures[f], _Received(f, out_dir), "campaign (dask)")
+        try:
+            for f in dask_completed(list(futures)):
+                collected.add(f)
+                collect(futures[f], _Received(f, out_dir), "campaign (dask)")
+        except KeyboardInterrupt:
+            pending = [f for f in futures if f not in collected and not f.done()]
+            client.cancel(pending)
+            for f in futures:
+                if f not in collected and f.done() and f.status == "finished":
+                    collect(futures[f], _Received(f, out_dir), "campaign (dask, interrupted)")
+            return True
+        return False
     finally:
         client.close()
         if cluster is not None:

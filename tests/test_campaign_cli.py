@@ -175,11 +175,13 @@ def test_a_closed_pipe_is_not_an_error():
     assert b"error" not in proc.stderr.read()
 
 
-def test_sigint_stops_a_campaign_records_the_runs_in_flight_and_exits_130(tmp_path, fmu_dir):
+@pytest.mark.parametrize("engine", ["local", "dask"])
+def test_sigint_stops_a_campaign_records_the_runs_in_flight_and_exits_130(tmp_path, fmu_dir, engine):
+    # local: the runs in flight finish and are recorded; Dask: they are cancelled on the cluster
     import signal
 
     proc = subprocess.Popen([sys.executable, "-m", "armcosim", "campaign", str(_mini(tmp_path)), "--monte-carlo", "20",
-                             "-o", str(tmp_path / "c"), "--fmus", str(fmu_dir), "--workers", "2"],
+                             "-o", str(tmp_path / "c"), "--fmus", str(fmu_dir), "--workers", "2", "--engine", engine],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     for line in proc.stdout:  # the first run is done: the campaign is under way
         if "runs done" in line:
@@ -251,3 +253,29 @@ def test_a_rerun_into_the_same_folder_resumes_and_another_campaign_there_is_refu
         campaign(sweep={"controller.K3": [3.0]})
     campaign(sweep={"controller.K3": [3.0]}, fresh=True)
     assert len(list(csv.DictReader(open(out / "results.csv")))) == 1
+
+
+def test_a_campaign_draws_its_distribution_one_dot_per_run(tmp_path, fmu_dir):
+    from armcosim.evaluation.campaign_figure import distribution_figure
+
+    run_campaign(str(_mini(tmp_path)), tmp_path / "c", sweep={"controller.K3": [2.0, 4.0]}, monte_carlo=2,
+                 workers=2, fmu_dir=str(fmu_dir), progress=lambda s: None)
+    png = tmp_path / "c" / "results.png"
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and png.stat().st_size > 10_000
+    rows = json.loads((tmp_path / "c" / "results.json").read_text())
+    import matplotlib.figure
+
+    drawn = []
+    original = matplotlib.figure.Figure.savefig
+
+    def keep(fig, *args, **kwargs):
+        drawn.extend(len(line.get_xdata()) for ax in fig.axes for line in ax.get_lines())
+        return original(fig, *args, **kwargs)
+
+    matplotlib.figure.Figure.savefig = keep
+    try:
+        distribution_figure(rows, tmp_path / "again.png", "t")
+    finally:
+        matplotlib.figure.Figure.savefig = original
+    assert sum(drawn) == len(rows) == 4
+    assert distribution_figure([{"index": 0, "point": 0, "completed": False}], tmp_path / "none.png", "t") is None
