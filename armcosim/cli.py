@@ -98,6 +98,11 @@ def _build(args) -> int:
         print(f"{path}: valid ({len(validate(path))} problems)")
     if not built:
         print(f"FMUs in {args.dest} are up to date")
+    if args.native:  # after the pythonfmu kind: without a compiler those are still there
+        from .native_build import build_natives
+
+        for path in build_natives(args.dest):
+            print(f"{path}: valid ({len(validate(path))} problems)")
     return 0
 
 
@@ -285,6 +290,8 @@ def parser() -> argparse.ArgumentParser:
     b = sub.add_parser("build", help="build and validate the FMUs")
     b.add_argument("--dest", default="fmus", help="output folder (default fmus/)")
     b.add_argument("--force", action="store_true", help="rebuild even if up to date")
+    b.add_argument("--native", action="store_true",
+                   help="also build the native (C) kind into DEST/native/ (so far: ArmPlant)")
     b.set_defaults(func=_build)
     f = sub.add_parser("reference", help="write each FMU's standard run: <dest>/<Model>/input.csv, reference.csv")
     f.add_argument("--dest", default="references",

@@ -1,0 +1,301 @@
+/* FMI 2.0 co-simulation entry points for armcosim's native FMUs (see slave.h). The rules follow
+ * the pythonfmu kind (runtime/fmi_base.py) and the Reference-FMUs: calls out of order answer
+ * fmi2Error and log why; a failed instance refuses every later step, repeating the first error;
+ * parameters are fixed once initialisation ends; no user text ever reaches a format string. */
+#include <math.h>
+#include <stdarg.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "slave.h"
+
+#define MAX_STEP 1.0 /* s: the longest communication step (a longer one is refused, not guessed) */
+
+static const char *PHASE_NAMES[] = {"instantiated", "initializing", "stepping", "terminated", "failed"};
+
+static void log_text(Instance *inst, fmi2Status status, const char *text) {
+    /* FMI 2 makes the message a printf format: every '%' is doubled, so a user's text can never
+     * be a conversion (as the pythonfmu kind does; hosts that do not format show the text as is) */
+    char escaped[1024];
+    size_t j = 0;
+    for (size_t i = 0; text[i] && j + 2 < sizeof escaped; i++) {
+        escaped[j++] = text[i];
+        if (text[i] == '%') escaped[j++] = '%';
+    }
+    escaped[j] = 0;
+    if (inst->cb.logger)
+        inst->cb.logger(inst->cb.componentEnvironment, inst->name, status, status >= fmi2Error ? "logError" : "logAll",
+                        escaped);
+}
+
+static fmi2Status fail(Instance *inst, const char *fmt, ...) {
+    char text[512];
+    va_list ap;
+    va_start(ap, fmt);
+    vsnprintf(text, sizeof text, fmt, ap);
+    va_end(ap);
+    if (inst->phase != PHASE_FAILED)
+        snprintf(inst->failure, sizeof inst->failure, "%s", text);
+    inst->phase = PHASE_FAILED;
+    log_text(inst, fmi2Error, text);
+    return fmi2Error;
+}
+
+static const VarInfo *find(fmi2ValueReference vr) {
+    for (size_t i = 0; i < MODEL_NVARS; i++)
+        if (MODEL_VARS[i].vr == vr) return &MODEL_VARS[i];
+    return NULL;
+}
+
+static const char *KIND_NAMES[] = {"Real", "Integer", "Boolean", "String"};
+
+/* may this variable be set now? (an error logged when not) */
+static int settable(Instance *inst, const VarInfo *v, VarKind kind, fmi2ValueReference vr) {
+    if (!v || v->kind != kind) {
+        fail(inst, "fmi2Set%s: valueReference %u is not a variable of type %s", KIND_NAMES[kind], (unsigned)vr,
+             KIND_NAMES[kind]);
+        return 0;
+    }
+    if (v->causality == CAUS_OUTPUT || v->causality == CAUS_OTHER) {
+        fail(inst, "fmi2Set%s: %s cannot be set (causality output)", KIND_NAMES[kind], v->name);
+        return 0;
+    }
+    if (v->causality == CAUS_PARAMETER && inst->phase != PHASE_INSTANTIATED && inst->phase != PHASE_INITIALIZING) {
+        fail(inst, "%s is a fixed parameter: it can be set only before initialisation ends", v->name);
+        return 0;
+    }
+    return 1;
+}
+
+fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2String fmuGUID,
+                              fmi2String fmuResourceLocation, const fmi2CallbackFunctions *functions,
+                              fmi2Boolean visible, fmi2Boolean loggingOn) {
+    (void)fmuResourceLocation; (void)visible; (void)loggingOn;
+    if (!functions) return NULL;
+    Instance *inst = calloc(1, sizeof *inst);
+    if (!inst) return NULL;
+    inst->cb = *functions;
+    snprintf(inst->name, sizeof inst->name, "%s", instanceName ? instanceName : "");
+    if (fmuType != fmi2CoSimulation) {
+        log_text(inst, fmi2Error, "this FMU supports co-simulation only");
+        free(inst);
+        return NULL;
+    }
+    if (!fmuGUID || strcmp(fmuGUID, MODEL_GUID) != 0) {
+        log_text(inst, fmi2Error, "the GUID does not match this FMU's modelDescription.xml");
+        free(inst);
+        return NULL;
+    }
+    inst->model = calloc(1, model_size());
+    if (!inst->model) { free(inst); return NULL; }
+    model_defaults(inst->model);
+    inst->phase = PHASE_INSTANTIATED;
+    inst->t_next = -INFINITY;
+    return inst;
+}
+
+void fmi2FreeInstance(fmi2Component c) {
+    Instance *inst = c;
+    if (!inst) return;
+    free(inst->model);
+    free(inst);
+}
+
+const char *fmi2GetTypesPlatform(void) { return fmi2TypesPlatform; }
+const char *fmi2GetVersion(void) { return fmi2Version; }
+
+fmi2Status fmi2SetDebugLogging(fmi2Component c, fmi2Boolean on, size_t n, const fmi2String cats[]) {
+    (void)c; (void)on; (void)n; (void)cats;
+    return fmi2OK;
+}
+
+fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean tolDef, fmi2Real tol, fmi2Real start,
+                               fmi2Boolean stopDef, fmi2Real stop) {
+    Instance *inst = c;
+    (void)tolDef; (void)tol; (void)stopDef; (void)stop;
+    if (!inst) return fmi2Error;
+    if (inst->phase != PHASE_INSTANTIATED)
+        return inst->phase == PHASE_FAILED ? fmi2Error
+                                           : fail(inst, "fmi2SetupExperiment called in state %s", PHASE_NAMES[inst->phase]);
+    if (!isfinite(start)) return fail(inst, "fmi2SetupExperiment: the start time must be finite");
+    return fmi2OK;
+}
+
+fmi2Status fmi2EnterInitializationMode(fmi2Component c) {
+    Instance *inst = c;
+    if (!inst) return fmi2Error;
+    if (inst->phase != PHASE_INSTANTIATED)
+        return inst->phase == PHASE_FAILED ? fmi2Error
+                                           : fail(inst, "fmi2EnterInitializationMode called in state %s",
+                                                  PHASE_NAMES[inst->phase]);
+    inst->phase = PHASE_INITIALIZING;
+    return fmi2OK;
+}
+
+fmi2Status fmi2ExitInitializationMode(fmi2Component c) {
+    Instance *inst = c;
+    char err[400];
+    if (!inst) return fmi2Error;
+    if (inst->phase != PHASE_INITIALIZING)
+        return inst->phase == PHASE_FAILED ? fmi2Error
+                                           : fail(inst, "fmi2ExitInitializationMode called in state %s",
+                                                  PHASE_NAMES[inst->phase]);
+    if (model_initialise(inst->model, err, sizeof err) != 0) return fail(inst, "initialisation failed: %s", err);
+    inst->phase = PHASE_STEPPING;
+    return fmi2OK;
+}
+
+fmi2Status fmi2Terminate(fmi2Component c) {
+    Instance *inst = c;
+    if (!inst) return fmi2Error;
+    if (inst->phase != PHASE_FAILED) inst->phase = PHASE_TERMINATED;
+    return fmi2OK;
+}
+
+fmi2Status fmi2Reset(fmi2Component c) {
+    Instance *inst = c;
+    if (!inst) return fmi2Error;
+    model_defaults(inst->model);
+    inst->phase = PHASE_INSTANTIATED;
+    inst->failure[0] = 0;
+    inst->t_next = -INFINITY;
+    return fmi2OK;
+}
+
+fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2Real value[]) {
+    Instance *inst = c;
+    if (!inst || (nvr && (!vr || !value))) return fmi2Error;
+    for (size_t i = 0; i < nvr; i++)
+        if (model_get_real(inst->model, vr[i], &value[i]) != 0) {
+            value[i] = NAN;
+            return fail(inst, "fmi2GetReal: valueReference %u is not a variable of type Real", (unsigned)vr[i]);
+        }
+    return fmi2OK;
+}
+
+fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2Real value[]) {
+    Instance *inst = c;
+    if (!inst || (nvr && (!vr || !value))) return fmi2Error;
+    for (size_t i = 0; i < nvr; i++) {
+        const VarInfo *v = find(vr[i]);
+        if (!settable(inst, v, KIND_REAL, vr[i])) return fmi2Error;
+        if (v->causality == CAUS_PARAMETER && !isfinite(value[i])) return fail(inst, "%s = %g: must be finite", v->name, value[i]);
+        if (model_set_real(inst->model, vr[i], value[i]) != 0) return fail(inst, "fmi2SetReal: %s cannot be set", v->name);
+    }
+    return fmi2OK;
+}
+
+fmi2Status fmi2GetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2Integer value[]) {
+    Instance *inst = c;
+    if (!inst || (nvr && (!vr || !value))) return fmi2Error;
+    for (size_t i = 0; i < nvr; i++)
+        if (model_get_integer(inst->model, vr[i], &value[i]) != 0)
+            return fail(inst, "fmi2GetInteger: valueReference %u is not a variable of type Integer", (unsigned)vr[i]);
+    return fmi2OK;
+}
+
+fmi2Status fmi2SetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2Integer value[]) {
+    Instance *inst = c;
+    if (!inst || (nvr && (!vr || !value))) return fmi2Error;
+    for (size_t i = 0; i < nvr; i++) {
+        const VarInfo *v = find(vr[i]);
+        if (!settable(inst, v, KIND_INTEGER, vr[i])) return fmi2Error;
+        if (model_set_integer(inst->model, vr[i], value[i]) != 0) return fail(inst, "fmi2SetInteger: %s cannot be set", v->name);
+    }
+    return fmi2OK;
+}
+
+fmi2Status fmi2GetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2Boolean value[]) {
+    Instance *inst = c;
+    if (!inst || (nvr && (!vr || !value))) return fmi2Error;
+    for (size_t i = 0; i < nvr; i++) {
+        int b;
+        if (model_get_boolean(inst->model, vr[i], &b) != 0)
+            return fail(inst, "fmi2GetBoolean: valueReference %u is not a variable of type Boolean", (unsigned)vr[i]);
+        value[i] = b ? fmi2True : fmi2False;
+    }
+    return fmi2OK;
+}
+
+fmi2Status fmi2SetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2Boolean value[]) {
+    Instance *inst = c;
+    if (!inst || (nvr && (!vr || !value))) return fmi2Error;
+    for (size_t i = 0; i < nvr; i++) {
+        const VarInfo *v = find(vr[i]);
+        if (!settable(inst, v, KIND_BOOLEAN, vr[i])) return fmi2Error;
+        if (model_set_boolean(inst->model, vr[i], value[i] != fmi2False) != 0)
+            return fail(inst, "fmi2SetBoolean: %s cannot be set", v->name);
+    }
+    return fmi2OK;
+}
+
+fmi2Status fmi2GetString(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2String value[]) {
+    Instance *inst = c;
+    (void)value;
+    if (!inst) return fmi2Error;
+    return nvr ? fail(inst, "fmi2GetString: valueReference %u is not a variable of type String", (unsigned)vr[0]) : fmi2OK;
+}
+
+fmi2Status fmi2SetString(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2String value[]) {
+    Instance *inst = c;
+    (void)value;
+    if (!inst) return fmi2Error;
+    return nvr ? fail(inst, "fmi2SetString: valueReference %u is not a variable of type String", (unsigned)vr[0]) : fmi2OK;
+}
+
+fmi2Status fmi2DoStep(fmi2Component c, fmi2Real t, fmi2Real h, fmi2Boolean noSetPrior) {
+    Instance *inst = c;
+    char err[400];
+    (void)noSetPrior;
+    if (!inst) return fmi2Error;
+    if (inst->phase != PHASE_STEPPING) {
+        if (inst->phase == PHASE_FAILED)
+            return fail(inst, "fmi2DoStep refused: the FMU failed earlier (%s)", inst->failure);
+        return fail(inst, "fmi2DoStep called in state '%s': initialise the FMU first", PHASE_NAMES[inst->phase]);
+    }
+    if (!(h > 0.0 && h <= MAX_STEP && isfinite(t)))
+        return fail(inst, "doStep(t=%g, h=%g): t must be finite and h within (0, %g] s", t, h, MAX_STEP);
+    if (t < inst->t_next - 1e-9 * fmax(1.0, fabs(inst->t_next)))
+        return fail(inst, "doStep(t=%.17g): time went backwards (the last step ended at t = %.17g); FMUstate "
+                    "rollback is not supported", t, inst->t_next);
+    if (model_step(inst->model, t, h, err, sizeof err) != 0) return fail(inst, "%s", err);
+    inst->t_next = t + h;
+    return fmi2OK;
+}
+
+fmi2Status fmi2CancelStep(fmi2Component c) { return c ? fail(c, "fmi2CancelStep: steps are never asynchronous") : fmi2Error; }
+
+static fmi2Status no_status(fmi2Component c, const char *what) {
+    return c ? fail(c, "%s: no asynchronous status to report", what) : fmi2Error;
+}
+fmi2Status fmi2GetStatus(fmi2Component c, const fmi2StatusKind s, fmi2Status *v) { (void)s; (void)v; return no_status(c, "fmi2GetStatus"); }
+fmi2Status fmi2GetRealStatus(fmi2Component c, const fmi2StatusKind s, fmi2Real *v) { (void)s; (void)v; return no_status(c, "fmi2GetRealStatus"); }
+fmi2Status fmi2GetIntegerStatus(fmi2Component c, const fmi2StatusKind s, fmi2Integer *v) { (void)s; (void)v; return no_status(c, "fmi2GetIntegerStatus"); }
+fmi2Status fmi2GetBooleanStatus(fmi2Component c, const fmi2StatusKind s, fmi2Boolean *v) { (void)s; (void)v; return no_status(c, "fmi2GetBooleanStatus"); }
+fmi2Status fmi2GetStringStatus(fmi2Component c, const fmi2StatusKind s, fmi2String *v) { (void)s; (void)v; return no_status(c, "fmi2GetStringStatus"); }
+
+static fmi2Status unsupported(fmi2Component c, const char *what) {
+    return c ? fail(c, "%s is not supported by this FMU (canGetAndSetFMUstate = false)", what) : fmi2Error;
+}
+fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *s) { (void)s; return unsupported(c, "fmi2GetFMUstate"); }
+fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate s) { (void)s; return unsupported(c, "fmi2SetFMUstate"); }
+fmi2Status fmi2FreeFMUstate(fmi2Component c, fmi2FMUstate *s) { (void)s; return unsupported(c, "fmi2FreeFMUstate"); }
+fmi2Status fmi2SerializedFMUstateSize(fmi2Component c, fmi2FMUstate s, size_t *n) { (void)s; (void)n; return unsupported(c, "fmi2SerializedFMUstateSize"); }
+fmi2Status fmi2SerializeFMUstate(fmi2Component c, fmi2FMUstate s, fmi2Byte b[], size_t n) { (void)s; (void)b; (void)n; return unsupported(c, "fmi2SerializeFMUstate"); }
+fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte b[], size_t n, fmi2FMUstate *s) { (void)b; (void)n; (void)s; return unsupported(c, "fmi2DeSerializeFMUstate"); }
+fmi2Status fmi2GetDirectionalDerivative(fmi2Component c, const fmi2ValueReference u[], size_t nu, const fmi2ValueReference z[],
+                                        size_t nz, const fmi2Real dv[], fmi2Real dz[]) {
+    (void)u; (void)nu; (void)z; (void)nz; (void)dv; (void)dz;
+    return c ? fail(c, "fmi2GetDirectionalDerivative is not supported (providesDirectionalDerivative = false)") : fmi2Error;
+}
+fmi2Status fmi2SetRealInputDerivatives(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2Integer order[],
+                                       const fmi2Real value[]) {
+    (void)vr; (void)nvr; (void)order; (void)value;
+    return c ? fail(c, "fmi2SetRealInputDerivatives is not supported (canInterpolateInputs = false)") : fmi2Error;
+}
+fmi2Status fmi2GetRealOutputDerivatives(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2Integer order[],
+                                        fmi2Real value[]) {
+    (void)vr; (void)nvr; (void)order; (void)value;
+    return c ? fail(c, "fmi2GetRealOutputDerivatives is not supported (maxOutputDerivativeOrder = 0)") : fmi2Error;
+}

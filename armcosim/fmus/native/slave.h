@@ -1,0 +1,59 @@
+/* The FMI 2.0 co-simulation layer shared by armcosim's native FMUs: call order, logging, value
+ * access by reference. A model supplies its variable table (model_vars.h, generated from the
+ * pythonfmu FMU's modelDescription so both kinds have the same interface) and the hooks below. */
+#ifndef ARMCOSIM_SLAVE_H
+#define ARMCOSIM_SLAVE_H
+
+#include <stddef.h>
+#include "fmi2Functions.h"
+
+/* glibc 2.29 gave exp, pow and log2 new symbol versions; binding to the old ones (the same code in
+ * newer glibc) keeps the binary loadable on glibc 2.28 (Ubuntu 18.10+, RHEL 8) */
+#if defined(__linux__) && defined(__x86_64__) && defined(__GLIBC__)
+__asm__(".symver exp,exp@GLIBC_2.2.5");
+__asm__(".symver pow,pow@GLIBC_2.2.5");
+__asm__(".symver log2,log2@GLIBC_2.2.5");
+#endif
+
+typedef enum { KIND_REAL, KIND_INTEGER, KIND_BOOLEAN, KIND_STRING } VarKind;
+typedef enum { CAUS_PARAMETER, CAUS_INPUT, CAUS_OUTPUT, CAUS_OTHER } VarCausality;
+
+typedef struct {
+    fmi2ValueReference vr;
+    VarKind kind;
+    VarCausality causality;
+    const char *name;
+} VarInfo;
+
+typedef enum { PHASE_INSTANTIATED, PHASE_INITIALIZING, PHASE_STEPPING, PHASE_TERMINATED, PHASE_FAILED } Phase;
+
+typedef struct Model Model;
+
+typedef struct {
+    fmi2CallbackFunctions cb;
+    char name[256];
+    Phase phase;
+    char failure[512];
+    double t_next;
+    Model *model;
+} Instance;
+
+/* what each model implements */
+size_t model_size(void);
+void model_defaults(Model *m);
+/* a value by reference; 0 on success, else the reference is not this kind */
+int model_get_real(const Model *m, fmi2ValueReference vr, double *value);
+int model_set_real(Model *m, fmi2ValueReference vr, double value);
+int model_get_integer(const Model *m, fmi2ValueReference vr, int *value);
+int model_set_integer(Model *m, fmi2ValueReference vr, int value);
+int model_get_boolean(const Model *m, fmi2ValueReference vr, int *value);
+int model_set_boolean(Model *m, fmi2ValueReference vr, int value);
+/* 0 on success, else a message in err */
+int model_initialise(Model *m, char *err, size_t n);
+int model_step(Model *m, double t, double h, char *err, size_t n);
+
+extern const VarInfo MODEL_VARS[];
+extern const size_t MODEL_NVARS;
+extern const char MODEL_GUID[];
+
+#endif

@@ -1,0 +1,177 @@
+"""The native (C) kind of the FMUs, so far ArmPlant: the same interface as the pythonfmu kind,
+the same trajectories, no Python in the host, FMI calls that refuse misuse without crashing."""
+
+from __future__ import annotations
+
+import re
+import shutil
+import subprocess
+import zipfile
+from pathlib import Path
+from xml.etree import ElementTree as ET
+
+import numpy as np
+import pytest
+
+from armcosim.build import FMUS, fmu_path
+from armcosim.errors import ArmcosimError
+from armcosim.fmus.reference import HERE, read_csv, simulate
+
+PLANT = next(s for s in FMUS if s.model == "ArmPlant")
+ROOT = Path(__file__).resolve().parent
+
+
+@pytest.fixture(scope="session")
+def native(fmu_dir):
+    from armcosim.native_build import build_natives, compiler
+
+    try:
+        compiler()
+    except ArmcosimError as exc:
+        pytest.skip(f"the native FMUs cannot be built here: {exc}")
+    build_natives(fmu_dir, progress=lambda s: None)
+    return Path(fmu_dir) / "native" / "ArmPlant.fmu"
+
+
+def _description(path: Path) -> ET.Element:
+    with zipfile.ZipFile(path) as z:
+        return ET.fromstring(z.read("modelDescription.xml"))
+
+
+def test_the_native_fmu_is_valid_self_contained_and_has_the_pythonfmu_interface(native, fmu_dir):
+    from fmpy.validation import validate_fmu
+
+    assert validate_fmu(str(native)) == []
+    ours, theirs = _description(native), _description(fmu_path(fmu_dir, PLANT))
+    cs = ours.find("CoSimulation")
+    assert cs.get("needsExecutionTool") == "false" and cs.get("modelIdentifier") == "ArmPlant"
+    assert ours.find("DefaultExperiment").get("stepSize") == "0.001"
+    with zipfile.ZipFile(native) as z:
+        names = set(z.namelist())
+    declared = {f.get("name") for f in cs.iter("File")}
+    assert declared and {f"sources/{n}" for n in declared} <= names and "binaries/linux64/ArmPlant.so" in names
+
+    def interface(root):
+        return [(sv.get("name"), sv.get("valueReference"), sv.get("causality"), sv.get("variability"),
+                 sv.get("initial"), [(c.tag, sorted(c.attrib.items())) for c in sv])
+                for sv in root.iter("ScalarVariable")]
+
+    assert interface(ours) == interface(theirs)
+    assert ET.tostring(ours.find("ModelStructure")) == ET.tostring(theirs.find("ModelStructure"))
+
+
+def test_the_binary_needs_only_libc_and_libm_and_loads_on_glibc_2_28(native, tmp_path):
+    if not (shutil.which("ldd") and shutil.which("objdump")):
+        pytest.skip("ldd and objdump (binutils) are needed to inspect the binary")
+    with zipfile.ZipFile(native) as z:
+        z.extract("binaries/linux64/ArmPlant.so", tmp_path)
+    so = tmp_path / "binaries" / "linux64" / "ArmPlant.so"
+    ldd = subprocess.run(["ldd", str(so)], capture_output=True, text=True).stdout
+    libs = {line.split()[0] for line in ldd.splitlines()}
+    assert {lib for lib in libs if not lib.startswith(("linux-vdso", "/lib64/ld-linux"))} == {"libm.so.6", "libc.so.6"}
+    versions = subprocess.run(["objdump", "-T", str(so)], capture_output=True, text=True).stdout
+    found = {tuple(int(x) for x in v.split(".")) for v in re.findall(r"GLIBC_([\d.]+)", versions)}
+    assert max(found) <= (2, 28), max(found)
+
+
+def test_the_native_fmu_reproduces_the_reference_output(native):
+    got, ref = simulate("ArmPlant", native), read_csv(HERE / "ArmPlant" / "reference.csv")
+    for name in ref.dtype.names:
+        assert np.max(np.abs(got[name] - ref[name])) <= 1e-12 * max(1.0, np.max(np.abs(ref[name]))), name
+
+
+def test_a_c_host_without_python_runs_the_native_fmu(native, tmp_path):
+    from armcosim.native_build import compiler, fmi_headers
+
+    host = tmp_path / "host"
+    subprocess.run([compiler(), "-std=c99", "-O2", f"-I{fmi_headers()}", str(ROOT / "native" / "host.c"), "-ldl",
+                    "-o", str(host)], check=True)
+    assert "python" not in subprocess.run(["ldd", str(host)], capture_output=True, text=True).stdout.lower()
+    with zipfile.ZipFile(native) as z:
+        z.extractall(tmp_path / "fmu")
+    md = _description(native)
+    vr = {sv.get("name"): sv.get("valueReference") for sv in md.iter("ScalarVariable")}
+    outputs = ["theta", "omega", "theta_meas", "tau_meas", "u_applied"]
+    res = subprocess.run([str(host), str(tmp_path / "fmu" / "binaries" / "linux64" / "ArmPlant.so"), md.get("guid"),
+                          (tmp_path / "fmu" / "resources").as_uri(), "2.0", "0.01",
+                          f"u={vr['u']}:0:4,tau={vr['tau']}:3:3", ",".join(f"{n}={vr[n]}" for n in outputs)],
+                         capture_output=True, text=True,
+                         env={"LD_LIBRARY_PATH": "/nonexistent", "PYTHONHOME": "/nonexistent"})
+    assert res.returncode == 0, res.stderr
+    (tmp_path / "host.csv").write_text(res.stdout)
+    got, ref = read_csv(tmp_path / "host.csv"), read_csv(HERE / "ArmPlant" / "reference.csv")
+    assert got.size == ref.size == 201
+    for name in ref.dtype.names:
+        assert np.max(np.abs(got[name] - ref[name])) <= 1e-12 * max(1.0, np.max(np.abs(ref[name]))), name
+
+
+@pytest.mark.parametrize("name", ["fig10", "fig12_proposed", "fig13_workload"])
+def test_a_run_with_the_native_plant_equals_the_pythonfmu_run(native, fmu_dir, tmp_path, name):
+    from armcosim import scenario
+    from armcosim.cosim import master
+    from armcosim.mcaplog import read_log
+
+    mixed = tmp_path / "fmus"
+    mixed.mkdir()
+    for spec in FMUS:
+        shutil.copy(native if spec is PLANT else fmu_path(fmu_dir, spec), fmu_path(mixed, spec))
+    sc = scenario.load(name)
+    a = read_log(master.run(sc, tmp_path / "a", mixed, build=False).log_path)
+    b = read_log(master.run(sc, tmp_path / "b", fmu_dir).log_path)
+    assert a.signal("plant.theta").size == b.signal("plant.theta").size == sc.steps
+    assert np.max(np.abs(a.signal("plant.theta") - b.signal("plant.theta"))) <= 1e-9
+    assert np.max(np.abs(a.signal("controller.u") - b.signal("controller.u"))) <= 1e-9
+
+
+def test_misuse_is_refused_with_a_logged_error_never_a_crash(native):
+    from drive import Driver
+
+    from armcosim.cosim.fmu_instance import FmuInstance
+    from armcosim.cosim.instance import FmuCallError
+
+    p = FmuInstance(native, "p")
+    with pytest.raises(FmuCallError, match="initialise the FMU first"):
+        Driver(p).step(0.0, 1e-3)
+    p.close()
+    p = FmuInstance(native, "p")
+    p.set_start({"b": -1.0})
+    with pytest.raises(FmuCallError, match=r"b = -1: must be finite and > 0"):
+        p.initialise(0.0, 1.0)
+    p.close()
+    p = FmuInstance(native, "p")
+    p.initialise(0.0, 1.0)
+    with pytest.raises(FmuCallError, match="fixed parameter"):
+        p.set_value("m", 2.0)
+    p.close()
+    p = FmuInstance(native, "p")
+    p.initialise(0.0, 1.0)
+    d = Driver(p)
+    with pytest.raises(FmuCallError, match="non-finite input u"):
+        d.exchange(p.port(["u"]), [float("nan")], p.port(["theta"]), 0.0, 1e-3)
+    with pytest.raises(FmuCallError, match=r"refused: the FMU failed earlier"):
+        d.step(1e-3, 1e-3)
+    p.close()
+
+
+def test_no_compiler_is_one_line_and_the_pythonfmu_fmus_still_build(tmp_path, monkeypatch, fmu_dir):
+    from armcosim.cli import main
+
+    monkeypatch.setenv("CC", "")
+    monkeypatch.setattr(shutil, "which", lambda name, *a, **k: None)
+    for spec in FMUS:  # the pythonfmu kind is there already (copied, so the build is quick)
+        shutil.copy(fmu_path(fmu_dir, spec), fmu_path(tmp_path, spec))
+    assert main(["build", "--dest", str(tmp_path), "--native"]) == 2
+    assert all(fmu_path(tmp_path, s).is_file() for s in FMUS)
+    assert not (tmp_path / "native" / "ArmPlant.fmu").exists()
+
+
+def test_a_wrong_guid_is_refused_at_instantiation(native, tmp_path):
+    from fmpy import extract
+    from fmpy.fmi2 import FMU2Slave
+
+    md = _description(native)
+    f = FMU2Slave(guid="{00000000-0000-0000-0000-000000000000}", unzipDirectory=extract(str(native), tmp_path / "u"),
+                  modelIdentifier=md.find("CoSimulation").get("modelIdentifier"), instanceName="p")
+    with pytest.raises(Exception, match="Failed to instantiate"):
+        f.instantiate()
+    f.freeLibrary()
