@@ -291,7 +291,7 @@ def parser() -> argparse.ArgumentParser:
     b.add_argument("--dest", default="fmus", help="output folder (default fmus/)")
     b.add_argument("--force", action="store_true", help="rebuild even if up to date")
     b.add_argument("--native", action="store_true",
-                   help="also build the native (C) kind into DEST/native/ (so far: ArmPlant)")
+                   help="also build the native (C) kind into DEST/native/ (so far: the plants)")
     b.set_defaults(func=_build)
     f = sub.add_parser("reference", help="write each FMU's standard run: <dest>/<Model>/input.csv, reference.csv")
     f.add_argument("--dest", default="references",

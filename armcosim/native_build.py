@@ -29,7 +29,7 @@ from .errors import ArmcosimError
 from .files import replacing
 
 COMMON = PKG / "fmus" / "native"
-NATIVE_MODELS = ("ArmPlant",)  # the models that have a native kind so far
+NATIVE_MODELS = ("ArmPlant", "ArmPlant2Dof")  # the models that have a native kind so far
 CFLAGS = ["-std=c99", "-O2", "-fPIC", "-shared", "-ffp-contract=off", "-Wall", "-Wno-unused-parameter"]
 
 

@@ -1,5 +1,6 @@
-"""The native (C) kind of the FMUs, so far ArmPlant: the same interface as the pythonfmu kind,
-the same trajectories, no Python in the host, FMI calls that refuse misuse without crashing."""
+"""The native (C) kind of the FMUs, so far the plants (ArmPlant, ArmPlant2Dof): the same interface
+as the pythonfmu kind, the same trajectories, no Python in the host, FMI calls that refuse misuse
+without crashing."""
 
 from __future__ import annotations
 
@@ -22,15 +23,22 @@ ROOT = Path(__file__).resolve().parent
 
 
 @pytest.fixture(scope="session")
-def native(fmu_dir):
+def natives(fmu_dir):
     from armcosim.native_build import build_natives, compiler
 
     try:
         compiler()
     except ArmcosimError as exc:
         pytest.skip(f"the native FMUs cannot be built here: {exc}")
-    build_natives(fmu_dir, progress=lambda s: None)
-    return Path(fmu_dir) / "native" / "ArmPlant.fmu"
+    return {path.stem: path for path in build_natives(fmu_dir, progress=lambda s: None)}
+
+
+@pytest.fixture(scope="session")
+def native(natives):
+    return natives["ArmPlant"]
+
+
+NATIVE = ["ArmPlant", "ArmPlant2Dof"]
 
 
 def _description(path: Path) -> ET.Element:
@@ -38,18 +46,20 @@ def _description(path: Path) -> ET.Element:
         return ET.fromstring(z.read("modelDescription.xml"))
 
 
-def test_the_native_fmu_is_valid_self_contained_and_has_the_pythonfmu_interface(native, fmu_dir):
+@pytest.mark.parametrize("model", NATIVE)
+def test_the_native_fmu_is_valid_self_contained_and_has_the_pythonfmu_interface(natives, fmu_dir, model):
     from fmpy.validation import validate_fmu
 
+    native = natives[model]
     assert validate_fmu(str(native)) == []
-    ours, theirs = _description(native), _description(fmu_path(fmu_dir, PLANT))
+    ours, theirs = _description(native), _description(fmu_path(fmu_dir, next(s for s in FMUS if s.model == model)))
     cs = ours.find("CoSimulation")
-    assert cs.get("needsExecutionTool") == "false" and cs.get("modelIdentifier") == "ArmPlant"
+    assert cs.get("needsExecutionTool") == "false" and cs.get("modelIdentifier") == model
     assert ours.find("DefaultExperiment").get("stepSize") == "0.001"
     with zipfile.ZipFile(native) as z:
         names = set(z.namelist())
     declared = {f.get("name") for f in cs.iter("File")}
-    assert declared and {f"sources/{n}" for n in declared} <= names and "binaries/linux64/ArmPlant.so" in names
+    assert declared and {f"sources/{n}" for n in declared} <= names and f"binaries/linux64/{model}.so" in names
 
     def interface(root):
         return [(sv.get("name"), sv.get("valueReference"), sv.get("causality"), sv.get("variability"),
@@ -60,12 +70,13 @@ def test_the_native_fmu_is_valid_self_contained_and_has_the_pythonfmu_interface(
     assert ET.tostring(ours.find("ModelStructure")) == ET.tostring(theirs.find("ModelStructure"))
 
 
-def test_the_binary_needs_only_libc_and_libm_and_loads_on_glibc_2_28(native, tmp_path):
+@pytest.mark.parametrize("model", NATIVE)
+def test_the_binary_needs_only_libc_and_libm_and_loads_on_glibc_2_28(natives, tmp_path, model):
     if not (shutil.which("ldd") and shutil.which("objdump")):
         pytest.skip("ldd and objdump (binutils) are needed to inspect the binary")
-    with zipfile.ZipFile(native) as z:
-        z.extract("binaries/linux64/ArmPlant.so", tmp_path)
-    so = tmp_path / "binaries" / "linux64" / "ArmPlant.so"
+    with zipfile.ZipFile(natives[model]) as z:
+        z.extract(f"binaries/linux64/{model}.so", tmp_path)
+    so = tmp_path / "binaries" / "linux64" / f"{model}.so"
     ldd = subprocess.run(["ldd", str(so)], capture_output=True, text=True).stdout
     libs = {line.split()[0] for line in ldd.splitlines()}
     assert {lib for lib in libs if not lib.startswith(("linux-vdso", "/lib64/ld-linux"))} == {"libm.so.6", "libc.so.6"}
@@ -74,8 +85,9 @@ def test_the_binary_needs_only_libc_and_libm_and_loads_on_glibc_2_28(native, tmp
     assert max(found) <= (2, 28), max(found)
 
 
-def test_the_native_fmu_reproduces_the_reference_output(native):
-    got, ref = simulate("ArmPlant", native), read_csv(HERE / "ArmPlant" / "reference.csv")
+@pytest.mark.parametrize("model", NATIVE)
+def test_the_native_fmu_reproduces_the_reference_output(natives, model):
+    got, ref = simulate(model, natives[model]), read_csv(HERE / model / "reference.csv")
     for name in ref.dtype.names:
         assert np.max(np.abs(got[name] - ref[name])) <= 1e-12 * max(1.0, np.max(np.abs(ref[name]))), name
 
@@ -105,8 +117,8 @@ def test_a_c_host_without_python_runs_the_native_fmu(native, tmp_path):
         assert np.max(np.abs(got[name] - ref[name])) <= 1e-12 * max(1.0, np.max(np.abs(ref[name]))), name
 
 
-@pytest.mark.parametrize("name", ["fig10", "fig12_proposed", "fig13_workload"])
-def test_a_run_with_the_native_plant_equals_the_pythonfmu_run(native, fmu_dir, tmp_path, name):
+@pytest.mark.parametrize("name", ["fig10", "fig12_proposed", "fig13_workload", "fig14_2dof"])
+def test_a_run_with_the_native_plant_equals_the_pythonfmu_run(natives, fmu_dir, tmp_path, name):
     from armcosim import scenario
     from armcosim.cosim import master
     from armcosim.mcaplog import read_log
@@ -114,13 +126,16 @@ def test_a_run_with_the_native_plant_equals_the_pythonfmu_run(native, fmu_dir, t
     mixed = tmp_path / "fmus"
     mixed.mkdir()
     for spec in FMUS:
-        shutil.copy(native if spec is PLANT else fmu_path(fmu_dir, spec), fmu_path(mixed, spec))
+        shutil.copy(natives.get(spec.model, fmu_path(fmu_dir, spec)), fmu_path(mixed, spec))
     sc = scenario.load(name)
     a = read_log(master.run(sc, tmp_path / "a", mixed, build=False).log_path)
     b = read_log(master.run(sc, tmp_path / "b", fmu_dir).log_path)
-    assert a.signal("plant.theta").size == b.signal("plant.theta").size == sc.steps
-    assert np.max(np.abs(a.signal("plant.theta") - b.signal("plant.theta"))) <= 1e-9
-    assert np.max(np.abs(a.signal("controller.u") - b.signal("controller.u"))) <= 1e-9
+    compared = [f"{topic}.{field}" for topic, fields in b.topics.items() for field in fields
+                if field.startswith(("theta", "u")) and field != "time"]
+    assert "plant.theta" in compared or "plant.theta1" in compared
+    for ref in compared:
+        assert a.signal(ref).size == b.signal(ref).size == sc.steps, ref
+        assert np.max(np.abs(a.signal(ref) - b.signal(ref))) <= 1e-9, ref
 
 
 def test_misuse_is_refused_with_a_logged_error_never_a_crash(native):
