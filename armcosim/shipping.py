@@ -30,12 +30,13 @@ class Bundle:
 
 
 def _relative(sc: Scenario, path: str | Path, what: str) -> str:
-    p = Path(path)
-    rel = Path(os.path.relpath(p, sc.path.parent)) if p.is_absolute() else p
-    if p.is_absolute() and not p.resolve().is_relative_to(sc.path.parent.resolve()):
-        raise ArmcosimError(f"{sc.path}: {what} {str(p)!r} lies outside the scenario's folder; a worker that "
+    """Where ``path`` lies relative to the scenario's folder (where a worker recreates it); an
+    error for a file outside that folder, which a worker could not be given in its place."""
+    folder, target = Path(os.path.abspath(sc.path.parent)), Path(os.path.abspath(path))
+    if not target.is_relative_to(folder):
+        raise ArmcosimError(f"{sc.path}: {what} {str(path)!r} lies outside the scenario's folder; a worker that "
                             "shares no disk with this machine gets files by their place beside the scenario")
-    return PurePosixPath(*rel.parts).as_posix()
+    return PurePosixPath(*target.relative_to(folder).parts).as_posix()
 
 
 def referenced_files(sc: Scenario) -> dict[str, Path]:

@@ -279,3 +279,28 @@ def test_a_campaign_draws_its_distribution_one_dot_per_run(tmp_path, fmu_dir):
         matplotlib.figure.Figure.savefig = original
     assert sum(drawn) == len(rows) == 4
     assert distribution_figure([{"index": 0, "point": 0, "completed": False}], tmp_path / "none.png", "t") is None
+
+
+def test_a_bundle_carries_the_files_a_scenario_names_by_their_place_beside_it(tmp_path, fmu_dir, monkeypatch):
+    from pathlib import Path
+
+    from armcosim import scenario
+    from armcosim.shipping import bundle, unpacked
+
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "my").mkdir()
+    (tmp_path / "my" / "push.csv").write_text("# t, v\n0.0, 0.0\n0.5, 4.0\n")
+    write_loop(Path("my"), name="rel", duration=0.5, seed=3, noise=1e-10, design="", rate="",
+               human='{ kind = "csv", file = "push.csv" }')
+    b = bundle(scenario.load("my/rel.toml"), Path(fmu_dir))  # a scenario given by a relative path
+    assert sorted(b.files) == ["push.csv", "rel.toml"]
+    assert sorted(b.fmus) == ["ArmController", "ArmPlant", "ArmPlant2Dof"]
+    path, fmus = unpacked(b)
+    assert (path.parent / "push.csv").read_bytes() == (tmp_path / "my" / "push.csv").read_bytes()
+    assert scenario.load(path).name == "rel" and (fmus / "ArmPlant.fmu").is_file()
+    outside = tmp_path / "outside.csv"
+    outside.write_text("# t, v\n0.0, 1.0\n0.5, 1.0\n")
+    write_loop(Path("my"), name="far", duration=0.5, seed=3, noise=1e-10, design="", rate="",
+               human=f'{{ kind = "csv", file = "{outside}" }}')
+    with pytest.raises(ArmcosimError, match="lies outside the scenario's folder"):
+        bundle(scenario.load("my/far.toml"), Path(fmu_dir))
