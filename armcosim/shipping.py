@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import hashlib
 import os
-import shutil
 import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path, PurePosixPath
@@ -99,10 +98,3 @@ def _fmu_folder(home: Path) -> Path:
     while not (root / "fmus").is_dir():
         root = root.parent
     return root / "fmus"
-
-
-def forget_all() -> None:
-    """Remove every unpacked bundle of this process."""
-    for home in _UNPACKED.values():
-        shutil.rmtree(_fmu_folder(home).parent, ignore_errors=True)
-    _UNPACKED.clear()
