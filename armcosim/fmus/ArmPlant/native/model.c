@@ -6,11 +6,10 @@
 #include <stdio.h>
 
 #include "model_vars.h"
+#include "plant.h"
 #include "numerics.h"
 #include "slave.h"
 
-#define G 9.8              /* the paper uses g = 9.8 m/s^2 */
-#define MAX_RK4_STEP 1e-3  /* s: a longer step is cut into RK4 steps no longer than this */
 
 struct Model {
     double m, b, k, load_mass, load_arm, load_inertia, coulomb, stribeck, v_stribeck, v_smooth, torque_limit;
@@ -28,11 +27,6 @@ void model_defaults(Model *m) {
     *m = (Model){.m = 1.2, .b = 7.232, .k = 10.0, .load_mass = 8.8, .load_arm = 0.91, .load_inertia = -1.0,
                  .coulomb = 0.0, .stribeck = 0.0, .v_stribeck = 0.05, .v_smooth = 1e-3, .torque_limit = 0.0,
                  .substeps = 4, .foh_h = -1.0};
-}
-
-static double quantise(double theta, double resolution) {
-    if (resolution <= 0) return theta;
-    return resolution * floor(theta / resolution + 0.5);
 }
 
 int model_get_real(const Model *m, fmi2ValueReference vr, double *v) {
@@ -145,14 +139,6 @@ int model_initialise(Model *m, char *err, size_t n) {
     return 0;
 }
 
-static double saturate(double u, double limit) { return limit <= 0 ? u : fmin(fmax(u, -limit), limit); }
-
-static double friction_torque(double v, double coulomb, double stribeck, double v_stribeck, double v_smooth) {
-    if (coulomb == 0.0 && stribeck == 0.0) return 0.0;
-    double level = stribeck > 0 ? coulomb + (stribeck - coulomb) * exp(-pow(v / v_stribeck, 2.0)) : coulomb;
-    return -level * tanh(v / v_smooth);
-}
-
 static double accel(const Model *p, double theta, double omega, double torque) {
     if (p->linear) return (torque - p->b * omega - p->k * theta) / p->m;
     double tf = friction_torque(omega, p->coulomb, p->stribeck, p->v_stribeck, p->v_smooth);
@@ -195,8 +181,7 @@ int model_step(Model *p, double t, double h, char *err, size_t n) {
         p->theta = p->Phi[0] * th + p->Phi[1] * om + p->Gam0[0] * torque + p->Gam1[0] * p->tau_rate;
         p->omega = p->Phi[2] * th + p->Phi[3] * om + p->Gam0[1] * torque + p->Gam1[1] * p->tau_rate;
     } else {
-        int steps = (int)ceil(h / MAX_RK4_STEP - 1e-9);
-        if (steps < p->substeps) steps = p->substeps;
+        int steps = rk4_steps(h, p->substeps);
         double dt = h / steps, th = p->theta, om = p->omega, rate = p->tau_rate;
         for (int i = 0; i < steps; i++) {
             double t0 = torque + rate * i * dt;

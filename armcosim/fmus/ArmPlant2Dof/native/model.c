@@ -5,10 +5,9 @@
 #include <stdio.h>
 
 #include "model_vars.h"
+#include "plant.h"
 #include "slave.h"
 
-#define G 9.8
-#define MAX_RK4_STEP 1e-3
 
 struct Model {
     double m, b, k, lc, link1, link2, load_mass, coulomb, stribeck, v_stribeck, v_smooth, torque_limit;
@@ -25,11 +24,6 @@ size_t model_size(void) { return sizeof(Model); }
 void model_defaults(Model *m) {
     *m = (Model){.m = 1.2, .b = 7.232, .k = 10.0, .lc = 0.3, .link1 = 0.455, .link2 = 0.455, .load_mass = 8.8,
                  .v_stribeck = 0.05, .v_smooth = 1e-3, .substeps = 4};
-}
-
-static double quantise(double theta, double resolution) {
-    if (resolution <= 0) return theta;
-    return resolution * floor(theta / resolution + 0.5);
 }
 
 static double *param(Model *m, fmi2ValueReference vr) {
@@ -139,14 +133,6 @@ int model_initialise(Model *m, char *err, size_t n) {
     return 0;
 }
 
-static double saturate(double u, double limit) { return limit <= 0 ? u : fmin(fmax(u, -limit), limit); }
-
-static double friction_torque(double v, double coulomb, double stribeck, double v_stribeck, double v_smooth) {
-    if (coulomb == 0.0 && stribeck == 0.0) return 0.0;
-    double level = stribeck > 0 ? coulomb + (stribeck - coulomb) * exp(-pow(v / v_stribeck, 2.0)) : coulomb;
-    return -level * tanh(v / v_smooth);
-}
-
 static void accel(const Model *p, double q1, double q2, double w1, double w2, double t1, double t2,
                   double *o1, double *o2) {
     double a = p->a, m22 = p->m22;
@@ -186,8 +172,7 @@ int model_step(Model *p, double t, double h, char *err, size_t n) {
     p->applied[1] = u2;
     double c1 = u1 + p->tau[0] + (p->d[0] + p->noise[0]), c2 = u2 + p->tau[1] + (p->d[1] + p->noise[1]);
     double r1 = p->tau_rate[0], r2 = p->tau_rate[1];
-    int steps = (int)ceil(h / MAX_RK4_STEP - 1e-9);
-    if (steps < p->substeps) steps = p->substeps;
+    int steps = rk4_steps(h, p->substeps);
     double dt = h / steps, half = 0.5 * dt;
     double q1 = p->q1, q2 = p->q2, w1 = p->w1, w2 = p->w2;
     for (int i = 0; i < steps; i++) {
