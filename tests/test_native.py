@@ -182,11 +182,25 @@ def test_no_compiler_is_one_line_and_the_pythonfmu_fmus_still_build(tmp_path, mo
 
 def test_a_wrong_guid_is_refused_at_instantiation(native, tmp_path):
     from fmpy import extract
-    from fmpy.fmi2 import FMU2Slave
+    from fmpy.fmi2 import (
+        FMU2Slave,
+        calloc,
+        fmi2CallbackAllocateMemoryTYPE,
+        fmi2CallbackFreeMemoryTYPE,
+        fmi2CallbackFunctions,
+        fmi2CallbackLoggerTYPE,
+        free,
+    )
 
     md = _description(native)
+    said = []
+    callbacks = fmi2CallbackFunctions()  # our own, kept alive here (fmpy's defaults share one global logger)
+    callbacks.logger = fmi2CallbackLoggerTYPE(lambda env, name, status, category, message: said.append(message))
+    callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+    callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
     f = FMU2Slave(guid="{00000000-0000-0000-0000-000000000000}", unzipDirectory=extract(str(native), tmp_path / "u"),
                   modelIdentifier=md.find("CoSimulation").get("modelIdentifier"), instanceName="p")
     with pytest.raises(Exception, match="Failed to instantiate"):
-        f.instantiate()
+        f.instantiate(callbacks=callbacks)
+    assert said == [b"the GUID does not match this FMU's modelDescription.xml"]
     f.freeLibrary()

@@ -2,7 +2,9 @@
 alone, with its inputs in ``input.csv`` and its outputs in ``reference.csv`` beside its slave.
 
 The run uses fmpy's own ``simulate_fmu`` (not armcosim's master) with the FMU's default
-parameters, a 1 ms step for 2 s and outputs every 10 ms; a user of another FMI tool can replay ``input.csv`` and compare
+parameters for 2 s; it steps and records every 10 ms (simulate_fmu's communication step is its
+output interval; a plant cuts a step into RK4 steps of at most 1 ms, a controller samples at its
+own 1 ms). A user of another FMI tool can replay ``input.csv`` and compare
 with ``reference.csv``. The tests rerun it on freshly built FMUs and compare to 1e-12.
 """
 
@@ -16,7 +18,7 @@ import numpy as np
 from ..files import write_text
 
 HERE = Path(__file__).resolve().parent
-STEP, STOP, OUTPUT_INTERVAL = 1e-3, 2.0, 0.01
+STEP, STOP, OUTPUT_INTERVAL = 1e-3, 2.0, 0.01  # STEP: simulate_fmu's solver step (ME only)
 
 
 @dataclass(frozen=True)
@@ -64,9 +66,10 @@ def simulate(model: str, fmu: Path) -> np.ndarray:
     """The standard run of one FMU through fmpy's simulate_fmu: time and every Real output."""
     from fmpy import simulate_fmu
 
+    # no logger= here: fmpy keeps the one it is given in a process-wide proxy that outlives the
+    # call, so every later FMU on fmpy's default callbacks would call a freed function (a segfault)
     return simulate_fmu(str(fmu), start_time=0.0, stop_time=STOP, step_size=STEP, output_interval=OUTPUT_INTERVAL,
-                        input=STANDARD_RUNS[model].input_table(fmu), output=real_outputs(fmu),
-                        logger=lambda *args: None)
+                        input=STANDARD_RUNS[model].input_table(fmu), output=real_outputs(fmu))
 
 
 def to_csv(table: np.ndarray) -> str:
