@@ -182,6 +182,11 @@ def fmu_path(dest: Path, spec: FmuSpec) -> Path:
     return Path(dest) / f"{spec.model}.fmu"
 
 
+def fmu_file(dest: Path, model: str, kind: str = "python") -> Path:
+    """Where the FMU of ``model`` of one kind lives in an FMU folder (native ones in native/)."""
+    return Path(dest) / ("native" if kind == "native" else "") / f"{model}.fmu"
+
+
 def is_stale(dest: Path, spec: FmuSpec) -> bool:
     path = fmu_path(dest, spec)
     if not path.exists():

@@ -13,6 +13,7 @@ with the host's C compiler (``$CC``, else ``cc`` or ``gcc``).
 from __future__ import annotations
 
 import hashlib
+import json
 import os
 import re
 import shutil
@@ -27,9 +28,9 @@ from xml.etree import ElementTree as ET
 from .build import FMUS, PKG, FmuSpec, build_all, fmu_path
 from .errors import ArmcosimError
 from .files import replacing
+from .fmus import NATIVE_MODELS
 
 COMMON = PKG / "fmus" / "native"
-NATIVE_MODELS = ("ArmPlant", "ArmPlant2Dof")  # the models that have a native kind so far
 CFLAGS = ["-std=c99", "-O2", "-fPIC", "-shared", "-ffp-contract=off", "-Wall", "-Wno-unused-parameter"]
 
 
@@ -104,6 +105,24 @@ def _native_description(python_fmu: Path, spec: FmuSpec, digest: str) -> tuple[b
     return b'<?xml version="1.0" encoding="UTF-8"?>\n' + ET.tostring(root), "{" + guid + "}", root
 
 
+def source_digest(spec: FmuSpec, dest: Path) -> str:
+    """What the native FMU is made of: the pythonfmu FMU it takes its interface from, its C sources."""
+    h = hashlib.sha256(fmu_path(dest, spec).read_bytes())
+    for path in sources(spec):
+        h.update(path.name.encode() + path.read_bytes())
+    return h.hexdigest()
+
+
+def is_stale(spec: FmuSpec, dest: Path) -> bool:
+    path = native_dir(dest) / f"{spec.model}.fmu"
+    try:
+        with zipfile.ZipFile(path) as z:
+            info = json.loads(z.read("resources/build_info.json"))
+    except (OSError, KeyError, zipfile.BadZipFile, json.JSONDecodeError):
+        return True
+    return info.get("source_hash") != source_digest(spec, dest)
+
+
 def build_native(spec: FmuSpec, dest: Path, cc: str | None = None) -> Path:
     """Build ``<dest>/native/<Model>.fmu`` from the pythonfmu FMU in ``dest`` (built if missing)."""
     if spec.model not in NATIVE_MODELS:
@@ -111,10 +130,8 @@ def build_native(spec: FmuSpec, dest: Path, cc: str | None = None) -> Path:
     cc = cc or compiler()
     build_all(dest, only_stale=True, progress=lambda s: None)
     python_fmu = fmu_path(dest, spec)
-    h = hashlib.sha256(python_fmu.read_bytes())
-    for path in sources(spec):
-        h.update(path.name.encode() + path.read_bytes())
-    description, guid, root = _native_description(python_fmu, spec, h.hexdigest())
+    digest = source_digest(spec, dest)
+    description, guid, root = _native_description(python_fmu, spec, digest)
     header = model_vars_header(root, guid)
     out = native_dir(dest)
     out.mkdir(parents=True, exist_ok=True)
@@ -138,18 +155,20 @@ def build_native(spec: FmuSpec, dest: Path, cc: str | None = None) -> Path:
             z.write(library, f"binaries/linux64/{spec.model}.so")
             for path in sorted(src.iterdir()):
                 z.write(path, f"sources/{path.name}")
+            z.writestr("resources/build_info.json", json.dumps({"source_hash": digest, "kind": "native"}))
     return final
 
 
-def build_natives(dest: Path | str = "fmus", progress=print) -> list[Path]:
-    """Every model that has a native kind, validated by fmpy."""
+def build_natives(dest: Path | str = "fmus", progress=print, only_stale: bool = False,
+                  models: tuple[str, ...] = NATIVE_MODELS) -> list[Path]:
+    """The native kind of ``models`` (all that have one by default), validated by fmpy."""
     from .build import validate
 
     if not sys.platform.startswith("linux"):
         raise ArmcosimError("the native FMUs are built for linux64 here (their sources/ build elsewhere)")
     built = []
     for spec in FMUS:
-        if spec.model in NATIVE_MODELS:
+        if spec.model in models and not (only_stale and not is_stale(spec, Path(dest))):
             progress(f"building {native_dir(Path(dest)) / (spec.model + '.fmu')} (native) ...")
             path = build_native(spec, Path(dest))
             problems = validate(path)

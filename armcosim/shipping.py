@@ -13,7 +13,7 @@ import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path, PurePosixPath
 
-from .build import FMUS, fmu_path
+from .build import FMUS, fmu_file, fmu_path
 from .errors import ArmcosimError
 from .scenario import Scenario
 
@@ -24,7 +24,7 @@ class Bundle:
 
     name: str  # the scenario file's name
     files: dict[str, bytes]  # path relative to the scenario's folder -> content (the scenario itself included)
-    fmus: dict[str, bytes] = field(default_factory=dict)  # model name -> FMU bytes
+    fmus: dict[str, bytes] = field(default_factory=dict)  # path in the FMU folder -> FMU bytes
     digest: str = ""
 
 
@@ -58,7 +58,11 @@ def bundle(sc: Scenario, fmu_dir: Path) -> Bundle:
     files = {sc.path.name: sc.text.encode()}
     files.update({name: text.encode() for name, text in sc.bases.items()})
     files.update({rel: path.read_bytes() for rel, path in referenced_files(sc).items()})
-    fmus = {spec.model: fmu_path(fmu_dir, spec).read_bytes() for spec in FMUS}
+    fmus = {fmu_path(Path(), spec).as_posix(): fmu_path(fmu_dir, spec).read_bytes() for spec in FMUS}
+    for entry in sc.fmus.values():  # and the native kinds the scenario runs
+        if entry.kind == "native":
+            rel = fmu_file(Path(), entry.model, "native").as_posix()
+            fmus[rel] = fmu_file(fmu_dir, entry.model, "native").read_bytes()
     h = hashlib.sha256()
     for key in sorted(files):
         h.update(key.encode() + b"\0" + hashlib.sha256(files[key]).digest())
@@ -84,9 +88,10 @@ def unpacked(b: Bundle) -> tuple[Path, Path]:
             target.parent.mkdir(parents=True, exist_ok=True)
             target.write_bytes(data)
         fmus = root / "fmus"
-        fmus.mkdir()
-        for spec in FMUS:
-            fmu_path(fmus, spec).write_bytes(b.fmus[spec.model])
+        for rel, data in b.fmus.items():
+            target = fmus / rel
+            target.parent.mkdir(parents=True, exist_ok=True)
+            target.write_bytes(data)
         _UNPACKED[b.digest] = home
     home = _UNPACKED[b.digest]
     return home / b.name, _fmu_folder(home)

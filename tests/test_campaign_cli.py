@@ -294,7 +294,7 @@ def test_a_bundle_carries_the_files_a_scenario_names_by_their_place_beside_it(tm
                human='{ kind = "csv", file = "push.csv" }')
     b = bundle(scenario.load("my/rel.toml"), Path(fmu_dir))  # a scenario given by a relative path
     assert sorted(b.files) == ["push.csv", "rel.toml"]
-    assert sorted(b.fmus) == ["ArmController", "ArmPlant", "ArmPlant2Dof"]
+    assert sorted(b.fmus) == ["ArmController.fmu", "ArmPlant.fmu", "ArmPlant2Dof.fmu"]
     path, fmus = unpacked(b)
     assert (path.parent / "push.csv").read_bytes() == (tmp_path / "my" / "push.csv").read_bytes()
     assert scenario.load(path).name == "rel" and (fmus / "ArmPlant.fmu").is_file()

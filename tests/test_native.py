@@ -204,3 +204,57 @@ def test_a_wrong_guid_is_refused_at_instantiation(native, tmp_path):
         f.instantiate(callbacks=callbacks)
     assert said == [b"the GUID does not match this FMU's modelDescription.xml"]
     f.freeLibrary()
+
+
+def _with_native_plant(tmp_path, name: str) -> Path:
+    """A copy of a built-in scenario whose plant runs as the native kind."""
+    from armcosim import scenario
+
+    text = scenario.resolve(name).read_text()
+    assert '[fmus.plant]\nmodel = "ArmPlant"' in text
+    path = tmp_path / f"{name}_native.toml"
+    plant = '[fmus.plant]\nmodel = "ArmPlant"'
+    text = text.replace(plant, plant + '\nkind = "native"')
+    path.write_text(text.replace(f'name = "{name}"', f'name = "{name}_native"'))
+    return path
+
+
+def test_a_scenario_picks_the_native_kind_per_fmu_and_the_run_builds_and_uses_it(natives, fmu_dir, tmp_path):
+    from armcosim import scenario
+    from armcosim.cosim import master
+    from armcosim.mcaplog import read_log
+
+    sc = scenario.load(_with_native_plant(tmp_path, "fig10"))
+    assert sc.fmus["plant"].kind == "native" and sc.fmus["controller"].kind == "python"
+    folder = tmp_path / "fmus"  # a fresh folder: the run builds both kinds itself
+    a = read_log(master.run(sc, tmp_path / "a", folder).log_path)
+    assert (folder / "native" / "ArmPlant.fmu").is_file()
+    b = read_log(master.run(scenario.load("fig10"), tmp_path / "b", fmu_dir).log_path)
+    assert np.max(np.abs(a.signal("plant.theta") - b.signal("plant.theta"))) <= 1e-9
+    assert not np.array_equal(a.signal("plant.theta"), b.signal("plant.theta"))  # really the other kind
+
+
+def test_a_kind_the_model_does_not_have_is_refused_at_load(tmp_path):
+    from armcosim import scenario
+
+    controller = 'model = "ArmController"'
+    text = scenario.resolve("fig10").read_text().replace(controller, controller + '\nkind = "native"')
+    (tmp_path / "s.toml").write_text(text)
+    with pytest.raises(ArmcosimError, match=r"fmus.controller.kind: ArmController has no native kind yet"):
+        scenario.load(tmp_path / "s.toml")
+    (tmp_path / "s.toml").write_text(text.replace('kind = "native"', 'kind = "c"'))
+    with pytest.raises(ArmcosimError, match=r"fmus.controller.kind: = 'c'; allowed: python, native"):
+        scenario.load(tmp_path / "s.toml")
+
+
+def test_ssp_export_and_a_shared_nothing_bundle_carry_the_native_kind(natives, fmu_dir, tmp_path):
+    from armcosim import scenario
+    from armcosim.shipping import bundle
+    from armcosim.ssp import write_ssp
+
+    sc = scenario.load(_with_native_plant(tmp_path, "fig10"))
+    export = write_ssp(sc, tmp_path / "x.ssp", fmu_dir)
+    with zipfile.ZipFile(export.path) as z, zipfile.ZipFile(z.open("resources/ArmPlant.fmu")) as plant:
+        cs = ET.fromstring(plant.read("modelDescription.xml")).find("CoSimulation")
+        assert cs.get("needsExecutionTool") == "false"
+    assert "native/ArmPlant.fmu" in bundle(sc, Path(fmu_dir)).fmus

@@ -42,7 +42,7 @@ from typing import NamedTuple
 import numpy as np
 
 from .. import __version__
-from ..build import FMUS, build_all, fmu_path
+from ..build import build_all, fmu_file
 from ..errors import ArmcosimError
 from ..mcaplog import BASE_ATTACHMENT, McapLogWriter
 from ..scenario import Scenario, split_ref
@@ -381,10 +381,14 @@ def _run(scenario, out_dir, fmu_dir, progress, seed, parameters, log_name, flush
         raise ArmcosimError(f"seed = {seed!r}: must be an integer >= 0")
     out_dir, fmu_dir = Path(out_dir), Path(fmu_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
-    models = {s.model: fmu_path(fmu_dir, s) for s in FMUS}
+    paths = {name: fmu_file(fmu_dir, e.model, e.kind) for name, e in scenario.fmus.items()}
     if backend == "fmu" and build:
         build_all(fmu_dir, only_stale=True, progress=lambda s: None)
-    elif backend == "fmu" and (missing := [str(p) for p in models.values() if not p.is_file()]):
+        if natives := tuple(sorted({e.model for e in scenario.fmus.values() if e.kind == "native"})):
+            from ..native_build import build_natives
+
+            build_natives(fmu_dir, progress=lambda s: None, only_stale=True, models=natives)
+    elif backend == "fmu" and (missing := [str(p) for p in paths.values() if not p.is_file()]):
         raise ArmcosimError(f"FMUs missing: {', '.join(missing)} (and this run may not build them)")
     log_path = out_dir / (log_name or f"{scenario.name}.mcap")
     starts, designs = start_values(scenario, parameters)
@@ -398,7 +402,7 @@ def _run(scenario, out_dir, fmu_dir, progress, seed, parameters, log_name, flush
     try:
         for name in scenario.order:
             entry = scenario.fmus[name]
-            inst = FmuInstance(models[entry.model], name) if backend == "fmu" else LocalInstance(entry.model, name)
+            inst = FmuInstance(paths[name], name) if backend == "fmu" else LocalInstance(entry.model, name)
             participants[name] = Participant(name, inst, entry.model == "ArmController")
             inst.set_start(starts[name])
         wiring = Wiring(scenario, participants, np.random.default_rng(seed), writer, flush_steps)

@@ -14,6 +14,7 @@ from importlib import resources
 from pathlib import Path
 
 from ..errors import ArmcosimError
+from ..fmus import KINDS, NATIVE_MODELS
 from ..runtime import paper
 from . import schema
 from .schema import Problems
@@ -34,6 +35,7 @@ class FmuEntry:
     model: str
     parameters: dict
     design: dict | None  # for controllers: how to obtain the gains
+    kind: str = "python"  # which build of the FMU runs it: pythonfmu, or native C
 
 
 @dataclass
@@ -336,8 +338,11 @@ def _fmus(p: Problems, raw: dict, base_dir: Path) -> dict[str, FmuEntry]:
         if not isinstance(entry, dict):
             p.add(w, f"= {schema.describe(entry)} must be a table")
             continue
-        schema.keys(p, entry, ("model", "parameters", "design"), w)
+        schema.keys(p, entry, ("model", "kind", "parameters", "design"), w)
         model = schema.string(p, entry, "model", w, choices=MODELS)
+        kind = schema.string(p, entry, "kind", w, "python", choices=KINDS)
+        if kind == "native" and model and model not in NATIVE_MODELS:
+            p.add(f"{w}.kind", f"{model} has no native kind yet (native: {', '.join(NATIVE_MODELS)})")
         params = schema.table(p, entry, "parameters", w)
         design = None
         if "design" in entry:
@@ -345,7 +350,7 @@ def _fmus(p: Problems, raw: dict, base_dir: Path) -> dict[str, FmuEntry]:
                 p.add(f"{w}.design", "applies to ArmController only")
             design = _design(p, entry["design"], f"{w}.design", base_dir)
         if model:
-            fmus[name] = FmuEntry(name, model, dict(params), design)
+            fmus[name] = FmuEntry(name, model, dict(params), design, kind)
     return fmus
 
 
