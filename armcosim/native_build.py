@@ -32,6 +32,8 @@ from .fmus import NATIVE_MODELS
 
 COMMON = PKG / "fmus" / "native"
 CFLAGS = ["-std=c99", "-O2", "-fPIC", "-shared", "-ffp-contract=off", "-Wall", "-Wno-unused-parameter"]
+WIN64_CC = "x86_64-w64-mingw32-gcc"  # Debian: apt-get install gcc-mingw-w64-x86-64
+WIN64_FLAGS = ["-std=c99", "-O2", "-shared", "-ffp-contract=off", "-static-libgcc"]
 
 
 def fmi_headers() -> Path:
@@ -149,10 +151,19 @@ def build_native(spec: FmuSpec, dest: Path, cc: str | None = None) -> Path:
         if res.returncode:
             raise ArmcosimError(f"{Path(cc).name} could not compile {spec.model}: "
                                 + " ".join(res.stderr.split())[:400])
+        dll = Path(tmp) / f"{spec.model}.dll"
+        if shutil.which(WIN64_CC):  # a Windows binary too, where a cross compiler is installed
+            cmd = [shutil.which(WIN64_CC), *WIN64_FLAGS, f"-I{fmi_headers()}", f"-I{src}",
+                   *sorted(str(p) for p in src.glob("*.c")), "-o", str(dll)]
+            res = subprocess.run(cmd, capture_output=True, text=True)
+            if res.returncode:
+                raise ArmcosimError(f"{WIN64_CC} could not compile {spec.model}: " + " ".join(res.stderr.split())[:400])
         final = out / f"{spec.model}.fmu"
         with replacing(final) as part, zipfile.ZipFile(part, "w", zipfile.ZIP_DEFLATED) as z:
             z.writestr("modelDescription.xml", description)
             z.write(library, f"binaries/linux64/{spec.model}.so")
+            if dll.is_file():
+                z.write(dll, f"binaries/win64/{spec.model}.dll")
             for path in sorted(src.iterdir()):
                 z.write(path, f"sources/{path.name}")
             z.writestr("resources/build_info.json", json.dumps({"source_hash": digest, "kind": "native"}))

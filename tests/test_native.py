@@ -258,3 +258,23 @@ def test_ssp_export_and_a_shared_nothing_bundle_carry_the_native_kind(natives, f
         cs = ET.fromstring(plant.read("modelDescription.xml")).find("CoSimulation")
         assert cs.get("needsExecutionTool") == "false"
     assert "native/ArmPlant.fmu" in bundle(sc, Path(fmu_dir)).fmus
+
+
+@pytest.mark.parametrize("model", NATIVE)
+def test_a_win64_binary_is_built_where_a_cross_compiler_is_installed(natives, model, tmp_path):
+    from armcosim.native_build import WIN64_CC
+
+    objdump = shutil.which("x86_64-w64-mingw32-objdump")
+    if not (shutil.which(WIN64_CC) and objdump):
+        pytest.skip(f"no {WIN64_CC} here (Debian: apt-get install gcc-mingw-w64-x86-64): no win64 binary to check")
+    with zipfile.ZipFile(natives[model]) as z:
+        z.extract(f"binaries/win64/{model}.dll", tmp_path)
+        z.extract(f"binaries/linux64/{model}.so", tmp_path)
+    dump = subprocess.run([objdump, "-p", str(tmp_path / "binaries" / "win64" / f"{model}.dll")],
+                          capture_output=True, text=True).stdout
+    exported = set(re.findall(r"\] (fmi2\w+)", dump))
+    so = tmp_path / "binaries" / "linux64" / f"{model}.so"
+    symbols = subprocess.run(["nm", "-D", str(so)], capture_output=True, text=True).stdout
+    linux = set(re.findall(r" T (fmi2\w+)", symbols))
+    assert len(linux) == 34 and exported == linux  # every FMI 2.0 co-simulation function, on both platforms
+    assert set(re.findall(r"DLL Name: (\S+)", dump)) == {"KERNEL32.dll", "msvcrt.dll"}  # nothing else to install

@@ -51,7 +51,7 @@ int num_expm(int n, const double *M, double *E) {
     static const double b[14] = {64764752532480000.0, 32382376266240000.0, 7771770303897600.0,
                                  1187353796428800.0, 129060195264000.0, 10559470521600.0, 670442572800.0,
                                  33522128640.0, 1323241920.0, 40840800.0, 960960.0, 16380.0, 182.0, 1.0};
-    double A[NUM_MAX * NUM_MAX], A2[NUM_MAX * NUM_MAX], A4[NUM_MAX * NUM_MAX], A6[NUM_MAX * NUM_MAX];
+    double A[NUM_MAX * NUM_MAX] = {0}, A2[NUM_MAX * NUM_MAX], A4[NUM_MAX * NUM_MAX], A6[NUM_MAX * NUM_MAX];
     double T[NUM_MAX * NUM_MAX], U[NUM_MAX * NUM_MAX], V[NUM_MAX * NUM_MAX], P[NUM_MAX * NUM_MAX], Q[NUM_MAX * NUM_MAX];
     double norm = 0.0;
     for (int j = 0; j < n; j++) {  /* the 1-norm: the largest column sum */
