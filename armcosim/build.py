@@ -233,6 +233,14 @@ def validate(path: Path) -> list[str]:
     return list(validate_fmu(str(path)))
 
 
+def validated(path: Path) -> Path:
+    """``path``, once fmpy finds no problem in it; else an error listing them."""
+    problems = validate(path)
+    if problems:
+        raise ArmcosimError(f"{path} is not a valid FMU: " + "; ".join(problems))
+    return path
+
+
 def build_all(dest: Path | str = "fmus", only_stale: bool = False, progress=print) -> list[Path]:
     """Build (or rebuild stale) FMUs; raise if fmpy finds a problem in any of them."""
     built = []
@@ -241,11 +249,7 @@ def build_all(dest: Path | str = "fmus", only_stale: bool = False, progress=prin
         if only_stale and not is_stale(Path(dest), spec):
             continue
         progress(f"building {path} ...")
-        out = build_one(spec, Path(dest))
-        problems = validate(out)
-        if problems:
-            raise ArmcosimError(f"{out} is not a valid FMU: " + "; ".join(problems))
-        built.append(out)
+        built.append(validated(build_one(spec, Path(dest))))
     return built
 
 

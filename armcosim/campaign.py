@@ -17,10 +17,10 @@ import time
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
 
-from .build import build_all
 from .errors import ArmcosimError
 from .files import replacing, write_text
 from .fmus.catalogue import override_problems
+from .native_build import scenario_fmus
 
 # workers start as fresh interpreters: forking a process that already runs threads (BLAS, Dask,
 # libcosim) can deadlock, and Python 3.14 no longer forks by default either
@@ -172,7 +172,7 @@ def run_campaign(scenario_path: str, out_dir: Path, sweep: dict[str, list] | Non
     done = {r["index"] for r in kept}
     todo = [t for t in tasks if t["index"] not in done]
     out_dir.mkdir(parents=True, exist_ok=True)
-    build_all(fmu_dir, only_stale=True, progress=progress)
+    scenario_fmus(sc, fmu_dir, progress=progress)  # the FMUs of both kinds it runs, built once, here
     path, fmus = str(sc.path), str(Path(fmu_dir).resolve())
     # the scheduler first: one that cannot be reached must not cost the tables of an earlier campaign
     dask = _dask_client(workers, scheduler) if engine == "dask" and todo else None

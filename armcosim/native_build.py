@@ -25,7 +25,7 @@ import zipfile
 from pathlib import Path
 from xml.etree import ElementTree as ET
 
-from .build import FMUS, PKG, FmuSpec, build_all, fmu_path
+from .build import FMUS, PKG, FmuSpec, build_all, fmu_file, fmu_path, validated
 from .errors import ArmcosimError
 from .files import replacing
 from .fmus import NATIVE_MODELS
@@ -53,10 +53,6 @@ def compiler() -> str:
             return shutil.which(candidate)
     raise ArmcosimError("no C compiler found (set CC, or install one: apt-get install gcc); "
                         "the native FMUs need one, the pythonfmu FMUs do not")
-
-
-def native_dir(dest: Path) -> Path:
-    return Path(dest) / "native"
 
 
 def sources(spec: FmuSpec) -> list[Path]:
@@ -116,13 +112,23 @@ def source_digest(spec: FmuSpec, dest: Path) -> str:
 
 
 def is_stale(spec: FmuSpec, dest: Path) -> bool:
-    path = native_dir(dest) / f"{spec.model}.fmu"
+    path = fmu_file(dest, spec.model, "native")
     try:
         with zipfile.ZipFile(path) as z:
             info = json.loads(z.read("resources/build_info.json"))
     except (OSError, KeyError, zipfile.BadZipFile, json.JSONDecodeError):
         return True
     return info.get("source_hash") != source_digest(spec, dest)
+
+
+def _compile(cc: str, flags: list[str], src: Path, output: Path, model: str, *libs: str) -> Path:
+    """Every C source in ``src`` into the shared library ``output``; one line when it fails."""
+    cmd = [cc, *flags, f"-I{fmi_headers()}", f"-I{src}", *sorted(str(p) for p in src.glob("*.c")), *libs,
+           "-o", str(output)]
+    res = subprocess.run(cmd, capture_output=True, text=True)
+    if res.returncode:
+        raise ArmcosimError(f"{Path(cc).name} could not compile {model}: " + " ".join(res.stderr.split())[:400])
+    return output
 
 
 def build_native(spec: FmuSpec, dest: Path, cc: str | None = None) -> Path:
@@ -135,8 +141,8 @@ def build_native(spec: FmuSpec, dest: Path, cc: str | None = None) -> Path:
     digest = source_digest(spec, dest)
     description, guid, root = _native_description(python_fmu, spec, digest)
     header = model_vars_header(root, guid)
-    out = native_dir(dest)
-    out.mkdir(parents=True, exist_ok=True)
+    final = fmu_file(dest, spec.model, "native")
+    final.parent.mkdir(parents=True, exist_ok=True)
     with tempfile.TemporaryDirectory(prefix="armcosim_native_") as tmp:
         src = Path(tmp) / "sources"
         src.mkdir()
@@ -144,25 +150,14 @@ def build_native(spec: FmuSpec, dest: Path, cc: str | None = None) -> Path:
             shutil.copyfile(path, src / path.name)
         (src / "model_vars.h").write_text(header)
         (src / "model_vars.c").write_text('#define MODEL_VARS_TABLE\n#include "model_vars.h"\n')
-        library = Path(tmp) / f"{spec.model}.so"
-        cmd = [cc, *CFLAGS, f"-I{fmi_headers()}", f"-I{src}", *sorted(str(p) for p in src.glob("*.c")), "-lm",
-               "-o", str(library)]
-        res = subprocess.run(cmd, capture_output=True, text=True)
-        if res.returncode:
-            raise ArmcosimError(f"{Path(cc).name} could not compile {spec.model}: "
-                                + " ".join(res.stderr.split())[:400])
-        dll = Path(tmp) / f"{spec.model}.dll"
+        library = _compile(cc, CFLAGS, src, Path(tmp) / f"{spec.model}.so", spec.model, "-lm")
+        dll = None
         if shutil.which(WIN64_CC):  # a Windows binary too, where a cross compiler is installed
-            cmd = [shutil.which(WIN64_CC), *WIN64_FLAGS, f"-I{fmi_headers()}", f"-I{src}",
-                   *sorted(str(p) for p in src.glob("*.c")), "-o", str(dll)]
-            res = subprocess.run(cmd, capture_output=True, text=True)
-            if res.returncode:
-                raise ArmcosimError(f"{WIN64_CC} could not compile {spec.model}: " + " ".join(res.stderr.split())[:400])
-        final = out / f"{spec.model}.fmu"
+            dll = _compile(shutil.which(WIN64_CC), WIN64_FLAGS, src, Path(tmp) / f"{spec.model}.dll", spec.model)
         with replacing(final) as part, zipfile.ZipFile(part, "w", zipfile.ZIP_DEFLATED) as z:
             z.writestr("modelDescription.xml", description)
             z.write(library, f"binaries/linux64/{spec.model}.so")
-            if dll.is_file():
+            if dll is not None:
                 z.write(dll, f"binaries/win64/{spec.model}.dll")
             for path in sorted(src.iterdir()):
                 z.write(path, f"sources/{path.name}")
@@ -173,17 +168,25 @@ def build_native(spec: FmuSpec, dest: Path, cc: str | None = None) -> Path:
 def build_natives(dest: Path | str = "fmus", progress=print, only_stale: bool = False,
                   models: tuple[str, ...] = NATIVE_MODELS) -> list[Path]:
     """The native kind of ``models`` (all that have one by default), validated by fmpy."""
-    from .build import validate
-
     if not sys.platform.startswith("linux"):
         raise ArmcosimError("the native FMUs are built for linux64 here (their sources/ build elsewhere)")
     built = []
     for spec in FMUS:
         if spec.model in models and not (only_stale and not is_stale(spec, Path(dest))):
-            progress(f"building {native_dir(Path(dest)) / (spec.model + '.fmu')} (native) ...")
-            path = build_native(spec, Path(dest))
-            problems = validate(path)
-            if problems:
-                raise ArmcosimError(f"{path} is not a valid FMU: " + "; ".join(problems))
-            built.append(path)
+            progress(f"building {fmu_file(dest, spec.model, 'native')} (native) ...")
+            built.append(validated(build_native(spec, Path(dest))))
     return built
+
+
+def scenario_fmus(scenario, fmu_dir: Path | str, build: bool = True, progress=lambda s: None) -> dict[str, Path]:
+    """The FMU file each FMU of a scenario runs, of the kind it asks for; with ``build``, what is
+    missing or stale is built first (both kinds), else what is missing is an error. The one place
+    a run, an SSP export and a campaign find their FMUs."""
+    paths = {name: fmu_file(fmu_dir, e.model, e.kind) for name, e in scenario.fmus.items()}
+    if build:
+        build_all(fmu_dir, only_stale=True, progress=progress)
+        if natives := tuple(sorted({e.model for e in scenario.fmus.values() if e.kind == "native"})):
+            build_natives(fmu_dir, progress=progress, only_stale=True, models=natives)
+    elif missing := [str(p) for p in paths.values() if not p.is_file()]:
+        raise ArmcosimError(f"FMUs missing: {', '.join(missing)} (and this run may not build them)")
+    return paths

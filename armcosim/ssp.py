@@ -16,10 +16,10 @@ from xml.etree.ElementTree import Element, SubElement, indent, register_namespac
 
 from fmpy import read_model_description
 
-from .build import FMUS, build_all, fmu_file
 from .cosim.start_values import start_values
 from .errors import ArmcosimError
 from .files import replacing
+from .native_build import scenario_fmus
 from .scenario import Scenario, split_ref
 
 SSD = "http://ssp-standard.org/SSP1/SystemStructureDescription"
@@ -169,17 +169,12 @@ def write_ssp(scenario: Scenario, path: str | Path, fmu_dir: str | Path = "fmus"
     path = Path(path)
     if path.suffix != ".ssp":
         raise ArmcosimError(f"output {path}: an SSP archive must end in .ssp")
-    build_all(fmu_dir, only_stale=True, progress=lambda s: None)
     kinds: dict[str, str] = {}
     for entry in scenario.fmus.values():  # an archive holds one FMU per model: of one kind
         if kinds.setdefault(entry.model, entry.kind) != entry.kind:
             raise ArmcosimError(f"{scenario.path}: {entry.model} runs as both kinds; an SSP archive holds one FMU "
                                 "per model (give its entries one kind)")
-    if natives := tuple(sorted(m for m, k in kinds.items() if k == "native")):
-        from .native_build import build_natives
-
-        build_natives(fmu_dir, progress=lambda s: None, only_stale=True, models=natives)
-    models = {s.model: fmu_file(fmu_dir, s.model, kinds.get(s.model, "python")) for s in FMUS}
+    models = {scenario.fmus[name].model: path for name, path in scenario_fmus(scenario, fmu_dir).items()}
     starts, left_out = _starts_and_gaps(scenario, parameters)
     ssd = _ssd(scenario, starts, models)
     path.parent.mkdir(parents=True, exist_ok=True)

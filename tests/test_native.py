@@ -278,3 +278,20 @@ def test_a_win64_binary_is_built_where_a_cross_compiler_is_installed(natives, mo
     linux = set(re.findall(r" T (fmi2\w+)", symbols))
     assert len(linux) == 34 and exported == linux  # every FMI 2.0 co-simulation function, on both platforms
     assert set(re.findall(r"DLL Name: (\S+)", dump)) == {"KERNEL32.dll", "msvcrt.dll"}  # nothing else to install
+
+
+def test_a_campaign_with_a_native_plant_builds_and_ships_it_from_a_fresh_fmu_folder(natives, tmp_path):
+    import csv
+
+    from loop_scenario import write_loop
+
+    from armcosim.campaign import run_campaign
+
+    path = write_loop(tmp_path, name="mini", duration=0.5, seed=3, noise=1e-10, design="", rate="",
+                      human='{ kind = "sine", amplitude = 5.0, frequency = 1.0 }')
+    path.write_text(path.read_text().replace('model = "ArmPlant"', 'model = "ArmPlant"\nkind = "native"'))
+    table = run_campaign(str(path), tmp_path / "c", monte_carlo=2, engine="dask", workers=1,
+                         fmu_dir=str(tmp_path / "fresh"), progress=lambda s: None)
+    rows = list(csv.DictReader(open(table)))
+    assert len(rows) == 2 and all(r["completed"] == "True" for r in rows)
+    assert (tmp_path / "fresh" / "native" / "ArmPlant.fmu").is_file()

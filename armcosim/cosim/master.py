@@ -42,9 +42,9 @@ from typing import NamedTuple
 import numpy as np
 
 from .. import __version__
-from ..build import build_all, fmu_file
 from ..errors import ArmcosimError
 from ..mcaplog import BASE_ATTACHMENT, McapLogWriter
+from ..native_build import scenario_fmus
 from ..scenario import Scenario, split_ref
 from .fmu_instance import FmuInstance
 from .instance import FMI_WARNING, FmuCallError, column_offset, row_addresses
@@ -381,15 +381,7 @@ def _run(scenario, out_dir, fmu_dir, progress, seed, parameters, log_name, flush
         raise ArmcosimError(f"seed = {seed!r}: must be an integer >= 0")
     out_dir, fmu_dir = Path(out_dir), Path(fmu_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
-    paths = {name: fmu_file(fmu_dir, e.model, e.kind) for name, e in scenario.fmus.items()}
-    if backend == "fmu" and build:
-        build_all(fmu_dir, only_stale=True, progress=lambda s: None)
-        if natives := tuple(sorted({e.model for e in scenario.fmus.values() if e.kind == "native"})):
-            from ..native_build import build_natives
-
-            build_natives(fmu_dir, progress=lambda s: None, only_stale=True, models=natives)
-    elif backend == "fmu" and (missing := [str(p) for p in paths.values() if not p.is_file()]):
-        raise ArmcosimError(f"FMUs missing: {', '.join(missing)} (and this run may not build them)")
+    paths = scenario_fmus(scenario, fmu_dir, build) if backend == "fmu" else {}
     log_path = out_dir / (log_name or f"{scenario.name}.mcap")
     starts, designs = start_values(scenario, parameters)
     writer = Observers([McapLogWriter(log_path), *extra_observers])  # the log first: a full disk stops the run
