@@ -104,8 +104,10 @@ def _native_description(python_fmu: Path, spec: FmuSpec, digest: str) -> tuple[b
 
 
 def source_digest(spec: FmuSpec, dest: Path) -> str:
-    """What the native FMU is made of: the pythonfmu FMU it takes its interface from, its C sources."""
+    """What the native FMU is made of: the pythonfmu FMU it takes its interface from, its C sources,
+    and this module (the header generator and the compiler flags)."""
     h = hashlib.sha256(fmu_path(dest, spec).read_bytes())
+    h.update(Path(__file__).read_bytes())
     for path in sources(spec):
         h.update(path.name.encode() + path.read_bytes())
     return h.hexdigest()

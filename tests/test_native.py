@@ -295,3 +295,14 @@ def test_a_campaign_with_a_native_plant_builds_and_ships_it_from_a_fresh_fmu_fol
     rows = list(csv.DictReader(open(table)))
     assert len(rows) == 2 and all(r["completed"] == "True" for r in rows)
     assert (tmp_path / "fresh" / "native" / "ArmPlant.fmu").is_file()
+
+
+def test_a_native_fmu_is_stale_when_its_sources_change(natives, fmu_dir, tmp_path, monkeypatch):
+    from armcosim import native_build
+
+    assert not native_build.is_stale(PLANT, Path(fmu_dir))
+    extra = tmp_path / "changed.c"
+    extra.write_text("/* a change */\n")
+    sources = native_build.sources
+    monkeypatch.setattr(native_build, "sources", lambda spec: [*sources(spec), extra])
+    assert native_build.is_stale(PLANT, Path(fmu_dir))
