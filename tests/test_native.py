@@ -306,3 +306,16 @@ def test_a_native_fmu_is_stale_when_its_sources_change(natives, fmu_dir, tmp_pat
     sources = native_build.sources
     monkeypatch.setattr(native_build, "sources", lambda spec: [*sources(spec), extra])
     assert native_build.is_stale(PLANT, Path(fmu_dir))
+
+
+def test_libcosim_runs_the_native_plant_like_the_pythonfmu_one(natives, fmu_dir, tmp_path):
+    pytest.importorskip("libcosimpy.CosimExecution", reason="libcosimpy has wheels for Linux x86_64 only")
+    from test_interop import _wired_by_hand
+
+    mixed = tmp_path / "fmus"
+    mixed.mkdir()
+    for spec in FMUS:
+        shutil.copy(natives.get(spec.model, fmu_path(fmu_dir, spec)), fmu_path(mixed, spec))
+    a, b = _wired_by_hand(mixed), _wired_by_hand(Path(fmu_dir))
+    for ref in a:  # libcosim's own master, its own FMI loader, no LD_PRELOAD
+        assert a[ref].size == 500 and np.max(np.abs(a[ref] - b[ref])) <= 1e-9, ref
