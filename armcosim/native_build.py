@@ -129,7 +129,8 @@ def _compile(cc: str, flags: list[str], src: Path, output: Path, model: str, *li
            "-o", str(output)]
     res = subprocess.run(cmd, capture_output=True, text=True)
     if res.returncode:
-        raise ArmcosimError(f"{Path(cc).name} could not compile {model}: " + " ".join(res.stderr.split())[:400])
+        reason = " ".join(res.stderr.split())[:400] or f"exit status {res.returncode}, no message"
+        raise ArmcosimError(f"{Path(cc).name} could not compile {model}: {reason}")
     return output
 
 
