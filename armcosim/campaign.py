@@ -264,7 +264,7 @@ def _resumable(out_dir: Path, identity: dict) -> list[dict]:
     if earlier != json.loads(json.dumps(identity, default=str)):
         raise ArmcosimError(f"-o {out_dir} holds another campaign (a different scenario, sweep, seeds or backend); "
                             "give --fresh to start over there, or another -o")
-    rows = []
+    rows, seen = [], set()
     try:
         lines = (out_dir / "results.jsonl").read_text(encoding="utf-8").splitlines()
     except OSError:
@@ -276,8 +276,9 @@ def _resumable(out_dir: Path, identity: dict) -> list[dict]:
             continue  # a line cut short by a kill: that run runs again
         worker_failed = str(row.get("diagnosis", "")).startswith("worker failed")
         log_ok = not row.get("log") or ((out_dir / row["log"]).is_file() and (out_dir / row["log"]).stat().st_size)
-        if not worker_failed and log_ok and row.get("index") not in {r["index"] for r in rows}:
+        if not worker_failed and log_ok and row.get("index") not in seen:
             rows.append(row)
+            seen.add(row.get("index"))
     return rows
 
 

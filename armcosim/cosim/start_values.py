@@ -24,6 +24,11 @@ CLOSED_FORM_REGULATORS = ("paper", "none")
 DEFAULTS = {"lqg": "paper", "feedforward": "pac", "regulator": "paper", "nf": 3, "gamma2": 1.2, "seed": 0}
 
 
+def _choices(spec: dict) -> dict:
+    """The design choices of a table, the defaults where it says nothing."""
+    return {**DEFAULTS, **{k: spec[k] for k in DEFAULTS if k in spec}}
+
+
 def _model(spec: dict) -> tuple[dict, dict]:
     """(plant, desired) of a design table, Table I and case 1 where it says nothing."""
     given = spec.get("plant", {})
@@ -39,7 +44,7 @@ def _model(spec: dict) -> tuple[dict, dict]:
 def closed_form(spec: dict) -> dict | None:
     """The design dict of a table whose gains are the paper's plus eq. (13), or None if it needs
     the design library. Same numbers, same arithmetic as ``design_controller``; no analysis."""
-    choice = {**DEFAULTS, **{k: spec[k] for k in DEFAULTS if k in spec}}
+    choice = _choices(spec)
     if choice["lqg"] != "paper" or choice["feedforward"] != "pac" or choice["regulator"] not in CLOSED_FORM_REGULATORS:
         return None
     plant, desired = _model(spec)
@@ -69,7 +74,7 @@ def synthesised(spec: dict) -> dict:
     from ..design.pipeline import design_controller
 
     plant_d, desired_d = _model(spec)
-    choice = {**DEFAULTS, **{k: spec[k] for k in DEFAULTS if k in spec}}
+    choice = _choices(spec)
     return design_controller(Plant(**plant_d), Weights(), DesiredAdmittance(**desired_d), lqg=choice["lqg"],
                              feedforward=choice["feedforward"], regulator=choice["regulator"], nf=int(choice["nf"]),
                              gamma2=float(choice["gamma2"]), seed=int(choice["seed"]))
