@@ -56,11 +56,30 @@ def compiler() -> str:
 
 
 def sources(spec: FmuSpec) -> list[Path]:
-    return sorted((PKG / "fmus" / spec.model / "native").glob("*.c")) + sorted(COMMON.glob("*.[ch]"))
+    return sorted((PKG / "fmus" / spec.model / "native").glob("*.[ch]")) + sorted(COMMON.glob("*.[ch]"))
 
 
 def _c_name(name: str) -> str:
     return "VR_" + re.sub(r"\W", "_", name).strip("_")
+
+
+def _c_string(text: str) -> str:
+    """A C string literal of ``text`` (UTF-8; quotes, backslashes and control bytes escaped)."""
+    plain = {byte for byte in range(0x20, 0x7F)} - set(b'"\\?')
+    out = [chr(byte) if byte in plain else f"\\{byte:03o}" for byte in text.encode()]
+    return '"' + "".join(out) + '"'
+
+
+def _c_start(kind: str, start: str | None) -> str:
+    """The start value of a Real, Integer or Boolean as a C double (0 when there is none)."""
+    if start is None:
+        return "0.0"
+    if kind == "Boolean":
+        return "1.0" if start in ("true", "1") else "0.0"
+    value = float(start)
+    if value != value or value in (float("inf"), float("-inf")):
+        raise ArmcosimError(f"start value {start!r} is not finite")
+    return repr(value)
 
 
 def model_vars_header(md: ET.Element, guid: str) -> str:
@@ -71,10 +90,14 @@ def model_vars_header(md: ET.Element, guid: str) -> str:
              "#ifndef MODEL_VARS_H", "#define MODEL_VARS_H", '#include "slave.h"']
     table = []
     for sv in md.iter("ScalarVariable"):
-        kind = next(child.tag for child in sv if child.tag in kinds)
+        element = next(child for child in sv if child.tag in kinds)
+        kind, start = element.tag, element.get("start")
         vr, name = int(sv.get("valueReference")), sv.get("name")
         lines.append(f"#define {_c_name(name)} {vr}u")
-        table.append(f'    {{{vr}u, {kinds[kind]}, {causes.get(sv.get("causality"), "CAUS_OTHER")}, "{name}"}},')
+        numeric = "0.0" if kind == "String" else _c_start(kind, start)
+        text = _c_string(start or "") if kind == "String" else "NULL"
+        table.append(f'    {{{vr}u, {kinds[kind]}, {causes.get(sv.get("causality"), "CAUS_OTHER")}, {_c_string(name)}, '
+                     f'{numeric}, {text}}},')
     lines += ["#ifdef MODEL_VARS_TABLE", "const VarInfo MODEL_VARS[] = {", *table, "};",
               "const size_t MODEL_NVARS = sizeof MODEL_VARS / sizeof MODEL_VARS[0];",
               f'const char MODEL_GUID[] = "{guid}";', "#endif", "#endif", ""]
@@ -90,6 +113,8 @@ def _native_description(python_fmu: Path, spec: FmuSpec, digest: str) -> tuple[b
     cs = root.find("CoSimulation")
     cs.set("needsExecutionTool", "false")
     cs.set("canNotUseMemoryManagementFunctions", "true")
+    cs.set("canGetAndSetFMUstate", "true")  # the FMI layer copies the whole (pointer-free) model
+    cs.set("canSerializeFMUstate", "true")
     for old in cs.findall("SourceFiles"):
         cs.remove(old)
     files = ET.SubElement(cs, "SourceFiles")

@@ -234,15 +234,12 @@ def test_a_scenario_picks_the_native_kind_per_fmu_and_the_run_builds_and_uses_it
     assert not np.array_equal(a.signal("plant.theta"), b.signal("plant.theta"))  # really the other kind
 
 
-def test_a_kind_the_model_does_not_have_is_refused_at_load(tmp_path):
+def test_an_unknown_kind_is_refused_at_load(tmp_path):
     from armcosim import scenario
 
     controller = 'model = "ArmController"'
-    text = scenario.resolve("fig10").read_text().replace(controller, controller + '\nkind = "native"')
+    text = scenario.resolve("fig10").read_text().replace(controller, controller + '\nkind = "c"')
     (tmp_path / "s.toml").write_text(text)
-    with pytest.raises(ArmcosimError, match=r"fmus.controller.kind: ArmController has no native kind yet"):
-        scenario.load(tmp_path / "s.toml")
-    (tmp_path / "s.toml").write_text(text.replace('kind = "native"', 'kind = "c"'))
     with pytest.raises(ArmcosimError, match=r"fmus.controller.kind: = 'c'; allowed: python, native"):
         scenario.load(tmp_path / "s.toml")
 

@@ -2,4 +2,4 @@
 and equations, and the reference output of a short standard run (``reference.csv``)."""
 
 KINDS = ("python", "native")  # pythonfmu (the reference) and C
-NATIVE_MODELS = ("ArmPlant", "ArmPlant2Dof")  # the models that have a native kind so far
+NATIVE_MODELS = ("ArmController", "ArmPlant", "ArmPlant2Dof")  # the models with a native kind

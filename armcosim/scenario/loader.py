@@ -14,7 +14,7 @@ from importlib import resources
 from pathlib import Path
 
 from ..errors import ArmcosimError
-from ..fmus import KINDS, NATIVE_MODELS
+from ..fmus import KINDS
 from ..runtime import paper
 from . import schema
 from .schema import Problems
@@ -341,8 +341,6 @@ def _fmus(p: Problems, raw: dict, base_dir: Path) -> dict[str, FmuEntry]:
         schema.keys(p, entry, ("model", "kind", "parameters", "design"), w)
         model = schema.string(p, entry, "model", w, choices=MODELS)
         kind = schema.string(p, entry, "kind", w, "python", choices=KINDS)
-        if kind == "native" and model and model not in NATIVE_MODELS:
-            p.add(f"{w}.kind", f"{model} has no native kind yet (native: {', '.join(NATIVE_MODELS)})")
         params = schema.table(p, entry, "parameters", w)
         design = None
         if "design" in entry:

@@ -42,13 +42,19 @@ static fmi2Status fail(Instance *inst, const char *fmt, ...) {
     return fmi2Error;
 }
 
-static const VarInfo *find(fmi2ValueReference vr) {
+const VarInfo *slave_variable(fmi2ValueReference vr) {
+    if (vr < MODEL_NVARS && MODEL_VARS[vr].vr == vr) return &MODEL_VARS[vr]; /* numbered in order */
     for (size_t i = 0; i < MODEL_NVARS; i++)
         if (MODEL_VARS[i].vr == vr) return &MODEL_VARS[i];
     return NULL;
 }
 
 static const char *KIND_NAMES[] = {"Real", "Integer", "Boolean", "String"};
+
+/* a value the model refused: its own message, else the generic one */
+static fmi2Status refused(Instance *inst, const char *kind, const VarInfo *v, const char *err) {
+    return err[0] ? fail(inst, "%s", err) : fail(inst, "fmi2Set%s: %s cannot be set", kind, v->name);
+}
 
 /* may this variable be set now? (an error logged when not) */
 static int settable(Instance *inst, const VarInfo *v, VarKind kind, fmi2ValueReference vr) {
@@ -119,6 +125,7 @@ fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean tolDef, fmi2Real tol
         return inst->phase == PHASE_FAILED ? fmi2Error
                                            : fail(inst, "fmi2SetupExperiment called in state %s", PHASE_NAMES[inst->phase]);
     if (!isfinite(start)) return fail(inst, "fmi2SetupExperiment: the start time must be finite");
+    inst->start_time = start;
     return fmi2OK;
 }
 
@@ -141,7 +148,7 @@ fmi2Status fmi2ExitInitializationMode(fmi2Component c) {
         return inst->phase == PHASE_FAILED ? fmi2Error
                                            : fail(inst, "fmi2ExitInitializationMode called in state %s",
                                                   PHASE_NAMES[inst->phase]);
-    if (model_initialise(inst->model, err, sizeof err) != 0) return fail(inst, "initialisation failed: %s", err);
+    if (model_initialise(inst->model, inst->start_time, err, sizeof err) != 0) return fail(inst, "initialisation failed: %s", err);
     inst->phase = PHASE_STEPPING;
     return fmi2OK;
 }
@@ -160,6 +167,7 @@ fmi2Status fmi2Reset(fmi2Component c) {
     inst->phase = PHASE_INSTANTIATED;
     inst->failure[0] = 0;
     inst->t_next = -INFINITY;
+    inst->start_time = 0.0;
     return fmi2OK;
 }
 
@@ -176,12 +184,13 @@ fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nv
 
 fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2Real value[]) {
     Instance *inst = c;
+    char err[400] = "";
     if (!inst || (nvr && (!vr || !value))) return fmi2Error;
     for (size_t i = 0; i < nvr; i++) {
-        const VarInfo *v = find(vr[i]);
+        const VarInfo *v = slave_variable(vr[i]);
         if (!settable(inst, v, KIND_REAL, vr[i])) return fmi2Error;
         if (v->causality == CAUS_PARAMETER && !isfinite(value[i])) return fail(inst, "%s = %g: must be finite", v->name, value[i]);
-        if (model_set_real(inst->model, vr[i], value[i]) != 0) return fail(inst, "fmi2SetReal: %s cannot be set", v->name);
+        if (model_set_real(inst->model, vr[i], value[i], err, sizeof err) != 0) return refused(inst, "Real", v, err);
     }
     return fmi2OK;
 }
@@ -197,11 +206,12 @@ fmi2Status fmi2GetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t
 
 fmi2Status fmi2SetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2Integer value[]) {
     Instance *inst = c;
+    char err[400] = "";
     if (!inst || (nvr && (!vr || !value))) return fmi2Error;
     for (size_t i = 0; i < nvr; i++) {
-        const VarInfo *v = find(vr[i]);
+        const VarInfo *v = slave_variable(vr[i]);
         if (!settable(inst, v, KIND_INTEGER, vr[i])) return fmi2Error;
-        if (model_set_integer(inst->model, vr[i], value[i]) != 0) return fail(inst, "fmi2SetInteger: %s cannot be set", v->name);
+        if (model_set_integer(inst->model, vr[i], value[i], err, sizeof err) != 0) return refused(inst, "Integer", v, err);
     }
     return fmi2OK;
 }
@@ -220,28 +230,39 @@ fmi2Status fmi2GetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t
 
 fmi2Status fmi2SetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2Boolean value[]) {
     Instance *inst = c;
+    char err[400] = "";
     if (!inst || (nvr && (!vr || !value))) return fmi2Error;
     for (size_t i = 0; i < nvr; i++) {
-        const VarInfo *v = find(vr[i]);
+        const VarInfo *v = slave_variable(vr[i]);
         if (!settable(inst, v, KIND_BOOLEAN, vr[i])) return fmi2Error;
-        if (model_set_boolean(inst->model, vr[i], value[i] != fmi2False) != 0)
-            return fail(inst, "fmi2SetBoolean: %s cannot be set", v->name);
+        if (model_set_boolean(inst->model, vr[i], value[i] != fmi2False, err, sizeof err) != 0)
+            return refused(inst, "Boolean", v, err);
     }
     return fmi2OK;
 }
 
 fmi2Status fmi2GetString(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2String value[]) {
     Instance *inst = c;
-    (void)value;
-    if (!inst) return fmi2Error;
-    return nvr ? fail(inst, "fmi2GetString: valueReference %u is not a variable of type String", (unsigned)vr[0]) : fmi2OK;
+    if (!inst || (nvr && (!vr || !value))) return fmi2Error;
+    for (size_t i = 0; i < nvr; i++)
+        if (model_get_string(inst->model, vr[i], &value[i]) != 0) {
+            value[i] = "";
+            return fail(inst, "fmi2GetString: valueReference %u is not a variable of type String", (unsigned)vr[i]);
+        }
+    return fmi2OK;
 }
 
 fmi2Status fmi2SetString(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2String value[]) {
     Instance *inst = c;
-    (void)value;
-    if (!inst) return fmi2Error;
-    return nvr ? fail(inst, "fmi2SetString: valueReference %u is not a variable of type String", (unsigned)vr[0]) : fmi2OK;
+    char err[400] = "";
+    if (!inst || (nvr && (!vr || !value))) return fmi2Error;
+    for (size_t i = 0; i < nvr; i++) {
+        const VarInfo *v = slave_variable(vr[i]);
+        if (!settable(inst, v, KIND_STRING, vr[i])) return fmi2Error;
+        if (!value[i]) return fail(inst, "fmi2SetString: %s = NULL: a String must be text", v->name);
+        if (model_set_string(inst->model, vr[i], value[i], err, sizeof err) != 0) return refused(inst, "String", v, err);
+    }
+    return fmi2OK;
 }
 
 fmi2Status fmi2DoStep(fmi2Component c, fmi2Real t, fmi2Real h, fmi2Boolean noSetPrior) {
@@ -257,8 +278,8 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real t, fmi2Real h, fmi2Boolean noSet
     if (!(h > 0.0 && h <= MAX_STEP && isfinite(t)))
         return fail(inst, "doStep(t=%g, h=%g): t must be finite and h within (0, %g] s", t, h, MAX_STEP);
     if (t < inst->t_next - 1e-9 * fmax(1.0, fabs(inst->t_next)))
-        return fail(inst, "doStep(t=%.17g): time went backwards (the last step ended at t = %.17g); FMUstate "
-                    "rollback is not supported", t, inst->t_next);
+        return fail(inst, "doStep(t=%.17g): time went backwards (the last step ended at t = %.17g); to go back, "
+                    "restore an earlier FMUstate (fmi2SetFMUstate)", t, inst->t_next);
     if (model_step(inst->model, t, h, err, sizeof err) != 0) return fail(inst, "%s", err);
     inst->t_next = t + h;
     return fmi2OK;
@@ -275,15 +296,131 @@ fmi2Status fmi2GetIntegerStatus(fmi2Component c, const fmi2StatusKind s, fmi2Int
 fmi2Status fmi2GetBooleanStatus(fmi2Component c, const fmi2StatusKind s, fmi2Boolean *v) { (void)s; (void)v; return no_status(c, "fmi2GetBooleanStatus"); }
 fmi2Status fmi2GetStringStatus(fmi2Component c, const fmi2StatusKind s, fmi2String *v) { (void)s; (void)v; return no_status(c, "fmi2GetStringStatus"); }
 
-static fmi2Status unsupported(fmi2Component c, const char *what) {
-    return c ? fail(c, "%s is not supported by this FMU (canGetAndSetFMUstate = false)", what) : fmi2Error;
+/* An FMU state is a copy of the instance's phase, clock and model: the models hold no pointers, so
+ * a copy is the whole state. Serialised, it is prefixed by a tag, the GUID and the model's size,
+ * and a state from another FMU or another build is refused. */
+#define STATE_TAG "armcosim-fmustate-1"
+
+typedef struct {
+    Phase phase;
+    double t_next, start_time;
+    char failure[512];
+    Model *model;
+} State;
+
+typedef struct {
+    char tag[24];
+    char guid[48];
+    unsigned long long model_size;
+    Phase phase;
+    double t_next, start_time;
+    char failure[512];
+} StateHeader;
+
+fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *out) {
+    Instance *inst = c;
+    if (!inst) return fmi2Error;
+    if (!out) return fail(inst, "fmi2GetFMUstate: the FMUstate pointer is NULL");
+    State *st = *out;
+    if (!st) {
+        st = calloc(1, sizeof *st);
+        if (st) st->model = calloc(1, model_size());
+        if (!st || !st->model) {
+            if (st) free(st);
+            return fail(inst, "fmi2GetFMUstate: out of memory");
+        }
+    }
+    st->phase = inst->phase;
+    st->t_next = inst->t_next;
+    st->start_time = inst->start_time;
+    memcpy(st->failure, inst->failure, sizeof st->failure);
+    memcpy(st->model, inst->model, model_size());
+    *out = st;
+    return fmi2OK;
 }
-fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *s) { (void)s; return unsupported(c, "fmi2GetFMUstate"); }
-fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate s) { (void)s; return unsupported(c, "fmi2SetFMUstate"); }
-fmi2Status fmi2FreeFMUstate(fmi2Component c, fmi2FMUstate *s) { (void)s; return unsupported(c, "fmi2FreeFMUstate"); }
-fmi2Status fmi2SerializedFMUstateSize(fmi2Component c, fmi2FMUstate s, size_t *n) { (void)s; (void)n; return unsupported(c, "fmi2SerializedFMUstateSize"); }
-fmi2Status fmi2SerializeFMUstate(fmi2Component c, fmi2FMUstate s, fmi2Byte b[], size_t n) { (void)s; (void)b; (void)n; return unsupported(c, "fmi2SerializeFMUstate"); }
-fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte b[], size_t n, fmi2FMUstate *s) { (void)b; (void)n; (void)s; return unsupported(c, "fmi2DeSerializeFMUstate"); }
+
+fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate s) {
+    Instance *inst = c;
+    const State *st = s;
+    if (!inst) return fmi2Error;
+    if (!st) return fail(inst, "fmi2SetFMUstate: the FMUstate is NULL (get one with fmi2GetFMUstate)");
+    inst->phase = st->phase;
+    inst->t_next = st->t_next;
+    inst->start_time = st->start_time;
+    memcpy(inst->failure, st->failure, sizeof inst->failure);
+    memcpy(inst->model, st->model, model_size());
+    return fmi2OK;
+}
+
+fmi2Status fmi2FreeFMUstate(fmi2Component c, fmi2FMUstate *s) {
+    if (!c) return fmi2Error;
+    if (s && *s) {
+        State *st = *s;
+        free(st->model);
+        free(st);
+        *s = NULL;
+    }
+    return fmi2OK;
+}
+
+fmi2Status fmi2SerializedFMUstateSize(fmi2Component c, fmi2FMUstate s, size_t *n) {
+    if (!c) return fmi2Error;
+    if (!s || !n) return fail(c, "fmi2SerializedFMUstateSize: the FMUstate or the size pointer is NULL");
+    *n = sizeof(StateHeader) + model_size();
+    return fmi2OK;
+}
+
+fmi2Status fmi2SerializeFMUstate(fmi2Component c, fmi2FMUstate s, fmi2Byte bytes[], size_t n) {
+    const State *st = s;
+    if (!c) return fmi2Error;
+    if (!st || !bytes) return fail(c, "fmi2SerializeFMUstate: the FMUstate or the buffer is NULL");
+    if (n < sizeof(StateHeader) + model_size())
+        return fail(c, "fmi2SerializeFMUstate: the buffer holds %zu bytes, the state needs %zu", n,
+                    sizeof(StateHeader) + model_size());
+    StateHeader head;
+    memset(&head, 0, sizeof head);
+    snprintf(head.tag, sizeof head.tag, "%s", STATE_TAG);
+    snprintf(head.guid, sizeof head.guid, "%s", MODEL_GUID);
+    head.model_size = model_size();
+    head.phase = st->phase;
+    head.t_next = st->t_next;
+    head.start_time = st->start_time;
+    memcpy(head.failure, st->failure, sizeof head.failure);
+    memcpy(bytes, &head, sizeof head);
+    memcpy(bytes + sizeof head, st->model, model_size());
+    return fmi2OK;
+}
+
+fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte bytes[], size_t n, fmi2FMUstate *out) {
+    StateHeader head;
+    if (!c) return fmi2Error;
+    if (!bytes || !out) return fail(c, "fmi2DeSerializeFMUstate: the buffer or the FMUstate pointer is NULL");
+    if (n != sizeof head + model_size())
+        return fail(c, "fmi2DeSerializeFMUstate: %zu bytes are not a state of this FMU (%zu expected)", n,
+                    sizeof head + model_size());
+    memcpy(&head, bytes, sizeof head);
+    if (strncmp(head.tag, STATE_TAG, sizeof head.tag) != 0 || strncmp(head.guid, MODEL_GUID, sizeof head.guid) != 0 ||
+        head.model_size != model_size() || (unsigned)head.phase > PHASE_FAILED)
+        return fail(c, "fmi2DeSerializeFMUstate: the bytes are not a state of this FMU (another FMU or build)");
+    State *st = *out;
+    if (!st) {
+        st = calloc(1, sizeof *st);
+        if (st) st->model = calloc(1, model_size());
+        if (!st || !st->model) {
+            if (st) free(st);
+            return fail(c, "fmi2DeSerializeFMUstate: out of memory");
+        }
+    }
+    st->phase = head.phase;
+    st->t_next = head.t_next;
+    st->start_time = head.start_time;
+    memcpy(st->failure, head.failure, sizeof st->failure);
+    st->failure[sizeof st->failure - 1] = 0;
+    memcpy(st->model, bytes + sizeof head, model_size());
+    *out = st;
+    return fmi2OK;
+}
+
 fmi2Status fmi2GetDirectionalDerivative(fmi2Component c, const fmi2ValueReference u[], size_t nu, const fmi2ValueReference z[],
                                         size_t nz, const fmi2Real dv[], fmi2Real dz[]) {
     (void)u; (void)nu; (void)z; (void)nz; (void)dv; (void)dz;

@@ -23,6 +23,8 @@ typedef struct {
     VarKind kind;
     VarCausality causality;
     const char *name;
+    double start;           /* the start value of a Real, Integer or Boolean (0 when it has none) */
+    const char *start_text; /* the start value of a String */
 } VarInfo;
 
 typedef enum { PHASE_INSTANTIATED, PHASE_INITIALIZING, PHASE_STEPPING, PHASE_TERMINATED, PHASE_FAILED } Phase;
@@ -35,22 +37,29 @@ typedef struct {
     Phase phase;
     char failure[512];
     double t_next;
+    double start_time;
     Model *model;
 } Instance;
 
 /* what each model implements */
 size_t model_size(void);
 void model_defaults(Model *m);
-/* a value by reference; 0 on success, else the reference is not this kind */
+/* a value by reference: 0 on success; else -1, with a message in err when the value is refused
+ * (err left empty: the reference is not a variable of this kind) */
 int model_get_real(const Model *m, fmi2ValueReference vr, double *value);
-int model_set_real(Model *m, fmi2ValueReference vr, double value);
+int model_set_real(Model *m, fmi2ValueReference vr, double value, char *err, size_t n);
 int model_get_integer(const Model *m, fmi2ValueReference vr, int *value);
-int model_set_integer(Model *m, fmi2ValueReference vr, int value);
+int model_set_integer(Model *m, fmi2ValueReference vr, int value, char *err, size_t n);
 int model_get_boolean(const Model *m, fmi2ValueReference vr, int *value);
-int model_set_boolean(Model *m, fmi2ValueReference vr, int value);
-/* 0 on success, else a message in err */
-int model_initialise(Model *m, char *err, size_t n);
+int model_set_boolean(Model *m, fmi2ValueReference vr, int value, char *err, size_t n);
+int model_get_string(const Model *m, fmi2ValueReference vr, const char **value);
+int model_set_string(Model *m, fmi2ValueReference vr, const char *value, char *err, size_t n);
+/* 0 on success, else a message in err; start_time is the experiment's (0 unless set up) */
+int model_initialise(Model *m, double start_time, char *err, size_t n);
 int model_step(Model *m, double t, double h, char *err, size_t n);
+
+/* the variable with this value reference, or NULL */
+const VarInfo *slave_variable(fmi2ValueReference vr);
 
 extern const VarInfo MODEL_VARS[];
 extern const size_t MODEL_NVARS;

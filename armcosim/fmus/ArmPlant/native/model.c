@@ -61,7 +61,7 @@ int model_get_real(const Model *m, fmi2ValueReference vr, double *v) {
     }
 }
 
-int model_set_real(Model *m, fmi2ValueReference vr, double v) {
+int model_set_real(Model *m, fmi2ValueReference vr, double v, char *err, size_t n) {
     switch (vr) {
     case VR_m: m->m = v; return 0;
     case VR_b: m->b = v; return 0;
@@ -92,7 +92,7 @@ int model_get_integer(const Model *m, fmi2ValueReference vr, int *v) {
     return -1;
 }
 
-int model_set_integer(Model *m, fmi2ValueReference vr, int v) {
+int model_set_integer(Model *m, fmi2ValueReference vr, int v, char *err, size_t n) {
     if (vr == VR_substeps) { m->substeps = v; return 0; }
     return -1;
 }
@@ -102,13 +102,17 @@ int model_get_boolean(const Model *m, fmi2ValueReference vr, int *v) {
     return -1;
 }
 
-int model_set_boolean(Model *m, fmi2ValueReference vr, int v) {
+int model_set_boolean(Model *m, fmi2ValueReference vr, int v, char *err, size_t n) {
     if (vr == VR_linear) { m->linear = v; return 0; }
     return -1;
 }
 
+/* the plants have no String variables (the FMI layer refuses a String reference before these) */
+int model_get_string(const Model *m, fmi2ValueReference vr, const char **v) { return -1; }
+int model_set_string(Model *m, fmi2ValueReference vr, const char *v, char *err, size_t n) { return -1; }
+
 /* the checks of ArmParams.problems(), with its messages */
-int model_initialise(Model *m, char *err, size_t n) {
+int model_initialise(Model *m, double start_time, char *err, size_t n) {
     size_t used = 0;
     err[0] = 0;
 #define PROBLEM(...) do { if (used < n) used += snprintf(err + used, n - used, "%s", used ? "; " : ""); \

@@ -80,7 +80,7 @@ int model_get_real(const Model *m, fmi2ValueReference vr, double *v) {
     }
 }
 
-int model_set_real(Model *m, fmi2ValueReference vr, double v) {
+int model_set_real(Model *m, fmi2ValueReference vr, double v, char *err, size_t n) {
     double *p = param(m, vr);
     if (!p) return -1;
     *p = v;
@@ -92,16 +92,20 @@ int model_get_integer(const Model *m, fmi2ValueReference vr, int *v) {
     return -1;
 }
 
-int model_set_integer(Model *m, fmi2ValueReference vr, int v) {
+int model_set_integer(Model *m, fmi2ValueReference vr, int v, char *err, size_t n) {
     if (vr == VR_substeps) { m->substeps = v; return 0; }
     return -1;
 }
 
 int model_get_boolean(const Model *m, fmi2ValueReference vr, int *v) { return -1; }
-int model_set_boolean(Model *m, fmi2ValueReference vr, int v) { return -1; }
+int model_set_boolean(Model *m, fmi2ValueReference vr, int v, char *err, size_t n) { return -1; }
+
+/* the plants have no String variables (the FMI layer refuses a String reference before these) */
+int model_get_string(const Model *m, fmi2ValueReference vr, const char **v) { return -1; }
+int model_set_string(Model *m, fmi2ValueReference vr, const char *v, char *err, size_t n) { return -1; }
 
 /* the checks of Arm2Params.problems(), with its messages */
-int model_initialise(Model *m, char *err, size_t n) {
+int model_initialise(Model *m, double start_time, char *err, size_t n) {
     size_t used = 0;
     err[0] = 0;
 #define PROBLEM(...) do { if (used < n) used += snprintf(err + used, n - used, "%s", used ? "; " : ""); \
