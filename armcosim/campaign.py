@@ -62,15 +62,16 @@ def points(sweep: dict[str, list], monte_carlo: int, base_seed: int) -> list[dic
     return out
 
 
-def run_one(scenario_path: str, task: dict, out_dir: str, fmu_dir: str, backend: str = "fmu") -> dict:
+def run_one(scenario_path: str, task: dict, out_dir: str, fmu_dir: str, backend: str = "fmu",
+            fmu_kind: str | None = None) -> dict:
     """One campaign run on this machine's disk (a local worker process)."""
     from . import scenario
 
-    sc = scenario.load(scenario_path, check_parameters=False)  # master.run checks the start values
+    sc = scenario.with_kind(scenario.load(scenario_path, check_parameters=False), fmu_kind)  # run checks values
     return _run_and_judge(sc, task, out_dir, fmu_dir, backend, build=True)
 
 
-def run_shipped(bundle, task: dict, backend: str = "fmu") -> tuple[dict, bytes]:
+def run_shipped(bundle, task: dict, backend: str = "fmu", fmu_kind: str | None = None) -> tuple[dict, bytes]:
     """One campaign run on a worker that shares no disk with the client: from the bundle's bytes
     only (unpacked once per worker), into a scratch folder; the log comes back as bytes."""
     import tempfile
@@ -78,7 +79,7 @@ def run_shipped(bundle, task: dict, backend: str = "fmu") -> tuple[dict, bytes]:
     from . import scenario, shipping
 
     path, fmus = shipping.unpacked(bundle)
-    sc = scenario.load(path, check_parameters=False)
+    sc = scenario.with_kind(scenario.load(path, check_parameters=False), fmu_kind)
     with tempfile.TemporaryDirectory(prefix="armcosim-run-") as out:
         row = _run_and_judge(sc, task, out, str(fmus), backend, build=False)
         data = (Path(out) / row["log"]).read_bytes() if row.get("log") else b""
@@ -115,7 +116,7 @@ def _run_and_judge(sc, task: dict, out_dir: str, fmu_dir: str, backend: str, bui
 
 def run_campaign(scenario_path: str, out_dir: Path, sweep: dict[str, list] | None = None, monte_carlo: int = 1,
                  engine: str = "local", workers: int = 2, fmu_dir: str = "fmus", scheduler: str | None = None,
-                 progress=print, backend: str = "fmu", fresh: bool = False) -> Path:
+                 progress=print, backend: str = "fmu", fresh: bool = False, fmu_kind: str | None = None) -> Path:
     """Run a sweep × Monte Carlo campaign of one scenario and write its results table.
 
     Parameters
@@ -143,6 +144,8 @@ def run_campaign(scenario_path: str, out_dir: Path, sweep: dict[str, list] | Non
     fresh : bool
         Start over in an ``out_dir`` that holds this campaign already; without it the campaign
         resumes: runs recorded as done (with their log in place) are kept, the rest are run.
+    fmu_kind : {'native', 'python'}, optional
+        Run every FMU as this kind (default: each FMU's ``kind`` in the scenario).
 
     Returns
     -------
@@ -161,7 +164,7 @@ def run_campaign(scenario_path: str, out_dir: Path, sweep: dict[str, list] | Non
 
     if engine not in ("local", "dask"):
         raise ArmcosimError(f"engine = {engine!r}: allowed values are 'local' and 'dask'")
-    sc = scenario.load(scenario_path)  # fail early on a bad file
+    sc = scenario.with_kind(scenario.load(scenario_path), fmu_kind)  # fail early on a bad file
     tasks = points(sweep or {}, monte_carlo, sc.seed)
     problems = sorted({problem for t in tasks if t["seed"] == sc.seed
                        for problem in override_problems(sc.fmus, t["parameters"], "--sweep")})
@@ -201,7 +204,7 @@ def run_campaign(scenario_path: str, out_dir: Path, sweep: dict[str, list] | Non
         try:
             if engine == "local":
                 with ProcessPoolExecutor(max_workers=max(1, workers), mp_context=_CONTEXT, **_RECYCLE) as pool:
-                    futures = {pool.submit(run_one, path, t, str(out_dir), fmus, backend): t for t in todo}
+                    futures = {pool.submit(run_one, path, t, str(out_dir), fmus, backend, fmu_kind): t for t in todo}
                     pending = set(futures)
                     try:
                         for f in as_completed(futures):
@@ -216,7 +219,7 @@ def run_campaign(scenario_path: str, out_dir: Path, sweep: dict[str, list] | Non
             elif todo:
                 from .shipping import bundle
 
-                interrupted = _run_on_dask(dask, todo, bundle(sc, Path(fmus)), out_dir, backend, collect)
+                interrupted = _run_on_dask(dask, todo, bundle(sc, Path(fmus)), out_dir, backend, fmu_kind, collect)
         finally:
             _write_tables(rows, out_dir)
     from .evaluation.campaign_figure import distribution_figure
@@ -240,13 +243,15 @@ def progress_line(label: str, new: int, todo: int, done: int, total: int, failed
 
 
 def _identity(sc, tasks: list[dict], backend: str) -> dict:
-    """What makes two campaigns the same one: the scenario's content, the runs, the backend."""
+    """What makes two campaigns the same one: the scenario's content, the runs, the backend and
+    the FMU kinds."""
     import hashlib
 
     h = hashlib.sha256(sc.text.encode())
     for name in sorted(sc.bases):
         h.update(name.encode() + b"\0" + sc.bases[name].encode())
     return {"scenario": sc.name, "scenario_sha256": h.hexdigest(), "backend": backend,
+            "kinds": {name: e.kind for name, e in sorted(sc.fmus.items())},
             "tasks": [[t["index"], t["point"], t["seed"], t["parameters"]] for t in tasks]}
 
 
@@ -314,7 +319,7 @@ class _Received:
         return row
 
 
-def _run_on_dask(dask, tasks, shipped, out_dir: Path, backend, collect) -> bool:
+def _run_on_dask(dask, tasks, shipped, out_dir: Path, backend, fmu_kind, collect) -> bool:
     """Every task on the cluster, shared-nothing: the bundle (FMUs, scenario, its files) goes to
     the workers once, through Dask; each log comes back as bytes and is written into ``out_dir``.
     SIGINT/SIGTERM cancels what has not finished on the cluster (nothing keeps running there to
@@ -325,7 +330,7 @@ def _run_on_dask(dask, tasks, shipped, out_dir: Path, backend, collect) -> bool:
     collected = set()
     try:
         [bundle] = client.scatter([shipped], broadcast=True, hash=False)
-        futures = {client.submit(run_shipped, bundle, t, backend, pure=False): t for t in tasks}
+        futures = {client.submit(run_shipped, bundle, t, backend, fmu_kind, pure=False): t for t in tasks}
         try:
             for f in dask_completed(list(futures)):
                 collected.add(f)

@@ -143,7 +143,7 @@ def _run_with(args, figures) -> int:
     from .evaluation.report import write_run_report
     from .mcaplog import read_log
 
-    sc = scenario.load(args.scenario)
+    sc = scenario.with_kind(scenario.load(args.scenario), args.fmu_kind)
     progress = Progress(f"run {sc.name}")
     result = master.run(sc, args.output, args.fmus, progress=progress, seed=args.seed,
                         parameters=_parse_sets(args.set), backend=args.backend)
@@ -167,7 +167,7 @@ def _ssp(args) -> int:
     from . import scenario
     from .ssp import write_ssp
 
-    sc = scenario.load(args.scenario)
+    sc = scenario.with_kind(scenario.load(args.scenario), args.fmu_kind)
     export = write_ssp(sc, args.output or f"{sc.name}.ssp", args.fmus, parameters=_parse_sets(args.set))
     print(f"{export.path}: the FMUs, their connections and start values of {sc.name}")
     if export.left_out:
@@ -210,7 +210,7 @@ def _report(args) -> int:
     if args.scenarios:
         names = scenario.builtin_scenarios() if args.scenarios == ["all"] else args.scenarios
         for name in names:
-            sc = scenario.load(name)
+            sc = scenario.with_kind(scenario.load(name), args.fmu_kind)
             res = master.run(sc, out, args.fmus, progress=Progress(f"run {sc.name}"))
             if not res.completed:
                 print(f"{sc.name}: stopped: {res.diagnosis}", file=sys.stderr)
@@ -237,7 +237,7 @@ def _campaign(args) -> int:
         result = run_campaign(args.scenario, Path(args.output), sweep=parse_sweep(args.sweep),
                               monte_carlo=args.monte_carlo, engine=engine, workers=args.workers or 2,
                               fmu_dir=args.fmus, scheduler=args.scheduler, progress=print, backend=args.backend,
-                              fresh=args.fresh)
+                              fresh=args.fresh, fmu_kind=args.fmu_kind)
     except CampaignInterrupted as exc:
         print(f"armcosim: {exc}", file=sys.stderr)
         return 130
@@ -291,7 +291,7 @@ def parser() -> argparse.ArgumentParser:
     b.add_argument("--dest", default="fmus", help="output folder (default fmus/)")
     b.add_argument("--force", action="store_true", help="rebuild even if up to date")
     b.add_argument("--native", action="store_true",
-                   help="also build the native (C) kind into DEST/native/ (so far: the plants)")
+                   help="also build the native (C) kind into DEST/native/")
     b.set_defaults(func=_build)
     f = sub.add_parser("reference", help="write each FMU's standard run: <dest>/<Model>/input.csv, reference.csv")
     f.add_argument("--dest", default="references",
@@ -305,6 +305,8 @@ def parser() -> argparse.ArgumentParser:
     r.add_argument("--set", action="append", metavar="FMU.PARAM=VALUE", help="override an FMU parameter")
     r.add_argument("--fmus", default="fmus", help="FMU folder; missing or stale FMUs are built")
     r.add_argument("--no-report", action="store_true", help="skip the PNG and table")
+    r.add_argument("--fmu-kind", choices=["native", "python"],
+                   help="run every FMU as this kind (default: each FMU's 'kind' in the scenario, else native)")
     r.add_argument("--backend", choices=["fmu", "local"], default="fmu",
                    help="fmu: the built FMUs through fmpy; local: the same slaves in this process (bit-identical)")
     r.set_defaults(func=_run)
@@ -313,6 +315,8 @@ def parser() -> argparse.ArgumentParser:
     x.add_argument("-o", "--output", help="the .ssp file (default SCENARIO.ssp)")
     x.add_argument("--set", action="append", metavar="FMU.PARAM=VALUE", help="override an FMU parameter")
     x.add_argument("--fmus", default="fmus", help="FMU folder; missing or stale FMUs are built")
+    x.add_argument("--fmu-kind", choices=["native", "python"],
+                   help="run every FMU as this kind (default: each FMU's 'kind' in the scenario, else native)")
     x.set_defaults(func=_ssp)
     c = sub.add_parser("check", help="gate on a log: error per phase, stability, saturation, passivity")
     c.add_argument("log")
@@ -329,6 +333,8 @@ def parser() -> argparse.ArgumentParser:
     rp.add_argument("--scenarios", nargs="+", metavar="NAME", help="run these built-in scenarios first ('all')")
     rp.add_argument("-o", "--output", default="report", help="output folder (default report/)")
     rp.add_argument("--fmus", default="fmus")
+    rp.add_argument("--fmu-kind", choices=["native", "python"],
+                   help="run every FMU as this kind (default: each FMU's 'kind' in the scenario, else native)")
     rp.set_defaults(func=_report)
     cp = sub.add_parser("campaign", help="sweeps and Monte Carlo over a scenario")
     cp.add_argument("scenario")
@@ -344,6 +350,8 @@ def parser() -> argparse.ArgumentParser:
     cp.add_argument("-o", "--output", default="campaign")
     cp.add_argument("--fmus", default="fmus")
     cp.add_argument("--backend", choices=["fmu", "local"], default="fmu", help="as for 'run'")
+    cp.add_argument("--fmu-kind", choices=["native", "python"],
+                   help="run every FMU as this kind (default: each FMU's 'kind' in the scenario, else native)")
     cp.set_defaults(func=_campaign)
     s = sub.add_parser("scenarios", help="list the built-in scenarios")
     s.set_defaults(func=_scenarios)

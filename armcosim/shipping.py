@@ -13,7 +13,7 @@ import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path, PurePosixPath
 
-from .build import FMUS, fmu_file, fmu_path
+from .build import fmu_file
 from .errors import ArmcosimError
 from .scenario import Scenario
 
@@ -58,11 +58,10 @@ def bundle(sc: Scenario, fmu_dir: Path) -> Bundle:
     files = {sc.path.name: sc.text.encode()}
     files.update({name: text.encode() for name, text in sc.bases.items()})
     files.update({rel: path.read_bytes() for rel, path in referenced_files(sc).items()})
-    fmus = {fmu_path(Path(), spec).as_posix(): fmu_path(fmu_dir, spec).read_bytes() for spec in FMUS}
-    for entry in sc.fmus.values():  # and the native kinds the scenario runs
-        if entry.kind == "native":
-            rel = fmu_file(Path(), entry.model, "native").as_posix()
-            fmus[rel] = fmu_file(fmu_dir, entry.model, "native").read_bytes()
+    fmus = {}
+    for entry in sc.fmus.values():  # the FMUs the scenario runs, of the kind each one runs as
+        rel = fmu_file(Path(), entry.model, entry.kind).as_posix()
+        fmus[rel] = fmu_file(fmu_dir, entry.model, entry.kind).read_bytes()
     h = hashlib.sha256()
     for key in sorted(files):
         h.update(key.encode() + b"\0" + hashlib.sha256(files[key]).digest())

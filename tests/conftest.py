@@ -4,7 +4,8 @@ from __future__ import annotations
 
 import pytest
 
-from armcosim.build import build_all
+from armcosim.build import FMUS, build_all, fmu_file
+from armcosim.errors import ArmcosimError
 
 
 @pytest.fixture(scope="session")
@@ -12,6 +13,27 @@ def fmu_dir(tmp_path_factory):
     dest = tmp_path_factory.mktemp("fmus")
     build_all(dest, progress=lambda s: None)
     return dest
+
+
+@pytest.fixture(scope="session")
+def natives(fmu_dir):
+    """The native kind of every FMU, built into fmu_dir/native/ (skipped, saying why, without a C
+    compiler: .ci/run installs one)."""
+    from armcosim.native_build import build_natives, compiler
+
+    try:
+        compiler()
+    except ArmcosimError as exc:
+        pytest.skip(f"the native FMUs cannot be built here: {exc}")
+    return {path.stem: path for path in build_natives(fmu_dir, progress=lambda s: None)}
+
+
+@pytest.fixture(params=["python", "native"])
+def kind_fmus(request, fmu_dir):
+    """{model: FMU path} of one kind: the tests that take it run against both kinds."""
+    if request.param == "native":
+        request.getfixturevalue("natives")
+    return {spec.model: fmu_file(fmu_dir, spec.model, request.param) for spec in FMUS}
 
 
 _STATUS = {}

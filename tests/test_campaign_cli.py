@@ -285,6 +285,7 @@ def test_a_bundle_carries_the_files_a_scenario_names_by_their_place_beside_it(tm
     from pathlib import Path
 
     from armcosim import scenario
+    from armcosim.native_build import scenario_fmus
     from armcosim.shipping import bundle, unpacked
 
     monkeypatch.chdir(tmp_path)
@@ -292,12 +293,14 @@ def test_a_bundle_carries_the_files_a_scenario_names_by_their_place_beside_it(tm
     (tmp_path / "my" / "push.csv").write_text("# t, v\n0.0, 0.0\n0.5, 4.0\n")
     write_loop(Path("my"), name="rel", duration=0.5, seed=3, noise=1e-10, design="", rate="",
                human='{ kind = "csv", file = "push.csv" }')
-    b = bundle(scenario.load("my/rel.toml"), Path(fmu_dir))  # a scenario given by a relative path
+    sc = scenario.load("my/rel.toml")  # a scenario given by a relative path
+    scenario_fmus(sc, fmu_dir)  # what a campaign builds before it bundles
+    b = bundle(sc, Path(fmu_dir))
     assert sorted(b.files) == ["push.csv", "rel.toml"]
-    assert sorted(b.fmus) == ["ArmController.fmu", "ArmPlant.fmu", "ArmPlant2Dof.fmu"]
+    assert sorted(b.fmus) == ["native/ArmController.fmu", "native/ArmPlant.fmu"]  # what it runs, no more
     path, fmus = unpacked(b)
     assert (path.parent / "push.csv").read_bytes() == (tmp_path / "my" / "push.csv").read_bytes()
-    assert scenario.load(path).name == "rel" and (fmus / "ArmPlant.fmu").is_file()
+    assert scenario.load(path).name == "rel" and (fmus / "native" / "ArmPlant.fmu").is_file()
     outside = tmp_path / "outside.csv"
     outside.write_text("# t, v\n0.0, 1.0\n0.5, 1.0\n")
     write_loop(Path("my"), name="far", duration=0.5, seed=3, noise=1e-10, design="", rate="",

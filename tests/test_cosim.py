@@ -142,8 +142,8 @@ def test_a_log_with_no_samples_is_a_failed_check_with_junit(tmp_path, capsys):
     assert "FAIL  passivity observer: cannot be evaluated" in out and junit.read_text().count("<failure") >= 6
 
 
-def test_fmu_cosimulation_equals_the_in_process_run(fmu_dir, tmp_path):
-    sc = write(tmp_path, noise=1e-12)
+def test_pythonfmu_cosimulation_equals_the_in_process_run(fmu_dir, tmp_path):
+    sc = scenario.with_kind(write(tmp_path, noise=1e-12), "python")  # the same slaves, in FMUs or not
     a = read_log(master.run(sc, tmp_path / "a", fmu_dir).log_path)
     b = read_log(master.run(sc, tmp_path / "b", fmu_dir, backend="local").log_path)
     for topic, fields in a.topics.items():

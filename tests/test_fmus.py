@@ -118,19 +118,19 @@ def test_fmus_run_in_a_clean_python_with_fmpy_and_numpy_only(fmu_dir, tmp_path):
     assert np.max(np.abs(np.array(data["theta"]) - ref)) < 1e-12
 
 
-def _controller(fmu_dir, name="c"):
-    return FmuInstance(fmu_path(fmu_dir, FMUS[0]), name)
+def _controller(fmus, name="c"):
+    return FmuInstance(fmus["ArmController"], name)
 
 
-def test_do_step_before_initialisation_is_refused_with_a_message(fmu_dir):
-    c = _controller(fmu_dir)
+def test_do_step_before_initialisation_is_refused_with_a_message(kind_fmus):
+    c = _controller(kind_fmus)
     with pytest.raises(FmuCallError, match="initialise the FMU first"):
         Driver(c).step(0.0, 1e-3)
     c.close()
 
 
-def test_nan_input_returns_an_error_status_and_a_logged_message(fmu_dir):
-    c = _controller(fmu_dir)
+def test_nan_input_returns_an_error_status_and_a_logged_message(kind_fmus):
+    c = _controller(kind_fmus)
     c.initialise(0.0, 1.0)
     inp, out = c.port(["theta_meas", "tau_meas"]), c.port(["u"])
     with pytest.raises(FmuCallError, match="non-finite input"):
@@ -138,30 +138,30 @@ def test_nan_input_returns_an_error_status_and_a_logged_message(fmu_dir):
     c.close()
 
 
-def test_out_of_range_parameters_fail_initialisation_with_the_parameter_named(fmu_dir):
-    c = _controller(fmu_dir)
+def test_out_of_range_parameters_fail_initialisation_with_the_parameter_named(kind_fmus):
+    c = _controller(kind_fmus)
     c.set_start({"md": -1.0})
     with pytest.raises(FmuCallError, match="md = -1"):
         c.initialise(0.0, 1.0)
     c.close()
-    p = FmuInstance(fmu_path(fmu_dir, FMUS[1]), "p")
+    p = FmuInstance(kind_fmus["ArmPlant"], "p")
     with pytest.raises(FmuCallError, match="must be finite"):
         p.set_start({"b": float("inf")})
     p.close()
 
 
-def test_parameters_cannot_change_after_initialisation(fmu_dir):
-    c = _controller(fmu_dir)
+def test_parameters_cannot_change_after_initialisation(kind_fmus):
+    c = _controller(kind_fmus)
     c.initialise(0.0, 1.0)
     with pytest.raises(FmuCallError, match="fixed parameter"):
         c.set_value("K3", 2.0)
     c.close()
 
 
-def test_real_values_come_in_the_order_asked_and_outputs_cannot_be_set(fmu_dir):
+def test_real_values_come_in_the_order_asked_and_outputs_cannot_be_set(kind_fmus):
     # the slaves answer their outputs from one list on the hot path; any other request, in any
     # order and mixed with parameters, goes through the getters and must give the same values
-    p = FmuInstance(fmu_path(fmu_dir, FMUS[1]), "p")
+    p = FmuInstance(kind_fmus["ArmPlant"], "p")
     p.set_start({"linear": True, "theta0": 0.25, "omega0": -0.5, "tau_offset": 0.125})
     d = Driver(p)
     assert d.read(p.port(["omega", "b", "theta"])) == [-0.5, 7.232, 0.25]
@@ -174,10 +174,10 @@ def test_real_values_come_in_the_order_asked_and_outputs_cannot_be_set(fmu_dir):
     p.close()
 
 
-def test_a_bad_value_reference_is_an_error_not_a_crash(fmu_dir):
+def test_a_bad_value_reference_is_an_error_not_a_crash(kind_fmus):
     # logged as an error (pythonfmu's exception path would leave the instance with freed objects);
     # the instance then refuses to step, naming the first error, and can still be freed
-    p = FmuInstance(fmu_path(fmu_dir, FMUS[1]), "p")
+    p = FmuInstance(kind_fmus["ArmPlant"], "p")
     p.initialise(0.0, 1.0)
     d = Driver(p)
     with pytest.raises(FmuCallError, match="theta cannot be set"):
@@ -192,8 +192,8 @@ def test_a_bad_value_reference_is_an_error_not_a_crash(fmu_dir):
     p.close()
 
 
-def test_two_controller_instances_in_one_process_stay_independent(fmu_dir):
-    a, b = _controller(fmu_dir, "a"), _controller(fmu_dir, "b")
+def test_two_controller_instances_in_one_process_stay_independent(kind_fmus):
+    a, b = _controller(kind_fmus, "a"), _controller(kind_fmus, "b")
     b.set_start({"K3": 0.0})
     for inst in (a, b):
         inst.initialise(0.0, 1.0)
@@ -211,13 +211,13 @@ def test_two_controller_instances_in_one_process_stay_independent(fmu_dir):
     b.close()
 
 
-def test_a_design_json_sets_the_controller_gains(fmu_dir, tmp_path):
+def test_a_design_json_sets_the_controller_gains(kind_fmus, tmp_path):
     from armcosim.cli import main
 
     design = tmp_path / "case2.json"
     assert main(["design", "--ratios", "0.1", "0.5", "0.5", "--feedforward", "optimal", "-o", str(design)]) == 0
     K3 = json.loads(design.read_text())["gains"]["K3"]
-    c = _controller(fmu_dir)
+    c = _controller(kind_fmus)
     c.set_start({"design_file": str(design)})
     c.initialise(0.0, 1.0)
     inp, out = c.port(["theta_meas", "tau_meas"]), c.port(["u", "u3"])
@@ -289,7 +289,8 @@ def test_instances_leave_sys_path_as_they_found_it_and_share_one_unpacked_copy(f
             inst = FmuInstance(fmu_path(fmu_dir, model), f"i{i}")
             inst.close()
     assert sys.path == before_path
-    folders = {v for k, v in fmu_instance._UNPACKED.items() if k.startswith(str(fmu_dir.resolve()))}
+    folders = {v for k, v in fmu_instance._UNPACKED.items()
+               if k.startswith(str(fmu_dir.resolve())) and "/native/" not in k}
     assert len(folders) == len(FMUS)  # one copy per FMU for the whole process, so one library each
 
 

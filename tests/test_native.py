@@ -1,9 +1,10 @@
-"""The native (C) kind of the FMUs, so far the plants (ArmPlant, ArmPlant2Dof): the same interface
-as the pythonfmu kind, the same trajectories, no Python in the host, FMI calls that refuse misuse
+"""The native (C) kind of the FMUs (ArmController, ArmPlant, ArmPlant2Dof): the same interface as
+the pythonfmu kind, the same trajectories, no Python in the host, FMI calls that refuse misuse
 without crashing."""
 
 from __future__ import annotations
 
+import json
 import re
 import shutil
 import subprocess
@@ -23,22 +24,11 @@ ROOT = Path(__file__).resolve().parent
 
 
 @pytest.fixture(scope="session")
-def natives(fmu_dir):
-    from armcosim.native_build import build_natives, compiler
-
-    try:
-        compiler()
-    except ArmcosimError as exc:
-        pytest.skip(f"the native FMUs cannot be built here: {exc}")
-    return {path.stem: path for path in build_natives(fmu_dir, progress=lambda s: None)}
-
-
-@pytest.fixture(scope="session")
 def native(natives):
     return natives["ArmPlant"]
 
 
-NATIVE = ["ArmPlant", "ArmPlant2Dof"]
+NATIVE = ["ArmController", "ArmPlant", "ArmPlant2Dof"]
 
 
 def _description(path: Path) -> ET.Element:
@@ -117,25 +107,118 @@ def test_a_c_host_without_python_runs_the_native_fmu(native, tmp_path):
         assert np.max(np.abs(got[name] - ref[name])) <= 1e-12 * max(1.0, np.max(np.abs(ref[name]))), name
 
 
-@pytest.mark.parametrize("name", ["fig10", "fig12_proposed", "fig13_workload", "fig14_2dof"])
-def test_a_run_with_the_native_plant_equals_the_pythonfmu_run(natives, fmu_dir, tmp_path, name):
+def loop_plan(sc, log, natives, folder: Path) -> tuple[Path, Path]:
+    """The plan and input table of tests/native/loop.c for a controller-plant scenario: the start
+    values the master set, its connections, and the injected inputs and noise it drew, from its log."""
+    from armcosim.cosim.start_values import start_values
+    from armcosim.scenario import split_ref
+
+    starts, _ = start_values(sc, None)
+    lines = [f"step {sc.step!r} {sc.steps}"]
+    variables = {}
+    for name in ("controller", "plant"):
+        fmu = natives[sc.fmus[name].model]
+        unpacked = folder / name
+        with zipfile.ZipFile(fmu) as z:
+            z.extractall(unpacked)
+        md = _description(fmu)
+        variables[name] = {sv.get("name"): (sv.get("valueReference"), next(iter(sv)).tag)
+                           for sv in md.iter("ScalarVariable")}
+        lines.append(f"fmu {name} {unpacked / 'binaries' / 'linux64' / (md.get('modelName') + '.so')} {md.get('guid')} "
+                     f"{(unpacked / 'resources').as_uri()}")
+        for var, value in starts[name].items():
+            vr, kind = variables[name][var]
+            tag = {"Real": "real", "Integer": "int", "Boolean": "bool", "String": "string"}[kind]
+            text = value if kind == "String" else repr(float(value))
+            lines.append(f"{tag} {name} {vr} {text}")
+    columns = {"time": log.signal("plant.time")}
+    for c in sc.connections:
+        (src, sv), (dst, dv) = split_ref(c.source), split_ref(c.target)
+        noise = -1
+        if c.noise_psd:
+            noise = len(columns)
+            columns[f"noise:{c.target}"] = log.signal(c.target) - log.signal(c.source)
+        lines.append(f"link {src} {variables[src][sv][0]} {dst} {variables[dst][dv][0]} {noise}")
+    for inj in sc.injections:
+        for target in filter(None, (inj.target, inj.rate_target)):
+            fmu, var = split_ref(target)
+            lines.append(f"inject {fmu} {variables[fmu][var][0]} {len(columns)}")
+            columns[target] = log.signal(target)
+    booleans = sorted({key for e in sc.events for key in e.set})
+    for key in booleans:
+        value, k = np.zeros(sc.steps), np.arange(sc.steps)
+        for e in sc.events:
+            if key in e.set:
+                value[k >= int(np.floor(e.time / sc.step + 1e-9))] = float(e.set[key])
+        fmu, var = split_ref(key)
+        lines.append(f"event {fmu} {variables[fmu][var][0]} {len(columns)}")
+        columns[key] = value
+    for ref in ("plant.theta", "controller.u"):
+        fmu, var = split_ref(ref)
+        lines.append(f"output {fmu} {variables[fmu][var][0]} {ref}")
+    plan, table = folder / "plan.txt", folder / "table.csv"
+    plan.write_text("\n".join(lines) + "\n")
+    np.savetxt(table, np.column_stack(list(columns.values())), delimiter=",", fmt="%.17g",
+               header=",".join(columns), comments="")
+    return plan, table
+
+
+def build_loop(folder: Path) -> Path:
+    from armcosim.native_build import compiler, fmi_headers
+
+    host = folder / "loop"
+    subprocess.run([compiler(), "-std=c99", "-O2", f"-I{fmi_headers()}", str(ROOT / "native" / "loop.c"), "-ldl",
+                    "-o", str(host)], check=True)
+    return host
+
+
+def test_a_c_master_without_python_runs_the_fig10_loop_of_both_native_fmus_like_armcosim(natives, fmu_dir,
+                                                                                        tmp_path):
+    """Issue 11's second proof: the closed loop of Fig. 10 (native controller and plant) in a C
+    process with no Python linked, LD_LIBRARY_PATH and PYTHONHOME pointing nowhere, equals the
+    master's run to 1e-12 (measured 0: the same binaries, the same inputs, the same order)."""
     from armcosim import scenario
     from armcosim.cosim import master
     from armcosim.mcaplog import read_log
 
-    mixed = tmp_path / "fmus"
-    mixed.mkdir()
-    for spec in FMUS:
-        shutil.copy(natives.get(spec.model, fmu_path(fmu_dir, spec)), fmu_path(mixed, spec))
+    sc = scenario.load("fig10")
+    log = read_log(master.run(sc, tmp_path / "run", fmu_dir).log_path)
+    host = build_loop(tmp_path)
+    assert "python" not in subprocess.run(["ldd", str(host)], capture_output=True, text=True).stdout.lower()
+    plan, table = loop_plan(sc, log, natives, tmp_path)
+    res = subprocess.run([str(host), str(plan), str(table)], capture_output=True, text=True, timeout=120,
+                         env={"LD_LIBRARY_PATH": "/nonexistent", "PYTHONHOME": "/nonexistent"})
+    assert res.returncode == 0, res.stderr[-2000:]
+    (tmp_path / "loop.csv").write_text(res.stdout)
+    got = np.genfromtxt(tmp_path / "loop.csv", delimiter=",", names=True, deletechars="")
+    assert got.size == sc.steps == 40000
+    for ref in ("plant.theta", "controller.u"):
+        assert np.max(np.abs(got[ref] - log.signal(ref))) <= 1e-12, ref
+
+
+FIGURES = ["fig10", "fig12_nac", "fig12_tda", "fig12_eso", "fig12_proposed", "fig13_workload", "fig14_2dof"]
+
+
+@pytest.mark.parametrize("name", FIGURES)
+def test_a_native_run_equals_the_pythonfmu_run_of_every_figure_scenario(natives, fmu_dir, tmp_path, name):
+    """Issue 11's first proof: controller and plant native against both pythonfmu, every θ and u
+    signal within 1e-9 over the whole run (measured: at most 8e-12 rad in θ, 1e-10 N·m in u)."""
+    from armcosim import scenario
+    from armcosim.cosim import master
+    from armcosim.mcaplog import read_log
+
     sc = scenario.load(name)
-    a = read_log(master.run(sc, tmp_path / "a", mixed, build=False).log_path)
-    b = read_log(master.run(sc, tmp_path / "b", fmu_dir).log_path)
+    a = read_log(master.run(scenario.with_kind(sc, "native"), tmp_path / "a", fmu_dir).log_path)
+    b = read_log(master.run(scenario.with_kind(sc, "python"), tmp_path / "b", fmu_dir).log_path)
+    assert json.loads(a.metadata["run"]["kinds"]) == {n: "native" for n in sc.fmus}
     compared = [f"{topic}.{field}" for topic, fields in b.topics.items() for field in fields
                 if field.startswith(("theta", "u")) and field != "time"]
-    assert "plant.theta" in compared or "plant.theta1" in compared
+    assert {"plant.theta", "plant.theta1"} & set(compared) and any(".u" in ref for ref in compared)
+    steps = sc.steps if name != "fig12_eso" else 6127  # the ESO diverges with the load (README), in both kinds
     for ref in compared:
-        assert a.signal(ref).size == b.signal(ref).size == sc.steps, ref
+        assert a.signal(ref).size == b.signal(ref).size == steps, ref
         assert np.max(np.abs(a.signal(ref) - b.signal(ref))) <= 1e-9, ref
+    assert not np.array_equal(a.signal(compared[0]), b.signal(compared[0])) or name == "fig12_tda"
 
 
 def test_misuse_is_refused_with_a_logged_error_never_a_crash(native):
@@ -206,29 +289,31 @@ def test_a_wrong_guid_is_refused_at_instantiation(native, tmp_path):
     f.freeLibrary()
 
 
-def _with_native_plant(tmp_path, name: str) -> Path:
-    """A copy of a built-in scenario whose plant runs as the native kind."""
+def _with_python_plant(tmp_path, name: str) -> Path:
+    """A copy of a built-in scenario whose plant runs as the pythonfmu kind (the rest: the default)."""
     from armcosim import scenario
 
     text = scenario.resolve(name).read_text()
     assert '[fmus.plant]\nmodel = "ArmPlant"' in text
-    path = tmp_path / f"{name}_native.toml"
+    path = tmp_path / f"{name}_mixed.toml"
     plant = '[fmus.plant]\nmodel = "ArmPlant"'
-    text = text.replace(plant, plant + '\nkind = "native"')
-    path.write_text(text.replace(f'name = "{name}"', f'name = "{name}_native"'))
+    text = text.replace(plant, plant + '\nkind = "python"')
+    path.write_text(text.replace(f'name = "{name}"', f'name = "{name}_mixed"'))
     return path
 
 
-def test_a_scenario_picks_the_native_kind_per_fmu_and_the_run_builds_and_uses_it(natives, fmu_dir, tmp_path):
+def test_a_scenario_picks_the_kind_per_fmu_native_by_default_and_the_run_builds_and_uses_it(natives, fmu_dir,
+                                                                                           tmp_path):
     from armcosim import scenario
     from armcosim.cosim import master
     from armcosim.mcaplog import read_log
 
-    sc = scenario.load(_with_native_plant(tmp_path, "fig10"))
-    assert sc.fmus["plant"].kind == "native" and sc.fmus["controller"].kind == "python"
+    sc = scenario.load(_with_python_plant(tmp_path, "fig10"))
+    assert sc.fmus["plant"].kind == "python" and sc.fmus["controller"].kind == "native"
     folder = tmp_path / "fmus"  # a fresh folder: the run builds both kinds itself
     a = read_log(master.run(sc, tmp_path / "a", folder).log_path)
-    assert (folder / "native" / "ArmPlant.fmu").is_file()
+    assert (folder / "native" / "ArmController.fmu").is_file() and not (folder / "native" / "ArmPlant.fmu").exists()
+    assert json.loads(a.metadata["run"]["kinds"]) == {"plant": "python", "controller": "native"}
     b = read_log(master.run(scenario.load("fig10"), tmp_path / "b", fmu_dir).log_path)
     assert np.max(np.abs(a.signal("plant.theta") - b.signal("plant.theta"))) <= 1e-9
     assert not np.array_equal(a.signal("plant.theta"), b.signal("plant.theta"))  # really the other kind
@@ -249,12 +334,14 @@ def test_ssp_export_and_a_shared_nothing_bundle_carry_the_native_kind(natives, f
     from armcosim.shipping import bundle
     from armcosim.ssp import write_ssp
 
-    sc = scenario.load(_with_native_plant(tmp_path, "fig10"))
+    sc = scenario.load(_with_python_plant(tmp_path, "fig10"))  # a native controller, a pythonfmu plant
     export = write_ssp(sc, tmp_path / "x.ssp", fmu_dir)
-    with zipfile.ZipFile(export.path) as z, zipfile.ZipFile(z.open("resources/ArmPlant.fmu")) as plant:
-        cs = ET.fromstring(plant.read("modelDescription.xml")).find("CoSimulation")
-        assert cs.get("needsExecutionTool") == "false"
-    assert "native/ArmPlant.fmu" in bundle(sc, Path(fmu_dir)).fmus
+    with zipfile.ZipFile(export.path) as z:
+        for model, needs in (("ArmController", "false"), ("ArmPlant", "true")):
+            with zipfile.ZipFile(z.open(f"resources/{model}.fmu")) as fmu:
+                assert ET.fromstring(fmu.read("modelDescription.xml")).find("CoSimulation").get(
+                    "needsExecutionTool") == needs, model
+    assert sorted(bundle(sc, Path(fmu_dir)).fmus) == ["ArmPlant.fmu", "native/ArmController.fmu"]
 
 
 @pytest.mark.parametrize("model", NATIVE)
@@ -316,3 +403,106 @@ def test_libcosim_runs_the_native_plant_like_the_pythonfmu_one(natives, fmu_dir,
     a, b = _wired_by_hand(mixed), _wired_by_hand(Path(fmu_dir))
     for ref in a:  # libcosim's own master, its own FMI loader, no LD_PRELOAD
         assert a[ref].size == 500 and np.max(np.abs(a[ref] - b[ref])) <= 1e-9, ref
+
+
+def _slave(path: Path, folder: Path, name: str):
+    """An fmpy FMU2Slave of a native FMU, instantiated (fmpy's own loader, not armcosim's)."""
+    from fmpy import extract
+    from fmpy.fmi2 import FMU2Slave
+
+    md = _description(path)
+    slave = FMU2Slave(guid=md.get("guid"), unzipDirectory=extract(str(path), str(folder)),
+                      modelIdentifier=md.find("CoSimulation").get("modelIdentifier"), instanceName=name)
+    slave.instantiate()
+    vr = {sv.get("name"): int(sv.get("valueReference")) for sv in md.iter("ScalarVariable")}
+    return slave, vr
+
+
+@pytest.mark.parametrize("model", NATIVE)
+def test_an_fmu_state_restored_reruns_bit_for_bit_also_through_serialisation(natives, model, tmp_path, capsys):
+    slave, vr = _slave(natives[model], tmp_path / "u", "s")
+    inputs, outputs = {
+        "ArmController": (["theta_meas", "tau_meas"], ["u", "u2", "theta_d", "f"]),
+        "ArmPlant": (["u", "tau"], ["theta", "omega"]),
+        "ArmPlant2Dof": (["u1", "u2"], ["theta1", "theta2"]),
+    }[model]
+    slave.setupExperiment(startTime=0.0)
+    slave.enterInitializationMode()
+    slave.exitInitializationMode()
+    h = 1e-3
+
+    def run(first: int, last: int) -> list:
+        out = []
+        for k in range(first, last):
+            slave.setReal([vr[n] for n in inputs], [0.3 * np.sin(0.01 * k * (i + 1)) + 0.1 for i in range(len(inputs))])
+            slave.doStep(k * h, h)
+            out.append(slave.getReal([vr[n] for n in outputs]))
+        return out
+
+    run(0, 200)
+    state = slave.getFMUstate()
+    blob = slave.serializeFMUstate(state)
+    first = run(200, 600)
+    slave.setFMUstate(state)
+    assert run(200, 600) == first  # bit for bit
+    other, _ = _slave(natives[model], tmp_path / "v", "t")  # another instance takes the serialised state
+    restored = other.deSerializeFMUstate(blob)
+    other.setFMUstate(restored)
+    slave, kept = other, slave
+    assert run(200, 600) == first
+    capsys.readouterr()
+    with pytest.raises(Exception, match="fmi2DeSerializeFMUstate failed with status 3"):
+        other.deSerializeFMUstate(blob[:-1])
+    assert "bytes are not a state of this FMU" in capsys.readouterr().out  # fmpy prints what the FMU logs
+    for s in (kept, other):
+        s.terminate()
+        s.freeInstance()
+
+
+@pytest.mark.parametrize("model", NATIVE)
+def test_a_thousand_instantiate_free_cycles_leave_the_memory_flat(natives, model, tmp_path):
+    """RSS of a C process (no Python noise) that instantiates, initialises, steps, takes a state and
+    frees the FMU 1000 times after 100 warm-up cycles; one instance lost per cycle would be
+    sizeof(Model) (4-30 kB) each, so megabytes in all (measured: 0 kB)."""
+    from armcosim.native_build import compiler, fmi_headers
+
+    host = tmp_path / "cycles"
+    subprocess.run([compiler(), "-std=c99", "-O2", f"-I{fmi_headers()}", str(ROOT / "native" / "cycles.c"), "-ldl",
+                    "-o", str(host)], check=True)
+    with zipfile.ZipFile(natives[model]) as z:
+        z.extractall(tmp_path / "fmu")
+    res = subprocess.run([str(host), str(tmp_path / "fmu" / "binaries" / "linux64" / f"{model}.so"),
+                          _description(natives[model]).get("guid"), (tmp_path / "fmu" / "resources").as_uri(), "1000"],
+                         capture_output=True, text=True, timeout=120)
+    assert res.returncode == 0, res.stderr
+    assert int(res.stdout) <= 8, f"RSS grew by {res.stdout.strip()} kB over 1000 cycles"
+
+
+@pytest.mark.parametrize(("start", "when", "message"), [
+    ({"law": "lqr"}, "set", r"law = 'lqr': allowed values are complementary, pd, nac, tda, eso"),
+    ({"nf": 13}, "set", r"nf = 13: allowed range is 0..12"),
+    ({"sample_period": 1e-9}, "init", r"sample_period = 1e-09: must be within 1e-05..1 s"),
+    ({"Af[1,1]": 400.0}, "init", r"Af must be finite and Hurwitz"),
+    ({"law": "eso", "observer_pole": 5.0}, "init", r"observer_pole = 5.0: must be finite and < 0"),
+    ({"law": "nac", "Gv": -1.0}, "init", r"Gv = -1.0: must be finite and > 0"),
+    ({"design_file": "/nonexistent/d.json"}, "init", r"design_file '/nonexistent/d.json' cannot be read: No such file"),
+    ({"design_file": "BAD_JSON"}, "init", r"is not valid JSON \(near byte"),
+    ({"design_file": "NO_GAINS"}, "init", r"design file: gains Af, Cf missing"),
+])
+def test_the_native_controller_refuses_bad_parameters_naming_them(natives, tmp_path, start, when, message):
+    from armcosim.cosim.fmu_instance import FmuInstance
+    from armcosim.cosim.instance import FmuCallError
+
+    (tmp_path / "bad.json").write_text('{"gains": {"K1": [1, 2],, }')
+    (tmp_path / "partial.json").write_text('{"gains": {"K1": [1, 2], "L": [1, 2], "K2": [0, 0], "K3": 1, "Bf": []}}')
+    files = {"BAD_JSON": str(tmp_path / "bad.json"), "NO_GAINS": str(tmp_path / "partial.json")}
+    start = {k: files.get(v, v) if isinstance(v, str) else v for k, v in start.items()}
+    c = FmuInstance(natives["ArmController"], "c")
+    if when == "set":
+        with pytest.raises(FmuCallError, match=message):
+            c.set_start(start)
+    else:
+        c.set_start(start)
+        with pytest.raises(FmuCallError, match=message):
+            c.initialise(0.0, 1.0)
+    c.close()

@@ -106,12 +106,15 @@ class _StopSignals:
             signal.signal(number, handler)
 
 
-def _describe(writer: Observer, scenario: Scenario, seed: int, parameters: dict | None, designs: dict) -> None:
+def _describe(writer: Observer, scenario: Scenario, seed: int, parameters: dict | None, designs: dict,
+              backend: str) -> None:
     """What every observer learns before the first step: the run's metadata and attachments."""
     writer.add_metadata("run", {"scenario": scenario.name, "seed": seed, "step": scenario.step,
                                 "duration": scenario.duration, "algorithm": scenario.algorithm,
                                 "armcosim": __version__, "python": platform.python_version(),
-                                "numpy": np.__version__, "parameters": json.dumps(parameters or {})})
+                                "numpy": np.__version__, "parameters": json.dumps(parameters or {}),
+                                "kinds": json.dumps({name: e.kind if backend == "fmu" else "local"
+                                                    for name, e in scenario.fmus.items()})})
     writer.add_attachment("scenario.toml", scenario.text.encode(), "application/toml")
     for name, text in scenario.bases.items():  # what the scenario builds on, so the log stands alone
         writer.add_attachment(f"{BASE_ATTACHMENT}{name}", text.encode(), "application/toml")
@@ -385,7 +388,7 @@ def _run(scenario, out_dir, fmu_dir, progress, seed, parameters, log_name, flush
     log_path = out_dir / (log_name or f"{scenario.name}.mcap")
     starts, designs = start_values(scenario, parameters)
     writer = Observers([McapLogWriter(log_path), *extra_observers])  # the log first: a full disk stops the run
-    _describe(writer, scenario, seed, parameters, designs)
+    _describe(writer, scenario, seed, parameters, designs, backend)
     participants: dict[str, Participant] = {}
     stepper = None
     completed, diagnosis, loop_seconds, interrupted = False, None, math.nan, False

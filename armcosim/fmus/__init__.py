@@ -2,4 +2,8 @@
 and equations, and the reference output of a short standard run (``reference.csv``)."""
 
 KINDS = ("python", "native")  # pythonfmu (the reference) and C
+# what a scenario runs unless it says otherwise: the native kind is self-contained (it runs in any FMI
+# tool, with no Python in the host) and several times faster; the pythonfmu kind is the reference
+# that the native one is tested against (equal to 1e-9 on every figure scenario)
+DEFAULT_KIND = "native"
 NATIVE_MODELS = ("ArmController", "ArmPlant", "ArmPlant2Dof")  # the models with a native kind

@@ -21,8 +21,9 @@ from .loader import (
     parse,
     resolve,
     split_ref,
+    with_kind,
 )
 
 __all__ = ["ALGORITHMS", "MAX_STEPS", "MODELS", "STEP_RANGE", "Connection", "Event", "FmuEntry", "Injection",
            "Scenario", "builtin_scenarios", "load", "parse", "resolve",
-           "split_ref"]
+           "split_ref", "with_kind"]

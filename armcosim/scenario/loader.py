@@ -9,12 +9,12 @@ from __future__ import annotations
 import math
 import re
 import sys
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from importlib import resources
 from pathlib import Path
 
 from ..errors import ArmcosimError
-from ..fmus import KINDS
+from ..fmus import DEFAULT_KIND, KINDS
 from ..runtime import paper
 from . import schema
 from .schema import Problems
@@ -35,7 +35,7 @@ class FmuEntry:
     model: str
     parameters: dict
     design: dict | None  # for controllers: how to obtain the gains
-    kind: str = "python"  # which build of the FMU runs it: pythonfmu, or native C
+    kind: str = DEFAULT_KIND  # which build of the FMU runs it: native C, or pythonfmu
 
 
 @dataclass
@@ -226,6 +226,15 @@ def load(name_or_path: str | Path, check_parameters: bool = True) -> Scenario:
     return parse(raw, text, path, check_parameters)
 
 
+def with_kind(sc: Scenario, kind: str | None) -> Scenario:
+    """``sc`` with every FMU run as ``kind`` ('python' or 'native'); None keeps the file's choice."""
+    if kind is None:
+        return sc
+    if kind not in KINDS:
+        raise ArmcosimError(f"FMU kind = {kind!r}: allowed: {', '.join(KINDS)}")
+    return replace(sc, fmus={name: replace(e, kind=kind) for name, e in sc.fmus.items()})
+
+
 def merged(base: dict, own: dict) -> dict:
     """``own`` over ``base``: tables merge key by key, at every depth; anything else (a number, a
     string, an array such as [[connections]] or [[phases]]) replaces the base's whole."""
@@ -340,7 +349,7 @@ def _fmus(p: Problems, raw: dict, base_dir: Path) -> dict[str, FmuEntry]:
             continue
         schema.keys(p, entry, ("model", "kind", "parameters", "design"), w)
         model = schema.string(p, entry, "model", w, choices=MODELS)
-        kind = schema.string(p, entry, "kind", w, "python", choices=KINDS)
+        kind = schema.string(p, entry, "kind", w, DEFAULT_KIND, choices=KINDS)
         params = schema.table(p, entry, "parameters", w)
         design = None
         if "design" in entry:
