@@ -1,50 +1,105 @@
-"""The native plant against the pythonfmu plant, measured side by side in one run: the Fig. 10
-loop (40 s at 1 kHz, MCAP logging, the pythonfmu controller in both) and, for the plant alone,
-fmpy's simulate_fmu of the standard run. Prints medians and the ratios."""
+"""The native FMUs against the pythonfmu FMUs, measured side by side in one run (the runs of each
+repeat interleaved, so the machine's drift hits both alike):
+
+* the Fig. 10 scenario (40 s at 1 kHz, injected noise and disturbances, MCAP logging) under
+  armcosim's master, with both FMUs of one kind;
+* the same two FMUs coupled under libcosim (its own master and FMI loader; 40 s at 1 kHz, a
+  constant push, no logging), where libcosimpy is installed;
+* the Fig. 10 loop of the native FMUs in the plain C master of tests/native/loop.c (no Python
+  in the process), replaying the inputs armcosim drew.
+
+Prints medians in seconds and as multiples of real time, and the ratios native / pythonfmu."""
 
 from __future__ import annotations
 
-import shutil
 import statistics
+import subprocess
 import sys
 import tempfile
 import time
 from pathlib import Path
 
-from armcosim import scenario
-from armcosim.build import FMUS, build_all, fmu_path
-from armcosim.cosim import master
-from armcosim.fmus.reference import simulate
-from armcosim.native_build import build_natives
+HERE = Path(__file__).resolve().parent
+sys.path.insert(0, str(HERE.parent / "tests"))
+
+from armcosim import scenario  # noqa: E402
+from armcosim.build import FMUS, build_all, fmu_file  # noqa: E402
+from armcosim.cosim import master  # noqa: E402
+from armcosim.mcaplog import read_log  # noqa: E402
+from armcosim.native_build import build_natives  # noqa: E402
+
+
+def libcosim_seconds(fmus: dict[str, Path], seconds: float) -> float | None:
+    """Wall time of libcosim stepping the controller-plant loop for ``seconds`` at 1 kHz."""
+    try:
+        from libcosimpy.CosimExecution import CosimExecution
+        from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
+        from libcosimpy.CosimSlave import CosimLocalSlave
+    except ImportError:
+        return None
+    log_output_level(CosimLogLevel.WARNING)
+    ex = CosimExecution.from_step_size(1_000_000)
+    idx = {name: ex.add_local_slave(CosimLocalSlave(fmu_path=str(fmus[model]), instance_name=name))
+           for name, model in (("controller", "ArmController"), ("plant", "ArmPlant"))}
+    vr = {name: {v.name.decode(): v.reference for v in ex.slave_variables(i)} for name, i in idx.items()}
+    ex.boolean_initial_value(idx["plant"], vr["plant"]["linear"], True)
+    ex.real_initial_value(idx["plant"], vr["plant"]["tau"], 5.0)
+    for src, dst in (("plant.theta_meas", "controller.theta_meas"), ("plant.tau_meas", "controller.tau_meas"),
+                     ("controller.u", "plant.u")):
+        (s, sv), (d, dv) = src.split("."), dst.split(".")
+        ex.connect_real_variables(idx[s], vr[s][sv], idx[d], vr[d][dv])
+    t = time.perf_counter()
+    assert ex.simulate_until(int(round(seconds * 1e9)))
+    return time.perf_counter() - t
 
 
 def main(repeats: int = 5) -> None:
+    from test_native import build_loop, loop_plan
+
     sc = scenario.load("fig10")
+    kinds = {kind: scenario.with_kind(sc, kind) for kind in ("python", "native")}
     with tempfile.TemporaryDirectory() as tmp:
-        python, mixed = Path(tmp) / "python", Path(tmp) / "mixed"
-        build_all(python, progress=lambda s: None)
-        natives = {p.stem: p for p in build_natives(python, progress=lambda s: None)}
-        mixed.mkdir()
-        for spec in FMUS:
-            shutil.copy(natives.get(spec.model, fmu_path(python, spec)), fmu_path(mixed, spec))
-        loops = {"python": [], "native": []}
-        alone = {"python": [], "native": []}
-        for _ in range(repeats):  # interleaved: the machine's drift hits both alike
-            loops["python"].append(master.run(sc, tmp, python).loop_seconds)
-            loops["native"].append(master.run(sc, tmp, mixed, build=False).loop_seconds)
-            for kind, fmu in (("python", fmu_path(python, FMUS[1])), ("native", natives["ArmPlant"])):
-                t = time.perf_counter()
-                for _ in range(20):
-                    simulate("ArmPlant", fmu)
-                alone[kind].append((time.perf_counter() - t) / 20)
-    med = {k: statistics.median(v) for k, v in loops.items()}
-    one = {k: statistics.median(v) for k, v in alone.items()}
-    print(f"Fig. 10 loop, 40 s at 1 kHz with MCAP, median of {repeats} (python {sys.version.split()[0]}):")
-    for kind, label in (("python", "pythonfmu plant"), ("native", "native plant   ")):
-        print(f"  pythonfmu controller + {label}  {med[kind]:.3f} s  {sc.duration / med[kind]:6.1f}x real time")
-    print(f"  ratio native/python {med['native'] / med['python']:.3f}")
-    print(f"the plant alone, simulate_fmu of its 2 s standard run: pythonfmu {one['python'] * 1e3:.2f} ms, "
-          f"native {one['native'] * 1e3:.2f} ms, ratio {one['native'] / one['python']:.3f}")
+        folder = Path(tmp) / "fmus"
+        build_all(folder, progress=lambda s: None)
+        natives = {p.stem: p for p in build_natives(folder, progress=lambda s: None)}
+        fmus = {kind: {s.model: fmu_file(folder, s.model, kind) for s in FMUS} for kind in kinds}
+        log = read_log(master.run(kinds["native"], Path(tmp) / "run", folder, build=False).log_path)
+        host = build_loop(Path(tmp))
+        (Path(tmp) / "plan").mkdir()
+        plan, table = loop_plan(sc, log, natives, Path(tmp) / "plan")
+        wall = {k: [] for k in kinds}
+        loop = {k: [] for k in kinds}
+        cosim = {k: [] for k in kinds}
+        c_loop, c_process = [], []
+        for _ in range(repeats):
+            for kind, sck in kinds.items():
+                res = master.run(sck, Path(tmp) / kind, folder, build=False)
+                wall[kind].append(res.wall_seconds)
+                loop[kind].append(res.loop_seconds)
+                cosim[kind].append(libcosim_seconds(fmus[kind], sc.duration))
+            t = time.perf_counter()
+            out = subprocess.run([str(host), str(plan), str(table)], capture_output=True, text=True, check=True,
+                                 env={"LD_LIBRARY_PATH": "/nonexistent", "PYTHONHOME": "/nonexistent"})
+            c_process.append(time.perf_counter() - t)
+            c_loop.append(float(out.stderr.split("loop_seconds")[1].split()[0]))
+    d = sc.duration
+
+    def row(label: str, values: dict) -> None:
+        med = {k: statistics.median(v) for k, v in values.items()}
+        print(f"  {label:34s} pythonfmu {med['python']:7.3f} s ({d / med['python']:7.1f}x)   "
+              f"native {med['native']:7.3f} s ({d / med['native']:7.1f}x)   ratio {med['native'] / med['python']:.3f}")
+
+    print(f"Fig. 10, {d:g} s at 1 kHz, median of {repeats} (python {sys.version.split()[0]}); x = real time:")
+    row("armcosim master, whole run", wall)
+    row("armcosim master, stepping loop", loop)
+    if all(v is not None for vs in cosim.values() for v in vs):
+        row("libcosim (constant push, no log)", cosim)
+    else:
+        print("  libcosim: not measured (libcosimpy is not installed: pip install -e '.[interop]')")
+    cl, cp = statistics.median(c_loop), statistics.median(c_process)
+    ratio = cl / statistics.median(loop["python"])
+    print(f"  C master (tests/native/loop.c), native only: loop {cl:.4f} s ({d / cl:.0f}x), whole process "
+          f"{cp:.4f} s ({d / cp:.0f}x); ratio to the pythonfmu armcosim loop {ratio:.4f}")
 
 
 if __name__ == "__main__":

@@ -7,6 +7,7 @@ import subprocess
 import sys
 import textwrap
 import zipfile
+from pathlib import Path
 from xml.etree import ElementTree
 
 import numpy as np
@@ -311,3 +312,35 @@ def test_a_process_removes_what_it_unpacked(fmu_dir, tmp_path, entry):
                          env={**os.environ, "TMPDIR": str(own_tmp)})
     assert res.returncode == 0, res.stderr[-500:]
     assert list(own_tmp.iterdir()) == []
+
+
+def _fmutool_check(path) -> str:
+    """fmu-manipulation-toolbox's conformity and semantic checks of one FMU, as its CLI prints them."""
+    import shutil
+
+    tool = shutil.which("fmutool", path=str(Path(sys.executable).parent)) or shutil.which("fmutool")
+    if tool is None:
+        pytest.skip("fmutool is not installed (pip install fmu-manipulation-toolbox; it is in the test extra)")
+    res = subprocess.run([tool, "-input", str(path), "-check"], capture_output=True, text=True, timeout=120)
+    return res.stdout + res.stderr
+
+
+def test_fmutool_finds_no_problem_in_any_fmu_of_either_kind(kind_fmus):
+    for model, path in kind_fmus.items():
+        out = _fmutool_check(path)
+        assert "compliant with FMI-2.0" in out and "No semantic error" in out, (model, out[-600:])
+        assert "ERROR" not in out, (model, out[-600:])
+        assert validate(path) == [], model  # and fmpy's own validation
+
+
+def test_fmutool_does_find_a_broken_model_description(kind_fmus, tmp_path):
+    """The check above can fail: one causality misspelt is reported as an error."""
+    broken = tmp_path / "broken.fmu"
+    with zipfile.ZipFile(kind_fmus["ArmPlant"]) as src, zipfile.ZipFile(broken, "w") as dst:
+        for item in src.infolist():
+            data = src.read(item)
+            if item.filename == "modelDescription.xml":
+                data = data.replace(b'causality="input"', b'causality="inputt"', 1)
+            dst.writestr(item, data)
+    out = _fmutool_check(broken)
+    assert "unknown causality 'inputt'" in out and "ERROR" in out
