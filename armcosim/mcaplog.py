@@ -71,6 +71,7 @@ class McapLogWriter:
         self._attachment_indexes: list[AttachmentIndex] = []
         self._metadata_indexes: list[MetadataIndex] = []
         self._counts: dict[int, int] = {}
+        self._templates: dict[tuple[int, int], tuple[np.ndarray, int]] = {}
         self._start: int | None = None
         self._end = 0
         self.closed = False
@@ -128,6 +129,25 @@ class McapLogWriter:
                 self._chunk_indexes.pop()
             raise
 
+    def _records(self, chan: _Chan, n: int) -> tuple[np.ndarray, int]:
+        """The Message records of ``n`` messages on ``chan`` as one structured array, its constant
+        fields (opcode, length, channel, CDR header) filled once and the array kept for the next
+        block of the same size: a block then only writes its times and values."""
+        key = (chan.id, n)
+        if key not in self._templates:
+            payload = 4 + 8 * len(chan.fields)
+            rec_len = 2 + 4 + 8 + 8 + payload
+            dt = np.dtype([("op", "u1"), ("len", "<u8"), ("chan", "<u2"), ("seq", "<u4"), ("log", "<u8"),
+                           ("pub", "<u8"), ("hdr", "V4"), ("val", "<f8", (len(chan.fields),))])
+            rec = np.zeros(n, dtype=dt)
+            rec["op"] = int(Opcode.MESSAGE)
+            rec["len"] = rec_len
+            rec["chan"] = chan.id
+            rec["hdr"] = np.frombuffer(CDR_HEADER * n, dtype="V4")
+            self._templates = {k: v for k, v in self._templates.items() if k[1] == n}  # one block size kept
+            self._templates[key] = (rec, rec_len)
+        return self._templates[key]
+
     def _write_block(self, times_ns: np.ndarray, blocks: dict[str, np.ndarray]) -> None:
         n = int(times_ns.size)
         if n == 0:
@@ -138,17 +158,9 @@ class McapLogWriter:
         for topic, values in blocks.items():
             chan = self._channels[topic]
             values = np.ascontiguousarray(values, dtype="<f8").reshape(n, len(chan.fields))
-            payload = 4 + 8 * len(chan.fields)
-            rec_len = 2 + 4 + 8 + 8 + payload
-            dt = np.dtype([("op", "u1"), ("len", "<u8"), ("chan", "<u2"), ("seq", "<u4"), ("log", "<u8"),
-                           ("pub", "<u8"), ("hdr", "V4"), ("val", "<f8", (len(chan.fields),))])
-            rec = np.zeros(n, dtype=dt)
-            rec["op"] = int(Opcode.MESSAGE)
-            rec["len"] = rec_len
-            rec["chan"] = chan.id
+            rec, rec_len = self._records(chan, n)
             rec["log"] = times
             rec["pub"] = times
-            rec["hdr"] = np.frombuffer(CDR_HEADER * n, dtype="V4")
             rec["val"] = values
             parts.append(rec.tobytes())
             idx = np.empty((n, 2), dtype="<u8")

@@ -31,7 +31,8 @@ from .files import replacing
 from .fmus import NATIVE_MODELS
 
 COMMON = PKG / "fmus" / "native"
-CFLAGS = ["-std=c99", "-O2", "-fPIC", "-shared", "-ffp-contract=off", "-Wall", "-Wno-unused-parameter"]
+CFLAGS = ["-std=c99", "-O2", "-fPIC", "-shared", "-ffp-contract=off", "-Wall", "-Wno-unused-parameter",
+          "-DARMCOSIM_GLIBC_2_28"]
 WIN64_CC = "x86_64-w64-mingw32-gcc"  # Debian: apt-get install gcc-mingw-w64-x86-64
 WIN64_FLAGS = ["-std=c99", "-O2", "-shared", "-ffp-contract=off", "-static-libgcc"]
 
@@ -52,7 +53,7 @@ def compiler() -> str:
         if candidate and shutil.which(candidate):
             return shutil.which(candidate)
     raise ArmcosimError("no C compiler found (set CC, or install one: apt-get install gcc); "
-                        "the native FMUs need one, the pythonfmu FMUs do not")
+                        "the native FMUs need one; the pythonfmu kind does not: --fmu-kind python")
 
 
 def sources(spec: FmuSpec) -> list[Path]:

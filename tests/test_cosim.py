@@ -345,15 +345,19 @@ def test_the_official_mcap_reader_reads_the_log_with_its_index(fig10):
         assert len(schemas) == len(log.topics)
 
 
-@pytest.mark.parametrize("sig,extra", [("SIGINT", 0.0), ("SIGTERM", 0.05), ("SIGINT", 0.13), ("SIGTERM", 0.21)])
-def test_a_signal_during_a_run_stops_it_between_steps_and_keeps_a_valid_log(fmu_dir, tmp_path, sig, extra):
+# the pythonfmu kind steps the 30 s after the 25 % mark in ≈ 0.7 s, the native kind in ≈ 0.2 s: the
+# delays stay well inside the loop of each
+@pytest.mark.parametrize("sig,extra,kind", [("SIGINT", 0.0, "native"), ("SIGTERM", 0.05, "native"),
+                                            ("SIGINT", 0.13, "python"), ("SIGTERM", 0.21, "python")])
+def test_a_signal_during_a_run_stops_it_between_steps_and_keeps_a_valid_log(fmu_dir, tmp_path, sig, extra, kind):
     import signal
     import subprocess
     import sys
     import time
 
     proc = subprocess.Popen([sys.executable, "-m", "armcosim", "run", "fig10", "-o", str(tmp_path), "--fmus",
-                             str(fmu_dir)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+                             str(fmu_dir), "--fmu-kind", kind], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            text=True)
     lines = []
     for line in proc.stderr:  # wait until the loop runs: its progress says so
         lines.append(line)

@@ -251,7 +251,8 @@ def test_misuse_is_refused_with_a_logged_error_never_a_crash(native):
     p.close()
 
 
-def test_no_compiler_is_one_line_and_the_pythonfmu_fmus_still_build(tmp_path, monkeypatch, fmu_dir):
+def test_no_compiler_is_one_line_and_the_pythonfmu_fmus_still_build_and_run(tmp_path, monkeypatch, fmu_dir,
+                                                                             capsys):
     from armcosim.cli import main
 
     monkeypatch.setenv("CC", "")
@@ -261,6 +262,12 @@ def test_no_compiler_is_one_line_and_the_pythonfmu_fmus_still_build(tmp_path, mo
     assert main(["build", "--dest", str(tmp_path), "--native"]) == 2
     assert all(fmu_path(tmp_path, s).is_file() for s in FMUS)
     assert not (tmp_path / "native" / "ArmPlant.fmu").exists()
+    capsys.readouterr()
+    run = ["run", "fig10", "--fmus", str(tmp_path), "-o", str(tmp_path / "out"), "--no-report"]
+    assert main(run) == 2  # the default kind is native: one line that names the way out
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "no C compiler found" in err[0] and "--fmu-kind python" in err[0]
+    assert main([*run, "--fmu-kind", "python"]) == 0
 
 
 def test_a_wrong_guid_is_refused_at_instantiation(native, tmp_path):
@@ -506,3 +513,31 @@ def test_the_native_controller_refuses_bad_parameters_naming_them(natives, tmp_p
         with pytest.raises(FmuCallError, match=message):
             c.initialise(0.0, 1.0)
     c.close()
+
+
+@pytest.mark.parametrize("model", NATIVE)
+def test_the_archived_sources_build_with_fmpys_helper_into_the_same_fmu(natives, model, tmp_path):
+    """What a tool on another platform does with sources/: fmpy's build_platform_binary (CMake,
+    its own CMakeLists, no armcosim flags) compiles them, and the rebuilt FMU's standard run equals
+    the committed reference as the shipped binary does."""
+    import shutil as sh
+
+    if sh.which("cmake") is None:
+        pytest.skip("cmake is not installed (pip install cmake; it is in the test extra)")
+    from fmpy.build import build_platform_binary
+
+    folder = tmp_path / "fmu"
+    with zipfile.ZipFile(natives[model]) as z:
+        z.extractall(folder)
+    sh.rmtree(folder / "binaries")
+    (tmp_path / "build").mkdir()
+    build_platform_binary(folder, build_dir=tmp_path / "build")
+    assert (folder / "binaries" / "linux64" / f"{model}.so").is_file()
+    rebuilt = tmp_path / f"{model}.fmu"
+    with zipfile.ZipFile(rebuilt, "w") as z:
+        for path in sorted(folder.rglob("*")):
+            if path.is_file():
+                z.write(path, path.relative_to(folder).as_posix())
+    got, ref = simulate(model, rebuilt), read_csv(HERE / model / "reference.csv")
+    for name in ref.dtype.names:
+        assert np.max(np.abs(got[name] - ref[name])) <= 1e-12 * max(1.0, np.max(np.abs(ref[name]))), name

@@ -204,8 +204,8 @@ class _Stepper:
         m = min(self.rows, self.scenario.steps - k)
         frame = self.wiring.frame
         for j in self.wiring.injections:
-            if not j.dynamic:
-                frame[:m, j.col] = j.values[k:k + m]
+            # a state-dependent signal is 0 until the loop evaluates it (only at the steps it is on)
+            frame[:m, j.col] = 0.0 if j.dynamic else j.values[k:k + m]
             if j.rate_col >= 0:
                 frame[:m, j.rate_col] = j.rates[k:k + m]
 
@@ -235,14 +235,22 @@ class _Stepper:
         read_first = [w.participants[n] for n in sorted({n for j in early_signals for n in j.reads})]
         state_reads = [StateRead(p, calls[p.name].get_real, calls[p.name].comp, p.out_port.handle,
                                  len(p.out_port.names), column_offset(p.out_col)) for p in read_first]
-        any_on = [any(j.on[k] for j in early_signals) for k in range(N)] if state_reads else [False] * N
-        return pre, sweep, early, late, state_reads, any_on
+        def switched(signals) -> list[bool]:
+            """Per step: is any of these signals on (else the loop skips them: their columns hold 0)?"""
+            return np.logical_or.reduce([np.asarray(j.on, dtype=bool) for j in signals]).tolist() if signals \
+                else [False] * N
+
+        early_on = switched(early_signals)
+        late_on = switched([j for j in w.injections if j.dynamic and j.late])
+        return pre, sweep, early, late, state_reads, early_on, late_on
 
     def run(self) -> None:
         sc, w = self.scenario, self.wiring
         h, N, B = sc.step, sc.steps, self.rows
         frame = w.frame
-        rows = list(frame)  # one view per row, made once
+        # one view per row, made once: memoryviews, whose items are Python floats (a numpy row's
+        # are numpy scalars, slower to read, compute with and write back in the connections)
+        rows = [memoryview(row) for row in frame]
         addresses = row_addresses(frame)
         calls = {p.name: p.inst.calls() for p in w.order}
         for p in w.order:  # the initial outputs go to the last row, the "previous step" of step 0
@@ -250,7 +258,7 @@ class _Stepper:
             if (status := c.get_real(c.comp, p.out_port.handle, len(p.out_port.names),
                                      addresses[B - 1] + column_offset(p.out_col))) > FMI_WARNING:
                 self._failed(p, "fmi2GetReal", status, 0.0)
-        pre, sweep, early, late, state_reads, any_on = self._plan(calls)
+        pre, sweep, early, late, state_reads, early_on, late_on = self._plan(calls)
         events = [e for e in sc.events if e.set]
         event_steps = [int(math.floor(ev.time / h + 1e-9)) for ev in events] + [N]
         ev_i = 0
@@ -275,11 +283,10 @@ class _Stepper:
                 ev_i += 1
             # each plan is unpacked into local names, exactly its NamedTuple's fields in their order
             # (tests/test_cosim.py checks that): locals are what keeps this loop at its speed
-            if any_on[k]:
+            if early_on[k]:
                 for p, get_real, comp, outputs, n_outputs, outputs_offset in state_reads:
                     if (status := get_real(comp, outputs, n_outputs, a + outputs_offset)) > failing:
                         self._failed(p, "fmi2GetReal", status, t)
-            if early:
                 evaluate(early, k, t, r, prev)
             for (p, set_real, get_real, comp, injected, n_injected, injected_offset, outputs, n_outputs,
                  outputs_offset) in pre:
@@ -288,7 +295,7 @@ class _Stepper:
                     self._failed(p, "fmi2SetReal", status, t)
                 if (status := get_real(comp, outputs, n_outputs, a + outputs_offset)) > failing:
                     self._failed(p, "fmi2GetReal", status, t)
-            if late:
+            if late_on[k]:
                 evaluate(late, k, t, r, prev)
             if jacobi:  # every connected input gathered before anything steps
                 for step in sweep:

@@ -8,8 +8,10 @@
 #include "fmi2Functions.h"
 
 /* glibc 2.29 gave exp, pow and log2 new symbol versions; binding to the old ones (the same code in
- * newer glibc) keeps the binary loadable on glibc 2.28 (Ubuntu 18.10+, RHEL 8) */
-#if defined(__linux__) && defined(__x86_64__) && defined(__GLIBC__)
+ * newer glibc) keeps the binary loadable on glibc 2.28 (Ubuntu 18.10+, RHEL 8). armcosim's build
+ * asks for it (-DARMCOSIM_GLIBC_2_28) and links libm; another build of sources/ (e.g. fmpy's
+ * build_platform_binary) gets the default versions. */
+#if defined(ARMCOSIM_GLIBC_2_28) && defined(__linux__) && defined(__x86_64__) && defined(__GLIBC__)
 __asm__(".symver exp,exp@GLIBC_2.2.5");
 __asm__(".symver pow,pow@GLIBC_2.2.5");
 __asm__(".symver log2,log2@GLIBC_2.2.5");
