@@ -42,13 +42,14 @@ def bare_loop(sc) -> float:
     return time.perf_counter() - t0
 
 
-def fmi_floor(fmu_dir: str, sc) -> float:
-    """Only the seven FMI calls of a Gauss-Seidel step, on the real FMUs, made the way the master
-    makes them (raw calls on fixed addresses): no master logic, no log."""
+def fmi_floor(fmu_dir: str, sc, kind: str = "python") -> float:
+    """Only the seven FMI calls of a Gauss-Seidel step, on the real FMUs of ``kind``, made the way
+    the master makes them (raw calls on fixed addresses): no master logic, no log."""
+    from armcosim.build import fmu_file
     from armcosim.cosim.fmu_instance import FmuInstance
 
-    c = FmuInstance(f"{fmu_dir}/ArmController.fmu", "c")
-    p = FmuInstance(f"{fmu_dir}/ArmPlant.fmu", "p")
+    c = FmuInstance(fmu_file(fmu_dir, "ArmController", kind), "c")
+    p = FmuInstance(fmu_file(fmu_dir, "ArmPlant", kind), "p")
     p.set_start({"linear": True})
     ci, co = c.port(["theta_meas", "tau_meas"]), c.port(["u", "u1", "u2", "u3", "theta_d", "f"])
     pinj, pu = p.port(["tau", "tau_rate", "d", "noise_torque"]), p.port(["u"])
@@ -76,7 +77,7 @@ def fmi_floor(fmu_dir: str, sc) -> float:
 
 
 def main(repeats: int = 5) -> None:
-    sc = scenario.load("fig10")
+    sc = scenario.with_kind(scenario.load("fig10"), "python")  # the pythonfmu kind: its slaves run in process too
     with tempfile.TemporaryDirectory() as tmp:
         build_all(f"{tmp}/fmus", progress=lambda s: None)
         fmu, local, bare, floor = [], [], [], []

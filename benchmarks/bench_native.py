@@ -3,6 +3,7 @@ repeat interleaved, so the machine's drift hits both alike):
 
 * the Fig. 10 scenario (40 s at 1 kHz, injected noise and disturbances, MCAP logging) under
   armcosim's master, with both FMUs of one kind;
+* the seven FMI calls of each step alone, made as the master makes them (no master logic, no log);
 * the same two FMUs coupled under libcosim (its own master and FMI loader; 40 s at 1 kHz, a
   constant push, no logging), where libcosimpy is installed;
 * the Fig. 10 loop of the native FMUs in the plain C master of tests/native/loop.c (no Python
@@ -20,7 +21,9 @@ import time
 from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
-sys.path.insert(0, str(HERE.parent / "tests"))
+sys.path[:0] = [str(HERE), str(HERE.parent / "tests")]
+
+from bench_cosim import fmi_floor  # noqa: E402
 
 from armcosim import scenario  # noqa: E402
 from armcosim.build import FMUS, build_all, fmu_file  # noqa: E402
@@ -67,6 +70,7 @@ def main(repeats: int = 5) -> None:
         host = build_loop(Path(tmp))
         (Path(tmp) / "plan").mkdir()
         plan, table = loop_plan(sc, log, natives, Path(tmp) / "plan")
+        floor = {k: [] for k in kinds}
         wall = {k: [] for k in kinds}
         loop = {k: [] for k in kinds}
         cosim = {k: [] for k in kinds}
@@ -77,6 +81,7 @@ def main(repeats: int = 5) -> None:
                 wall[kind].append(res.wall_seconds)
                 loop[kind].append(res.loop_seconds)
                 cosim[kind].append(libcosim_seconds(fmus[kind], sc.duration))
+                floor[kind].append(fmi_floor(str(folder), sc, kind))
             t = time.perf_counter()
             out = subprocess.run([str(host), str(plan), str(table)], capture_output=True, text=True, check=True,
                                  env={"LD_LIBRARY_PATH": "/nonexistent", "PYTHONHOME": "/nonexistent"})
@@ -92,6 +97,7 @@ def main(repeats: int = 5) -> None:
     print(f"Fig. 10, {d:g} s at 1 kHz, median of {repeats} (python {sys.version.split()[0]}); x = real time:")
     row("armcosim master, whole run", wall)
     row("armcosim master, stepping loop", loop)
+    row("its 7 FMI calls a step alone", floor)
     if all(v is not None for vs in cosim.values() for v in vs):
         row("libcosim (constant push, no log)", cosim)
     else:

@@ -469,8 +469,8 @@ def test_an_fmu_state_restored_reruns_bit_for_bit_also_through_serialisation(nat
 @pytest.mark.parametrize("model", NATIVE)
 def test_a_thousand_instantiate_free_cycles_leave_the_memory_flat(natives, model, tmp_path):
     """RSS of a C process (no Python noise) that instantiates, initialises, steps, takes a state and
-    frees the FMU 1000 times after 100 warm-up cycles; one instance lost per cycle would be
-    sizeof(Model) (4-30 kB) each, so megabytes in all (measured: 0 kB)."""
+    frees the FMU 1000 times after 100 warm-up cycles (measured: 0 kB; with the instance's free
+    removed 9.5 MB for the controller, 344 kB for a plant)."""
     from armcosim.native_build import compiler, fmi_headers
 
     host = tmp_path / "cycles"
