@@ -50,7 +50,7 @@ def test_bundled_packages_have_unique_names(fmu_dir):
 
 
 CLEAN = textwrap.dedent('''
-    import importlib.abc, importlib.machinery, json, sys
+    import importlib.abc, importlib.machinery, json, os, sys
     BLOCK = {"scipy", "control", "slycot", "cvxpy", "armcosim", "mcap", "matplotlib", "pythonfmu", "dask"}
 
     class Blocker(importlib.abc.MetaPathFinder):
@@ -94,6 +94,10 @@ CLEAN = textwrap.dedent('''
         p.doStep(k * h, h)
         out.append(th)
     print(json.dumps({"theta": out, "modules": sorted(m for m in sys.modules if m.split(".")[0] in BLOCK)}))
+    # leave as the armcosim command does (README: pythonfmu's libraries can corrupt the heap while
+    # the interpreter finalises, "corrupted double-linked list", about 1 exit in 330)
+    sys.stdout.flush()
+    os._exit(0)
 ''')
 
 
