@@ -391,7 +391,7 @@ def exit_now(code: int) -> None:
     sys.stdout.flush()
     sys.stderr.flush()
     if "armcosim.cosim.fmu_instance" in sys.modules and os.environ.get("ARMCOSIM_FULL_EXIT") != "1":
-        sys.modules["armcosim.cosim.fmu_instance"].remove_unpacked()  # atexit will not run
+        sys.modules["armcosim.scratch"].remove()  # what this process unpacked: atexit will not run
         os._exit(code)
     sys.exit(code)
 

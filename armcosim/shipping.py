@@ -13,6 +13,7 @@ import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path, PurePosixPath
 
+from . import scratch
 from .build import fmu_file
 from .errors import ArmcosimError
 from .scenario import Scenario
@@ -71,13 +72,14 @@ def bundle(sc: Scenario, fmu_dir: Path) -> Bundle:
 
 
 _UNPACKED: dict[str, Path] = {}
+scratch.on_remove(_UNPACKED.clear)
 
 
 def unpacked(b: Bundle) -> tuple[Path, Path]:
     """(scenario file, FMU folder) of a bundle in this process's scratch space, written once per
     content: every run of a campaign on this worker reuses them."""
     if b.digest not in _UNPACKED:
-        root = Path(tempfile.mkdtemp(prefix=f"armcosim-bundle-{b.digest}-"))
+        root = Path(tempfile.mkdtemp(prefix=f"bundle-{b.digest}-", dir=scratch.folder()))
         depth = max((PurePosixPath(k).parts.count("..") for k in b.files), default=0)
         home = root.joinpath(*[f"d{i}" for i in range(depth)])  # room for bases named '../x.toml'
         for rel, data in b.files.items():

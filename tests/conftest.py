@@ -52,6 +52,6 @@ def pytest_unconfigure(config):
     if "code" in _STATUS and os.environ.get("ARMCOSIM_FULL_EXIT") != "1":
         sys.stdout.flush()
         sys.stderr.flush()
-        if "armcosim.cosim.fmu_instance" in sys.modules:
-            sys.modules["armcosim.cosim.fmu_instance"].remove_unpacked()
+        if "armcosim.scratch" in sys.modules:
+            sys.modules["armcosim.scratch"].remove()
         os._exit(_STATUS["code"])

@@ -348,3 +348,42 @@ def test_fmutool_does_find_a_broken_model_description(kind_fmus, tmp_path):
             dst.writestr(item, data)
     out = _fmutool_check(broken)
     assert "unknown causality 'inputt'" in out and "ERROR" in out
+
+
+def test_a_killed_process_leaves_its_scratch_folder_to_the_next_armcosim_process(tmp_path):
+    """A process killed before it could clean up (a Dask worker stopped by a signal) leaves its
+    folder; the next process that makes one removes every folder whose process is gone."""
+    import os
+
+    own_tmp = tmp_path / "tmp"
+    own_tmp.mkdir()
+    env = {**os.environ, "TMPDIR": str(own_tmp)}
+    killed = subprocess.run([sys.executable, "-c", "import os, signal; from armcosim import scratch; "
+                             "print(scratch.folder(), flush=True); os.kill(os.getpid(), signal.SIGKILL)"],
+                            capture_output=True, text=True, env=env, timeout=60)
+    assert killed.returncode == -9
+    left = Path(killed.stdout.strip())
+    assert left.parent == own_tmp and left.is_dir()
+    (left / "ArmPlant-x").mkdir()  # as an unpacked FMU would be
+    res = subprocess.run([sys.executable, "-c", "from armcosim import scratch; print(scratch.folder())"],
+                         capture_output=True, text=True, env=env, timeout=60)
+    assert res.returncode == 0, res.stderr
+    assert list(own_tmp.iterdir()) == []  # the stale one swept, its own removed at exit
+
+
+@pytest.mark.parametrize("engine", ["local", "dask"])
+def test_a_campaign_leaves_nothing_of_armcosim_in_the_temp_folder(fmu_dir, tmp_path, engine):
+    """The client's and the workers' unpacked FMUs, and on Dask the bundles the workers were sent
+    (Dask's own dask-scratch-space is Dask's)."""
+    import os
+
+    from loop_scenario import write_loop
+
+    own_tmp = tmp_path / "tmp"
+    own_tmp.mkdir()
+    path = write_loop(tmp_path, name="mini", duration=0.2, seed=3, noise=1e-10, design="", rate="")
+    res = subprocess.run([sys.executable, "-m", "armcosim", "campaign", str(path), "--monte-carlo", "4",
+                          "--workers", "2", "--engine", engine, "-o", str(tmp_path / "c"), "--fmus", str(fmu_dir)],
+                         capture_output=True, text=True, timeout=300, env={**os.environ, "TMPDIR": str(own_tmp)})
+    assert res.returncode == 0, res.stderr[-800:]
+    assert [p.name for p in own_tmp.iterdir() if p.name.startswith("armcosim")] == []

@@ -11,11 +11,8 @@ is worked out here and handed to fmpy, so both load the same file (``dlopen`` re
 
 from __future__ import annotations
 
-import atexit
 import ctypes
 import os
-import re
-import shutil
 import tempfile
 from collections.abc import Callable
 from pathlib import Path
@@ -24,51 +21,26 @@ import numpy as np
 from fmpy import extract, platform, read_model_description, sharedLibraryExtension
 from fmpy.fmi2 import FMU2Slave, fmi2CallbackFunctions, fmi2CallbackLoggerTYPE
 
+from .. import scratch
 from ..errors import ArmcosimError
 from .instance import FMI_ERROR, FmuCallError, LoggedMessage, Port, RawCalls, errors
 
-# characters a path may hold and still be its own file URI: pythonfmu's fmi2Instantiate decodes no
-# percent-escape but %20 and crashes its host on any other (TMPDIR=/tmp/ci@2 was a segfault)
-_URI_SAFE = re.compile(r"[A-Za-z0-9/._-]+")
-
-
-def unpack_root() -> str:
-    """A folder for unpacked FMUs whose path needs no percent-encoding: the temp folder, else
-    /tmp or /var/tmp; an error naming TMPDIR when none of them will do."""
-    for candidate in (tempfile.gettempdir(), "/tmp", "/var/tmp"):
-        path = os.path.abspath(candidate)
-        if _URI_SAFE.fullmatch(path) and os.path.isdir(path) and os.access(path, os.W_OK):
-            return path
-    raise ArmcosimError(f"no folder to unpack FMUs into: the temp folder {tempfile.gettempdir()!r} needs "
-                        "percent-encoding in a file URI, which pythonfmu FMUs cannot decode; set TMPDIR to a "
-                        "path of letters, digits, '/', '.', '_' and '-'")
-
-
 _UNPACKED: dict[str, str] = {}  # FMU file (path, size, mtime) -> where this process unpacked it
-_SCRATCH: list[str] = []  # this process's folder of unpacked FMUs
+scratch.on_remove(_UNPACKED.clear)
 
 
 def unpacked(path: Path) -> str:
     """The folder this process unpacked ``path`` into, unpacking it the first time: every run and
     instance of one FMU shares one copy, so its library is loaded once (a new copy per run would be
-    a new library in memory each time)."""
+    a new library in memory each time). It lies in this process's scratch folder (``scratch``),
+    removed when the process ends."""
     stat = path.stat()
     key = f"{path.resolve()}:{stat.st_size}:{stat.st_mtime_ns}"
     if key not in _UNPACKED:
-        if not _SCRATCH:
-            _SCRATCH.append(tempfile.mkdtemp(prefix="armcosim-", dir=unpack_root()))
-        folder = tempfile.mkdtemp(prefix=f"{path.stem}-", dir=_SCRATCH[0])
+        folder = tempfile.mkdtemp(prefix=f"{path.stem}-", dir=scratch.folder())
         _UNPACKED[key] = extract(str(path), unzipdir=folder)
     return _UNPACKED[key]
 
-
-@atexit.register
-def remove_unpacked() -> None:
-    """Remove what this process unpacked (at exit; ``cli.exit_now`` calls it before leaving)."""
-    for folder in _SCRATCH:
-        shutil.rmtree(folder, ignore_errors=True)
-    _SCRATCH.clear()
-    _UNPACKED.clear()
 
 
 _VOID, _SIZE, _DOUBLE, _INT = ctypes.c_void_p, ctypes.c_size_t, ctypes.c_double, ctypes.c_int
