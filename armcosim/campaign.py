@@ -7,11 +7,13 @@ cluster). Every run is independent and reproducible from (scenario, parameters, 
 
 from __future__ import annotations
 
+import collections
 import csv
 import itertools
 import json
 import math
 import multiprocessing
+import socket
 import sys
 import time
 from concurrent.futures import ProcessPoolExecutor, as_completed
@@ -29,6 +31,7 @@ _CONTEXT = multiprocessing.get_context("spawn")
 # the slave script): a local worker is replaced after this many runs, so memory stays bounded
 RUNS_PER_WORKER = 50
 _RECYCLE = {"max_tasks_per_child": RUNS_PER_WORKER} if sys.version_info >= (3, 11) else {}
+ATTEMPT_TOPIC = "armcosim-attempt"  # the Dask event each run attempt on a worker logs
 
 
 class CampaignInterrupted(RuntimeError):
@@ -78,6 +81,12 @@ def run_shipped(bundle, task: dict, backend: str = "fmu", fmu_kind: str | None =
 
     from . import scenario, shipping
 
+    try:  # every attempt is announced, so the client can count the retries after a lost worker
+        from distributed import get_worker
+
+        get_worker().log_event(ATTEMPT_TOPIC, {"index": task["index"], "host": socket.gethostname()})
+    except (ImportError, ValueError):  # not on a Dask worker
+        pass
     path, fmus = shipping.unpacked(bundle)
     sc = scenario.with_kind(scenario.load(path, check_parameters=False), fmu_kind)
     with tempfile.TemporaryDirectory(prefix="armcosim-run-") as out:
@@ -94,7 +103,8 @@ def _run_and_judge(sc, task: dict, out_dir: str, fmu_dir: str, backend: str, bui
     from .mcaplog import read_log
 
     name = f"{sc.name}_{task['index']:04d}.mcap"
-    row = {"index": task["index"], "point": task["point"], "seed": task["seed"], **task["parameters"]}
+    row = {"index": task["index"], "point": task["point"], "seed": task["seed"], **task["parameters"],
+           "scenario": sc.name, "host": socket.gethostname(), "attempts": 1}
     try:
         res = master.run(sc, out_dir, fmu_dir, seed=task["seed"], parameters=task["parameters"], log_name=name,
                          backend=backend, build=build)
@@ -102,15 +112,19 @@ def _run_and_judge(sc, task: dict, out_dir: str, fmu_dir: str, backend: str, bui
         return {**row, "completed": False, "diagnosis": str(exc), "log": "", "checks_passed": False,
                 "checks_failed": "run refused"}
     row.update({"completed": res.completed, "diagnosis": res.diagnosis or "", "log": name,
-                "wall_seconds": round(res.wall_seconds, 3)})
+                "wall (s)": round(res.wall_seconds, 3)})
     log = read_log(res.log_path)
     checks = run_checks(log)  # the scenario's [checks], as `armcosim check` judges the log
     row["checks_passed"] = all(c.passed for c in checks)
     row["checks_failed"] = "; ".join(c.name for c in checks if not c.passed)
+    for c in checks:  # each check's verdict, and its value in its unit
+        row[f"check[{c.name}]"] = c.passed
+        if c.unit:
+            row[f"check[{c.name}] ({c.unit})"] = c.value
     if res.steps:  # a run refused at its start (a bad parameter) has no samples to judge
         for st in phase_stats(log):
-            row[f"max_error[{st.name}]"] = st.max_error
-            row[f"rms_error[{st.name}]"] = st.rms_error
+            row[f"max_error[{st.name}] (rad)"] = st.max_error
+            row[f"rms_error[{st.name}] (rad)"] = st.rms_error
     return row
 
 
@@ -191,6 +205,7 @@ def run_campaign(scenario_path: str, out_dir: Path, sweep: dict[str, list] | Non
                 row = future.result()
             except Exception as exc:  # the worker died or hit a bug: record it, go on with the others
                 row = {"index": task["index"], "point": task["point"], "seed": task["seed"], **task["parameters"],
+                       "scenario": sc.name, "host": "", "attempts": getattr(future, "attempts", 1),
                        "completed": False, "diagnosis": f"worker failed: {type(exc).__name__}: {exc}", "log": ""}
             rows.append(row)
             journal.write(json.dumps(row, default=str) + "\n")
@@ -250,7 +265,7 @@ def _identity(sc, tasks: list[dict], backend: str) -> dict:
     h = hashlib.sha256(sc.text.encode())
     for name in sorted(sc.bases):
         h.update(name.encode() + b"\0" + sc.bases[name].encode())
-    return {"scenario": sc.name, "scenario_sha256": h.hexdigest(), "backend": backend,
+    return {"table": 2, "scenario": sc.name, "scenario_sha256": h.hexdigest(), "backend": backend,
             "kinds": {name: e.kind for name, e in sorted(sc.fmus.items())},
             "tasks": [[t["index"], t["point"], t["seed"], t["parameters"]] for t in tasks]}
 
@@ -305,10 +320,11 @@ def _dask_client(workers: int, scheduler: str | None):
 
 
 class _Received:
-    """A Dask run's result as the collector wants it: the row, once its log is written here."""
+    """A Dask run's result as the collector wants it: the row, once its log is written here, with
+    the number of attempts the cluster made (more than 1 when a worker was lost during the run)."""
 
-    def __init__(self, future, out_dir: Path):
-        self.future, self.out_dir = future, out_dir
+    def __init__(self, future, out_dir: Path, attempts: int):
+        self.future, self.out_dir, self.attempts = future, out_dir, max(1, attempts)
 
     def result(self) -> dict:
         from .files import write_bytes
@@ -316,7 +332,7 @@ class _Received:
         row, data = self.future.result()
         if row.get("log") and data:
             write_bytes(self.out_dir / row["log"], data)  # whole, or not at all
-        return row
+        return {**row, "attempts": self.attempts}
 
 
 def _run_on_dask(dask, tasks, shipped, out_dir: Path, backend, fmu_kind, collect) -> bool:
@@ -328,19 +344,22 @@ def _run_on_dask(dask, tasks, shipped, out_dir: Path, backend, fmu_kind, collect
 
     client, cluster = dask
     collected = set()
+    attempts: collections.Counter = collections.Counter()  # task index -> attempts announced by workers
+    client.subscribe_topic(ATTEMPT_TOPIC, lambda event: attempts.update([event[1]["index"]]))
     try:
         [bundle] = client.scatter([shipped], broadcast=True, hash=False)
         futures = {client.submit(run_shipped, bundle, t, backend, fmu_kind, pure=False): t for t in tasks}
         try:
             for f in dask_completed(list(futures)):
                 collected.add(f)
-                collect(futures[f], _Received(f, out_dir), "campaign (dask)")
+                collect(futures[f], _Received(f, out_dir, attempts[futures[f]["index"]]), "campaign (dask)")
         except KeyboardInterrupt:
             pending = [f for f in futures if f not in collected and not f.done()]
             client.cancel(pending)
             for f in futures:
                 if f not in collected and f.done() and f.status == "finished":
-                    collect(futures[f], _Received(f, out_dir), "campaign (dask, interrupted)")
+                    collect(futures[f], _Received(f, out_dir, attempts[futures[f]["index"]]),
+                            "campaign (dask, interrupted)")
             return True
         return False
     finally:

@@ -39,7 +39,7 @@ def test_campaign_runs_every_point_and_tables_the_results(engine, tmp_path, fmu_
     assert sorted(r["index"] for r in journal) == [0, 1, 2, 3]  # each run recorded as it finished
     assert all((tmp_path / engine / r["log"]).is_file() for r in rows)
     # same point, different seed: different noise, so different errors
-    by = {(float(r["controller.K3"]), int(r["seed"])): float(r["max_error[run]"]) for r in rows}
+    by = {(float(r["controller.K3"]), int(r["seed"])): float(r["max_error[run] (rad)"]) for r in rows}
     assert by[(2.0, 3)] != by[(2.0, 4)]
 
 
@@ -307,3 +307,62 @@ def test_a_bundle_carries_the_files_a_scenario_names_by_their_place_beside_it(tm
                human=f'{{ kind = "csv", file = "{outside}" }}')
     with pytest.raises(ArmcosimError, match="lies outside the scenario's folder"):
         bundle(scenario.load("my/far.toml"), Path(fmu_dir))
+
+
+def test_a_campaign_row_names_its_scenario_host_attempts_and_each_check_with_its_unit(tmp_path, fmu_dir):
+    import socket
+
+    from armcosim.evaluation.check import run_checks
+    from armcosim.evaluation.results import UNITS
+    from armcosim.mcaplog import read_log
+
+    table = run_campaign(str(_mini(tmp_path)), tmp_path / "c", monte_carlo=2, fmu_dir=str(fmu_dir),
+                         progress=lambda s: None)
+    rows = json.loads((table.parent / "results.json").read_text())
+    assert len(rows) == 2
+    for r in rows:
+        assert r["scenario"] == "mini" and r["host"] == socket.gethostname() and r["attempts"] == 1
+        assert (tmp_path / "c" / r["log"]).is_file() and "/" not in r["log"]  # relative to -o
+        checks = run_checks(read_log(tmp_path / "c" / r["log"]))
+        assert {c.name for c in checks} and all(r[f"check[{c.name}]"] == c.passed for c in checks)
+        for c in checks:
+            assert c.unit == UNITS["error" if c.name.startswith("error: ") else c.name]
+            if c.unit:
+                assert r[f"check[{c.name}] ({c.unit})"] == pytest.approx(c.value, nan_ok=True)
+        assert r["check[run completed]"] is True and r["check[run completed] (steps)"] == 500
+        assert "max_error[run] (rad)" in r and "rms_error[run] (rad)" in r
+        assert r["wall (s)"] > 0
+
+
+def test_a_run_retried_after_its_worker_was_lost_says_so_in_its_row(tmp_path, fmu_dir):
+    """A Dask worker killed during a run: the scheduler reruns it elsewhere, and the row counts
+    the attempts (each attempt announces itself as a Dask event)."""
+    import os
+    import signal
+    import threading
+    import time
+
+    from dask.distributed import Client, LocalCluster
+    from loop_scenario import write_loop
+
+    path = write_loop(tmp_path, name="long", duration=40.0, seed=3, noise=1e-10, design="", rate="")
+    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cluster, \
+            Client(cluster) as client:
+        done = {}
+        worker = threading.Thread(target=lambda: done.update(table=run_campaign(
+            str(path), tmp_path / "c", monte_carlo=3, engine="dask", scheduler=cluster.scheduler_address,
+            fmu_dir=str(fmu_dir), progress=lambda s: None, fmu_kind="python")))
+        worker.start()
+        deadline, victim = time.monotonic() + 120, None
+        while victim is None and time.monotonic() < deadline:
+            busy = [w for w, tasks in client.processing().items() if tasks]
+            if busy:
+                time.sleep(0.3)  # well inside a run of ≈ 1 s
+                victim = busy[0]
+                os.kill(client.run(os.getpid, workers=[victim])[victim], signal.SIGKILL)
+            time.sleep(0.05)
+        worker.join(timeout=300)
+    assert victim is not None and "table" in done
+    rows = json.loads((done["table"].parent / "results.json").read_text())
+    assert len(rows) == 3 and all(r["completed"] for r in rows), rows
+    assert sorted(r["attempts"] for r in rows)[-1] >= 2, [r["attempts"] for r in rows]

@@ -9,7 +9,7 @@ from pathlib import Path
 
 from ..plotting import save, subplots
 
-META = {"index", "point", "seed", "completed", "diagnosis", "log", "wall_seconds", "checks_passed", "checks_failed"}
+METRICS = ("max_error[", "rms_error[", "check[")  # the columns that are results, not sweep parameters
 
 
 def _label(row: dict, keys: list[str]) -> str:
@@ -22,8 +22,8 @@ def distribution_figure(rows: list[dict], path: Path, title: str) -> Path | None
     metrics = list(dict.fromkeys(k for r in rows for k in r if k.startswith("max_error[")))  # phase order
     if not metrics:
         return None
-    keys = [k for k in dict.fromkeys(k for r in rows for k in r)
-            if k not in META and not k.startswith(("max_error[", "rms_error["))]
+    keys = [k for k in dict.fromkeys(k for r in rows for k in r)  # the swept "fmu.parameter" columns
+            if "." in k and not k.startswith(METRICS)]
     points = sorted({r["point"] for r in rows})
     labels = {p: _label(next(r for r in rows if r["point"] == p), keys) for p in points}
     fig, axes = subplots(len(metrics), 1, figsize=(max(6.0, 1.2 * len(points) + 3), 2.6 * len(metrics) + 1),

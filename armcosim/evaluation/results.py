@@ -11,6 +11,13 @@ from ..errors import ArmcosimError
 EVALUATION_ERRORS = (ArmcosimError, KeyError, ValueError, IndexError)
 
 
+# the unit of each check's value and limit, by the check's name ("error: PHASE" for every phase);
+# a test asserts that every check ``run_checks`` makes has one
+UNITS = {"run completed": "steps", "finite signals": "", "bounded angle": "rad", "messages logged": "samples",
+         "admittance error": "rad", "error": "rad", "peak torque": "N·m", "identified admittance": "dB",
+         "passivity observer": "J", "log integrity": "problems"}
+
+
 @dataclass
 class CheckResult:
     """One check: its name, whether it passed, the measured value against its limit, and why."""
@@ -20,3 +27,8 @@ class CheckResult:
     value: float
     limit: float
     message: str
+
+    @property
+    def unit(self) -> str:
+        """The unit of ``value`` and ``limit`` ('' for a check that measures nothing)."""
+        return UNITS["error" if self.name.startswith("error: ") else self.name]
