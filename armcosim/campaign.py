@@ -23,6 +23,7 @@ from .errors import ArmcosimError
 from .files import replacing, write_text
 from .fmus.catalogue import override_problems
 from .native_build import scenario_fmus
+from .progress import CampaignStatus
 
 # workers start as fresh interpreters: forking a process that already runs threads (BLAS, Dask,
 # libcosim) can deadlock, and Python 3.14 no longer forks by default either
@@ -152,7 +153,9 @@ def run_campaign(scenario_path: str, out_dir: Path, sweep: dict[str, list] | Non
     scheduler : str, optional
         Address of a running Dask scheduler (``engine='dask'``).
     progress : callable
-        Called with one line per finished run.
+        Called with a ``progress.CampaignStatus`` per finished run (its text is one line: runs
+        done of all, failures, time spent and left) and with a string for any other message;
+        ``print`` prints both, ``progress.CampaignDisplay`` draws a bar.
     backend : {'fmu', 'local'}
         As in ``armcosim.cosim.master.run``.
     fresh : bool
@@ -210,9 +213,9 @@ def run_campaign(scenario_path: str, out_dir: Path, sweep: dict[str, list] | Non
             rows.append(row)
             journal.write(json.dumps(row, default=str) + "\n")
             journal.flush()
-            progress(progress_line(label, len(rows) - len(kept), len(todo), len(rows), len(tasks),
-                                   sum(not (r.get("completed") and r.get("checks_passed", True)) for r in rows),
-                                   time.monotonic() - started))
+            progress(CampaignStatus(label, len(rows) - len(kept), len(todo), len(rows), len(tasks),
+                                    sum(not (r.get("completed") and r.get("checks_passed", True)) for r in rows),
+                                    time.monotonic() - started))
 
         interrupted = False
         started = time.monotonic()
@@ -247,14 +250,6 @@ def run_campaign(scenario_path: str, out_dir: Path, sweep: dict[str, list] | Non
         raise CampaignInterrupted(f"campaign interrupted: {len(rows)} of {len(tasks)} runs recorded in "
                                   f"{out_dir / 'results.csv'}")
     return out_dir / "results.csv"
-
-
-def progress_line(label: str, new: int, todo: int, done: int, total: int, failed: int, elapsed: float) -> str:
-    """One line per finished run: how far, how many failed, the time spent and what is left
-    (estimated from the runs of this session)."""
-    left = elapsed / new * (todo - new) if new else float("nan")
-    eta = f", about {left:.0f} s left" if new and todo > new else ""
-    return f"{label}: {done}/{total} runs done, {failed} failed or failing their checks, {elapsed:.1f} s{eta}"
 
 
 def _identity(sc, tasks: list[dict], backend: str) -> dict:

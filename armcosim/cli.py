@@ -15,7 +15,7 @@ from pathlib import Path
 
 from .errors import ArmcosimError
 from .files import write_text
-from .progress import Progress
+from .progress import CampaignDisplay, Progress
 from .runtime import paper
 
 # ranges of the design inputs: within them the synthesis is numerically sound (or says which step failed)
@@ -233,14 +233,18 @@ def _campaign(args) -> int:
         raise ArmcosimError("--scheduler needs --engine dask (or no --engine: a scheduler implies Dask)")
     if args.scheduler and args.workers is not None:
         raise ArmcosimError("--workers does not apply with --scheduler: the cluster's workers run the campaign")
+    display = CampaignDisplay(sys.stdout)
     try:
         result = run_campaign(args.scenario, Path(args.output), sweep=parse_sweep(args.sweep),
                               monte_carlo=args.monte_carlo, engine=engine, workers=args.workers or 2,
-                              fmu_dir=args.fmus, scheduler=args.scheduler, progress=print, backend=args.backend,
+                              fmu_dir=args.fmus, scheduler=args.scheduler, progress=display, backend=args.backend,
                               fresh=args.fresh, fmu_kind=args.fmu_kind)
     except CampaignInterrupted as exc:
+        display.close()
         print(f"armcosim: {exc}", file=sys.stderr)
         return 130
+    finally:
+        display.close()
     rows = json.loads((result.parent / "results.json").read_text(encoding="utf-8"))
     bad = [r for r in rows if not (r.get("completed") and r.get("checks_passed"))]
     print(f"{len(rows)} runs: {len(rows) - len(bad)} completed and passed their checks, {len(bad)} did not")

@@ -1,9 +1,12 @@
-"""A small progress display: a bar on a terminal, a line every 25 % elsewhere (CI logs)."""
+"""Progress displays: a run's (a bar on a terminal, a line every 25 % elsewhere, as in CI logs) and
+a campaign's (a tqdm bar on a terminal, a line every few seconds elsewhere)."""
 
 from __future__ import annotations
 
+import math
 import sys
 import time
+from dataclasses import dataclass
 
 
 class Progress:
@@ -33,3 +36,78 @@ class Progress:
     def message(self, text: str) -> None:
         self.stream.write(f"{text}\n")
         self.stream.flush()
+
+
+@dataclass
+class CampaignStatus:
+    """Where a campaign stands after a finished run; as text, the line a log shows."""
+
+    label: str
+    new: int  # runs finished in this session
+    todo: int  # runs this session has to do
+    done: int  # runs in the tables (kept from an earlier session included)
+    total: int
+    failed: int  # runs that did not complete or failed their checks
+    elapsed: float  # s in this session
+
+    def __str__(self) -> str:
+        left = self.elapsed / self.new * (self.todo - self.new) if self.new else float("nan")
+        eta = f", about {left:.0f} s left" if self.new and self.todo > self.new else ""
+        return (f"{self.label}: {self.done}/{self.total} runs done, {self.failed} failed or failing their checks, "
+                f"{self.elapsed:.1f} s{eta}")
+
+
+class CampaignDisplay:
+    """A campaign's progress for a person: on a terminal a tqdm bar (runs done of all, failures,
+    elapsed, remaining time); elsewhere (a CI log) the first status, then one line at most every
+    ``every`` seconds, and the last. Other messages are printed as lines. Call ``close`` at the end."""
+
+    def __init__(self, stream=None, every: float = 5.0, clock=time.monotonic):
+        self.stream = stream or sys.stderr
+        self.clock = clock
+        self.tty = hasattr(self.stream, "isatty") and self.stream.isatty()
+        self.every = every
+        self.bar = None
+        self.last_line = -math.inf
+        self.pending: CampaignStatus | None = None
+
+    def __call__(self, item) -> None:
+        if not isinstance(item, CampaignStatus):
+            self.message(str(item))
+        elif self.tty:
+            self._bar(item)
+        else:
+            now = self.clock()
+            final = item.new >= item.todo
+            if final or now - self.last_line >= self.every:
+                self.stream.write(f"{item}\n")
+                self.stream.flush()
+                self.last_line, self.pending = now, None
+            else:
+                self.pending = item
+
+    def _bar(self, item: CampaignStatus) -> None:
+        from tqdm import tqdm
+
+        if self.bar is None:
+            self.bar = tqdm(total=item.total, initial=item.done - item.new, desc=item.label, unit="run",
+                            file=self.stream, dynamic_ncols=True)
+        self.bar.update(item.done - self.bar.n)
+        self.bar.set_postfix_str(f"{item.failed} failed", refresh=True)
+
+    def message(self, text: str) -> None:
+        if self.bar is not None:
+            self.bar.write(text, file=self.stream)
+        else:
+            self.stream.write(f"{text}\n")
+            self.stream.flush()
+
+    def close(self) -> None:
+        """The last status not yet shown, and the bar's end."""
+        if self.pending is not None:
+            self.stream.write(f"{self.pending}\n")
+            self.stream.flush()
+            self.pending = None
+        if self.bar is not None:
+            self.bar.close()
+            self.bar = None

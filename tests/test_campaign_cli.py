@@ -366,3 +366,35 @@ def test_a_run_retried_after_its_worker_was_lost_says_so_in_its_row(tmp_path, fm
     rows = json.loads((done["table"].parent / "results.json").read_text())
     assert len(rows) == 3 and all(r["completed"] for r in rows), rows
     assert sorted(r["attempts"] for r in rows)[-1] >= 2, [r["attempts"] for r in rows]
+
+
+def test_campaign_progress_is_a_bar_on_a_terminal_and_a_line_every_few_seconds_elsewhere():
+    import io
+
+    from armcosim.progress import CampaignDisplay, CampaignStatus
+
+    now = [0.0]
+    log = io.StringIO()  # not a terminal
+    display = CampaignDisplay(log, every=5.0, clock=lambda: now[0])
+    for k in range(1, 21):  # 20 runs, one a second
+        now[0] = float(k)
+        display(CampaignStatus("campaign", k, 20, k, 20, k // 10, float(k)))
+    display("wrote results.png")
+    display.close()
+    lines = log.getvalue().splitlines()
+    assert lines[0] == "campaign: 1/20 runs done, 0 failed or failing their checks, 1.0 s, about 19 s left"
+    done = [int(line.split(": ")[1].split("/")[0]) for line in lines if "runs done" in line]
+    assert done == [1, 6, 11, 16, 20]  # the first, then one line per 5 s, and the last
+    assert lines[-1] == "wrote results.png" and "2 failed" in lines[-2]
+
+    class Terminal(io.StringIO):
+        def isatty(self):
+            return True
+
+    tty = Terminal()
+    display = CampaignDisplay(tty)
+    for k in range(3, 9):  # resumed: 2 runs kept
+        display(CampaignStatus("campaign", k - 2, 6, k, 8, 1, float(k)))
+    display.close()
+    text = tty.getvalue()
+    assert "8/8" in text and "1 failed" in text and ("run/s" in text or "s/run" in text)  # tqdm's bar
