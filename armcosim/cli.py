@@ -205,8 +205,17 @@ def _report(args) -> int:
     from .cosim import master
     from .evaluation.report import write_report
 
-    logs = [Path(p) for p in args.logs]
     out = Path(args.output)
+    campaigns = [Path(p) for p in args.logs if Path(p).is_dir()]
+    logs = [Path(p) for p in args.logs if not Path(p).is_dir()]
+    if campaigns:  # a campaign folder: the distributions of its results
+        from .evaluation.campaign_report import write_campaign_report
+
+        for folder in campaigns:
+            target = out if len(campaigns) == 1 else out / folder.name
+            print(f"wrote {write_campaign_report(folder, target)} and {target / 'campaign.md'}")
+        if not logs and not args.scenarios:
+            return 0
     if args.scenarios:
         names = scenario.builtin_scenarios() if args.scenarios == ["all"] else args.scenarios
         for name in names:
@@ -332,8 +341,9 @@ def parser() -> argparse.ArgumentParser:
     c.add_argument("--admittance-gap-db", type=float, help="dB; identify τ→θ̇ and compare with the design's Z̄2")
     c.add_argument("--junit", metavar="FILE", help="write JUnit XML")
     c.set_defaults(func=_check)
-    rp = sub.add_parser("report", help="figures and tables beside the paper's, for logs or scenarios")
-    rp.add_argument("logs", nargs="*")
+    rp = sub.add_parser("report", help="figures and tables beside the paper's, for logs or scenarios; "
+                                       "for a campaign folder, the distributions of its results")
+    rp.add_argument("logs", nargs="*", help="MCAP logs, or campaign folders (holding results.json)")
     rp.add_argument("--scenarios", nargs="+", metavar="NAME", help="run these built-in scenarios first ('all')")
     rp.add_argument("-o", "--output", default="report", help="output folder (default report/)")
     rp.add_argument("--fmus", default="fmus")

@@ -398,3 +398,48 @@ def test_campaign_progress_is_a_bar_on_a_terminal_and_a_line_every_few_seconds_e
     display.close()
     text = tty.getvalue()
     assert "8/8" in text and "1 failed" in text and ("run/s" in text or "s/run" in text)  # tqdm's bar
+
+
+def test_a_campaign_folder_gets_a_report_of_its_distributions_and_check_pass_rates(tmp_path, fmu_dir, capsys):
+    from armcosim.cli import main
+
+    table = run_campaign(str(_mini(tmp_path)), tmp_path / "c", sweep={"controller.K3": [3.0, 4.0]}, monte_carlo=2,
+                         fmu_dir=str(fmu_dir), progress=lambda s: None)
+    rows = json.loads((table.parent / "results.json").read_text())
+    assert main(["report", str(tmp_path / "c"), "-o", str(tmp_path / "r")]) == 0
+    md = (tmp_path / "r" / "campaign.md").read_text()
+    for check in [k[len("check["):-1] for k in rows[0] if k.startswith("check[") and k.endswith("]")]:
+        passed = sum(r[f"check[{check}]"] for r in rows)
+        assert f"| {check} | 4 | {passed} | {100 * passed / 4:.0f} % |" in md, check
+    for k3 in ("3.0", "4.0"):
+        mine = [r for r in rows if r["controller.K3"] == float(k3)]
+        assert f"| K3={k3} | 2 | {sum(r['completed'] for r in mine)} | " in md
+    for png in ("campaign_histograms.png", "campaign_parameters.png"):
+        assert (tmp_path / "r" / png).stat().st_size > 10_000 and f"]({png})" in md
+    assert main(["report", str(tmp_path), "-o", str(tmp_path / "x")]) == 2  # no results.json: one line
+    assert "not a campaign folder" in capsys.readouterr().err
+
+
+def test_the_campaign_report_renders_in_a_headless_browser(tmp_path, fmu_dir):
+    """What a user sees: the HTML page, with its tables and figures, in Chromium."""
+    import shutil
+
+    browser = shutil.which("chromium") or shutil.which("chromium-browser") or shutil.which("google-chrome")
+    if browser is None:
+        pytest.skip("no headless browser (apt-get install chromium; .ci/run installs it)")
+    from matplotlib.image import imread
+
+    from armcosim.evaluation.campaign_report import write_campaign_report
+
+    run_campaign(str(_mini(tmp_path)), tmp_path / "c", sweep={"controller.K3": [3.0, 4.0]}, monte_carlo=2,
+                 fmu_dir=str(fmu_dir), progress=lambda s: None)
+    page = write_campaign_report(tmp_path / "c", tmp_path / "r")
+    shot = tmp_path / "shot.png"
+    res = subprocess.run([browser, "--headless", "--no-sandbox", "--disable-gpu", "--hide-scrollbars",
+                          "--window-size=1100,2400", f"--screenshot={shot}", page.as_uri()],
+                         capture_output=True, text=True, timeout=120)
+    assert res.returncode == 0 and shot.is_file(), res.stderr[-800:]
+    pixels = imread(shot)
+    assert pixels.shape[:2] == (2400, 1100)
+    rows_drawn = (pixels[:, :, :3].std(axis=1) > 0.02).sum()  # pixel rows with something on them
+    assert rows_drawn > 1000, rows_drawn  # the tables and both figures, not a blank or broken page
