@@ -67,17 +67,62 @@ def points(sweep: dict[str, list], monte_carlo: int, base_seed: int) -> list[dic
 
 
 def run_one(scenario_path: str, task: dict, out_dir: str, fmu_dir: str, backend: str = "fmu",
-            fmu_kind: str | None = None) -> dict:
-    """One campaign run on this machine's disk (a local worker process)."""
+            fmu_kind: str | None = None, store: str | None = None) -> dict:
+    """One campaign run on this machine's disk (a local worker process); its log into ``out_dir``,
+    or into ``store`` when one is given."""
+    import tempfile
+
     from . import scenario
 
     sc = scenario.with_kind(scenario.load(scenario_path, check_parameters=False), fmu_kind)  # run checks values
-    return _run_and_judge(sc, task, out_dir, fmu_dir, backend, build=True)
+    if store is None:
+        return _run_and_judge(sc, task, out_dir, fmu_dir, backend, build=True)
+    with tempfile.TemporaryDirectory(prefix="armcosim-run-") as out:
+        row = _run_and_judge(sc, task, out, fmu_dir, backend, build=True)
+        if row.get("log"):
+            row["log"] = to_store(store, row["log"], (Path(out) / row["log"]).read_bytes())
+    return row
 
 
-def run_shipped(bundle, task: dict, backend: str = "fmu", fmu_kind: str | None = None) -> tuple[dict, bytes]:
+def to_store(store: str, name: str, data: bytes) -> str:
+    """Write a log into the storage URL ``store`` (any fsspec URL; a plain path is a local folder),
+    whole or not at all (a temporary name, then a move); the URL it now has."""
+    import fsspec
+
+    fs, root = fsspec.core.url_to_fs(store)
+    target = f"{root.rstrip('/')}/{name}"
+    fs.pipe_file(target + ".part", data)
+    fs.mv(target + ".part", target)
+    return target if "://" not in store else f"{store.rstrip('/')}/{name}"
+
+
+def _check_store(store: str) -> None:
+    """The store's folder, made if missing; one line when it cannot be (a bad URL, no access)."""
+    import fsspec
+
+    try:
+        fs, root = fsspec.core.url_to_fs(store)
+        fs.makedirs(root, exist_ok=True)
+    except (OSError, ValueError, ImportError) as exc:
+        raise ArmcosimError(f"--store {store}: cannot be written ({type(exc).__name__}: {exc})") from None
+
+
+def in_store(url: str) -> bool:
+    """Whether a log in a store (written by ``to_store``) is there and not empty."""
+    import fsspec
+
+    fs, path = fsspec.core.url_to_fs(url)
+    try:
+        return fs.size(path) > 0
+    except (FileNotFoundError, OSError):
+        return False
+
+
+def run_shipped(bundle, task: dict, backend: str = "fmu", fmu_kind: str | None = None,
+                store: str | None = None) -> tuple[dict, bytes]:
     """One campaign run on a worker that shares no disk with the client: from the bundle's bytes
-    only (unpacked once per worker), into a scratch folder; the log comes back as bytes."""
+    only (unpacked once per worker), into a scratch folder; the log comes back as bytes, or goes
+    straight into ``store`` when one is given (then no bytes come back)."""
     import tempfile
 
     from . import scenario, shipping
@@ -93,6 +138,8 @@ def run_shipped(bundle, task: dict, backend: str = "fmu", fmu_kind: str | None =
     with tempfile.TemporaryDirectory(prefix="armcosim-run-") as out:
         row = _run_and_judge(sc, task, out, str(fmus), backend, build=False)
         data = (Path(out) / row["log"]).read_bytes() if row.get("log") else b""
+    if store is not None and row.get("log"):
+        row["log"], data = to_store(store, row["log"], data), b""
     return row, data
 
 
@@ -131,7 +178,8 @@ def _run_and_judge(sc, task: dict, out_dir: str, fmu_dir: str, backend: str, bui
 
 def run_campaign(scenario_path: str, out_dir: Path, sweep: dict[str, list] | None = None, monte_carlo: int = 1,
                  engine: str = "local", workers: int = 2, fmu_dir: str = "fmus", scheduler: str | None = None,
-                 progress=print, backend: str = "fmu", fresh: bool = False, fmu_kind: str | None = None) -> Path:
+                 progress=print, backend: str = "fmu", fresh: bool = False, fmu_kind: str | None = None,
+                 store: str | None = None) -> Path:
     """Run a sweep × Monte Carlo campaign of one scenario and write its results table.
 
     Parameters
@@ -163,6 +211,10 @@ def run_campaign(scenario_path: str, out_dir: Path, sweep: dict[str, list] | Non
         resumes: runs recorded as done (with their log in place) are kept, the rest are run.
     fmu_kind : {'native', 'python'}, optional
         Run every FMU as this kind (default: each FMU's ``kind`` in the scenario).
+    store : str, optional
+        Where the workers write the logs themselves: an fsspec URL (``s3://bucket/runs``,
+        ``file:///shared/runs``) or a local folder; the table's ``log`` is then that URL. By
+        default each log comes back to the client and is written into ``out_dir``.
 
     Returns
     -------
@@ -187,6 +239,8 @@ def run_campaign(scenario_path: str, out_dir: Path, sweep: dict[str, list] | Non
                        for problem in override_problems(sc.fmus, t["parameters"], "--sweep")})
     if problems:
         raise ArmcosimError("; ".join(problems))
+    if store is not None:
+        _check_store(store)
     identity = _identity(sc, tasks, backend)
     kept = [] if fresh else _resumable(out_dir, identity)
     done = {r["index"] for r in kept}
@@ -222,7 +276,8 @@ def run_campaign(scenario_path: str, out_dir: Path, sweep: dict[str, list] | Non
         try:
             if engine == "local":
                 with ProcessPoolExecutor(max_workers=max(1, workers), mp_context=_CONTEXT, **_RECYCLE) as pool:
-                    futures = {pool.submit(run_one, path, t, str(out_dir), fmus, backend, fmu_kind): t for t in todo}
+                    futures = {pool.submit(run_one, path, t, str(out_dir), fmus, backend, fmu_kind, store): t
+                               for t in todo}
                     pending = set(futures)
                     try:
                         for f in as_completed(futures):
@@ -237,7 +292,8 @@ def run_campaign(scenario_path: str, out_dir: Path, sweep: dict[str, list] | Non
             elif todo:
                 from .shipping import bundle
 
-                interrupted = _run_on_dask(dask, todo, bundle(sc, Path(fmus)), out_dir, backend, fmu_kind, collect)
+                interrupted = _run_on_dask(dask, todo, bundle(sc, Path(fmus)), out_dir, backend, fmu_kind, store,
+                                           collect)
         finally:
             _write_tables(rows, out_dir)
     from .evaluation.campaign_figure import distribution_figure
@@ -290,7 +346,9 @@ def _resumable(out_dir: Path, identity: dict) -> list[dict]:
         except json.JSONDecodeError:
             continue  # a line cut short by a kill: that run runs again
         worker_failed = str(row.get("diagnosis", "")).startswith("worker failed")
-        log_ok = not row.get("log") or ((out_dir / row["log"]).is_file() and (out_dir / row["log"]).stat().st_size)
+        log = row.get("log")
+        here = out_dir / log if log and "/" not in log else None  # a log in -o, else one in a store
+        log_ok = not log or (here.is_file() and here.stat().st_size > 0 if here else in_store(log))
         if not worker_failed and log_ok and row.get("index") not in seen:
             rows.append(row)
             seen.add(row.get("index"))
@@ -330,7 +388,7 @@ class _Received:
         return {**row, "attempts": self.attempts}
 
 
-def _run_on_dask(dask, tasks, shipped, out_dir: Path, backend, fmu_kind, collect) -> bool:
+def _run_on_dask(dask, tasks, shipped, out_dir: Path, backend, fmu_kind, store, collect) -> bool:
     """Every task on the cluster, shared-nothing: the bundle (FMUs, scenario, its files) goes to
     the workers once, through Dask; each log comes back as bytes and is written into ``out_dir``.
     SIGINT/SIGTERM cancels what has not finished on the cluster (nothing keeps running there to
@@ -343,7 +401,8 @@ def _run_on_dask(dask, tasks, shipped, out_dir: Path, backend, fmu_kind, collect
     client.subscribe_topic(ATTEMPT_TOPIC, lambda event: attempts.update([event[1]["index"]]))
     try:
         [bundle] = client.scatter([shipped], broadcast=True, hash=False)
-        futures = {client.submit(run_shipped, bundle, t, backend, fmu_kind, pure=False): t for t in tasks}
+        futures = {client.submit(run_shipped, bundle, t, backend, fmu_kind, store, pure=False): t
+                   for t in tasks}
         try:
             for f in dask_completed(list(futures)):
                 collected.add(f)

@@ -247,7 +247,7 @@ def _campaign(args) -> int:
         result = run_campaign(args.scenario, Path(args.output), sweep=parse_sweep(args.sweep),
                               monte_carlo=args.monte_carlo, engine=engine, workers=args.workers or 2,
                               fmu_dir=args.fmus, scheduler=args.scheduler, progress=display, backend=args.backend,
-                              fresh=args.fresh, fmu_kind=args.fmu_kind)
+                              fresh=args.fresh, fmu_kind=args.fmu_kind, store=args.store)
     except CampaignInterrupted as exc:
         display.close()
         print(f"armcosim: {exc}", file=sys.stderr)
@@ -364,6 +364,8 @@ def parser() -> argparse.ArgumentParser:
     cp.add_argument("-o", "--output", default="campaign")
     cp.add_argument("--fmus", default="fmus")
     cp.add_argument("--backend", choices=["fmu", "local"], default="fmu", help="as for 'run'")
+    cp.add_argument("--store", metavar="URL", help="the workers write the logs here themselves (an fsspec URL such "
+                    "as s3://bucket/runs, or a folder); default: back to the client, into -o")
     cp.add_argument("--fmu-kind", choices=["native", "python"],
                    help="run every FMU as this kind (default: each FMU's 'kind' in the scenario, else native)")
     cp.set_defaults(func=_campaign)

@@ -1,13 +1,25 @@
-"""Campaign throughput: the same Monte Carlo campaign of Fig. 10 (40 s simulated per run) on one
-worker, on the local process pool with two workers, and on a Dask LocalCluster with two workers.
+"""Campaign scaling, measured side by side in one run (Fig. 10 Monte Carlo, 40 s simulated per run,
+the native FMUs unless --fmu-kind python):
 
-Prints wall times side by side and the speed-ups against one worker; on this 2-core machine two
-workers cannot exceed 2x, and the campaign's fixed costs (pool or cluster start, FMU loading per
-run, the design per run) come off that.
+* the same 8-run campaign on the local pool with 1 and with 2 workers (goal: 2 workers >= 1.8x);
+* a 20-run campaign on the local pool (2 workers), on a Dask LocalCluster (2 workers) and on an
+  external Dask cluster on localhost (`dask scheduler` + 2 `dask worker` processes started here),
+  each against the local pool (goal: within 10 %);
+* the same on the LocalCluster with ``--store`` (the workers write the logs into a folder
+  themselves instead of sending them back to the client);
+* the fixed cost of a campaign on each engine: the wall time of a 1-run campaign minus that run's
+  own time (loading and checking the scenario, the FMU build check, starting the pool or
+  cluster, writing the tables and the figure).
+
+On this 2-core machine two workers cannot exceed 2x, and the fixed costs come off that.
 """
 
 from __future__ import annotations
 
+import argparse
+import json
+import shutil
+import subprocess
 import sys
 import tempfile
 import time
@@ -15,28 +27,81 @@ from pathlib import Path
 
 from armcosim.build import build_all
 from armcosim.campaign import run_campaign
+from armcosim.native_build import build_natives
 
-RUNS = 6
+DASK = Path(sys.executable).with_name("dask")
 
 
-def timed(engine: str, workers: int, tmp: str) -> float:
-    out = Path(tmp) / f"{engine}{workers}"
+def timed(out: Path, runs: int, kind: str, fmus: str, **engine) -> tuple[float, float]:
+    """(campaign wall time, the sum of its runs' own wall times)."""
     t0 = time.perf_counter()
-    run_campaign("fig10", out, monte_carlo=RUNS, engine=engine, workers=workers, fmu_dir=f"{tmp}/fmus",
-                 progress=lambda s: None)
-    return time.perf_counter() - t0
+    table = run_campaign("fig10", out, monte_carlo=runs, fmu_dir=fmus, progress=lambda s: None, fresh=True,
+                         fmu_kind=kind, **engine)
+    wall = time.perf_counter() - t0
+    rows = json.loads((table.parent / "results.json").read_text())
+    assert len(rows) == runs and all(r["completed"] for r in rows), rows
+    return wall, sum(r["wall (s)"] for r in rows)
+
+
+def external_cluster(home: Path):
+    """A scheduler and two single-process workers on localhost: (address, processes)."""
+    sched_file = home / "scheduler.json"
+    procs = [subprocess.Popen([str(DASK), "scheduler", "--scheduler-file", str(sched_file), "--port", "0",
+                               "--dashboard-address", ":0"], cwd=home, stdout=subprocess.DEVNULL,
+                              stderr=subprocess.DEVNULL)]
+    deadline = time.monotonic() + 60
+    while not sched_file.exists() and time.monotonic() < deadline:
+        time.sleep(0.2)
+    address = json.loads(sched_file.read_text())["address"]
+    for i in range(2):
+        (home / f"w{i}").mkdir()
+        procs.append(subprocess.Popen([str(DASK), "worker", address, "--nworkers", "1", "--nthreads", "1",
+                                       "--local-directory", str(home / f"w{i}"), "--no-dashboard"], cwd=home,
+                                      stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL))
+    from dask.distributed import Client
+
+    with Client(address, timeout="30s") as client:
+        client.wait_for_workers(2, timeout=60)
+    return address, procs
 
 
 def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--fmu-kind", default="native", choices=["native", "python"])
+    args = ap.parse_args()
+    kind = args.fmu_kind
     with tempfile.TemporaryDirectory() as tmp:
-        build_all(f"{tmp}/fmus", progress=lambda s: None)
-        one = timed("local", 1, tmp)
-        two = timed("local", 2, tmp)
-        dask = timed("dask", 2, tmp)
-    print(f"Fig. 10 Monte Carlo, {RUNS} runs of 40 s (python {sys.version.split()[0]})")
-    print(f"  local pool, 1 worker    {one:6.2f} s   {RUNS / one * 60:6.1f} runs/min")
-    print(f"  local pool, 2 workers   {two:6.2f} s   {RUNS / two * 60:6.1f} runs/min   speed-up {one / two:.2f}")
-    print(f"  dask cluster, 2 workers {dask:6.2f} s   {RUNS / dask * 60:6.1f} runs/min   speed-up {one / dask:.2f}")
+        fmus = f"{tmp}/fmus"
+        build_all(fmus, progress=lambda s: None)
+        build_natives(fmus, progress=lambda s: None)
+        out = Path(tmp)
+        one, _ = timed(out / "l1", 8, kind, fmus, engine="local", workers=1)
+        two, _ = timed(out / "l2", 8, kind, fmus, engine="local", workers=2)
+        local20, _ = timed(out / "l20", 20, kind, fmus, engine="local", workers=2)
+        lc20, _ = timed(out / "d20", 20, kind, fmus, engine="dask", workers=2)
+        stored20, _ = timed(out / "s20", 20, kind, fmus, engine="dask", workers=2, store=str(out / "store"))
+        address, procs = external_cluster(out)
+        try:
+            ext20, _ = timed(out / "e20", 20, kind, fmus, engine="dask", scheduler=address)
+            fixed = {name: timed(out / f"f{name}", 1, kind, fmus, **engine)
+                     for name, engine in (("local pool", {"engine": "local", "workers": 2}),
+                                          ("Dask LocalCluster", {"engine": "dask", "workers": 2}),
+                                          ("external Dask cluster", {"engine": "dask", "scheduler": address}))}
+        finally:
+            for p in procs[::-1]:
+                p.terminate()
+            for p in procs[::-1]:
+                p.wait(timeout=30)
+        shutil.rmtree(out / "w0", ignore_errors=True)
+    print(f"Fig. 10 Monte Carlo, runs of 40 s simulated, {kind} FMUs (python {sys.version.split()[0]}):")
+    print(f"  8 runs, local pool, 1 worker    {one:6.2f} s")
+    print(f"  8 runs, local pool, 2 workers   {two:6.2f} s   speed-up {one / two:.2f} (goal >= 1.8)")
+    print(f"  20 runs, local pool, 2 workers  {local20:6.2f} s")
+    for label, wall in (("Dask LocalCluster (2)", lc20), ("LocalCluster, --store", stored20),
+                        ("external Dask (2)", ext20)):
+        print(f"  20 runs, {label:22s} {wall:6.2f} s   ratio to the local pool {wall / local20:.2f} (goal <= 1.10)")
+    for name, (wall, runs) in fixed.items():
+        print(f"  fixed cost, {name:22s} {wall - runs:5.2f} s (a 1-run campaign {wall:.2f} s, its run {runs:.2f} s)")
 
 
 if __name__ == "__main__":

@@ -443,3 +443,34 @@ def test_the_campaign_report_renders_in_a_headless_browser(tmp_path, fmu_dir):
     assert pixels.shape[:2] == (2400, 1100)
     rows_drawn = (pixels[:, :, :3].std(axis=1) > 0.02).sum()  # pixel rows with something on them
     assert rows_drawn > 1000, rows_drawn  # the tables and both figures, not a blank or broken page
+
+
+@pytest.mark.parametrize("engine", ["local", "dask"])
+def test_with_a_store_the_workers_write_the_logs_there_and_a_rerun_finds_them(tmp_path, fmu_dir, engine):
+    store = tmp_path / "store"
+    kwargs = {"monte_carlo": 2, "engine": engine, "fmu_dir": str(fmu_dir), "progress": lambda s: None,
+              "store": f"file://{store}"}
+    table = run_campaign(str(_mini(tmp_path)), tmp_path / "c", **kwargs)
+    rows = json.loads((table.parent / "results.json").read_text())
+    assert sorted(r["log"] for r in rows) == [f"file://{store}/mini_0000.mcap", f"file://{store}/mini_0001.mcap"]
+    assert not list((tmp_path / "c").glob("*.mcap")) and sorted(p.name for p in store.iterdir()) == [
+        "mini_0000.mcap", "mini_0001.mcap"]  # nothing half-written left (.part)
+    from armcosim.mcaplog import read_log
+
+    assert read_log(store / "mini_0000.mcap").topics["plant"]["time"].size == 500
+    lines = []
+    run_campaign(str(_mini(tmp_path)), tmp_path / "c", **{**kwargs, "progress": lines.append})
+    assert any("resuming: 2 of 2 runs already done" in str(line) for line in lines)  # found in the store
+    (store / "mini_0001.mcap").unlink()
+    run_campaign(str(_mini(tmp_path)), tmp_path / "c", **{**kwargs, "progress": lines.append})
+    assert (store / "mini_0001.mcap").is_file()  # the missing one ran again
+
+
+def test_a_store_that_cannot_be_written_is_one_line(tmp_path, fmu_dir, capsys):
+    from armcosim.cli import main
+
+    (tmp_path / "file").write_text("x")
+    code = main(["campaign", str(_mini(tmp_path)), "-o", str(tmp_path / "c"), "--fmus", str(fmu_dir),
+                 "--store", str(tmp_path / "file" / "sub")])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 2 and len(err) == 1 and "--store" in err[0] and "cannot be written" in err[0]
