@@ -396,24 +396,26 @@ def _run_on_dask(dask, tasks, shipped, out_dir: Path, backend, fmu_kind, store, 
     from dask.distributed import as_completed as dask_completed
 
     client, cluster = dask
-    collected = set()
     attempts: collections.Counter = collections.Counter()  # task index -> attempts announced by workers
     client.subscribe_topic(ATTEMPT_TOPIC, lambda event: attempts.update([event[1]["index"]]))
     try:
         [bundle] = client.scatter([shipped], broadcast=True, hash=False)
         futures = {client.submit(run_shipped, bundle, t, backend, fmu_kind, store, pure=False): t
                    for t in tasks}
+        finished = dask_completed(list(futures))
         try:
-            for f in dask_completed(list(futures)):
-                collected.add(f)
-                collect(futures[f], _Received(f, out_dir, attempts[futures[f]["index"]]), "campaign (dask)")
+            for f in finished:
+                # a collected run is forgotten at once: the cluster and this client then release
+                # its result (the row and the log's bytes), so memory stays flat over a campaign
+                task = futures.pop(f)
+                collect(task, _Received(f, out_dir, attempts[task["index"]]), "campaign (dask)")
+                del f
         except KeyboardInterrupt:
-            pending = [f for f in futures if f not in collected and not f.done()]
-            client.cancel(pending)
-            for f in futures:
-                if f not in collected and f.done() and f.status == "finished":
-                    collect(futures[f], _Received(f, out_dir, attempts[futures[f]["index"]]),
-                            "campaign (dask, interrupted)")
+            finished.clear()
+            client.cancel([f for f in futures if not f.done()])
+            for f, task in futures.items():
+                if f.done() and f.status == "finished":
+                    collect(task, _Received(f, out_dir, attempts[task["index"]]), "campaign (dask, interrupted)")
             return True
         return False
     finally:

@@ -1,0 +1,77 @@
+"""Memory over a long campaign: N runs (default 1000) of a 4-s scenario (Fig. 10 cut to 4 s) on a
+Dask LocalCluster with two workers, the resident memory of the client and of each worker sampled
+after the first 10 % of the runs (warm: FMUs unpacked, libraries loaded) and at the end.
+
+Goal (issue 13): client and workers grow by less than 5 MB per 1000 runs. The local pool replaces
+each worker process after 50 runs (campaign.RUNS_PER_WORKER), so its workers' memory is bounded by
+construction; the Dask workers live for the whole campaign, so they are what this measures.
+usage: python benchmarks/bench_campaign_memory.py [RUNS] [--fmu-kind native|python]
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import tempfile
+import threading
+import time
+from pathlib import Path
+
+import psutil
+
+from armcosim import scenario
+from armcosim.campaign import run_campaign
+
+
+def rss_mb(pid: int) -> float:
+    return psutil.Process(pid).memory_info().rss / 2**20
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("runs", nargs="?", type=int, default=1000)
+    ap.add_argument("--fmu-kind", default="native", choices=["native", "python"])
+    args = ap.parse_args()
+    from dask.distributed import Client, LocalCluster
+
+    with tempfile.TemporaryDirectory() as tmp:
+        text = scenario.resolve("fig10").read_text().replace("duration = 40.0", "duration = 4.0")
+        text = text.replace('name = "fig10"', 'name = "fig10_4s"')
+        for t in ("10.0", "20.0", "30.0"):  # the four phases and their events, 1 s each
+            text = text.replace(f"time = {t}", f"time = {t[0]}.0").replace(f"start = {t}", f"start = {t[0]}.0")
+        path = Path(tmp) / "fig10_4s.toml"
+        path.write_text(text.replace("max_error = [0.002, 0.002, 0.5, 0.1]", "max_error = [0.5, 0.5, 0.5, 0.5]"))
+        with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cluster, \
+                Client(cluster) as client:
+            samples: dict[str, list[float]] = {}
+            done = [0]
+            warm = max(1, args.runs // 10)
+
+            def sample(label: str) -> None:
+                pids = client.run(os.getpid)
+                samples[label] = [rss_mb(os.getpid())] + [rss_mb(p) for p in pids.values()]
+
+            def progress(item) -> None:
+                if hasattr(item, "new"):
+                    done[0] = item.new
+                    if item.new == warm and "warm" not in samples:
+                        threading.Thread(target=sample, args=("warm",)).start()
+
+            t0 = time.perf_counter()
+            run_campaign(str(path), Path(tmp) / "c", monte_carlo=args.runs, engine="dask",
+                         scheduler=cluster.scheduler_address, fmu_dir=str(Path(tmp) / "fmus"), progress=progress,
+                         fmu_kind=args.fmu_kind)
+            wall = time.perf_counter() - t0
+            time.sleep(1.0)
+            sample("end")
+    names = ["client", "worker 1", "worker 2"]
+    per_1000 = [(e - w) * 1000 / (args.runs - warm) for w, e in zip(samples["warm"], samples["end"], strict=True)]
+    print(f"{args.runs} runs of a 4-s Fig. 10 scenario on a Dask LocalCluster (2 workers, {args.fmu_kind} FMUs), "
+          f"{wall:.1f} s")
+    for name, w, e, g in zip(names, samples["warm"], samples["end"], per_1000, strict=True):
+        print(f"  {name:9s} RSS after {warm} runs {w:7.1f} MB, at the end {e:7.1f} MB: {g:+6.2f} MB per 1000 runs "
+              f"(goal < 5)")
+
+
+if __name__ == "__main__":
+    main()
