@@ -239,7 +239,7 @@ def test_a_rerun_into_the_same_folder_resumes_and_another_campaign_there_is_refu
     logs = {p.name: p.stat().st_mtime_ns for p in out.glob("*.mcap")}
     assert len(logs) == 2
     campaign()  # nothing left to do: no run, the logs untouched, the tables whole
-    assert "resuming: 2 of 2 runs already done" in lines[-1] or any("resuming: 2 of 2" in x for x in lines)
+    assert any("resuming: 2 of 2 runs already done" in str(x) for x in lines)
     assert {p.name: p.stat().st_mtime_ns for p in out.glob("*.mcap")} == logs
     assert len(list(csv.DictReader(open(out / "results.csv")))) == 2
     journal = (out / "results.jsonl").read_text().splitlines()
