@@ -2,7 +2,8 @@
 Dask LocalCluster with two workers, the resident memory of the client and of each worker sampled
 after the first 10 % of the runs (warm: FMUs unpacked, libraries loaded) and at the end.
 
-Goal (issue 13): client and workers grow by less than 5 MB per 1000 runs. The local pool replaces
+Goal (issue 13): client and workers grow by less than 5 MB per 1000 runs. The end is sampled when
+the last run is collected, before the tables and the figure (matplotlib alone is ≈ 30 MB). The local pool replaces
 each worker process after 50 runs (campaign.RUNS_PER_WORKER), so its workers' memory is bounded by
 construction; the Dask workers live for the whole campaign, so they are what this measures.
 usage: python benchmarks/bench_campaign_memory.py [RUNS] [--fmu-kind native|python]
@@ -11,13 +12,16 @@ usage: python benchmarks/bench_campaign_memory.py [RUNS] [--fmu-kind native|pyth
 from __future__ import annotations
 
 import argparse
+import contextlib
 import os
+import sys
 import tempfile
-import threading
 import time
 from pathlib import Path
 
 import psutil
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from armcosim import scenario
 from armcosim.campaign import run_campaign
@@ -31,6 +35,8 @@ def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("runs", nargs="?", type=int, default=1000)
     ap.add_argument("--fmu-kind", default="native", choices=["native", "python"])
+    ap.add_argument("--external", action="store_true",
+                    help="a scheduler and two workers in processes of their own (the client alone in this one)")
     args = ap.parse_args()
     from dask.distributed import Client, LocalCluster
 
@@ -41,8 +47,15 @@ def main() -> None:
             text = text.replace(f"time = {t}", f"time = {t[0]}.0").replace(f"start = {t}", f"start = {t[0]}.0")
         path = Path(tmp) / "fig10_4s.toml"
         path.write_text(text.replace("max_error = [0.002, 0.002, 0.5, 0.1]", "max_error = [0.5, 0.5, 0.5, 0.5]"))
-        with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cluster, \
-                Client(cluster) as client:
+        procs = []
+        if args.external:
+            from bench_campaign import external_cluster
+
+            address, procs = external_cluster(Path(tmp))
+            cluster = contextlib.nullcontext(argparse.Namespace(scheduler_address=address))
+        else:
+            cluster = LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None)
+        with cluster as cluster, Client(cluster.scheduler_address) as client:
             samples: dict[str, list[float]] = {}
             done = [0]
             warm = max(1, args.runs // 10)
@@ -51,27 +64,34 @@ def main() -> None:
                 pids = client.run(os.getpid)
                 samples[label] = [rss_mb(os.getpid())] + [rss_mb(p) for p in pids.values()]
 
-            def progress(item) -> None:
+            def progress(item) -> None:  # sampled as the runs are collected, before the tables and figure
                 if hasattr(item, "new"):
                     done[0] = item.new
                     if item.new == warm and "warm" not in samples:
-                        threading.Thread(target=sample, args=("warm",)).start()
+                        sample("warm")
+                    if item.new == args.runs // 2 and "half" not in samples:
+                        sample("half")
+                    if item.new == args.runs:
+                        sample("end")
 
             t0 = time.perf_counter()
             run_campaign(str(path), Path(tmp) / "c", monte_carlo=args.runs, engine="dask",
                          scheduler=cluster.scheduler_address, fmu_dir=str(Path(tmp) / "fmus"), progress=progress,
                          fmu_kind=args.fmu_kind)
             wall = time.perf_counter() - t0
-            time.sleep(1.0)
-            sample("end")
+        for proc in procs[::-1]:
+            proc.terminate()
+            proc.wait(timeout=30)
     names = ["client", "worker 1", "worker 2"]
-    per_1000 = [(e - w) * 1000 / (args.runs - warm) for w, e in zip(samples["warm"], samples["end"], strict=True)]
-    print(f"{args.runs} runs of a 4-s Fig. 10 scenario on a Dask LocalCluster (2 workers, {args.fmu_kind} FMUs), "
-          f"{wall:.1f} s")
-    for name, w, e, g in zip(names, samples["warm"], samples["end"], per_1000, strict=True):
-        print(f"  {name:9s} RSS after {warm} runs {w:7.1f} MB, at the end {e:7.1f} MB: {g:+6.2f} MB per 1000 runs "
-              f"(goal < 5)")
-
+    half = args.runs // 2
+    where = "an external Dask cluster on localhost" if args.external else "a Dask LocalCluster"
+    print(f"{args.runs} runs of a 4-s Fig. 10 scenario on {where} (2 workers, {args.fmu_kind} FMUs), "
+          f"{wall:.1f} s; resident memory after {warm} runs, after {half}, after the last:")
+    for i, name in enumerate(names):
+        w, m, e = samples["warm"][i], samples["half"][i], samples["end"][i]
+        early, late = (e - w) * 1000 / (args.runs - warm), (e - m) * 1000 / (args.runs - half)
+        print(f"  {name:9s} {w:7.1f} {m:7.1f} {e:7.1f} MB: {early:+6.2f} MB per 1000 runs from run {warm}, "
+              f"{late:+6.2f} from run {half} (goal < 5)")
 
 if __name__ == "__main__":
     main()
