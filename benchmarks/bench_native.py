@@ -34,23 +34,13 @@ from armcosim.native_build import build_natives  # noqa: E402
 
 def libcosim_seconds(fmus: dict[str, Path], seconds: float) -> float | None:
     """Wall time of libcosim stepping the controller-plant loop for ``seconds`` at 1 kHz."""
-    try:
-        from libcosimpy.CosimExecution import CosimExecution
-        from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
-        from libcosimpy.CosimSlave import CosimLocalSlave
-    except ImportError:
+    import importlib.util
+
+    if importlib.util.find_spec("libcosimpy") is None:  # not installed (test_interop would skip)
         return None
-    log_output_level(CosimLogLevel.WARNING)
-    ex = CosimExecution.from_step_size(1_000_000)
-    idx = {name: ex.add_local_slave(CosimLocalSlave(fmu_path=str(fmus[model]), instance_name=name))
-           for name, model in (("controller", "ArmController"), ("plant", "ArmPlant"))}
-    vr = {name: {v.name.decode(): v.reference for v in ex.slave_variables(i)} for name, i in idx.items()}
-    ex.boolean_initial_value(idx["plant"], vr["plant"]["linear"], True)
-    ex.real_initial_value(idx["plant"], vr["plant"]["tau"], 5.0)
-    for src, dst in (("plant.theta_meas", "controller.theta_meas"), ("plant.tau_meas", "controller.tau_meas"),
-                     ("controller.u", "plant.u")):
-        (s, sv), (d, dv) = src.split("."), dst.split(".")
-        ex.connect_real_variables(idx[s], vr[s][sv], idx[d], vr[d][dv])
+    from test_interop import libcosim_loop
+
+    ex, _ = libcosim_loop(fmus["ArmController"], fmus["ArmPlant"])
     t = time.perf_counter()
     assert ex.simulate_until(int(round(seconds * 1e9)))
     return time.perf_counter() - t

@@ -49,16 +49,17 @@ def _observe(ex, idx: dict[str, int]) -> dict[str, np.ndarray]:
     return out
 
 
-def _wired_by_hand(fmu_dir) -> dict[str, np.ndarray]:
-    """The loop built with libcosim's own calls: FMUs, start values, connections."""
+def libcosim_loop(controller, plant):
+    """(execution, slave indices): the loop built with libcosim's own calls — the two FMU files, a
+    linear plant pushed by a constant 5 N·m, the three connections."""
     from libcosimpy.CosimExecution import CosimExecution
     from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
     from libcosimpy.CosimSlave import CosimLocalSlave
 
     log_output_level(CosimLogLevel.WARNING)
     ex = CosimExecution.from_step_size(1_000_000)  # ns
-    idx = {name: ex.add_local_slave(CosimLocalSlave(fmu_path=str(fmu_dir / f"{model}.fmu"), instance_name=name))
-           for name, model in (("controller", "ArmController"), ("plant", "ArmPlant"))}
+    idx = {name: ex.add_local_slave(CosimLocalSlave(fmu_path=str(path), instance_name=name))
+           for name, path in (("controller", controller), ("plant", plant))}
     vr = {name: {v.name.decode(): v.reference for v in ex.slave_variables(i)} for name, i in idx.items()}
     ex.boolean_initial_value(idx["plant"], vr["plant"]["linear"], True)
     ex.real_initial_value(idx["plant"], vr["plant"]["tau"], 5.0)
@@ -66,7 +67,12 @@ def _wired_by_hand(fmu_dir) -> dict[str, np.ndarray]:
                      ("controller.u", "plant.u")):
         (s, sv), (d, dv) = src.split("."), dst.split(".")
         assert ex.connect_real_variables(idx[s], vr[s][sv], idx[d], vr[d][dv]) == 0  # libcosim: 0 = success
-    return _observe(ex, idx)
+    return ex, idx
+
+
+def _wired_by_hand(fmu_dir) -> dict[str, np.ndarray]:
+    """The loop built with libcosim's own calls, run and observed."""
+    return _observe(*libcosim_loop(fmu_dir / "ArmController.fmu", fmu_dir / "ArmPlant.fmu"))
 
 
 def _from_ssp(path) -> dict[str, np.ndarray]:

@@ -3,23 +3,13 @@
  * print the named Real outputs as CSV at every communication point.
  * usage: host LIBRARY GUID RESOURCES_URI STOP STEP "in1=vr:a:b,in2=vr:a:b" "out1=vr,out2=vr" */
 #include <dlfcn.h>
-#include <stdarg.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
 
 #include "fmi2Functions.h"
+#include "logger.h"
 
-static void logger(fmi2ComponentEnvironment env, fmi2String name, fmi2Status status, fmi2String category,
-                   fmi2String message, ...) {
-    va_list ap;
-    (void)env; (void)category;
-    va_start(ap, message);
-    fprintf(stderr, "[%s %d] ", name, (int)status);
-    vfprintf(stderr, message, ap);
-    fprintf(stderr, "\n");
-    va_end(ap);
-}
 
 #define LOAD(name) name##TYPE *name = (name##TYPE *)dlsym(lib, #name); if (!name) { fprintf(stderr, "no %s\n", #name); return 2; }
 

@@ -19,13 +19,13 @@
  * its doStep. The time spent in the loop goes to stderr ("loop_seconds S"). */
 #define _POSIX_C_SOURCE 200809L
 #include <dlfcn.h>
-#include <stdarg.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
 #include <time.h>
 
 #include "fmi2Functions.h"
+#include "logger.h"
 
 #define MAXV 64
 
@@ -51,16 +51,6 @@ typedef struct { int from, to; unsigned from_vr, to_vr; int noise; } Link;
 typedef struct { int fmu; unsigned vr; int col; } Column;
 typedef struct { int fmu; unsigned vr; char label[64]; } Output;
 
-static void logger(fmi2ComponentEnvironment env, fmi2String name, fmi2Status status, fmi2String category,
-                   fmi2String message, ...) {
-    va_list ap;
-    (void)env; (void)category;
-    va_start(ap, message);
-    fprintf(stderr, "[%s %d] ", name, (int)status);
-    vfprintf(stderr, message, ap);
-    fprintf(stderr, "\n");
-    va_end(ap);
-}
 
 static int die(const char *what) {
     fprintf(stderr, "loop: %s\n", what);

@@ -317,19 +317,22 @@ typedef struct {
     char failure[512];
 } StateHeader;
 
+/* a new, empty state (NULL when out of memory) */
+static State *state_new(void) {
+    State *st = calloc(1, sizeof *st);
+    if (st && !(st->model = calloc(1, model_size()))) {
+        free(st);
+        st = NULL;
+    }
+    return st;
+}
+
 fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *out) {
     Instance *inst = c;
     if (!inst) return fmi2Error;
     if (!out) return fail(inst, "fmi2GetFMUstate: the FMUstate pointer is NULL");
-    State *st = *out;
-    if (!st) {
-        st = calloc(1, sizeof *st);
-        if (st) st->model = calloc(1, model_size());
-        if (!st || !st->model) {
-            if (st) free(st);
-            return fail(inst, "fmi2GetFMUstate: out of memory");
-        }
-    }
+    State *st = *out ? *out : state_new();
+    if (!st) return fail(inst, "fmi2GetFMUstate: out of memory");
     st->phase = inst->phase;
     st->t_next = inst->t_next;
     st->start_time = inst->start_time;
@@ -402,15 +405,8 @@ fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte bytes[], size
     if (strncmp(head.tag, STATE_TAG, sizeof head.tag) != 0 || strncmp(head.guid, MODEL_GUID, sizeof head.guid) != 0 ||
         head.model_size != model_size() || (unsigned)head.phase > PHASE_FAILED)
         return fail(c, "fmi2DeSerializeFMUstate: the bytes are not a state of this FMU (another FMU or build)");
-    State *st = *out;
-    if (!st) {
-        st = calloc(1, sizeof *st);
-        if (st) st->model = calloc(1, model_size());
-        if (!st || !st->model) {
-            if (st) free(st);
-            return fail(c, "fmi2DeSerializeFMUstate: out of memory");
-        }
-    }
+    State *st = *out ? *out : state_new();
+    if (!st) return fail(c, "fmi2DeSerializeFMUstate: out of memory");
     st->phase = head.phase;
     st->t_next = head.t_next;
     st->start_time = head.start_time;
