@@ -507,3 +507,24 @@ def test_the_readme_cluster_example_runs_against_a_localhost_cluster(tmp_path, f
     assert sorted(float(r["controller.K3"]) for r in rows) == [3.0, 4.0]
     assert all(r["completed"] == "True" and (tmp_path / "runs" / r["log"]).is_file() for r in rows)
     assert "2 runs: 2 completed and passed their checks" in res.stdout
+
+
+def test_every_check_the_evaluators_make_has_a_unit():
+    """Read from the evaluators' source: each CheckResult's name (a literal, or 'error: PHASE') has
+    an entry in results.UNITS, so a campaign row can name the unit of every check's value."""
+    import ast
+    from pathlib import Path
+
+    import armcosim.evaluation as evaluation
+    from armcosim.evaluation.results import UNITS
+
+    names = set()
+    for path in Path(evaluation.__file__).parent.glob("*.py"):
+        for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+            if isinstance(node, ast.Call) and getattr(node.func, "id", None) == "CheckResult" and node.args:
+                first = node.args[0]
+                if isinstance(first, ast.Constant):
+                    names.add(first.value)
+                elif isinstance(first, ast.JoinedStr):  # f"error: {phase}"
+                    names.add(first.values[0].value.split(":")[0])
+    assert len(names) >= 10 and names <= set(UNITS), names - set(UNITS)
