@@ -159,6 +159,10 @@ def _run_and_judge(sc, task: dict, out_dir: str, fmu_dir: str, backend: str, bui
     except ArmcosimError as exc:
         return {**row, "completed": False, "diagnosis": str(exc), "log": "", "checks_passed": False,
                 "checks_failed": "run refused"}
+    except OSError as exc:  # its log could not be written (a full or read-only disk): what there is, is kept
+        kept = (Path(out_dir) / name).is_file()
+        return {**row, "completed": False, "diagnosis": f"{exc.strerror or exc}: {exc.filename or ''}".strip(": "),
+                "log": name if kept else "", "checks_passed": False, "checks_failed": "log not written"}
     row.update({"completed": res.completed, "diagnosis": res.diagnosis or "", "log": name,
                 "wall (s)": round(res.wall_seconds, 3)})
     log = read_log(res.log_path)

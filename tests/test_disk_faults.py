@@ -101,3 +101,38 @@ def test_a_read_only_output_folder_is_one_line(tmp_path, fmu_dir):
         assert res.returncode == 2 and errors(res) == [f"armcosim: error: {ro / 'fig10.mcap'}: Read-only file system"]
     finally:
         subprocess.run(["umount", "-l", str(ro)], check=False)
+
+
+def test_a_campaign_that_fills_the_disk_records_each_run_and_leaves_only_whole_files(small_disk, fmu_dir):
+    import json
+
+    res = armcosim("campaign", "fig10", "--monte-carlo", "3", "-o", str(small_disk / "c"), "--fmus", str(fmu_dir))
+    assert res.returncode == 2 and len(errors(res)) == 1 and "No space left on device" in errors(res)[0], res.stderr
+    rows = [json.loads(line) for line in (small_disk / "c" / "results.jsonl").read_text().splitlines()]
+    assert sorted(r["index"] for r in rows) == [0, 1, 2]  # the journal holds every run, none lost
+    for r in rows:
+        assert not r["completed"] and "No space left on device" in r["diagnosis"] and not r["checks_passed"]
+        if r["log"]:  # what a run flushed is a valid log, and its row points at it
+            log = read_log(small_disk / "c" / r["log"])
+            assert log.complete and not log.problems and int(log.metadata["result"]["steps"]) > 0
+    assert any(r["log"] for r in rows)
+    on_disk = {p.name for p in (small_disk / "c").iterdir()}
+    assert on_disk <= {"campaign.json", "results.jsonl", "results.csv", "results.json", "results.png"} | {
+        r["log"] for r in rows if r["log"]}  # no torso of a log that could not even be begun, no .part
+
+
+def test_a_report_on_a_full_disk_is_one_line_and_leaves_no_truncated_file(small_disk, fmu_dir, tmp_path):
+    run = armcosim("run", "fig10", "-o", str(tmp_path / "run"), "--fmus", str(fmu_dir), "--no-report")
+    assert run.returncode == 0, run.stderr
+    filler = small_disk / "filler"
+    with open(filler, "wb") as fh:  # fill the disk but for a few kB
+        try:
+            while True:
+                fh.write(b"\0" * 65536)
+        except OSError:
+            pass
+    res = armcosim("report", str(tmp_path / "run" / "fig10.mcap"), "-o", str(small_disk / "report"))
+    assert res.returncode == 2 and len(errors(res)) == 1, res.stderr
+    assert errors(res)[0].startswith("armcosim: error: ") and "No space left on device" in errors(res)[0]
+    leftovers = [p for p in small_disk.rglob("*") if p.is_file() and p != filler]
+    assert all(p.stat().st_size > 0 and ".part" not in p.name for p in leftovers), leftovers

@@ -438,10 +438,13 @@ def _run(scenario, out_dir, fmu_dir, progress, seed, parameters, log_name, flush
         except OSError as exc:
             writer.abandon()
             disk_error = disk_error or exc
+            if done == 0:  # not even its header could be closed, and it holds no step: leave no torso
+                log_path.unlink(missing_ok=True)
         for p in participants.values():
             p.inst.close()
     if disk_error is not None:
+        kept = f"the log keeps the {done} steps before it" if log_path.exists() else "no log was left"
         raise OSError(disk_error.errno, f"{disk_error.strerror or disk_error}: the run stopped at "
-                      f"t = {done * scenario.step:.3f} s; the log keeps the {done} steps before it", str(log_path))
+                      f"t = {done * scenario.step:.3f} s; {kept}", str(log_path))
     return RunResult(log_path, done, completed, diagnosis, wall, done * scenario.step, designs, loop_seconds,
                      interrupted)
