@@ -136,3 +136,25 @@ def test_a_report_on_a_full_disk_is_one_line_and_leaves_no_truncated_file(small_
     assert errors(res)[0].startswith("armcosim: error: ") and "No space left on device" in errors(res)[0]
     leftovers = [p for p in small_disk.rglob("*") if p.is_file() and p != filler]
     assert all(p.stat().st_size > 0 and ".part" not in p.name for p in leftovers), leftovers
+
+
+@pytest.mark.parametrize("command", ["report", "campaign"])
+def test_a_read_only_output_folder_for_a_report_or_a_campaign_is_one_line(tmp_path, fmu_dir, command):
+    ro = tmp_path / "ro"
+    ro.mkdir()
+    if os.geteuid() != 0:
+        pytest.skip("a read-only mount needs root (CI runs as root)")
+    if subprocess.run(["mount", "-t", "tmpfs", "-o", "ro,size=1m", "tmpfs", str(ro)]).returncode:
+        pytest.skip("cannot mount a read-only tmpfs here")
+    try:
+        if command == "report":
+            run = armcosim("run", "fig10", "-o", str(tmp_path / "run"), "--fmus", str(fmu_dir), "--no-report")
+            assert run.returncode == 0, run.stderr
+            res = armcosim("report", str(tmp_path / "run" / "fig10.mcap"), "-o", str(ro / "report"))
+        else:
+            res = armcosim("campaign", "fig10", "--monte-carlo", "2", "-o", str(ro / "c"), "--fmus", str(fmu_dir))
+        assert res.returncode == 2 and len(errors(res)) == 1, res.stderr
+        assert errors(res)[0].startswith("armcosim: error: ") and "Read-only file system" in errors(res)[0]
+        assert list(ro.iterdir()) == []
+    finally:
+        subprocess.run(["umount", "-l", str(ro)], check=False)
