@@ -461,6 +461,9 @@ def test_an_fmu_state_restored_reruns_bit_for_bit_also_through_serialisation(nat
     with pytest.raises(Exception, match="fmi2DeSerializeFMUstate failed with status 3"):
         other.deSerializeFMUstate(blob[:-1])
     assert "bytes are not a state of this FMU" in capsys.readouterr().out  # fmpy prints what the FMU logs
+    with pytest.raises(Exception, match="fmi2SetFMUstate failed with status 3"):
+        other.setFMUstate(None)  # a NULL state: a logged error, never a crash (pythonfmu's layer crashes)
+    assert "the FMUstate is NULL" in capsys.readouterr().out
     for s in (kept, other):
         s.terminate()
         s.freeInstance()
