@@ -26,9 +26,12 @@ SSD = "http://ssp-standard.org/SSP1/SystemStructureDescription"
 SSC = "http://ssp-standard.org/SSP1/SystemStructureCommon"
 SSV = "http://ssp-standard.org/SSP1/SystemStructureParameterValues"
 OSP = "http://opensimulationplatform.com/SSP/OSPAnnotations"
+ARMCOSIM = "urn:armcosim:ssp:1"  # the archive's own annotation: its parameter set, what it cannot carry
+PARAMETER_SET = "scenario"  # the name of every component's parameter set (ecos must be told it)
+NOT_CARRIED = "resources/armcosim-not-carried.txt"
 BASE_UNIT_FIELDS = ("kg", "m", "s", "A", "K", "mol", "cd", "rad")
 # the conventional prefixes: some readers (libcosim's) match the prefixed tag names literally
-for _prefix, _uri in (("ssd", SSD), ("ssc", SSC), ("ssv", SSV), ("osp", OSP)):
+for _prefix, _uri in (("ssd", SSD), ("ssc", SSC), ("ssv", SSV), ("osp", OSP), ("armcosim", ARMCOSIM)):
     register_namespace(_prefix, _uri)
 
 
@@ -67,7 +70,7 @@ def _component(system_elements: Element, name: str, model: str, md, starts: dict
     by_name = {v.name: v for v in md.modelVariables}
     binding = SubElement(SubElement(comp, f"{{{SSD}}}ParameterBindings"), f"{{{SSD}}}ParameterBinding")
     pset = SubElement(SubElement(binding, f"{{{SSD}}}ParameterValues"), f"{{{SSV}}}ParameterSet",
-                      version="1.0", name="scenario")
+                      version="1.0", name=PARAMETER_SET)
     params = SubElement(pset, f"{{{SSV}}}Parameters")
     for var, value in starts.items():
         if var not in by_name:
@@ -118,8 +121,9 @@ def _starts_and_gaps(scenario: Scenario, parameters: dict | None) -> tuple[dict,
     return starts, left_out
 
 
-def _ssd(scenario: Scenario, starts: dict, models: dict) -> bytes:
-    """SystemStructure.ssd: components with connectors and start values, connections, units, step."""
+def _ssd(scenario: Scenario, starts: dict, models: dict, left_out: list[str]) -> bytes:
+    """SystemStructure.ssd: components with connectors and start values, connections, units, step,
+    and armcosim's annotation: the parameter set's name and what the archive does not carry."""
     root = Element(f"{{{SSD}}}SystemStructureDescription", version="1.0", name=scenario.name)
     system = SubElement(root, f"{{{SSD}}}System", name=scenario.name, description=scenario.description or scenario.name)
     elements = SubElement(system, f"{{{SSD}}}Elements")
@@ -142,6 +146,10 @@ def _ssd(scenario: Scenario, starts: dict, models: dict) -> bytes:
                             type="com.opensimulationplatform")
     SubElement(SubElement(annotation, f"{{{OSP}}}Algorithm"), f"{{{OSP}}}FixedStepAlgorithm",
                baseStepSize=repr(scenario.step))
+    own = SubElement(SubElement(root, f"{{{SSD}}}Annotations"), f"{{{SSC}}}Annotation", type="org.armcosim.export")
+    export = SubElement(own, f"{{{ARMCOSIM}}}Export", parameterSet=PARAMETER_SET, notCarried=NOT_CARRIED)
+    for line in left_out:
+        SubElement(export, f"{{{ARMCOSIM}}}NotCarried").text = line
     indent(root)
     return b'<?xml version="1.0" encoding="UTF-8"?>\n' + tostring(root, encoding="utf-8")
 
@@ -176,10 +184,14 @@ def write_ssp(scenario: Scenario, path: str | Path, fmu_dir: str | Path = "fmus"
                                 "per model (give its entries one kind)")
     models = {scenario.fmus[name].model: path for name, path in scenario_fmus(scenario, fmu_dir).items()}
     starts, left_out = _starts_and_gaps(scenario, parameters)
-    ssd = _ssd(scenario, starts, models)
+    ssd = _ssd(scenario, starts, models, left_out)
     path.parent.mkdir(parents=True, exist_ok=True)
     with replacing(path) as part, zipfile.ZipFile(part, "w", zipfile.ZIP_DEFLATED) as z:
         z.writestr("SystemStructure.ssd", ssd)
+        z.writestr(NOT_CARRIED, "".join(f"{line}\n" for line in [
+            f"What this archive of {scenario.name} does not carry (armcosim's master drives it; another "
+            "master must be given it). Every component's start values are in the parameter set "
+            f"'{PARAMETER_SET}' (ecos: name it when initialising).", "", *left_out]))
         for model in sorted({scenario.fmus[n].model for n in scenario.order}):
             z.write(models[model], f"resources/{model}.fmu")
     return SspExport(path, left_out)

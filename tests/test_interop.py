@@ -112,7 +112,8 @@ def test_libcosim_loads_the_ssp_export_with_the_designed_gains(fmu_dir, tmp_path
     export = write_ssp(sc, tmp_path / "ssp_push.ssp", fmu_dir)
     assert export.left_out == []  # a constant push becomes plant.tau's start value
     names = zipfile.ZipFile(export.path).namelist()
-    assert sorted(names) == ["SystemStructure.ssd", "resources/ArmController.fmu", "resources/ArmPlant.fmu"]
+    assert sorted(names) == ["SystemStructure.ssd", "resources/ArmController.fmu", "resources/ArmPlant.fmu",
+                            "resources/armcosim-not-carried.txt"]
     log = read_log(master.run(sc, tmp_path, fmu_dir).log_path)
     other = _from_ssp(export.path)
     _assert_same_run(log, other)
@@ -172,3 +173,21 @@ def test_a_user_string_with_printf_conversions_does_not_crash_libcosim(fmu_dir, 
     assert res.returncode == 0, (res.returncode, res.stderr[-2000:])
     assert "simulated: False" in res.stdout  # the FMU refused the law and the run
     assert f"law = '{text}'" in res.stdout + res.stderr  # libcosim printed the message, '%' intact
+
+
+def test_the_archive_says_what_it_does_not_carry_and_names_its_parameter_set(fmu_dir, tmp_path):
+    """What the terminal prints is in the archive too: a text file and the SSD's own annotation,
+    with the name of the parameter set that holds every start value (ecos applies a set only by name)."""
+    from armcosim.ssp import ARMCOSIM, NOT_CARRIED
+
+    export = write_ssp(scenario.load("fig10"), tmp_path / "fig10.ssp", fmu_dir)
+    assert any("human" in line for line in export.left_out) and any("noise" in line for line in export.left_out)
+    with zipfile.ZipFile(export.path) as z:
+        text = z.read(NOT_CARRIED).decode().splitlines()
+        root = ElementTree.fromstring(z.read("SystemStructure.ssd"))
+    assert text[2:] == export.left_out and "'scenario'" in text[0]
+    own = root.find(f"{{{SSD}}}Annotations/*/{{{ARMCOSIM}}}Export")
+    assert own.get("parameterSet") == "scenario" and own.get("notCarried") == NOT_CARRIED
+    assert [e.text for e in own] == export.left_out
+    sets = {p.get("name") for p in root.iter(f"{{{SSV}}}ParameterSet")}
+    assert sets == {"scenario"}
