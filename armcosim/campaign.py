@@ -410,10 +410,12 @@ def _run_on_dask(dask, tasks, shipped, out_dir: Path, backend, fmu_kind, store, 
         try:
             for f in finished:
                 # a collected run is forgotten at once: the cluster and this client then release
-                # its result (the row and the log's bytes), so memory stays flat over a campaign
+                # its result (the row and the log's bytes), so memory stays flat over a campaign.
+                # Released by an explicit call, not by the future's __del__: a SIGINT that lands in
+                # a __del__ is printed and swallowed, and the campaign would not stop
                 task = futures.pop(f)
                 collect(task, _Received(f, out_dir, attempts[task["index"]]), "campaign (dask)")
-                del f
+                f.release()
         except KeyboardInterrupt:
             finished.clear()
             client.cancel([f for f in futures if not f.done()])
