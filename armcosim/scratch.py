@@ -1,10 +1,12 @@
 """This process's scratch folder: where it unpacks FMUs and campaign bundles.
 
-One folder per process, ``armcosim-p<PID>-…`` in the temp folder (a path that needs no
+One folder per process, ``armcosim-p<PID>-<HOST>-…`` in the temp folder (a path that needs no
 percent-encoding in a file URI: pythonfmu FMUs cannot decode one). It is removed when the process
 ends (atexit, or ``remove`` from the command's fast exit); a process that could not clean up —
 killed, or a Dask worker stopped by a signal — leaves its folder behind, and the next armcosim
-process on the machine removes every such folder whose process is gone.
+process on the machine removes every such folder whose process is gone. Only folders of this host
+name are swept: a container that shares the temp folder has a PID space (and a host name) of its
+own, where a live process may look gone from here.
 """
 
 from __future__ import annotations
@@ -13,6 +15,7 @@ import atexit
 import os
 import re
 import shutil
+import socket
 import tempfile
 from pathlib import Path
 
@@ -21,7 +24,7 @@ from .errors import ArmcosimError
 # characters a path may hold and still be its own file URI: pythonfmu's fmi2Instantiate decodes no
 # percent-escape but %20 and crashes its host on any other (TMPDIR=/tmp/ci@2 was a segfault)
 _URI_SAFE = re.compile(r"[A-Za-z0-9/._-]+")
-_OWNED = re.compile(r"armcosim-p(\d+)-[A-Za-z0-9_]+")
+_OWNED = re.compile(r"armcosim-p(\d+)-([A-Za-z0-9]*)-[A-Za-z0-9_]+")
 _FOLDER: list[Path] = []  # this process's folder, once made
 _CLEANUPS: list = []  # what else forgets the folder's contents when it goes (the unpack caches)
 
@@ -48,12 +51,17 @@ def _alive(pid: int) -> bool:
     return True
 
 
+def _host() -> str:
+    return re.sub(r"[^A-Za-z0-9]", "", socket.gethostname())[:40]
+
+
 def sweep(where: str) -> list[Path]:
-    """Remove the scratch folders in ``where`` whose process is gone; the ones removed."""
-    removed = []
+    """Remove the scratch folders in ``where`` of this host whose process is gone; the ones removed."""
+    removed, host = [], _host()
     for entry in Path(where).iterdir():
         m = _OWNED.fullmatch(entry.name)
-        if m and int(m.group(1)) != os.getpid() and not _alive(int(m.group(1))) and entry.is_dir():
+        if (m and m.group(2) == host and int(m.group(1)) != os.getpid() and not _alive(int(m.group(1)))
+                and entry.is_dir()):
             shutil.rmtree(entry, ignore_errors=True)
             removed.append(entry)
     return removed
@@ -64,7 +72,7 @@ def folder() -> Path:
     if not _FOLDER:
         where = root()
         sweep(where)
-        _FOLDER.append(Path(tempfile.mkdtemp(prefix=f"armcosim-p{os.getpid()}-", dir=where)))
+        _FOLDER.append(Path(tempfile.mkdtemp(prefix=f"armcosim-p{os.getpid()}-{_host()}-", dir=where)))
     return _FOLDER[0]
 
 

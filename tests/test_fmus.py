@@ -369,6 +369,11 @@ def test_a_killed_process_leaves_its_scratch_folder_to_the_next_armcosim_process
                          capture_output=True, text=True, env=env, timeout=60)
     assert res.returncode == 0, res.stderr
     assert list(own_tmp.iterdir()) == []  # the stale one swept, its own removed at exit
+    other_host = own_tmp / "armcosim-p999999-elsewhere-abc123"  # a container's, sharing the folder
+    other_host.mkdir()
+    res = subprocess.run([sys.executable, "-c", "from armcosim import scratch; scratch.folder()"],
+                         capture_output=True, text=True, env=env, timeout=60)
+    assert res.returncode == 0 and list(own_tmp.iterdir()) == [other_host]  # another host's is left alone
 
 
 @pytest.mark.parametrize("engine", ["local", "dask"])
