@@ -51,6 +51,18 @@ def test_build_and_ssp_on_a_full_disk_leave_whole_files_or_none(tiny_disk, fmu_d
     assert [p.name for p in tiny_disk.rglob("*") if p.is_file()] == ["ArmController.fmu"]
 
 
+def _fill(disk):
+    """A file that fills ``disk`` but for a few kB."""
+    filler = disk / "filler"
+    with open(filler, "wb") as fh:
+        try:
+            while True:
+                fh.write(b"\0" * 65536)
+        except OSError:
+            pass
+    return filler
+
+
 def armcosim(*args, cwd=None):
     return subprocess.run([sys.executable, "-m", "armcosim", *args], capture_output=True, text=True, timeout=300,
                           cwd=cwd)
@@ -74,13 +86,7 @@ def test_a_run_that_fills_the_disk_keeps_a_valid_log_of_what_it_flushed(small_di
 
 
 def test_a_design_or_junit_on_a_full_disk_leaves_no_truncated_file(small_disk, tmp_path):
-    filler = small_disk / "filler"
-    with open(filler, "wb") as fh:  # fill the disk but for a few kB
-        try:
-            while True:
-                fh.write(b"\0" * 65536)
-        except OSError:
-            pass
+    filler = _fill(small_disk)
     res = armcosim("design", "-o", str(small_disk / "d.json"), "--plots", str(small_disk / "plots"))
     assert res.returncode == 2 and errors(res)[-1].startswith("armcosim: error: ")
     assert "No space left on device" in errors(res)[-1] and len(errors(res)) == 1
@@ -127,13 +133,7 @@ def test_a_campaign_that_fills_the_disk_keeps_what_it_could_and_leaves_only_whol
 def test_a_report_on_a_full_disk_is_one_line_and_leaves_no_truncated_file(small_disk, fmu_dir, tmp_path):
     run = armcosim("run", "fig10", "-o", str(tmp_path / "run"), "--fmus", str(fmu_dir), "--no-report")
     assert run.returncode == 0, run.stderr
-    filler = small_disk / "filler"
-    with open(filler, "wb") as fh:  # fill the disk but for a few kB
-        try:
-            while True:
-                fh.write(b"\0" * 65536)
-        except OSError:
-            pass
+    filler = _fill(small_disk)
     res = armcosim("report", str(tmp_path / "run" / "fig10.mcap"), "-o", str(small_disk / "report"))
     assert res.returncode == 2 and len(errors(res)) == 1, res.stderr
     assert errors(res)[0].startswith("armcosim: error: ") and "No space left on device" in errors(res)[0]

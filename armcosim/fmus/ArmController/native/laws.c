@@ -6,6 +6,7 @@
 
 #include "laws.h"
 #include "numerics.h"
+#include "problems.h"
 #include "slave.h" /* first: the glibc symbol versions of exp and pow */
 
 const char *const LAW_NAMES[LAW_COUNT] = {"complementary", "pd", "nac", "tda", "eso"};
@@ -23,17 +24,14 @@ const char *repr_real(double v, char buf[32]) {
     return buf;
 }
 
-typedef struct { char *err; size_t n, used; } Problems;
-
-static void problem(Problems *ps, const char *name, double v, const char *rule) {
+/* "name = value: rule", the value as Python's repr writes it */
+static void value_problem(Problems *ps, const char *name, double v, const char *rule) {
     char buf[32];
-    if (ps->used >= ps->n) return;
-    ps->used += snprintf(ps->err + ps->used, ps->n - ps->used, "%s%s = %s: %s", ps->used ? "; " : "", name,
-                         repr_real(v, buf), rule);
+    problem(ps, "%s = %s: %s", name, repr_real(v, buf), rule);
 }
 
 static void positive(Problems *ps, const char *name, double v) {
-    if (!(isfinite(v) && v > 0)) problem(ps, name, v, "must be finite and > 0");
+    if (!(isfinite(v) && v > 0)) value_problem(ps, name, v, "must be finite and > 0");
 }
 
 /* the effective regulator: nf = 0 runs as Af = [-1], Bf = [0], Cf = [0], as the pythonfmu FMU does */
@@ -48,8 +46,7 @@ static int regulator(const LawParams *p, LawKind kind, double *Af, double *Bf, d
 }
 
 int law_problems(LawKind kind, const LawParams *p, char *err, size_t n) {
-    Problems ps = {err, n, 0};
-    err[0] = 0;
+    Problems ps = problems_in(err, n);
     positive(&ps, "m", p->m);
     positive(&ps, "b", p->b);
     positive(&ps, "k", p->k);
@@ -57,34 +54,31 @@ int law_problems(LawKind kind, const LawParams *p, char *err, size_t n) {
     positive(&ps, "bd", p->bd);
     positive(&ps, "kd", p->kd);
     if (!(isfinite(p->torque_limit) && p->torque_limit >= 0))
-        problem(&ps, "torque_limit", p->torque_limit, "must be >= 0 (0 = no limit)");
+        value_problem(&ps, "torque_limit", p->torque_limit, "must be >= 0 (0 = no limit)");
     if (kind == LAW_COMPLEMENTARY || kind == LAW_PD) {
         const char *names[] = {"K1", "L", "K2"};
         const double *vectors[] = {p->K1, p->L, p->K2};
         for (int i = 0; i < 3; i++) {
             if (kind == LAW_PD && i == 2) continue; /* pd: K2 = -K1, K3 = 0 (Remark 4) */
-            if (!(isfinite(vectors[i][0]) && isfinite(vectors[i][1])) && ps.used < n)
-                ps.used += snprintf(err + ps.used, n - ps.used, "%s%s must hold 2 finite numbers", ps.used ? "; " : "",
-                                    names[i]);
+            if (!(isfinite(vectors[i][0]) && isfinite(vectors[i][1])))
+                problem(&ps, "%s must hold 2 finite numbers", names[i]);
         }
-        if (kind == LAW_COMPLEMENTARY && !isfinite(p->K3)) problem(&ps, "K3", p->K3, "must be finite");
+        if (kind == LAW_COMPLEMENTARY && !isfinite(p->K3)) value_problem(&ps, "K3", p->K3, "must be finite");
         double Af[NF_MAX * NF_MAX], Bf[NF_MAX], Cf[NF_MAX];
         int nf = regulator(p, kind, Af, Bf, Cf), finite = 1;
         for (int i = 0; i < nf * nf; i++) finite = finite && isfinite(Af[i]);
         int hurwitz = finite ? num_is_hurwitz(nf, Af) : 0;
-        if (hurwitz < 0 && ps.used < n)
-            ps.used += snprintf(err + ps.used, n - ps.used, "%sout of memory checking Af", ps.used ? "; " : "");
-        else if (!hurwitz && ps.used < n)
-            ps.used += snprintf(err + ps.used, n - ps.used,
-                                "%sAf must be finite and Hurwitz (all eigenvalues in the open left half-plane)",
-                                ps.used ? "; " : "");
+        if (hurwitz < 0)
+            problem(&ps, "out of memory checking Af");
+        else if (!hurwitz)
+            problem(&ps, "Af must be finite and Hurwitz (all eigenvalues in the open left half-plane)");
     } else if (kind == LAW_NAC) {
         positive(&ps, "Gv", p->Gv);
     } else if (kind == LAW_TDA) {
         positive(&ps, "gv", p->gv);
     } else if (kind == LAW_ESO) {
         if (!(isfinite(p->observer_pole) && p->observer_pole < 0))
-            problem(&ps, "observer_pole", p->observer_pole, "must be finite and < 0 (rad/s)");
+            value_problem(&ps, "observer_pole", p->observer_pole, "must be finite and < 0 (rad/s)");
     }
     return ps.used ? -1 : 0;
 }

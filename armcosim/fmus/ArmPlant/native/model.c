@@ -7,6 +7,7 @@
 
 #include "model_vars.h"
 #include "plant.h"
+#include "problems.h"
 #include "numerics.h"
 #include "slave.h"
 
@@ -113,10 +114,7 @@ int model_set_string(Model *m, fmi2ValueReference vr, const char *v, char *err, 
 
 /* the checks of ArmParams.problems(), with its messages */
 int model_initialise(Model *m, double start_time, char *err, size_t n) {
-    size_t used = 0;
-    err[0] = 0;
-#define PROBLEM(...) do { if (used < n) used += snprintf(err + used, n - used, "%s", used ? "; " : ""); \
-                          if (used < n) used += snprintf(err + used, n - used, __VA_ARGS__); } while (0)
+    Problems ps = problems_in(err, n);
     if (!(isfinite(m->encoder_resolution) && m->encoder_resolution >= 0)) {
         snprintf(err, n, "encoder_resolution = %.17g: must be >= 0", m->encoder_resolution);
         return -1;
@@ -124,17 +122,16 @@ int model_initialise(Model *m, double start_time, char *err, size_t n) {
     const char *pos_names[] = {"m", "b", "k", "v_stribeck", "v_smooth"};
     double pos[] = {m->m, m->b, m->k, m->v_stribeck, m->v_smooth};
     for (int i = 0; i < 5; i++)
-        if (!(isfinite(pos[i]) && pos[i] > 0)) PROBLEM("%s = %.17g: must be finite and > 0", pos_names[i], pos[i]);
+        if (!(isfinite(pos[i]) && pos[i] > 0)) problem(&ps, "%s = %.17g: must be finite and > 0", pos_names[i], pos[i]);
     const char *nn_names[] = {"load_mass", "load_arm", "coulomb", "stribeck", "torque_limit"};
     double nn[] = {m->load_mass, m->load_arm, m->coulomb, m->stribeck, m->torque_limit};
     for (int i = 0; i < 5; i++)
-        if (!(isfinite(nn[i]) && nn[i] >= 0)) PROBLEM("%s = %.17g: must be finite and >= 0", nn_names[i], nn[i]);
-    if (!isfinite(m->load_inertia)) PROBLEM("load_inertia must be finite (< 0 selects a point mass)");
-    if (!(m->substeps >= 1 && m->substeps <= 10000)) PROBLEM("substeps = %d: must be an integer 1..10000", m->substeps);
-    if (!isfinite(m->theta0)) PROBLEM("theta0 must be finite");
-    if (!isfinite(m->omega0)) PROBLEM("omega0 must be finite");
-#undef PROBLEM
-    if (used) return -1;
+        if (!(isfinite(nn[i]) && nn[i] >= 0)) problem(&ps, "%s = %.17g: must be finite and >= 0", nn_names[i], nn[i]);
+    if (!isfinite(m->load_inertia)) problem(&ps, "load_inertia must be finite (< 0 selects a point mass)");
+    if (!(m->substeps >= 1 && m->substeps <= 10000)) problem(&ps, "substeps = %d: must be an integer 1..10000", m->substeps);
+    if (!isfinite(m->theta0)) problem(&ps, "theta0 must be finite");
+    if (!isfinite(m->omega0)) problem(&ps, "omega0 must be finite");
+    if (ps.used) return -1;
     m->theta = m->theta0;
     m->omega = m->omega0;
     m->applied = 0.0;

@@ -6,6 +6,7 @@
 
 #include "model_vars.h"
 #include "plant.h"
+#include "problems.h"
 #include "slave.h"
 
 
@@ -106,24 +107,20 @@ int model_set_string(Model *m, fmi2ValueReference vr, const char *v, char *err, 
 
 /* the checks of Arm2Params.problems(), with its messages */
 int model_initialise(Model *m, double start_time, char *err, size_t n) {
-    size_t used = 0;
-    err[0] = 0;
-#define PROBLEM(...) do { if (used < n) used += snprintf(err + used, n - used, "%s", used ? "; " : ""); \
-                          if (used < n) used += snprintf(err + used, n - used, __VA_ARGS__); } while (0)
+    Problems ps = problems_in(err, n);
     const char *pos_names[] = {"m", "b", "k", "lc", "link1", "link2", "v_stribeck", "v_smooth"};
     double pos[] = {m->m, m->b, m->k, m->lc, m->link1, m->link2, m->v_stribeck, m->v_smooth};
     for (int i = 0; i < 8; i++)
-        if (!(isfinite(pos[i]) && pos[i] > 0)) PROBLEM("%s = %.17g: must be finite and > 0", pos_names[i], pos[i]);
+        if (!(isfinite(pos[i]) && pos[i] > 0)) problem(&ps, "%s = %.17g: must be finite and > 0", pos_names[i], pos[i]);
     const char *nn_names[] = {"load_mass", "coulomb", "stribeck", "torque_limit"};
     double nn[] = {m->load_mass, m->coulomb, m->stribeck, m->torque_limit};
     for (int i = 0; i < 4; i++)
-        if (!(isfinite(nn[i]) && nn[i] >= 0)) PROBLEM("%s = %.17g: must be finite and >= 0", nn_names[i], nn[i]);
+        if (!(isfinite(nn[i]) && nn[i] >= 0)) problem(&ps, "%s = %.17g: must be finite and >= 0", nn_names[i], nn[i]);
     double mass = m->k / (G * m->lc);
-    if (used == 0 && mass * pow(m->lc, 2.0) >= m->m)
-        PROBLEM("lc = %.17g: too long for m = %.17g and k = %.17g (link inertia would be < 0)", m->lc, m->m, m->k);
-    if (!(m->substeps >= 1 && m->substeps <= 10000)) PROBLEM("substeps = %d: must be an integer 1..10000", m->substeps);
-#undef PROBLEM
-    if (used) return -1;
+    if (ps.used == 0 && mass * pow(m->lc, 2.0) >= m->m)
+        problem(&ps, "lc = %.17g: too long for m = %.17g and k = %.17g (link inertia would be < 0)", m->lc, m->m, m->k);
+    if (!(m->substeps >= 1 && m->substeps <= 10000)) problem(&ps, "substeps = %d: must be an integer 1..10000", m->substeps);
+    if (ps.used) return -1;
     m->a = mass * m->link1 * m->lc + m->load_mass * m->link1 * m->link2;
     m->m22 = m->m + m->load_mass * pow(m->link2, 2.0);
     m->m11 = m->m + m->m22 + (mass + m->load_mass) * pow(m->link1, 2.0);
