@@ -394,11 +394,12 @@ def _run(scenario, out_dir, fmu_dir, progress, seed, parameters, log_name, flush
     paths = scenario_fmus(scenario, fmu_dir, build) if backend == "fmu" else {}
     log_path = out_dir / (log_name or f"{scenario.name}.mcap")
     starts, designs = start_values(scenario, parameters)
+    writer = None
     try:
         writer = Observers([McapLogWriter(log_path), *extra_observers])  # the log first: a full disk stops the run
         _describe(writer, scenario, seed, parameters, designs, backend)
     except OSError as exc:  # not even the log's beginning could be written: no torso is left
-        if "writer" in locals():
+        if writer is not None:
             writer.abandon()
         log_path.unlink(missing_ok=True)
         raise OSError(exc.errno, f"{exc.strerror or exc}: the run did not start; no log was left",
