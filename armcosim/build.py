@@ -50,6 +50,8 @@ FMUS = (
     FmuSpec("controller", "ArmController"),
     FmuSpec("plant", "ArmPlant"),
     FmuSpec("plant2dof", "ArmPlant2Dof"),
+    FmuSpec("signal", "ArmSignal"),  # the sources an SSP archive carries: signals, noise, events
+    FmuSpec("operator", "ArmOperator"),  # and the human operator
 )
 
 PROLOGUE = '''

@@ -211,10 +211,10 @@ def scenario_fmus(scenario, fmu_dir: Path | str, build: bool = True, progress=la
     """The FMU file each FMU of a scenario runs, of the kind it asks for; with ``build``, what is
     missing or stale is built first (both kinds), else what is missing is an error. The one place
     a run, an SSP export and a campaign find their FMUs."""
-    paths = {name: fmu_file(fmu_dir, e.model, e.kind) for name, e in scenario.fmus.items()}
-    if build:
+    paths = {name: e.path or fmu_file(fmu_dir, e.model, e.kind) for name, e in scenario.fmus.items()}
+    if build and not all(e.path for e in scenario.fmus.values()):
         build_all(fmu_dir, only_stale=True, progress=progress)
-        if natives := tuple(sorted({e.model for e in scenario.fmus.values() if e.kind == "native"})):
+        if natives := tuple(sorted({e.model for e in scenario.fmus.values() if e.kind == "native" and not e.path})):
             build_natives(fmu_dir, progress=progress, only_stale=True, models=natives)
     elif missing := [str(p) for p in paths.values() if not p.is_file()]:
         raise ArmcosimError(f"FMUs missing: {', '.join(missing)} (and this run may not build them)")

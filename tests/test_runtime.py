@@ -14,7 +14,7 @@ import armcosim.runtime
 from armcosim.build import FMUS, fmu_path, runtime_closure
 
 RUNTIME = Path(armcosim.runtime.__file__).parent
-ALLOWED = {"numpy", "pythonfmu", "math", "os", "sys", "dataclasses", "xml", "__future__", "cmath"}
+ALLOWED = {"numpy", "pythonfmu", "math", "os", "sys", "dataclasses", "xml", "__future__", "cmath", "struct"}
 
 
 def test_runtime_imports_only_numpy_pythonfmu_the_standard_library_and_itself_relatively():
@@ -33,9 +33,12 @@ def _bundled(spec) -> set[str]:
 
 
 def test_each_fmu_carries_only_what_its_slave_imports(fmu_dir):
-    controller, plant, plant2 = (_bundled(s) for s in FMUS)
+    bundled = {s.model: _bundled(s) for s in FMUS}
+    controller, plant, plant2 = bundled["ArmController"], bundled["ArmPlant"], bundled["ArmPlant2Dof"]
     assert "laws/complementary.py" in controller and not any(p.startswith("plant/") for p in controller)
     assert "plant/arm.py" in plant and not any(p.startswith("laws/") for p in plant | plant2)
+    assert bundled["ArmSignal"] == {"__init__.py", "fmi_base.py", "signal_table.py"}
+    assert bundled["ArmOperator"] == {"__init__.py", "fmi_base.py", "human.py"}
     for spec in FMUS:  # and the built archive holds exactly that
         with zipfile.ZipFile(fmu_path(fmu_dir, spec)) as z:
             package = json.loads(z.read("resources/build_info.json"))["package"]

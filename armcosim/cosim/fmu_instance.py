@@ -163,6 +163,20 @@ class FmuInstance:
         """Occasional writes (events): any type."""
         self.set_start({name: value})
 
+    def value_type(self, name: str) -> str:
+        self.check(name)
+        return self.variables[name].type
+
+    def get_value(self, name: str):
+        """One value of any type but String (a Boolean connection, each step)."""
+        vr = [self.variables[name].valueReference]
+        kind = self.variables[name].type
+        try:
+            get = {"Real": self.fmu.getReal, "Integer": self.fmu.getInteger, "Boolean": self.fmu.getBoolean}[kind]
+            return get(vr)[0]
+        except Exception:
+            raise FmuCallError(self.name, f"fmi2Get{kind}({name})", FMI_ERROR, self.messages) from None
+
     def close(self) -> None:
         if not self.alive:
             return

@@ -93,6 +93,12 @@ class Instance(Protocol):
     def set_value(self, name: str, value) -> None:
         """One value of any type during the run (an event); FmuCallError if refused."""
 
+    def value_type(self, name: str) -> str:
+        """'Real', 'Integer', 'Boolean' or 'String'."""
+
+    def get_value(self, name: str):
+        """One value of any type but String, during the run."""
+
     def initialise(self, start_time: float, stop_time: float) -> None:
         """Set up the experiment and pass initialisation; FmuCallError naming the refusal."""
 

@@ -50,6 +50,13 @@ class LocalInstance:
     def set_value(self, name: str, value) -> None:
         self.set_start({name: value})
 
+    def value_type(self, name: str) -> str:
+        self.check(name)
+        return type(self.variables[name]).__name__.replace("UnitReal", "Real")
+
+    def get_value(self, name: str):
+        return self.variables[name].getter()
+
     def initialise(self, start_time: float, stop_time: float) -> None:
         self.slave.setup_experiment(start_time, stop_time, None)
         self.slave.enter_initialization_mode()

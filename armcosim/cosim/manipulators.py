@@ -16,6 +16,7 @@ import numpy as np
 
 from ..scenario import Scenario
 from ..scenario.operator import Operator
+from ..scenario.signals import table
 
 
 @dataclass
@@ -53,6 +54,32 @@ def switched_on(scenario: Scenario, name: str, enabled: bool) -> np.ndarray:
         if name in ev.disable:
             on[k:] = False
     return on
+
+
+@dataclass
+class Realisation:
+    """The seeded part of a run, exactly as the master draws it: per noisy connection its noise,
+    per injection its tabulated value and rate (switched by the events), per step."""
+
+    noise: dict[int, np.ndarray]  # connection index -> noise
+    values: dict[str, np.ndarray]
+    rates: dict[str, np.ndarray]
+    on: dict[str, np.ndarray]
+
+
+def realise(scenario: Scenario, rng: np.random.Generator) -> Realisation:
+    """What ``rng`` gives the run, drawn in the master's order: the connections' noise, then each
+    injection's table (the operators' tremor is drawn step by step later)."""
+    N, h = scenario.steps, scenario.step
+    noise = {i: rng.standard_normal(N) * math.sqrt(c.noise_psd / h)
+             for i, c in enumerate(scenario.connections) if c.noise_psd > 0}
+    values, rates, on = {}, {}, {}
+    for inj in scenario.injections:
+        value, rate = table(inj.terms, np.arange(N) * h, rng, h)
+        on[inj.name] = switched_on(scenario, inj.name, inj.enabled)
+        values[inj.name] = np.where(on[inj.name], value, 0.0)
+        rates[inj.name] = np.where(on[inj.name], rate, 0.0)
+    return Realisation(noise, values, rates, on)
 
 
 class SignalPlan(NamedTuple):

@@ -43,6 +43,7 @@ import numpy as np
 
 from .. import __version__
 from ..errors import ArmcosimError
+from ..fmus import SAMPLED_MODELS
 from ..mcaplog import BASE_ATTACHMENT, McapLogWriter
 from ..native_build import scenario_fmus
 from ..scenario import Scenario, split_ref
@@ -154,6 +155,26 @@ class SweepStep(NamedTuple):
     n_outputs: int
     outputs_offset: int
     connections: list  # of wiring.Link
+    discrete_in: list  # of wiring.DiscreteLink into it (Boolean, Integer)
+    discrete_out: list  # of (key, variable) it publishes after its step
+    refresh: list  # of Refresh: plants whose feedthrough inputs it feeds (Gauss-Seidel)
+
+
+class Refresh(NamedTuple):
+    """A plant read once more after a sampled participant earlier in the sweep wrote one of its
+    feedthrough inputs (a source FMU's torque into a torque sensor): later readers see t_k's value."""
+
+    q: Participant  # the fields are named as the loop's locals, apart from the sweep's own
+    q_set: object
+    q_get: object
+    q_comp: object
+    q_inputs: object
+    q_n_inputs: int
+    q_inputs_offset: int
+    q_outputs: object
+    q_n_outputs: int
+    q_outputs_offset: int
+    q_connections: list
 
 
 class StateRead(NamedTuple):
@@ -221,7 +242,13 @@ class _Stepper:
         sweep = [SweepStep(p, calls[p.name].set_real, calls[p.name].do_step, calls[p.name].get_real,
                            calls[p.name].comp, p.sweep_port.handle, len(p.sweep_port.names),
                            column_offset(p.sweep_col), p.sampled, p.out_port.handle, len(p.out_port.names),
-                           column_offset(p.out_col), p.connections) for p in w.order]
+                           column_offset(p.out_col), p.connections, w.discrete[p.name],
+                           [((p.name, v), v) for v in w.published[p.name]],
+                           [Refresh(q, calls[q.name].set_real, calls[q.name].get_real, calls[q.name].comp,
+                                    q.conn_port.handle, len(q.conn_port.names), column_offset(q.conn_col),
+                                    q.out_port.handle, len(q.out_port.names), column_offset(q.out_col), q.connections)
+                            for q in w.refresh[p.name]] if self.scenario.algorithm != "jacobi" else [])
+                 for p in w.order]
 
         def evaluation(signals):
             return [SignalPlan(j.on, j.values.tolist(), j.state_terms, j.operator, j.operator_col, j.operator_now,
@@ -259,6 +286,11 @@ class _Stepper:
                                      addresses[B - 1] + column_offset(p.out_col))) > FMI_WARNING:
                 self._failed(p, "fmi2GetReal", status, 0.0)
         pre, sweep, early, late, state_reads, early_on, late_on = self._plan(calls)
+        # discrete connections (a Boolean event switch): the latest value of each published output,
+        # and what was last written into each input (written again only when it changes)
+        latest = {(p.name, v): p.inst.get_value(v) for p in w.order for v in w.published[p.name]}
+        written: dict = {}
+        has_discrete = bool(latest)
         events = [e for e in sc.events if e.set]
         event_steps = [int(math.floor(ev.time / h + 1e-9)) for ev in events] + [N]
         ev_i = 0
@@ -297,21 +329,37 @@ class _Stepper:
                     self._failed(p, "fmi2GetReal", status, t)
             if late_on[k]:
                 evaluate(late, k, t, r, prev)
+            before = dict(latest) if has_discrete and jacobi else latest  # Jacobi: the step before's
             if jacobi:  # every connected input gathered before anything steps
                 for step in sweep:
                     for dst, this_step, src, gain, noise in step.connections:
                         r[dst] = (r if this_step else prev)[src] * gain + noise[k]
             for (p, set_real, do_step, get_real, comp, inputs, n_inputs, inputs_offset, sampled, outputs, n_outputs,
-                 outputs_offset, connections) in sweep:
+                 outputs_offset, connections, discrete_in, discrete_out, refresh) in sweep:
                 if not jacobi:  # Gauss-Seidel: each gathers what the earlier ones just computed
                     for dst, this_step, src, gain, noise in connections:
                         r[dst] = (r if this_step else prev)[src] * gain + noise[k]
+                for source, target, variable in discrete_in:  # Gauss-Seidel: an earlier one's of this step
+                    value = before[source]
+                    if written.get((target, variable), not value) != value:
+                        target.set_value(variable, value)
+                        written[(target, variable)] = value
                 if n_inputs and (status := set_real(comp, inputs, n_inputs, a + inputs_offset)) > failing:
                     self._failed(p, "fmi2SetReal", status, t)
                 if (status := do_step(comp, t, h, 1)) > failing:
                     self._failed(p, f"fmi2DoStep(t={t:.6f})", status, t)
                 if sampled and (status := get_real(comp, outputs, n_outputs, a + outputs_offset)) > failing:
                     self._failed(p, "fmi2GetReal", status, t)
+                for key, variable in discrete_out:
+                    latest[key] = p.inst.get_value(variable)
+                for (q, q_set, q_get, q_comp, q_inputs, q_n_inputs, q_inputs_offset, q_outputs, q_n_outputs,
+                     q_outputs_offset, q_connections) in refresh:
+                    for dst, this_step, src, gain, noise in q_connections:
+                        r[dst] = (r if this_step else prev)[src] * gain + noise[k]
+                    if (status := q_set(q_comp, q_inputs, q_n_inputs, a + q_inputs_offset)) > failing:
+                        self._failed(q, "fmi2SetReal", status, t)
+                    if (status := q_get(q_comp, q_outputs, q_n_outputs, a + q_outputs_offset)) > failing:
+                        self._failed(q, "fmi2GetReal", status, t)
             self.row = row + 1
             self.done = k + 1
             if self.row == B:
@@ -413,7 +461,7 @@ def _run(scenario, out_dir, fmu_dir, progress, seed, parameters, log_name, flush
         for name in scenario.order:
             entry = scenario.fmus[name]
             inst = FmuInstance(paths[name], name) if backend == "fmu" else LocalInstance(entry.model, name)
-            participants[name] = Participant(name, inst, entry.model == "ArmController")
+            participants[name] = Participant(name, inst, entry.model in SAMPLED_MODELS)
             inst.set_start(starts[name])
         wiring = Wiring(scenario, participants, np.random.default_rng(seed), writer, flush_steps)
         for p in participants.values():

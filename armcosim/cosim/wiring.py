@@ -9,7 +9,6 @@ log channel, so an FMI call can read or write a whole group at a row's address.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
 from typing import NamedTuple
 
@@ -18,9 +17,9 @@ import numpy as np
 from ..errors import ArmcosimError
 from ..scenario import Scenario, split_ref
 from ..scenario.operator import Operator
-from ..scenario.signals import state_terms, table
+from ..scenario.signals import state_terms
 from .instance import Instance, Port
-from .manipulators import InjectedSignal, switched_on
+from .manipulators import InjectedSignal, realise
 
 DIVERGENCE_LIMIT = 1e4  # |value| of any plant output beyond which the run is declared divergent
 
@@ -78,6 +77,14 @@ class Link(NamedTuple):
     noise: list  # per step
 
 
+class DiscreteLink(NamedTuple):
+    """A Boolean or Integer connection: set by value when it changes, not through the frame."""
+
+    source: tuple  # (participant name, variable)
+    target: object  # the receiving Instance
+    variable: str
+
+
 class Wiring:
     """Ports, connections, injections, the frame and the log channels of one run, built once.
 
@@ -92,15 +99,23 @@ class Wiring:
         self.order = [participants[n] for n in scenario.order]
         injected_in = {n: [] for n in participants}
         connected_in = {n: [] for n in participants}
-        for c in scenario.connections:
+        real = realise(scenario, rng)
+        self.discrete: dict[str, list[DiscreteLink]] = {n: [] for n in participants}  # by receiver
+        for i, c in enumerate(scenario.connections):
             dst, var = split_ref(c.target)
-            noise = (rng.standard_normal(N) * math.sqrt(c.noise_psd / h)).tolist() if c.noise_psd > 0 else [0.0] * N
-            connected_in[dst].append((var, c, noise))
-        tables = {}
+            if participants[dst].inst.value_type(var) in ("Boolean", "Integer"):
+                src, src_var = split_ref(c.source)
+                if participants[src].inst.value_type(src_var) != participants[dst].inst.value_type(var) or \
+                        c.noise_psd > 0 or c.gain != 1.0:
+                    raise ArmcosimError(f"{scenario.path}: {c.source} -> {c.target}: a "
+                                        f"{participants[dst].inst.value_type(var)} input takes an output of its "
+                                        "own type, with no gain and no noise")
+                self.discrete[dst].append(DiscreteLink((src, src_var), participants[dst].inst, var))
+                continue
+            connected_in[dst].append((var, c, real.noise[i].tolist() if i in real.noise else [0.0] * N))
         late_in = {n: [] for n in participants}
         late = {}  # injection name -> written with the sweep
         for inj in scenario.injections:
-            tables[inj.name] = table(inj.terms, np.arange(N) * h, rng, h)
             tgt, var = split_ref(inj.target)
             target = participants[tgt]
             feedthrough = target.inst.feedthrough()
@@ -128,6 +143,12 @@ class Wiring:
             col += len(p.fields)
             writer.add_channel(f"/{name}", p.fields, f"armcosim/{scenario.fmus[name].model}")
         self.width = col
+        # the discrete outputs someone reads, by the participant that makes them
+        self.published: dict[str, list[str]] = {n: [] for n in participants}
+        for links in self.discrete.values():
+            for (src, var), _, _ in links:
+                if var not in self.published[src]:
+                    self.published[src].append(var)
         self.column = {(n, v): p.col + i for n, p in participants.items() for i, v in enumerate(p.out_port.names)}
         position = {p.name: i for i, p in enumerate(self.order)}
         jacobi = scenario.algorithm == "jacobi"
@@ -142,6 +163,17 @@ class Wiring:
                 # exist only once it has stepped, i.e. if it comes earlier in a Gauss-Seidel sweep
                 this_step = not source.sampled or (not jacobi and position[src] < position[name])
                 p.connections.append(Link(p.conn_col + i, this_step, self.column[(src, var)], c.gain, noise))
+        # Gauss-Seidel: a plant whose feedthrough input an earlier sampled participant drives is read
+        # again right after that one's step, so that later readers see the output of t_k
+        self.refresh: dict[str, list[Participant]] = {n: [] for n in participants}
+        for name, p in participants.items():
+            through = p.inst.feedthrough() if not p.sampled else set()
+            for _, c, _ in connected_in[name]:
+                src = split_ref(c.source)[0]
+                fed = through is None or split_ref(c.target)[1] in through
+                if fed and participants[src].sampled and position[src] < position[name] and \
+                        p not in self.refresh[src]:
+                    self.refresh[src].append(p)
         self.injections: list[InjectedSignal] = []
         for inj in scenario.injections:
             terms = state_terms(inj.terms)
@@ -156,14 +188,13 @@ class Wiring:
             if inj.rate_target:
                 rp, rvar = split_ref(inj.rate_target)
                 rate_col = participants[rp].input_col(rvar)
-            on = switched_on(scenario, inj.name, inj.enabled)
-            value, rate = tables[inj.name]
+            on = real.on[inj.name]
 
             def now(ref: str) -> bool:  # a plant's outputs at t_k can be read before its inputs are written
                 return not participants[split_ref(ref)[0]].sampled
 
-            j = InjectedSignal(inj.name, on.tolist(), np.where(on, value, 0.0),
-                               np.where(on, rate, 0.0) if inj.rate_target else None,
+            j = InjectedSignal(inj.name, on.tolist(), real.values[inj.name],
+                               real.rates[inj.name] if inj.rate_target else None,
                                [(t, self.column[split_ref(t.source)], now(t.source)) for t in terms], operator,
                                self.column[split_ref(operator.source)] if operator else -1,
                                operator is not None and now(operator.source), late[inj.name],

@@ -6,4 +6,7 @@ KINDS = ("python", "native")  # pythonfmu (the reference) and C
 # tool, with no Python in the host) and several times faster; the pythonfmu kind is the reference
 # that the native one is tested against (equal to 1e-9 on every figure scenario)
 DEFAULT_KIND = "native"
-NATIVE_MODELS = ("ArmController", "ArmPlant", "ArmPlant2Dof")  # the models with a native kind
+# the models with a native kind (all of them)
+NATIVE_MODELS = ("ArmController", "ArmPlant", "ArmPlant2Dof", "ArmSignal", "ArmOperator")
+# the sampled participants: their outputs hold over the step they were computed in
+SAMPLED_MODELS = ("ArmController", "ArmSignal", "ArmOperator")

@@ -21,7 +21,12 @@ SLAVES = {
     "ArmController": ("armcosim.fmus.ArmController.slave", "ArmController"),
     "ArmPlant": ("armcosim.fmus.ArmPlant.slave", "ArmPlant"),
     "ArmPlant2Dof": ("armcosim.fmus.ArmPlant2Dof.slave", "ArmPlant2Dof"),
+    "ArmSignal": ("armcosim.fmus.ArmSignal.slave", "ArmSignal"),
+    "ArmOperator": ("armcosim.fmus.ArmOperator.slave", "ArmOperator"),
 }
+# models whose dry initialisation needs the FMU's own resources (ArmSignal's table): names, types
+# and causality are checked here, the rest by the FMU at fmi2ExitInitializationMode
+NO_DRY_RUN = ("ArmSignal",)
 
 
 def new_slave(model: str, name: str = "check"):
@@ -81,7 +86,7 @@ def parameter_problems(model: str, values: dict, path: str, dry_run: bool = True
             out.append(f"{where}: is an {causality}; only parameters and inputs take start values")
         elif problem := value_problem(kind, value):
             out.append(f"{where}: {problem}")
-    if out or not dry_run:
+    if out or not dry_run or model in NO_DRY_RUN:
         return out
     return [f"{path}: {message}" for message in dry_initialise(model, values)]
 

@@ -2,15 +2,15 @@
 alone, with its inputs in ``input.csv`` and its outputs in ``reference.csv`` beside its slave.
 
 The run uses fmpy's own ``simulate_fmu`` (not armcosim's master) with the FMU's default
-parameters for 2 s; it steps and records every 10 ms (simulate_fmu's communication step is its
-output interval; a plant cuts a step into RK4 steps of at most 1 ms, a controller samples at its
-own 1 ms). A user of another FMI tool can replay ``input.csv`` and compare
-with ``reference.csv``. The tests rerun it on freshly built FMUs and compare to 1e-12.
+parameters (a few set where the defaults would do nothing) for 2 s; it steps and records every
+10 ms (simulate_fmu's communication step is its output interval; a plant cuts a step into RK4
+steps of at most 1 ms, a controller samples at its own 1 ms). A user of another FMI tool can
+replay ``input.csv`` and compare with ``reference.csv``. The tests rerun it on freshly built FMUs and compare to 1e-12.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -29,6 +29,7 @@ class StandardRun:
 
     model: str
     inputs: dict  # name -> (value at 0, value at STOP)
+    parameters: dict = field(default_factory=dict)  # start values besides the defaults
 
     def input_table(self, fmu: Path) -> np.ndarray:
         """Every input of the FMU (so that no tool has to guess one): the named ones as given, the
@@ -52,6 +53,11 @@ STANDARD_RUNS = {
     "ArmController": StandardRun("ArmController", {"theta_meas": (0.0, 0.1), "tau_meas": (2.0, 2.0)}),
     "ArmPlant": StandardRun("ArmPlant", {"tau": (3.0, 3.0), "u": (0.0, 4.0)}),
     "ArmPlant2Dof": StandardRun("ArmPlant2Dof", {"tau1": (2.0, 2.0), "tau2": (1.0, 1.0)}),
+    # no table: 30 sin x from 0.5 s on, plus the link input (a table needs a scenario: armcosim ssp)
+    "ArmSignal": StandardRun("ArmSignal", {"x": (0.0, 1.0), "link_in": (2.0, 2.0)},
+                             {"state_amplitude": 30.0, "state_sine": True, "state_start": 0.5, "link_gain": 1.0}),
+    # the default operator, sampled at the run's 10 ms, pushing against a joint that moves away
+    "ArmOperator": StandardRun("ArmOperator", {"theta": (0.0, 0.4)}, {"sample_period": OUTPUT_INTERVAL}),
 }
 
 
@@ -69,7 +75,8 @@ def simulate(model: str, fmu: Path) -> np.ndarray:
     # no logger= here: fmpy keeps the one it is given in a process-wide proxy that outlives the
     # call, so every later FMU on fmpy's default callbacks would call a freed function (a segfault)
     return simulate_fmu(str(fmu), start_time=0.0, stop_time=STOP, step_size=STEP, output_interval=OUTPUT_INTERVAL,
-                        input=STANDARD_RUNS[model].input_table(fmu), output=real_outputs(fmu))
+                        input=STANDARD_RUNS[model].input_table(fmu), output=real_outputs(fmu),
+                        start_values=STANDARD_RUNS[model].parameters)
 
 
 def to_csv(table: np.ndarray) -> str:

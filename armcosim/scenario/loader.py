@@ -36,6 +36,7 @@ class FmuEntry:
     parameters: dict
     design: dict | None  # for controllers: how to obtain the gains
     kind: str = DEFAULT_KIND  # which build of the FMU runs it: native C, or pythonfmu
+    path: Path | None = None  # this FMU file instead of the built one (an SSP archive's, a signal table's)
 
 
 @dataclass

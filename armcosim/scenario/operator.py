@@ -9,20 +9,17 @@ arm impedance on what it perceived a reaction delay ago:
 with θ̇ from a backward difference of the delayed measurement and a torque limit. τ_ff is an
 optional feedforward of the target (``feedforward_inertia`` × θ̈_ref). Why a master participant:
 the operator is part of the test set-up, not of the product, and keeping it in the master lets a
-scenario swap it for a recorded torque (``kind = "csv"``) without another FMU.
+scenario swap it for a recorded torque (``kind = "csv"``). Its arithmetic is
+``runtime.human``, which the ArmOperator FMU (the operator in an SSP archive) runs too.
 """
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 
+from ..runtime.human import TARGETS, HumanOperator, Target
 from . import schema
 from .schema import Problems
-
-TARGETS = ("sine", "lift")
-
 
 TARGET_KEYS = {"sine": ("amplitude", "frequency", "ramp"), "lift": ("from", "to", "start", "duration")}
 OPERATOR_KEYS = ("source", "stiffness", "damping", "delay", "torque_limit", "feedforward_inertia", "tremor_std",
@@ -59,50 +56,25 @@ def validate_operator(spec, fmus: dict, where: str, problems: Problems) -> None:
         schema.number(p, target, "duration", w, gt=0.0)
 
 
-class Operator:
+class Operator(HumanOperator):
+    """The operator of a scenario's ``operator`` table, with its tremor drawn from the run's generator."""
+
     def __init__(self, spec: dict, h: float, rng: np.random.Generator):
         self.source = spec["source"]
-        self.h = h
-        self.K = float(spec["stiffness"])
-        self.B = float(spec["damping"])
-        self.limit = float(spec["torque_limit"])
-        self.delay_steps = max(0, int(round(float(spec["delay"]) / h)))
-        self.ff_inertia = float(spec.get("feedforward_inertia", 0.0))
-        self.target = dict(spec["target"])
+        tg = spec["target"]
+        if tg["kind"] == "sine":
+            target = Target("sine", float(tg["amplitude"]), float(tg["frequency"]), float(tg.get("ramp", 1.0)))
+        else:
+            target = Target("lift", lift_from=float(tg.get("from", 0.0)), lift_to=float(tg["to"]),
+                            lift_start=float(tg.get("start", 0.0)), lift_duration=float(tg["duration"]))
+        super().__init__(float(spec["stiffness"]), float(spec["damping"]), float(spec["delay"]),
+                         float(spec["torque_limit"]), float(spec.get("feedforward_inertia", 0.0)), target, h)
         self.noise = float(spec.get("tremor_std", 0.0))
         self.rng = rng
-        self.history = np.zeros(self.delay_steps + 2)
-        self.count = 0
 
     def reference(self, t: float) -> tuple[float, float, float]:
         """θ_ref, θ̇_ref, θ̈_ref at t."""
-        tg = self.target
-        if tg["kind"] == "sine":
-            a, w = float(tg["amplitude"]), 2 * math.pi * float(tg["frequency"])
-            ramp = float(tg.get("ramp", 1.0))  # amplitude grows over the first seconds: no jerk at t = 0
-            s = min(t / ramp, 1.0) if ramp > 0 else 1.0
-            return a * s * math.sin(w * t), a * s * w * math.cos(w * t), -a * s * w * w * math.sin(w * t)
-        # lift: smooth (cosine) move from 'from' to 'to' over 'duration' after 'start'
-        t0, T = float(tg.get("start", 0.0)), float(tg["duration"])
-        a, b = float(tg.get("from", 0.0)), float(tg["to"])
-        x = min(max((t - t0) / T, 0.0), 1.0)
-        pos = a + (b - a) * 0.5 * (1 - math.cos(math.pi * x))
-        vel = (b - a) * 0.5 * math.pi / T * math.sin(math.pi * x) if 0 < x < 1 else 0.0
-        acc = (b - a) * 0.5 * (math.pi / T) ** 2 * math.cos(math.pi * x) if 0 < x < 1 else 0.0
-        return pos, vel, acc
+        return self.target.at(t)
 
     def torque(self, t: float, theta: float) -> float:
-        n = self.history.size
-        self.history[self.count % n] = theta
-        self.count += 1
-        lag = min(self.delay_steps, self.count - 1)
-        seen = self.history[(self.count - 1 - lag) % n]
-        before = self.history[(self.count - 2 - lag) % n] if self.count - 1 - lag > 0 else seen
-        seen_rate = (seen - before) / self.h
-        ref, ref_rate, ref_acc = self.reference(t)
-        tau = self.K * (ref - seen) + self.B * (ref_rate - seen_rate) + self.ff_inertia * ref_acc
-        if self.noise > 0:
-            tau += self.noise * self.rng.standard_normal()
-        if self.limit > 0:
-            tau = min(max(tau, -self.limit), self.limit)
-        return tau
+        return super().torque(t, theta, self.noise * self.rng.standard_normal() if self.noise > 0 else 0.0)

@@ -74,10 +74,44 @@ static int settable(Instance *inst, const VarInfo *v, VarKind kind, fmi2ValueRef
     return 1;
 }
 
+/* the local path of a file: URI (RFC 8089: file:///p, file://localhost/p, file:/p), percent-decoded;
+ * "" for anything else or a path that does not fit */
+static void uri_to_path(const char *uri, char *out, size_t n) {
+    const char *p = NULL;
+    out[0] = 0;
+    if (!uri || strncmp(uri, "file:", 5) != 0) return;
+    p = uri + 5;
+    if (strncmp(p, "//localhost/", 12) == 0) p += 11;
+    else if (strncmp(p, "///", 3) == 0) p += 2;
+    else if (strncmp(p, "//", 2) == 0) return; /* a remote host */
+#ifdef _WIN32
+    if (p[0] == '/' && p[1] && p[2] == ':') p++; /* /C:/... */
+#endif
+    size_t j = 0;
+    for (size_t i = 0; p[i]; i++) {
+        char c = p[i];
+        if (c == '%' && p[i + 1] && p[i + 2]) {
+            char hex[3] = {p[i + 1], p[i + 2], 0};
+            char *end = NULL;
+            long v = strtol(hex, &end, 16);
+            if (end == hex + 2 && v > 0) {
+                c = (char)v;
+                i += 2;
+            }
+        }
+        if (j + 1 >= n) {
+            out[0] = 0;
+            return;
+        }
+        out[j++] = c;
+    }
+    out[j] = 0;
+}
+
 fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2String fmuGUID,
                               fmi2String fmuResourceLocation, const fmi2CallbackFunctions *functions,
                               fmi2Boolean visible, fmi2Boolean loggingOn) {
-    (void)fmuResourceLocation; (void)visible; (void)loggingOn;
+    (void)visible; (void)loggingOn;
     if (!functions) return NULL;
     Instance *inst = calloc(1, sizeof *inst);
     if (!inst) return NULL;
@@ -96,6 +130,8 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
     inst->model = calloc(1, model_size());
     if (!inst->model) { free(inst); return NULL; }
     model_defaults(inst->model);
+    uri_to_path(fmuResourceLocation, inst->resources, sizeof inst->resources);
+    model_attach(inst->model, inst->resources);
     inst->phase = PHASE_INSTANTIATED;
     inst->t_next = -INFINITY;
     return inst;
@@ -104,6 +140,7 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
 void fmi2FreeInstance(fmi2Component c) {
     Instance *inst = c;
     if (!inst) return;
+    model_release(inst->model);
     free(inst->model);
     free(inst);
 }
@@ -163,7 +200,9 @@ fmi2Status fmi2Terminate(fmi2Component c) {
 fmi2Status fmi2Reset(fmi2Component c) {
     Instance *inst = c;
     if (!inst) return fmi2Error;
+    model_release(inst->model);
     model_defaults(inst->model);
+    model_attach(inst->model, inst->resources);
     inst->phase = PHASE_INSTANTIATED;
     inst->failure[0] = 0;
     inst->t_next = -INFINITY;
@@ -337,7 +376,7 @@ fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *out) {
     st->t_next = inst->t_next;
     st->start_time = inst->start_time;
     memcpy(st->failure, inst->failure, sizeof st->failure);
-    memcpy(st->model, inst->model, model_size());
+    memcpy(st->model, inst->model, model_state_size());
     *out = st;
     return fmi2OK;
 }
@@ -351,7 +390,7 @@ fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate s) {
     inst->t_next = st->t_next;
     inst->start_time = st->start_time;
     memcpy(inst->failure, st->failure, sizeof inst->failure);
-    memcpy(inst->model, st->model, model_size());
+    memcpy(inst->model, st->model, model_state_size());
     return fmi2OK;
 }
 
@@ -369,7 +408,7 @@ fmi2Status fmi2FreeFMUstate(fmi2Component c, fmi2FMUstate *s) {
 fmi2Status fmi2SerializedFMUstateSize(fmi2Component c, fmi2FMUstate s, size_t *n) {
     if (!c) return fmi2Error;
     if (!s || !n) return fail(c, "fmi2SerializedFMUstateSize: the FMUstate or the size pointer is NULL");
-    *n = sizeof(StateHeader) + model_size();
+    *n = sizeof(StateHeader) + model_state_size();
     return fmi2OK;
 }
 
@@ -377,20 +416,20 @@ fmi2Status fmi2SerializeFMUstate(fmi2Component c, fmi2FMUstate s, fmi2Byte bytes
     const State *st = s;
     if (!c) return fmi2Error;
     if (!st || !bytes) return fail(c, "fmi2SerializeFMUstate: the FMUstate or the buffer is NULL");
-    if (n < sizeof(StateHeader) + model_size())
+    if (n < sizeof(StateHeader) + model_state_size())
         return fail(c, "fmi2SerializeFMUstate: the buffer holds %zu bytes, the state needs %zu", n,
-                    sizeof(StateHeader) + model_size());
+                    sizeof(StateHeader) + model_state_size());
     StateHeader head;
     memset(&head, 0, sizeof head);
     snprintf(head.tag, sizeof head.tag, "%s", STATE_TAG);
     snprintf(head.guid, sizeof head.guid, "%s", MODEL_GUID);
-    head.model_size = model_size();
+    head.model_size = model_state_size();
     head.phase = st->phase;
     head.t_next = st->t_next;
     head.start_time = st->start_time;
     memcpy(head.failure, st->failure, sizeof head.failure);
     memcpy(bytes, &head, sizeof head);
-    memcpy(bytes + sizeof head, st->model, model_size());
+    memcpy(bytes + sizeof head, st->model, model_state_size());
     return fmi2OK;
 }
 
@@ -398,12 +437,12 @@ fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte bytes[], size
     StateHeader head;
     if (!c) return fmi2Error;
     if (!bytes || !out) return fail(c, "fmi2DeSerializeFMUstate: the buffer or the FMUstate pointer is NULL");
-    if (n != sizeof head + model_size())
+    if (n != sizeof head + model_state_size())
         return fail(c, "fmi2DeSerializeFMUstate: %zu bytes are not a state of this FMU (%zu expected)", n,
-                    sizeof head + model_size());
+                    sizeof head + model_state_size());
     memcpy(&head, bytes, sizeof head);
     if (strncmp(head.tag, STATE_TAG, sizeof head.tag) != 0 || strncmp(head.guid, MODEL_GUID, sizeof head.guid) != 0 ||
-        head.model_size != model_size() || (unsigned)head.phase > PHASE_FAILED)
+        head.model_size != model_state_size() || (unsigned)head.phase > PHASE_FAILED)
         return fail(c, "fmi2DeSerializeFMUstate: the bytes are not a state of this FMU (another FMU or build)");
     State *st = *out ? *out : state_new();
     if (!st) return fail(c, "fmi2DeSerializeFMUstate: out of memory");
@@ -412,7 +451,7 @@ fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte bytes[], size
     st->start_time = head.start_time;
     memcpy(st->failure, head.failure, sizeof st->failure);
     st->failure[sizeof st->failure - 1] = 0;
-    memcpy(st->model, bytes + sizeof head, model_size());
+    memcpy(st->model, bytes + sizeof head, model_state_size());
     *out = st;
     return fmi2OK;
 }

@@ -40,12 +40,20 @@ typedef struct {
     char failure[512];
     double t_next;
     double start_time;
+    char resources[1024]; /* the resources folder, decoded from fmuResourceLocation ("" if none) */
     Model *model;
 } Instance;
 
 /* what each model implements */
 size_t model_size(void);
+/* the leading bytes of the model that are its state, which FMU states copy (model_size() when the
+ * whole model is; a model that loads data, such as a table, keeps the pointer after them) */
+size_t model_state_size(void);
 void model_defaults(Model *m);
+/* after model_defaults: the FMU's resources folder as a local path ("" when the host gave none);
+ * and before the model's memory is freed or reset: release what it loaded */
+void model_attach(Model *m, const char *resources);
+void model_release(Model *m);
 /* a value by reference: 0 on success; else -1, with a message in err when the value is refused
  * (err left empty: the reference is not a variable of this kind) */
 int model_get_real(const Model *m, fmi2ValueReference vr, double *value);
@@ -59,6 +67,12 @@ int model_set_string(Model *m, fmi2ValueReference vr, const char *value, char *e
 /* 0 on success, else a message in err; start_time is the experiment's (0 unless set up) */
 int model_initialise(Model *m, double start_time, char *err, size_t n);
 int model_step(Model *m, double t, double h, char *err, size_t n);
+
+/* the three hooks of a model that is its state and loads nothing */
+#define PLAIN_MODEL_HOOKS                                                        \
+    size_t model_state_size(void) { return sizeof(Model); }                      \
+    void model_attach(Model *m, const char *resources) { (void)m; (void)resources; } \
+    void model_release(Model *m) { (void)m; }
 
 /* the variable with this value reference, or NULL */
 const VarInfo *slave_variable(fmi2ValueReference vr);

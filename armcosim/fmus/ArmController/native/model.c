@@ -31,6 +31,7 @@ struct Model {
 };
 
 size_t model_size(void) { return sizeof(Model); }
+PLAIN_MODEL_HOOKS
 
 /* the storage of a Real parameter or input, found by name for the vectors and matrices */
 static double *real_slot(Model *m, fmi2ValueReference vr) {

@@ -1,0 +1,1 @@
+"""The ArmOperator FMU: the human-operator model (see README.md)."""

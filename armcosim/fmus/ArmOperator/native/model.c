@@ -1,0 +1,149 @@
+/* The ArmOperator FMU in C: the human-operator model of runtime/human.py and fmus/ArmOperator/
+ * slave.py, operation for operation, so both kinds push the same torque. */
+#include <math.h>
+#include <stdio.h>
+#include <string.h>
+
+#include "model_vars.h"
+#include "problems.h"
+#include "slave.h"
+
+#define MAX_DELAY_STEPS 1000
+#define PI 3.14159265358979323846
+
+struct Model {
+    double stiffness, damping, delay, torque_limit, feedforward_inertia, amplitude, frequency, ramp;
+    double lift_from, lift_to, lift_start, lift_duration, sample_period;
+    char target[8]; /* "sine" or "lift" (a longer value is refused at once) */
+    double theta, tau;
+    long delay_steps, count, n;
+    double history[MAX_DELAY_STEPS + 2];
+};
+
+size_t model_size(void) { return sizeof(Model); }
+PLAIN_MODEL_HOOKS
+
+void model_defaults(Model *m) {
+    *m = (Model){.stiffness = 8.0, .damping = 1.0, .delay = 0.03, .torque_limit = 20.0, .amplitude = 0.5,
+                 .frequency = 0.5, .ramp = 1.0, .lift_duration = 1.0, .sample_period = 1e-3, .target = "sine"};
+}
+
+static double *real_of(Model *m, fmi2ValueReference vr) {
+    switch (vr) {
+    case VR_stiffness: return &m->stiffness;
+    case VR_damping: return &m->damping;
+    case VR_delay: return &m->delay;
+    case VR_torque_limit: return &m->torque_limit;
+    case VR_feedforward_inertia: return &m->feedforward_inertia;
+    case VR_amplitude: return &m->amplitude;
+    case VR_frequency: return &m->frequency;
+    case VR_ramp: return &m->ramp;
+    case VR_lift_from: return &m->lift_from;
+    case VR_lift_to: return &m->lift_to;
+    case VR_lift_start: return &m->lift_start;
+    case VR_lift_duration: return &m->lift_duration;
+    case VR_sample_period: return &m->sample_period;
+    case VR_theta: return &m->theta;
+    case VR_tau: return &m->tau;
+    default: return NULL;
+    }
+}
+
+int model_get_real(const Model *m, fmi2ValueReference vr, double *v) {
+    const double *p = real_of((Model *)m, vr);
+    if (!p) return -1;
+    *v = *p;
+    return 0;
+}
+
+int model_set_real(Model *m, fmi2ValueReference vr, double v, char *err, size_t n) {
+    double *p = vr == VR_tau ? NULL : real_of(m, vr);
+    if (!p) return -1;
+    *p = v;
+    return 0;
+}
+
+int model_get_integer(const Model *m, fmi2ValueReference vr, int *v) { return -1; }
+int model_set_integer(Model *m, fmi2ValueReference vr, int v, char *err, size_t n) { return -1; }
+int model_get_boolean(const Model *m, fmi2ValueReference vr, int *v) { return -1; }
+int model_set_boolean(Model *m, fmi2ValueReference vr, int v, char *err, size_t n) { return -1; }
+
+int model_get_string(const Model *m, fmi2ValueReference vr, const char **v) {
+    if (vr != VR_target) return -1;
+    *v = m->target;
+    return 0;
+}
+
+int model_set_string(Model *m, fmi2ValueReference vr, const char *v, char *err, size_t n) {
+    if (vr != VR_target) return -1;
+    if (strcmp(v, "sine") != 0 && strcmp(v, "lift") != 0) {
+        snprintf(err, n, "target = '%.60s': allowed values are 'sine', 'lift'", v);
+        return -1;
+    }
+    snprintf(m->target, sizeof m->target, "%s", v);
+    return 0;
+}
+
+int model_initialise(Model *m, double start_time, char *err, size_t n) {
+    Problems ps = problems_in(err, n);
+    const char *names[] = {"stiffness", "damping", "delay", "torque_limit", "ramp", "lift_start"};
+    double lows[] = {m->stiffness, m->damping, m->delay, m->torque_limit, m->ramp, m->lift_start};
+    for (int i = 0; i < 6; i++)
+        if (!(lows[i] >= 0.0)) problem(&ps, "%s = %.17g: must be >= 0", names[i], lows[i]);
+    double h = m->sample_period;
+    if (!(h >= 1e-5 && h <= 1.0)) problem(&ps, "sample_period = %.17g: must be within 1e-05..1 s", h);
+    if (!strcmp(m->target, "sine") && !(m->frequency > 0)) problem(&ps, "frequency = %.17g: must be > 0", m->frequency);
+    if (!strcmp(m->target, "lift") && !(m->lift_duration > 0))
+        problem(&ps, "lift_duration = %.17g: must be > 0", m->lift_duration);
+    if (ps.used) return -1;
+    double steps = nearbyint(m->delay / h); /* Python's round: half to even */
+    if (!(steps <= MAX_DELAY_STEPS)) {
+        snprintf(err, n, "delay = %.17g: allowed range is 0..%g s (%d samples of %g s)", m->delay,
+                 MAX_DELAY_STEPS * h, MAX_DELAY_STEPS, h);
+        return -1;
+    }
+    m->delay_steps = steps > 0 ? (long)steps : 0;
+    m->n = m->delay_steps + 2;
+    m->count = 0;
+    memset(m->history, 0, sizeof m->history);
+    m->tau = 0.0;
+    return 0;
+}
+
+static void target_at(const Model *m, double t, double *pos, double *vel, double *acc) {
+    if (!strcmp(m->target, "sine")) {
+        double a = m->amplitude, w = 2 * PI * m->frequency;
+        double s = m->ramp > 0 ? fmin(t / m->ramp, 1.0) : 1.0;
+        *pos = a * s * sin(w * t);
+        *vel = a * s * w * cos(w * t);
+        *acc = -a * s * w * w * sin(w * t);
+        return;
+    }
+    double t0 = m->lift_start, T = m->lift_duration, a = m->lift_from, b = m->lift_to;
+    double x = fmin(fmax((t - t0) / T, 0.0), 1.0);
+    *pos = a + (b - a) * 0.5 * (1 - cos(PI * x));
+    *vel = 0 < x && x < 1 ? (b - a) * 0.5 * PI / T * sin(PI * x) : 0.0;
+    *acc = 0 < x && x < 1 ? (b - a) * 0.5 * pow(PI / T, 2.0) * cos(PI * x) : 0.0;
+}
+
+int model_step(Model *m, double t, double h, char *err, size_t n) {
+    if (fabs(h - m->sample_period) > 1e-9 * m->sample_period) {
+        snprintf(err, n, "doStep(h = %.17g): the operator samples once per step of sample_period = %.17g s", h,
+                 m->sample_period);
+        return -1;
+    }
+    if (!isfinite(m->theta)) { snprintf(err, n, "t = %.6f s: non-finite input theta = %.17g", t, m->theta); return -1; }
+    long N = m->n;
+    m->history[m->count % N] = m->theta;
+    m->count += 1;
+    long lag = m->delay_steps < m->count - 1 ? m->delay_steps : m->count - 1;
+    double seen = m->history[(m->count - 1 - lag) % N];
+    double before = m->count - 1 - lag > 0 ? m->history[(m->count - 2 - lag) % N] : seen;
+    double seen_rate = (seen - before) / m->sample_period;
+    double ref, ref_rate, ref_acc;
+    target_at(m, t, &ref, &ref_rate, &ref_acc);
+    double tau = m->stiffness * (ref - seen) + m->damping * (ref_rate - seen_rate) + m->feedforward_inertia * ref_acc;
+    if (m->torque_limit > 0) tau = fmin(fmax(tau, -m->torque_limit), m->torque_limit);
+    m->tau = tau;
+    return 0;
+}
