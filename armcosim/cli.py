@@ -128,6 +128,25 @@ def _parse_sets(items: list[str]) -> dict:
     return out
 
 
+def _run_scenario(args):
+    """The scenario of ``armcosim run``: a scenario file or name, or an SSP archive."""
+    from dataclasses import replace
+
+    from . import scenario
+
+    if str(args.scenario).endswith(".ssp"):
+        from . import scratch
+        from .ssp_import import load_ssp
+
+        for option, given in (("--fmu-kind", args.fmu_kind), ("--seed", args.seed is not None),
+                              ("--backend local", args.backend == "local")):
+            if given:
+                raise ArmcosimError(f"{option}: an SSP archive runs its own FMUs with the noise it carries")
+        return load_ssp(args.scenario, scratch.folder() / f"ssp-{Path(args.scenario).stem}", args.algorithm)
+    sc = scenario.with_kind(scenario.load(args.scenario), args.fmu_kind)
+    return replace(sc, algorithm=args.algorithm) if args.algorithm else sc
+
+
 def _run(args) -> int:
     if args.no_report:
         return _run_with(args, None)
@@ -138,12 +157,11 @@ def _run(args) -> int:
 
 
 def _run_with(args, figures) -> int:
-    from . import scenario
     from .cosim import master
     from .evaluation.report import write_run_report
     from .mcaplog import read_log
 
-    sc = scenario.with_kind(scenario.load(args.scenario), args.fmu_kind)
+    sc = _run_scenario(args)
     progress = Progress(f"run {sc.name}")
     result = master.run(sc, args.output, args.fmus, progress=progress, seed=args.seed,
                         parameters=_parse_sets(args.set), backend=args.backend)
@@ -165,13 +183,15 @@ def _run_with(args, figures) -> int:
 
 def _ssp(args) -> int:
     from . import scenario
-    from .ssp import write_ssp
+    from .ssp import PARAMETER_SET, write_ssp
 
     sc = scenario.with_kind(scenario.load(args.scenario), args.fmu_kind)
-    export = write_ssp(sc, args.output or f"{sc.name}.ssp", args.fmus, parameters=_parse_sets(args.set))
-    print(f"{export.path}: the FMUs, their connections and start values of {sc.name}")
+    export = write_ssp(sc, args.output or f"{sc.name}.ssp", args.fmus, parameters=_parse_sets(args.set),
+                       seed=args.seed)
+    print(f"{export.path}: {sc.name} as a system of FMUs (its signals, noise, events and operators included), "
+          f"every connection and start value (parameter set '{PARAMETER_SET}'), step {sc.step:g} s")
     if export.left_out:
-        print("not in the archive (SSP describes structure, not test signals):")
+        print("not in the archive:")
         for line in export.left_out:
             print(f"  - {line}")
     return 0
@@ -312,7 +332,11 @@ def parser() -> argparse.ArgumentParser:
     f.add_argument("--fmus", default="fmus", help="FMU folder; missing or stale FMUs are built")
     f.set_defaults(func=_reference)
     r = sub.add_parser("run", help="co-simulate a scenario, write MCAP, a plot and a table")
-    r.add_argument("scenario", help="scenario file or built-in name (see 'armcosim scenarios')")
+    r.add_argument("scenario", help="scenario file or built-in name (see 'armcosim scenarios'), or an SSP "
+                                    "archive (.ssp)")
+    r.add_argument("--algorithm", choices=["gauss-seidel", "jacobi"],
+                   help="the master's algorithm (default: the scenario's; an SSP archive's: its armcosim annotation, "
+                        "else jacobi)")
     r.add_argument("-o", "--output", default="out", help="output folder (default out/)")
     r.add_argument("--seed", type=int, help="override the scenario's seed")
     r.add_argument("--set", action="append", metavar="FMU.PARAM=VALUE", help="override an FMU parameter")
@@ -323,10 +347,12 @@ def parser() -> argparse.ArgumentParser:
     r.add_argument("--backend", choices=["fmu", "local"], default="fmu",
                    help="fmu: the built FMUs through fmpy; local: the same slaves in this process (bit-identical)")
     r.set_defaults(func=_run)
-    x = sub.add_parser("ssp", help="export a scenario's FMUs, connections and start values as an SSP archive")
+    x = sub.add_parser("ssp", help="export a whole scenario (FMUs, signals, noise, events, operators) as an SSP "
+                                   "archive")
     x.add_argument("scenario", help="scenario file or built-in name")
     x.add_argument("-o", "--output", help="the .ssp file (default SCENARIO.ssp)")
     x.add_argument("--set", action="append", metavar="FMU.PARAM=VALUE", help="override an FMU parameter")
+    x.add_argument("--seed", type=int, help="seed of the noise the archive carries (default: the scenario's)")
     x.add_argument("--fmus", default="fmus", help="FMU folder; missing or stale FMUs are built")
     x.add_argument("--fmu-kind", choices=["native", "python"],
                    help="run every FMU as this kind (default: each FMU's 'kind' in the scenario, else native)")

@@ -1,14 +1,16 @@
-"""A scenario as an SSP 1.0 archive (System Structure and Parameterization): the FMUs, their
-connections and every start value, the design's gains included, so that another FMI tool
-(libcosim, OMSimulator, ...) loads the configured system from one file.
+"""A scenario as an SSP 1.0 archive (System Structure and Parameterization): the FMUs, what drives
+them as FMUs too (``cosim.sources``: injected signals, connection noise, events and human
+operators), every connection and every start value, the design's gains included, so that another
+FMI master (libcosim, ecos, FMPy) runs the whole scenario from one file.
 
-SSP describes structure, not test equipment: injected signals (human torque, disturbance, noise),
-noise on connections, events after the start and the master's algorithm are not in the archive;
-``write_ssp`` lists them. A constant injected signal and an event at t = 0 become start values.
+What SSP has no place for (the master's algorithm) and what the source FMUs cannot carry (an
+operator's tremor) is listed, in the archive and on the terminal. The archive also carries the
+scenario it was made from, so that ``armcosim run ARCHIVE.ssp`` checks and reports its run.
 """
 
 from __future__ import annotations
 
+import tempfile
 import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -16,6 +18,7 @@ from xml.etree.ElementTree import Element, SubElement, indent, register_namespac
 
 from fmpy import read_model_description
 
+from .cosim.sources import SIGNAL, signal_fmu, with_sources
 from .cosim.start_values import start_values
 from .errors import ArmcosimError
 from .files import replacing
@@ -29,6 +32,8 @@ OSP = "http://opensimulationplatform.com/SSP/OSPAnnotations"
 ARMCOSIM = "urn:armcosim:ssp:1"  # the archive's own annotation: its parameter set, what it cannot carry
 PARAMETER_SET = "scenario"  # the name of every component's parameter set (ecos must be told it)
 NOT_CARRIED = "resources/armcosim-not-carried.txt"
+SCENARIO_TEXT = "resources/armcosim-scenario.toml"  # the scenario it was made from (its checks, phases)
+SCENARIO_BASES = "resources/armcosim-base-"
 BASE_UNIT_FIELDS = ("kg", "m", "s", "A", "K", "mol", "cd", "rad")
 # the conventional prefixes: some readers (libcosim's) match the prefixed tag names literally
 for _prefix, _uri in (("ssd", SSD), ("ssc", SSC), ("ssv", SSV), ("osp", OSP), ("armcosim", ARMCOSIM)):
@@ -41,27 +46,20 @@ class SspExport:
     left_out: list[str] = field(default_factory=list)  # what the archive cannot carry, one line each
 
 
-def _constant(inj) -> float | None:
-    """The value of an injection that is one constant term for the whole run, else None."""
-    if len(inj.terms) != 1 or inj.operator or inj.rate_target:
-        return None
-    term = inj.terms[0]
-    whole_run = "start" not in term.spec and "stop" not in term.spec
-    return float(term.spec["value"]) if term.kind == "constant" and whole_run else None
-
-
 def _typed(parent: Element, ns: str, kind: str, value) -> None:
     text = {"Real": lambda v: repr(float(v)), "Integer": lambda v: str(int(v)),
             "Boolean": lambda v: "true" if v else "false", "String": str}[kind](value)
     SubElement(parent, f"{{{ns}}}{kind}", value=text)
 
 
-def _component(system_elements: Element, name: str, model: str, md, starts: dict) -> None:
+def _component(system_elements: Element, name: str, model: str, md, starts: dict, connected: set) -> None:
+    """A component with its outputs and its connected inputs (an unconnected input listed in the
+    SSD is what fmpy's simulate_ssp miswires) and its start values as the parameter set."""
     comp = SubElement(system_elements, f"{{{SSD}}}Component", name=name, source=f"resources/{model}.fmu",
                       type="application/x-fmu-sharedlibrary")
     connectors = SubElement(comp, f"{{{SSD}}}Connectors")
     for v in md.modelVariables:
-        if v.causality in ("input", "output"):
+        if v.causality == "output" or (v.causality == "input" and v.name in connected):
             c = SubElement(connectors, f"{{{SSD}}}Connector", name=v.name, kind=v.causality)
             attrs = {"unit": v.unit} if v.type == "Real" and getattr(v, "unit", None) else {}
             SubElement(c, f"{{{SSC}}}{v.type}", **attrs)
@@ -90,49 +88,32 @@ def _units(root: Element, descriptions: list) -> None:
         SubElement(u, f"{{{SSC}}}BaseUnit", **exps)
 
 
-def _starts_and_gaps(scenario: Scenario, parameters: dict | None) -> tuple[dict, list[str]]:
-    """Every FMU's start values (constant signals and events at t = 0 folded in), and what SSP cannot
-    carry, one line each."""
-    starts, _ = start_values(scenario, parameters)
-    left_out = []
-    for inj in scenario.injections:
-        value = _constant(inj)
-        touched = any(inj.name in ev.enable or inj.name in ev.disable for ev in scenario.events)
-        if value is not None and inj.enabled and not touched:
-            fmu, var = split_ref(inj.target)
+def _starts(system: Scenario, parameters: dict | None) -> dict:
+    """Every component's start values, the events at t = 0 folded in (the later ones are in the
+    ArmSignal components' table)."""
+    starts, _ = start_values(system, parameters)
+    for ev in system.events:
+        for key, value in ev.set.items():
+            fmu, var = split_ref(key)
             starts[fmu][var] = value
-        else:
-            left_out.append(f"injected signal {inj.name!r} into {inj.target} (drive it in the receiving tool)")
-    for ev in scenario.events:
-        if ev.time == 0.0:
-            for key, value in ev.set.items():
-                fmu, var = split_ref(key)
-                starts[fmu][var] = value
-        elif ev.set or ev.enable or ev.disable:
-            what = [f"set {ev.set}"] * bool(ev.set) + [f"enable {ev.enable}"] * bool(ev.enable) + \
-                [f"disable {ev.disable}"] * bool(ev.disable)
-            left_out.append(f"event at t = {ev.time:g} s: {', '.join(what)}")
-    for c in scenario.connections:
-        if c.noise_psd > 0:
-            left_out.append(f"noise on {c.source} -> {c.target} (PSD {c.noise_psd:g})")
-    if scenario.algorithm == "gauss-seidel":
-        left_out.append("the Gauss-Seidel order: SSP names no algorithm, and libcosim's fixed-step one "
-                        "steps every FMU on the outputs of the step before (armcosim's 'jacobi')")
-    return starts, left_out
+    return starts
 
 
 def _ssd(scenario: Scenario, starts: dict, models: dict, left_out: list[str]) -> bytes:
     """SystemStructure.ssd: components with connectors and start values, connections, units, step,
-    and armcosim's annotation: the parameter set's name and what the archive does not carry."""
+    and armcosim's annotation: the parameter set's name, the step, the algorithm and order it was
+    made for, and what the archive does not carry."""
     root = Element(f"{{{SSD}}}SystemStructureDescription", version="1.0", name=scenario.name)
     system = SubElement(root, f"{{{SSD}}}System", name=scenario.name, description=scenario.description or scenario.name)
     elements = SubElement(system, f"{{{SSD}}}Elements")
     descriptions = []
+    connected = {c.target for c in scenario.connections}
     for name in scenario.order:
         model = scenario.fmus[name].model
         md = read_model_description(str(models[model]))
         descriptions.append(md)
-        _component(elements, name, model, md, starts[name])
+        _component(elements, name, model, md, starts[name],
+                   {v for ref in connected for e, v in [split_ref(ref)] if e == name})
     connections = SubElement(system, f"{{{SSD}}}Connections")
     for c in scenario.connections:
         (se, sc), (ee, ec) = split_ref(c.source), split_ref(c.target)
@@ -147,7 +128,9 @@ def _ssd(scenario: Scenario, starts: dict, models: dict, left_out: list[str]) ->
     SubElement(SubElement(annotation, f"{{{OSP}}}Algorithm"), f"{{{OSP}}}FixedStepAlgorithm",
                baseStepSize=repr(scenario.step))
     own = SubElement(SubElement(root, f"{{{SSD}}}Annotations"), f"{{{SSC}}}Annotation", type="org.armcosim.export")
-    export = SubElement(own, f"{{{ARMCOSIM}}}Export", parameterSet=PARAMETER_SET, notCarried=NOT_CARRIED)
+    export = SubElement(own, f"{{{ARMCOSIM}}}Export", parameterSet=PARAMETER_SET, notCarried=NOT_CARRIED,
+                        stepSize=repr(scenario.step), algorithm=scenario.algorithm, order=" ".join(scenario.order),
+                        seed=str(scenario.seed), scenario=SCENARIO_TEXT)
     for line in left_out:
         SubElement(export, f"{{{ARMCOSIM}}}NotCarried").text = line
     indent(root)
@@ -155,8 +138,10 @@ def _ssd(scenario: Scenario, starts: dict, models: dict, left_out: list[str]) ->
 
 
 def write_ssp(scenario: Scenario, path: str | Path, fmu_dir: str | Path = "fmus",
-              parameters: dict | None = None) -> SspExport:
-    """Write a scenario as an SSP archive (SSD, the FMUs, start values as an SSV).
+              parameters: dict | None = None, seed: int | None = None) -> SspExport:
+    """Write a scenario as an SSP archive: its FMUs and, as ArmSignal and ArmOperator components,
+    what drives it (injected signals, connection noise, events, human operators), every
+    connection and every start value.
 
     Parameters
     ----------
@@ -168,6 +153,8 @@ def write_ssp(scenario: Scenario, path: str | Path, fmu_dir: str | Path = "fmus"
         Folder of the built FMUs; missing or stale ones are built first.
     parameters : dict, optional
         FMU parameters that override the scenario's, as ``{"controller.K3": 4.0}``.
+    seed : int, optional
+        The seed of the noise the archive carries; the scenario's own by default.
 
     Returns
     -------
@@ -182,16 +169,42 @@ def write_ssp(scenario: Scenario, path: str | Path, fmu_dir: str | Path = "fmus"
         if kinds.setdefault(entry.model, entry.kind) != entry.kind:
             raise ArmcosimError(f"{scenario.path}: {entry.model} runs as both kinds; an SSP archive holds one FMU "
                                 "per model (give its entries one kind)")
-    models = {scenario.fmus[name].model: path for name, path in scenario_fmus(scenario, fmu_dir).items()}
-    starts, left_out = _starts_and_gaps(scenario, parameters)
-    ssd = _ssd(scenario, starts, models, left_out)
+    if seed is not None and (isinstance(seed, bool) or not isinstance(seed, int) or seed < 0):
+        raise ArmcosimError(f"seed = {seed!r}: must be an integer >= 0")
+    system = with_sources(scenario, seed)
+    sc = system.scenario
+    models = {sc.fmus[name].model: p for name, p in scenario_fmus(sc, fmu_dir).items()}
+    starts = _starts(sc, parameters)
+    left_out = [*system.left_out, *_not_in_ssp(sc)]
+    ssd = _ssd(sc, starts, models, left_out)
     path.parent.mkdir(parents=True, exist_ok=True)
-    with replacing(path) as part, zipfile.ZipFile(part, "w", zipfile.ZIP_DEFLATED) as z:
-        z.writestr("SystemStructure.ssd", ssd)
-        z.writestr(NOT_CARRIED, "".join(f"{line}\n" for line in [
-            f"What this archive of {scenario.name} does not carry (armcosim's master drives it; another "
-            "master must be given it). Every component's start values are in the parameter set "
-            f"'{PARAMETER_SET}' (ecos: name it when initialising).", "", *left_out]))
-        for model in sorted({scenario.fmus[n].model for n in scenario.order}):
-            z.write(models[model], f"resources/{model}.fmu")
+    with tempfile.TemporaryDirectory(prefix="armcosim-ssp-") as tmp:
+        if SIGNAL in models:  # its copy in the archive plays this scenario's table
+            models[SIGNAL] = signal_fmu(system, models[SIGNAL], Path(tmp) / f"{SIGNAL}.fmu")
+        with replacing(path) as part, zipfile.ZipFile(part, "w", zipfile.ZIP_DEFLATED) as z:
+            z.writestr("SystemStructure.ssd", ssd)
+            z.writestr(NOT_CARRIED, _not_carried_text(sc, left_out))
+            z.writestr(SCENARIO_TEXT, scenario.text)
+            for name, text in scenario.bases.items():
+                z.writestr(f"{SCENARIO_BASES}{name}", text)
+            for model in sorted({sc.fmus[n].model for n in sc.order}):
+                z.write(models[model], f"resources/{model}.fmu")
     return SspExport(path, left_out)
+
+
+def _not_in_ssp(system: Scenario) -> list[str]:
+    """What SSP 1.0 itself has no place for: the algorithm (the step is in OSP's annotation)."""
+    if system.algorithm == "gauss-seidel":
+        return ["the Gauss-Seidel order (SSP names no algorithm): libcosim and ecos step every FMU on the outputs "
+                "of the step before (armcosim's 'jacobi'); `armcosim run` of this archive uses the order "
+                "in the armcosim annotation"]
+    return []
+
+
+def _not_carried_text(system: Scenario, left_out: list[str]) -> str:
+    head = (f"How to run this archive of {system.name} in another master: every start value is in the "
+            f"parameter set '{PARAMETER_SET}' (ecos: init(parameter_set='{PARAMETER_SET}')); the communication "
+            f"step is {system.step!r} s (libcosim reads it from the OSP annotation; give it to ecos and to "
+            f"fmpy); the run lasts {system.duration!r} s.")
+    lines = [head, "", *left_out] if left_out else [head, "", "Nothing else is left out."]
+    return "".join(f"{line}\n" for line in lines)

@@ -15,7 +15,7 @@ from pathlib import Path
 
 from .. import __version__
 from ..errors import ArmcosimError
-from ..fmus.catalogue import override_problems, parameter_problems
+from ..fmus.catalogue import SLAVES, override_problems, parameter_problems
 from ..runtime import paper
 from ..runtime.design_file import fmu_parameters
 from ..scenario import Scenario, split_ref
@@ -121,7 +121,7 @@ def start_values(scenario: Scenario, parameters: dict | None) -> tuple[dict, dic
             designs[name] = design
         params.update(overrides.get(name, {}))
         starts[name] = params
-    problems = [problem for name, entry in scenario.fmus.items()
+    problems = [problem for name, entry in scenario.fmus.items() if entry.model in SLAVES  # not an FMU from elsewhere
                 for problem in parameter_problems(entry.model, starts[name], f"fmus.{name}")]
     if problems:
         raise ArmcosimError(f"{scenario.path}: start values refused before the run: " + "; ".join(problems))
