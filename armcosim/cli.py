@@ -142,7 +142,9 @@ def _run_scenario(args):
                               ("--backend local", args.backend == "local")):
             if given:
                 raise ArmcosimError(f"{option}: an SSP archive runs its own FMUs with the noise it carries")
-        return load_ssp(args.scenario, scratch.folder() / f"ssp-{Path(args.scenario).stem}", args.algorithm)
+        import tempfile
+
+        return load_ssp(args.scenario, tempfile.mkdtemp(prefix="ssp-", dir=scratch.folder()), args.algorithm)
     sc = scenario.with_kind(scenario.load(args.scenario), args.fmu_kind)
     return replace(sc, algorithm=args.algorithm) if args.algorithm else sc
 

@@ -110,18 +110,25 @@ def test_libcosim_loads_the_ssp_export_with_the_designed_gains(fmu_dir, tmp_path
                       human=PUSH)
     sc = scenario.load(path)
     export = write_ssp(sc, tmp_path / "ssp_push.ssp", fmu_dir)
-    assert export.left_out == []  # a constant push becomes plant.tau's start value
+    assert export.left_out == []  # the constant push is an ArmSignal component
     names = zipfile.ZipFile(export.path).namelist()
     assert sorted(names) == ["SystemStructure.ssd", "resources/ArmController.fmu", "resources/ArmPlant.fmu",
-                            "resources/armcosim-not-carried.txt"]
-    log = read_log(master.run(sc, tmp_path, fmu_dir).log_path)
+                            "resources/ArmSignal.fmu", "resources/armcosim-not-carried.txt",
+                            "resources/armcosim-scenario.toml"]
+    # the reference: armcosim's Jacobi run of the archive (the push is a source FMU there, one step
+    # behind the injection as every FMU output is in a Jacobi master)
+    from armcosim.cli import main
+
+    assert main(["run", str(export.path), "-o", str(tmp_path / "archive"), "--algorithm", "jacobi",
+                 "--no-report"]) == 0
+    log = read_log(tmp_path / "archive" / "ssp_push.mcap")
     other = _from_ssp(export.path)
     _assert_same_run(log, other)
     defaults = _wired_by_hand(fmu_dir)
     assert np.max(np.abs(defaults["plant.theta"][:STEPS] - other["plant.theta"][:STEPS])) > 0.05
 
 
-def test_the_ssp_export_of_fig10_carries_the_gains_and_lists_what_it_cannot(fmu_dir, tmp_path):
+def test_the_ssp_export_of_fig10_carries_the_gains_and_what_drives_it(fmu_dir, tmp_path):
     sc = scenario.load("fig10")
     export = write_ssp(sc, tmp_path / "fig10.ssp", fmu_dir)
     root = ElementTree.fromstring(zipfile.ZipFile(export.path).read("SystemStructure.ssd"))
@@ -133,14 +140,24 @@ def test_the_ssp_export_of_fig10_carries_the_gains_and_lists_what_it_cannot(fmu_
     for name in ("K2[1]", "K2[2]", "Af[1,2]", "Cf[3]", "K3"):
         kind, text = values[("controller", name)]
         assert kind == "Real" and float(text) == starts["controller"][name], name
-    assert values[("controller", "regulator_on")] == ("Boolean", "false")  # the event at t = 0
     assert values[("controller", "law")] == ("String", "complementary")
     assert values[("plant", "linear")] == ("Boolean", "true")
-    left = "\n".join(export.left_out)
-    for what in ("'human' into plant.tau", "'disturbance'", "'process_noise'", "t = 10 s", "t = 20 s", "t = 30 s",
-                 "noise on plant.theta_meas", "Gauss-Seidel"):
-        assert what in left, what
-    assert len(export.left_out) == 8
+    assert values[("disturbance", "state_sine")] == ("Boolean", "true")  # its 30 sin θ
+    assert values[("disturbance", "state_amplitude")] == ("Real", "30.0")
+    connections = {(c.get("startElement") + "." + c.get("startConnector"), c.get("endElement") + "." +
+                    c.get("endConnector")) for c in root.iterfind("ssd:System/ssd:Connections/ssd:Connection", ns)}
+    assert connections >= {("human.value", "plant.tau"), ("human.rate", "plant.tau_rate"),
+                           ("disturbance.value", "plant.d"), ("plant.theta", "disturbance.x"),
+                           ("process_noise.value", "plant.noise_torque"),
+                           ("controller_regulator_on.flag", "controller.regulator_on"),
+                           ("plant.theta_meas", "controller_theta_meas_noise.link_in"),
+                           ("controller_theta_meas_noise.value", "controller.theta_meas")}
+    # every input listed is connected (fmpy's simulate_ssp miswires an unconnected one)
+    listed = {(comp.get("name") + "." + c.get("name"))
+              for comp in root.iterfind("ssd:System/ssd:Elements/ssd:Component", ns)
+              for c in comp.iterfind("ssd:Connectors/ssd:Connector", ns) if c.get("kind") == "input"}
+    assert listed == {end for _, end in connections}
+    assert len(export.left_out) == 1 and "Gauss-Seidel" in export.left_out[0]  # the algorithm alone
 
 
 FORMAT_PROBE = """
@@ -181,13 +198,15 @@ def test_the_archive_says_what_it_does_not_carry_and_names_its_parameter_set(fmu
     from armcosim.ssp import ARMCOSIM, NOT_CARRIED
 
     export = write_ssp(scenario.load("fig10"), tmp_path / "fig10.ssp", fmu_dir)
-    assert any("human" in line for line in export.left_out) and any("noise" in line for line in export.left_out)
+    assert any("Gauss-Seidel" in line for line in export.left_out)
     with zipfile.ZipFile(export.path) as z:
         text = z.read(NOT_CARRIED).decode().splitlines()
         root = ElementTree.fromstring(z.read("SystemStructure.ssd"))
     assert text[2:] == export.left_out and "'scenario'" in text[0]
     own = root.find(f"{{{SSD}}}Annotations/*/{{{ARMCOSIM}}}Export")
     assert own.get("parameterSet") == "scenario" and own.get("notCarried") == NOT_CARRIED
+    assert (own.get("stepSize"), own.get("algorithm"), own.get("seed")) == ("0.001", "gauss-seidel", "1")
+    assert "step is 0.001 s" in text[0] and "40.0 s" in text[0]
     assert [e.text for e in own] == export.left_out
     sets = {p.get("name") for p in root.iter(f"{{{SSV}}}ParameterSet")}
     assert sets == {"scenario"}

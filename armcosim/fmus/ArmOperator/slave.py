@@ -5,7 +5,8 @@ what it saw a reaction delay ago (``runtime.human``, the same arithmetic as armc
 A sampled participant, like the controller: doStep(t, h) samples ``theta`` (as set before the
 step) and its output ``tau`` holds over [t, t + h); before its first step it pushes nothing. It
 samples once per communication step, which must equal ``sample_period`` (the delay and the
-backward difference are counted in samples).
+backward difference are counted in samples), on its own clock t_k = start + k·h: a host that adds
+up its time step by step (ecos) drifts off k·h by rounding, the operator does not.
 """
 
 from __future__ import annotations
@@ -46,6 +47,7 @@ class ArmOperator(GuardedSlave):
         super().__init__(**kwargs)
         self.p = {name: default for name, (_, default, _, _) in PARAMS.items()}
         self.target = "sine"
+        self.start_time = 0.0
         self.human: HumanOperator | None = None
         self.tau = 0.0
         for name, (unit, _, _, desc) in PARAMS.items():
@@ -100,8 +102,15 @@ class ArmOperator(GuardedSlave):
         if abs(step_size - h) > 1e-9 * h:
             return self.fail(f"doStep(h = {step_size!r}): the operator samples once per step of sample_period "
                              f"= {h!r} s")
+        t = self.start_time + self.human.count * h  # its own clock: k·h exactly, however the host adds up time
+        if abs(current_time - t) > 1e-6 * h:
+            return self.fail(f"doStep(t = {current_time!r}): the operator samples every {h!r} s from the start "
+                             f"time; its next sample is at t = {t!r}")
         theta = self.inp["theta"]
         if not math.isfinite(theta):
             return self.fail(f"t = {current_time:.6f} s: non-finite input theta = {theta}")
-        self.tau = self.human.torque(current_time, theta)
+        self.tau = self.human.torque(t, theta)
         return True
+
+    def setup_experiment(self, start_time, stop_time, tolerance):
+        self.start_time = float(start_time)

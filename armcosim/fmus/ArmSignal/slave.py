@@ -9,8 +9,10 @@ what depends on the loop:
 
 with the state term a · g(x) only for ``state_start <= t < state_stop``. It is a sampled source,
 like the controller: after doStep(t, h) its outputs hold the values for [t, t + h), computed from
-the inputs as they were set before the step. Before its first step it shows the values at the
-start time. ``rate`` plays ``rate_column`` (a first-order hold's slope), ``flag`` the Boolean of
+the inputs as they were set before the step. Before its first step it shows the table's values at
+the start time, without the inputs' terms: its inputs are first sampled by its first step, so
+whether a master hands values on during initialisation (libcosim does, ecos and armcosim do not)
+changes nothing. ``rate`` plays ``rate_column`` (a first-order hold's slope), ``flag`` the Boolean of
 ``flag_column`` (an event's ``set`` of a Boolean input, such as the regulator switch).
 """
 
@@ -99,9 +101,9 @@ class ArmSignal(GuardedSlave):
                 if not 0 <= c < self.table.shape[1]:
                     raise ValueError(f"{name} = {c}: allowed range is -1..{self.table.shape[1] - 1} "
                                      f"(the table has {self.table.shape[1]} columns)")
-        self._sample(self.start_time)
+        self._sample(self.start_time, inputs=False)
 
-    def _sample(self, t: float) -> None:
+    def _sample(self, t: float, inputs: bool = True) -> None:
         c, s = self.columns, self.state
         row = None
         if self.table is not None:
@@ -110,14 +112,15 @@ class ArmSignal(GuardedSlave):
                 raise ValueError(f"t = {t:.6f} s is beyond the signal table ({self.table.shape[0]} rows of "
                                  f"{self.step_of_table:g} s)")
             row = self.table[k]
+            t = k * self.step_of_table  # the row's time: k·h exactly, however the host adds up time
         on = row[c["on_column"]] != 0.0 if c["on_column"] >= 0 else True
         value = 0.0
         if on:
             value = float(row[c["column"]]) if c["column"] >= 0 else 0.0
-            if s["state_amplitude"] != 0.0 and s["state_start"] <= t < s["state_stop"]:
+            if inputs and s["state_amplitude"] != 0.0 and s["state_start"] <= t < s["state_stop"]:
                 x = self.inp["x"]
                 value += s["state_amplitude"] * (math.sin(x) if self.state_sine else x)
-        if s["link_gain"] != 0.0:
+        if inputs and s["link_gain"] != 0.0:
             value = self.inp["link_in"] * s["link_gain"] + value
         rate = float(row[c["rate_column"]]) if c["rate_column"] >= 0 and on else 0.0
         self.flag = bool(row[c["flag_column"]] != 0.0) if c["flag_column"] >= 0 else False

@@ -15,7 +15,7 @@ struct Model {
     double stiffness, damping, delay, torque_limit, feedforward_inertia, amplitude, frequency, ramp;
     double lift_from, lift_to, lift_start, lift_duration, sample_period;
     char target[8]; /* "sine" or "lift" (a longer value is refused at once) */
-    double theta, tau;
+    double theta, tau, start_time;
     long delay_steps, count, n;
     double history[MAX_DELAY_STEPS + 2];
 };
@@ -102,6 +102,7 @@ int model_initialise(Model *m, double start_time, char *err, size_t n) {
                  MAX_DELAY_STEPS * h, MAX_DELAY_STEPS, h);
         return -1;
     }
+    m->start_time = start_time;
     m->delay_steps = steps > 0 ? (long)steps : 0;
     m->n = m->delay_steps + 2;
     m->count = 0;
@@ -132,6 +133,12 @@ int model_step(Model *m, double t, double h, char *err, size_t n) {
                  m->sample_period);
         return -1;
     }
+    double tk = m->start_time + m->count * m->sample_period; /* its own clock: k h exactly */
+    if (fabs(t - tk) > 1e-6 * m->sample_period) {
+        snprintf(err, n, "doStep(t = %.17g): the operator samples every %.17g s from the start time; its next "
+                 "sample is at t = %.17g", t, m->sample_period, tk);
+        return -1;
+    }
     if (!isfinite(m->theta)) { snprintf(err, n, "t = %.6f s: non-finite input theta = %.17g", t, m->theta); return -1; }
     long N = m->n;
     m->history[m->count % N] = m->theta;
@@ -141,7 +148,7 @@ int model_step(Model *m, double t, double h, char *err, size_t n) {
     double before = m->count - 1 - lag > 0 ? m->history[(m->count - 2 - lag) % N] : seen;
     double seen_rate = (seen - before) / m->sample_period;
     double ref, ref_rate, ref_acc;
-    target_at(m, t, &ref, &ref_rate, &ref_acc);
+    target_at(m, tk, &ref, &ref_rate, &ref_acc);
     double tau = m->stiffness * (ref - seen) + m->damping * (ref_rate - seen_rate) + m->feedforward_inertia * ref_acc;
     if (m->torque_limit > 0) tau = fmin(fmax(tau, -m->torque_limit), m->torque_limit);
     m->tau = tau;

@@ -154,8 +154,8 @@ static int load_table(Model *m, const char *names, char *err, size_t n) {
     return 0;
 }
 
-/* the outputs for [t, t + h): the table's row of t, the state term and the link */
-static int sample(Model *m, double t, char *err, size_t n) {
+/* the outputs for [t, t + h): the table's row of t, and with inputs the state term and the link */
+static int sample(Model *m, double t, int inputs, char *err, size_t n) {
     const double *row = NULL;
     if (m->table) {
         double k = floor(t / m->table_step + 1e-6);
@@ -164,15 +164,16 @@ static int sample(Model *m, double t, char *err, size_t n) {
             return -1;
         }
         row = m->table + (unsigned long long)k * m->cols;
+        t = k * m->table_step; /* the row's time: k h exactly, however the host adds up time */
     }
     int on = m->on_column >= 0 ? row[m->on_column] != 0.0 : 1;
     double value = 0.0;
     if (on) {
         value = m->column >= 0 ? row[m->column] : 0.0;
-        if (m->state_amplitude != 0.0 && m->state_start <= t && t < m->state_stop)
+        if (inputs && m->state_amplitude != 0.0 && m->state_start <= t && t < m->state_stop)
             value += m->state_amplitude * (m->state_sine ? sin(m->x) : m->x);
     }
-    if (m->link_gain != 0.0) value = m->link_in * m->link_gain + value;
+    if (inputs && m->link_gain != 0.0) value = m->link_in * m->link_gain + value;
     double rate = m->rate_column >= 0 && on ? row[m->rate_column] : 0.0;
     m->flag = m->flag_column >= 0 ? row[m->flag_column] != 0.0 : 0;
     if (!isfinite(value)) {
@@ -197,7 +198,7 @@ int model_initialise(Model *m, double start_time, char *err, size_t n) {
             problem(&ps, "%s = %d: allowed range is -1..%llu (the table has %llu columns)", names[i], cols[i],
                     m->cols - 1, m->cols);
     if (ps.used) return -1;
-    return sample(m, start_time, err, n);
+    return sample(m, start_time, 0, err, n); /* the inputs are first sampled by the first step */
 }
 
 int model_step(Model *m, double t, double h, char *err, size_t n) {
@@ -206,5 +207,5 @@ int model_step(Model *m, double t, double h, char *err, size_t n) {
         snprintf(err, n, "t = %.6f s: non-finite input link_in = %.17g", t, m->link_in);
         return -1;
     }
-    return sample(m, t, err, n);
+    return sample(m, t, 1, err, n);
 }

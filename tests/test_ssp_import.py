@@ -1,0 +1,94 @@
+"""SSP import, bad input: a malformed archive, a missing FMU, an unknown variable, an entry that
+points outside its folder. Each is one line naming the archive and the element, exit 2, and
+nothing is written outside the unpacking folder."""
+
+from __future__ import annotations
+
+import zipfile
+from pathlib import Path
+
+import pytest
+
+from armcosim import scenario
+from armcosim.cli import main
+from armcosim.ssp import write_ssp
+
+
+@pytest.fixture(scope="module")
+def archive(fmu_dir, tmp_path_factory):
+    return write_ssp(scenario.load("fig12_proposed"), tmp_path_factory.mktemp("ssp") / "fig12.ssp", fmu_dir).path
+
+
+def _rewritten(src, dest, change) -> str:
+    """A copy of ``src`` with ``change(name, data) -> (name, data) | None`` applied to each entry."""
+    with zipfile.ZipFile(src) as zin, zipfile.ZipFile(dest, "w") as zout:
+        for item in zin.infolist():
+            if (new := change(item.filename, zin.read(item))) is not None:
+                zout.writestr(new[0], new[1])
+    return str(dest)
+
+
+def _ssd_edit(old: bytes, new: bytes):
+    def change(name, data):
+        if name == "SystemStructure.ssd":
+            assert old in data
+            data = data.replace(old, new)
+        return name, data
+    return change
+
+
+def _one_line_error(capsys, argv) -> str:
+    assert main(argv) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "Traceback" not in err, err
+    return err
+
+
+def test_a_file_that_is_not_an_archive(tmp_path, capsys):
+    bad = tmp_path / "broken.ssp"
+    bad.write_bytes(b"PK\x03\x04 not really")
+    assert "broken.ssp: not an SSP archive" in _one_line_error(capsys, ["run", str(bad), "-o", str(tmp_path)])
+
+
+def test_malformed_xml_names_the_file(archive, tmp_path, capsys):
+    path = _rewritten(archive, tmp_path / "x.ssp", _ssd_edit(b"</ssd:System>", b"</ssd:Sys>"))
+    assert "SystemStructure.ssd is not XML" in _one_line_error(capsys, ["run", path, "-o", str(tmp_path)])
+
+
+def test_a_missing_fmu_names_the_component(archive, tmp_path, capsys):
+    path = _rewritten(archive, tmp_path / "x.ssp",
+                      lambda name, data: None if name == "resources/ArmController.fmu" else (name, data))
+    err = _one_line_error(capsys, ["run", path, "-o", str(tmp_path)])
+    assert "Component 'controller'" in err and "resources/ArmController.fmu" in err
+
+
+def test_an_unknown_variable_names_the_connection(archive, tmp_path, capsys):
+    path = _rewritten(archive, tmp_path / "x.ssp",
+                      _ssd_edit(b'endConnector="theta_meas"', b'endConnector="theta_mess"'))
+    err = _one_line_error(capsys, ["run", path, "-o", str(tmp_path)])
+    assert "Connection" in err and "has no variable 'theta_mess'" in err
+
+
+def test_an_unknown_parameter_names_the_component(archive, tmp_path, capsys):
+    path = _rewritten(archive, tmp_path / "x.ssp", _ssd_edit(b'name="coulomb"', b'name="coulomn"'))
+    err = _one_line_error(capsys, ["run", path, "-o", str(tmp_path)])
+    assert "Component 'plant'" in err and "'coulomn'" in err
+
+
+@pytest.mark.parametrize("entry", ["../escaped.txt", "/tmp/armcosim-escaped.txt", "resources/../../escaped.txt"])
+def test_an_entry_outside_the_folder_is_refused_and_nothing_is_extracted(archive, tmp_path, capsys, entry):
+    target = tmp_path / "x.ssp"
+    with zipfile.ZipFile(archive) as zin, zipfile.ZipFile(target, "w") as zout:
+        for item in zin.infolist():
+            zout.writestr(item, zin.read(item))
+        zout.writestr(entry, b"outside")
+    err = _one_line_error(capsys, ["run", str(target), "-o", str(tmp_path / "out")])
+    assert repr(entry) in err and "refused" in err
+    from armcosim.ssp_import import SspError, safe_extract
+
+    unpack = tmp_path / "deep" / "unpack"
+    with pytest.raises(SspError, match="refused"):
+        safe_extract(target, unpack)
+    assert not unpack.exists()  # nothing extracted at all, the good entries neither
+    assert not (tmp_path / "deep" / "escaped.txt").exists() and not (tmp_path / "escaped.txt").exists()
+    assert not Path("/tmp/armcosim-escaped.txt").exists()
