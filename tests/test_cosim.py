@@ -386,13 +386,14 @@ def test_the_loop_unpacks_each_plan_by_its_field_names():
     from armcosim.cosim import manipulators, master, wiring
 
     plans = {cls.__name__: cls._fields for cls in (master.PlantRead, master.SweepStep, master.StateRead,
-                                                   master.Refresh, manipulators.SignalPlan, wiring.Link)}
+                                                   master.Refresh, master.DiscreteRead, manipulators.SignalPlan,
+                                                   wiring.Link)}
     unpacked = []
     for fn in (master._Stepper.run, manipulators.evaluate):
         for node in ast.walk(ast.parse(textwrap.dedent(inspect.getsource(fn)))):
             if isinstance(node, ast.For) and isinstance(node.target, ast.Tuple) and len(node.target.elts) >= 5:
                 unpacked.append(tuple(e.id for e in node.target.elts))
-    assert len(unpacked) == 8
+    assert len(unpacked) == 10
     assert all(names in plans.values() for names in unpacked), set(unpacked) - set(plans.values())
 
 
@@ -483,3 +484,32 @@ def test_a_second_observer_sees_exactly_what_the_log_gets(fmu_dir, tmp_path):
     theta = np.concatenate([b["/plant"][:, extra.channels["/plant"].index("theta")] for _, b in extra.blocks])
     assert np.array_equal(theta, log.signal("plant.theta"))
     assert np.array_equal(np.concatenate([t for t, _ in extra.blocks]) * 1e-9, log.time("plant"))
+
+
+def test_integer_and_boolean_variables_are_logged(fig10):
+    """The regulator switch (an event-set Boolean input) and the controller's fault code (an
+    Integer output) are in the controller's channel, step by step."""
+    result, _ = fig10
+    log = read_log(result.log_path)
+    c = log.topics["controller"]
+    switched = c["time"][np.flatnonzero(np.diff(c["regulator_on"])) + 1]
+    assert np.round(switched, 9).tolist() == [10.0, 20.0, 30.0]  # off, on, off, on: the scenario's events
+    assert c["regulator_on"][0] == 0 and c["regulator_on"][-1] == 1
+    assert c["fault"].size == c["time"].size and not c["fault"].any()
+
+
+def test_the_state_at_the_final_time_is_logged(fmu_dir, tmp_path):
+    """No row holds the plant after the last step; the ``final`` metadata does. It equals the row at
+    that time of the same run made one step longer (no noise, so the two runs agree)."""
+    logs = {}
+    for steps in (500, 501):
+        (tmp_path / str(steps)).mkdir()
+        path = write_loop(tmp_path / str(steps), name="final", duration=steps * 1e-3)
+        logs[steps] = read_log(master.run(scenario.load(path), tmp_path / str(steps), fmu_dir).log_path)
+    final = logs[500].metadata["final"]
+    assert float(final["time"]) == 0.5
+    longer = logs[501].topics["plant"]
+    assert longer["time"][-1] == 0.5
+    for name in ("theta", "omega", "theta_meas"):  # the state (tau_meas shows the last step's input)
+        assert float(final[f"plant.{name}"]) == longer[name][-1], name
+    assert logs[500].topics["plant"]["theta"][-1] != longer["theta"][-1]  # the final state is new information

@@ -80,6 +80,7 @@ class FmuInstance:
         self.fmu.instantiate(callbacks=self._callbacks, loggingOn=True)
         self._comp = self.fmu.component
         self._set, self._get, self._do_step = _raw_functions(library)
+        self._library = library
         self._ports: list[np.ndarray] = []
         self.alive = True
 
@@ -140,6 +141,19 @@ class FmuInstance:
         vr = np.array([self.variables[n].valueReference for n in names], dtype=np.uint32)
         self._ports.append(vr)  # the handle is its address: keep the array alive with the instance
         return Port(list(names), vr, vr.ctypes.data)
+
+    def discrete_outputs(self) -> list[str]:
+        return [v.name for v in self.md.modelVariables if v.causality == "output" and v.type in ("Integer", "Boolean")]
+
+    def discrete_reader(self, kind: str, names: list[str]) -> tuple[Callable, int]:
+        """(fmi2GetInteger or fmi2GetBoolean, the handle of ``names``): the call writes their n
+        int32 values at an address, as get_real does float64 ones."""
+        lib = ctypes.PyDLL(self._library)
+        get = getattr(lib, f"fmi2Get{kind}")
+        get.argtypes, get.restype = [_VOID, _VOID, _SIZE, _VOID], _INT
+        vr = np.array([self.variables[n].valueReference for n in names], dtype=np.uint32)
+        self._ports.append(vr)
+        return get, vr.ctypes.data
 
     def calls(self) -> RawCalls:
         """The FMU's own fmi2SetReal, fmi2GetReal and fmi2DoStep, on its component."""

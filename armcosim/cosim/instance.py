@@ -93,6 +93,13 @@ class Instance(Protocol):
     def set_value(self, name: str, value) -> None:
         """One value of any type during the run (an event); FmuCallError if refused."""
 
+    def discrete_outputs(self) -> list[str]:
+        """The names of its Integer and Boolean outputs."""
+
+    def discrete_reader(self, kind: str, names: list[str]) -> tuple[Callable, object]:
+        """(call, handle): ``call(comp, handle, n, address)`` writes the n Integer or Boolean
+        values of ``names`` as int32 at ``address``."""
+
     def value_type(self, name: str) -> str:
         """'Real', 'Integer', 'Boolean' or 'String'."""
 

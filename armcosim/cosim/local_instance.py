@@ -80,6 +80,21 @@ class LocalInstance:
         vr = np.array([self.variables[n].value_reference for n in names], dtype=np.uint32)
         return Port(list(names), vr, vr.tolist())
 
+    def discrete_outputs(self) -> list[str]:
+        return [v.name for v in self.slave.vars.values()
+                if v.causality == Fmi2Causality.output and isinstance(v, (Integer, Boolean))]
+
+    def discrete_reader(self, kind: str, names: list[str]):
+        """The emulated fmi2GetInteger / fmi2GetBoolean: n int32 values written at an address."""
+        slave = self.slave
+        get = slave.get_integer if kind == "Integer" else slave.get_boolean
+
+        def read(_comp, vrs, n, address) -> int:
+            (ctypes.c_int32 * n).from_address(address)[:] = [int(v) for v in get(vrs)]
+            return FMI_OK
+
+        return read, [self.variables[n].value_reference for n in names]
+
     def calls(self) -> RawCalls:
         """The FMU's raw calls, emulated: ``n`` float64 values at ``address`` as a numpy view (one
         per address and length, made once: the master's addresses are fixed rows of its frame)."""

@@ -136,6 +136,17 @@ class PlantRead(NamedTuple):
     outputs: object
     n_outputs: int
     outputs_offset: int
+    discrete_reads: list  # of DiscreteRead, after its Real outputs
+
+
+class DiscreteRead(NamedTuple):
+    """A participant's Integer or Boolean outputs read into its discrete-frame row (int32)."""
+
+    d_get: object
+    d_comp: object
+    d_vrs: object
+    d_n: int
+    d_offset: int
 
 
 class SweepStep(NamedTuple):
@@ -157,6 +168,7 @@ class SweepStep(NamedTuple):
     connections: list  # of wiring.Link
     discrete_in: list  # of wiring.DiscreteLink into it (Boolean, Integer)
     discrete_out: list  # of (key, variable) it publishes after its step
+    discrete_reads: list  # of DiscreteRead, after its step (a sampled participant)
     refresh: list  # of Refresh: plants whose feedthrough inputs it feeds (Gauss-Seidel)
 
 
@@ -197,6 +209,7 @@ class _Stepper:
         self.stop = stop or _StopSignals()
         self.done = 0  # completed steps
         self.row = 0  # completed steps not yet flushed
+        self.discrete_values: dict = {}  # (participant, variable) -> the Integer / Boolean input's value
 
     def flush(self) -> None:
         rows, h = self.row, self.scenario.step
@@ -219,6 +232,14 @@ class _Stepper:
         for key, value in event.set.items():
             fmu, var = split_ref(key)
             self.wiring.participants[fmu].inst.set_value(var, value)
+            if (fmu, var) in self.discrete_values:
+                self.discrete_values[(fmu, var)] = int(value)
+                self._hold(fmu, var, self.row)
+
+    def _hold(self, fmu: str, var: str, row: int) -> None:
+        """A discrete input changed at this row: its logged value holds from here to the block's end."""
+        p = self.wiring.participants[fmu]
+        self.wiring.discrete_frame[row:, p.dcol + p.discrete_in.index(var)] = self.discrete_values[(fmu, var)]
 
     def _tabulate(self, k: int) -> None:
         """Write the tabulated injections of the block starting at step k into the frame at once."""
@@ -235,15 +256,25 @@ class _Stepper:
         state-dependent signals before and after the reads, and the extra reads."""
         w, N = self.wiring, self.scenario.steps
         # plants: injected inputs written and outputs read at the start of the step (feedthrough)
+        def discrete_reads(p) -> list[DiscreteRead]:
+            out = []
+            for kind in ("Integer", "Boolean"):
+                names = [n for n in p.discrete_out if p.inst.value_type(n) == kind]
+                if names:
+                    get, vrs = p.inst.discrete_reader(kind, names)
+                    first = p.dcol + len(p.discrete_in) + p.discrete_out.index(names[0])
+                    out.append(DiscreteRead(get, calls[p.name].comp, vrs, len(names), 4 * first))
+            return out
+
         pre = [PlantRead(p, calls[p.name].set_real, calls[p.name].get_real, calls[p.name].comp, p.pre_port.handle,
                          len(p.pre_port.names), column_offset(p.pre_col), p.out_port.handle, len(p.out_port.names),
-                         column_offset(p.out_col))
+                         column_offset(p.out_col), discrete_reads(p))
                for p in w.order if not p.sampled]
         sweep = [SweepStep(p, calls[p.name].set_real, calls[p.name].do_step, calls[p.name].get_real,
                            calls[p.name].comp, p.sweep_port.handle, len(p.sweep_port.names),
                            column_offset(p.sweep_col), p.sampled, p.out_port.handle, len(p.out_port.names),
                            column_offset(p.out_col), p.connections, w.discrete[p.name],
-                           [((p.name, v), v) for v in w.published[p.name]],
+                           [((p.name, v), v) for v in w.published[p.name]], discrete_reads(p) if p.sampled else [],
                            [Refresh(q, calls[q.name].set_real, calls[q.name].get_real, calls[q.name].comp,
                                     q.conn_port.handle, len(q.conn_port.names), column_offset(q.conn_col),
                                     q.out_port.handle, len(q.out_port.names), column_offset(q.out_col), q.connections)
@@ -291,6 +322,13 @@ class _Stepper:
         latest = {(p.name, v): p.inst.get_value(v) for p in w.order for v in w.published[p.name]}
         written: dict = {}
         has_discrete = bool(latest)
+        # the discrete frame: the Integer / Boolean inputs the master sets, logged every step
+        dframe = w.discrete_frame
+        daddresses = [w.discrete_frame.ctypes.data + i * w.discrete_frame.strides[0] for i in range(B)] \
+            if w.discrete_frame.shape[1] else [0] * B
+        current = self.discrete_values = {(p.name, v): int(p.inst.get_value(v)) for p in w.order
+                                          for v in p.discrete_in}
+        d_in_cols = [(p.dcol + i, (p.name, v)) for p in w.order for i, v in enumerate(p.discrete_in)]
         events = [e for e in sc.events if e.set]
         event_steps = [int(math.floor(ev.time / h + 1e-9)) for ev in events] + [N]
         ev_i = 0
@@ -306,10 +344,13 @@ class _Stepper:
             row = self.row
             if row == 0:
                 self._tabulate(k)
+                for dcol, key in d_in_cols:  # held: the block gets the value, a change refills from its row
+                    dframe[:, dcol] = current[key]
             t = k * h
             # the previous step's row: the one before, or for the first row the block's last, which
             # still holds the step before this block (flush_steps >= 2 keeps the two apart)
             r, a, prev = rows[row], addresses[row], rows[row - 1 if row else B - 1]
+            da = daddresses[row]
             while event_steps[ev_i] <= k:
                 self._apply(events[ev_i])
                 ev_i += 1
@@ -321,12 +362,15 @@ class _Stepper:
                         self._failed(p, "fmi2GetReal", status, t)
                 evaluate(early, k, t, r, prev)
             for (p, set_real, get_real, comp, injected, n_injected, injected_offset, outputs, n_outputs,
-                 outputs_offset) in pre:
+                 outputs_offset, discrete_reads) in pre:
                 if n_injected and (status := set_real(comp, injected, n_injected,
                                                       a + injected_offset)) > failing:
                     self._failed(p, "fmi2SetReal", status, t)
                 if (status := get_real(comp, outputs, n_outputs, a + outputs_offset)) > failing:
                     self._failed(p, "fmi2GetReal", status, t)
+                for d_get, d_comp, d_vrs, d_n, d_offset in discrete_reads:
+                    if (status := d_get(d_comp, d_vrs, d_n, da + d_offset)) > failing:
+                        self._failed(p, "fmi2GetInteger/Boolean", status, t)
             if late_on[k]:
                 evaluate(late, k, t, r, prev)
             before = dict(latest) if has_discrete and jacobi else latest  # Jacobi: the step before's
@@ -335,7 +379,7 @@ class _Stepper:
                     for dst, this_step, src, gain, noise in step.connections:
                         r[dst] = (r if this_step else prev)[src] * gain + noise[k]
             for (p, set_real, do_step, get_real, comp, inputs, n_inputs, inputs_offset, sampled, outputs, n_outputs,
-                 outputs_offset, connections, discrete_in, discrete_out, refresh) in sweep:
+                 outputs_offset, connections, discrete_in, discrete_out, discrete_reads, refresh) in sweep:
                 if not jacobi:  # Gauss-Seidel: each gathers what the earlier ones just computed
                     for dst, this_step, src, gain, noise in connections:
                         r[dst] = (r if this_step else prev)[src] * gain + noise[k]
@@ -344,6 +388,8 @@ class _Stepper:
                     if written.get((target, variable), not value) != value:
                         target.set_value(variable, value)
                         written[(target, variable)] = value
+                        current[(target.name, variable)] = int(value)
+                        self._hold(target.name, variable, row)
                 if n_inputs and (status := set_real(comp, inputs, n_inputs, a + inputs_offset)) > failing:
                     self._failed(p, "fmi2SetReal", status, t)
                 if (status := do_step(comp, t, h, 1)) > failing:
@@ -352,6 +398,9 @@ class _Stepper:
                     self._failed(p, "fmi2GetReal", status, t)
                 for key, variable in discrete_out:
                     latest[key] = p.inst.get_value(variable)
+                for d_get, d_comp, d_vrs, d_n, d_offset in discrete_reads:
+                    if (status := d_get(d_comp, d_vrs, d_n, da + d_offset)) > failing:
+                        self._failed(p, "fmi2GetInteger/Boolean", status, t)
                 for (q, q_set, q_get, q_comp, q_inputs, q_n_inputs, q_inputs_offset, q_outputs, q_n_outputs,
                      q_outputs_offset, q_connections) in refresh:
                     for dst, this_step, src, gain, noise in q_connections:
@@ -367,6 +416,21 @@ class _Stepper:
                 if progress:
                     progress(self.done / N)
         self.flush()
+        self._final_state(calls, N * h)
+
+    def _final_state(self, calls: dict, t_end: float) -> None:
+        """The plants' outputs at the final time (after the last step, which no row logs): the
+        log's ``final`` metadata, one entry per output."""
+        final = {"time": repr(t_end)}
+        for p in self.wiring.order:
+            if p.sampled:
+                continue
+            n = len(p.out_port.names)
+            values, c = np.zeros(max(1, n)), calls[p.name]
+            if (status := c.get_real(c.comp, p.out_port.handle, n, values.ctypes.data)) > FMI_WARNING:
+                self._failed(p, "fmi2GetReal", status, t_end)
+            final.update({f"{p.name}.{n}": repr(float(v)) for n, v in zip(p.out_port.names, values, strict=False)})
+        self.writer.add_metadata("final", final)
 
     @staticmethod
     def _failed(p: Participant, call: str, status: int, t: float):

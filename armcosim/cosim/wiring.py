@@ -21,6 +21,7 @@ from ..scenario.signals import state_terms
 from .instance import Instance, Port
 from .manipulators import InjectedSignal, realise
 
+DISCRETE = ("Boolean", "Integer")
 DIVERGENCE_LIMIT = 1e4  # |value| of any plant output beyond which the run is declared divergent
 
 
@@ -43,8 +44,11 @@ class Participant:
     conn_port: Port | None = None
     sweep_port: Port | None = None  # what the sweep writes before doStep
     col: int = 0  # its first column in the frame
-    fields: list = field(default_factory=list)
+    fields: list = field(default_factory=list)  # its Real columns' names
     connections: list = field(default_factory=list)  # of Link
+    discrete_in: list = field(default_factory=list)  # Integer / Boolean inputs the master sets (events, links)
+    discrete_out: list = field(default_factory=list)  # its Integer / Boolean outputs
+    dcol: int = 0  # its first column in the discrete frame: [discrete_in | discrete_out]
 
     @property
     def out_col(self) -> int:
@@ -103,7 +107,7 @@ class Wiring:
         self.discrete: dict[str, list[DiscreteLink]] = {n: [] for n in participants}  # by receiver
         for i, c in enumerate(scenario.connections):
             dst, var = split_ref(c.target)
-            if participants[dst].inst.value_type(var) in ("Boolean", "Integer"):
+            if participants[dst].inst.value_type(var) in DISCRETE:
                 src, src_var = split_ref(c.source)
                 if participants[src].inst.value_type(src_var) != participants[dst].inst.value_type(var) or \
                         c.noise_psd > 0 or c.gain != 1.0:
@@ -124,7 +128,8 @@ class Wiring:
             (late_in if late[inj.name] else injected_in)[tgt].append(var)
             if inj.rate_target:
                 injected_in[split_ref(inj.rate_target)[0]].append(split_ref(inj.rate_target)[1])
-        col = 0
+        col = dcol = 0
+        discrete_set = {split_ref(key) for ev in scenario.events for key in ev.set}
         for name, p in participants.items():
             names = injected_in[name] + late_in[name] + [v for v, _, _ in connected_in[name]]
             if len(set(names)) != len(names):
@@ -141,7 +146,13 @@ class Wiring:
             p.col = col
             p.fields = p.out_port.names + [n if n not in p.out_port.names else f"in_{n}" for n in names]
             col += len(p.fields)
-            writer.add_channel(f"/{name}", p.fields, f"armcosim/{scenario.fmus[name].model}")
+            p.discrete_in = sorted({v for f, v in discrete_set if f == name and p.inst.value_type(v) in DISCRETE} |
+                                   {link.variable for link in self.discrete[name]})
+            p.discrete_out = p.inst.discrete_outputs()
+            p.dcol = dcol
+            dcol += len(p.discrete_in) + len(p.discrete_out)
+            writer.add_channel(f"/{name}", p.fields + p.discrete_in + p.discrete_out,
+                               f"armcosim/{scenario.fmus[name].model}")
         self.width = col
         # the discrete outputs someone reads, by the participant that makes them
         self.published: dict[str, list[str]] = {n: [] for n in participants}
@@ -204,14 +215,20 @@ class Wiring:
                                "armcosim/Injection")
             self.injections.append(j)
         self.frame = np.zeros((rows, self.width))
+        # the Integer and Boolean values, as FMI holds them (int32), logged beside the Real ones
+        self.discrete_frame = np.zeros((rows, dcol), dtype=np.int32)
         bound = min(float(scenario.checks.get("theta_bound", DIVERGENCE_LIMIT)), DIVERGENCE_LIMIT)
         self.limits = {p.name: np.array([bound if n.startswith("theta") else DIVERGENCE_LIMIT
                                          for n in p.out_port.names]) for p in self.order if not p.sampled}
 
     def blocks(self, rows: int) -> dict[str, np.ndarray]:
         """The first ``rows`` rows of every log channel."""
-        f = self.frame[:rows]
-        out = {f"/{p.name}": f[:, p.col:p.col + len(p.fields)] for p in self.order}
+        f, d = self.frame[:rows], self.discrete_frame[:rows]
+        out = {}
+        for p in self.order:
+            n = len(p.discrete_in) + len(p.discrete_out)
+            real = f[:, p.col:p.col + len(p.fields)]
+            out[f"/{p.name}"] = np.column_stack([real, d[:, p.dcol:p.dcol + n]]) if n else real
         for j in self.injections:
             out[f"/{j.name}"] = f[:, [j.col, j.rate_col]] if j.rate_col >= 0 else f[:, j.col:j.col + 1]
         return out
