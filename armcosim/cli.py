@@ -9,6 +9,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import re
 import signal
 import sys
 from pathlib import Path
@@ -246,6 +247,11 @@ def _report(args) -> int:
             if not res.completed:
                 print(f"{sc.name}: stopped: {res.diagnosis}", file=sys.stderr)
             logs.append(res.log_path)
+            for variant in sc.report.get("variants", []):  # the probes its [report] asks for beside it
+                slug = re.sub(r"\W+", "_", variant["label"]).strip("_")
+                res = master.run(sc, out, args.fmus, progress=Progress(f"run {sc.name}: {variant['label']}"),
+                                 parameters=dict(variant["set"]), log_name=f"{sc.name}-{slug}.mcap")
+                logs.append(res.log_path)
     for p in logs:
         if not p.is_file():
             raise ArmcosimError(f"log {str(p)!r} not found")

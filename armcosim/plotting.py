@@ -27,6 +27,17 @@ def subplots(nrows: int = 1, ncols: int = 1, figsize: tuple[float, float] = (8, 
     return fig, fig.subplots(nrows, ncols, **kwargs)
 
 
+def plain_log_ticks(ax) -> None:
+    """Label a log axis that spans a decade or two at 1-2-5 values in plain numbers, its minor
+    ticks unlabelled: matplotlib's default labels every minor tick of a short span as 3×10⁻¹,
+    4×10⁻¹, … and they run into each other."""
+    from matplotlib.ticker import FuncFormatter, LogLocator, NullFormatter
+
+    ax.xaxis.set_major_locator(LogLocator(base=10, subs=(1.0, 2.0, 5.0)))
+    ax.xaxis.set_major_formatter(FuncFormatter(lambda x, _: f"{x:g}"))
+    ax.xaxis.set_minor_formatter(NullFormatter())
+
+
 def save(fig, path: Path, axes=(), dpi: int = 110) -> Path:
     """Grid the given axes, lay out and write the PNG (whole, or not at all)."""
     for ax in axes:

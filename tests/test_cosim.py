@@ -513,3 +513,24 @@ def test_the_state_at_the_final_time_is_logged(fmu_dir, tmp_path):
     for name in ("theta", "omega", "theta_meas"):  # the state (tau_meas shows the last step's input)
         assert float(final[f"plant.{name}"]) == longer[name][-1], name
     assert logs[500].topics["plant"]["theta"][-1] != longer["theta"][-1]  # the final state is new information
+
+
+def test_the_bode_plots_frequency_labels_do_not_overlap():
+    """A log axis over 0.2-8 Hz, as the identified admittance spans: matplotlib's default labels
+    every minor tick there and they run into each other; ``plain_log_ticks`` labels 1-2-5 values."""
+    from armcosim.plotting import plain_log_ticks, subplots
+
+    def overlaps(ax) -> int:
+        fig = ax.figure
+        fig.canvas.draw()
+        boxes = [t.get_window_extent() for t in ax.get_xticklabels(which="both") if t.get_visible() and t.get_text()]
+        return sum(a.overlaps(b) for i, a in enumerate(boxes) for b in boxes[i + 1:])
+
+    fig, axes = subplots(1, 2, figsize=(7, 3))
+    for ax in axes:
+        ax.semilogx([0.2, 8.0], [0.0, 1.0])
+    plain_log_ticks(axes[1])
+    assert overlaps(axes[0]) > 0  # the default: the problem is real
+    assert overlaps(axes[1]) == 0
+    assert [t.get_text() for t in axes[1].get_xticklabels() if 0.2 <= t.get_position()[0] <= 8.0] == \
+        ["0.2", "0.5", "1", "2", "5"]

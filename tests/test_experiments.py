@@ -3,6 +3,8 @@ passivity observer, and the report over all scenarios — every number computed 
 
 from __future__ import annotations
 
+import re
+
 import numpy as np
 import pytest
 from readme_numbers import check
@@ -102,8 +104,43 @@ def test_one_command_reports_all_scenarios(tmp_path, fmu_dir, fig12):
         row = f"| maximum admittance error (rad) | {_swing_error(fig12[law][1]):.4g} | {paper} |"
         assert row in text, row
     page = (tmp_path / "index.html").read_text()
-    assert page.count("<img ") == page.count(' alt="') >= len(scenario.builtin_scenarios())
+    assert page.count("<img ") == len(re.findall(r' alt="[^"]+"', page)) >= len(scenario.builtin_scenarios())
     assert len(list(tmp_path.glob("*.png"))) >= len(scenario.builtin_scenarios())
+    # sections in the paper's order (V.A-B design, Fig. 10, the identified admittance, Fig. 12 a-d, 13, 14),
+    # then the README's probe and its K2[2] = 0 variant; each names its log and seed
+    logs = re.findall(r"<h2>[^<]*</h2><p>Log <code>([^<]+)</code>, seed \d+", page)
+    assert logs == ["fig10.mcap", "admittance_id.mcap", "fig12_nac.mcap", "fig12_tda.mcap", "fig12_eso.mcap",
+                    "fig12_proposed.mcap", "fig13_workload.mcap", "fig14_2dof.mcap", "passivity_probe.mcap",
+                    "passivity_probe-K2_2_0.mcap"]
+    assert page.index("<h2>Design") < page.index("fig10.mcap")
+    # each section's checks, as `armcosim check` judges its log, with their numbers
+    assert page.count("<h3>Checks: ") == len(logs)
+    probe = page[page.index("passivity_probe.mcap"):]  # the probe's two sections are the last
+    energies = re.findall(r"<td>passivity observer</td><td class='(pass|fail)'>\w+</td><td>(-?[\d.]+) J</td>", probe)
+    assert [kind for kind, _ in energies] == ["pass", "fail"]  # the paper's design, then K2[2] = 0
+    assert float(energies[0][1]) >= -0.01 and float(energies[1][1]) < -6.0  # W − E_d (J)
+    assert "fig12_eso" in page and "<td class='fail'>FAIL</td>" in page  # the ESO run diverges, and says so
+    _renders_in_a_browser(tmp_path / "index.html")
+
+
+def _renders_in_a_browser(page) -> None:
+    """What a user sees: the page in headless Chromium, drawn from top to bottom (no broken images)."""
+    import shutil
+    import subprocess
+
+    browser = shutil.which("chromium") or shutil.which("chromium-browser") or shutil.which("google-chrome")
+    if browser is None:
+        pytest.skip("no headless browser (apt-get install chromium; .ci/run installs it)")
+    from matplotlib.image import imread
+
+    shot = page.parent / "shot.png"
+    res = subprocess.run([browser, "--headless", "--no-sandbox", "--disable-gpu", "--hide-scrollbars",
+                          "--window-size=1100,30000", f"--screenshot={shot}", page.as_uri()],
+                         capture_output=True, text=True, timeout=180)
+    assert res.returncode == 0 and shot.is_file(), res.stderr[-800:]
+    pixels = imread(shot)[:, :, :3]
+    drawn = pixels.std(axis=1) > 0.02  # pixel rows with something on them
+    assert drawn.sum() > 15_000, drawn.sum()  # ten sections of figures and tables, not a blank page
 
 
 def _swing_error(log) -> float:

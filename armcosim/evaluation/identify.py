@@ -84,7 +84,7 @@ def identify(log: RunLog, settle: float | None = None) -> dict:
 
 
 def bode_figure(data: dict, path: Path, title: str) -> Path:
-    from ..plotting import save, subplots
+    from ..plotting import plain_log_ticks, save, subplots
 
     f = data["frequency_hz"]
     fig, (a1, a2) = subplots(2, 1, sharex=True, figsize=(7, 6))
@@ -98,6 +98,7 @@ def bode_figure(data: dict, path: Path, title: str) -> Path:
     a1.set_ylabel("|θ̇/τ| (dB)")
     a2.set_ylabel("phase (deg)")
     a2.set_xlabel("frequency (Hz)")
+    plain_log_ticks(a2)
     a1.legend()
     if "gap_db" in data:
         a1.set_title(f"{title}\nmax gap to Z̄2: {np.max(np.abs(data['gap_db'])):.3f} dB")

@@ -8,6 +8,7 @@ the paper's numbers that each scenario's [report] table names, as Markdown and H
 from __future__ import annotations
 
 import html
+import json
 import math
 import urllib.parse
 from pathlib import Path
@@ -103,11 +104,16 @@ def _md_table(rows: list[list[str]]) -> str:
     return "\n".join(out)
 
 
+def _cell(text: str) -> str:
+    mark = {"PASS": " class='pass'", "FAIL": " class='fail'"}.get(text, "")
+    return f"<td{mark}>{html.escape(text)}</td>"
+
+
 def _html_table(rows: list[list[str]]) -> str:
     if not rows:
         return ""
     head = "".join(f"<th>{html.escape(c)}</th>" for c in rows[0])
-    body = "".join("<tr>" + "".join(f"<td>{html.escape(c)}</td>" for c in r) + "</tr>" for r in rows[1:])
+    body = "".join("<tr>" + "".join(_cell(c) for c in r) + "</tr>" for r in rows[1:])
     return f"<table><tr>{head}</tr>{body}</table>"
 
 
@@ -136,7 +142,7 @@ def write_run_report(log: RunLog, out_dir: Path, figures=None) -> dict:
         md = f"## {html.escape(title)}\n\nLog: `{log.path.name}` — STOPPED before the first step: {diagnosis}\n"
         return {"name": name, "title": title, "png": None, "table": [], "compare": [], "extra": [], "bode": None,
                 "notes": "", "status": f"STOPPED: {diagnosis}", "md": md, "log": log.path.name,
-                "seed": log.info.get("seed", "?")}
+                "seed": log.info.get("seed", "?"), "checks": check_rows(log), "overrides": _overrides(log)}
     png_path = out_dir / f"{log.path.stem}.png"
     png = figures.draw(draw_time_figure, log.path, png_path, title) if figures else time_figure(log, png_path, title)
     table = phase_table(log)
@@ -158,7 +164,12 @@ def write_run_report(log: RunLog, out_dir: Path, figures=None) -> dict:
         from .workload import workload_rows
 
         extra = workload_rows(log)
-    md = [f"## {html.escape(title)}", "", f"Log: `{log.path.name}` — seed {log.info.get('seed', '?')} — {status}", "",
+    checks = check_rows(log)
+    overrides = _overrides(log)
+    if overrides:  # a variant of the scenario (a probe its [report] asks for): say which in its title
+        title = f"{title} ({overrides.removeprefix(', ')})"
+    md = [f"## {html.escape(title)}", "",
+          f"Log: `{log.path.name}` — seed {log.info.get('seed', '?')}{overrides} — {status}", "",
           f"![{name}]({png.name})", "", _md_table(table), ""]
     if compare:
         md += ["Beside the paper:", "", _md_table([["quantity", "simulated", "paper", "note"]] + compare), ""]
@@ -167,13 +178,50 @@ def write_run_report(log: RunLog, out_dir: Path, figures=None) -> dict:
     if extra:
         md += ["Workload between the paper's points A and B:" if spec.get("workload") else
                "Identified admittance at the excited frequencies:", "", _md_table(extra), ""]
+    md += [f"Checks ({sum(r[1] == 'PASS' for r in checks[1:])} of {len(checks) - 1} passed):", "",
+           _md_table(checks), ""]
     if spec.get("notes"):
         md += [spec["notes"].strip(), ""]
     write_text(out_dir / f"{log.path.stem}.md", "\n".join(md))
     return {"name": name, "title": title, "png": png.name, "table": table, "compare": compare, "extra": extra,
             "bode": bode.name if bode is not None else None,
             "notes": spec.get("notes", ""), "status": status, "md": "\n".join(md), "log": log.path.name,
-            "seed": log.info.get("seed", "?")}
+            "seed": log.info.get("seed", "?"), "checks": checks, "overrides": overrides}
+
+
+def _overrides(log: RunLog) -> str:
+    """', with controller.K2[2] = 0' for a run whose FMU parameters were overridden (a variant)."""
+    try:
+        given = json.loads(log.info.get("parameters", "{}") or "{}")
+    except ValueError:
+        return ""
+    return (", with " + ", ".join(f"{k} = {v!r}" for k, v in given.items())) if given else ""
+
+
+# the paper's order of its figures (section V), then the probes the README adds
+PAPER_ORDER = ("fig10", "admittance_id", "fig12_nac", "fig12_tda", "fig12_eso", "fig12_proposed", "fig13_workload",
+               "fig14_2dof", "passivity_probe")
+
+
+def paper_order(parts: list[dict]) -> list[dict]:
+    """Sections in the paper's order; a scenario the paper does not have keeps its place after them."""
+    def key(item):
+        i, part = item
+        rank = PAPER_ORDER.index(part["name"]) if part["name"] in PAPER_ORDER else len(PAPER_ORDER)
+        return rank, i
+    return [part for _, part in sorted(enumerate(parts), key=key)]
+
+
+def check_rows(log: RunLog) -> list[list[str]]:
+    """The log's checks as ``armcosim check`` judges them: a header, then one row per check."""
+    from .check import run_checks
+
+    rows = [["check", "result", "measured", "limit", "how it was judged"]]
+    for c in run_checks(log):
+        value = "" if c.value != c.value else f"{c.value:.4g} {c.unit}".strip()
+        limit = "" if c.limit != c.limit else f"{c.limit:.4g} {c.unit}".strip()
+        rows.append([c.name, "PASS" if c.passed else "FAIL", value, limit, c.message])
+    return rows
 
 
 def write_report(logs: list[Path], out_dir: Path, progress=None, design: bool = True) -> Path:
@@ -196,6 +244,7 @@ def write_report(logs: list[Path], out_dir: Path, progress=None, design: bool = 
         if progress:
             progress(f"report {i + 1}/{len(logs)}: {path}")
         parts.append(write_run_report(read_log(path), out_dir))
+    parts = paper_order(parts)
     md = ["# armcosim report", "", "Simulated results beside the paper's figures and numbers. A simulation is not "
           "the physical rig: see each section's note for what it lacks.", ""]
     md += design_md + [p["md"] for p in parts]
@@ -204,7 +253,7 @@ def write_report(logs: list[Path], out_dir: Path, progress=None, design: bool = 
     body += design_html
     for p in parts:
         body.append(f"<h2>{html.escape(p['title'])}</h2><p>Log <code>{html.escape(p['log'])}</code>, seed "
-                    f"{html.escape(str(p['seed']))}: {html.escape(p['status'])}</p>")
+                    f"{html.escape(str(p['seed']))}{html.escape(p['overrides'])}: {html.escape(p['status'])}</p>")
         if p["png"]:
             body.append(_img(p["png"], f"time response of {p['name']}"))
         body.append(_html_table(p["table"]))
@@ -215,10 +264,14 @@ def write_report(logs: list[Path], out_dir: Path, progress=None, design: bool = 
             body.append(_img(p["bode"], f"identified admittance of {p['name']} against the design"))
         if p["extra"]:
             body.append("<h3>Details</h3>" + _html_table(p["extra"]))
+        if p["checks"]:
+            passed = sum(row[1] == "PASS" for row in p["checks"][1:])
+            body.append(f"<h3>Checks: {passed} of {len(p['checks']) - 1} passed</h3>" + _html_table(p["checks"]))
         if p["notes"]:
             body.append(f"<p>{html.escape(p['notes'])}</p>")
     style = ("<style>body{font-family:sans-serif;max-width:1000px;margin:auto}"
-             "td,th{border:1px solid #ccc;padding:3px 8px}table{border-collapse:collapse;margin:8px 0}</style>")
+             "td,th{border:1px solid #ccc;padding:3px 8px}table{border-collapse:collapse;margin:8px 0}"
+             "td.pass{background:#dfd}td.fail{background:#fdd;font-weight:bold}</style>")
     page = (f"<!doctype html><html><head><meta charset='utf-8'><title>armcosim report</title>{style}</head>"
             f"<body>{''.join(body)}</body></html>")
     write_text(out_dir / "index.html", page)

@@ -153,7 +153,7 @@ COMPARE_KEYS = {
 WORK_QUANTITIES = ("t_A", "t_B", "W_h", "W_r", "W_q_paper_formula", "W_q_load_physics", "W_q_link_physics",
                    "max_abs_tau")
 WORKLOAD_KEYS = ("theta_A", "theta_B", "load_mass", "load_arm", "k", "angle", "human", "robot", "velocity")
-REPORT_KEYS = ("title", "notes", "identify", "angles", "torques", "workload", "compare")
+REPORT_KEYS = ("title", "notes", "identify", "angles", "torques", "workload", "compare", "variants")
 
 
 def _ref(p: Problems, value, names, path: str) -> str:
@@ -590,6 +590,15 @@ def _report(p: Problems, raw: dict, topics: list[str], phases: list[dict]) -> di
     for key in ("angle", "human", "robot", "velocity"):
         if key in workload:
             _ref(p, workload[key], topics, f"report.workload.{key}")
+    for i, item in enumerate(schema.array(p, report, "variants", "report", of=dict)):
+        w = f"report.variants[{i}]"
+        schema.keys(p, item, ("label", "set"), w)
+        schema.string(p, item, "label", w)
+        settings = schema.table(p, item, "set", w, required=True)
+        for key in settings:
+            fmu, dot, var = str(key).partition(".")
+            if not dot or fmu not in topics or not var:
+                p.add(f"{w}.set", f"{key!r} must be 'fmu.parameter' with fmu one of the scenario's FMUs")
     names = [ph["name"] for ph in phases]
     for i, item in enumerate(schema.array(p, report, "compare", "report", of=dict)):
         w = f"report.compare[{i}]"
