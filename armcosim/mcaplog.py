@@ -18,6 +18,7 @@ from __future__ import annotations
 import io
 import json
 import struct
+import tempfile
 import time
 import zlib
 from dataclasses import dataclass, field
@@ -55,6 +56,9 @@ class _Chan:
     schema_id: int
 
 
+SPILL_AFTER = 1 << 20  # bytes of chunk indexes kept in memory before they go to the spill file
+
+
 class McapLogWriter:
     """Bulk writer; ``add_channel`` first, then ``write_block`` per flush, then ``close``."""
 
@@ -67,7 +71,12 @@ class McapLogWriter:
         self._write_record(Header(profile="", library=library))
         self._schemas: list[Schema] = []
         self._channels: dict[str, _Chan] = {}
-        self._chunk_indexes: list[ChunkIndex] = []
+        # the chunk indexes, serialised as they come, wait for the summary: in memory up to a
+        # megabyte (about 8000 chunks: two hours simulated), then in a spill file beside the log
+        # (unlinked at once): a long run's memory does not grow with its duration
+        self._chunk_spill = tempfile.SpooledTemporaryFile(max_size=SPILL_AFTER, dir=self.path.parent)
+        self._chunk_count = 0
+        self._last_index: tuple[int, int] | None = None  # (spill position, chunk offset) of the last
         self._attachment_indexes: list[AttachmentIndex] = []
         self._metadata_indexes: list[MetadataIndex] = []
         self._counts: dict[int, int] = {}
@@ -125,8 +134,11 @@ class McapLogWriter:
             self._fh.truncate(good)
             self._fh.seek(good)
             self._crc, self._counts, (self._start, self._end) = crc, counts, span
-            if self._chunk_indexes and self._chunk_indexes[-1].chunk_start_offset >= good:
-                self._chunk_indexes.pop()
+            if self._last_index and self._last_index[1] >= good:  # its chunk is gone: so is its index
+                self._chunk_spill.seek(self._last_index[0])
+                self._chunk_spill.truncate()
+                self._chunk_count -= 1
+                self._last_index = None
             raise
 
     def _records(self, chan: _Chan, n: int) -> tuple[np.ndarray, int]:
@@ -197,11 +209,14 @@ class McapLogWriter:
             head["chan"], head["rl"] = chan_id, len(body)
             self._out(head.tobytes())
             self._out(body)
-        self._chunk_indexes.append(ChunkIndex(
-            message_start_time=start, message_end_time=end, chunk_start_offset=chunk_offset,
-            chunk_length=len(chunk), message_index_offsets=index_offsets,
-            message_index_length=self._fh.tell() - index_start, compression="lz4",
-            compressed_size=len(compressed), uncompressed_size=len(records)))
+        index = RecordBuilder()
+        ChunkIndex(message_start_time=start, message_end_time=end, chunk_start_offset=chunk_offset,
+                   chunk_length=len(chunk), message_index_offsets=index_offsets,
+                   message_index_length=self._fh.tell() - index_start, compression="lz4",
+                   compressed_size=len(compressed), uncompressed_size=len(records)).write(index)
+        self._last_index = (self._chunk_spill.tell(), chunk_offset)
+        self._chunk_spill.write(index.end())
+        self._chunk_count += 1
 
     def close(self) -> None:
         """DataEnd with the data section's CRC, the summary, and a footer with the summary's CRC:
@@ -227,22 +242,37 @@ class McapLogWriter:
         Statistics(
             message_count=sum(self._counts.values()), schema_count=len(self._schemas),
             channel_count=len(self._channels), attachment_count=len(self._attachment_indexes),
-            metadata_count=len(self._metadata_indexes), chunk_count=len(self._chunk_indexes),
+            metadata_count=len(self._metadata_indexes), chunk_count=self._chunk_count,
             message_start_time=self._start or 0, message_end_time=self._end,
             channel_message_counts=dict(self._counts)).write(summary)
-        for rec in [*self._chunk_indexes, *self._attachment_indexes, *self._metadata_indexes]:
-            rec.write(summary)
-        body = summary.end()
+        crc = 0
+        for part in self._summary_parts(summary.end()):
+            crc = zlib.crc32(part, crc)
+            _write_all(self._fh, part)
         footer = struct.pack("<BQQQ", Opcode.FOOTER, 8 + 8 + 4, summary_start, 0)
-        _write_all(self._fh, body + footer + struct.pack("<I", zlib.crc32(footer, zlib.crc32(body))) + MAGIC)
+        _write_all(self._fh, footer + struct.pack("<I", zlib.crc32(footer, crc)) + MAGIC)
         self._fh.close()
+        self._chunk_spill.close()
         self.closed = True
+
+    def _summary_parts(self, head: bytes):
+        """The summary section piece by piece: schemas, channels and statistics, the chunk indexes
+        from the spill file a megabyte at a time, then the attachment and metadata indexes."""
+        yield head
+        self._chunk_spill.seek(0)
+        while piece := self._chunk_spill.read(1 << 20):
+            yield piece
+        tail = RecordBuilder()
+        for rec in [*self._attachment_indexes, *self._metadata_indexes]:
+            rec.write(tail)
+        yield tail.end()
 
     def abandon(self) -> None:
         """Close without a summary (when even that cannot be written): the file stays readable up
         to its last complete chunk, and readers report it as truncated."""
         if not self.closed:
             self._fh.close()
+            self._chunk_spill.close()
             self.closed = True
 
 

@@ -534,3 +534,28 @@ def test_the_bode_plots_frequency_labels_do_not_overlap():
     assert overlaps(axes[1]) == 0
     assert [t.get_text() for t in axes[1].get_xticklabels() if 0.2 <= t.get_position()[0] <= 8.0] == \
         ["0.2", "0.5", "1", "2", "5"]
+
+
+def test_chunk_indexes_beyond_the_spill_limit_go_to_a_file_and_the_log_stays_whole(tmp_path, monkeypatch):
+    """A long run's chunk indexes wait for the summary in a spill file, not in memory: with the
+    limit at 1 kB (about 8 chunks), 40 chunks spill, and the log reads back whole, its summary
+    indexing every chunk."""
+    from mcap.reader import make_reader
+
+    from armcosim import mcaplog
+
+    monkeypatch.setattr(mcaplog, "SPILL_AFTER", 1024)
+    writer = mcaplog.McapLogWriter(tmp_path / "spilled.mcap")
+    writer.add_channel("/plant", ["theta"], "armcosim/Test")
+    values = np.arange(40 * 100, dtype=float)
+    for block in range(40):
+        t = np.arange(block * 100, (block + 1) * 100, dtype=np.uint64) * 1_000_000
+        writer.write_block(t, {"/plant": values[block * 100:(block + 1) * 100].reshape(-1, 1)})
+    assert writer._chunk_spill._rolled  # the indexes went to the file
+    writer.close()
+    log = read_log(tmp_path / "spilled.mcap")
+    assert log.complete and not log.problems
+    assert np.array_equal(log.topics["plant"]["theta"], values)
+    with open(tmp_path / "spilled.mcap", "rb") as fh:
+        summary = make_reader(fh).get_summary()
+    assert len(summary.chunk_indexes) == summary.statistics.chunk_count == 40

@@ -111,13 +111,18 @@ def test_a_read_only_output_folder_is_one_line(tmp_path, fmu_dir):
 
 def test_a_campaign_that_fills_the_disk_keeps_what_it_could_and_leaves_only_whole_files(small_disk, fmu_dir):
     """One worker, so the order is fixed: the first run fills the disk (its log keeps what it
-    flushed), the journal records the runs while the space its cut-back chunk freed lasts, and
-    every file left is whole: valid logs (0 steps is a valid log that says why), no torso, no .part."""
+    flushed), the journal records the runs while the space its cut-back chunk freed lasts (the
+    tables too, or not: that depends on the bytes a chunk holds), and every file left is whole:
+    valid logs (0 steps is a valid log that says why), no torso, no .part."""
     import json
 
     res = armcosim("campaign", "fig10", "--monte-carlo", "3", "--workers", "1", "-o", str(small_disk / "c"),
                    "--fmus", str(fmu_dir))
-    assert res.returncode == 2 and len(errors(res)) == 1 and "No space left on device" in errors(res)[0], res.stderr
+    if (small_disk / "c" / "results.json").is_file():  # the space the cut-back chunk freed held the tables too
+        assert res.returncode == 1 and "0 completed and passed their checks, 3 did not" in res.stdout, res.stdout
+    else:  # or not: one line
+        assert res.returncode == 2 and len(errors(res)) == 1 and "No space left on device" in errors(res)[0], \
+            res.stderr
     rows = [json.loads(line) for line in (small_disk / "c" / "results.jsonl").read_text().splitlines()]
     assert rows and rows[0]["index"] == 0 and rows[0]["log"] == "fig10_0000.mcap"
     for r in rows:

@@ -32,7 +32,7 @@ CASES = [
     ("duration = 40.0", "duration = 40.0005", r"step: = 0.001 s does not divide the duration 40.0005 s"),
     ("step = 0.001 ", 'step = "0.001" ', r"step: = '0.001' must be a number"),
     ("duration = 40.0", "duration = 1e308",
-     r"duration: = 1e\+308 s is inf steps of 0.001 s; a run holds at most 10,000,000 steps"),
+     r"duration: = 1e\+308 s is inf steps of 0.001 s; a run holds at most 1,000,000,000 steps"),
     ("step = 0.001 ", "step = true ", r"step: = true must be a number"),
     ('{ kind = "step", amplitude = -50.0 }', '{ kind = "step", amplitude = -50.0, start = nan }',
      r"signal\[0\].start: = nan must be finite"),

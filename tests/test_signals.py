@@ -77,3 +77,36 @@ def test_state_terms_read_an_output():
 def test_bad_terms_are_refused_with_the_key(spec, match):
     with pytest.raises(ArmcosimError, match=match):
         parse_terms(spec, "inputs[0].signal")
+
+
+def test_a_run_draws_its_realisation_block_by_block_as_a_whole_run_draw_gives_it():
+    """The seeded noise and tabulated signals of fig10 (connection noise, white process noise, the
+    pulses and steps switched on at 20 s), drawn in blocks of odd sizes, are those of one whole-run
+    draw bit for bit; and the shared generator is left where the operators' tremor always began."""
+    from armcosim import scenario
+    from armcosim.cosim.manipulators import Realisation
+
+    sc = scenario.load("fig10")
+    whole_rng = np.random.default_rng(sc.seed)
+    whole = Realisation(sc, whole_rng).block(0, sc.steps)
+    blocks_rng = np.random.default_rng(sc.seed)
+    streamed = Realisation(sc, blocks_rng)
+    pieces, k = [], 0
+    for size in (1, 999, 17_000, 3, 40_000):
+        size = min(size, sc.steps - k)
+        if size:
+            pieces.append(streamed.block(k, size))
+            k += size
+    assert k == sc.steps
+    for index in whole.noise:
+        assert np.array_equal(np.concatenate([b.noise[index] for b in pieces]), whole.noise[index])
+    for name in whole.values:
+        assert np.array_equal(np.concatenate([b.values[name] for b in pieces]), whole.values[name]), name
+        assert np.array_equal(np.concatenate([b.rates[name] for b in pieces]), whole.rates[name]), name
+        assert np.array_equal(np.concatenate([b.on[name] for b in pieces]), whole.on[name]), name
+    # the whole draw as the master made it before: one generator, the arrays one after the other
+    rng = np.random.default_rng(sc.seed)
+    noise = rng.standard_normal(sc.steps) * np.sqrt(1e-12 / sc.step)
+    white = rng.standard_normal(sc.steps) * np.sqrt(1.44e-6 / sc.step)
+    assert np.array_equal(whole.noise[0], noise) and np.array_equal(whole.values["process_noise"], white)
+    assert rng.standard_normal() == whole_rng.standard_normal() == blocks_rng.standard_normal()

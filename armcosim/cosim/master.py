@@ -241,20 +241,35 @@ class _Stepper:
         p = self.wiring.participants[fmu]
         self.wiring.discrete_frame[row:, p.dcol + p.discrete_in.index(var)] = self.discrete_values[(fmu, var)]
 
-    def _tabulate(self, k: int) -> None:
-        """Write the tabulated injections of the block starting at step k into the frame at once."""
+    def _tabulate(self, k: int, early_on: list, late_on: list) -> None:
+        """The block starting at step k: its realisation drawn (noise, tabulated signals, their
+        switching) and written where the loop reads it, the frame's columns and the plans' lists."""
+        w = self.wiring
         m = min(self.rows, self.scenario.steps - k)
-        frame = self.wiring.frame
-        for j in self.wiring.injections:
-            # a state-dependent signal is 0 until the loop evaluates it (only at the steps it is on)
-            frame[:m, j.col] = 0.0 if j.dynamic else j.values[k:k + m]
+        block = w.realisation.block(k, m)
+        for index, noise in w.noise_buffers:
+            noise[:m] = block.noise[index].tolist()
+        frame = w.frame
+        early, late = [False] * m, [False] * m
+        for j in w.injections:
+            values, on = block.values[j.name], block.on[j.name]
+            if j.dynamic:  # 0 until the loop evaluates it (only at the steps it is on)
+                frame[:m, j.col] = 0.0
+                j.values[:m] = values.tolist()
+                j.on[:m] = on.tolist()
+                either = late if j.late else early
+                for i in np.flatnonzero(on).tolist():
+                    either[i] = True
+            else:
+                frame[:m, j.col] = values
             if j.rate_col >= 0:
-                frame[:m, j.rate_col] = j.rates[k:k + m]
+                frame[:m, j.rate_col] = block.rates[j.name]
+        early_on[:m], late_on[:m] = early, late
 
     def _plan(self, calls: dict) -> tuple:
         """What the loop calls, bound once: the plants' reads before the sweep, the sweep, the
         state-dependent signals before and after the reads, and the extra reads."""
-        w, N = self.wiring, self.scenario.steps
+        w = self.wiring
         # plants: injected inputs written and outputs read at the start of the step (feedthrough)
         def discrete_reads(p) -> list[DiscreteRead]:
             out = []
@@ -282,7 +297,7 @@ class _Stepper:
                  for p in w.order]
 
         def evaluation(signals):
-            return [SignalPlan(j.on, j.values.tolist(), j.state_terms, j.operator, j.operator_col, j.operator_now,
+            return [SignalPlan(j.on, j.values, j.state_terms, j.operator, j.operator_col, j.operator_now,
                                j.col) for j in signals]
 
         # state-dependent signals see the plants at t_k: one written with the sweep reads the row
@@ -293,14 +308,8 @@ class _Stepper:
         read_first = [w.participants[n] for n in sorted({n for j in early_signals for n in j.reads})]
         state_reads = [StateRead(p, calls[p.name].get_real, calls[p.name].comp, p.out_port.handle,
                                  len(p.out_port.names), column_offset(p.out_col)) for p in read_first]
-        def switched(signals) -> list[bool]:
-            """Per step: is any of these signals on (else the loop skips them: their columns hold 0)?"""
-            return np.logical_or.reduce([np.asarray(j.on, dtype=bool) for j in signals]).tolist() if signals \
-                else [False] * N
-
-        early_on = switched(early_signals)
-        late_on = switched([j for j in w.injections if j.dynamic and j.late])
-        return pre, sweep, early, late, state_reads, early_on, late_on
+        # per row of the block: is any of them on (else the loop skips them: their columns hold 0)?
+        return pre, sweep, early, late, state_reads, [False] * self.rows, [False] * self.rows
 
     def run(self) -> None:
         sc, w = self.scenario, self.wiring
@@ -343,7 +352,7 @@ class _Stepper:
                 raise Interrupted(f"interrupted by {stop.received} at t = {k * h:.3f} s")
             row = self.row
             if row == 0:
-                self._tabulate(k)
+                self._tabulate(k, early_on, late_on)
                 for dcol, key in d_in_cols:  # held: the block gets the value, a change refills from its row
                     dframe[:, dcol] = current[key]
             t = k * h
@@ -356,11 +365,11 @@ class _Stepper:
                 ev_i += 1
             # each plan is unpacked into local names, exactly its NamedTuple's fields in their order
             # (tests/test_cosim.py checks that): locals are what keeps this loop at its speed
-            if early_on[k]:
+            if early_on[row]:
                 for p, get_real, comp, outputs, n_outputs, outputs_offset in state_reads:
                     if (status := get_real(comp, outputs, n_outputs, a + outputs_offset)) > failing:
                         self._failed(p, "fmi2GetReal", status, t)
-                evaluate(early, k, t, r, prev)
+                evaluate(early, row, t, r, prev)
             for (p, set_real, get_real, comp, injected, n_injected, injected_offset, outputs, n_outputs,
                  outputs_offset, discrete_reads) in pre:
                 if n_injected and (status := set_real(comp, injected, n_injected,
@@ -371,18 +380,18 @@ class _Stepper:
                 for d_get, d_comp, d_vrs, d_n, d_offset in discrete_reads:
                     if (status := d_get(d_comp, d_vrs, d_n, da + d_offset)) > failing:
                         self._failed(p, "fmi2GetInteger/Boolean", status, t)
-            if late_on[k]:
-                evaluate(late, k, t, r, prev)
+            if late_on[row]:
+                evaluate(late, row, t, r, prev)
             before = dict(latest) if has_discrete and jacobi else latest  # Jacobi: the step before's
             if jacobi:  # every connected input gathered before anything steps
                 for step in sweep:
                     for dst, this_step, src, gain, noise in step.connections:
-                        r[dst] = (r if this_step else prev)[src] * gain + noise[k]
+                        r[dst] = (r if this_step else prev)[src] * gain + noise[row]
             for (p, set_real, do_step, get_real, comp, inputs, n_inputs, inputs_offset, sampled, outputs, n_outputs,
                  outputs_offset, connections, discrete_in, discrete_out, discrete_reads, refresh) in sweep:
                 if not jacobi:  # Gauss-Seidel: each gathers what the earlier ones just computed
                     for dst, this_step, src, gain, noise in connections:
-                        r[dst] = (r if this_step else prev)[src] * gain + noise[k]
+                        r[dst] = (r if this_step else prev)[src] * gain + noise[row]
                 for source, target, variable in discrete_in:  # Gauss-Seidel: an earlier one's of this step
                     value = before[source]
                     if written.get((target, variable), not value) != value:
@@ -404,7 +413,7 @@ class _Stepper:
                 for (q, q_set, q_get, q_comp, q_inputs, q_n_inputs, q_inputs_offset, q_outputs, q_n_outputs,
                      q_outputs_offset, q_connections) in refresh:
                     for dst, this_step, src, gain, noise in q_connections:
-                        r[dst] = (r if this_step else prev)[src] * gain + noise[k]
+                        r[dst] = (r if this_step else prev)[src] * gain + noise[row]
                     if (status := q_set(q_comp, q_inputs, q_n_inputs, a + q_inputs_offset)) > failing:
                         self._failed(q, "fmi2SetReal", status, t)
                     if (status := q_get(q_comp, q_outputs, q_n_outputs, a + q_outputs_offset)) > failing:

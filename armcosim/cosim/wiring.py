@@ -19,7 +19,7 @@ from ..scenario import Scenario, split_ref
 from ..scenario.operator import Operator
 from ..scenario.signals import state_terms
 from .instance import Instance, Port
-from .manipulators import InjectedSignal, realise
+from .manipulators import InjectedSignal, Realisation
 
 DISCRETE = ("Boolean", "Integer")
 DIVERGENCE_LIMIT = 1e4  # |value| of any plant output beyond which the run is declared divergent
@@ -98,12 +98,13 @@ class Wiring:
     the previous step, and before the first step the initial outputs."""
 
     def __init__(self, scenario: Scenario, participants: dict[str, Participant], rng, writer, rows: int):
-        N, h = scenario.steps, scenario.step
+        h = scenario.step
         self.participants = participants
         self.order = [participants[n] for n in scenario.order]
         injected_in = {n: [] for n in participants}
         connected_in = {n: [] for n in participants}
-        real = realise(scenario, rng)
+        self.realisation = Realisation(scenario, rng)  # drawn block by block (see _Stepper.refill)
+        self.rows = rows
         self.discrete: dict[str, list[DiscreteLink]] = {n: [] for n in participants}  # by receiver
         for i, c in enumerate(scenario.connections):
             dst, var = split_ref(c.target)
@@ -116,7 +117,7 @@ class Wiring:
                                         "own type, with no gain and no noise")
                 self.discrete[dst].append(DiscreteLink((src, src_var), participants[dst].inst, var))
                 continue
-            connected_in[dst].append((var, c, real.noise[i].tolist() if i in real.noise else [0.0] * N))
+            connected_in[dst].append((var, c, i, [0.0] * rows))  # the noise of the block's rows
         late_in = {n: [] for n in participants}
         late = {}  # injection name -> written with the sweep
         for inj in scenario.injections:
@@ -131,7 +132,7 @@ class Wiring:
         col = dcol = 0
         discrete_set = {split_ref(key) for ev in scenario.events for key in ev.set}
         for name, p in participants.items():
-            names = injected_in[name] + late_in[name] + [v for v, _, _ in connected_in[name]]
+            names = injected_in[name] + late_in[name] + [v for v, _, _, _ in connected_in[name]]
             if len(set(names)) != len(names):
                 raise ArmcosimError(f"{scenario.path}: an input of {name} is driven twice ({names})")
             for var in names:
@@ -141,7 +142,7 @@ class Wiring:
             p.out_port = p.inst.port(p.inst.real_outputs())
             p.pre_port = p.inst.port(injected_in[name])
             p.late_port = p.inst.port(late_in[name])
-            p.conn_port = p.inst.port([v for v, _, _ in connected_in[name]])
+            p.conn_port = p.inst.port([v for v, _, _, _ in connected_in[name]])
             p.sweep_port = p.inst.port(names if p.sampled else late_in[name] + p.conn_port.names)
             p.col = col
             p.fields = p.out_port.names + [n if n not in p.out_port.names else f"in_{n}" for n in names]
@@ -163,9 +164,12 @@ class Wiring:
         self.column = {(n, v): p.col + i for n, p in participants.items() for i, v in enumerate(p.out_port.names)}
         position = {p.name: i for i, p in enumerate(self.order)}
         jacobi = scenario.algorithm == "jacobi"
+        self.noise_buffers: list[tuple[int, list]] = []  # (connection index, its block's noise)
         for name, p in participants.items():
             p.connections = []
-            for i, (_, c, noise) in enumerate(connected_in[name]):
+            for i, (_, c, index, noise) in enumerate(connected_in[name]):
+                if c.noise_psd > 0:
+                    self.noise_buffers.append((index, noise))
                 src, var = split_ref(c.source)
                 if (src, var) not in self.column:
                     raise ArmcosimError(f"{scenario.path}: {c.source!r} is not a Real output")
@@ -179,7 +183,7 @@ class Wiring:
         self.refresh: dict[str, list[Participant]] = {n: [] for n in participants}
         for name, p in participants.items():
             through = p.inst.feedthrough() if not p.sampled else set()
-            for _, c, _ in connected_in[name]:
+            for _, c, _, _ in connected_in[name]:
                 src = split_ref(c.source)[0]
                 fed = through is None or split_ref(c.target)[1] in through
                 if fed and participants[src].sampled and position[src] < position[name] and \
@@ -199,13 +203,10 @@ class Wiring:
             if inj.rate_target:
                 rp, rvar = split_ref(inj.rate_target)
                 rate_col = participants[rp].input_col(rvar)
-            on = real.on[inj.name]
-
             def now(ref: str) -> bool:  # a plant's outputs at t_k can be read before its inputs are written
                 return not participants[split_ref(ref)[0]].sampled
 
-            j = InjectedSignal(inj.name, on.tolist(), real.values[inj.name],
-                               real.rates[inj.name] if inj.rate_target else None,
+            j = InjectedSignal(inj.name, [False] * rows, [0.0] * rows, np.zeros(rows) if inj.rate_target else None,
                                [(t, self.column[split_ref(t.source)], now(t.source)) for t in terms], operator,
                                self.column[split_ref(operator.source)] if operator else -1,
                                operator is not None and now(operator.source), late[inj.name],

@@ -127,7 +127,7 @@ def resolve(name_or_path: str) -> Path:
 
 NAME_PATTERN = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.-]{0,99}")
 STEP_RANGE = (1e-5, 1.0)  # s: the communication step; below it a run of any length is hopeless
-MAX_STEPS = 10_000_000  # steps per run: the master tabulates the injected signals for the whole run
+MAX_STEPS = 1_000_000_000  # steps per run (a run draws its signals block by block: its memory does not grow)
 TOP_KEYS = ("base", "name", "description", "duration", "step", "seed", "algorithm", "order", "fmus", "connections",
             "inputs", "events", "phases", "checks", "report")
 MAX_BASES = 8  # a chain of bases longer than this is surely a mistake

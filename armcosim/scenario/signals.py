@@ -9,7 +9,9 @@ gives its time derivative, which the master passes on as a first-order hold (``r
 from __future__ import annotations
 
 import csv
+import functools
 import math
+import os
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -146,6 +148,12 @@ def _load_csv(path: str) -> tuple[np.ndarray, np.ndarray]:
     return data[:, 0], data[:, 1]
 
 
+@functools.lru_cache(maxsize=32)
+def _cached_csv(path: str, mtime_ns: int, size: int) -> tuple[np.ndarray, np.ndarray]:
+    """A csv signal read once while it is unchanged (a run tabulates it block by block)."""
+    return _load_csv(path)
+
+
 def _is_number(s: str) -> bool:
     try:
         float(s)
@@ -154,11 +162,18 @@ def _is_number(s: str) -> bool:
         return False
 
 
-def table(terms: list[Term], t: np.ndarray, rng: np.random.Generator, step: float) -> tuple[np.ndarray, np.ndarray]:
-    """Values and time derivatives of the time-only terms at the sample times t."""
+def table(terms: list[Term], t: np.ndarray, rng, step: float,
+          t_end: float | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Values and time derivatives of the time-only terms at the sample times t.
+
+    ``rng`` draws the white noise: one generator for every white term, or a dict that gives each
+    white term (by its index) its own, placed where the term's samples start (a run's block).
+    ``t_end`` is the run's last sample time (a chirp's default duration ends there; t's last
+    sample by default)."""
+    t_end = (float(t[-1]) if t.size else 1.0) if t_end is None else t_end
     value = np.zeros_like(t)
     rate = np.zeros_like(t)
-    for term in terms:
+    for index, term in enumerate(terms):
         s = term.spec
         t0 = float(s.get("start", 0.0))
         on = (t >= t0) & (t < float(s.get("stop", math.inf)))
@@ -170,7 +185,7 @@ def table(terms: list[Term], t: np.ndarray, rng: np.random.Generator, step: floa
             v, r = a * np.sin(w * tt + ph) + float(s.get("offset", 0.0)), a * w * np.cos(w * tt + ph)
         elif term.kind == "chirp":
             a, f0, f1 = s["amplitude"], s["f0"], s["f1"]
-            dur = float(s.get("duration", t[-1] - t0 if t.size else 1.0))
+            dur = float(s.get("duration", t_end - t0))
             beta = (f1 - f0) / max(dur, 1e-12)
             ttc = np.clip(tt, 0, dur)
             phase = 2 * math.pi * (f0 * ttc + 0.5 * beta * ttc**2)
@@ -191,14 +206,16 @@ def table(terms: list[Term], t: np.ndarray, rng: np.random.Generator, step: floa
             v = np.where(np.mod(tt + 1e-6 * step, s["period"]) < s["width"], s["amplitude"], 0.0)
             r = np.zeros_like(t)
         elif term.kind == "csv":
-            ts, vs = _load_csv(s["file"])
+            stat = os.stat(s["file"])
+            ts, vs = _cached_csv(s["file"], stat.st_mtime_ns, stat.st_size)
             v = np.interp(tt, ts, vs)
             # the slope of the segment each sample falls in (piecewise linear signal)
             seg = np.clip(np.searchsorted(ts, tt, side="right") - 1, 0, ts.size - 2)
             r = np.where((tt >= ts[0]) & (tt < ts[-1]), (np.diff(vs) / np.diff(ts))[seg], 0.0)
         elif term.kind == "white":
             # white noise of two-sided PSD S sampled every step: per-sample variance S / step
-            v = rng.standard_normal(t.size) * math.sqrt(s["psd"] / step)
+            gen = rng[index] if isinstance(rng, dict) else rng
+            v = gen.standard_normal(t.size) * math.sqrt(s["psd"] / step)
             r = np.zeros_like(t)
         else:
             continue
