@@ -559,3 +559,45 @@ def test_chunk_indexes_beyond_the_spill_limit_go_to_a_file_and_the_log_stays_who
     with open(tmp_path / "spilled.mcap", "rb") as fh:
         summary = make_reader(fh).get_summary()
     assert len(summary.chunk_indexes) == summary.statistics.chunk_count == 40
+
+
+def _same_logs(a, b) -> int:
+    """Every field of every channel equal, bit for bit; the number of fields compared."""
+    n = 0
+    assert a.topics.keys() == b.topics.keys()
+    for topic, fields in a.topics.items():
+        for name, values in fields.items():
+            assert np.array_equal(values, b.topics[topic][name]), (topic, name)
+            n += 1
+    return n
+
+
+@pytest.mark.parametrize("name, algorithm", [("fig10", None), ("fig10", "jacobi"), ("admittance_id", None),
+                                             ("passivity_probe", None)])
+def test_the_c_stepper_gives_the_python_loops_log(fmu_dir, tmp_path, monkeypatch, name, algorithm):
+    """The C stepper (native_loop.c) and the Python loop: the same log bit for bit (Fig. 10 has
+    it all: a feedthrough read, connection noise, the sin θ term switched on at 20 s, events that
+    switch a Boolean input, Gauss-Seidel or Jacobi)."""
+    from dataclasses import replace
+
+    sc = scenario.load(name)
+    sc = replace(sc, algorithm=algorithm) if algorithm else sc
+    native = read_log(master.run(sc, tmp_path / "c", fmu_dir).log_path)
+    monkeypatch.setenv("ARMCOSIM_PYTHON_LOOP", "1")
+    python = read_log(master.run(sc, tmp_path / "py", fmu_dir).log_path)
+    assert native.metadata["result"]["loop"] == "native" and python.metadata["result"]["loop"] == "python"
+    assert _same_logs(native, python) >= 20
+    assert native.metadata["final"] == python.metadata["final"]
+
+
+def test_a_failing_fmu_stops_the_c_stepper_where_it_stops_the_python_loop(fmu_dir, tmp_path, monkeypatch):
+    """An overflowing gain makes the controller's u non-finite: it answers an error with fault 2.
+    Both loops stop at the same step with the same diagnosis and keep the same rows."""
+    sc = scenario.load("passivity_probe")
+    bad = {"controller.K1[1]": 1e306}
+    native = master.run(sc, tmp_path / "c", fmu_dir, parameters=bad)
+    monkeypatch.setenv("ARMCOSIM_PYTHON_LOOP", "1")
+    python = master.run(sc, tmp_path / "py", fmu_dir, parameters=bad)
+    assert not native.completed and native.steps == python.steps < sc.steps
+    assert native.diagnosis == python.diagnosis and "controller" in native.diagnosis
+    _same_logs(read_log(native.log_path), read_log(python.log_path))

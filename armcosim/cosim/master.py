@@ -51,6 +51,7 @@ from .fmu_instance import FmuInstance
 from .instance import FMI_WARNING, FmuCallError, column_offset, row_addresses
 from .local_instance import LocalInstance
 from .manipulators import SignalPlan, evaluate
+from .native_loop import native_loop
 from .observers import Observer, Observers
 from .start_values import start_values
 from .wiring import Participant, Wiring
@@ -204,12 +205,14 @@ class _Stepper:
     """The stepping loop; it keeps what it has done so that a failure still flushes every row."""
 
     def __init__(self, scenario: Scenario, wiring: Wiring, writer: Observer, rows: int, progress,
-                 stop: _StopSignals | None = None):
+                 stop: _StopSignals | None = None, fmu_dir: Path | None = None):
         self.scenario, self.wiring, self.writer, self.rows, self.progress = scenario, wiring, writer, rows, progress
         self.stop = stop or _StopSignals()
         self.done = 0  # completed steps
         self.row = 0  # completed steps not yet flushed
         self.discrete_values: dict = {}  # (participant, variable) -> the Integer / Boolean input's value
+        self.fmu_dir = fmu_dir  # where the C stepper is compiled to (else the scratch folder)
+        self.loop_kind = "python"
 
     def flush(self) -> None:
         rows, h = self.row, self.scenario.step
@@ -241,7 +244,7 @@ class _Stepper:
         p = self.wiring.participants[fmu]
         self.wiring.discrete_frame[row:, p.dcol + p.discrete_in.index(var)] = self.discrete_values[(fmu, var)]
 
-    def _tabulate(self, k: int, early_on: list, late_on: list) -> None:
+    def _tabulate(self, k: int, early_on: list, late_on: list):
         """The block starting at step k: its realisation drawn (noise, tabulated signals, their
         switching) and written where the loop reads it, the frame's columns and the plans' lists."""
         w = self.wiring
@@ -265,6 +268,7 @@ class _Stepper:
             if j.rate_col >= 0:
                 frame[:m, j.rate_col] = block.rates[j.name]
         early_on[:m], late_on[:m] = early, late
+        return block
 
     def _plan(self, calls: dict) -> tuple:
         """What the loop calls, bound once: the plants' reads before the sweep, the sweep, the
@@ -345,6 +349,11 @@ class _Stepper:
         progress = self.progress
         if progress:
             progress(0.0)
+        native = native_loop(w, (pre, sweep, state_reads), sc.algorithm, h, self.fmu_dir)
+        self.loop_kind = "native" if native else "python"
+        if native:
+            self._run_native(native, events, event_steps, early_on, late_on, d_in_cols, calls)
+            return
         stop = self.stop
         failing = FMI_WARNING  # statuses above it fail (a local: read 7 times a step)
         for k in range(N):
@@ -424,6 +433,39 @@ class _Stepper:
                 self.flush()
                 if progress:
                     progress(self.done / N)
+        self.flush()
+        self._final_state(calls, N * h)
+
+    def _run_native(self, native, events, event_steps, early_on, late_on, d_in_cols, calls) -> None:
+        """The loop with the C stepper (``native_loop``): Python draws each block, applies the
+        events between the stepper's calls and flushes; C makes every FMI call of the rows between."""
+        sc, w = self.scenario, self.wiring
+        h, N, B = sc.step, sc.steps, self.rows
+        dframe, current = w.discrete_frame, self.discrete_values
+        k, ev_i = 0, 0
+        while k < N:
+            if self.stop.received:
+                raise Interrupted(f"interrupted by {self.stop.received} at t = {k * h:.3f} s")
+            row = self.row
+            if row == 0:
+                native.fill(w, self._tabulate(k, early_on, late_on), min(B, N - k))
+                for dcol, key in d_in_cols:  # held: the block gets the value, a change refills from its row
+                    dframe[:, dcol] = current[key]
+            while event_steps[ev_i] <= k:
+                self._apply(events[ev_i])
+                ev_i += 1
+            end_row = min(B, row + (event_steps[ev_i] - k))
+            done, failure = native.step(row, end_row, k)
+            self.row, self.done = row + done, k + done
+            k += done
+            if failure:
+                p, call, status, step = failure
+                t = step * h
+                self._failed(p, f"fmi2DoStep(t={t:.6f})" if call == "fmi2DoStep" else call, status, t)
+            if self.row == B:
+                self.flush()
+                if self.progress:
+                    self.progress(self.done / N)
         self.flush()
         self._final_state(calls, N * h)
 
@@ -539,7 +581,7 @@ def _run(scenario, out_dir, fmu_dir, progress, seed, parameters, log_name, flush
         wiring = Wiring(scenario, participants, np.random.default_rng(seed), writer, flush_steps)
         for p in participants.values():
             p.inst.initialise(0.0, scenario.duration)
-        stepper = _Stepper(scenario, wiring, writer, flush_steps, progress, stop)
+        stepper = _Stepper(scenario, wiring, writer, flush_steps, progress, stop, fmu_dir if backend == "fmu" else None)
         t_loop = time.perf_counter()
         stepper.run()
         loop_seconds = time.perf_counter() - t_loop
@@ -562,7 +604,8 @@ def _run(scenario, out_dir, fmu_dir, progress, seed, parameters, log_name, flush
         wall = time.perf_counter() - t_wall
         try:
             writer.add_metadata("result", {"completed": str(completed).lower(), "steps": str(done),
-                                           "diagnosis": diagnosis or "", "wall_seconds": f"{wall:.3f}"})
+                                           "diagnosis": diagnosis or "", "wall_seconds": f"{wall:.3f}",
+                                           "loop": stepper.loop_kind if stepper is not None else ""})
             writer.close()
         except OSError as exc:
             writer.abandon()

@@ -1,0 +1,163 @@
+/* The master's stepping loop in C, for the rows of one block: the same calls, in the same order,
+ * on the same frame as the Python loop in master.py (_Stepper.run), which stays the reference and
+ * the fallback. Python keeps everything else: the block's realisation (noise, tabulated signals,
+ * their switching), events between calls, flushing, divergence, signals and progress.
+ *
+ * Supported: plants read before the sweep (their injected inputs written first), sampled
+ * participants, connections with gain and noise, Gauss-Seidel with re-reads of a plant whose
+ * feedthrough input an earlier sampled participant drives, Jacobi, state-dependent signals
+ * (amplitude * sin(x) or amplitude * x of an output, with start and stop), Integer / Boolean
+ * outputs read into the discrete frame. Not supported (the Python loop runs them): the operator
+ * model, discrete connections. Compiled with -ffp-contract=off: a * b + c is two roundings, as
+ * in Python. */
+#include <math.h>
+#include <stddef.h>
+
+typedef int (*set_real_f)(void *, const unsigned *, size_t, const double *);
+typedef int (*get_real_f)(void *, const unsigned *, size_t, double *);
+typedef int (*get_int_f)(void *, const unsigned *, size_t, int *);
+typedef int (*do_step_f)(void *, double, double, int);
+
+enum { CALL_SET = 0, CALL_GET = 1, CALL_STEP = 2, CALL_GET_DISCRETE = 3 };
+#define FMI_WARNING 1
+
+typedef struct {
+    long dst, this_step, src;
+    double gain;
+    const double *noise; /* per row of the block */
+} Link;
+
+typedef struct {
+    void *comp;
+    set_real_f set_real;
+    get_real_f get_real;
+    do_step_f do_step;
+    long sampled;
+    const unsigned *out_vr; long n_out, out_col;
+    const unsigned *pre_vr; long n_pre, pre_col;
+    const unsigned *sweep_vr; long n_sweep, sweep_col;
+    const unsigned *conn_vr; long n_conn, conn_col;
+    const Link *links; long n_links;
+    get_int_f d_get[2]; const unsigned *d_vr[2]; long d_n[2], d_col[2]; long n_discrete;
+    const long *refresh; long n_refresh; /* participants read again after this one steps */
+} Part;
+
+typedef struct {
+    long src, now; /* the output's column; read at this step (a plant) or the step before */
+    double amplitude, start, stop;
+    long sine;
+} Term;
+
+typedef struct {
+    long col, late;
+    const double *values;        /* the tabulated part, per row */
+    const unsigned char *on;     /* per row */
+    const Term *terms; long n_terms;
+} Signal;
+
+typedef struct {
+    const Part *parts; long n_parts;          /* in the sweep's order */
+    const long *pre; long n_pre;              /* the plants, read before the sweep */
+    const long *state_reads; long n_state_reads;
+    const Signal *signals; long n_signals;
+    long jacobi, width, dwidth;
+    double h;
+    double *frame; int *dframe; long rows;    /* the block's rows */
+} Plan;
+
+typedef struct {
+    long part, call, status, step;
+} Failure;
+
+static int read_discrete(const Part *p, int *drow) {
+    for (long i = 0; i < p->n_discrete; i++) {
+        int status = p->d_get[i](p->comp, p->d_vr[i], (size_t)p->d_n[i], drow + p->d_col[i]);
+        if (status > FMI_WARNING) return status;
+    }
+    return 0;
+}
+
+static void gather(const Link *links, long n, double *r, const double *prev, long row) {
+    for (long i = 0; i < n; i++) {
+        const Link *l = &links[i];
+        r[l->dst] = (l->this_step ? r : prev)[l->src] * l->gain + l->noise[row];
+    }
+}
+
+static int any_on(const Plan *pl, long late, long row) {
+    for (long i = 0; i < pl->n_signals; i++)
+        if (pl->signals[i].late == late && pl->signals[i].on[row]) return 1;
+    return 0;
+}
+
+static void evaluate(const Plan *pl, long late, long row, double t, double *r, const double *prev) {
+    for (long i = 0; i < pl->n_signals; i++) {
+        const Signal *s = &pl->signals[i];
+        if (s->late != late) continue;
+        if (!s->on[row]) { r[s->col] = 0.0; continue; }
+        double v = s->values[row];
+        for (long j = 0; j < s->n_terms; j++) {
+            const Term *term = &s->terms[j];
+            double x = (term->now ? r : prev)[term->src];
+            v += (term->start <= t && t < term->stop) ? term->amplitude * (term->sine ? sin(x) : x) : 0.0;
+        }
+        r[s->col] = v;
+    }
+}
+
+#define FAIL(p, c, s) do { fail->part = (p); fail->call = (c); fail->status = (s); fail->step = k; return row - first_row; } while (0)
+
+/* rows [first_row, end_row) of the block, step k0 at first_row; the rows done (end_row - first_row
+ * when all went well, else the failing row, with the failure described) */
+long armcosim_loop(const Plan *pl, long first_row, long end_row, long k0, Failure *fail) {
+    const long B = pl->rows, W = pl->width, DW = pl->dwidth;
+    const double h = pl->h;
+    int status;
+    for (long row = first_row; row < end_row; row++) {
+        long k = k0 + (row - first_row);
+        double t = (double)k * h;
+        double *r = pl->frame + row * W;
+        const double *prev = pl->frame + (row ? row - 1 : B - 1) * W;
+        int *drow = pl->dframe + row * DW;
+        if (any_on(pl, 0, row)) {
+            for (long i = 0; i < pl->n_state_reads; i++) {
+                const Part *p = &pl->parts[pl->state_reads[i]];
+                if ((status = p->get_real(p->comp, p->out_vr, (size_t)p->n_out, r + p->out_col)) > FMI_WARNING)
+                    FAIL(pl->state_reads[i], CALL_GET, status);
+            }
+            evaluate(pl, 0, row, t, r, prev);
+        }
+        for (long i = 0; i < pl->n_pre; i++) {
+            const Part *p = &pl->parts[pl->pre[i]];
+            if (p->n_pre && (status = p->set_real(p->comp, p->pre_vr, (size_t)p->n_pre, r + p->pre_col)) > FMI_WARNING)
+                FAIL(pl->pre[i], CALL_SET, status);
+            if ((status = p->get_real(p->comp, p->out_vr, (size_t)p->n_out, r + p->out_col)) > FMI_WARNING)
+                FAIL(pl->pre[i], CALL_GET, status);
+            if ((status = read_discrete(p, drow)) > FMI_WARNING) FAIL(pl->pre[i], CALL_GET_DISCRETE, status);
+        }
+        if (any_on(pl, 1, row)) evaluate(pl, 1, row, t, r, prev);
+        if (pl->jacobi)
+            for (long i = 0; i < pl->n_parts; i++) gather(pl->parts[i].links, pl->parts[i].n_links, r, prev, row);
+        for (long i = 0; i < pl->n_parts; i++) {
+            const Part *p = &pl->parts[i];
+            if (!pl->jacobi) gather(p->links, p->n_links, r, prev, row);
+            if (p->n_sweep && (status = p->set_real(p->comp, p->sweep_vr, (size_t)p->n_sweep, r + p->sweep_col)) > FMI_WARNING)
+                FAIL(i, CALL_SET, status);
+            if ((status = p->do_step(p->comp, t, h, 1)) > FMI_WARNING) FAIL(i, CALL_STEP, status);
+            if (p->sampled) {
+                if ((status = p->get_real(p->comp, p->out_vr, (size_t)p->n_out, r + p->out_col)) > FMI_WARNING)
+                    FAIL(i, CALL_GET, status);
+                if ((status = read_discrete(p, drow)) > FMI_WARNING) FAIL(i, CALL_GET_DISCRETE, status);
+            }
+            for (long j = 0; j < p->n_refresh; j++) {
+                const Part *q = &pl->parts[p->refresh[j]];
+                gather(q->links, q->n_links, r, prev, row);
+                if ((status = q->set_real(q->comp, q->conn_vr, (size_t)q->n_conn, r + q->conn_col)) > FMI_WARNING)
+                    FAIL(p->refresh[j], CALL_SET, status);
+                if ((status = q->get_real(q->comp, q->out_vr, (size_t)q->n_out, r + q->out_col)) > FMI_WARNING)
+                    FAIL(p->refresh[j], CALL_GET, status);
+            }
+        }
+    }
+    return end_row - first_row;
+}

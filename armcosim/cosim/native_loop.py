@@ -1,0 +1,199 @@
+"""The stepping loop in C (``native_loop.c``): the master's calls of a block's rows made from C, on
+the FMUs' own function pointers and the same frame, instead of one ctypes call each from Python.
+
+It is compiled once per source version with the host's C compiler (the one the native FMUs need)
+into the FMU folder's ``native/`` (or this process's scratch folder when that is read-only), and
+used where it applies: FMUs loaded through fmpy, no human-operator model and no Integer/Boolean
+connection in the run. Anywhere else, or with no compiler, or with ``ARMCOSIM_PYTHON_LOOP=1``, the
+Python loop runs: it stays the reference, and the two give the same log bit for bit (tested).
+"""
+
+from __future__ import annotations
+
+import ctypes
+import hashlib
+import os
+import subprocess
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+from .. import scratch
+from .instance import column_offset
+
+SOURCE = Path(__file__).with_name("native_loop.c")
+FLAGS = ["-std=c99", "-O2", "-fPIC", "-shared", "-ffp-contract=off"]
+CALLS = ("fmi2SetReal", "fmi2GetReal", "fmi2DoStep", "fmi2GetInteger/Boolean")
+
+_VOID, _LONG, _DOUBLE = ctypes.c_void_p, ctypes.c_long, ctypes.c_double
+
+
+class _Link(ctypes.Structure):
+    _fields_ = [("dst", _LONG), ("this_step", _LONG), ("src", _LONG), ("gain", _DOUBLE), ("noise", _VOID)]
+
+
+class _Part(ctypes.Structure):
+    _fields_ = [("comp", _VOID), ("set_real", _VOID), ("get_real", _VOID), ("do_step", _VOID), ("sampled", _LONG),
+                ("out_vr", _VOID), ("n_out", _LONG), ("out_col", _LONG),
+                ("pre_vr", _VOID), ("n_pre", _LONG), ("pre_col", _LONG),
+                ("sweep_vr", _VOID), ("n_sweep", _LONG), ("sweep_col", _LONG),
+                ("conn_vr", _VOID), ("n_conn", _LONG), ("conn_col", _LONG),
+                ("links", _VOID), ("n_links", _LONG),
+                ("d_get", _VOID * 2), ("d_vr", _VOID * 2), ("d_n", _LONG * 2), ("d_col", _LONG * 2),
+                ("n_discrete", _LONG), ("refresh", _VOID), ("n_refresh", _LONG)]
+
+
+class _Term(ctypes.Structure):
+    _fields_ = [("src", _LONG), ("now", _LONG), ("amplitude", _DOUBLE), ("start", _DOUBLE), ("stop", _DOUBLE),
+                ("sine", _LONG)]
+
+
+class _Signal(ctypes.Structure):
+    _fields_ = [("col", _LONG), ("late", _LONG), ("values", _VOID), ("on", _VOID), ("terms", _VOID),
+                ("n_terms", _LONG)]
+
+
+class _Plan(ctypes.Structure):
+    _fields_ = [("parts", _VOID), ("n_parts", _LONG), ("pre", _VOID), ("n_pre", _LONG),
+                ("state_reads", _VOID), ("n_state_reads", _LONG), ("signals", _VOID), ("n_signals", _LONG),
+                ("jacobi", _LONG), ("width", _LONG), ("dwidth", _LONG), ("h", _DOUBLE),
+                ("frame", _VOID), ("dframe", _VOID), ("rows", _LONG)]
+
+
+class _Failure(ctypes.Structure):
+    _fields_ = [("part", _LONG), ("call", _LONG), ("status", _LONG), ("step", _LONG)]
+
+
+def _library_path(fmu_dir: Path | None) -> Path | None:
+    """The compiled loop, built if missing; None when it cannot be built here (no compiler)."""
+    from ..native_build import compiler
+
+    digest = hashlib.sha256(SOURCE.read_bytes() + " ".join(FLAGS).encode()).hexdigest()[:16]
+    name = f"armcosim-loop-{digest}.so"
+    places = ([Path(fmu_dir) / "native"] if fmu_dir else []) + [scratch.folder()]
+    for place in places:
+        if (place / name).is_file():
+            return place / name
+    try:
+        cc = compiler()
+    except Exception:
+        return None
+    for place in places:
+        try:
+            place.mkdir(parents=True, exist_ok=True)
+            fd, part = tempfile.mkstemp(prefix=name, suffix=".part", dir=place)
+            os.close(fd)
+            res = subprocess.run([cc, *FLAGS, "-o", part, str(SOURCE), "-lm"], capture_output=True, text=True,
+                                 timeout=120)
+            if res.returncode != 0:
+                os.unlink(part)
+                return None
+            os.replace(part, place / name)
+            return place / name
+        except OSError:
+            continue
+    return None
+
+
+def applies(wiring) -> bool:
+    """Can this run's loop be made in C? (Every FMU through fmpy, no operator, no discrete link.)"""
+    from .fmu_instance import FmuInstance
+
+    if os.environ.get("ARMCOSIM_PYTHON_LOOP") == "1":
+        return False
+    if any(not isinstance(p.inst, FmuInstance) for p in wiring.order):
+        return False
+    if any(j.operator is not None for j in wiring.injections):
+        return False
+    return not any(wiring.discrete.values())
+
+
+class NativeLoop:
+    """The plan of one run in C structures, and the call that steps a block's rows."""
+
+    def __init__(self, library: Path, wiring, plan, algorithm: str, h: float):
+        self._lib = ctypes.PyDLL(str(library))  # the GIL held, as the Python loop's calls hold it
+        self._run = self._lib.armcosim_loop
+        self._run.argtypes = [_VOID, _LONG, _LONG, _LONG, _VOID]
+        self._run.restype = _LONG
+        pre, sweep, state_reads = plan
+        self.keep: list = []  # every array and structure the C side points into
+        w, B = wiring, wiring.rows
+        index = {p.name: i for i, p in enumerate(w.order)}
+        self.noise: dict[int, np.ndarray] = {}  # id(the Python loop's noise list) -> its array
+        parts = (_Part * len(sweep))()
+        reads = {r.p.name: r for r in pre}
+        for i, step in enumerate(sweep):
+            p, part = step.p, parts[i]
+            calls = p.inst.calls()
+            part.comp = calls.comp
+            part.set_real, part.get_real, part.do_step = (ctypes.cast(f, _VOID).value for f in
+                                                          (calls.set_real, calls.get_real, calls.do_step))
+            part.sampled = int(p.sampled)
+            part.out_vr, part.n_out, part.out_col = p.out_port.handle, len(p.out_port.names), p.out_col
+            part.pre_vr, part.n_pre, part.pre_col = p.pre_port.handle, len(p.pre_port.names), p.pre_col
+            part.sweep_vr, part.n_sweep, part.sweep_col = p.sweep_port.handle, len(p.sweep_port.names), p.sweep_col
+            part.conn_vr, part.n_conn, part.conn_col = p.conn_port.handle, len(p.conn_port.names), p.conn_col
+            links = (_Link * max(1, len(p.connections)))()
+            for j, link in enumerate(p.connections):
+                noise = self.noise.setdefault(id(link.noise), np.zeros(B))
+                links[j] = _Link(link.dst, int(link.this_step), link.src, link.gain, noise.ctypes.data)
+            part.links, part.n_links = ctypes.addressof(links), len(p.connections)
+            self.keep.append(links)
+            discrete = reads[p.name].discrete_reads if p.name in reads else step.discrete_reads
+            for j, d in enumerate(discrete):
+                part.d_get[j] = ctypes.cast(d.d_get, _VOID).value
+                part.d_vr[j], part.d_n[j], part.d_col[j] = d.d_vrs, d.d_n, d.d_offset // 4
+            part.n_discrete = len(discrete)
+            refresh = np.array([index[q.q.name] for q in step.refresh] or [0], dtype=np.int64)
+            self.keep.append(refresh)
+            part.refresh, part.n_refresh = refresh.ctypes.data, len(step.refresh)
+        pre_index = np.array([index[r.p.name] for r in pre] or [0], dtype=np.int64)
+        state_index = np.array([index[r.p.name] for r in state_reads] or [0], dtype=np.int64)
+        self.values: dict[str, np.ndarray] = {}
+        self.on: dict[str, np.ndarray] = {}
+        dynamic = [j for j in w.injections if j.dynamic]
+        signals = (_Signal * max(1, len(dynamic)))()
+        for i, j in enumerate(dynamic):
+            terms = (_Term * max(1, len(j.state_terms)))()
+            for n, (term, src, now) in enumerate(j.state_terms):
+                terms[n] = _Term(src, int(now), term.amplitude, term.start, term.stop, int(term.sine))
+            self.values[j.name], self.on[j.name] = np.zeros(B), np.zeros(B, dtype=np.uint8)
+            signals[i] = _Signal(j.col, int(j.late), self.values[j.name].ctypes.data, self.on[j.name].ctypes.data,
+                                 ctypes.addressof(terms), len(j.state_terms))
+            self.keep.append(terms)
+        self.keep += [parts, pre_index, state_index, signals]
+        self.plan = _Plan(ctypes.addressof(parts), len(sweep), pre_index.ctypes.data, len(pre),
+                          state_index.ctypes.data, len(state_reads), ctypes.addressof(signals), len(dynamic),
+                          int(algorithm == "jacobi"), w.frame.shape[1], w.discrete_frame.shape[1], h,
+                          w.frame.ctypes.data, w.discrete_frame.ctypes.data, B)
+        self.parts = [s.p for s in sweep]
+        self.failure = _Failure()
+        assert column_offset(1) == 8  # the frame's columns are float64, as the C side indexes them
+
+    def fill(self, wiring, block, m: int) -> None:
+        """The block's noise and state-dependent signals where the C side reads them."""
+        for index, noise in wiring.noise_buffers:
+            if id(noise) in self.noise:
+                self.noise[id(noise)][:m] = block.noise[index]
+        for name, values in self.values.items():
+            values[:m] = block.values[name]
+            self.on[name][:m] = block.on[name]
+
+    def step(self, first_row: int, end_row: int, k0: int):
+        """Rows [first_row, end_row) from step k0: the rows done, and (participant, call, status, step)
+        of a failure, else None."""
+        done = self._run(ctypes.addressof(self.plan), first_row, end_row, k0, ctypes.addressof(self.failure))
+        if done == end_row - first_row:
+            return done, None
+        f = self.failure
+        return done, (self.parts[f.part], CALLS[f.call], int(f.status), int(f.step))
+
+
+def native_loop(wiring, plan, algorithm: str, h: float, fmu_dir) -> NativeLoop | None:
+    """The C loop for this run, or None (the Python loop runs)."""
+    if not applies(wiring):
+        return None
+    library = _library_path(fmu_dir)
+    return NativeLoop(library, wiring, plan, algorithm, h) if library else None
