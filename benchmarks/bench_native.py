@@ -2,7 +2,7 @@
 repeat interleaved, so the machine's drift hits both alike):
 
 * the Fig. 10 scenario (40 s at 1 kHz, injected noise and disturbances, MCAP logging) under
-  armcosim's master, with both FMUs of one kind;
+  armcosim's master, with both FMUs of one kind: its C stepper (the default) and its Python loop;
 * the seven FMI calls of each step alone, made as the master makes them (no master logic, no log);
 * the same two FMUs coupled under libcosim (its own master and FMI loader; 40 s at 1 kHz, a
   constant push, no logging), where libcosimpy is installed;
@@ -13,6 +13,7 @@ Prints medians in seconds and as multiples of real time, and the ratios native /
 
 from __future__ import annotations
 
+import os
 import statistics
 import subprocess
 import sys
@@ -65,11 +66,21 @@ def main(repeats: int = 5) -> None:
         loop = {k: [] for k in kinds}
         cosim = {k: [] for k in kinds}
         c_loop, c_process = [], []
+        py_wall = {k: [] for k in kinds}  # the Python loop (ARMCOSIM_PYTHON_LOOP=1): the C stepper's reference
+        py_loop = {k: [] for k in kinds}
         for _ in range(repeats):
             for kind, sck in kinds.items():
                 res = master.run(sck, Path(tmp) / kind, folder, build=False)
+                assert read_log(res.log_path).metadata["result"]["loop"] == "native"
                 wall[kind].append(res.wall_seconds)
                 loop[kind].append(res.loop_seconds)
+                os.environ["ARMCOSIM_PYTHON_LOOP"] = "1"
+                try:
+                    res = master.run(sck, Path(tmp) / f"{kind}-py", folder, build=False)
+                finally:
+                    del os.environ["ARMCOSIM_PYTHON_LOOP"]
+                py_wall[kind].append(res.wall_seconds)
+                py_loop[kind].append(res.loop_seconds)
                 cosim[kind].append(libcosim_seconds(fmus[kind], sc.duration))
                 floor[kind].append(fmi_floor(str(folder), sc, kind))
             t = time.perf_counter()
@@ -87,6 +98,8 @@ def main(repeats: int = 5) -> None:
     print(f"Fig. 10, {d:g} s at 1 kHz, median of {repeats} (python {sys.version.split()[0]}); x = real time:")
     row("armcosim master, whole run", wall)
     row("armcosim master, stepping loop", loop)
+    row("  with the Python loop: whole run", py_wall)
+    row("  with the Python loop: loop", py_loop)
     row("its 7 FMI calls a step alone", floor)
     if all(v is not None for vs in cosim.values() for v in vs):
         row("libcosim (constant push, no log)", cosim)
