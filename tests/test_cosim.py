@@ -345,19 +345,23 @@ def test_the_official_mcap_reader_reads_the_log_with_its_index(fig10):
         assert len(schemas) == len(log.topics)
 
 
-# the pythonfmu kind steps the 30 s after the 25 % mark in ≈ 0.7 s, the native kind in ≈ 0.2 s: the
-# delays stay well inside the loop of each
+# Fig. 10 made 200 s long: the pythonfmu kind steps the 150 s after the 25 % mark in ≈ 2 s, the native
+# kind on the C stepper in ≈ 0.3 s: the delays stay well inside the loop of each
 @pytest.mark.parametrize("sig,extra,kind", [("SIGINT", 0.0, "native"), ("SIGTERM", 0.05, "native"),
                                             ("SIGINT", 0.13, "python"), ("SIGTERM", 0.21, "python")])
 def test_a_signal_during_a_run_stops_it_between_steps_and_keeps_a_valid_log(fmu_dir, tmp_path, sig, extra, kind):
+    import re
     import signal
     import subprocess
     import sys
     import time
 
-    proc = subprocess.Popen([sys.executable, "-m", "armcosim", "run", "fig10", "-o", str(tmp_path), "--fmus",
-                             str(fmu_dir), "--fmu-kind", kind], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                            text=True)
+    text = scenario.resolve("fig10").read_text(encoding="utf-8")
+    long = tmp_path / "fig10.toml"
+    long.write_text(re.sub(r"^duration = .*$", "duration = 200.0", text, count=1, flags=re.M), encoding="utf-8")
+    proc = subprocess.Popen([sys.executable, "-m", "armcosim", "run", str(long), "-o", str(tmp_path), "--fmus",
+                             str(fmu_dir), "--fmu-kind", kind, "--no-report"], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True)
     lines = []
     for line in proc.stderr:  # wait until the loop runs: its progress says so
         lines.append(line)
@@ -372,7 +376,7 @@ def test_a_signal_during_a_run_stops_it_between_steps_and_keeps_a_valid_log(fmu_
     log = read_log(tmp_path / "fig10.mcap")
     assert log.complete and not log.problems  # footer, CRCs: a valid file with every step done
     steps = int(log.metadata["result"]["steps"])
-    assert 10_000 <= steps < 40_000 and log.topics["plant"]["time"].size == steps
+    assert 50_000 <= steps < 200_000 and log.topics["plant"]["time"].size == steps
     assert log.metadata["result"]["diagnosis"] == f"interrupted by {sig} at t = {steps * 1e-3:.3f} s"
 
 
