@@ -21,6 +21,12 @@ Log times: a plant's outputs are logged at the time they refer to (state at t_k,
 step k); a sampled controller's outputs after its step k (u[k] holds over [t_k, t_k+1)). Inputs are
 logged with the step whose interval they are applied over.
 
+The loop's FMI calls are made from C where that applies (``native_loop``: every FMU through fmpy,
+no operator model, no Integer/Boolean connection): the same calls in the same order on the same
+frame, for the rows between two events; the Python loop below is the reference and the fallback.
+Each block's noise and signals are drawn when the block starts (``manipulators.Realisation``), so a
+run's memory is bounded by its block, not by its duration.
+
 A run that fails (an FMU error, a non-finite or diverging value) stops at once, keeps its log up to
 that step, and records the diagnosis in the log's ``result`` metadata. The master keeps the
 algorithm (here), the wiring and frame (``wiring.py``), the observers (the MCAP logger) and the
@@ -480,7 +486,8 @@ class _Stepper:
             values, c = np.zeros(max(1, n)), calls[p.name]
             if (status := c.get_real(c.comp, p.out_port.handle, n, values.ctypes.data)) > FMI_WARNING:
                 self._failed(p, "fmi2GetReal", status, t_end)
-            final.update({f"{p.name}.{n}": repr(float(v)) for n, v in zip(p.out_port.names, values, strict=False)})
+            names = p.out_port.names
+            final.update({f"{p.name}.{name}": repr(float(v)) for name, v in zip(names, values, strict=False)})
         self.writer.add_metadata("final", final)
 
     @staticmethod
