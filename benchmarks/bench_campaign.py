@@ -1,5 +1,5 @@
-"""Campaign scaling, measured side by side in one run (Fig. 10 Monte Carlo, 40 s simulated per run,
-the native FMUs unless --fmu-kind python):
+"""Campaign scaling, measured side by side in one run (Fig. 10 Monte Carlo, 40 s simulated per run
+unless --duration, the native FMUs unless --fmu-kind python):
 
 * the same 8-run campaign on the local pool with 1 and with 2 workers (goal: 2 workers >= 1.8x);
 * a 20-run campaign on the local pool (2 workers), on a Dask LocalCluster (2 workers) and on an
@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import re
 import shutil
 import subprocess
 import sys
@@ -32,10 +33,13 @@ from armcosim.native_build import build_natives
 DASK = Path(sys.executable).with_name("dask")
 
 
+SCENARIO = "fig10"  # or, with --duration, a copy of it made that long
+
+
 def timed(out: Path, runs: int, kind: str, fmus: str, **engine) -> tuple[float, float]:
     """(campaign wall time, the sum of its runs' own wall times)."""
     t0 = time.perf_counter()
-    table = run_campaign("fig10", out, monte_carlo=runs, fmu_dir=fmus, progress=lambda s: None, fresh=True,
+    table = run_campaign(SCENARIO, out, monte_carlo=runs, fmu_dir=fmus, progress=lambda s: None, fresh=True,
                          fmu_kind=kind, **engine)
     wall = time.perf_counter() - t0
     rows = json.loads((table.parent / "results.json").read_text())
@@ -68,9 +72,19 @@ def external_cluster(home: Path):
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--fmu-kind", default="native", choices=["native", "python"])
+    ap.add_argument("--duration", type=float, default=40.0,
+                    help="s simulated per run (Fig. 10's scenario made that long; default its own 40 s)")
     args = ap.parse_args()
     kind = args.fmu_kind
+    global SCENARIO
     with tempfile.TemporaryDirectory() as tmp:
+        if args.duration != 40.0:
+            from armcosim import scenario
+
+            text = scenario.resolve("fig10").read_text(encoding="utf-8")
+            SCENARIO = str(Path(tmp) / "fig10.toml")
+            Path(SCENARIO).write_text(re.sub(r"^duration = .*$", f"duration = {args.duration!r}", text,
+                                             count=1, flags=re.M), encoding="utf-8")
         fmus = f"{tmp}/fmus"
         build_all(fmus, progress=lambda s: None)
         build_natives(fmus, progress=lambda s: None)
@@ -93,7 +107,8 @@ def main() -> None:
             for p in procs[::-1]:
                 p.wait(timeout=30)
         shutil.rmtree(out / "w0", ignore_errors=True)
-    print(f"Fig. 10 Monte Carlo, runs of 40 s simulated, {kind} FMUs (python {sys.version.split()[0]}):")
+    print(f"Fig. 10 Monte Carlo, runs of {args.duration:g} s simulated, {kind} FMUs "
+          f"(python {sys.version.split()[0]}):")
     print(f"  8 runs, local pool, 1 worker    {one:6.2f} s")
     print(f"  8 runs, local pool, 2 workers   {two:6.2f} s   speed-up {one / two:.2f} (goal >= 1.8)")
     print(f"  20 runs, local pool, 2 workers  {local20:6.2f} s")

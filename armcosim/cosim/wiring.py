@@ -78,7 +78,7 @@ class Link(NamedTuple):
     this_step: bool  # the source's value of this step (a plant read, an earlier controller), else the last
     src: int  # the source output's column
     gain: float
-    noise: list  # per step
+    noise: list  # per row of the block (refilled each block)
 
 
 class DiscreteLink(NamedTuple):
@@ -103,7 +103,7 @@ class Wiring:
         self.order = [participants[n] for n in scenario.order]
         injected_in = {n: [] for n in participants}
         connected_in = {n: [] for n in participants}
-        self.realisation = Realisation(scenario, rng)  # drawn block by block (see _Stepper.refill)
+        self.realisation = Realisation(scenario, rng)  # drawn block by block (see _Stepper._tabulate)
         self.rows = rows
         self.discrete: dict[str, list[DiscreteLink]] = {n: [] for n in participants}  # by receiver
         for i, c in enumerate(scenario.connections):
