@@ -577,11 +577,12 @@ def _same_logs(a, b) -> int:
 
 
 @pytest.mark.parametrize("name, algorithm", [("fig10", None), ("fig10", "jacobi"), ("admittance_id", None),
-                                             ("passivity_probe", None)])
+                                             ("passivity_probe", None), ("fig12_proposed", None),
+                                             ("fig13_workload", None), ("fig14_2dof", None)])
 def test_the_c_stepper_gives_the_python_loops_log(fmu_dir, tmp_path, monkeypatch, name, algorithm):
     """The C stepper (native_loop.c) and the Python loop: the same log bit for bit (Fig. 10 has
-    it all: a feedthrough read, connection noise, the sin θ term switched on at 20 s, events that
-    switch a Boolean input, Gauss-Seidel or Jacobi)."""
+    a feedthrough read, connection noise, the sin θ term switched on at 20 s, events that switch a
+    Boolean input, Gauss-Seidel or Jacobi; Fig. 12-14 the human-operator model, two in Fig. 14)."""
     from dataclasses import replace
 
     sc = scenario.load(name)

@@ -7,8 +7,8 @@
  * participants, connections with gain and noise, Gauss-Seidel with re-reads of a plant whose
  * feedthrough input an earlier sampled participant drives, Jacobi, state-dependent signals
  * (amplitude * sin(x) or amplitude * x of an output, with start and stop), Integer / Boolean
- * outputs read into the discrete frame. Not supported (the Python loop runs them): the operator
- * model, discrete connections. Compiled with -ffp-contract=off: a * b + c is two roundings, as
+ * outputs read into the discrete frame, the human-operator model without tremor. Not supported
+ * (the Python loop runs them): an operator's tremor, discrete connections. Compiled with -ffp-contract=off: a * b + c is two roundings, as
  * in Python. */
 #include <math.h>
 #include <stddef.h>
@@ -48,12 +48,54 @@ typedef struct {
     long sine;
 } Term;
 
+/* the human-operator model (runtime/human.py; the same arithmetic as the ArmOperator FMU), with
+ * its ring of what it saw; no tremor (that is drawn from Python's generator) */
+typedef struct {
+    long src, now;
+    double K, B, limit, ff_inertia, h;
+    long delay_steps, n;
+    double *history; long *count;       /* its state, kept by Python between calls */
+    long lift;                           /* 0: sine target, 1: lift */
+    double amplitude, frequency, ramp, lift_from, lift_to, lift_start, lift_duration;
+} Operator;
+
 typedef struct {
     long col, late;
     const double *values;        /* the tabulated part, per row */
     const unsigned char *on;     /* per row */
     const Term *terms; long n_terms;
+    Operator *op;                /* or NULL */
 } Signal;
+
+#define PI 3.14159265358979323846
+
+static double torque(Operator *o, double t, double theta) {
+    long n = o->n, count = *o->count;
+    o->history[count % n] = theta;
+    count += 1;
+    *o->count = count;
+    long lag = o->delay_steps < count - 1 ? o->delay_steps : count - 1;
+    double seen = o->history[(count - 1 - lag) % n];
+    double before = count - 1 - lag > 0 ? o->history[(count - 2 - lag) % n] : seen;
+    double seen_rate = (seen - before) / o->h;
+    double ref, ref_rate, ref_acc;
+    if (!o->lift) {
+        double a = o->amplitude, w = 2 * PI * o->frequency;
+        double s = o->ramp > 0 ? fmin(t / o->ramp, 1.0) : 1.0;
+        ref = a * s * sin(w * t);
+        ref_rate = a * s * w * cos(w * t);
+        ref_acc = -a * s * w * w * sin(w * t);
+    } else {
+        double t0 = o->lift_start, T = o->lift_duration, a = o->lift_from, b = o->lift_to;
+        double x = fmin(fmax((t - t0) / T, 0.0), 1.0);
+        ref = a + (b - a) * 0.5 * (1 - cos(PI * x));
+        ref_rate = 0 < x && x < 1 ? (b - a) * 0.5 * PI / T * sin(PI * x) : 0.0;
+        ref_acc = 0 < x && x < 1 ? (b - a) * 0.5 * pow(PI / T, 2.0) * cos(PI * x) : 0.0;
+    }
+    double tau = o->K * (ref - seen) + o->B * (ref_rate - seen_rate) + o->ff_inertia * ref_acc;
+    if (o->limit > 0) tau = fmin(fmax(tau, -o->limit), o->limit);
+    return tau;
+}
 
 typedef struct {
     const Part *parts; long n_parts;          /* in the sweep's order */
@@ -101,6 +143,7 @@ static void evaluate(const Plan *pl, long late, long row, double t, double *r, c
             double x = (term->now ? r : prev)[term->src];
             v += (term->start <= t && t < term->stop) ? term->amplitude * (term->sine ? sin(x) : x) : 0.0;
         }
+        if (s->op) v += torque(s->op, t, (s->op->now ? r : prev)[s->op->src]);
         r[s->col] = v;
     }
 }

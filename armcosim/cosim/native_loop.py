@@ -3,7 +3,7 @@ the FMUs' own function pointers and the same frame, instead of one ctypes call e
 
 It is compiled once per source version with the host's C compiler (the one the native FMUs need)
 into the FMU folder's ``native/`` (or this process's scratch folder when that is read-only), and
-used where it applies: FMUs loaded through fmpy, no human-operator model and no Integer/Boolean
+used where it applies: FMUs loaded through fmpy, no operator's tremor and no Integer/Boolean
 connection in the run. Anywhere else, or with no compiler, or with ``ARMCOSIM_PYTHON_LOOP=1``, the
 Python loop runs: it stays the reference, and the two give the same log bit for bit (tested).
 """
@@ -49,9 +49,17 @@ class _Term(ctypes.Structure):
                 ("sine", _LONG)]
 
 
+class _Operator(ctypes.Structure):
+    _fields_ = [("src", _LONG), ("now", _LONG), ("K", _DOUBLE), ("B", _DOUBLE), ("limit", _DOUBLE),
+                ("ff_inertia", _DOUBLE), ("h", _DOUBLE), ("delay_steps", _LONG), ("n", _LONG), ("history", _VOID),
+                ("count", _VOID), ("lift", _LONG), ("amplitude", _DOUBLE), ("frequency", _DOUBLE),
+                ("ramp", _DOUBLE), ("lift_from", _DOUBLE), ("lift_to", _DOUBLE), ("lift_start", _DOUBLE),
+                ("lift_duration", _DOUBLE)]
+
+
 class _Signal(ctypes.Structure):
     _fields_ = [("col", _LONG), ("late", _LONG), ("values", _VOID), ("on", _VOID), ("terms", _VOID),
-                ("n_terms", _LONG)]
+                ("n_terms", _LONG), ("op", _VOID)]
 
 
 class _Plan(ctypes.Structure):
@@ -104,8 +112,8 @@ def applies(wiring) -> bool:
         return False
     if any(not isinstance(p.inst, FmuInstance) for p in wiring.order):
         return False
-    if any(j.operator is not None for j in wiring.injections):
-        return False
+    if any(j.operator is not None and j.operator.noise > 0 for j in wiring.injections):
+        return False  # the tremor comes from the run's generator, step by step
     return not any(wiring.discrete.values())
 
 
@@ -160,8 +168,9 @@ class NativeLoop:
             for n, (term, src, now) in enumerate(j.state_terms):
                 terms[n] = _Term(src, int(now), term.amplitude, term.start, term.stop, int(term.sine))
             self.values[j.name], self.on[j.name] = np.zeros(B), np.zeros(B, dtype=np.uint8)
+            op = self._operator(j) if j.operator is not None else None
             signals[i] = _Signal(j.col, int(j.late), self.values[j.name].ctypes.data, self.on[j.name].ctypes.data,
-                                 ctypes.addressof(terms), len(j.state_terms))
+                                 ctypes.addressof(terms), len(j.state_terms), ctypes.addressof(op) if op else None)
             self.keep.append(terms)
         self.keep += [parts, pre_index, state_index, signals]
         self.plan = _Plan(ctypes.addressof(parts), len(sweep), pre_index.ctypes.data, len(pre),
@@ -171,6 +180,17 @@ class NativeLoop:
         self.parts = [s.p for s in sweep]
         self.failure = _Failure()
         assert column_offset(1) == 8  # the frame's columns are float64, as the C side indexes them
+
+    def _operator(self, j) -> _Operator:
+        """The operator of signal ``j`` for the C side, its ring starting from the Python one's state."""
+        o, tg = j.operator, j.operator.target
+        history = np.array(o.history, dtype=np.float64)
+        count = np.array([o.count], dtype=np.int64)
+        op = _Operator(j.operator_col, int(j.operator_now), o.K, o.B, o.limit, o.ff_inertia, o.h, o.delay_steps,
+                       len(o.history), history.ctypes.data, count.ctypes.data, int(tg.kind == "lift"), tg.amplitude,
+                       tg.frequency, tg.ramp, tg.lift_from, tg.lift_to, tg.lift_start, tg.lift_duration)
+        self.keep += [history, count, op]
+        return op
 
     def fill(self, wiring, block, m: int) -> None:
         """The block's noise and state-dependent signals where the C side reads them."""
