@@ -104,3 +104,59 @@ def test_the_source_fmus_of_both_kinds_drive_the_same_run(archives, fmu_dir, tmp
     assert json.loads(ours.metadata["run"]["kinds"])["controller"] == "python"
     for ref in ("plant.theta", "controller.u", "human.tau" if name != "fig10" else "human.value"):
         assert np.max(np.abs(ours.signal(ref) - native.signal(ref))) <= 1e-9, ref
+
+
+ALL_KINDS = """
+[[inputs]]
+name = "disturbance"
+to = "plant.d"
+enabled = false
+signal = [
+  { kind = "constant", value = 2.0, start = 0.5, stop = 2.5 },
+  { kind = "chirp", amplitude = 3.0, f0 = 0.2, f1 = 2.0 },
+  { kind = "multisine", amplitude = 4.0, frequencies = [0.3, 0.7, 1.3] },
+  { kind = "step", amplitude = -1.0, start = 1.0 },
+  { kind = "pulse", amplitude = 5.0, period = 0.4, width = 0.1 },
+  { kind = "csv", file = "push.csv" },
+  { kind = "gain_of", of = "plant.omega", amplitude = -0.5, start = 1.5 },
+]
+[[inputs]]
+name = "process_noise"
+to = "plant.noise_torque"
+signal = { kind = "white", psd = 1e-4, stop = 3.0 }
+[[events]]
+time = 0.25
+enable = ["disturbance"]
+[[events]]
+time = 3.2
+disable = ["disturbance"]
+set = { "controller.regulator_on" = false }
+[checks]
+max_error = 0.5
+"""
+
+
+def test_every_signal_kind_travels_in_the_archive(fmu_dir, tmp_path):
+    """A scenario with every signal kind (start and stop, a csv table, white noise, a state term),
+    events that enable, disable and set, and noise on a connection: its archive's round trip
+    gives its own log, and libcosim runs the archive as armcosim's Jacobi run does."""
+    from loop_scenario import write_loop
+
+    (tmp_path / "push.csv").write_text("time, torque\n0, 0\n1, 3\n2, -1\n4, 0\n")
+    path = write_loop(tmp_path, name="kinds", noise=1e-10, extra=ALL_KINDS)
+    sc = scenario.load(path)
+    archive = write_ssp(sc, tmp_path / "kinds.ssp", fmu_dir).path
+    assert main(["run", str(path), "-o", str(tmp_path / "injected"), "--fmus", str(fmu_dir), "--no-report"]) == 0
+    assert main(["run", str(archive), "-o", str(tmp_path / "archive"), "--no-report"]) == 0
+    injected = read_log(tmp_path / "injected" / "kinds.mcap")
+    imported = read_log(tmp_path / "archive" / "kinds.mcap")
+    for fmu in sc.fmus:
+        for field, values in injected.topics[fmu].items():
+            assert np.array_equal(imported.topics[fmu][field], values), (fmu, field)
+    d = imported.signal("disturbance.value")
+    assert np.ptp(d) > 5 and d[:250].max() == 0 and d[3200:].max() == 0  # switched on at 0.25 s, off at 3.2 s
+    _available("libcosim")  # the round trip held; the rest needs libcosim
+    assert main(["run", str(archive), "-o", str(tmp_path / "jacobi"), "--algorithm", "jacobi", "--no-report"]) == 0
+    ours = read_log(tmp_path / "jacobi" / "kinds.mcap").signal("plant.theta")
+    theirs = MASTERS["libcosim"](archive, ["plant.theta"], ours.size)["plant.theta"][:ours.size]
+    assert np.max(np.abs(theirs - ours)) <= 1e-9
