@@ -97,6 +97,8 @@ def main() -> None:
         address, procs = external_cluster(out)
         try:
             ext20, _ = timed(out / "e20", 20, kind, fmus, engine="dask", scheduler=address)
+            ext_stored20, _ = timed(out / "es20", 20, kind, fmus, engine="dask", scheduler=address,
+                                    store=str(out / "store-e"))
             fixed = {name: timed(out / f"f{name}", 1, kind, fmus, **engine)
                      for name, engine in (("local pool", {"engine": "local", "workers": 2}),
                                           ("Dask LocalCluster", {"engine": "dask", "workers": 2}),
@@ -113,7 +115,7 @@ def main() -> None:
     print(f"  8 runs, local pool, 2 workers   {two:6.2f} s   speed-up {one / two:.2f} (goal >= 1.8)")
     print(f"  20 runs, local pool, 2 workers  {local20:6.2f} s")
     for label, wall in (("Dask LocalCluster (2)", lc20), ("LocalCluster, --store", stored20),
-                        ("external Dask (2)", ext20)):
+                        ("external Dask (2)", ext20), ("external Dask, --store", ext_stored20)):
         print(f"  20 runs, {label:22s} {wall:6.2f} s   ratio to the local pool {wall / local20:.2f} (goal <= 1.10)")
     for name, (wall, runs) in fixed.items():
         print(f"  fixed cost, {name:22s} {wall - runs:5.2f} s (a 1-run campaign {wall:.2f} s, its run {runs:.2f} s)")
