@@ -3,7 +3,7 @@ and its human operators become ArmSignal and ArmOperator components, so that the
 is a system of FMUs (what an SSP archive carries to another master).
 
 The signals are not re-implemented: the ArmSignal FMU plays the master's own tabulation
-(``manipulators.realise``: the same seeded generator, drawn in the same order as ``Wiring`` draws it, with the
+(``manipulators.realise``: the same seeded generator, drawn as the master draws it, with the
 events' enable and disable applied), and evaluates the state-dependent terms (``sin_of``,
 ``gain_of``) from its input. Every source is sampled, like the controller: it comes first in a
 Gauss-Seidel sweep, reads the plants at t_k and hands its values of [t_k, t_k+1) on, so armcosim's
@@ -20,7 +20,6 @@ from pathlib import Path
 
 import numpy as np
 
-from ..errors import ArmcosimError
 from ..runtime import signal_table
 from ..scenario import Scenario, split_ref
 from ..scenario.loader import Connection, Event, FmuEntry
@@ -196,17 +195,3 @@ def signal_fmu(system: SourceSystem, generic: Path, dest: Path) -> Path:
                 out.writestr(item, src.read(item))
         out.writestr(f"resources/{signal_table.FILE_NAME}", signal_table.encode(system.table, system.scenario.step))
     return dest
-
-
-def attach_signal_fmu(system: SourceSystem, path: Path) -> Scenario:
-    """The system's scenario with its ArmSignal components running the FMU at ``path``."""
-    fmus = {n: replace(e, path=path) if e.model == SIGNAL else e for n, e in system.scenario.fmus.items()}
-    if not any(e.model == SIGNAL for e in fmus.values()):
-        return system.scenario
-    return replace(system.scenario, fmus=fmus)
-
-
-def check_carried(system: SourceSystem) -> None:
-    """Refuse a system that cannot stand for its scenario (for a run that must equal it)."""
-    if system.left_out:
-        raise ArmcosimError("the source FMUs cannot carry: " + "; ".join(system.left_out))
