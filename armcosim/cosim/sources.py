@@ -25,7 +25,6 @@ from ..scenario import Scenario, split_ref
 from ..scenario.loader import Connection, Event, FmuEntry
 from ..scenario.signals import STATE_KINDS
 from .manipulators import realise
-from .start_values import start_values
 
 SIGNAL, OPERATOR = "ArmSignal", "ArmOperator"
 
@@ -139,7 +138,6 @@ def with_sources(scenario: Scenario, seed: int | None = None, kind: str | None =
             connections.append(Connection(term.spec["of"], f"{name}.x"))
         signal(name, params)
         connections.append(Connection(f"{name}.value", inj.target))
-    starts, _ = start_values(scenario, None)
     set_keys = sorted({key for ev in scenario.events for key in ev.set})
     events = []
     for key in set_keys:
@@ -150,7 +148,9 @@ def with_sources(scenario: Scenario, seed: int | None = None, kind: str | None =
             events.append(Event(0.0, {key: at[0]}))
             continue
         values = np.empty(N)
-        current = float(starts[fmu].get(var, _declared_start(scenario, fmu, var)))
+        # an event's target is an input: its start value is the entry's, else the FMU's own (a
+        # design's gains are parameters, never inputs: no design needs computing for it)
+        current = float(scenario.fmus[fmu].parameters.get(var, _declared_start(scenario, fmu, var)))
         k0 = 0
         for k in sorted(at):
             values[k0:k] = current
