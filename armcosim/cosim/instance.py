@@ -116,11 +116,12 @@ class Instance(Protocol):
         """Terminate and free; safe to call twice and after a failure."""
 
 
-def row_addresses(frame: np.ndarray) -> list[int]:
+def row_addresses(frame: np.ndarray, dtype=np.float64) -> list[int]:
     """The address of each row of a frame, for the raw calls: which is only right for a C-ordered
-    float64 array, so that is asserted here, the one place the master turns arrays into addresses."""
-    if frame.dtype != np.float64 or not frame.flags.c_contiguous or frame.ndim != 2:
-        raise ValueError("the frame must be a C-contiguous 2-D float64 array")
+    array of the type the calls write (float64 for Reals, int32 for Integers and Booleans), so that
+    is asserted here, the one place the master turns arrays into addresses."""
+    if frame.dtype != dtype or not frame.flags.c_contiguous or frame.ndim != 2:
+        raise ValueError(f"the frame must be a C-contiguous 2-D {np.dtype(dtype).name} array")
     base, stride = frame.ctypes.data, frame.strides[0]
     return [base + r * stride for r in range(frame.shape[0])]
 

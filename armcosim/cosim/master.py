@@ -259,21 +259,19 @@ class _Stepper:
         for index, noise in w.noise_buffers:
             noise[:m] = block.noise[index].tolist()
         frame = w.frame
-        early, late = [False] * m, [False] * m
+        early, late = np.zeros(m, dtype=bool), np.zeros(m, dtype=bool)
         for j in w.injections:
             values, on = block.values[j.name], block.on[j.name]
             if j.dynamic:  # 0 until the loop evaluates it (only at the steps it is on)
                 frame[:m, j.col] = 0.0
                 j.values[:m] = values.tolist()
                 j.on[:m] = on.tolist()
-                either = late if j.late else early
-                for i in np.flatnonzero(on).tolist():
-                    either[i] = True
+                (late if j.late else early)[:] |= on
             else:
                 frame[:m, j.col] = values
             if j.rate_col >= 0:
                 frame[:m, j.rate_col] = block.rates[j.name]
-        early_on[:m], late_on[:m] = early, late
+        early_on[:m], late_on[:m] = early.tolist(), late.tolist()
         return block
 
     def _plan(self, calls: dict) -> tuple:
@@ -343,8 +341,7 @@ class _Stepper:
         has_discrete = bool(latest)
         # the discrete frame: the Integer / Boolean inputs the master sets, logged every step
         dframe = w.discrete_frame
-        daddresses = [w.discrete_frame.ctypes.data + i * w.discrete_frame.strides[0] for i in range(B)] \
-            if w.discrete_frame.shape[1] else [0] * B
+        daddresses = row_addresses(dframe, np.int32)
         current = self.discrete_values = {(p.name, v): int(p.inst.get_value(v)) for p in w.order
                                           for v in p.discrete_in}
         d_in_cols = [(p.dcol + i, (p.name, v)) for p in w.order for i, v in enumerate(p.discrete_in)]
