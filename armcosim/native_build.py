@@ -149,15 +149,21 @@ def is_stale(spec: FmuSpec, dest: Path) -> bool:
     return info.get("source_hash") != source_digest(spec, dest)
 
 
-def _compile(cc: str, flags: list[str], src: Path, output: Path, model: str, *libs: str) -> Path:
-    """Every C source in ``src`` into the shared library ``output``; one line when it fails."""
-    cmd = [cc, *flags, f"-I{fmi_headers()}", f"-I{src}", *sorted(str(p) for p in src.glob("*.c")), *libs,
+def compile_library(cc: str, flags: list[str], sources: list[Path], output: Path, what: str, *libs: str,
+                    include: tuple[Path, ...] = ()) -> Path:
+    """C sources into the shared library ``output``; one line naming ``what`` when it fails."""
+    cmd = [cc, *flags, *(f"-I{folder}" for folder in include), *(str(p) for p in sources), *libs,
            "-o", str(output)]
     res = subprocess.run(cmd, capture_output=True, text=True)
     if res.returncode:
         reason = " ".join(res.stderr.split())[:400] or f"exit status {res.returncode}, no message"
-        raise ArmcosimError(f"{Path(cc).name} could not compile {model}: {reason}")
+        raise ArmcosimError(f"{Path(cc).name} could not compile {what}: {reason}")
     return output
+
+
+def _compile(cc: str, flags: list[str], src: Path, output: Path, model: str, *libs: str) -> Path:
+    """Every C source of a native FMU (the folder ``src``) into the shared library ``output``."""
+    return compile_library(cc, flags, sorted(src.glob("*.c")), output, model, *libs, include=(fmi_headers(), src))
 
 
 def build_native(spec: FmuSpec, dest: Path, cc: str | None = None) -> Path:

@@ -13,8 +13,6 @@ from __future__ import annotations
 import ctypes
 import hashlib
 import os
-import subprocess
-import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -23,7 +21,6 @@ from .. import scratch
 from .instance import column_offset
 
 SOURCE = Path(__file__).with_name("native_loop.c")
-FLAGS = ["-std=c99", "-O2", "-fPIC", "-shared", "-ffp-contract=off"]
 CALLS = ("fmi2SetReal", "fmi2GetReal", "fmi2DoStep", "fmi2GetInteger/Boolean")
 
 _VOID, _LONG, _DOUBLE = ctypes.c_void_p, ctypes.c_long, ctypes.c_double
@@ -74,10 +71,13 @@ class _Failure(ctypes.Structure):
 
 
 def _library_path(fmu_dir: Path | None) -> Path | None:
-    """The compiled loop, built if missing; None when it cannot be built here (no compiler)."""
-    from ..native_build import compiler
+    """The compiled loop, built if missing (with the native FMUs' compiler and flags); None when it
+    cannot be built here (no compiler, or the compiler refuses)."""
+    from ..errors import ArmcosimError
+    from ..files import replacing
+    from ..native_build import CFLAGS, compile_library, compiler
 
-    digest = hashlib.sha256(SOURCE.read_bytes() + " ".join(FLAGS).encode()).hexdigest()[:16]
+    digest = hashlib.sha256(SOURCE.read_bytes() + " ".join(CFLAGS).encode()).hexdigest()[:16]
     name = f"armcosim-loop-{digest}.so"
     places = ([Path(fmu_dir) / "native"] if fmu_dir else []) + [scratch.folder()]
     for place in places:
@@ -85,22 +85,16 @@ def _library_path(fmu_dir: Path | None) -> Path | None:
             return place / name
     try:
         cc = compiler()
-    except Exception:
+        for place in places:
+            try:
+                place.mkdir(parents=True, exist_ok=True)
+                with replacing(place / name) as part:
+                    compile_library(cc, CFLAGS, [SOURCE], part, "the C stepper", "-lm")
+                return place / name
+            except OSError:  # a read-only FMU folder: the scratch folder next
+                continue
+    except ArmcosimError:
         return None
-    for place in places:
-        try:
-            place.mkdir(parents=True, exist_ok=True)
-            fd, part = tempfile.mkstemp(prefix=name, suffix=".part", dir=place)
-            os.close(fd)
-            res = subprocess.run([cc, *FLAGS, "-o", part, str(SOURCE), "-lm"], capture_output=True, text=True,
-                                 timeout=120)
-            if res.returncode != 0:
-                os.unlink(part)
-                return None
-            os.replace(part, place / name)
-            return place / name
-        except OSError:
-            continue
     return None
 
 
