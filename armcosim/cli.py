@@ -305,6 +305,11 @@ class _Parser(argparse.ArgumentParser):
         self.exit(2, f"armcosim: error: {self.prog}: {message} (see '{self.prog} --help')\n")
 
 
+def _fmu_kind_option(command) -> None:
+    command.add_argument("--fmu-kind", choices=("native", "python"),
+                         help="run every FMU as this kind (default: each FMU's 'kind' in the scenario, else native)")
+
+
 def parser() -> argparse.ArgumentParser:
     p = _Parser(prog="armcosim", description=__doc__.splitlines()[0])
     sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
@@ -350,8 +355,7 @@ def parser() -> argparse.ArgumentParser:
     r.add_argument("--set", action="append", metavar="FMU.PARAM=VALUE", help="override an FMU parameter")
     r.add_argument("--fmus", default="fmus", help="FMU folder; missing or stale FMUs are built")
     r.add_argument("--no-report", action="store_true", help="skip the PNG and table")
-    r.add_argument("--fmu-kind", choices=["native", "python"],
-                   help="run every FMU as this kind (default: each FMU's 'kind' in the scenario, else native)")
+    _fmu_kind_option(r)
     r.add_argument("--backend", choices=["fmu", "local"], default="fmu",
                    help="fmu: the built FMUs through fmpy; local: the same slaves in this process (bit-identical)")
     r.set_defaults(func=_run)
@@ -362,8 +366,7 @@ def parser() -> argparse.ArgumentParser:
     x.add_argument("--set", action="append", metavar="FMU.PARAM=VALUE", help="override an FMU parameter")
     x.add_argument("--seed", type=int, help="seed of the noise the archive carries (default: the scenario's)")
     x.add_argument("--fmus", default="fmus", help="FMU folder; missing or stale FMUs are built")
-    x.add_argument("--fmu-kind", choices=["native", "python"],
-                   help="run every FMU as this kind (default: each FMU's 'kind' in the scenario, else native)")
+    _fmu_kind_option(x)
     x.set_defaults(func=_ssp)
     c = sub.add_parser("check", help="gate on a log: error per phase, stability, saturation, passivity")
     c.add_argument("log")
@@ -381,8 +384,7 @@ def parser() -> argparse.ArgumentParser:
     rp.add_argument("--scenarios", nargs="+", metavar="NAME", help="run these built-in scenarios first ('all')")
     rp.add_argument("-o", "--output", default="report", help="output folder (default report/)")
     rp.add_argument("--fmus", default="fmus")
-    rp.add_argument("--fmu-kind", choices=["native", "python"],
-                   help="run every FMU as this kind (default: each FMU's 'kind' in the scenario, else native)")
+    _fmu_kind_option(rp)
     rp.set_defaults(func=_report)
     cp = sub.add_parser("campaign", help="sweeps and Monte Carlo over a scenario")
     cp.add_argument("scenario")
@@ -400,8 +402,7 @@ def parser() -> argparse.ArgumentParser:
     cp.add_argument("--backend", choices=["fmu", "local"], default="fmu", help="as for 'run'")
     cp.add_argument("--store", metavar="URL", help="the workers write the logs here themselves (an fsspec URL such "
                     "as s3://bucket/runs, or a folder); default: back to the client, into -o")
-    cp.add_argument("--fmu-kind", choices=["native", "python"],
-                   help="run every FMU as this kind (default: each FMU's 'kind' in the scenario, else native)")
+    _fmu_kind_option(cp)
     cp.set_defaults(func=_campaign)
     s = sub.add_parser("scenarios", help="list the built-in scenarios")
     s.set_defaults(func=_scenarios)
