@@ -13,12 +13,12 @@ import pytest
 from armcosim.mcaplog import read_log
 
 
-def _tmpfs(where, size: str):
+def _tmpfs(where, size: str, options: str = ""):
     where.mkdir()
     if os.geteuid() != 0:
         pytest.skip("mounting a small tmpfs needs root (CI runs as root)")
-    res = subprocess.run(["mount", "-t", "tmpfs", "-o", f"size={size}", "tmpfs", str(where)], capture_output=True,
-                         text=True)
+    res = subprocess.run(["mount", "-t", "tmpfs", "-o", f"{options}size={size}", "tmpfs", str(where)],
+                         capture_output=True, text=True)
     if res.returncode:
         pytest.skip(f"cannot mount a tmpfs here: {res.stderr.strip()}")
     return where
@@ -29,6 +29,13 @@ def small_disk(tmp_path):
     """A 3 MB tmpfs: fig10's log (12 MB) fills it after about 11 s of simulated time."""
     yield _tmpfs(tmp_path / "disk", "3m")
     subprocess.run(["umount", "-l", str(tmp_path / "disk")], check=False)
+
+
+@pytest.fixture
+def read_only_dir(tmp_path):
+    """A read-only tmpfs: nothing can be written into it."""
+    yield _tmpfs(tmp_path / "ro", "1m", "ro,")
+    subprocess.run(["umount", "-l", str(tmp_path / "ro")], check=False)
 
 
 @pytest.fixture
@@ -95,18 +102,10 @@ def test_a_design_or_junit_on_a_full_disk_leaves_no_truncated_file(small_disk, t
     assert not (small_disk / "d.json").exists()
 
 
-def test_a_read_only_output_folder_is_one_line(tmp_path, fmu_dir):
-    ro = tmp_path / "ro"
-    ro.mkdir()
-    if os.geteuid() != 0:
-        pytest.skip("a read-only mount needs root (CI runs as root)")
-    if subprocess.run(["mount", "-t", "tmpfs", "-o", "ro,size=1m", "tmpfs", str(ro)]).returncode:
-        pytest.skip("cannot mount a read-only tmpfs here")
-    try:
-        res = armcosim("run", "fig10", "-o", str(ro), "--fmus", str(fmu_dir), "--no-report")
-        assert res.returncode == 2 and errors(res) == [f"armcosim: error: {ro / 'fig10.mcap'}: Read-only file system"]
-    finally:
-        subprocess.run(["umount", "-l", str(ro)], check=False)
+def test_a_read_only_output_folder_is_one_line(read_only_dir, fmu_dir):
+    ro = read_only_dir
+    res = armcosim("run", "fig10", "-o", str(ro), "--fmus", str(fmu_dir), "--no-report")
+    assert res.returncode == 2 and errors(res) == [f"armcosim: error: {ro / 'fig10.mcap'}: Read-only file system"]
 
 
 def test_a_campaign_that_fills_the_disk_keeps_what_it_could_and_leaves_only_whole_files(small_disk, fmu_dir):
@@ -147,22 +146,15 @@ def test_a_report_on_a_full_disk_is_one_line_and_leaves_no_truncated_file(small_
 
 
 @pytest.mark.parametrize("command", ["report", "campaign"])
-def test_a_read_only_output_folder_for_a_report_or_a_campaign_is_one_line(tmp_path, fmu_dir, command):
-    ro = tmp_path / "ro"
-    ro.mkdir()
-    if os.geteuid() != 0:
-        pytest.skip("a read-only mount needs root (CI runs as root)")
-    if subprocess.run(["mount", "-t", "tmpfs", "-o", "ro,size=1m", "tmpfs", str(ro)]).returncode:
-        pytest.skip("cannot mount a read-only tmpfs here")
-    try:
-        if command == "report":
-            run = armcosim("run", "fig10", "-o", str(tmp_path / "run"), "--fmus", str(fmu_dir), "--no-report")
-            assert run.returncode == 0, run.stderr
-            res = armcosim("report", str(tmp_path / "run" / "fig10.mcap"), "-o", str(ro / "report"))
-        else:
-            res = armcosim("campaign", "fig10", "--monte-carlo", "2", "-o", str(ro / "c"), "--fmus", str(fmu_dir))
-        assert res.returncode == 2 and len(errors(res)) == 1, res.stderr
-        assert errors(res)[0].startswith("armcosim: error: ") and "Read-only file system" in errors(res)[0]
-        assert list(ro.iterdir()) == []
-    finally:
-        subprocess.run(["umount", "-l", str(ro)], check=False)
+def test_a_read_only_output_folder_for_a_report_or_a_campaign_is_one_line(read_only_dir, tmp_path, fmu_dir,
+                                                                         command):
+    ro = read_only_dir
+    if command == "report":
+        run = armcosim("run", "fig10", "-o", str(tmp_path / "run"), "--fmus", str(fmu_dir), "--no-report")
+        assert run.returncode == 0, run.stderr
+        res = armcosim("report", str(tmp_path / "run" / "fig10.mcap"), "-o", str(ro / "report"))
+    else:
+        res = armcosim("campaign", "fig10", "--monte-carlo", "2", "-o", str(ro / "c"), "--fmus", str(fmu_dir))
+    assert res.returncode == 2 and len(errors(res)) == 1, res.stderr
+    assert errors(res)[0].startswith("armcosim: error: ") and "Read-only file system" in errors(res)[0]
+    assert list(ro.iterdir()) == []
