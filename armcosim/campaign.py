@@ -70,17 +70,14 @@ def run_one(scenario_path: str, task: dict, out_dir: str, fmu_dir: str, backend:
             fmu_kind: str | None = None, store: str | None = None) -> dict:
     """One campaign run on this machine's disk (a local worker process); its log into ``out_dir``,
     or into ``store`` when one is given."""
-    import tempfile
-
     from . import scenario
 
     sc = scenario.with_kind(scenario.load(scenario_path, check_parameters=False), fmu_kind)  # run checks values
     if store is None:
         return _run_and_judge(sc, task, out_dir, fmu_dir, backend, build=True)
-    with tempfile.TemporaryDirectory(prefix="armcosim-run-") as out:
-        row = _run_and_judge(sc, task, out, fmu_dir, backend, build=True)
-        if row.get("log"):
-            row["log"] = to_store(store, row["log"], (Path(out) / row["log"]).read_bytes())
+    row, data = _run_in_scratch(sc, task, fmu_dir, backend, build=True)
+    if row.get("log"):
+        row["log"] = to_store(store, row["log"], data)
     return row
 
 
@@ -123,8 +120,6 @@ def run_shipped(bundle, task: dict, backend: str = "fmu", fmu_kind: str | None =
     """One campaign run on a worker that shares no disk with the client: from the bundle's bytes
     only (unpacked once per worker), into a scratch folder; the log comes back as bytes, or goes
     straight into ``store`` when one is given (then no bytes come back)."""
-    import tempfile
-
     from . import scenario, shipping
 
     try:  # every attempt is announced, so the client can count the retries after a lost worker
@@ -135,12 +130,20 @@ def run_shipped(bundle, task: dict, backend: str = "fmu", fmu_kind: str | None =
         pass
     path, fmus = shipping.unpacked(bundle)
     sc = scenario.with_kind(scenario.load(path, check_parameters=False), fmu_kind)
-    with tempfile.TemporaryDirectory(prefix="armcosim-run-") as out:
-        row = _run_and_judge(sc, task, out, str(fmus), backend, build=False)
-        data = (Path(out) / row["log"]).read_bytes() if row.get("log") else b""
+    row, data = _run_in_scratch(sc, task, str(fmus), backend, build=False)
     if store is not None and row.get("log"):
         row["log"], data = to_store(store, row["log"], data), b""
     return row, data
+
+
+def _run_in_scratch(sc, task: dict, fmu_dir: str, backend: str, build: bool) -> tuple[dict, bytes]:
+    """Run and judge one task in a folder of its own that is removed after: the row and the log's
+    bytes (empty when there is no log), for a store or for the client."""
+    import tempfile
+
+    with tempfile.TemporaryDirectory(prefix="armcosim-run-") as out:
+        row = _run_and_judge(sc, task, out, fmu_dir, backend, build)
+        return row, (Path(out) / row["log"]).read_bytes() if row.get("log") else b""
 
 
 def _run_and_judge(sc, task: dict, out_dir: str, fmu_dir: str, backend: str, build: bool) -> dict:
