@@ -73,28 +73,60 @@ def run_one(scenario_path: str, task: dict, out_dir: str, fmu_dir: str, backend:
     from . import scenario
 
     sc = scenario.with_kind(scenario.load(scenario_path, check_parameters=False), fmu_kind)  # run checks values
-    if store is None:
-        return _run_and_judge(sc, task, out_dir, fmu_dir, backend, build=True)
-    row, data = _run_in_scratch(sc, task, fmu_dir, backend, build=True)
-    if row.get("log"):
-        row["log"] = to_store(store, row["log"], data)
-    return row
+    return _run_into(sc, task, fmu_dir, backend, build=True, out_dir=out_dir, store=store)[0]
+
+
+def _run_into(sc, task: dict, fmu_dir: str, backend: str, build: bool, out_dir: str | None,
+              store: str | None) -> tuple[dict, bytes]:
+    """Run and judge one task with its log written where it belongs: in place into a folder of
+    this machine (``out_dir``, or a store on the local file system), else (a remote store, or no
+    folder at all) into a scratch folder first, then copied to the store or handed back as the
+    bytes, for the client to write. The row, and those bytes (empty when the log is in place)."""
+    folder = _local_folder(store) if store is not None else out_dir
+    if folder is not None:
+        row = _run_and_judge(sc, task, folder, fmu_dir, backend, build)
+        if store is not None and row.get("log"):
+            row["log"] = store_url(store, row["log"])
+        return row, b""
+    row, data = _run_in_scratch(sc, task, fmu_dir, backend, build)
+    if store is not None and row.get("log"):
+        row["log"], data = to_store(store, row["log"], data), b""
+    return row, data
+
+
+def _local_folder(store: str) -> str | None:
+    """The folder of a store on this machine's file system (a path or a file:// URL), else None."""
+    import fsspec
+    from fsspec.implementations.local import LocalFileSystem
+
+    fs, root = fsspec.core.url_to_fs(store)
+    return root if isinstance(fs, LocalFileSystem) else None
+
+
+def store_url(store: str, name: str) -> str:
+    """The address of the log ``name`` in the store ``store``: a path for a plain folder, else a URL."""
+    import fsspec
+
+    if "://" in store:
+        return f"{store.rstrip('/')}/{name}"
+    return f"{fsspec.core.url_to_fs(store)[1].rstrip('/')}/{name}"
 
 
 def to_store(store: str, name: str, data: bytes) -> str:
-    """Write a log into the storage URL ``store`` (any fsspec URL; a plain path is a local folder),
-    whole or not at all (a temporary name, then a move); the URL it now has."""
+    """Write a log into the storage URL ``store`` (any fsspec URL), whole or not at all (a
+    temporary name, then a move); the address it now has."""
     import fsspec
 
     fs, root = fsspec.core.url_to_fs(store)
     target = f"{root.rstrip('/')}/{name}"
     fs.pipe_file(target + ".part", data)
     fs.mv(target + ".part", target)
-    return target if "://" not in store else f"{store.rstrip('/')}/{name}"
+    return store_url(store, name)
 
 
-def _check_store(store: str) -> None:
-    """The store's folder, made if missing; one line when it cannot be (a bad URL, no access)."""
+def _check_store(store: str) -> str:
+    """The store's folder, made if missing; one line when it cannot be (a bad URL, no access). A
+    plain path comes back absolute: a worker resolves no path against a folder of its own."""
     import fsspec
 
     try:
@@ -102,6 +134,7 @@ def _check_store(store: str) -> None:
         fs.makedirs(root, exist_ok=True)
     except (OSError, ValueError, ImportError) as exc:
         raise ArmcosimError(f"--store {store}: cannot be written ({type(exc).__name__}: {exc})") from None
+    return store if "://" in store else str(Path(store).resolve())
 
 
 def in_store(url: str) -> bool:
@@ -116,10 +149,12 @@ def in_store(url: str) -> bool:
 
 
 def run_shipped(bundle, task: dict, backend: str = "fmu", fmu_kind: str | None = None,
-                store: str | None = None) -> tuple[dict, bytes]:
+                store: str | None = None, out_dir: str | None = None) -> tuple[dict, bytes]:
     """One campaign run on a worker that shares no disk with the client: from the bundle's bytes
     only (unpacked once per worker), into a scratch folder; the log comes back as bytes, or goes
-    straight into ``store`` when one is given (then no bytes come back)."""
+    straight into ``store`` when one is given (then no bytes come back). A LocalCluster's workers
+    are the client's own machine: they are given ``out_dir`` and write the log there in place,
+    as local workers do."""
     from . import scenario, shipping
 
     try:  # every attempt is announced, so the client can count the retries after a lost worker
@@ -130,10 +165,7 @@ def run_shipped(bundle, task: dict, backend: str = "fmu", fmu_kind: str | None =
         pass
     path, fmus = shipping.unpacked(bundle)
     sc = scenario.with_kind(scenario.load(path, check_parameters=False), fmu_kind)
-    row, data = _run_in_scratch(sc, task, str(fmus), backend, build=False)
-    if store is not None and row.get("log"):
-        row["log"], data = to_store(store, row["log"], data), b""
-    return row, data
+    return _run_into(sc, task, str(fmus), backend, build=False, out_dir=out_dir, store=store)
 
 
 def _run_in_scratch(sc, task: dict, fmu_dir: str, backend: str, build: bool) -> tuple[dict, bytes]:
@@ -247,72 +279,81 @@ def run_campaign(scenario_path: str, out_dir: Path, sweep: dict[str, list] | Non
     if problems:
         raise ArmcosimError("; ".join(problems))
     if store is not None:
-        _check_store(store)
+        store = _check_store(store)
     identity = _identity(sc, tasks, backend)
     kept = [] if fresh else _resumable(out_dir, identity)
     done = {r["index"] for r in kept}
     todo = [t for t in tasks if t["index"] not in done]
-    out_dir.mkdir(parents=True, exist_ok=True)
-    scenario_fmus(sc, fmu_dir, progress=progress)  # the FMUs of both kinds it runs, built once, here
-    path, fmus = str(sc.path), str(Path(fmu_dir).resolve())
-    # the scheduler first: one that cannot be reached must not cost the tables of an earlier campaign
-    dask = _dask_client(workers, scheduler) if engine == "dask" and todo else None
-    if kept:
-        progress(f"resuming: {len(kept)} of {len(tasks)} runs already done in {out_dir}")
-    write_text(out_dir / "campaign.json", json.dumps(identity, indent=1))
-    write_text(out_dir / "results.jsonl", "".join(json.dumps(r, default=str) + "\n" for r in kept))
-    rows: list[dict] = list(kept)
-    # every finished run is appended at once, so an interrupted campaign keeps what it has done
-    with open(out_dir / "results.jsonl", "a", encoding="utf-8") as journal:
-        def collect(task: dict, future, label: str) -> None:
+    from .plotting import FigureHelper
+
+    with FigureHelper() as figures:  # it imports matplotlib in a process of its own while the runs go on
+        out_dir.mkdir(parents=True, exist_ok=True)
+        scenario_fmus(sc, fmu_dir, progress=progress)  # the FMUs of both kinds it runs, built once, here
+        path, fmus = str(sc.path), str(Path(fmu_dir).resolve())
+        # the scheduler first: one that cannot be reached must not cost the tables of an earlier campaign
+        dask = _dask_client(workers, scheduler) if engine == "dask" and todo else None
+        if kept:
+            progress(f"resuming: {len(kept)} of {len(tasks)} runs already done in {out_dir}")
+        write_text(out_dir / "campaign.json", json.dumps(identity, indent=1))
+        write_text(out_dir / "results.jsonl", "".join(json.dumps(r, default=str) + "\n" for r in kept))
+        rows: list[dict] = list(kept)
+        # every finished run is appended at once, so an interrupted campaign keeps what it has done
+        with open(out_dir / "results.jsonl", "a", encoding="utf-8") as journal:
+            def collect(task: dict, future, label: str) -> None:
+                try:
+                    row = future.result()
+                except Exception as exc:  # the worker died or hit a bug: record it, go on with the others
+                    row = {"index": task["index"], "point": task["point"], "seed": task["seed"], **task["parameters"],
+                           "scenario": sc.name, "host": "", "attempts": getattr(future, "attempts", 1),
+                           "completed": False, "diagnosis": f"worker failed: {type(exc).__name__}: {exc}", "log": ""}
+                rows.append(row)
+                journal.write(json.dumps(row, default=str) + "\n")
+                journal.flush()
+                progress(CampaignStatus(label, len(rows) - len(kept), len(todo), len(rows), len(tasks),
+                                        sum(not (r.get("completed") and r.get("checks_passed", True)) for r in rows),
+                                        time.monotonic() - started))
+
+            interrupted = False
+            started = time.monotonic()
             try:
-                row = future.result()
-            except Exception as exc:  # the worker died or hit a bug: record it, go on with the others
-                row = {"index": task["index"], "point": task["point"], "seed": task["seed"], **task["parameters"],
-                       "scenario": sc.name, "host": "", "attempts": getattr(future, "attempts", 1),
-                       "completed": False, "diagnosis": f"worker failed: {type(exc).__name__}: {exc}", "log": ""}
-            rows.append(row)
-            journal.write(json.dumps(row, default=str) + "\n")
-            journal.flush()
-            progress(CampaignStatus(label, len(rows) - len(kept), len(todo), len(rows), len(tasks),
-                                    sum(not (r.get("completed") and r.get("checks_passed", True)) for r in rows),
-                                    time.monotonic() - started))
+                if engine == "local":
+                    interrupted = _run_locally(todo, workers, path, out_dir, fmus, backend, fmu_kind, store, collect)
+                elif todo:
+                    from .shipping import bundle
 
-        interrupted = False
-        started = time.monotonic()
+                    interrupted = _run_on_dask(dask, todo, bundle(sc, Path(fmus)), out_dir, backend, fmu_kind, store,
+                                               collect)
+            finally:
+                _write_tables(rows, out_dir)
+        from .evaluation.campaign_figure import distribution_figure
+
+        figure = figures.draw(distribution_figure, sorted(rows, key=lambda r: r["index"]), out_dir / "results.png",
+                              f"campaign of {sc.name}: {len(rows)} runs")
+        if figure:
+            progress(f"wrote {figure}")
+        if interrupted:
+            raise CampaignInterrupted(f"campaign interrupted: {len(rows)} of {len(tasks)} runs recorded in "
+                                      f"{out_dir / 'results.csv'}")
+        return out_dir / "results.csv"
+
+
+def _run_locally(tasks, workers: int, path: str, out_dir: Path, fmus: str, backend, fmu_kind, store, collect) -> bool:
+    """Every task on a pool of local worker processes, each writing its log into ``out_dir`` (or
+    ``store``). SIGINT/SIGTERM starts no new run; those in flight end and are recorded; returns True."""
+    with ProcessPoolExecutor(max_workers=max(1, workers), mp_context=_CONTEXT, **_RECYCLE) as pool:
+        futures = {pool.submit(run_one, path, t, str(out_dir), fmus, backend, fmu_kind, store): t for t in tasks}
+        pending = set(futures)
         try:
-            if engine == "local":
-                with ProcessPoolExecutor(max_workers=max(1, workers), mp_context=_CONTEXT, **_RECYCLE) as pool:
-                    futures = {pool.submit(run_one, path, t, str(out_dir), fmus, backend, fmu_kind, store): t
-                               for t in todo}
-                    pending = set(futures)
-                    try:
-                        for f in as_completed(futures):
-                            pending.discard(f)
-                            collect(futures[f], f, "campaign")
-                    except KeyboardInterrupt:  # SIGINT/SIGTERM: no new runs; those in flight end and are recorded
-                        interrupted = True
-                        for f in pending:
-                            f.cancel()
-                        for f in [f for f in pending if not f.cancelled()]:
-                            collect(futures[f], f, "campaign (interrupted)")
-            elif todo:
-                from .shipping import bundle
-
-                interrupted = _run_on_dask(dask, todo, bundle(sc, Path(fmus)), out_dir, backend, fmu_kind, store,
-                                           collect)
-        finally:
-            _write_tables(rows, out_dir)
-    from .evaluation.campaign_figure import distribution_figure
-
-    figure = distribution_figure(sorted(rows, key=lambda r: r["index"]), out_dir / "results.png",
-                                 f"campaign of {sc.name}: {len(rows)} runs")
-    if figure:
-        progress(f"wrote {figure}")
-    if interrupted:
-        raise CampaignInterrupted(f"campaign interrupted: {len(rows)} of {len(tasks)} runs recorded in "
-                                  f"{out_dir / 'results.csv'}")
-    return out_dir / "results.csv"
+            for f in as_completed(futures):
+                pending.discard(f)
+                collect(futures[f], f, "campaign")
+        except KeyboardInterrupt:
+            for f in pending:
+                f.cancel()
+            for f in [f for f in pending if not f.cancelled()]:
+                collect(futures[f], f, "campaign (interrupted)")
+            return True
+    return False
 
 
 def _identity(sc, tasks: list[dict], backend: str) -> dict:
@@ -365,6 +406,12 @@ def _resumable(out_dir: Path, identity: dict) -> list[dict]:
 SCHEDULER_TIMEOUT = 10  # s: how long a campaign waits for the scheduler at --scheduler to answer
 
 
+# a LocalCluster's workers are started without what only a dashboard would show: the sampling
+# profiler (a stack walk every 10 ms) and the system monitor's frequent samples
+LOCAL_CLUSTER_CONFIG = {"distributed.worker.profile.enabled": False,
+                        "distributed.admin.system-monitor.interval": "5s"}
+
+
 def _dask_client(workers: int, scheduler: str | None):
     """(client, cluster): a client of the scheduler at ``scheduler``, or of a new LocalCluster."""
     from dask.distributed import Client, LocalCluster
@@ -375,7 +422,13 @@ def _dask_client(workers: int, scheduler: str | None):
         except (OSError, ValueError) as exc:  # TimeoutError is an OSError; a malformed address a ValueError
             raise ArmcosimError(f"--scheduler {scheduler}: no Dask scheduler answered within {SCHEDULER_TIMEOUT} s "
                                 f"({type(exc).__name__}: {' '.join(str(exc).split())[:160]})") from None
-    cluster = LocalCluster(n_workers=max(1, workers), threads_per_worker=1, processes=True, dashboard_address=None)
+    import dask
+
+    # no dashboard, so nothing shows what the workers' sampling profiler and system monitor record;
+    # both cost the runs CPU on every worker (measured in benchmarks/bench_campaign.py)
+    with dask.config.set(LOCAL_CLUSTER_CONFIG):
+        cluster = LocalCluster(n_workers=max(1, workers), threads_per_worker=1, processes=True,
+                               dashboard_address=None)
     return Client(cluster), cluster
 
 
@@ -397,7 +450,8 @@ class _Received:
 
 def _run_on_dask(dask, tasks, shipped, out_dir: Path, backend, fmu_kind, store, collect) -> bool:
     """Every task on the cluster, shared-nothing: the bundle (FMUs, scenario, its files) goes to
-    the workers once, through Dask; each log comes back as bytes and is written into ``out_dir``.
+    the workers once, through Dask; each log comes back as bytes and is written into ``out_dir``
+    (a LocalCluster's workers, on this machine, write it there themselves).
     SIGINT/SIGTERM cancels what has not finished on the cluster (nothing keeps running there to
     write logs no table lists), records what has, and returns True."""
     from dask.distributed import as_completed as dask_completed
@@ -407,7 +461,9 @@ def _run_on_dask(dask, tasks, shipped, out_dir: Path, backend, fmu_kind, store, 
     client.subscribe_topic(ATTEMPT_TOPIC, lambda event: attempts.update([event[1]["index"]]))
     try:
         [bundle] = client.scatter([shipped], broadcast=True, hash=False)
-        futures = {client.submit(run_shipped, bundle, t, backend, fmu_kind, store, pure=False): t
+        # a LocalCluster's workers run on this machine: they write the logs into -o in place
+        in_place = str(out_dir.resolve()) if cluster is not None and store is None else None
+        futures = {client.submit(run_shipped, bundle, t, backend, fmu_kind, store, in_place, pure=False): t
                    for t in tasks}
         finished = dask_completed(list(futures))
         try:

@@ -1,9 +1,9 @@
 """What a campaign run needs, carried to a worker that shares no disk with the client: the FMUs'
-bytes, the scenario's text and its bases, and the files it names (CSV signals, design JSON), each
-by its path relative to the scenario. The worker unpacks a bundle once into a folder of its own
-(named by the content's hash), runs there, and sends the log's bytes back; it never reads the
-client's paths and never builds an FMU.
-"""
+bytes (and the C stepper's library built beside them), the scenario's text and its bases, and the
+files it names (CSV signals, design JSON), each by its path relative to the scenario. The worker
+unpacks a bundle once into a folder of its own (named by the content's hash), runs there, and
+sends the log's bytes back; it never reads the client's paths, never builds an FMU and never
+compiles the stepper."""
 
 from __future__ import annotations
 
@@ -15,6 +15,7 @@ from pathlib import Path, PurePosixPath
 
 from . import scratch
 from .build import fmu_file
+from .cosim import native_loop
 from .errors import ArmcosimError
 from .scenario import Scenario
 
@@ -63,6 +64,9 @@ def bundle(sc: Scenario, fmu_dir: Path) -> Bundle:
     for entry in sc.fmus.values():  # the FMUs the scenario runs, of the kind each one runs as
         rel = fmu_file(Path(), entry.model, entry.kind).as_posix()
         fmus[rel] = fmu_file(fmu_dir, entry.model, entry.kind).read_bytes()
+    stepper = native_loop.library(fmu_dir)  # the C stepper goes too: no worker compiles it again
+    if stepper is not None:
+        fmus[f"native/{stepper.name}"] = stepper.read_bytes()
     h = hashlib.sha256()
     for key in sorted(files):
         h.update(key.encode() + b"\0" + hashlib.sha256(files[key]).digest())

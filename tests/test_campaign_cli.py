@@ -6,6 +6,7 @@ import csv
 import json
 import subprocess
 import sys
+from pathlib import Path
 
 import pytest
 from loop_scenario import write_loop
@@ -297,8 +298,13 @@ def test_a_bundle_carries_the_files_a_scenario_names_by_their_place_beside_it(tm
     scenario_fmus(sc, fmu_dir)  # what a campaign builds before it bundles
     b = bundle(sc, Path(fmu_dir))
     assert sorted(b.files) == ["push.csv", "rel.toml"]
-    assert sorted(b.fmus) == ["native/ArmController.fmu", "native/ArmPlant.fmu"]  # what it runs, no more
+    from armcosim.cosim import native_loop
+
+    stepper = f"native/{native_loop.library_name()}"  # the C stepper too, so no worker needs a compiler
+    assert sorted(b.fmus) == ["native/ArmController.fmu", "native/ArmPlant.fmu", stepper]  # what it runs, no more
+    assert b.fmus[stepper] == (Path(fmu_dir) / stepper).read_bytes()
     path, fmus = unpacked(b)
+    assert (fmus / stepper).read_bytes() == b.fmus[stepper]
     assert (path.parent / "push.csv").read_bytes() == (tmp_path / "my" / "push.csv").read_bytes()
     assert scenario.load(path).name == "rel" and (fmus / "native" / "ArmPlant.fmu").is_file()
     outside = tmp_path / "outside.csv"
@@ -464,6 +470,58 @@ def test_with_a_store_the_workers_write_the_logs_there_and_a_rerun_finds_them(tm
     (store / "mini_0001.mcap").unlink()
     run_campaign(str(_mini(tmp_path)), tmp_path / "c", **{**kwargs, "progress": lines.append})
     assert (store / "mini_0001.mcap").is_file()  # the missing one ran again
+
+
+def test_a_run_writes_its_log_in_place_on_this_machine_and_copies_it_to_a_remote_store(tmp_path, fmu_dir):
+    """A LocalCluster's worker is given -o and writes the log there as a local worker does: no bytes
+    travel back. A remote store (here fsspec's in-memory one) gets the whole log through a scratch
+    folder; with neither, the bytes go back to the client. All three hold the same samples."""
+    import fsspec
+    import numpy as np
+
+    from armcosim import scenario
+    from armcosim.campaign import run_shipped
+    from armcosim.mcaplog import read_log
+    from armcosim.native_build import scenario_fmus
+    from armcosim.shipping import bundle
+
+    sc = scenario.load(_mini(tmp_path))
+    scenario_fmus(sc, fmu_dir)
+    b, task = bundle(sc, Path(fmu_dir)), points({}, 1, sc.seed)[0]
+    (tmp_path / "o").mkdir()
+    row, data = run_shipped(b, task, out_dir=str(tmp_path / "o"))
+    assert data == b"" and row["log"] == "mini_0000.mcap" and row["checks_passed"]
+    row, data = run_shipped(b, task)
+    assert row["log"] == "mini_0000.mcap" and data
+    (tmp_path / "back.mcap").write_bytes(data)
+    row, data = run_shipped(b, task, store="memory://runs")
+    assert data == b"" and row["log"] == "memory://runs/mini_0000.mcap"
+    fs = fsspec.filesystem("memory")
+    assert not fs.exists("/runs/mini_0000.mcap.part")
+    (tmp_path / "remote.mcap").write_bytes(fs.cat_file("/runs/mini_0000.mcap"))
+    logs = [read_log(tmp_path / "o" / "mini_0000.mcap"), read_log(tmp_path / "back.mcap"),
+            read_log(tmp_path / "remote.mcap")]
+    assert logs[0].topics["plant"]["time"].size == 500
+    for log in logs[1:]:
+        assert not log.problems and all(np.array_equal(log.topics["plant"][k], logs[0].topics["plant"][k])
+                                        for k in logs[0].topics["plant"])
+
+
+def test_a_local_cluster_starts_its_workers_without_the_dashboards_profiler_and_monitor(tmp_path):
+    """No dashboard shows them, and both cost every run CPU (benchmarks/bench_campaign.py)."""
+    import dask
+
+    from armcosim.campaign import LOCAL_CLUSTER_CONFIG, _dask_client
+
+    client, cluster = _dask_client(1, None)
+    try:
+        seen = client.run(lambda: {k: dask.config.get(k) for k in LOCAL_CLUSTER_CONFIG})
+    finally:
+        client.close()
+        cluster.close()
+    assert list(seen.values()) == [{"distributed.worker.profile.enabled": False,
+                                    "distributed.admin.system-monitor.interval": "5s"}]
+    assert dask.config.get("distributed.worker.profile.enabled") is True  # this process's config is untouched
 
 
 def test_a_store_that_cannot_be_written_is_one_line(tmp_path, fmu_dir, capsys):

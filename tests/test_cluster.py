@@ -56,8 +56,9 @@ def cluster(tmp_path_factory):
         for i in range(2):
             wd = home / f"worker{i}"
             wd.mkdir()
-            script = (f"mount -t tmpfs none {hidden} && exec {DASK} worker {address} --nworkers 1 --nthreads 1 "
-                      f"--local-directory {wd} --no-dashboard")
+            # no C compiler either (none on PATH, CC unset): a worker must run the C stepper it is sent
+            script = (f"mount -t tmpfs none {hidden} && unset CC && PATH={DASK.parent} exec {DASK} worker {address} "
+                      f"--nworkers 1 --nthreads 1 --local-directory {wd} --no-dashboard")
             procs.append(subprocess.Popen(["unshare", "-m", "sh", "-c", script], cwd=wd,
                                           stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL))
         from dask.distributed import Client
@@ -93,6 +94,7 @@ def test_a_cluster_that_shares_no_disk_runs_the_users_own_scenario(cluster, tmp_
         seen = client.run(os.path.exists, str(user / "fig10.toml"))
         assert len(seen) == 2 and not any(seen.values())
         assert not any(client.run(os.path.exists, str(fmu_dir)).values())
+        assert not any(client.run(shutil.which, "cc").values()) and not any(client.run(shutil.which, "gcc").values())
     out = tmp_path / "campaign"
     table = run_campaign(str(user / "fig10.toml"), out, sweep={"controller.K3": [2.0, 4.0]}, monte_carlo=2,
                          engine="dask", scheduler=address, fmu_dir=str(fmu_dir), progress=lambda s: None)
@@ -104,3 +106,4 @@ def test_a_cluster_that_shares_no_disk_runs_the_users_own_scenario(cluster, tmp_
         tau = log.signal("plant.tau")
         assert tau[-1] == pytest.approx(4.0) and tau[0] == 0.0  # the user's CSV, carried to the worker
         assert json.loads(log.info["parameters"]) == {"controller.K3": float(r["controller.K3"])}
+        assert log.metadata["result"]["loop"] == "native"  # the client's C stepper, shipped with the FMUs

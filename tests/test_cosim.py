@@ -606,3 +606,19 @@ def test_a_failing_fmu_stops_the_c_stepper_where_it_stops_the_python_loop(fmu_di
     assert not native.completed and native.steps == python.steps < sc.steps
     assert native.diagnosis == python.diagnosis and "controller" in native.diagnosis
     _same_logs(read_log(native.log_path), read_log(python.log_path))
+
+
+def test_a_stepper_library_this_machine_cannot_load_leaves_the_run_to_the_python_loop(fmu_dir, natives, tmp_path):
+    """A campaign ships the client's C stepper with the FMUs; a worker that cannot load it (another
+    C library, a truncated copy) runs the Python loop and gives the same log, it does not fail."""
+    from armcosim.cosim import native_loop
+
+    fmus = tmp_path / "fmus"
+    shutil.copytree(fmu_dir, fmus, ignore=shutil.ignore_patterns("armcosim-loop-*"))
+    (fmus / "native" / native_loop.library_name()).write_bytes(b"\x7fELF not a library")
+    sc = scenario.load("passivity_probe")
+    shipped = master.run(sc, tmp_path / "shipped", str(fmus))
+    reference = master.run(sc, tmp_path / "reference", fmu_dir)
+    assert shipped.completed and read_log(shipped.log_path).metadata["result"]["loop"] == "python"
+    assert read_log(reference.log_path).metadata["result"]["loop"] == "native"
+    assert _same_logs(read_log(shipped.log_path), read_log(reference.log_path)) >= 20

@@ -348,7 +348,8 @@ def test_ssp_export_and_a_shared_nothing_bundle_carry_the_native_kind(natives, f
             with zipfile.ZipFile(z.open(f"resources/{model}.fmu")) as fmu:
                 assert ET.fromstring(fmu.read("modelDescription.xml")).find("CoSimulation").get(
                     "needsExecutionTool") == needs, model
-    assert sorted(bundle(sc, Path(fmu_dir)).fmus) == ["ArmPlant.fmu", "native/ArmController.fmu"]
+    shipped = sorted(bundle(sc, Path(fmu_dir)).fmus)
+    assert [f for f in shipped if f.endswith(".fmu")] == ["ArmPlant.fmu", "native/ArmController.fmu"]
 
 
 @pytest.mark.parametrize("model", NATIVE)

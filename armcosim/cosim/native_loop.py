@@ -70,15 +70,24 @@ class _Failure(ctypes.Structure):
     _fields_ = [("part", _LONG), ("call", _LONG), ("status", _LONG), ("step", _LONG)]
 
 
-def _library_path(fmu_dir: Path | None) -> Path | None:
+def library_name() -> str:
+    """The compiled loop's file name: it names the source's and the flags' version, so a library
+    of another armcosim version is never taken for this one."""
+    from ..native_build import CFLAGS
+
+    digest = hashlib.sha256(SOURCE.read_bytes() + " ".join(CFLAGS).encode()).hexdigest()[:16]
+    return f"armcosim-loop-{digest}.so"
+
+
+def library(fmu_dir: Path | None) -> Path | None:
     """The compiled loop, built if missing (with the native FMUs' compiler and flags); None when it
-    cannot be built here (no compiler, or the compiler refuses)."""
+    cannot be built here (no compiler, or the compiler refuses). A campaign ships the client's
+    library beside the FMUs, so a worker with no compiler finds it in the FMU folder."""
     from ..errors import ArmcosimError
     from ..files import replacing
     from ..native_build import CFLAGS, compile_library, compiler
 
-    digest = hashlib.sha256(SOURCE.read_bytes() + " ".join(CFLAGS).encode()).hexdigest()[:16]
-    name = f"armcosim-loop-{digest}.so"
+    name = library_name()
     places = ([Path(fmu_dir) / "native"] if fmu_dir else []) + [scratch.folder()]
     for place in places:
         if (place / name).is_file():
@@ -114,8 +123,8 @@ def applies(wiring) -> bool:
 class NativeLoop:
     """The plan of one run in C structures, and the call that steps a block's rows."""
 
-    def __init__(self, library: Path, wiring, plan, algorithm: str, h: float):
-        self._lib = ctypes.PyDLL(str(library))  # the GIL held, as the Python loop's calls hold it
+    def __init__(self, lib: ctypes.PyDLL, wiring, plan, algorithm: str, h: float):
+        self._lib = lib
         self._run = self._lib.armcosim_loop
         self._run.argtypes = [_VOID, _LONG, _LONG, _LONG, _VOID]
         self._run.restype = _LONG
@@ -209,5 +218,11 @@ def native_loop(wiring, plan, algorithm: str, h: float, fmu_dir) -> NativeLoop |
     """The C loop for this run, or None (the Python loop runs)."""
     if not applies(wiring):
         return None
-    library = _library_path(fmu_dir)
-    return NativeLoop(library, wiring, plan, algorithm, h) if library else None
+    path = library(fmu_dir)
+    if path is None:
+        return None
+    try:
+        lib = ctypes.PyDLL(str(path))  # the GIL held, as the Python loop's calls hold it
+    except OSError:  # a shipped library this machine cannot load (another C library, say)
+        return None
+    return NativeLoop(lib, wiring, plan, algorithm, h)
