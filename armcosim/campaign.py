@@ -13,6 +13,7 @@ import itertools
 import json
 import math
 import multiprocessing
+import os
 import socket
 import sys
 import time
@@ -286,7 +287,9 @@ def run_campaign(scenario_path: str, out_dir: Path, sweep: dict[str, list] | Non
     todo = [t for t in tasks if t["index"] not in done]
     from .plotting import FigureHelper
 
-    with FigureHelper() as figures:  # it imports matplotlib in a process of its own while the runs go on
+    # matplotlib's import in a process of its own while the runs go on, where a core is left for it
+    spare = scheduler is not None or max(1, workers) < (os.cpu_count() or 1)
+    with FigureHelper(enabled=spare) as figures:
         out_dir.mkdir(parents=True, exist_ok=True)
         scenario_fmus(sc, fmu_dir, progress=progress)  # the FMUs of both kinds it runs, built once, here
         path, fmus = str(sc.path), str(Path(fmu_dir).resolve())

@@ -70,14 +70,20 @@ def _nothing() -> None:
 class FigureHelper:
     """Draws figures in a helper process started at once, so that matplotlib's import (0.4 s
     here) runs on the second core while the caller co-simulates; where processes cannot be
-    forked, or on one core, or if the helper dies, the figure is drawn in this process instead.
+    forked, or on one core, or in a process that runs other threads already, or if the helper
+    dies, the figure is drawn in this process instead.
 
     ``draw(fn, *args)`` returns what ``fn(*args)`` returns (``fn`` must be a module-level
     function); its exceptions are raised here, as if it had run here."""
 
-    def __init__(self) -> None:
+    def __init__(self, enabled: bool = True) -> None:
         self._pool: ProcessPoolExecutor | None = None
-        if "fork" in multiprocessing.get_all_start_methods() and (os.cpu_count() or 1) > 1:
+        if not enabled:  # the caller knows there is no core to spare for it
+            return
+        # forked only from a process with no other thread: a fork copies no thread, and a lock one
+        # of them held (an import's, say) would stay held in the helper for ever
+        if ("fork" in multiprocessing.get_all_start_methods() and (os.cpu_count() or 1) > 1
+                and threading.active_count() == 1):
             try:
                 self._pool = ProcessPoolExecutor(1, mp_context=multiprocessing.get_context("fork"),
                                                  initializer=_helper_start, initargs=(os.getpid(),))

@@ -5,8 +5,8 @@ every campaign once, in turn, and every ratio is taken within a round (the machi
 * the same 8-run campaign on the local pool with 1 and with 2 workers (goal: 2 workers >= 1.8x);
 * a 20-run and a --large-run campaign on the local pool (2 workers), on a Dask LocalCluster (2
   workers, started by the campaign) and on an external Dask cluster on localhost (`dask scheduler`
-  + 2 `dask worker` processes, started once, as a cluster that is already up), each against the
-  local pool (goal: within 10 % on campaigns of 20 runs or more);
+  + 2 `dask worker` processes, started before its campaigns, as a cluster that is already up), each
+  against the local pool (goal: within 10 % on campaigns of 20 runs or more);
 * the external cluster with ``--store`` (the workers write the logs into a folder themselves
   instead of sending them back to the client);
 * the fixed cost of a campaign on each engine: the wall time of a 1-run campaign minus that run's
@@ -84,23 +84,38 @@ def scenario_of(duration: float, tmp: Path) -> str:
     return str(path)
 
 
-def one_round(sc: str, out: Path, kind: str, fmus: str, large: int, address: str) -> dict[str, float]:
-    """Every campaign once: name -> wall time (and, for the 1-run campaigns, the fixed cost)."""
+def one_round(sc: str, out: Path, kind: str, fmus: str, large: int) -> dict[str, float]:
+    """Every campaign once: name -> wall time (and, for the 1-run campaigns, the fixed cost). The
+    external cluster is started before its campaigns (a cluster that is up already) and stopped
+    after them: an idle one on this machine would take CPU from the others (0.28 of a core here)."""
     local = {"engine": "local", "workers": 2}
     lc = {"engine": "dask", "workers": 2}
-    ext = {"engine": "dask", "scheduler": address}
     walls = {"8 runs, 1 worker": timed(sc, out / "l1", 8, kind, fmus, engine="local", workers=1)[0],
              "8 runs, 2 workers": timed(sc, out / "l2", 8, kind, fmus, **local)[0]}
     for runs in (20, large):
         walls[f"{runs} local"] = timed(sc, out / "l", runs, kind, fmus, **local)[0]
         walls[f"{runs} LocalCluster"] = timed(sc, out / "d", runs, kind, fmus, **lc)[0]
-        walls[f"{runs} external"] = timed(sc, out / "e", runs, kind, fmus, **ext)[0]
-        walls[f"{runs} external --store"] = timed(sc, out / "s", runs, kind, fmus, store=str(out / "store"),
-                                                  **ext)[0]
-        shutil.rmtree(out / "store", ignore_errors=True)
-    for name, engine in (("local pool", local), ("Dask LocalCluster", lc), ("external Dask cluster", ext)):
+    engines = {"local pool": local, "Dask LocalCluster": lc}
+    for name, engine in engines.items():
         wall, run = timed(sc, out / "f", 1, kind, fmus, **engine)
         walls[f"fixed {name}"] = wall - run
+    home = Path(tempfile.mkdtemp(dir=out))
+    address, procs = external_cluster(home)
+    try:
+        ext = {"engine": "dask", "scheduler": address}
+        for runs in (20, large):
+            walls[f"{runs} external"] = timed(sc, out / "e", runs, kind, fmus, **ext)[0]
+            walls[f"{runs} external --store"] = timed(sc, out / "s", runs, kind, fmus, store=str(out / "store"),
+                                                      **ext)[0]
+            shutil.rmtree(out / "store", ignore_errors=True)
+        wall, run = timed(sc, out / "f", 1, kind, fmus, **ext)
+        walls["fixed external Dask cluster"] = wall - run
+    finally:
+        for p in procs[::-1]:
+            p.terminate()
+        for p in procs[::-1]:
+            p.wait(timeout=30)
+        shutil.rmtree(home, ignore_errors=True)
     return walls
 
 
@@ -126,16 +141,9 @@ def main() -> None:
         fmus = f"{tmp}/fmus"
         build_all(fmus, progress=lambda s: None)
         build_natives(fmus, progress=lambda s: None)
-        address, procs = external_cluster(out)
-        try:
-            for i in range(args.rounds):
-                rounds.append(one_round(sc, out, kind, fmus, large, address))
-                print(f"round {i + 1} of {args.rounds} done", file=sys.stderr, flush=True)
-        finally:
-            for p in procs[::-1]:
-                p.terminate()
-            for p in procs[::-1]:
-                p.wait(timeout=30)
+        for i in range(args.rounds):
+            rounds.append(one_round(sc, out, kind, fmus, large))
+            print(f"round {i + 1} of {args.rounds} done", file=sys.stderr, flush=True)
 
     def col(name: str) -> list[float]:
         return [r[name] for r in rounds]

@@ -622,3 +622,25 @@ def test_a_stepper_library_this_machine_cannot_load_leaves_the_run_to_the_python
     assert shipped.completed and read_log(shipped.log_path).metadata["result"]["loop"] == "python"
     assert read_log(reference.log_path).metadata["result"]["loop"] == "native"
     assert _same_logs(read_log(shipped.log_path), read_log(reference.log_path)) >= 20
+
+
+def test_the_figure_helper_forks_only_a_process_that_runs_no_other_thread():
+    """A fork copies no thread, so a lock another thread held would stay held in the helper: with a
+    second thread running, the figure is drawn here instead."""
+    import os
+    import threading
+
+    from armcosim.plotting import FigureHelper
+
+    stop = threading.Event()
+    other = threading.Thread(target=stop.wait)
+    other.start()
+    try:
+        with FigureHelper() as helper:
+            assert helper.draw(os.getpid) == os.getpid()  # drawn in this process
+    finally:
+        stop.set()
+        other.join()
+    if threading.active_count() == 1 and (os.cpu_count() or 1) > 1:
+        with FigureHelper() as helper:
+            assert helper.draw(os.getpid) != os.getpid()  # drawn in the helper
