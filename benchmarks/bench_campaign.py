@@ -71,6 +71,21 @@ def external_cluster(home: Path):
     return address, procs
 
 
+def idle_cores(procs, seconds: float) -> float:
+    """Cores an idle cluster (these processes and their children) keeps busy over ``seconds``."""
+    import psutil
+
+    tree = [psutil.Process(p.pid) for p in procs]
+    tree += [c for p in tree for c in p.children(recursive=True)]
+
+    def cpu() -> float:
+        return sum(sum(p.cpu_times()[:2]) for p in tree)
+
+    before = cpu()
+    time.sleep(seconds)
+    return (cpu() - before) / seconds
+
+
 def scenario_of(duration: float, tmp: Path) -> str:
     """fig10, or a copy of it made ``duration`` s long."""
     if duration == 40.0:
@@ -92,7 +107,7 @@ def one_round(sc: str, out: Path, kind: str, fmus: str, large: int) -> dict[str,
     lc = {"engine": "dask", "workers": 2}
     walls = {"8 runs, 1 worker": timed(sc, out / "l1", 8, kind, fmus, engine="local", workers=1)[0],
              "8 runs, 2 workers": timed(sc, out / "l2", 8, kind, fmus, **local)[0]}
-    for runs in (20, large):
+    for runs in sorted({20, large}):
         walls[f"{runs} local"] = timed(sc, out / "l", runs, kind, fmus, **local)[0]
         walls[f"{runs} LocalCluster"] = timed(sc, out / "d", runs, kind, fmus, **lc)[0]
     engines = {"local pool": local, "Dask LocalCluster": lc}
@@ -102,8 +117,9 @@ def one_round(sc: str, out: Path, kind: str, fmus: str, large: int) -> dict[str,
     home = Path(tempfile.mkdtemp(dir=out))
     address, procs = external_cluster(home)
     try:
+        walls["idle external cluster"] = idle_cores(procs, 5.0)
         ext = {"engine": "dask", "scheduler": address}
-        for runs in (20, large):
+        for runs in sorted({20, large}):
             walls[f"{runs} external"] = timed(sc, out / "e", runs, kind, fmus, **ext)[0]
             walls[f"{runs} external --store"] = timed(sc, out / "s", runs, kind, fmus, store=str(out / "store"),
                                                       **ext)[0]
@@ -156,7 +172,7 @@ def main() -> None:
     print(f"  8 runs, local pool, 1 worker     {spread(col('8 runs, 1 worker'), '.2f')} s")
     print(f"  8 runs, local pool, 2 workers    {spread(col('8 runs, 2 workers'), '.2f')} s   speed-up "
           f"{spread(ratio('8 runs, 1 worker', '8 runs, 2 workers'), '.2f')} (goal >= 1.8)")
-    for runs in (20, large):
+    for runs in sorted({20, large}):
         print(f"  {runs} runs, local pool, 2 workers  {spread(col(f'{runs} local'), '.2f')} s")
         for label, key in (("Dask LocalCluster (2)", "LocalCluster"), ("external Dask (2)", "external"),
                            ("external Dask, --store", "external --store")):
@@ -164,6 +180,8 @@ def main() -> None:
                   f"{spread(ratio(f'{runs} {key}', f'{runs} local'), '.2f')} (goal <= 1.10)")
     for name in ("local pool", "Dask LocalCluster", "external Dask cluster"):
         print(f"  fixed cost, {name:22s} {spread(col(f'fixed {name}'), '.2f')} s")
+    print(f"  an idle external cluster (scheduler, 2 workers) keeps {spread(col('idle external cluster'), '.2f')} "
+          "cores busy")
 
 
 if __name__ == "__main__":
