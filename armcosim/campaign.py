@@ -20,6 +20,7 @@ import time
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
 
+from . import stores
 from .errors import ArmcosimError
 from .files import replacing, write_text
 from .fmus.catalogue import override_problems
@@ -83,70 +84,16 @@ def _run_into(sc, task: dict, fmu_dir: str, backend: str, build: bool, out_dir: 
     this machine (``out_dir``, or a store on the local file system), else (a remote store, or no
     folder at all) into a scratch folder first, then copied to the store or handed back as the
     bytes, for the client to write. The row, and those bytes (empty when the log is in place)."""
-    folder = _local_folder(store) if store is not None else out_dir
+    folder = stores.local_folder(store) if store is not None else out_dir
     if folder is not None:
         row = _run_and_judge(sc, task, folder, fmu_dir, backend, build)
         if store is not None and row.get("log"):
-            row["log"] = store_url(store, row["log"])
+            row["log"] = stores.url(store, row["log"])
         return row, b""
     row, data = _run_in_scratch(sc, task, fmu_dir, backend, build)
     if store is not None and row.get("log"):
-        row["log"], data = to_store(store, row["log"], data), b""
+        row["log"], data = stores.write(store, row["log"], data), b""
     return row, data
-
-
-def _local_folder(store: str) -> str | None:
-    """The folder of a store on this machine's file system (a path or a file:// URL), else None."""
-    import fsspec
-    from fsspec.implementations.local import LocalFileSystem
-
-    fs, root = fsspec.core.url_to_fs(store)
-    return root if isinstance(fs, LocalFileSystem) else None
-
-
-def store_url(store: str, name: str) -> str:
-    """The address of the log ``name`` in the store ``store``: a path for a plain folder, else a URL."""
-    import fsspec
-
-    if "://" in store:
-        return f"{store.rstrip('/')}/{name}"
-    return f"{fsspec.core.url_to_fs(store)[1].rstrip('/')}/{name}"
-
-
-def to_store(store: str, name: str, data: bytes) -> str:
-    """Write a log into the storage URL ``store`` (any fsspec URL), whole or not at all (a
-    temporary name, then a move); the address it now has."""
-    import fsspec
-
-    fs, root = fsspec.core.url_to_fs(store)
-    target = f"{root.rstrip('/')}/{name}"
-    fs.pipe_file(target + ".part", data)
-    fs.mv(target + ".part", target)
-    return store_url(store, name)
-
-
-def _check_store(store: str) -> str:
-    """The store's folder, made if missing; one line when it cannot be (a bad URL, no access). A
-    plain path comes back absolute: a worker resolves no path against a folder of its own."""
-    import fsspec
-
-    try:
-        fs, root = fsspec.core.url_to_fs(store)
-        fs.makedirs(root, exist_ok=True)
-    except (OSError, ValueError, ImportError) as exc:
-        raise ArmcosimError(f"--store {store}: cannot be written ({type(exc).__name__}: {exc})") from None
-    return store if "://" in store else str(Path(store).resolve())
-
-
-def in_store(url: str) -> bool:
-    """Whether a log in a store (written by ``to_store``) is there and not empty."""
-    import fsspec
-
-    fs, path = fsspec.core.url_to_fs(url)
-    try:
-        return fs.size(path) > 0
-    except (FileNotFoundError, OSError):
-        return False
 
 
 def run_shipped(bundle, task: dict, backend: str = "fmu", fmu_kind: str | None = None,
@@ -280,7 +227,7 @@ def run_campaign(scenario_path: str, out_dir: Path, sweep: dict[str, list] | Non
     if problems:
         raise ArmcosimError("; ".join(problems))
     if store is not None:
-        store = _check_store(store)
+        store = stores.checked(store)
     identity = _identity(sc, tasks, backend)
     kept = [] if fresh else _resumable(out_dir, identity)
     done = {r["index"] for r in kept}
@@ -399,7 +346,7 @@ def _resumable(out_dir: Path, identity: dict) -> list[dict]:
         worker_failed = str(row.get("diagnosis", "")).startswith("worker failed")
         log = row.get("log")
         here = out_dir / log if log and "/" not in log else None  # a log in -o, else one in a store
-        log_ok = not log or (here.is_file() and here.stat().st_size > 0 if here else in_store(log))
+        log_ok = not log or (here.is_file() and here.stat().st_size > 0 if here else stores.holds(log))
         if not worker_failed and log_ok and row.get("index") not in seen:
             rows.append(row)
             seen.add(row.get("index"))
