@@ -126,6 +126,11 @@ def _run_in_scratch(sc, task: dict, fmu_dir: str, backend: str, build: bool) -> 
         return row, (Path(out) / row["log"]).read_bytes() if row.get("log") else b""
 
 
+def log_name(scenario_name: str, index: int) -> str:
+    """The file name of a campaign run's log."""
+    return f"{scenario_name}_{index:04d}.mcap"
+
+
 def _run_and_judge(sc, task: dict, out_dir: str, fmu_dir: str, backend: str, build: bool) -> dict:
     """Run one task and judge its log as ``armcosim check`` would: the results row."""
     from .cosim import master
@@ -133,7 +138,7 @@ def _run_and_judge(sc, task: dict, out_dir: str, fmu_dir: str, backend: str, bui
     from .evaluation.metrics import phase_stats
     from .mcaplog import read_log
 
-    name = f"{sc.name}_{task['index']:04d}.mcap"
+    name = log_name(sc.name, task["index"])
     row = {"index": task["index"], "point": task["point"], "seed": task["seed"], **task["parameters"],
            "scenario": sc.name, "host": socket.gethostname(), "attempts": 1}
     try:
@@ -249,7 +254,7 @@ def run_campaign(scenario_path: str, out_dir: Path, sweep: dict[str, list] | Non
         rows: list[dict] = list(kept)
         # every finished run is appended at once, so an interrupted campaign keeps what it has done
         with open(out_dir / "results.jsonl", "a", encoding="utf-8") as journal:
-            def collect(task: dict, future, label: str) -> None:
+            def collect(task: dict, future, label: str) -> dict:
                 try:
                     row = future.result()
                 except Exception as exc:  # the worker died or hit a bug: record it, go on with the others
@@ -262,6 +267,7 @@ def run_campaign(scenario_path: str, out_dir: Path, sweep: dict[str, list] | Non
                 progress(CampaignStatus(label, len(rows) - len(kept), len(todo), len(rows), len(tasks),
                                         sum(not (r.get("completed") and r.get("checks_passed", True)) for r in rows),
                                         time.monotonic() - started))
+                return row
 
             interrupted = False
             started = time.monotonic()
@@ -271,8 +277,8 @@ def run_campaign(scenario_path: str, out_dir: Path, sweep: dict[str, list] | Non
                 elif todo:
                     from .shipping import bundle
 
-                    interrupted = _run_on_dask(dask, todo, bundle(sc, Path(fmus)), out_dir, backend, fmu_kind, store,
-                                               collect)
+                    interrupted = _run_on_dask(dask, todo, bundle(sc, Path(fmus)), out_dir, backend, fmu_kind,
+                                               store, collect, sc.name)
             finally:
                 _write_tables(rows, out_dir)
         from .evaluation.campaign_figure import distribution_figure
@@ -375,7 +381,7 @@ def _dask_client(workers: int, scheduler: str | None):
     import dask
 
     # no dashboard, so nothing shows what the workers' sampling profiler and system monitor record;
-    # both cost the runs CPU on every worker (measured in benchmarks/bench_campaign.py)
+    # both cost the runs CPU on every worker (benchmarks/bench_local_cluster_config.py)
     with dask.config.set(LOCAL_CLUSTER_CONFIG):
         cluster = LocalCluster(n_workers=max(1, workers), threads_per_worker=1, processes=True,
                                dashboard_address=None)
@@ -398,7 +404,7 @@ class _Received:
         return {**row, "attempts": self.attempts}
 
 
-def _run_on_dask(dask, tasks, shipped, out_dir: Path, backend, fmu_kind, store, collect) -> bool:
+def _run_on_dask(dask, tasks, shipped, out_dir: Path, backend, fmu_kind, store, collect, sc_name: str) -> bool:
     """Every task on the cluster, shared-nothing: the bundle (FMUs, scenario, its files) goes to
     the workers once, through Dask; each log comes back as bytes and is written into ``out_dir``
     (a LocalCluster's workers, on this machine, write it there themselves).
@@ -408,11 +414,12 @@ def _run_on_dask(dask, tasks, shipped, out_dir: Path, backend, fmu_kind, store, 
 
     client, cluster = dask
     attempts: collections.Counter = collections.Counter()  # task index -> attempts announced by workers
+    # a LocalCluster's workers run on this machine: they write the logs into -o in place
+    in_place = str(out_dir.resolve()) if cluster is not None and store is None else None
+    listed: set[str] = set()  # the logs the rows name
     client.subscribe_topic(ATTEMPT_TOPIC, lambda event: attempts.update([event[1]["index"]]))
     try:
         [bundle] = client.scatter([shipped], broadcast=True, hash=False)
-        # a LocalCluster's workers run on this machine: they write the logs into -o in place
-        in_place = str(out_dir.resolve()) if cluster is not None and store is None else None
         futures = {client.submit(run_shipped, bundle, t, backend, fmu_kind, store, in_place, pure=False): t
                    for t in tasks}
         finished = dask_completed(list(futures))
@@ -423,20 +430,24 @@ def _run_on_dask(dask, tasks, shipped, out_dir: Path, backend, fmu_kind, store, 
                 # Released by an explicit call, not by the future's __del__: a SIGINT that lands in
                 # a __del__ is printed and swallowed, and the campaign would not stop
                 task = futures.pop(f)
-                collect(task, _Received(f, out_dir, attempts[task["index"]]), "campaign (dask)")
+                listed.add(collect(task, _Received(f, out_dir, attempts[task["index"]]), "campaign (dask)")["log"])
                 f.release()
         except KeyboardInterrupt:
             finished.clear()
             client.cancel([f for f in futures if not f.done()])
             for f, task in futures.items():
                 if f.done() and f.status == "finished":
-                    collect(task, _Received(f, out_dir, attempts[task["index"]]), "campaign (dask, interrupted)")
+                    listed.add(collect(task, _Received(f, out_dir, attempts[task["index"]]),
+                                       "campaign (dask, interrupted)")["log"])
             return True
         return False
     finally:
         client.close()
         if cluster is not None:
-            cluster.close()
+            cluster.close()  # its workers are gone: none writes into -o any more
+        if in_place is not None:  # a run cancelled or lost while it wrote in place leaves no log no row names
+            for name in {log_name(sc_name, t["index"]) for t in tasks} - listed:
+                Path(in_place, name).unlink(missing_ok=True)
 
 
 def _write_tables(rows: list[dict], out_dir: Path) -> None:

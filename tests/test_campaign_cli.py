@@ -178,10 +178,13 @@ def test_a_closed_pipe_is_not_an_error():
 
 @pytest.mark.parametrize("engine", ["local", "dask"])
 def test_sigint_stops_a_campaign_records_the_runs_in_flight_and_exits_130(tmp_path, fmu_dir, engine):
-    # local: the runs in flight finish and are recorded; Dask: they are cancelled on the cluster
+    # local: the runs in flight finish and are recorded; Dask: they are cancelled on the cluster,
+    # and the logs they were writing into -o (a LocalCluster's workers write there) are removed
     import signal
 
-    proc = subprocess.Popen([sys.executable, "-m", "armcosim", "campaign", str(_mini(tmp_path)), "--monte-carlo", "20",
+    longer = write_loop(tmp_path, name="longer", duration=20.0, seed=3, noise=1e-10, design="", rate="",
+                        human='{ kind = "sine", amplitude = 5.0, frequency = 1.0 }')  # ≈ 0.1 s a run
+    proc = subprocess.Popen([sys.executable, "-m", "armcosim", "campaign", str(longer), "--monte-carlo", "20",
                              "-o", str(tmp_path / "c"), "--fmus", str(fmu_dir), "--workers", "2", "--engine", engine],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     for line in proc.stdout:  # the first run is done: the campaign is under way
@@ -196,6 +199,7 @@ def test_sigint_stops_a_campaign_records_the_runs_in_flight_and_exits_130(tmp_pa
                                             f"{tmp_path / 'c' / 'results.csv'}")
     assert 1 <= len(rows) < 20 and len(journal) == len(rows)
     assert all(r["completed"] == "True" for r in rows)  # runs in flight were finished, not cut
+    assert sorted(p.name for p in (tmp_path / "c").glob("*.mcap")) == sorted(r["log"] for r in rows)
 
 
 def test_a_campaign_exits_1_when_a_run_fails_its_checks_unless_failures_are_allowed(tmp_path, fmu_dir, capsys):
@@ -508,7 +512,7 @@ def test_a_run_writes_its_log_in_place_on_this_machine_and_copies_it_to_a_remote
 
 
 def test_a_local_cluster_starts_its_workers_without_the_dashboards_profiler_and_monitor(tmp_path):
-    """No dashboard shows them, and both cost every run CPU (benchmarks/bench_campaign.py)."""
+    """No dashboard shows them, and both cost every run CPU (benchmarks/bench_local_cluster_config.py)."""
     import dask
 
     from armcosim.campaign import LOCAL_CLUSTER_CONFIG, _dask_client
