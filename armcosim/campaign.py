@@ -254,7 +254,7 @@ def run_campaign(scenario_path: str, out_dir: Path, sweep: dict[str, list] | Non
         rows: list[dict] = list(kept)
         # every finished run is appended at once, so an interrupted campaign keeps what it has done
         with open(out_dir / "results.jsonl", "a", encoding="utf-8") as journal:
-            def collect(task: dict, future, label: str) -> dict:
+            def collect(task: dict, future, label: str) -> None:
                 try:
                     row = future.result()
                 except Exception as exc:  # the worker died or hit a bug: record it, go on with the others
@@ -267,7 +267,6 @@ def run_campaign(scenario_path: str, out_dir: Path, sweep: dict[str, list] | Non
                 progress(CampaignStatus(label, len(rows) - len(kept), len(todo), len(rows), len(tasks),
                                         sum(not (r.get("completed") and r.get("checks_passed", True)) for r in rows),
                                         time.monotonic() - started))
-                return row
 
             interrupted = False
             started = time.monotonic()
@@ -277,8 +276,12 @@ def run_campaign(scenario_path: str, out_dir: Path, sweep: dict[str, list] | Non
                 elif todo:
                     from .shipping import bundle
 
-                    interrupted = _run_on_dask(dask, todo, bundle(sc, Path(fmus)), out_dir, backend, fmu_kind,
-                                               store, collect, sc.name)
+                    try:
+                        interrupted = _run_on_dask(dask, todo, bundle(sc, Path(fmus)), out_dir, backend, fmu_kind,
+                                                   store, collect)
+                    finally:  # the cluster is closed: a LocalCluster's workers no longer write into -o
+                        if scheduler is None and store is None:
+                            _remove_unlisted(out_dir, [log_name(sc.name, t["index"]) for t in todo], rows)
             finally:
                 _write_tables(rows, out_dir)
         from .evaluation.campaign_figure import distribution_figure
@@ -310,6 +313,15 @@ def _run_locally(tasks, workers: int, path: str, out_dir: Path, fmus: str, backe
                 collect(futures[f], f, "campaign (interrupted)")
             return True
     return False
+
+
+def _remove_unlisted(out_dir: Path, names: list[str], rows: list[dict]) -> None:
+    """Remove the logs of ``names`` in ``out_dir`` that no row names: what a run cancelled (SIGINT)
+    or lost while it wrote in place left half-written."""
+    listed = {r.get("log") for r in rows}
+    for name in names:
+        if name not in listed:
+            (out_dir / name).unlink(missing_ok=True)
 
 
 def _identity(sc, tasks: list[dict], backend: str) -> dict:
@@ -404,7 +416,7 @@ class _Received:
         return {**row, "attempts": self.attempts}
 
 
-def _run_on_dask(dask, tasks, shipped, out_dir: Path, backend, fmu_kind, store, collect, sc_name: str) -> bool:
+def _run_on_dask(dask, tasks, shipped, out_dir: Path, backend, fmu_kind, store, collect) -> bool:
     """Every task on the cluster, shared-nothing: the bundle (FMUs, scenario, its files) goes to
     the workers once, through Dask; each log comes back as bytes and is written into ``out_dir``
     (a LocalCluster's workers, on this machine, write it there themselves).
@@ -416,7 +428,6 @@ def _run_on_dask(dask, tasks, shipped, out_dir: Path, backend, fmu_kind, store, 
     attempts: collections.Counter = collections.Counter()  # task index -> attempts announced by workers
     # a LocalCluster's workers run on this machine: they write the logs into -o in place
     in_place = str(out_dir.resolve()) if cluster is not None and store is None else None
-    listed: set[str] = set()  # the logs the rows name
     client.subscribe_topic(ATTEMPT_TOPIC, lambda event: attempts.update([event[1]["index"]]))
     try:
         [bundle] = client.scatter([shipped], broadcast=True, hash=False)
@@ -430,24 +441,20 @@ def _run_on_dask(dask, tasks, shipped, out_dir: Path, backend, fmu_kind, store, 
                 # Released by an explicit call, not by the future's __del__: a SIGINT that lands in
                 # a __del__ is printed and swallowed, and the campaign would not stop
                 task = futures.pop(f)
-                listed.add(collect(task, _Received(f, out_dir, attempts[task["index"]]), "campaign (dask)")["log"])
+                collect(task, _Received(f, out_dir, attempts[task["index"]]), "campaign (dask)")
                 f.release()
         except KeyboardInterrupt:
             finished.clear()
             client.cancel([f for f in futures if not f.done()])
             for f, task in futures.items():
                 if f.done() and f.status == "finished":
-                    listed.add(collect(task, _Received(f, out_dir, attempts[task["index"]]),
-                                       "campaign (dask, interrupted)")["log"])
+                    collect(task, _Received(f, out_dir, attempts[task["index"]]), "campaign (dask, interrupted)")
             return True
         return False
     finally:
         client.close()
         if cluster is not None:
             cluster.close()  # its workers are gone: none writes into -o any more
-        if in_place is not None:  # a run cancelled or lost while it wrote in place leaves no log no row names
-            for name in {log_name(sc_name, t["index"]) for t in tasks} - listed:
-                Path(in_place, name).unlink(missing_ok=True)
 
 
 def _write_tables(rows: list[dict], out_dir: Path) -> None:
