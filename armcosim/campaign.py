@@ -267,6 +267,8 @@ def run_campaign(scenario_path: str, out_dir: Path, sweep: dict[str, list] | Non
                 progress(CampaignStatus(label, len(rows) - len(kept), len(todo), len(rows), len(tasks),
                                         sum(not (r.get("completed") and r.get("checks_passed", True)) for r in rows),
                                         time.monotonic() - started))
+                if len(todo) - (len(rows) - len(kept)) < max(1, workers):  # a worker is idle from now on
+                    figures.prepare()
 
             interrupted = False
             started = time.monotonic()

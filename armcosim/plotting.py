@@ -63,6 +63,10 @@ def _helper_start(parent: int) -> None:
     import matplotlib.figure  # noqa: F401
 
 
+def _import_matplotlib() -> None:
+    import matplotlib.figure  # noqa: F401
+
+
 def _nothing() -> None:
     """A first task, so that the helper process starts (and imports matplotlib) right away."""
 
@@ -78,6 +82,7 @@ class FigureHelper:
 
     def __init__(self, enabled: bool = True) -> None:
         self._pool: ProcessPoolExecutor | None = None
+        self._importer: threading.Thread | None = None
         if not enabled:  # the caller knows there is no core to spare for it
             return
         # forked only from a process with no other thread: a fork copies no thread, and a lock one
@@ -91,7 +96,17 @@ class FigureHelper:
             except OSError:  # no processes left to fork: draw here
                 self._pool = None
 
+    def prepare(self) -> None:
+        """A core has come free (the caller's last runs are in flight): where there is no helper,
+        import matplotlib now, in a thread of this process, so that a figure drawn here at the end
+        does not wait for the import."""
+        if self._pool is None and self._importer is None:
+            self._importer = threading.Thread(target=_import_matplotlib, daemon=True)
+            self._importer.start()
+
     def draw(self, fn, *args):
+        if self._importer is not None:
+            self._importer.join()
         if self._pool is not None:
             try:
                 return self._pool.submit(fn, *args).result()

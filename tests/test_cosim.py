@@ -644,3 +644,18 @@ def test_the_figure_helper_forks_only_a_process_that_runs_no_other_thread():
     if threading.active_count() == 1 and (os.cpu_count() or 1) > 1:
         with FigureHelper() as helper:
             assert helper.draw(os.getpid) != os.getpid()  # drawn in the helper
+
+
+def test_the_figure_helper_imports_matplotlib_here_once_a_core_comes_free():
+    """Where there is no helper process (no core to spare), ``prepare`` imports matplotlib in a
+    thread as a campaign's last runs are in flight, so that the figure drawn at the end does not
+    wait for the import (in a fresh interpreter: this one has imported matplotlib already)."""
+    import subprocess
+    import sys
+
+    code = ("import sys; from armcosim.plotting import FigureHelper\n"
+            "h = FigureHelper(enabled=False); assert 'matplotlib' not in sys.modules\n"
+            "h.prepare(); h._importer.join(); print('matplotlib.figure' in sys.modules, h.draw(len, 'ab'))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stderr[-800:]
+    assert out.stdout.split() == ["True", "2"]
