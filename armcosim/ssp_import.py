@@ -78,6 +78,11 @@ def _value(archive: Path, where: str, element: ET.Element):
     return text
 
 
+def _real(archive: Path, where: str, text: str) -> float:
+    """A finite number of the SSD, or one line naming where it stands."""
+    return _value(archive, where, ET.Element("Real", value=text))
+
+
 def _parameters(archive: Path, folder: Path, comp: ET.Element, name: str) -> dict:
     """A component's start values: its bindings' inline parameter sets, or the .ssv files they name."""
     values: dict = {}
@@ -226,9 +231,9 @@ def load_ssp(archive: str | Path, folder: str | Path, algorithm: str | None = No
         gain = 1.0
         transform = c.find(f"{{{SSC}}}LinearTransformation")
         if transform is not None:
-            if float(transform.get("offset", "0")) != 0.0:
+            if _real(archive, f"{where}: LinearTransformation offset", transform.get("offset", "0")) != 0.0:
                 raise SspError(f"{archive}: {where}: a LinearTransformation offset is not supported")
-            gain = float(transform.get("factor", "1"))
+            gain = _real(archive, f"{where}: LinearTransformation factor", transform.get("factor", "1"))
         connections.append(Connection(f"{ends[0]}.{ends[1]}", f"{ends[2]}.{ends[3]}", 0.0, gain))
     own = root.find(f"{{{SSD}}}Annotations/{{{SSC}}}Annotation/{{{ARMCOSIM}}}Export")
     order = own.get("order", "").split() if own is not None else []
@@ -240,7 +245,10 @@ def load_ssp(archive: str | Path, folder: str | Path, algorithm: str | None = No
     if carried is not None:
         algorithm = algorithm or carried.algorithm
     algorithm = algorithm or (own.get("algorithm") if own is not None else None) or "jacobi"
-    seed = int(own.get("seed", "0")) if own is not None else 0
+    seed = _value(archive, "armcosim Export annotation seed", ET.Element("Integer", value=own.get("seed", "0"))) \
+        if own is not None else 0
+    if seed < 0:
+        raise SspError(f"{archive}: armcosim Export annotation seed: {seed} must be >= 0")
     text = carried.text if carried else f'# {archive.name}: run from its SSP archive\nname = "{name}"\n'
     return Scenario(
         name=name, description=system.get("description", name), path=archive, duration=duration, step=step,

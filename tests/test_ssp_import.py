@@ -92,3 +92,22 @@ def test_an_entry_outside_the_folder_is_refused_and_nothing_is_extracted(archive
     assert not unpack.exists()  # nothing extracted at all, the good entries neither
     assert not (tmp_path / "deep" / "escaped.txt").exists() and not (tmp_path / "escaped.txt").exists()
     assert not Path("/tmp/armcosim-escaped.txt").exists()
+
+
+@pytest.mark.parametrize("old, new, message", [
+    (b'seed="', b'seed="x', "armcosim Export annotation seed: Integer value 'x"),
+    (b'seed="', b'seed="-', "armcosim Export annotation seed: -"),
+    (b'endConnector="link_in" />', b'endConnector="link_in"><ssc:LinearTransformation factor="abc"/></ssd:Connection>',
+     "LinearTransformation factor: Real value 'abc' is not valid"),
+    (b'endConnector="link_in" />', b'endConnector="link_in"><ssc:LinearTransformation offset="zz"/></ssd:Connection>',
+     "LinearTransformation offset: Real value 'zz' is not valid"),
+])
+def test_a_malformed_number_in_the_ssd_names_where_it_stands(archive, tmp_path, capsys, old, new, message):
+    def once(name, data):  # the first occurrence only
+        if name == "SystemStructure.ssd":
+            assert old in data
+            data = data.replace(old, new, 1)
+        return name, data
+
+    path = _rewritten(archive, tmp_path / "x.ssp", once)
+    assert message in _one_line_error(capsys, ["run", path, "-o", str(tmp_path)])
