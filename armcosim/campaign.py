@@ -278,12 +278,14 @@ def run_campaign(scenario_path: str, out_dir: Path, sweep: dict[str, list] | Non
                 elif todo:
                     from .shipping import bundle
 
+                    # a LocalCluster's workers run on this machine: they write the logs into -o in place
+                    in_place = out_dir.resolve() if scheduler is None and store is None else None
                     try:
                         interrupted = _run_on_dask(dask, todo, bundle(sc, Path(fmus)), out_dir, backend, fmu_kind,
-                                                   store, collect)
+                                                   store, collect, in_place)
                     finally:  # the cluster is closed: a LocalCluster's workers no longer write into -o
-                        if scheduler is None and store is None:
-                            _remove_unlisted(out_dir, [log_name(sc.name, t["index"]) for t in todo], rows)
+                        if in_place is not None:
+                            _remove_unlisted(in_place, [log_name(sc.name, t["index"]) for t in todo], rows)
             finally:
                 _write_tables(rows, out_dir)
         from .evaluation.campaign_figure import distribution_figure
@@ -418,22 +420,22 @@ class _Received:
         return {**row, "attempts": self.attempts}
 
 
-def _run_on_dask(dask, tasks, shipped, out_dir: Path, backend, fmu_kind, store, collect) -> bool:
+def _run_on_dask(dask, tasks, shipped, out_dir: Path, backend, fmu_kind, store, collect,
+                 in_place: Path | None) -> bool:
     """Every task on the cluster, shared-nothing: the bundle (FMUs, scenario, its files) goes to
-    the workers once, through Dask; each log comes back as bytes and is written into ``out_dir``
-    (a LocalCluster's workers, on this machine, write it there themselves).
+    the workers once, through Dask; each log comes back as bytes and is written into ``out_dir``,
+    or the workers write it into ``in_place`` themselves (a LocalCluster's, on this machine).
     SIGINT/SIGTERM cancels what has not finished on the cluster (nothing keeps running there to
     write logs no table lists), records what has, and returns True."""
     from dask.distributed import as_completed as dask_completed
 
     client, cluster = dask
     attempts: collections.Counter = collections.Counter()  # task index -> attempts announced by workers
-    # a LocalCluster's workers run on this machine: they write the logs into -o in place
-    in_place = str(out_dir.resolve()) if cluster is not None and store is None else None
     client.subscribe_topic(ATTEMPT_TOPIC, lambda event: attempts.update([event[1]["index"]]))
     try:
         [bundle] = client.scatter([shipped], broadcast=True, hash=False)
-        futures = {client.submit(run_shipped, bundle, t, backend, fmu_kind, store, in_place, pure=False): t
+        futures = {client.submit(run_shipped, bundle, t, backend, fmu_kind, store,
+                                 str(in_place) if in_place else None, pure=False): t
                    for t in tasks}
         finished = dask_completed(list(futures))
         try:

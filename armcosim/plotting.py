@@ -48,6 +48,10 @@ def save(fig, path: Path, axes=(), dpi: int = 110) -> Path:
     return Path(path)
 
 
+def _import_matplotlib() -> None:
+    import matplotlib.figure  # noqa: F401
+
+
 def _helper_start(parent: int) -> None:
     """In the helper: Ctrl-C is the caller's to handle (a helper's traceback would only be noise),
     the helper ends when its caller is gone (killed, say: a forked helper would otherwise wait for
@@ -60,11 +64,7 @@ def _helper_start(parent: int) -> None:
         os._exit(0)
 
     threading.Thread(target=watch, daemon=True).start()
-    import matplotlib.figure  # noqa: F401
-
-
-def _import_matplotlib() -> None:
-    import matplotlib.figure  # noqa: F401
+    _import_matplotlib()
 
 
 def _nothing() -> None:
