@@ -274,6 +274,14 @@ class _Stepper:
         early_on[:m], late_on[:m] = early.tolist(), late.tolist()
         return block
 
+    def _begin_block(self, k: int, early_on: list, late_on: list, d_in_cols: list):
+        """A block starts at step k: its realisation tabulated, and the discrete inputs' current
+        values held over it (a change refills from its row on); the block's realisation."""
+        block = self._tabulate(k, early_on, late_on)
+        for dcol, key in d_in_cols:
+            self.wiring.discrete_frame[:, dcol] = self.discrete_values[key]
+        return block
+
     def _plan(self, calls: dict) -> tuple:
         """What the loop calls, bound once: the plants' reads before the sweep, the sweep, the
         state-dependent signals before and after the reads, and the extra reads."""
@@ -364,9 +372,7 @@ class _Stepper:
                 raise Interrupted(f"interrupted by {stop.received} at t = {k * h:.3f} s")
             row = self.row
             if row == 0:
-                self._tabulate(k, early_on, late_on)
-                for dcol, key in d_in_cols:  # held: the block gets the value, a change refills from its row
-                    dframe[:, dcol] = current[key]
+                self._begin_block(k, early_on, late_on, d_in_cols)
             t = k * h
             # the previous step's row: the one before, or for the first row the block's last, which
             # still holds the step before this block (flush_steps >= 2 keeps the two apart)
@@ -444,16 +450,13 @@ class _Stepper:
         events between the stepper's calls and flushes; C makes every FMI call of the rows between."""
         sc, w = self.scenario, self.wiring
         h, N, B = sc.step, sc.steps, self.rows
-        dframe, current = w.discrete_frame, self.discrete_values
         k, ev_i = 0, 0
         while k < N:
             if self.stop.received:
                 raise Interrupted(f"interrupted by {self.stop.received} at t = {k * h:.3f} s")
             row = self.row
             if row == 0:
-                native.fill(w, self._tabulate(k, early_on, late_on), min(B, N - k))
-                for dcol, key in d_in_cols:  # held: the block gets the value, a change refills from its row
-                    dframe[:, dcol] = current[key]
+                native.fill(w, self._begin_block(k, early_on, late_on, d_in_cols), min(B, N - k))
             while event_steps[ev_i] <= k:
                 self._apply(events[ev_i])
                 ev_i += 1
