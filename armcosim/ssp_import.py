@@ -78,6 +78,20 @@ def _value(archive: Path, where: str, element: ET.Element):
     return text
 
 
+def _archive_file(archive: Path, folder: Path, source: str, where: str) -> Path:
+    """The file ``source`` names in the unpacked archive, or one line: a source outside the
+    archive's folder, or one that is not there, is refused."""
+    path = (folder / source).resolve()
+    if folder.resolve() not in path.parents or not path.is_file():
+        raise SspError(f"{archive}: {where}: source {source!r} is not a file in the archive")
+    return path
+
+
+def _export(root: ET.Element) -> ET.Element | None:
+    """armcosim's own Export annotation of an SSD (None in an archive made elsewhere)."""
+    return root.find(f"{{{SSD}}}Annotations/{{{SSC}}}Annotation/{{{ARMCOSIM}}}Export")
+
+
 def _real(archive: Path, where: str, text: str) -> float:
     """A finite number of the SSD, or one line naming where it stands."""
     return _value(archive, where, ET.Element("Real", value=text))
@@ -90,9 +104,7 @@ def _parameters(archive: Path, folder: Path, comp: ET.Element, name: str) -> dic
         where = f"Component {name!r} ParameterBinding {b + 1}"
         sets = list(binding.iterfind(f"{{{SSD}}}ParameterValues/{{{SSV}}}ParameterSet"))
         if source := binding.get("source"):
-            path = (folder / source).resolve()
-            if folder.resolve() not in path.parents or not path.is_file():
-                raise SspError(f"{archive}: {where}: source {source!r} is not a file in the archive")
+            path = _archive_file(archive, folder, source, where)
             try:
                 sets.append(ET.parse(path).getroot())
             except ET.ParseError as exc:
@@ -108,7 +120,7 @@ def _parameters(archive: Path, folder: Path, comp: ET.Element, name: str) -> dic
 
 
 def _step(archive: Path, root: ET.Element) -> float:
-    own = root.find(f"{{{SSD}}}Annotations/{{{SSC}}}Annotation/{{{ARMCOSIM}}}Export")
+    own = _export(root)
     text = own.get("stepSize") if own is not None else None
     if text is None:
         osp = root.find(f".//{{{OSP}}}FixedStepAlgorithm")
@@ -198,9 +210,7 @@ def load_ssp(archive: str | Path, folder: str | Path, algorithm: str | None = No
             raise SspError(f"{archive}: a Component needs a name and a source")
         if name in fmus:
             raise SspError(f"{archive}: Component {name!r} appears twice")
-        path = (folder / source).resolve()
-        if folder.resolve() not in path.parents or not path.is_file():
-            raise SspError(f"{archive}: Component {name!r}: source {source!r} is not a file in the archive")
+        path = _archive_file(archive, folder, source, f"Component {name!r}")
         try:
             md = read_model_description(str(path), validate=False)
         except Exception as exc:
@@ -235,7 +245,7 @@ def load_ssp(archive: str | Path, folder: str | Path, algorithm: str | None = No
                 raise SspError(f"{archive}: {where}: a LinearTransformation offset is not supported")
             gain = _real(archive, f"{where}: LinearTransformation factor", transform.get("factor", "1"))
         connections.append(Connection(f"{ends[0]}.{ends[1]}", f"{ends[2]}.{ends[3]}", 0.0, gain))
-    own = root.find(f"{{{SSD}}}Annotations/{{{SSC}}}Annotation/{{{ARMCOSIM}}}Export")
+    own = _export(root)
     order = own.get("order", "").split() if own is not None else []
     if sorted(order) != sorted(fmus):
         order = list(fmus)
