@@ -51,7 +51,7 @@ def switched_on(scenario: Scenario, name: str, enabled: bool, first: int = 0, co
     count = scenario.steps - first if count is None else count
     on = np.full(count, enabled)
     for ev in scenario.events:
-        k = max(int(math.floor(ev.time / scenario.step + 1e-9)) - first, 0)
+        k = max(scenario.step_at(ev.time) - first, 0)
         if k >= count:
             continue
         if name in ev.enable:

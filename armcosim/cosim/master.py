@@ -354,7 +354,7 @@ class _Stepper:
                                           for v in p.discrete_in}
         d_in_cols = [(p.dcol + i, (p.name, v)) for p in w.order for i, v in enumerate(p.discrete_in)]
         events = [e for e in sc.events if e.set]
-        event_steps = [int(math.floor(ev.time / h + 1e-9)) for ev in events] + [N]
+        event_steps = [sc.step_at(ev.time) for ev in events] + [N]
         ev_i = 0
         jacobi = sc.algorithm == "jacobi"
         progress = self.progress

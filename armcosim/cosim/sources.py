@@ -142,7 +142,7 @@ def with_sources(scenario: Scenario, seed: int | None = None, kind: str | None =
     events = []
     for key in set_keys:
         fmu, var = split_ref(key)
-        at = {int(math.floor(ev.time / scenario.step + 1e-9)): ev.set[key] for ev in scenario.events if key in ev.set}
+        at = {scenario.step_at(ev.time): ev.set[key] for ev in scenario.events if key in ev.set}
         first = min(at)
         if first == 0 and len(at) == 1:
             events.append(Event(0.0, {key: at[0]}))

@@ -89,6 +89,11 @@ class Scenario:
     def steps(self) -> int:
         return int(round(self.duration / self.step))
 
+    def step_at(self, time: float) -> int:
+        """The step an event at ``time`` acts from: the first whose start is not before it (a time
+        a rounding error short of a step's start still counts as that step)."""
+        return int(math.floor(time / self.step + 1e-9))
+
     def check_setting(self, key: str):
         """A ``[checks]`` value, or what every evaluator assumes where the table says nothing."""
         return self.checks.get(key, CHECK_DEFAULTS.get(key))
