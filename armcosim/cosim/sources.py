@@ -23,6 +23,7 @@ import numpy as np
 from ..runtime import signal_table
 from ..scenario import Scenario, split_ref
 from ..scenario.loader import Connection, Event, FmuEntry
+from ..scenario.operator import impedance_of, target_of
 from ..scenario.signals import STATE_KINDS
 from .manipulators import realise
 
@@ -49,18 +50,13 @@ def _name(taken: set, *parts: str) -> str:
 
 
 def _operator_parameters(spec: dict, h: float) -> dict:
-    target = spec["target"]
-    out = {"stiffness": float(spec["stiffness"]), "damping": float(spec["damping"]), "delay": float(spec["delay"]),
-           "torque_limit": float(spec["torque_limit"]),
-           "feedforward_inertia": float(spec.get("feedforward_inertia", 0.0)), "target": target["kind"],
-           "sample_period": h}
-    if target["kind"] == "sine":
-        out.update(amplitude=float(target["amplitude"]), frequency=float(target["frequency"]),
-                   ramp=float(target.get("ramp", 1.0)))
-    else:
-        out.update(lift_from=float(target.get("from", 0.0)), lift_to=float(target["to"]),
-                   lift_start=float(target.get("start", 0.0)), lift_duration=float(target["duration"]))
-    return out
+    """The ArmOperator FMU's parameters for an ``operator`` table: the scenario's own reading of it
+    (``scenario.operator``), the target's fields of its kind only."""
+    target = target_of(spec)
+    fields = ("amplitude", "frequency", "ramp") if target.kind == "sine" else \
+        ("lift_from", "lift_to", "lift_start", "lift_duration")
+    return {**impedance_of(spec), "target": target.kind, "sample_period": h,
+            **{name: getattr(target, name) for name in fields}}
 
 
 def with_sources(scenario: Scenario, seed: int | None = None, kind: str | None = None) -> SourceSystem:

@@ -56,19 +56,29 @@ def validate_operator(spec, fmus: dict, where: str, problems: Problems) -> None:
         schema.number(p, target, "duration", w, gt=0.0)
 
 
+def target_of(spec: dict) -> Target:
+    """The target motion of an ``operator`` table, its defaults filled in."""
+    tg = spec["target"]
+    if tg["kind"] == "sine":
+        return Target("sine", float(tg["amplitude"]), float(tg["frequency"]), float(tg.get("ramp", 1.0)))
+    return Target("lift", lift_from=float(tg.get("from", 0.0)), lift_to=float(tg["to"]),
+                  lift_start=float(tg.get("start", 0.0)), lift_duration=float(tg["duration"]))
+
+
+def impedance_of(spec: dict) -> dict:
+    """The arm impedance, delay and limit of an ``operator`` table (``HumanOperator``'s and the
+    ArmOperator FMU's parameters of those names), its defaults filled in."""
+    return {"stiffness": float(spec["stiffness"]), "damping": float(spec["damping"]), "delay": float(spec["delay"]),
+            "torque_limit": float(spec["torque_limit"]),
+            "feedforward_inertia": float(spec.get("feedforward_inertia", 0.0))}
+
+
 class Operator(HumanOperator):
     """The operator of a scenario's ``operator`` table, with its tremor drawn from the run's generator."""
 
     def __init__(self, spec: dict, h: float, rng: np.random.Generator):
         self.source = spec["source"]
-        tg = spec["target"]
-        if tg["kind"] == "sine":
-            target = Target("sine", float(tg["amplitude"]), float(tg["frequency"]), float(tg.get("ramp", 1.0)))
-        else:
-            target = Target("lift", lift_from=float(tg.get("from", 0.0)), lift_to=float(tg["to"]),
-                            lift_start=float(tg.get("start", 0.0)), lift_duration=float(tg["duration"]))
-        super().__init__(float(spec["stiffness"]), float(spec["damping"]), float(spec["delay"]),
-                         float(spec["torque_limit"]), float(spec.get("feedforward_inertia", 0.0)), target, h)
+        super().__init__(**impedance_of(spec), target=target_of(spec), h=h)
         self.noise = float(spec.get("tremor_std", 0.0))
         self.rng = rng
 
