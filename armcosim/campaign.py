@@ -55,9 +55,12 @@ def parse_sweep(items: list[str] | None) -> dict[str, list]:
     return out
 
 
+MAX_WORKERS = 1024  # processes of a local pool or LocalCluster; more on one machine is surely a mistake
+
+
 def points(sweep: dict[str, list], monte_carlo: int, base_seed: int) -> list[dict]:
-    if monte_carlo < 1:
-        raise ArmcosimError(f"--monte-carlo {monte_carlo}: must be >= 1")
+    if isinstance(monte_carlo, bool) or not isinstance(monte_carlo, int) or monte_carlo < 1:
+        raise ArmcosimError(f"--monte-carlo {monte_carlo!r}: must be an integer >= 1")
     keys = list(sweep)
     combos = list(itertools.product(*[sweep[k] for k in keys])) if keys else [()]
     out = []
@@ -168,7 +171,7 @@ def _run_and_judge(sc, task: dict, out_dir: str, fmu_dir: str, backend: str, bui
     return row
 
 
-def run_campaign(scenario_path: str, out_dir: Path, sweep: dict[str, list] | None = None, monte_carlo: int = 1,
+def run_campaign(scenario_path: str, out_dir: str | Path, sweep: dict[str, list] | None = None, monte_carlo: int = 1,
                  engine: str = "local", workers: int = 2, fmu_dir: str = "fmus", scheduler: str | None = None,
                  progress=print, backend: str = "fmu", fresh: bool = False, fmu_kind: str | None = None,
                  store: str | None = None) -> Path:
@@ -178,7 +181,7 @@ def run_campaign(scenario_path: str, out_dir: Path, sweep: dict[str, list] | Non
     ----------
     scenario_path : str
         A scenario file or built-in name.
-    out_dir : Path
+    out_dir : str or Path
         Folder of the logs and of ``results.csv`` / ``results.json``.
     sweep : dict, optional
         ``{"fmu.parameter": [values...]}``; the runs are the product of all lists.
@@ -187,7 +190,8 @@ def run_campaign(scenario_path: str, out_dir: Path, sweep: dict[str, list] | Non
     engine : {'local', 'dask'}
         A local process pool or a Dask cluster.
     workers : int
-        Processes of the local pool, or of the Dask LocalCluster when no scheduler is given.
+        Processes of the local pool, or of the Dask LocalCluster when no scheduler is given
+        (1 .. 1024).
     fmu_dir : str
         Folder of the built FMUs (built first if missing or stale).
     scheduler : str, optional
@@ -225,6 +229,9 @@ def run_campaign(scenario_path: str, out_dir: Path, sweep: dict[str, list] | Non
 
     if engine not in ("local", "dask"):
         raise ArmcosimError(f"engine = {engine!r}: allowed values are 'local' and 'dask'")
+    if isinstance(workers, bool) or not isinstance(workers, int) or not 1 <= workers <= MAX_WORKERS:
+        raise ArmcosimError(f"--workers {workers!r}: allowed range is 1 .. {MAX_WORKERS}")
+    out_dir = Path(out_dir)
     sc = scenario.with_kind(scenario.load(scenario_path), fmu_kind)  # fail early on a bad file
     tasks = points(sweep or {}, monte_carlo, sc.seed)
     problems = sorted({problem for t in tasks if t["seed"] == sc.seed

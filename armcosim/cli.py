@@ -12,6 +12,7 @@ import os
 import re
 import signal
 import sys
+import time
 from pathlib import Path
 
 from .errors import ArmcosimError
@@ -201,23 +202,29 @@ def _ssp(args) -> int:
 
 
 def _check(args) -> int:
-    from .evaluation.check import run_checks, unreadable, write_junit
+    from .evaluation.check import limit_problems, log_properties, now_iso, run_checks, unreadable, write_junit
     from .mcaplog import read_log
 
+    limits = {key: getattr(args, key) for key in ("max_error", "max_torque", "theta_bound", "settle",
+                                                  "passivity_tolerance", "admittance_gap_db")}
+    if problems := limit_problems(limits, spell=lambda key: "--" + key.replace("_", "-")):
+        raise ArmcosimError("; ".join(problems))
     if not Path(args.log).is_file():
         raise ArmcosimError(f"log {args.log!r} not found")
+    started, clock = now_iso(), time.perf_counter()
     try:
         log = read_log(args.log)
-    except ArmcosimError as exc:  # not a log at all: a failed check, so CI sees it in JUnit too
-        results = unreadable(str(exc))
+    except ArmcosimError as exc:  # not a log at all: a failed check (a JUnit error), so CI sees it too
+        log, results = None, unreadable(str(exc))
     else:
         results = run_checks(log, max_error=args.max_error, max_torque=args.max_torque,
                              theta_bound=args.theta_bound, settle=args.settle,
                              passivity_tolerance=args.passivity_tolerance, admittance_gap_db=args.admittance_gap_db)
     for r in results:
         print(f"{'PASS' if r.passed else 'FAIL'}  {r.name}: {r.message}")
-    if args.junit:
-        write_junit(results, Path(args.junit), Path(args.log).stem)
+    if args.junit:  # the suite's time includes reading the log
+        write_junit(results, Path(args.junit), Path(args.log).stem, log_properties(Path(args.log), log),
+                    started, time.perf_counter() - clock)
     failed = sum(not r.passed for r in results)
     print(f"{len(results) - failed} passed, {failed} failed")
     return 1 if failed else 0
@@ -273,7 +280,8 @@ def _campaign(args) -> int:
     display = CampaignDisplay(sys.stdout)
     try:
         result = run_campaign(args.scenario, Path(args.output), sweep=parse_sweep(args.sweep),
-                              monte_carlo=args.monte_carlo, engine=engine, workers=args.workers or 2,
+                              monte_carlo=args.monte_carlo, engine=engine,
+                              workers=2 if args.workers is None else args.workers,
                               fmu_dir=args.fmus, scheduler=args.scheduler, progress=display, backend=args.backend,
                               fresh=args.fresh, fmu_kind=args.fmu_kind, store=args.store)
     except CampaignInterrupted as exc:

@@ -23,6 +23,7 @@ import time
 import zlib
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import NamedTuple
 
 import lz4.frame
 import numpy as np
@@ -54,9 +55,30 @@ class _Chan:
     topic: str
     fields: tuple[str, ...]
     schema_id: int
+    metadata: dict[str, str]
+
+
+class FieldInfo(NamedTuple):
+    """What a logged field is: its causality ('output', 'input', or 'injected' for a signal the
+    master injects), the unit its FMU declares ('' when none; an injected signal takes its
+    target's) and the variable it logs ('fmu.variable' for an injected one)."""
+
+    causality: str
+    unit: str
+    variable: str
+
+
+FIELDS_KEY = "armcosim.fields"  # the channel metadata key that describes the channel's fields
+
+
+def field_metadata(fields: dict[str, FieldInfo]) -> dict[str, str]:
+    """A channel's metadata describing its fields: one JSON object, field -> FieldInfo as an object."""
+    return {FIELDS_KEY: json.dumps({name: info._asdict() for name, info in fields.items()})}
 
 
 SPILL_AFTER = 1 << 20  # bytes of chunk indexes kept in memory before they go to the spill file
+RESERVE_BASE = 64 << 10  # bytes held for the records a full disk must still take (metadata, summary, footer)
+RESERVE_PER_CHUNK = 256  # and per chunk written: its index in the summary (about 150 bytes for 5 channels)
 
 
 class McapLogWriter:
@@ -75,6 +97,11 @@ class McapLogWriter:
         # megabyte (about 8000 chunks: two hours simulated), then in a spill file beside the log
         # (unlinked at once): a long run's memory does not grow with its duration
         self._chunk_spill = tempfile.SpooledTemporaryFile(max_size=SPILL_AFTER, dir=self.path.parent)
+        # room held on the log's file system for what a full disk must still let through: the
+        # result record, the summary and the footer. It grows with the chunk indexes the summary
+        # will hold and is given back when a block does not fit, and at close
+        self._reserve = tempfile.TemporaryFile(dir=self.path.parent)
+        self._reserved = 0
         self._chunk_count = 0
         self._last_index: tuple[int, int] | None = None  # (spill position, chunk offset) of the last
         self._attachment_indexes: list[AttachmentIndex] = []
@@ -97,16 +124,18 @@ class McapLogWriter:
         self._out(data)
         return offset, len(data)
 
-    def add_channel(self, topic: str, fields: list[str], schema_name: str) -> str:
+    def add_channel(self, topic: str, fields: list[str], schema_name: str,
+                    metadata: dict[str, str] | None = None) -> str:
+        """A channel; ``metadata`` describes its fields (see :func:`field_metadata`)."""
         schema = Schema(id=len(self._schemas) + 1, name=schema_name, encoding="ros2msg",
                         data="\n".join(f"float64 {f}" for f in fields).encode())
         self._schemas.append(schema)
         self._write_record(schema)
-        chan = _Chan(len(self._channels) + 1, topic, tuple(fields), schema.id)
+        chan = _Chan(len(self._channels) + 1, topic, tuple(fields), schema.id, dict(metadata or {}))
         self._channels[topic] = chan
         self._counts[chan.id] = 0
         self._write_record(Channel(id=chan.id, topic=topic, message_encoding="cdr", schema_id=schema.id,
-                                   metadata={}))
+                                   metadata=chan.metadata))
         return topic
 
     def add_metadata(self, name: str, data: dict[str, str]) -> None:
@@ -130,7 +159,9 @@ class McapLogWriter:
         span = (self._start, self._end)
         try:
             self._write_block(times_ns, blocks)
+            self._hold_reserve()
         except OSError:
+            self._release_reserve()
             self._fh.truncate(good)
             self._fh.seek(good)
             self._crc, self._counts, (self._start, self._end) = crc, counts, span
@@ -140,6 +171,27 @@ class McapLogWriter:
                 self._chunk_count -= 1
                 self._last_index = None
             raise
+
+    def _hold_reserve(self) -> None:
+        """Keep room for the summary: the bytes its indexes will take so far, and some to spare."""
+        if self._reserve is None:
+            return
+        need = RESERVE_BASE + RESERVE_PER_CHUNK * self._chunk_count
+        if need <= self._reserved:
+            return
+        grow = max(need - self._reserved, RESERVE_BASE)
+        try:
+            self._reserve.seek(self._reserved)
+            _write_all(self._reserve, bytes(grow))
+            self._reserve.flush()
+            self._reserved += grow
+        except OSError:  # no room even for that: what is held stays held, and the block will not fit
+            self._reserve.truncate(self._reserved)
+
+    def _release_reserve(self) -> None:
+        if self._reserve is not None:
+            self._reserve.close()
+            self._reserve = None
 
     def _records(self, chan: _Chan, n: int) -> tuple[np.ndarray, int]:
         """The Message records of ``n`` messages on ``chan`` as one structured array, its constant
@@ -223,6 +275,7 @@ class McapLogWriter:
         a reader can then tell any changed byte from a good log."""
         if self.closed:
             return
+        self._release_reserve()
         data_end = self._fh.tell()
         try:
             self._close_at(data_end)
@@ -238,7 +291,8 @@ class McapLogWriter:
         for s in self._schemas:
             s.write(summary)
         for c in self._channels.values():
-            Channel(id=c.id, topic=c.topic, message_encoding="cdr", schema_id=c.schema_id, metadata={}).write(summary)
+            Channel(id=c.id, topic=c.topic, message_encoding="cdr", schema_id=c.schema_id,
+                    metadata=c.metadata).write(summary)
         Statistics(
             message_count=sum(self._counts.values()), schema_count=len(self._schemas),
             channel_count=len(self._channels), attachment_count=len(self._attachment_indexes),
@@ -270,6 +324,7 @@ class McapLogWriter:
     def abandon(self) -> None:
         """Close without a summary (when even that cannot be written): the file stays readable up
         to its last complete chunk, and readers report it as truncated."""
+        self._release_reserve()
         if not self.closed:
             self._fh.close()
             self._chunk_spill.close()
@@ -300,6 +355,28 @@ class RunLog:
     complete: bool  # False: the file ends before its footer (run killed); data up to the last chunk
     problems: list[str] = field(default_factory=list)  # integrity: CRCs, truncation, summary mismatches
     derived: dict = field(default_factory=dict, repr=False, compare=False)  # what readers computed once
+    channels: dict[str, dict[str, str]] = field(default_factory=dict)  # topic -> the channel's metadata
+
+    def fields(self, topic: str) -> dict[str, FieldInfo]:
+        """What each field of a channel is ({} when its channel does not describe its fields: a log
+        written before channels carried ``armcosim.fields``, or one another tool wrote)."""
+        raw = self.channels.get(topic, {}).get(FIELDS_KEY)
+        if not raw:
+            return {}
+        try:
+            return {name: FieldInfo(str(d["causality"]), str(d["unit"]), str(d["variable"]))
+                    for name, d in json.loads(raw).items()}
+        except (ValueError, TypeError, KeyError, AttributeError):
+            return {}
+
+    def outputs_in(self, unit: str) -> list[str] | None:
+        """Every logged FMU output of this unit, as 'topic.field'; None when the log does not say
+        what its fields are (then no check may assume it has none)."""
+        described = {topic: self.fields(topic) for topic in self.topics}
+        if not any(described.values()):
+            return None
+        return [f"{topic}.{name}" for topic, fields in described.items() for name, info in fields.items()
+                if info.causality == "output" and info.unit == unit and name in self.topics[topic]]
 
     def signal(self, ref: str) -> np.ndarray:
         """``topic.field`` (topic without the leading slash)."""
@@ -424,6 +501,7 @@ def read_log(path: str | Path) -> RunLog:
     complete, problems = _end_problems(buf)
     schemas: dict[int, tuple[str, ...]] = {}
     chan_fields: dict[int, tuple[str, tuple[str, ...]]] = {}
+    chan_meta: dict[str, dict[str, str]] = {}
     data: dict[int, list[bytes]] = {}
     times: dict[int, list[np.ndarray]] = {}
     metadata, attachments = {}, {}
@@ -436,6 +514,7 @@ def read_log(path: str | Path) -> RunLog:
                 schemas.setdefault(rec.id, fields)
             elif isinstance(rec, Channel):
                 chan_fields.setdefault(rec.id, (rec.topic.lstrip("/"), schemas.get(rec.schema_id, ())))
+                chan_meta.setdefault(rec.topic.lstrip("/"), dict(rec.metadata))
             elif isinstance(rec, Chunk):
                 chunks += 1
                 problem = _decode_chunk(rec, chan_fields, data, times)
@@ -472,7 +551,7 @@ def read_log(path: str | Path) -> RunLog:
             if counts.get(chan_id, 0) != n:
                 topic = chan_fields.get(chan_id, (f"channel {chan_id}",))[0]
                 problems.append(f"/{topic}: the summary counts {n} messages; {counts.get(chan_id, 0)} were read")
-    return RunLog(path, topics, metadata, attachments, complete, problems)
+    return RunLog(path, topics, metadata, attachments, complete, problems, channels=chan_meta)
 
 
 def _decode_chunk(chunk, chan_fields, data, times) -> str | None:

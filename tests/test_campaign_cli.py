@@ -184,7 +184,8 @@ def test_sigint_stops_a_campaign_records_the_runs_in_flight_and_exits_130(tmp_pa
 
     longer = write_loop(tmp_path, name="longer", duration=20.0, seed=3, noise=1e-10, design="", rate="",
                         human='{ kind = "sine", amplitude = 5.0, frequency = 1.0 }')  # ≈ 0.1 s a run
-    proc = subprocess.Popen([sys.executable, "-m", "armcosim", "campaign", str(longer), "--monte-carlo", "20",
+    # 200 runs: far more than can finish while the signal is on its way, even on a loaded core
+    proc = subprocess.Popen([sys.executable, "-m", "armcosim", "campaign", str(longer), "--monte-carlo", "200",
                              "-o", str(tmp_path / "c"), "--fmus", str(fmu_dir), "--workers", "2", "--engine", engine],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     for line in proc.stdout:  # the first run is done: the campaign is under way
@@ -195,9 +196,9 @@ def test_sigint_stops_a_campaign_records_the_runs_in_flight_and_exits_130(tmp_pa
     rows = list(csv.DictReader(open(tmp_path / "c" / "results.csv")))
     journal = (tmp_path / "c" / "results.jsonl").read_text().splitlines()
     assert proc.returncode == 130, err
-    assert err.strip().splitlines()[-1] == (f"armcosim: campaign interrupted: {len(rows)} of 20 runs recorded in "
+    assert err.strip().splitlines()[-1] == (f"armcosim: campaign interrupted: {len(rows)} of 200 runs recorded in "
                                             f"{tmp_path / 'c' / 'results.csv'}")
-    assert 1 <= len(rows) < 20 and len(journal) == len(rows)
+    assert 1 <= len(rows) < 200 and len(journal) == len(rows)
     assert all(r["completed"] == "True" for r in rows)  # runs in flight were finished, not cut
     assert sorted(p.name for p in (tmp_path / "c").glob("*.mcap")) == sorted(r["log"] for r in rows)
 
@@ -589,4 +590,6 @@ def test_every_check_the_evaluators_make_has_a_unit():
                     names.add(first.value)
                 elif isinstance(first, ast.JoinedStr):  # f"error: {phase}"
                     names.add(first.values[0].value.split(":")[0])
+            if isinstance(node, ast.Call) and getattr(node.func, "id", None) == "peak_check":  # (log, NAME, ...)
+                names.add(node.args[1].value)
     assert len(names) >= 10 and names <= set(UNITS), names - set(UNITS)

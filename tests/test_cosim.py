@@ -110,7 +110,7 @@ def test_one_max_error_applies_to_every_phase_and_a_count_that_fits_no_phase_is_
     with pytest.raises(ArmcosimError, match="2 limits for 4 phases"):
         run_checks(log, max_error=[0.002, 0.5])
     assert main(["check", str(log.path), "--max-error", "0.002"]) == 1
-    assert "8 passed, 2 failed" in capsys.readouterr().out
+    assert "9 passed, 2 failed" in capsys.readouterr().out
     assert main(["check", str(log.path), "--max-error", "0.002", "0.5"]) == 2
 
 
@@ -345,16 +345,16 @@ def test_the_official_mcap_reader_reads_the_log_with_its_index(fig10):
         assert len(schemas) == len(log.topics)
 
 
-# Fig. 10 made 200 s long: the pythonfmu kind steps the 150 s after the 25 % mark in ≈ 2 s, the native
-# kind on the C stepper in ≈ 0.3 s: the delays stay well inside the loop of each
-@pytest.mark.parametrize("sig,extra,kind", [("SIGINT", 0.0, "native"), ("SIGTERM", 0.05, "native"),
-                                            ("SIGINT", 0.13, "python"), ("SIGTERM", 0.21, "python")])
-def test_a_signal_during_a_run_stops_it_between_steps_and_keeps_a_valid_log(fmu_dir, tmp_path, sig, extra, kind):
+# Fig. 10 made 200 s long: the pythonfmu kind steps the 100 s after the 50 % mark in ≈ 1.3 s, the native
+# kind on the C stepper in ≈ 0.2 s; the signal goes once the run's progress has reached its mark (a
+# state the run reports, not a delay that a loaded or faster machine would turn into another moment)
+@pytest.mark.parametrize("sig,mark,kind", [("SIGINT", "25%", "native"), ("SIGTERM", "50%", "native"),
+                                           ("SIGINT", "25%", "python"), ("SIGTERM", "50%", "python")])
+def test_a_signal_during_a_run_stops_it_between_steps_and_keeps_a_valid_log(fmu_dir, tmp_path, sig, mark, kind):
     import re
     import signal
     import subprocess
     import sys
-    import time
 
     text = scenario.resolve("fig10").read_text(encoding="utf-8")
     long = tmp_path / "fig10.toml"
@@ -363,11 +363,10 @@ def test_a_signal_during_a_run_stops_it_between_steps_and_keeps_a_valid_log(fmu_
                              str(fmu_dir), "--fmu-kind", kind, "--no-report"], stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, text=True)
     lines = []
-    for line in proc.stderr:  # wait until the loop runs: its progress says so
+    for line in proc.stderr:  # wait until the loop has reached the mark: its progress says so
         lines.append(line)
-        if "25%" in line:
+        if mark in line:
             break
-    time.sleep(extra)
     proc.send_signal(getattr(signal, sig))
     out, err = proc.communicate(timeout=60)
     errors = [x for x in (lines + err.splitlines(keepends=True)) if not x.startswith("run fig10")]
@@ -460,7 +459,7 @@ class _Collector:
     def __init__(self):
         self.channels, self.metadata, self.attachments, self.blocks, self.closed = {}, {}, {}, [], False
 
-    def add_channel(self, topic, fields, schema_name):
+    def add_channel(self, topic, fields, schema_name, metadata=None):
         self.channels[topic] = list(fields)
 
     def add_metadata(self, name, data):

@@ -139,8 +139,7 @@ def test_own_reduced_order_regulator_is_feasible_reproducible_and_near_the_paper
     b = synthesize_regulator(PLANT, WEIGHTS, PAPER_K1, PAPER_L, nf=3, gamma2=1.2, seed=0)
     assert a.hinf_z1w1 < 1.2 and a.mu2 <= 0.20
     assert np.all(np.linalg.eigvals(a.Af).real < 0)
-    assert np.array_equal(a.Af, b.Af) and a.mu2 == b.mu2
-    assert a.seconds < 5.0
+    assert np.array_equal(a.Af, b.Af) and a.mu2 == b.mu2  # (its time is benchmarks/bench_design.py's)
 
 
 def test_youla_design_goes_below_the_paper_mu2_at_the_same_gamma2():

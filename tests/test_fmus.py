@@ -169,8 +169,10 @@ def test_real_values_come_in_the_order_asked_and_outputs_cannot_be_set(kind_fmus
     p = FmuInstance(kind_fmus["ArmPlant"], "p")
     p.set_start({"linear": True, "theta0": 0.25, "omega0": -0.5, "tau_offset": 0.125})
     d = Driver(p)
+    p.fmu.setupExperiment(startTime=0.0, stopTime=1.0)
+    p.fmu.enterInitializationMode()  # values are readable from here on (FMI 2.0's state table)
     assert d.read(p.port(["omega", "b", "theta"])) == [-0.5, 7.232, 0.25]
-    p.initialise(0.0, 1.0)
+    p.fmu.exitInitializationMode()
     inputs, outputs = p.port(["tau", "u"]), p.port(["theta", "omega", "theta_meas", "tau_meas", "u_applied"])
     theta, omega, theta_meas, tau_meas, u_applied = d.exchange(inputs, [2.0, 3.0], outputs, 0.0, 1e-3)
     mixed = d.read(p.port(["u_applied", "m", "tau_meas", "theta", "theta"]))

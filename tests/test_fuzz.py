@@ -10,6 +10,7 @@ import copy
 import json
 import math
 import os
+import re
 import sys
 from pathlib import Path
 
@@ -74,7 +75,7 @@ def mutated_scenario(draw):
         last = where[-1]
         action = draw(st.sampled_from(["replace", "delete", "typo", "add"]))
         if action == "replace":
-            parent[last] = draw(ODD_VALUES)
+            parent[last] = copy.deepcopy(draw(ODD_VALUES))  # a drawn list is shared between examples
         elif action == "delete":
             del parent[last]
         elif action == "typo" and isinstance(last, str):
@@ -222,7 +223,8 @@ def test_check_exits_1_with_junit_on_a_damaged_log(small_log, tmp_path, capsys):
     path, junit = tmp_path / "d.mcap", tmp_path / "d.xml"
     path.write_bytes(bytes(bad))
     assert main(["check", str(path), "--junit", str(junit)]) == 1
-    assert 'name="log integrity"><failure' in junit.read_text()
+    # a log that cannot be trusted is a JUnit error (the test could not run), not a failure
+    assert re.search(r'name="log integrity" time="[\d.]+"><error', junit.read_text())
     path.write_bytes(small_log[:-1])  # one byte short: no closing magic
     assert main(["check", str(path)]) == 1
     assert "FAIL  log integrity: the file ends before its footer" in capsys.readouterr().out

@@ -465,9 +465,11 @@ def test_an_fmu_state_restored_reruns_bit_for_bit_also_through_serialisation(nat
     with pytest.raises(Exception, match="fmi2SetFMUstate failed with status 3"):
         other.setFMUstate(None)  # a NULL state: a logged error, never a crash (pythonfmu's layer crashes)
     assert "the FMUstate is NULL" in capsys.readouterr().out
-    for s in (kept, other):
-        s.terminate()
-        s.freeInstance()
+    kept.terminate()
+    kept.freeInstance()
+    with pytest.raises(Exception, match="fmi2Terminate failed with status 3"):
+        other.terminate()  # a refused call leaves the FMU in the error state: it can only be reset or freed
+    other.freeInstance()
 
 
 @pytest.mark.parametrize("model", NATIVE)

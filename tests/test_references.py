@@ -28,11 +28,22 @@ def test_the_built_fmu_reproduces_its_reference_output(fmu_dir, model):
     assert np.ptp(ref[ref.dtype.names[1]]) > 0  # the standard run moves something
 
 
+# another CPU (or numpy's generic kernels) changes the last bits of the controller's arithmetic: the
+# committed files are compared as numbers, each column within this many ulps of its largest value
+ULPS = 64
+
+
 def test_the_reference_command_writes_the_committed_files(fmu_dir, tmp_path):
     assert main(["reference", "--fmus", str(fmu_dir), "--dest", str(tmp_path)]) == 0
     for model in MODELS:
         for name in ("input.csv", "reference.csv"):
-            assert (tmp_path / model / name).read_text() == (HERE / model / name).read_text(), f"{model}/{name}"
+            got, ref = read_csv(tmp_path / model / name), read_csv(HERE / model / name)
+            assert got.dtype.names == ref.dtype.names and got.size == ref.size, f"{model}/{name}"
+            assert np.array_equal(got["time"], ref["time"]), f"{model}/{name}: time"
+            for column in ref.dtype.names[1:]:
+                scale = max(1.0, float(np.max(np.abs(ref[column]))))
+                tolerance = ULPS * np.finfo(float).eps * scale
+                assert np.max(np.abs(got[column] - ref[column])) <= tolerance, f"{model}/{name}: {column}"
 
 
 def test_csv_values_round_trip_exactly():

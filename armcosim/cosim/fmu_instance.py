@@ -173,6 +173,12 @@ class FmuInstance:
         self.check(name)
         return self.variables[name].causality
 
+    def unit(self, name: str) -> str:
+        self.check(name)
+        var = self.variables[name]
+        declared = var.declaredType.unit if var.declaredType is not None else None
+        return var.unit or declared or ""
+
     def set_value(self, name: str, value) -> None:
         """Occasional writes (events): any type."""
         self.set_start({name: value})

@@ -81,6 +81,9 @@ class Instance(Protocol):
     def causality(self, name: str) -> str:
         """'parameter', 'input', 'output', ... of a variable."""
 
+    def unit(self, name: str) -> str:
+        """The unit its model description declares for a variable ('' when none)."""
+
     def feedthrough(self) -> set[str] | None:
         """The inputs some output follows without a doStep; None when that is not declared."""
 

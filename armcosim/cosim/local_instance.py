@@ -76,6 +76,10 @@ class LocalInstance:
         self.check(name)
         return self.variables[name].causality.name
 
+    def unit(self, name: str) -> str:
+        self.check(name)
+        return getattr(self.variables[name], "unit", "") or ""
+
     def port(self, names: list[str]) -> Port:
         vr = np.array([self.variables[n].value_reference for n in names], dtype=np.uint32)
         return Port(list(names), vr, vr.tolist())

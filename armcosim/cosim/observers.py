@@ -13,8 +13,10 @@ import numpy as np
 
 
 class Observer(Protocol):
-    def add_channel(self, topic: str, fields: list[str], schema_name: str) -> object:
-        """A log channel: ``topic`` ('/plant'), its fields in column order, a schema name."""
+    def add_channel(self, topic: str, fields: list[str], schema_name: str,
+                    metadata: dict[str, str] | None = None) -> object:
+        """A log channel: ``topic`` ('/plant'), its fields in column order, a schema name, and
+        what its fields are (``mcaplog.field_metadata``: causality, unit, variable)."""
 
     def add_metadata(self, name: str, data: dict[str, str]) -> None:
         """A named record of strings ('run' before the first step, 'result' after the last)."""
@@ -39,9 +41,10 @@ class Observers:
     def __init__(self, observers: list[Observer]):
         self.observers = list(observers)
 
-    def add_channel(self, topic: str, fields: list[str], schema_name: str) -> None:
+    def add_channel(self, topic: str, fields: list[str], schema_name: str,
+                    metadata: dict[str, str] | None = None) -> None:
         for o in self.observers:
-            o.add_channel(topic, fields, schema_name)
+            o.add_channel(topic, fields, schema_name, metadata)
 
     def add_metadata(self, name: str, data: dict[str, str]) -> None:
         for o in self.observers:

@@ -15,6 +15,7 @@ from typing import NamedTuple
 import numpy as np
 
 from ..errors import ArmcosimError
+from ..mcaplog import FieldInfo, field_metadata
 from ..scenario import Scenario, split_ref
 from ..scenario.operator import Operator
 from ..scenario.signals import state_terms
@@ -152,8 +153,11 @@ class Wiring:
             p.discrete_out = p.inst.discrete_outputs()
             p.dcol = dcol
             dcol += len(p.discrete_in) + len(p.discrete_out)
-            writer.add_channel(f"/{name}", p.fields + p.discrete_in + p.discrete_out,
-                               f"armcosim/{scenario.fmus[name].model}")
+            described = [(f, v, "output" if f in p.out_port.names else "input")
+                         for f, v in zip(p.fields, p.out_port.names + names, strict=True)]
+            described += [(v, v, "input") for v in p.discrete_in] + [(v, v, "output") for v in p.discrete_out]
+            writer.add_channel(f"/{name}", [f for f, _, _ in described], f"armcosim/{scenario.fmus[name].model}",
+                               field_metadata({f: FieldInfo(c, p.inst.unit(v), v) for f, v, c in described}))
         self.width = col
         # the discrete outputs someone reads, by the participant that makes them
         self.published: dict[str, list[str]] = {n: [] for n in participants}
@@ -212,14 +216,17 @@ class Wiring:
                                operator is not None and now(operator.source), late[inj.name],
                                [] if late[inj.name] else sorted({split_ref(ref)[0] for ref in refs if now(ref)}),
                                target.input_col(var), rate_col)
-            writer.add_channel(f"/{inj.name}", ["value", "rate"] if inj.rate_target else ["value"],
-                               "armcosim/Injection")
+            injected = {"value": FieldInfo("injected", target.inst.unit(var), inj.target)}
+            if inj.rate_target:
+                injected["rate"] = FieldInfo("injected", participants[rp].inst.unit(rvar), inj.rate_target)
+            writer.add_channel(f"/{inj.name}", list(injected), "armcosim/Injection", field_metadata(injected))
             self.injections.append(j)
         self.frame = np.zeros((rows, self.width))
         # the Integer and Boolean values, as FMI holds them (int32), logged beside the Real ones
         self.discrete_frame = np.zeros((rows, dcol), dtype=np.int32)
         bound = min(float(scenario.checks.get("theta_bound", DIVERGENCE_LIMIT)), DIVERGENCE_LIMIT)
-        self.limits = {p.name: np.array([bound if n.startswith("theta") else DIVERGENCE_LIMIT
+        # an angle is what its FMU declares in rad (the 2-DOF plant's theta1 and theta2 alike)
+        self.limits = {p.name: np.array([bound if p.inst.unit(n) == "rad" else DIVERGENCE_LIMIT
                                          for n in p.out_port.names]) for p in self.order if not p.sampled}
 
     def blocks(self, rows: int) -> dict[str, np.ndarray]:

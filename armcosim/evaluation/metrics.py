@@ -106,12 +106,14 @@ def phase_stats(log: RunLog, settle: float | None = None, error: str | None = No
     u = log.signal(torque or check_setting(log, "torque"))
     stats = []
     for p in phases(log):
-        m = (t >= p["start"] + settle) & (t < p["end"])
+        whole = (t >= p["start"]) & (t < p["end"])
+        m = whole & (t >= p["start"] + settle)  # the settle time masks the tracking error only
+        peak_u = float(np.max(np.abs(u[whole]))) if whole.any() else math.nan
         if not m.any():
-            stats.append(PhaseStats(p["name"], p["start"], p["end"], math.nan, math.nan, math.nan))
+            stats.append(PhaseStats(p["name"], p["start"], p["end"], math.nan, math.nan, peak_u))
             continue
         stats.append(PhaseStats(p["name"], p["start"], p["end"], float(np.max(np.abs(e[m]))),
-                                float(np.sqrt(np.mean(e[m] ** 2))), float(np.max(np.abs(u[m])))))
+                                float(np.sqrt(np.mean(e[m] ** 2))), peak_u))
     return stats
 
 

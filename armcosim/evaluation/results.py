@@ -13,9 +13,9 @@ EVALUATION_ERRORS = (ArmcosimError, KeyError, ValueError, IndexError)
 
 # the unit of each check's value and limit, by the check's name ("error: PHASE" for every phase);
 # a test asserts that every check ``run_checks`` makes has one
-UNITS = {"run completed": "steps", "finite signals": "", "bounded angle": "rad", "messages logged": "samples",
+UNITS = {"run completed": "steps", "finite signals": "signals", "bounded angle": "rad", "messages logged": "samples",
          "admittance error": "rad", "error": "rad", "peak torque": "N·m", "identified admittance": "dB",
-         "passivity observer": "J", "log integrity": "problems"}
+         "passivity observer": "J", "log integrity": "problems", "fault flags": "samples"}
 
 
 @dataclass
@@ -27,6 +27,8 @@ class CheckResult:
     value: float
     limit: float
     message: str
+    judged: bool = True  # False: the log could not be judged (damaged, or a signal missing): a JUnit error
+    seconds: float = 0.0  # how long the check took (JUnit's time)
 
     @property
     def unit(self) -> str:

@@ -139,7 +139,7 @@ MAX_BASES = 8  # a chain of bases longer than this is surely a mistake
 DESIGN_KEYS = ("file", "plant", "ratios", "desired", "lqg", "feedforward", "regulator", "nf", "gamma2", "seed")
 CHECK_KEYS = ("error", "torque", "settle", "max_error", "max_torque", "theta_bound", "passivity_tolerance",
               "passivity_phases", "admittance_gap_db", "identify_settle", "port_torque", "port_velocity",
-              "port_angle", "md", "kd")
+              "port_angle", "md", "kd", "torque_outputs", "angle_outputs")
 # what an evaluator assumes where [checks] says nothing: here, once, for every evaluator
 CHECK_DEFAULTS = {
     "error": "controller.theta_d - plant.theta", "torque": "controller.u", "settle": 0.0, "theta_bound": 10.0,
@@ -550,6 +550,13 @@ def _checks(p: Problems, raw: dict, topics: list[str], phases: list[dict]) -> di
     for key in ("torque", "port_torque", "port_velocity", "port_angle"):
         if key in checks:
             _ref(p, checks[key], topics, f"checks.{key}")
+    for key in ("torque_outputs", "angle_outputs"):  # what max_torque / theta_bound cover (default: all)
+        refs = schema.array(p, checks, key, "checks")
+        if key in checks and isinstance(checks[key], list) and not refs:
+            p.add(f"checks.{key}", "is empty: a bound that covers nothing cannot pass (leave it out to cover "
+                                   "every output in the unit)")
+        for i, ref in enumerate(refs):
+            _ref(p, ref, topics, f"checks.{key}[{i}]")
     for key in ("settle", "identify_settle", "passivity_tolerance"):
         schema.number(p, checks, key, "checks", None, ge=0.0)
     for key in ("max_torque", "theta_bound", "admittance_gap_db", "md", "kd"):

@@ -1,6 +1,7 @@
 /* FMI 2.0 co-simulation entry points for armcosim's native FMUs (see slave.h). The rules follow
- * the pythonfmu kind (runtime/fmi_base.py) and the Reference-FMUs: calls out of order answer
- * fmi2Error and log why; a failed instance refuses every later step, repeating the first error;
+ * the Reference-FMUs: one table says in which states each function may be called (CALLS), and a
+ * call out of order answers fmi2Error, logs why and leaves the instance in the error state; a
+ * failed instance refuses every later step, repeating the first error;
  * parameters are fixed once initialisation ends; no user text ever reaches a format string. */
 #include <math.h>
 #include <stdarg.h>
@@ -13,6 +14,60 @@
 #define MAX_STEP 1.0 /* s: the longest communication step (a longer one is refused, not guessed) */
 
 static const char *PHASE_NAMES[] = {"instantiated", "initializing", "stepping", "terminated", "failed"};
+
+/* The FMI 2.0 co-simulation state machine as one table (the standard's section 4.2.4, as the
+ * Reference FMUs keep it): each function lists the states it may be called in, and every entry
+ * point asks `allowed` first. Our states are the standard's Instantiated, Initialization Mode,
+ * stepComplete, terminated and error (steps are synchronous: no stepInProgress, stepFailed or
+ * stepCanceled; fmi2FreeInstance and fmi2Instantiate return no status and are not listed). */
+#define IN(phase) (1u << (phase))
+#define S_I IN(PHASE_INSTANTIATED)
+#define S_INIT IN(PHASE_INITIALIZING)
+#define S_STEP IN(PHASE_STEPPING)
+#define S_TERM IN(PHASE_TERMINATED)
+#define S_ERR IN(PHASE_FAILED)
+#define S_ANY (S_I | S_INIT | S_STEP | S_TERM | S_ERR)
+
+typedef enum {
+    CALL_SET_DEBUG_LOGGING, CALL_SETUP_EXPERIMENT, CALL_ENTER_INITIALIZATION_MODE, CALL_EXIT_INITIALIZATION_MODE,
+    CALL_TERMINATE, CALL_RESET, CALL_GET_REAL, CALL_GET_INTEGER, CALL_GET_BOOLEAN, CALL_GET_STRING, CALL_SET_REAL,
+    CALL_SET_INTEGER, CALL_SET_BOOLEAN, CALL_SET_STRING, CALL_GET_FMU_STATE, CALL_SET_FMU_STATE, CALL_FREE_FMU_STATE,
+    CALL_SERIALIZED_FMU_STATE_SIZE, CALL_SERIALIZE_FMU_STATE, CALL_DESERIALIZE_FMU_STATE,
+    CALL_GET_DIRECTIONAL_DERIVATIVE, CALL_SET_REAL_INPUT_DERIVATIVES, CALL_GET_REAL_OUTPUT_DERIVATIVES, CALL_DO_STEP,
+    CALL_CANCEL_STEP, CALL_GET_STATUS
+} Call;
+
+static const struct {
+    const char *name;
+    unsigned states;
+} CALLS[] = {
+    [CALL_SET_DEBUG_LOGGING] = {"fmi2SetDebugLogging", S_ANY},
+    [CALL_SETUP_EXPERIMENT] = {"fmi2SetupExperiment", S_I},
+    [CALL_ENTER_INITIALIZATION_MODE] = {"fmi2EnterInitializationMode", S_I},
+    [CALL_EXIT_INITIALIZATION_MODE] = {"fmi2ExitInitializationMode", S_INIT},
+    [CALL_TERMINATE] = {"fmi2Terminate", S_STEP},
+    [CALL_RESET] = {"fmi2Reset", S_ANY},
+    [CALL_GET_REAL] = {"fmi2GetReal", S_INIT | S_STEP | S_TERM | S_ERR},
+    [CALL_GET_INTEGER] = {"fmi2GetInteger", S_INIT | S_STEP | S_TERM | S_ERR},
+    [CALL_GET_BOOLEAN] = {"fmi2GetBoolean", S_INIT | S_STEP | S_TERM | S_ERR},
+    [CALL_GET_STRING] = {"fmi2GetString", S_INIT | S_STEP | S_TERM | S_ERR},
+    [CALL_SET_REAL] = {"fmi2SetReal", S_I | S_INIT | S_STEP},
+    [CALL_SET_INTEGER] = {"fmi2SetInteger", S_I | S_INIT | S_STEP},
+    [CALL_SET_BOOLEAN] = {"fmi2SetBoolean", S_I | S_INIT | S_STEP},
+    [CALL_SET_STRING] = {"fmi2SetString", S_I | S_INIT | S_STEP},
+    [CALL_GET_FMU_STATE] = {"fmi2GetFMUstate", S_ANY},
+    [CALL_SET_FMU_STATE] = {"fmi2SetFMUstate", S_ANY},
+    [CALL_FREE_FMU_STATE] = {"fmi2FreeFMUstate", S_ANY},
+    [CALL_SERIALIZED_FMU_STATE_SIZE] = {"fmi2SerializedFMUstateSize", S_ANY},
+    [CALL_SERIALIZE_FMU_STATE] = {"fmi2SerializeFMUstate", S_ANY},
+    [CALL_DESERIALIZE_FMU_STATE] = {"fmi2DeSerializeFMUstate", S_ANY},
+    [CALL_GET_DIRECTIONAL_DERIVATIVE] = {"fmi2GetDirectionalDerivative", S_INIT | S_STEP | S_TERM | S_ERR},
+    [CALL_SET_REAL_INPUT_DERIVATIVES] = {"fmi2SetRealInputDerivatives", S_I | S_INIT | S_STEP},
+    [CALL_GET_REAL_OUTPUT_DERIVATIVES] = {"fmi2GetRealOutputDerivatives", S_STEP | S_TERM | S_ERR},
+    [CALL_DO_STEP] = {"fmi2DoStep", S_STEP},
+    [CALL_CANCEL_STEP] = {"fmi2CancelStep", 0u}, /* only while a step is in progress: never here */
+    [CALL_GET_STATUS] = {"fmi2Get*Status", S_STEP | S_TERM},
+};
 
 static void log_text(Instance *inst, fmi2Status status, const char *text) {
     /* FMI 2 makes the message a printf format: every '%' is doubled, so a user's text can never
@@ -40,6 +95,27 @@ static fmi2Status fail(Instance *inst, const char *fmt, ...) {
     inst->phase = PHASE_FAILED;
     log_text(inst, fmi2Error, text);
     return fmi2Error;
+}
+
+/* may `call` be made in the instance's state? If not, it is refused with a message that names the
+ * call, the state and the states it is allowed in, and the instance is in the error state (as the
+ * standard has it after fmi2Error); a failed instance's first failure is repeated. */
+static int allowed(Instance *inst, Call call) {
+    if (CALLS[call].states & IN(inst->phase)) return 1;
+    char states[128] = "";
+    for (int p = PHASE_INSTANTIATED; p <= PHASE_FAILED; p++)
+        if (CALLS[call].states & IN(p)) {
+            if (states[0]) strncat(states, ", ", sizeof states - strlen(states) - 1);
+            strncat(states, PHASE_NAMES[p], sizeof states - strlen(states) - 1);
+        }
+    if (inst->phase == PHASE_FAILED)
+        fail(inst, "%s refused: the FMU failed earlier (%s); allowed in: %s", CALLS[call].name, inst->failure,
+             states[0] ? states : "no state of this FMU");
+    else
+        fail(inst, "%s called in state %s: allowed in: %s%s", CALLS[call].name, PHASE_NAMES[inst->phase],
+             states[0] ? states : "no state of this FMU",
+             (CALLS[call].states & S_STEP) && inst->phase < PHASE_STEPPING ? " (initialise the FMU first)" : "");
+    return 0;
 }
 
 const VarInfo *slave_variable(fmi2ValueReference vr) {
@@ -149,8 +225,9 @@ const char *fmi2GetTypesPlatform(void) { return fmi2TypesPlatform; }
 const char *fmi2GetVersion(void) { return fmi2Version; }
 
 fmi2Status fmi2SetDebugLogging(fmi2Component c, fmi2Boolean on, size_t n, const fmi2String cats[]) {
-    (void)c; (void)on; (void)n; (void)cats;
-    return fmi2OK;
+    (void)on; (void)n; (void)cats;
+    if (!c) return fmi2Error;
+    return allowed(c, CALL_SET_DEBUG_LOGGING) ? fmi2OK : fmi2Error;
 }
 
 fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean tolDef, fmi2Real tol, fmi2Real start,
@@ -158,9 +235,7 @@ fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean tolDef, fmi2Real tol
     Instance *inst = c;
     (void)tolDef; (void)tol; (void)stopDef; (void)stop;
     if (!inst) return fmi2Error;
-    if (inst->phase != PHASE_INSTANTIATED)
-        return inst->phase == PHASE_FAILED ? fmi2Error
-                                           : fail(inst, "fmi2SetupExperiment called in state %s", PHASE_NAMES[inst->phase]);
+    if (!allowed(inst, CALL_SETUP_EXPERIMENT)) return fmi2Error;
     if (!isfinite(start)) return fail(inst, "fmi2SetupExperiment: the start time must be finite");
     inst->start_time = start;
     return fmi2OK;
@@ -169,10 +244,7 @@ fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean tolDef, fmi2Real tol
 fmi2Status fmi2EnterInitializationMode(fmi2Component c) {
     Instance *inst = c;
     if (!inst) return fmi2Error;
-    if (inst->phase != PHASE_INSTANTIATED)
-        return inst->phase == PHASE_FAILED ? fmi2Error
-                                           : fail(inst, "fmi2EnterInitializationMode called in state %s",
-                                                  PHASE_NAMES[inst->phase]);
+    if (!allowed(inst, CALL_ENTER_INITIALIZATION_MODE)) return fmi2Error;
     inst->phase = PHASE_INITIALIZING;
     return fmi2OK;
 }
@@ -181,10 +253,7 @@ fmi2Status fmi2ExitInitializationMode(fmi2Component c) {
     Instance *inst = c;
     char err[400];
     if (!inst) return fmi2Error;
-    if (inst->phase != PHASE_INITIALIZING)
-        return inst->phase == PHASE_FAILED ? fmi2Error
-                                           : fail(inst, "fmi2ExitInitializationMode called in state %s",
-                                                  PHASE_NAMES[inst->phase]);
+    if (!allowed(inst, CALL_EXIT_INITIALIZATION_MODE)) return fmi2Error;
     if (model_initialise(inst->model, inst->start_time, err, sizeof err) != 0) return fail(inst, "initialisation failed: %s", err);
     inst->phase = PHASE_STEPPING;
     return fmi2OK;
@@ -193,13 +262,15 @@ fmi2Status fmi2ExitInitializationMode(fmi2Component c) {
 fmi2Status fmi2Terminate(fmi2Component c) {
     Instance *inst = c;
     if (!inst) return fmi2Error;
-    if (inst->phase != PHASE_FAILED) inst->phase = PHASE_TERMINATED;
+    if (!allowed(inst, CALL_TERMINATE)) return fmi2Error;
+    inst->phase = PHASE_TERMINATED;
     return fmi2OK;
 }
 
 fmi2Status fmi2Reset(fmi2Component c) {
     Instance *inst = c;
     if (!inst) return fmi2Error;
+    if (!allowed(inst, CALL_RESET)) return fmi2Error;
     model_release(inst->model);
     model_defaults(inst->model);
     model_attach(inst->model, inst->resources);
@@ -212,7 +283,7 @@ fmi2Status fmi2Reset(fmi2Component c) {
 
 fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2Real value[]) {
     Instance *inst = c;
-    if (!inst || (nvr && (!vr || !value))) return fmi2Error;
+    if (!inst || !allowed(inst, CALL_GET_REAL) || (nvr && (!vr || !value))) return fmi2Error;
     for (size_t i = 0; i < nvr; i++)
         if (model_get_real(inst->model, vr[i], &value[i]) != 0) {
             value[i] = NAN;
@@ -224,7 +295,7 @@ fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nv
 fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2Real value[]) {
     Instance *inst = c;
     char err[400] = "";
-    if (!inst || (nvr && (!vr || !value))) return fmi2Error;
+    if (!inst || !allowed(inst, CALL_SET_REAL) || (nvr && (!vr || !value))) return fmi2Error;
     for (size_t i = 0; i < nvr; i++) {
         const VarInfo *v = slave_variable(vr[i]);
         if (!settable(inst, v, KIND_REAL, vr[i])) return fmi2Error;
@@ -236,7 +307,7 @@ fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nv
 
 fmi2Status fmi2GetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2Integer value[]) {
     Instance *inst = c;
-    if (!inst || (nvr && (!vr || !value))) return fmi2Error;
+    if (!inst || !allowed(inst, CALL_GET_INTEGER) || (nvr && (!vr || !value))) return fmi2Error;
     for (size_t i = 0; i < nvr; i++)
         if (model_get_integer(inst->model, vr[i], &value[i]) != 0)
             return fail(inst, "fmi2GetInteger: valueReference %u is not a variable of type Integer", (unsigned)vr[i]);
@@ -246,7 +317,7 @@ fmi2Status fmi2GetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t
 fmi2Status fmi2SetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2Integer value[]) {
     Instance *inst = c;
     char err[400] = "";
-    if (!inst || (nvr && (!vr || !value))) return fmi2Error;
+    if (!inst || !allowed(inst, CALL_SET_INTEGER) || (nvr && (!vr || !value))) return fmi2Error;
     for (size_t i = 0; i < nvr; i++) {
         const VarInfo *v = slave_variable(vr[i]);
         if (!settable(inst, v, KIND_INTEGER, vr[i])) return fmi2Error;
@@ -257,7 +328,7 @@ fmi2Status fmi2SetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t
 
 fmi2Status fmi2GetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2Boolean value[]) {
     Instance *inst = c;
-    if (!inst || (nvr && (!vr || !value))) return fmi2Error;
+    if (!inst || !allowed(inst, CALL_GET_BOOLEAN) || (nvr && (!vr || !value))) return fmi2Error;
     for (size_t i = 0; i < nvr; i++) {
         int b;
         if (model_get_boolean(inst->model, vr[i], &b) != 0)
@@ -270,7 +341,7 @@ fmi2Status fmi2GetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t
 fmi2Status fmi2SetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2Boolean value[]) {
     Instance *inst = c;
     char err[400] = "";
-    if (!inst || (nvr && (!vr || !value))) return fmi2Error;
+    if (!inst || !allowed(inst, CALL_SET_BOOLEAN) || (nvr && (!vr || !value))) return fmi2Error;
     for (size_t i = 0; i < nvr; i++) {
         const VarInfo *v = slave_variable(vr[i]);
         if (!settable(inst, v, KIND_BOOLEAN, vr[i])) return fmi2Error;
@@ -282,7 +353,7 @@ fmi2Status fmi2SetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t
 
 fmi2Status fmi2GetString(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2String value[]) {
     Instance *inst = c;
-    if (!inst || (nvr && (!vr || !value))) return fmi2Error;
+    if (!inst || !allowed(inst, CALL_GET_STRING) || (nvr && (!vr || !value))) return fmi2Error;
     for (size_t i = 0; i < nvr; i++)
         if (model_get_string(inst->model, vr[i], &value[i]) != 0) {
             value[i] = "";
@@ -294,7 +365,7 @@ fmi2Status fmi2GetString(fmi2Component c, const fmi2ValueReference vr[], size_t 
 fmi2Status fmi2SetString(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2String value[]) {
     Instance *inst = c;
     char err[400] = "";
-    if (!inst || (nvr && (!vr || !value))) return fmi2Error;
+    if (!inst || !allowed(inst, CALL_SET_STRING) || (nvr && (!vr || !value))) return fmi2Error;
     for (size_t i = 0; i < nvr; i++) {
         const VarInfo *v = slave_variable(vr[i]);
         if (!settable(inst, v, KIND_STRING, vr[i])) return fmi2Error;
@@ -308,12 +379,7 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real t, fmi2Real h, fmi2Boolean noSet
     Instance *inst = c;
     char err[400];
     (void)noSetPrior;
-    if (!inst) return fmi2Error;
-    if (inst->phase != PHASE_STEPPING) {
-        if (inst->phase == PHASE_FAILED)
-            return fail(inst, "fmi2DoStep refused: the FMU failed earlier (%s)", inst->failure);
-        return fail(inst, "fmi2DoStep called in state '%s': initialise the FMU first", PHASE_NAMES[inst->phase]);
-    }
+    if (!inst || !allowed(inst, CALL_DO_STEP)) return fmi2Error;
     if (!(h > 0.0 && h <= MAX_STEP && isfinite(t)))
         return fail(inst, "doStep(t=%g, h=%g): t must be finite and h within (0, %g] s", t, h, MAX_STEP);
     if (t < inst->t_next - 1e-9 * fmax(1.0, fabs(inst->t_next)))
@@ -324,10 +390,14 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real t, fmi2Real h, fmi2Boolean noSet
     return fmi2OK;
 }
 
-fmi2Status fmi2CancelStep(fmi2Component c) { return c ? fail(c, "fmi2CancelStep: steps are never asynchronous") : fmi2Error; }
+fmi2Status fmi2CancelStep(fmi2Component c) {
+    if (c && allowed(c, CALL_CANCEL_STEP)) fail(c, "fmi2CancelStep: steps are never asynchronous");
+    return fmi2Error;
+}
 
 static fmi2Status no_status(fmi2Component c, const char *what) {
-    return c ? fail(c, "%s: no asynchronous status to report", what) : fmi2Error;
+    if (c && allowed(c, CALL_GET_STATUS)) fail(c, "%s: no asynchronous status to report", what);
+    return fmi2Error;
 }
 fmi2Status fmi2GetStatus(fmi2Component c, const fmi2StatusKind s, fmi2Status *v) { (void)s; (void)v; return no_status(c, "fmi2GetStatus"); }
 fmi2Status fmi2GetRealStatus(fmi2Component c, const fmi2StatusKind s, fmi2Real *v) { (void)s; (void)v; return no_status(c, "fmi2GetRealStatus"); }
@@ -368,7 +438,7 @@ static State *state_new(void) {
 
 fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *out) {
     Instance *inst = c;
-    if (!inst) return fmi2Error;
+    if (!inst || !allowed(inst, CALL_GET_FMU_STATE)) return fmi2Error;
     if (!out) return fail(inst, "fmi2GetFMUstate: the FMUstate pointer is NULL");
     State *st = *out ? *out : state_new();
     if (!st) return fail(inst, "fmi2GetFMUstate: out of memory");
@@ -384,7 +454,7 @@ fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *out) {
 fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate s) {
     Instance *inst = c;
     const State *st = s;
-    if (!inst) return fmi2Error;
+    if (!inst || !allowed(inst, CALL_SET_FMU_STATE)) return fmi2Error;
     if (!st) return fail(inst, "fmi2SetFMUstate: the FMUstate is NULL (get one with fmi2GetFMUstate)");
     inst->phase = st->phase;
     inst->t_next = st->t_next;
@@ -395,7 +465,7 @@ fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate s) {
 }
 
 fmi2Status fmi2FreeFMUstate(fmi2Component c, fmi2FMUstate *s) {
-    if (!c) return fmi2Error;
+    if (!c || !allowed(c, CALL_FREE_FMU_STATE)) return fmi2Error;
     if (s && *s) {
         State *st = *s;
         free(st->model);
@@ -406,7 +476,7 @@ fmi2Status fmi2FreeFMUstate(fmi2Component c, fmi2FMUstate *s) {
 }
 
 fmi2Status fmi2SerializedFMUstateSize(fmi2Component c, fmi2FMUstate s, size_t *n) {
-    if (!c) return fmi2Error;
+    if (!c || !allowed(c, CALL_SERIALIZED_FMU_STATE_SIZE)) return fmi2Error;
     if (!s || !n) return fail(c, "fmi2SerializedFMUstateSize: the FMUstate or the size pointer is NULL");
     *n = sizeof(StateHeader) + model_state_size();
     return fmi2OK;
@@ -414,7 +484,7 @@ fmi2Status fmi2SerializedFMUstateSize(fmi2Component c, fmi2FMUstate s, size_t *n
 
 fmi2Status fmi2SerializeFMUstate(fmi2Component c, fmi2FMUstate s, fmi2Byte bytes[], size_t n) {
     const State *st = s;
-    if (!c) return fmi2Error;
+    if (!c || !allowed(c, CALL_SERIALIZE_FMU_STATE)) return fmi2Error;
     if (!st || !bytes) return fail(c, "fmi2SerializeFMUstate: the FMUstate or the buffer is NULL");
     if (n < sizeof(StateHeader) + model_state_size())
         return fail(c, "fmi2SerializeFMUstate: the buffer holds %zu bytes, the state needs %zu", n,
@@ -435,7 +505,7 @@ fmi2Status fmi2SerializeFMUstate(fmi2Component c, fmi2FMUstate s, fmi2Byte bytes
 
 fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte bytes[], size_t n, fmi2FMUstate *out) {
     StateHeader head;
-    if (!c) return fmi2Error;
+    if (!c || !allowed(c, CALL_DESERIALIZE_FMU_STATE)) return fmi2Error;
     if (!bytes || !out) return fail(c, "fmi2DeSerializeFMUstate: the buffer or the FMUstate pointer is NULL");
     if (n != sizeof head + model_state_size())
         return fail(c, "fmi2DeSerializeFMUstate: %zu bytes are not a state of this FMU (%zu expected)", n,
@@ -459,15 +529,21 @@ fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte bytes[], size
 fmi2Status fmi2GetDirectionalDerivative(fmi2Component c, const fmi2ValueReference u[], size_t nu, const fmi2ValueReference z[],
                                         size_t nz, const fmi2Real dv[], fmi2Real dz[]) {
     (void)u; (void)nu; (void)z; (void)nz; (void)dv; (void)dz;
-    return c ? fail(c, "fmi2GetDirectionalDerivative is not supported (providesDirectionalDerivative = false)") : fmi2Error;
+    if (c && allowed(c, CALL_GET_DIRECTIONAL_DERIVATIVE))
+        fail(c, "fmi2GetDirectionalDerivative is not supported (providesDirectionalDerivative = false)");
+    return fmi2Error;
 }
 fmi2Status fmi2SetRealInputDerivatives(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2Integer order[],
                                        const fmi2Real value[]) {
     (void)vr; (void)nvr; (void)order; (void)value;
-    return c ? fail(c, "fmi2SetRealInputDerivatives is not supported (canInterpolateInputs = false)") : fmi2Error;
+    if (c && allowed(c, CALL_SET_REAL_INPUT_DERIVATIVES))
+        fail(c, "fmi2SetRealInputDerivatives is not supported (canInterpolateInputs = false)");
+    return fmi2Error;
 }
 fmi2Status fmi2GetRealOutputDerivatives(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2Integer order[],
                                         fmi2Real value[]) {
     (void)vr; (void)nvr; (void)order; (void)value;
-    return c ? fail(c, "fmi2GetRealOutputDerivatives is not supported (maxOutputDerivativeOrder = 0)") : fmi2Error;
+    if (c && allowed(c, CALL_GET_REAL_OUTPUT_DERIVATIVES))
+        fail(c, "fmi2GetRealOutputDerivatives is not supported (maxOutputDerivativeOrder = 0)");
+    return fmi2Error;
 }

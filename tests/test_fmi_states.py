@@ -1,0 +1,197 @@
+"""Every FMI 2.0 function in every state, on all five native FMUs, against the standard's
+co-simulation state table (FMI 2.0.4, section 4.2.4) written out here independently of the C
+table: an allowed call answers fmi2OK, any other fmi2Error with a logged message naming the call,
+and leaves the instance in the error state. fmpy's own loader makes the calls."""
+
+from __future__ import annotations
+
+import pytest
+from fmpy import extract, read_model_description
+from fmpy.fmi1 import FMICallException
+from fmpy.fmi2 import (
+    FMU2Slave,
+    calloc,
+    fmi2CallbackAllocateMemoryTYPE,
+    fmi2CallbackFreeMemoryTYPE,
+    fmi2CallbackFunctions,
+    fmi2CallbackLoggerTYPE,
+    free,
+)
+
+from armcosim.native_build import NATIVE_MODELS
+
+STATES = ("instantiated", "initializing", "stepping", "terminated", "error")
+ALL = set(STATES)
+# the standard's table, restricted to the states a synchronous co-simulation FMU has
+ALLOWED = {
+    "fmi2SetDebugLogging": ALL,
+    "fmi2SetupExperiment": {"instantiated"},
+    "fmi2EnterInitializationMode": {"instantiated"},
+    "fmi2ExitInitializationMode": {"initializing"},
+    "fmi2Terminate": {"stepping"},
+    "fmi2Reset": ALL,
+    "fmi2GetReal": {"initializing", "stepping", "terminated", "error"},
+    "fmi2GetInteger": {"initializing", "stepping", "terminated", "error"},
+    "fmi2GetBoolean": {"initializing", "stepping", "terminated", "error"},
+    "fmi2GetString": {"initializing", "stepping", "terminated", "error"},
+    "fmi2SetReal": {"instantiated", "initializing", "stepping"},
+    "fmi2SetInteger": {"instantiated", "initializing", "stepping"},
+    "fmi2SetBoolean": {"instantiated", "initializing", "stepping"},
+    "fmi2SetString": {"instantiated", "initializing", "stepping"},
+    "fmi2GetFMUstate": ALL,
+    "fmi2SetFMUstate": ALL,
+    "fmi2SerializeFMUstate": ALL,
+    "fmi2DeSerializeFMUstate": ALL,
+    "fmi2DoStep": {"stepping"},
+}
+
+
+def _restore(slave):
+    state = slave.getFMUState()  # allowed in every state
+    slave.setFMUState(state)
+    slave.freeFMUState(state)
+
+
+def _roundtrip(slave):
+    state = slave.getFMUState()
+    slave.serializeFMUState(state)
+    slave.freeFMUState(state)
+
+
+def _deserialise(slave):
+    state = slave.getFMUState()
+    data = slave.serializeFMUState(state)
+    slave.freeFMUState(state)
+    slave.freeFMUState(slave.deserializeFMUState(data))
+
+
+# each call with valid arguments (no variables: only the state decides)
+CALLS = {
+    "fmi2SetDebugLogging": lambda s: s.setDebugLogging(False, []),
+    "fmi2SetupExperiment": lambda s: s.setupExperiment(startTime=0.0, stopTime=1.0),
+    "fmi2EnterInitializationMode": lambda s: s.enterInitializationMode(),
+    "fmi2ExitInitializationMode": lambda s: s.exitInitializationMode(),
+    "fmi2Terminate": lambda s: s.terminate(),
+    "fmi2Reset": lambda s: s.reset(),
+    "fmi2GetReal": lambda s: s.getReal([]),
+    "fmi2GetInteger": lambda s: s.getInteger([]),
+    "fmi2GetBoolean": lambda s: s.getBoolean([]),
+    "fmi2GetString": lambda s: s.getString([]),
+    "fmi2SetReal": lambda s: s.setReal([], []),
+    "fmi2SetInteger": lambda s: s.setInteger([], []),
+    "fmi2SetBoolean": lambda s: s.setBoolean([], []),
+    "fmi2SetString": lambda s: s.setString([], []),
+    "fmi2GetFMUstate": lambda s: s.freeFMUState(s.getFMUState()),
+    "fmi2SetFMUstate": _restore,
+    "fmi2SerializeFMUstate": _roundtrip,
+    "fmi2DeSerializeFMUstate": _deserialise,
+    "fmi2DoStep": lambda s: s.doStep(currentCommunicationPoint=0.0, communicationStepSize=1e-3),
+}
+assert set(CALLS) == set(ALLOWED)
+
+
+class Instance:
+    """A native FMU instance through fmpy, its logged messages kept."""
+
+    def __init__(self, folder: str, md, name: str):
+        self.messages: list[tuple[int, str]] = []
+        self.callbacks = fmi2CallbackFunctions()
+        self.callbacks.logger = fmi2CallbackLoggerTYPE(self._log)
+        self.callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+        self.callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+        self.slave = FMU2Slave(guid=md.guid, unzipDirectory=folder, modelIdentifier=md.coSimulation.modelIdentifier,
+                               instanceName=name)
+        self.slave.instantiate(callbacks=self.callbacks, loggingOn=True)
+
+    def _log(self, env, instance, status, category, message):
+        self.messages.append((int(status), message.decode("utf-8", "replace")))
+
+    def drive(self, state: str) -> None:
+        """From instantiated to ``state`` by legal calls (the error state: a step of negative size)."""
+        s = self.slave
+        if state == "instantiated":
+            return
+        s.setupExperiment(startTime=0.0, stopTime=1.0)
+        s.enterInitializationMode()
+        if state == "initializing":
+            return
+        s.exitInitializationMode()
+        if state == "terminated":
+            s.terminate()
+        elif state == "error":
+            with pytest.raises(FMICallException):
+                s.doStep(currentCommunicationPoint=0.0, communicationStepSize=-1.0)
+        self.messages.clear()
+
+    def status(self, call) -> int:
+        try:
+            call(self.slave)
+        except FMICallException as exc:
+            return exc.status
+        return 0
+
+    def close(self) -> None:
+        self.slave.freeInstance()
+        self.slave.freeLibrary()
+
+
+@pytest.fixture(scope="module")
+def unpacked(natives, tmp_path_factory):
+    out = {}
+    for model in NATIVE_MODELS:
+        folder = extract(str(natives[model]), str(tmp_path_factory.mktemp(model)))
+        out[model] = (folder, read_model_description(str(natives[model])))
+    return out
+
+
+@pytest.mark.parametrize("model", NATIVE_MODELS)
+def test_every_function_in_every_state_follows_the_fmi_2_table(unpacked, model):
+    folder, md = unpacked[model]
+    wrong = []
+    for function, call in CALLS.items():
+        for state in STATES:
+            inst = Instance(folder, md, f"{function}-{state}")
+            try:
+                inst.drive(state)
+                status = inst.status(call)
+                legal = state in ALLOWED[function]
+                errors = [text for level, text in inst.messages if level >= 3]
+                if legal and status != 0:
+                    wrong.append(f"{function} in {state}: status {status}, allowed ({errors})")
+                elif not legal:
+                    if status != 3:
+                        wrong.append(f"{function} in {state}: status {status}, expected fmi2Error (3)")
+                    elif not any(function in text for text in errors):
+                        wrong.append(f"{function} in {state}: refused without a message naming it ({errors})")
+                    elif inst.status(CALLS["fmi2DoStep"]) != 3:  # refused: the instance is in the error state
+                        wrong.append(f"{function} in {state}: a step after the refusal was accepted")
+            finally:
+                inst.close()
+    assert wrong == []
+
+
+@pytest.mark.parametrize("model", NATIVE_MODELS)
+def test_the_issues_illegal_sequences_answer_fmi2_error(unpacked, model):
+    """GetReal before initialisation, Terminate before it and twice, SetReal after Terminate."""
+    folder, md = unpacked[model]
+    output = next(v.valueReference for v in md.modelVariables if v.causality == "output" and v.type == "Real")
+    inputs = [v.valueReference for v in md.modelVariables if v.causality == "input" and v.type == "Real"]
+    inst = Instance(folder, md, "a")
+    assert inst.status(lambda s: s.getReal([output])) == 3
+    assert any("fmi2GetReal called in state instantiated" in text for _, text in inst.messages)
+    inst.close()
+    inst = Instance(folder, md, "b")
+    assert inst.status(lambda s: s.terminate()) == 3
+    inst.close()
+    inst = Instance(folder, md, "c")
+    inst.drive("stepping")
+    assert inst.status(lambda s: s.terminate()) == 0
+    assert inst.status(lambda s: s.terminate()) == 3
+    inst.close()
+    inst = Instance(folder, md, "d")
+    inst.drive("terminated")
+    if inputs:
+        assert inst.status(lambda s: s.setReal(inputs[:1], [0.0])) == 3
+        assert any("fmi2SetReal called in state terminated" in text for _, text in inst.messages)
+    assert inst.status(lambda s: s.getReal([output])) == 0  # values stay readable after the end
+    inst.close()
