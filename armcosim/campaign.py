@@ -15,7 +15,6 @@ import math
 import multiprocessing
 import os
 import socket
-import sys
 import time
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
@@ -31,9 +30,10 @@ from .progress import CampaignStatus
 # libcosim) can deadlock, and Python 3.14 no longer forks by default either
 _CONTEXT = multiprocessing.get_context("spawn")
 # each pythonfmu instantiation leaves some memory behind in its process (their binary re-executes
-# the slave script): a local worker is replaced after this many runs, so memory stays bounded
+# the slave script): where a campaign runs the pythonfmu kind, the local pool is replaced after this
+# many runs per worker, so memory stays bounded. Not by ProcessPoolExecutor's max_tasks_per_child:
+# on Python 3.11-3.14 its pool deadlocks for good once a worker retires (CPython gh-115634)
 RUNS_PER_WORKER = 50
-_RECYCLE = {"max_tasks_per_child": RUNS_PER_WORKER} if sys.version_info >= (3, 11) else {}
 ATTEMPT_TOPIC = "armcosim-attempt"  # the Dask event each run attempt on a worker logs
 
 
@@ -111,7 +111,9 @@ def run_shipped(bundle, task: dict, backend: str = "fmu", fmu_kind: str | None =
     try:  # every attempt is announced, so the client can count the retries after a lost worker
         from distributed import get_worker
 
-        get_worker().log_event(ATTEMPT_TOPIC, {"index": task["index"], "host": socket.gethostname()})
+        worker = get_worker()
+        worker.log_event(ATTEMPT_TOPIC, {"index": task["index"], "host": socket.gethostname(),
+                                         "worker": worker.address})
     except (ImportError, ValueError):  # not on a Dask worker
         pass
     path, fmus = shipping.unpacked(bundle)
@@ -281,7 +283,9 @@ def run_campaign(scenario_path: str, out_dir: str | Path, sweep: dict[str, list]
             started = time.monotonic()
             try:
                 if engine == "local":
-                    interrupted = _run_locally(todo, workers, path, out_dir, fmus, backend, fmu_kind, store, collect)
+                    leaks = backend == "fmu" and any(e.kind == "python" for e in sc.fmus.values())
+                    interrupted = _run_locally(todo, workers, path, out_dir, fmus, backend, fmu_kind, store, collect,
+                                               RUNS_PER_WORKER if leaks else None)
                 elif todo:
                     from .shipping import bundle
 
@@ -307,10 +311,24 @@ def run_campaign(scenario_path: str, out_dir: str | Path, sweep: dict[str, list]
         return out_dir / "results.csv"
 
 
-def _run_locally(tasks, workers: int, path: str, out_dir: Path, fmus: str, backend, fmu_kind, store, collect) -> bool:
+def _run_locally(tasks, workers: int, path: str, out_dir: Path, fmus: str, backend, fmu_kind, store, collect,
+                 recycle: int | None = None) -> bool:
     """Every task on a pool of local worker processes, each writing its log into ``out_dir`` (or
-    ``store``). SIGINT/SIGTERM starts no new run; those in flight end and are recorded; returns True."""
-    with ProcessPoolExecutor(max_workers=max(1, workers), mp_context=_CONTEXT, **_RECYCLE) as pool:
+    ``store``); with ``recycle``, a new pool after that many runs per worker. SIGINT/SIGTERM starts
+    no new run; those in flight end and are recorded; returns True."""
+    size = len(tasks) if recycle is None else max(1, workers) * recycle
+    try:
+        for first in range(0, len(tasks), max(1, size)):
+            if _run_pool(tasks[first:first + size], workers, path, out_dir, fmus, backend, fmu_kind, store, collect):
+                return True
+    except KeyboardInterrupt:  # between two pools: every run so far is recorded, none is in flight
+        return True
+    return False
+
+
+def _run_pool(tasks, workers: int, path: str, out_dir: Path, fmus: str, backend, fmu_kind, store, collect) -> bool:
+    """One pool of local workers over ``tasks``; True when SIGINT/SIGTERM stopped it."""
+    with ProcessPoolExecutor(max_workers=max(1, workers), mp_context=_CONTEXT) as pool:
         futures = {pool.submit(run_one, path, t, str(out_dir), fmus, backend, fmu_kind, store): t for t in tasks}
         pending = set(futures)
         try:

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import csv
 import json
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -356,6 +357,8 @@ def test_a_run_retried_after_its_worker_was_lost_says_so_in_its_row(tmp_path, fm
     from dask.distributed import Client, LocalCluster
     from loop_scenario import write_loop
 
+    from armcosim.campaign import ATTEMPT_TOPIC
+
     path = write_loop(tmp_path, name="long", duration=40.0, seed=3, noise=1e-10, design="", rate="")
     with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cluster, \
             Client(cluster) as client:
@@ -366,10 +369,11 @@ def test_a_run_retried_after_its_worker_was_lost_says_so_in_its_row(tmp_path, fm
         worker.start()
         deadline, victim = time.monotonic() + 120, None
         while victim is None and time.monotonic() < deadline:
-            busy = [w for w, tasks in client.processing().items() if tasks]
-            if busy:
-                time.sleep(0.3)  # well inside a run of ≈ 1 s
-                victim = busy[0]
+            # a worker has started a run (of ≈ 1 s): it logged the attempt; killed now, the run is
+            # lost and sent again
+            started = [event["worker"] for _, event in client.get_events(ATTEMPT_TOPIC)]
+            if started:  # the worker that announced the run
+                victim = started[0]
                 os.kill(client.run(os.getpid, workers=[victim])[victim], signal.SIGKILL)
             time.sleep(0.05)
         worker.join(timeout=300)
@@ -593,3 +597,47 @@ def test_every_check_the_evaluators_make_has_a_unit():
             if isinstance(node, ast.Call) and getattr(node.func, "id", None) == "peak_check":  # (log, NAME, ...)
                 names.add(node.args[1].value)
     assert len(names) >= 10 and names <= set(UNITS), names - set(UNITS)
+
+
+def _tiny(directory):
+    """A 20-step loop: a campaign of many runs where the runs cost little beside their count."""
+    return write_loop(directory, name="tiny", duration=0.02, seed=3, noise=1e-10, design="", rate="",
+                      human='{ kind = "sine", amplitude = 5.0, frequency = 1.0 }')
+
+
+@pytest.mark.parametrize("engine, kind, workers, runs", [("local", "python", 1, 160), ("dask", "native", 2, 320)])
+def test_a_campaign_of_more_than_three_pools_worth_of_runs_per_worker_finishes(tmp_path, fmu_dir, engine, kind,
+                                                                               workers, runs):
+    """Over 3 × 50 runs per worker: the local pool of the pythonfmu kind is replaced every 50 runs
+    per worker (memory), which ProcessPoolExecutor's max_tasks_per_child did with a deadlock at the
+    first replacement (CPython gh-115634: the campaign stopped for good at row 50)."""
+    from armcosim.campaign import RUNS_PER_WORKER
+
+    assert runs >= 3 * RUNS_PER_WORKER * workers
+    proc = subprocess.run([sys.executable, "-m", "armcosim", "campaign", str(_tiny(tmp_path)), "--monte-carlo",
+                           str(runs), "--workers", str(workers), "--engine", engine, "--fmu-kind", kind, "-o",
+                           str(tmp_path / "c"), "--fmus", str(fmu_dir)], capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    rows = json.loads((tmp_path / "c" / "results.json").read_text())
+    assert len(rows) == runs and all(r["completed"] for r in rows)
+    assert sorted(r["seed"] for r in rows) == list(range(3, 3 + runs))
+
+
+def test_sigterm_ends_a_local_campaign_past_its_first_pool(tmp_path, fmu_dir):
+    """SIGTERM once the first pool (50 runs on one worker) has been replaced: exit 130, every run
+    done has its row and its log."""
+    import signal
+
+    proc = subprocess.Popen([sys.executable, "-m", "armcosim", "campaign", str(_tiny(tmp_path)), "--monte-carlo",
+                             "200", "--workers", "1", "--fmu-kind", "python", "-o", str(tmp_path / "c"), "--fmus",
+                             str(fmu_dir)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    for line in proc.stdout:  # wait for the state: more rows than one pool holds
+        done = re.search(r"(\d+)/200 runs done", line)
+        if done and int(done.group(1)) > 55:
+            break
+    proc.send_signal(signal.SIGTERM)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 130, err[-2000:]
+    rows = list(csv.DictReader(open(tmp_path / "c" / "results.csv")))
+    assert 55 < len(rows) < 200 and all(r["completed"] == "True" for r in rows)
+    assert sorted(p.name for p in (tmp_path / "c").glob("*.mcap")) == sorted(r["log"] for r in rows)

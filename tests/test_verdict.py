@@ -269,3 +269,15 @@ def test_junit_is_valid_for_jenkins_with_times_properties_failures_and_errors(lo
         suite = _junit(path).getroot().find("testsuite")
         assert suite.find("testcase[@name='log integrity']/error") is not None
         assert int(suite.get("errors")) >= 1
+
+
+def test_the_2dof_tracking_error_is_judged_on_both_joints(logs, tmp_path):
+    """Joint 2 off its desired angle by 0.3 rad for a second of the swing (beyond the phase's 0.2
+    rad, within the angle bound): only the swing's error check fails, and it names joint 2."""
+    log = logs["fig14_2dof"]
+    t = log.time("plant")
+    off = log.topics["plant"]["theta2"] + np.where((t >= 6.0) & (t < 7.0), 0.3, 0.0)
+    bad = read_log(rewrite(log, tmp_path / "joint2.mcap", {"plant": {"theta2": off}}))
+    verdict = failed(bad)
+    assert set(verdict) == {"error: swing"}
+    assert "(controller2.theta_d - plant.theta2)" in verdict["error: swing"]

@@ -19,7 +19,7 @@ from ..files import write_bytes
 from ..mcaplog import RunLog
 from ..scenario.schema import number_problem
 from .identify import identify
-from .metrics import check_setting, log_scenario, phase_stats
+from .metrics import check_setting, error_expressions, log_scenario, phase_stats
 from .passivity import passivity_check
 from .results import EVALUATION_ERRORS, CheckResult
 
@@ -117,8 +117,10 @@ def run_checks(log: RunLog, max_error: list[float] | float | None = None, max_to
         limits = per_phase(limits, [st.name for st in stats])
         for st, lim in zip(stats, limits, strict=True):
             ok = math.isfinite(st.max_error) and st.max_error <= float(lim)
+            which = f" ({st.worst})" if len(error_expressions(log)) > 1 else ""
             results.append(CheckResult(f"error: {st.name}", ok, st.max_error, float(lim),
-                                       f"max |e| = {st.max_error:.4g} rad, RMS {st.rms_error:.3g} (limit {lim:g})"))
+                                       f"max |e| = {st.max_error:.4g} rad, RMS {st.rms_error:.3g}{which} "
+                                       f"(limit {lim:g})"))
     # saturation: every torque at every sample, phase starts included
     torque_limit = max_torque if max_torque is not None else cfg.get("max_torque")
     if torque_limit is not None:

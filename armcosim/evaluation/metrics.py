@@ -76,9 +76,10 @@ class PhaseStats:
     name: str
     start: float
     end: float
-    max_error: float
-    rms_error: float
+    max_error: float  # the worst of the error expressions (one per joint)
+    rms_error: float  # that expression's RMS
     peak_u: float
+    worst: str = ""  # the expression the two error figures are of
 
 
 def phases(log: RunLog) -> list[dict]:
@@ -93,27 +94,40 @@ def phases(log: RunLog) -> list[dict]:
              "end": float(ph[i + 1]["start"]) if i + 1 < len(ph) else duration} for i, p in enumerate(ph)]
 
 
-def error_signal(log: RunLog, expr: str | None = None) -> tuple[np.ndarray, np.ndarray]:
+def error_expressions(log: RunLog, expr: str | list[str] | None = None) -> list[str]:
+    """The tracking errors judged: the scenario's ``error``, one expression or one per joint."""
     expr = expr or check_setting(log, "error")
+    return list(expr) if isinstance(expr, (list, tuple)) else [expr]
+
+
+def error_signal(log: RunLog, expr: str | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """(t, e) of one error expression (the first of the scenario's when none is given)."""
+    expr = expr or error_expressions(log)[0]
     first = expr.split(".")[0].strip()
     return log.time(first), expression(log, expr)
 
 
-def phase_stats(log: RunLog, settle: float | None = None, error: str | None = None,
+def phase_stats(log: RunLog, settle: float | None = None, error: str | list[str] | None = None,
                 torque: str | None = None) -> list[PhaseStats]:
+    """Per phase: the worst error expression's max |e| and RMS (after ``settle``), and the true
+    peak |u| (every sample: the settle time masks the tracking error only)."""
     settle = float(check_setting(log, "settle")) if settle is None else settle
-    t, e = error_signal(log, error)
+    errors = [(expr, *error_signal(log, expr)) for expr in error_expressions(log, error)]
     u = log.signal(torque or check_setting(log, "torque"))
+    tu = log.time((torque or check_setting(log, "torque")).split(".")[0])
     stats = []
     for p in phases(log):
-        whole = (t >= p["start"]) & (t < p["end"])
-        m = whole & (t >= p["start"] + settle)  # the settle time masks the tracking error only
+        whole = (tu >= p["start"]) & (tu < p["end"])
         peak_u = float(np.max(np.abs(u[whole]))) if whole.any() else math.nan
-        if not m.any():
-            stats.append(PhaseStats(p["name"], p["start"], p["end"], math.nan, math.nan, peak_u))
-            continue
-        stats.append(PhaseStats(p["name"], p["start"], p["end"], float(np.max(np.abs(e[m]))),
-                                float(np.sqrt(np.mean(e[m] ** 2))), peak_u))
+        judged = []
+        for expr, t, e in errors:
+            m = (t >= p["start"] + settle) & (t < p["end"])
+            if m.any():
+                judged.append(PhaseStats(p["name"], p["start"], p["end"], float(np.max(np.abs(e[m]))),
+                                         float(np.sqrt(np.mean(e[m] ** 2))), peak_u, expr))
+        # the worst expression (a NaN error is the worst of all); NaN where the phase has no samples
+        stats.append(max(judged, key=lambda st: math.inf if math.isnan(st.max_error) else st.max_error)
+                     if judged else PhaseStats(p["name"], p["start"], p["end"], math.nan, math.nan, peak_u))
     return stats
 
 

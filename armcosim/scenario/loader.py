@@ -545,8 +545,15 @@ def _phases(p: Problems, raw: dict, duration: float) -> list[dict]:
 def _checks(p: Problems, raw: dict, topics: list[str], phases: list[dict]) -> dict:
     checks = schema.table(p, raw, "checks", "")
     schema.keys(p, checks, CHECK_KEYS, "checks")
-    if "error" in checks:
-        _expression(p, checks["error"], topics, "checks.error")
+    if "error" in checks:  # one expression, or one per joint (each phase is judged on the worst)
+        errors = checks["error"]
+        if isinstance(errors, list):
+            if not errors:
+                p.add("checks.error", "is empty: give an expression, or one per joint")
+            for i, expr in enumerate(errors):
+                _expression(p, expr, topics, f"checks.error[{i}]")
+        else:
+            _expression(p, errors, topics, "checks.error")
     for key in ("torque", "port_torque", "port_velocity", "port_angle"):
         if key in checks:
             _ref(p, checks[key], topics, f"checks.{key}")
