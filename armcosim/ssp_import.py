@@ -23,7 +23,7 @@ from fmpy import read_model_description
 
 from .errors import ArmcosimError
 from .scenario import Scenario
-from .scenario.loader import ALGORITHMS, Connection, FmuEntry, parse
+from .scenario.loader import ALGORITHMS, Connection, FmuEntry, file_name, parse
 from .ssp import ARMCOSIM, OSP, SCENARIO_BASES, SCENARIO_TEXT, SSC, SSD, SSV
 
 TYPES = ("Real", "Integer", "Boolean", "String")
@@ -250,7 +250,7 @@ def load_ssp(archive: str | Path, folder: str | Path, algorithm: str | None = No
     if sorted(order) != sorted(fmus):
         order = list(fmus)
     carried = _carried_scenario(archive, folder)
-    name = root.get("name") or archive.stem
+    name = file_name(root.get("name") or archive.stem, file_name(archive.stem))
     duration, step = _duration(archive, root), _step(archive, root)
     if carried is not None:
         algorithm = algorithm or carried.algorithm

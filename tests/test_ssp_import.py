@@ -111,3 +111,29 @@ def test_a_malformed_number_in_the_ssd_names_where_it_stands(archive, tmp_path, 
 
     path = _rewritten(archive, tmp_path / "x.ssp", once)
     assert message in _one_line_error(capsys, ["run", path, "-o", str(tmp_path)])
+
+
+@pytest.mark.parametrize("hostile, expected", [
+    ("../../escaped", "escaped"),
+    ("/tmp/armcosim-absolute", "tmp_armcosim-absolute"),
+    ("two&#10;lines", "two_lines"),
+    ("..", "x"),
+])
+def test_the_systems_name_from_an_archive_becomes_a_safe_log_name_inside_o(archive, tmp_path, hostile, expected):
+    """The SSD root's name named the log unchecked: '../', absolute paths and newlines reached the
+    file system. Every file the run writes lies inside -o, named from the safe form of the name."""
+    import subprocess
+    import sys
+
+    src = tmp_path / "in"
+    src.mkdir()
+    path = _rewritten(archive, src / "x.ssp", _ssd_edit(b'version="1.0" name="fig12_proposed"',
+                                                         f'version="1.0" name="{hostile}"'.encode()))
+    out = tmp_path / "deep" / "out"
+    res = subprocess.run([sys.executable, "-m", "armcosim", "run", path, "-o", str(out), "--no-report"],
+                         capture_output=True, text=True, timeout=300)
+    assert res.returncode == 0, res.stderr
+    written = {p for p in tmp_path.rglob("*") if p.is_file()} - {Path(path)}
+    assert written and all(out in p.parents for p in written), sorted(written)
+    assert (out / f"{expected}.mcap").is_file(), sorted(written)
+    assert not Path("/tmp/armcosim-absolute.mcap").exists()

@@ -131,6 +131,15 @@ def resolve(name_or_path: str) -> Path:
 
 
 NAME_PATTERN = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.-]{0,99}")
+
+
+def file_name(text: str, fallback: str = "run") -> str:
+    """``text`` as a name that NAME_PATTERN accepts (what names a log in -o): every other character
+    becomes '_', leading ones that cannot start a name are dropped, at most 100 characters; a
+    name from another tool (an SSP archive's system) can then never reach outside -o."""
+    name = re.sub(r"[^A-Za-z0-9_.-]", "_", str(text or ""))
+    name = re.sub(r"^[^A-Za-z0-9]+", "", name)[:100].rstrip(".")
+    return name if NAME_PATTERN.fullmatch(name) else fallback
 STEP_RANGE = (1e-5, 1.0)  # s: the communication step; below it a run of any length is hopeless
 MAX_STEPS = 1_000_000_000  # steps per run (a run draws its signals block by block: its memory does not grow)
 TOP_KEYS = ("base", "name", "description", "duration", "step", "seed", "algorithm", "order", "fmus", "connections",

@@ -456,11 +456,16 @@ fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate s) {
     const State *st = s;
     if (!inst || !allowed(inst, CALL_SET_FMU_STATE)) return fmi2Error;
     if (!st) return fail(inst, "fmi2SetFMUstate: the FMUstate is NULL (get one with fmi2GetFMUstate)");
+    char err[400] = "";
+    if (model_state_problem(st->model, err, sizeof err) != 0) return fail(inst, "fmi2SetFMUstate: %s", err);
     inst->phase = st->phase;
     inst->t_next = st->t_next;
     inst->start_time = st->start_time;
     memcpy(inst->failure, st->failure, sizeof inst->failure);
     memcpy(inst->model, st->model, model_state_size());
+    if (model_restored(inst->model, inst->phase == PHASE_STEPPING || inst->phase == PHASE_TERMINATED, err,
+                       sizeof err) != 0)
+        return fail(inst, "fmi2SetFMUstate: %s", err);
     return fmi2OK;
 }
 
@@ -514,6 +519,13 @@ fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte bytes[], size
     if (strncmp(head.tag, STATE_TAG, sizeof head.tag) != 0 || strncmp(head.guid, MODEL_GUID, sizeof head.guid) != 0 ||
         head.model_size != model_state_size() || (unsigned)head.phase > PHASE_FAILED)
         return fail(c, "fmi2DeSerializeFMUstate: the bytes are not a state of this FMU (another FMU or build)");
+    char err[400] = "";
+    Model *probe = calloc(1, model_size()); /* the bytes judged before any state takes them */
+    if (!probe) return fail(c, "fmi2DeSerializeFMUstate: out of memory");
+    memcpy(probe, bytes + sizeof head, model_state_size());
+    int bad = model_state_problem(probe, err, sizeof err);
+    free(probe);
+    if (bad) return fail(c, "fmi2DeSerializeFMUstate: %s", err);
     State *st = *out ? *out : state_new();
     if (!st) return fail(c, "fmi2DeSerializeFMUstate: out of memory");
     st->phase = head.phase;

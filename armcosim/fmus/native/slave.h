@@ -68,11 +68,26 @@ int model_set_string(Model *m, fmi2ValueReference vr, const char *value, char *e
 int model_initialise(Model *m, double start_time, char *err, size_t n);
 int model_step(Model *m, double t, double h, char *err, size_t n);
 
+/* an FMU state's model bytes, from another instance or from a host's buffer: 0 when every index,
+ * size and string in them is in range (so stepping from them cannot read out of bounds), else -1
+ * with a message; and once such a state is the instance's own (fmi2SetFMUstate): load again what
+ * the state needs and the instance lacks (after fmi2Reset, or in a fresh instance) */
+int model_state_problem(const Model *m, char *err, size_t n);
+int model_restored(Model *m, int initialised, char *err, size_t n);
+
 /* the three hooks of a model that is its state and loads nothing */
 #define PLAIN_MODEL_HOOKS                                                        \
     size_t model_state_size(void) { return sizeof(Model); }                      \
     void model_attach(Model *m, const char *resources) { (void)m; (void)resources; } \
     void model_release(Model *m) { (void)m; }
+
+/* the two restore hooks of a model whose state holds no index, size or string */
+#define PLAIN_STATE_HOOKS                                                                     \
+    int model_state_problem(const Model *m, char *err, size_t n) { (void)m; (void)err; (void)n; return 0; } \
+    int model_restored(Model *m, int initialised, char *err, size_t n) {                      \
+        (void)m; (void)initialised; (void)err; (void)n;                                       \
+        return 0;                                                                             \
+    }
 
 /* the variable with this value reference, or NULL */
 const VarInfo *slave_variable(fmi2ValueReference vr);

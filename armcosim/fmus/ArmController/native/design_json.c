@@ -173,7 +173,7 @@ static int square(Cursor gains, double *out, int *nf, char *err, size_t n) {
     if (c.p < c.end && *c.p == ']') return 0;
     for (;;) {
         int count = 0;
-        if (rows > NF_MAX) {
+        if (rows >= NF_MAX) { /* a row beyond the 12th has no room: refused before it is read */
             snprintf(err, n, "design_file regulator order exceeds %d", NF_MAX);
             return -1;
         }

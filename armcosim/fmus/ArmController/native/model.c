@@ -33,6 +33,22 @@ struct Model {
 size_t model_size(void) { return sizeof(Model); }
 PLAIN_MODEL_HOOKS
 
+int model_state_problem(const Model *m, char *err, size_t n) {
+    const Law *law = &m->law;
+    const Path *paths[] = {&law->ff, &law->fb, &law->desired};
+    int bad = !((unsigned)m->law_kind < LAW_COUNT) || !((unsigned)law->kind < LAW_COUNT) ||
+              !(m->p.nf >= 0 && m->p.nf <= NF_MAX) || !(law->n >= 0 && law->n <= NZ_MAX) ||
+              memchr(m->design_file, 0, sizeof m->design_file) == NULL;
+    for (int i = 0; i < 3; i++) bad = bad || !(paths[i]->n >= 0 && paths[i]->n <= 2);
+    if (bad) snprintf(err, n, "the state's law, regulator order, sizes or design_file are out of range");
+    return bad ? -1 : 0;
+}
+
+int model_restored(Model *m, int initialised, char *err, size_t n) {
+    (void)initialised;
+    return model_state_problem(m, err, n);
+}
+
 /* the storage of a Real parameter or input, found by name for the vectors and matrices */
 static double *real_slot(Model *m, fmi2ValueReference vr) {
     LawParams *p = &m->p;

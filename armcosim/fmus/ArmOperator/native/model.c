@@ -22,6 +22,7 @@ struct Model {
 
 size_t model_size(void) { return sizeof(Model); }
 PLAIN_MODEL_HOOKS
+PLAIN_STATE_HOOKS
 
 void model_defaults(Model *m) {
     *m = (Model){.stiffness = 8.0, .damping = 1.0, .delay = 0.03, .torque_limit = 20.0, .amplitude = 0.5,

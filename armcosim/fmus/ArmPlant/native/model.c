@@ -24,6 +24,7 @@ struct Model {
 
 size_t model_size(void) { return sizeof(Model); }
 PLAIN_MODEL_HOOKS
+PLAIN_STATE_HOOKS
 
 void model_defaults(Model *m) {
     *m = (Model){.m = 1.2, .b = 7.232, .k = 10.0, .load_mass = 8.8, .load_arm = 0.91, .load_inertia = -1.0,

@@ -22,6 +22,7 @@ struct Model {
 
 size_t model_size(void) { return sizeof(Model); }
 PLAIN_MODEL_HOOKS
+PLAIN_STATE_HOOKS
 
 void model_defaults(Model *m) {
     *m = (Model){.m = 1.2, .b = 7.232, .k = 10.0, .lc = 0.3, .link1 = 0.455, .link2 = 0.455, .load_mass = 8.8,

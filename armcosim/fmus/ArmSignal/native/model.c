@@ -157,6 +157,10 @@ static int load_table(Model *m, const char *names, char *err, size_t n) {
 /* the outputs for [t, t + h): the table's row of t, and with inputs the state term and the link */
 static int sample(Model *m, double t, int inputs, char *err, size_t n) {
     const double *row = NULL;
+    if (!m->table && (m->column >= 0 || m->rate_column >= 0 || m->on_column >= 0 || m->flag_column >= 0)) {
+        snprintf(err, n, "t = %.6f s: the signal table is not loaded (initialise the FMU first)", t);
+        return -1;
+    }
     if (m->table) {
         double k = floor(t / m->table_step + 1e-6);
         if (!(k >= 0 && k < (double)m->rows)) {
@@ -182,6 +186,35 @@ static int sample(Model *m, double t, int inputs, char *err, size_t n) {
     }
     m->value = value;
     m->rate = rate;
+    return 0;
+}
+
+int model_state_problem(const Model *m, char *err, size_t n) {
+    int cols[] = {m->column, m->rate_column, m->on_column, m->flag_column};
+    for (int i = 0; i < 4; i++)
+        if (cols[i] < -1) {
+            snprintf(err, n, "the state's table columns are out of range");
+            return -1;
+        }
+    return 0;
+}
+
+/* a state restored after fmi2Reset, or into a fresh instance, names columns of a table this
+ * instance has not loaded: load it, and check the columns against it */
+int model_restored(Model *m, int initialised, char *err, size_t n) {
+    const char *names[] = {"column", "rate_column", "on_column", "flag_column"};
+    int cols[] = {m->column, m->rate_column, m->on_column, m->flag_column};
+    char used[80] = "";
+    if (model_state_problem(m, err, n) != 0) return -1;
+    for (int i = 0; i < 4; i++)
+        if (cols[i] != -1) snprintf(used + strlen(used), sizeof used - strlen(used), "%s%s", used[0] ? ", " : "", names[i]);
+    if (!initialised || !used[0]) return 0;
+    if (!m->table && load_table(m, used, err, n) != 0) return -1;
+    for (int i = 0; i < 4; i++)
+        if (cols[i] != -1 && (unsigned long long)cols[i] >= m->cols) {
+            snprintf(err, n, "the state's %s = %d is beyond the signal table (%llu columns)", names[i], cols[i], m->cols);
+            return -1;
+        }
     return 0;
 }
 

@@ -1,0 +1,142 @@
+"""What once crashed a host, hung a campaign or wrote outside -o, reproduced from outside (a child
+process that drives the native FMU through fmpy, as any FMI tool would): each must now end in a
+logged error or a correct result, never a segmentation fault."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+import textwrap
+
+import numpy as np
+import pytest
+
+
+def _host(code: str, tmp_path) -> subprocess.CompletedProcess:
+    """``code`` in a child Python (a crash there is a negative return code, not a dead test run)."""
+    script = tmp_path / "host.py"
+    script.write_text(textwrap.dedent(code))
+    return subprocess.run([sys.executable, str(script)], capture_output=True, text=True, timeout=300)
+
+
+def _design(tmp_path, nf: int) -> str:
+    """A design file whose regulator has order ``nf`` (stable: −(i + 1) on the diagonal)."""
+    af = (-np.diag(np.arange(1.0, nf + 1))).tolist()
+    gains = {"K1": [-966.6743, -42.4026], "L": [39.3831, 778.6601], "K2": [966.6743, 42.4026], "K3": 4.0,
+             "Af": af, "Bf": [[1.0]] * nf, "Cf": [[0.0] * nf]}
+    path = tmp_path / f"design-{nf}.json"
+    path.write_text(json.dumps({"gains": gains}))
+    return str(path)
+
+
+@pytest.mark.parametrize("nf, accepted", [(12, True), (13, False), (40, False)])
+def test_a_design_file_with_too_many_regulator_rows_is_refused_not_a_crash(natives, tmp_path, nf, accepted):
+    """design_json.c wrote a 13th Af row past its 144-double array before the order check."""
+    res = _host(f"""
+        from fmpy import simulate_fmu
+        try:
+            simulate_fmu({str(natives["ArmController"])!r}, stop_time=0.01, output_interval=0.001,
+                         start_values={{"design_file": {_design(tmp_path, nf)!r}}})
+            print("ACCEPTED")
+        except Exception as exc:
+            print("REFUSED", exc)
+    """, tmp_path)
+    assert res.returncode == 0, (res.returncode, res.stderr[-2000:])
+    if accepted:
+        assert "ACCEPTED" in res.stdout, res.stdout + res.stderr
+    elif nf == 13:  # rows that fit a row's buffer: refused by the order check, before the 13th is stored
+        assert "REFUSED" in res.stdout and "regulator order exceeds 12" in res.stdout + res.stderr
+    else:  # rows longer than any regulator's
+        assert "REFUSED" in res.stdout and "gains Af" in res.stdout + res.stderr
+
+
+STATE_HOST = """
+    import shutil, sys
+    import numpy as np
+    from fmpy import extract, read_model_description
+    from fmpy.fmi2 import FMU2Slave
+    from armcosim.runtime.signal_table import encode
+
+    fmu, folder = sys.argv[1], sys.argv[2]
+    unzipped = str(extract(fmu, folder))
+    table = np.column_stack([np.arange(100) * 0.5, np.ones(100)])  # column 0: 0.5 k at row k
+    open(unzipped + "/resources/signals.bin", "wb").write(encode(table, 1e-3))
+    md = read_model_description(fmu)
+    vr = {v.name: v.valueReference for v in md.modelVariables}
+
+    def instance(name):
+        s = FMU2Slave(guid=md.guid, unzipDirectory=unzipped, modelIdentifier=md.coSimulation.modelIdentifier,
+                      instanceName=name)
+        s.instantiate()
+        return s
+
+    a = instance("a")
+    a.setInteger([vr["column"]], [0])
+    a.setupExperiment(startTime=0.0)
+    a.enterInitializationMode()
+    a.exitInitializationMode()
+    for k in range(5):
+        a.doStep(k * 1e-3, 1e-3)
+    state = a.getFMUstate()
+    blob = a.serializeFMUstate(state)
+    a.reset()  # frees the table; the state names its column
+    a.setFMUstate(state)
+    a.doStep(5e-3, 1e-3)
+    after_reset = a.getReal([vr["value"]])[0]
+    b = instance("b")  # a fresh instance that never loaded the table
+    b.setFMUstate(b.deSerializeFMUstate(blob))
+    b.doStep(5e-3, 1e-3)
+    fresh = b.getReal([vr["value"]])[0]
+    print("VALUES", after_reset, fresh)
+"""
+
+
+def test_a_signal_state_restored_after_reset_or_into_a_fresh_instance_steps(natives, tmp_path):
+    """ArmSignal kept its table outside the state: GetFMUstate, Reset, SetFMUstate, DoStep (or a
+    state deserialised into a fresh instance) dereferenced a table that was not loaded."""
+    res = subprocess.run([sys.executable, "-c", textwrap.dedent(STATE_HOST), str(natives["ArmSignal"]),
+                          str(tmp_path / "u")], capture_output=True, text=True, timeout=300)
+    assert res.returncode == 0, (res.returncode, res.stdout[-1000:], res.stderr[-2000:])
+    values = [float(v) for v in res.stdout.split("VALUES")[1].split()]
+    assert values == [2.5, 2.5]  # the step from t = 5 ms holds the row of 5 ms: 0.5 · 5
+
+
+def test_a_state_whose_bytes_were_edited_is_refused_not_read_out_of_bounds(natives, tmp_path):
+    """DeSerializeFMUstate checked only the header: a table column or a law index from edited
+    bytes was then used as an index. The bytes to edit are found by difference: two states that
+    differ only in that variable."""
+    res = _host(f"""
+        import struct
+        from fmpy import extract, read_model_description
+        from fmpy.fmi2 import FMU2Slave
+
+        def blob(model, path, name, setter, value):
+            md = read_model_description(path)
+            s = FMU2Slave(guid=md.guid, unzipDirectory=extract(path, {str(tmp_path)!r} + "/" + name),
+                          modelIdentifier=md.coSimulation.modelIdentifier, instanceName=name)
+            s.instantiate()
+            vr = {{v.name: v.valueReference for v in md.modelVariables}}
+            setter(s, vr, value)
+            return s, bytes(s.serializeFMUstate(s.getFMUstate()))
+
+        cases = (
+            ("ArmSignal", {str(natives["ArmSignal"])!r}, lambda s, vr, v: s.setInteger([vr["column"]], [v]), 0, 1),
+            ("ArmController", {str(natives["ArmController"])!r},
+             lambda s, vr, v: s.setString([vr["law"]], [v]), "complementary", "pd"),
+        )
+        for model, path, setter, one, other in cases:
+            s, a = blob(model, path, model + "a", setter, one)
+            _, b = blob(model, path, model + "b", setter, other)
+            at = next(i for i in range(len(a)) if a[i] != b[i]) // 4 * 4  # the int32 that differs
+            edited = bytearray(a)
+            edited[at:at + 4] = struct.pack("<i", -7)
+            try:
+                s.deSerializeFMUstate(bytes(edited))
+                print(model, "ACCEPTED")
+            except Exception:
+                print(model, "REFUSED")
+    """, tmp_path)
+    assert res.returncode == 0, (res.returncode, res.stderr[-2000:])
+    assert "ArmSignal REFUSED" in res.stdout and "ArmController REFUSED" in res.stdout, res.stdout + res.stderr
+    assert "out of range" in res.stdout + res.stderr
