@@ -23,6 +23,7 @@ from . import stores
 from .errors import ArmcosimError
 from .files import replacing, write_text
 from .fmus.catalogue import override_problems
+from .mcaplog import partial_name
 from .native_build import scenario_fmus
 from .progress import CampaignStatus
 
@@ -351,6 +352,8 @@ def _remove_unlisted(out_dir: Path, names: list[str], rows: list[dict]) -> None:
     for name in names:
         if name not in listed:
             (out_dir / name).unlink(missing_ok=True)
+        for partial in out_dir.glob(partial_name(out_dir / name)):  # what a cancelled run was writing
+            partial.unlink(missing_ok=True)
 
 
 def _identity(sc, tasks: list[dict], backend: str) -> dict:

@@ -15,8 +15,11 @@ reason.
 
 from __future__ import annotations
 
+import contextlib
 import io
 import json
+import os
+import secrets
 import struct
 import tempfile
 import time
@@ -81,16 +84,36 @@ RESERVE_BASE = 64 << 10  # bytes held for the records a full disk must still tak
 RESERVE_PER_CHUNK = 256  # and per chunk written: its index in the summary (about 150 bytes for 5 channels)
 
 
+def partial_name(path: Path) -> str:
+    """The glob of the names a log at ``path`` has while it is written (``.NAME.PID-TOKEN.part``)."""
+    return f".{Path(path).name}.*.part"
+
+
 class McapLogWriter:
-    """Bulk writer; ``add_channel`` first, then ``write_block`` per flush, then ``close``."""
+    """Bulk writer; ``add_channel`` first, then ``write_block`` per flush, then ``close``.
+
+    The log is written like every other artefact: under a name of its own beside ``path``
+    (``.NAME.PID-TOKEN.part``, created exclusively, so no link is followed and no other run's file
+    is shared), renamed to ``path`` when closed (a link at ``path`` is replaced, never written
+    through). Two runs into one name each write a whole log: the one that ends last owns the name.
+    A process killed mid-run leaves its ``.part`` file, readable up to its last chunk."""
 
     def __init__(self, path: str | Path, library: str = "armcosim"):
         self.path = Path(path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
-        self._fh = open(self.path, "wb", buffering=0)  # unbuffered: a full disk shows at the write itself
+        self.partial = self.path.with_name(f".{self.path.name}.{os.getpid()}-{secrets.token_hex(4)}.part")
+        flags = os.O_WRONLY | os.O_CREAT | os.O_EXCL | getattr(os, "O_NOFOLLOW", 0) | getattr(os, "O_BINARY", 0)
+        # unbuffered: a full disk shows at the write itself
+        self._fh = os.fdopen(os.open(self.partial, flags, 0o644), "wb", buffering=0)
+        try:
+            self._begin(library)
+        except BaseException:  # not even begun (a full disk): no torso is left
+            self._fh.close()
+            self.partial.unlink(missing_ok=True)
+            raise
+
+    def _begin(self, library: str) -> None:
         self._crc = 0  # CRC-32 of the data section so far (MCAP DataEnd.data_section_crc)
-        self._out(MAGIC)
-        self._write_record(Header(profile="", library=library))
         self._schemas: list[Schema] = []
         self._channels: dict[str, _Chan] = {}
         # the chunk indexes, serialised as they come, wait for the summary: in memory up to a
@@ -110,7 +133,9 @@ class McapLogWriter:
         self._templates: dict[tuple[int, int], tuple[np.ndarray, int]] = {}
         self._start: int | None = None
         self._end = 0
-        self.closed = False
+        self.closed = self.discarded = False
+        self._out(MAGIC)
+        self._write_record(Header(profile="", library=library))
 
     def _out(self, data: bytes) -> None:
         self._crc = zlib.crc32(data, self._crc)
@@ -283,6 +308,7 @@ class McapLogWriter:
             self._fh.truncate(data_end)  # no half summary: a file that says it is truncated
             self.abandon()
             raise
+        os.replace(self.partial, self.path)  # whole: under its name
 
     def _close_at(self, data_end: int) -> None:
         self._write_record(DataEnd(data_section_crc=self._crc))
@@ -322,13 +348,26 @@ class McapLogWriter:
         yield tail.end()
 
     def abandon(self) -> None:
-        """Close without a summary (when even that cannot be written): the file stays readable up
-        to its last complete chunk, and readers report it as truncated."""
+        """Close without a summary (when even that cannot be written): the file, under its name,
+        stays readable up to its last complete chunk, and readers report it as truncated."""
         self._release_reserve()
         if not self.closed:
             self._fh.close()
             self._chunk_spill.close()
             self.closed = True
+            with contextlib.suppress(OSError):
+                os.replace(self.partial, self.path)
+
+    def discard(self) -> None:
+        """Close and remove what was written (a run that never started): ``path`` is not touched."""
+        self._release_reserve()
+        if not self.closed:
+            self._fh.close()
+            self._chunk_spill.close()
+            self.closed = True
+        with contextlib.suppress(OSError):
+            self.partial.unlink()
+        self.discarded = True
 
 
 def _write_all(fh, data: bytes) -> None:

@@ -105,7 +105,8 @@ def test_a_design_or_junit_on_a_full_disk_leaves_no_truncated_file(small_disk, t
 def test_a_read_only_output_folder_is_one_line(read_only_dir, fmu_dir):
     ro = read_only_dir
     res = armcosim("run", "fig10", "-o", str(ro), "--fmus", str(fmu_dir), "--no-report")
-    assert res.returncode == 2 and errors(res) == [f"armcosim: error: {ro / 'fig10.mcap'}: Read-only file system"]
+    assert res.returncode == 2 and errors(res) == [f"armcosim: error: {ro / 'fig10.mcap'}: Read-only file system: "
+                                                   "the run did not start; no log was left"]
 
 
 def test_a_campaign_that_fills_the_disk_keeps_what_it_could_and_leaves_only_whole_files(small_disk, fmu_dir):

@@ -140,3 +140,67 @@ def test_a_state_whose_bytes_were_edited_is_refused_not_read_out_of_bounds(nativ
     assert res.returncode == 0, (res.returncode, res.stderr[-2000:])
     assert "ArmSignal REFUSED" in res.stdout and "ArmController REFUSED" in res.stdout, res.stdout + res.stderr
     assert "out of range" in res.stdout + res.stderr
+
+
+def _armcosim(*args, **kw) -> subprocess.Popen:
+    return subprocess.Popen([sys.executable, "-m", "armcosim", *args], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            text=True, **kw)
+
+
+def test_a_link_at_the_log_path_is_replaced_never_written_through(fmu_dir, tmp_path):
+    from armcosim.mcaplog import read_log
+
+    out, target = tmp_path / "out", tmp_path / "precious.txt"
+    out.mkdir()
+    target.write_text("keep me")
+    (out / "fig10.mcap").symlink_to(target)
+    proc = _armcosim("run", "fig10", "-o", str(out), "--fmus", str(fmu_dir), "--no-report")
+    _, err = proc.communicate(timeout=300)
+    assert proc.returncode == 0, err
+    assert target.read_text() == "keep me"
+    assert not (out / "fig10.mcap").is_symlink()
+    log = read_log(out / "fig10.mcap")
+    assert log.complete and not log.problems
+
+
+def test_two_runs_into_one_name_each_write_a_whole_log(fmu_dir, tmp_path):
+    """Written in place, the two interleaved their bytes and the file left failed its CRC."""
+    from armcosim.mcaplog import read_log
+
+    runs = [_armcosim("run", "fig10", "-o", str(tmp_path), "--fmus", str(fmu_dir), "--no-report", "--seed", str(s))
+            for s in (1, 2)]
+    for proc in runs:
+        _, err = proc.communicate(timeout=300)
+        assert proc.returncode == 0, err
+    log = read_log(tmp_path / "fig10.mcap")
+    assert log.complete and not log.problems and log.info["seed"] in ("1", "2")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["fig10.mcap"]  # no partial file left
+
+
+def test_a_killed_run_leaves_the_earlier_log_whole_and_its_own_as_a_partial_file(fmu_dir, tmp_path):
+    import re
+    import signal
+
+    from armcosim import scenario
+    from armcosim.mcaplog import read_log
+
+    # 200 s on the pythonfmu kind: about 1.3 s of stepping after the 50 % mark, when the kill lands
+    text = scenario.resolve("fig10").read_text(encoding="utf-8")
+    long = tmp_path / "src" / "fig10.toml"
+    long.parent.mkdir()
+    long.write_text(re.sub(r"^duration = .*$", "duration = 200.0", text, count=1, flags=re.M), encoding="utf-8")
+    first = _armcosim("run", "fig10", "-o", str(tmp_path), "--fmus", str(fmu_dir), "--no-report")
+    assert first.wait(timeout=300) == 0
+    before = (tmp_path / "fig10.mcap").read_bytes()
+    proc = _armcosim("run", str(long), "-o", str(tmp_path), "--fmus", str(fmu_dir), "--no-report", "--seed", "9",
+                     "--fmu-kind", "python")
+    for line in proc.stderr:  # the run is under way and has flushed half of its blocks
+        if "50%" in line:
+            break
+    proc.send_signal(signal.SIGKILL)
+    proc.wait(timeout=30)
+    assert (tmp_path / "fig10.mcap").read_bytes() == before
+    partial = list(tmp_path.glob(".fig10.mcap.*.part"))
+    assert len(partial) == 1
+    log = read_log(partial[0])  # readable up to its last chunk, and says it is cut short
+    assert not log.complete and log.topics["plant"]["time"].size >= 100_000 and log.info["seed"] == "9"

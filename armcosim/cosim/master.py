@@ -564,14 +564,15 @@ def _run(scenario, out_dir, fmu_dir, progress, seed, parameters, log_name, flush
     paths = scenario_fmus(scenario, fmu_dir, build) if backend == "fmu" else {}
     log_path = out_dir / (log_name or f"{scenario.name}.mcap")
     starts, designs = start_values(scenario, parameters)
-    writer = None
+    writer = log = None
     try:
-        writer = Observers([McapLogWriter(log_path), *extra_observers])  # the log first: a full disk stops the run
+        log = McapLogWriter(log_path)
+        writer = Observers([log, *extra_observers])  # the log first: a full disk stops the run
         _describe(writer, scenario, seed, parameters, designs, backend)
     except OSError as exc:  # not even the log's beginning could be written: no torso is left
         if writer is not None:
+            log.discard()
             writer.abandon()
-        log_path.unlink(missing_ok=True)
         raise OSError(exc.errno, f"{exc.strerror or exc}: the run did not start; no log was left",
                       str(log_path)) from None
     participants: dict[str, Participant] = {}
@@ -615,14 +616,14 @@ def _run(scenario, out_dir, fmu_dir, progress, seed, parameters, log_name, flush
                                            "loop": stepper.loop_kind if stepper is not None else ""})
             writer.close()
         except OSError as exc:
+            if done == 0:  # not even its header could be closed, and it holds no step: leave no torso
+                log.discard()
             writer.abandon()
             disk_error = disk_error or exc
-            if done == 0:  # not even its header could be closed, and it holds no step: leave no torso
-                log_path.unlink(missing_ok=True)
         for p in participants.values():
             p.inst.close()
     if disk_error is not None:
-        kept = f"the log keeps the {done} steps before it" if log_path.exists() else "no log was left"
+        kept = "no log was left" if log.discarded else f"the log keeps the {done} steps before it"
         raise OSError(disk_error.errno, f"{disk_error.strerror or disk_error}: the run stopped at "
                       f"t = {done * scenario.step:.3f} s; {kept}", str(log_path))
     return RunResult(log_path, done, completed, diagnosis, wall, done * scenario.step, designs, loop_seconds,
