@@ -41,11 +41,25 @@ def write(store: str, name: str, data: bytes) -> str:
     return url(store, name)
 
 
+# fsspec file systems whose files live in the process that writes them: a worker's logs there
+# are gone when it exits, so the table would point at nothing
+EPHEMERAL = ("memory", "cached", "simplecache", "filecache", "blockcache")
+
+
 def checked(store: str) -> str:
-    """The store's folder, made if missing; one line when it cannot be (a bad URL, no access). A
-    plain path comes back absolute: a worker resolves no path against a folder of its own."""
+    """The store's folder, made if missing; one line when it cannot be (a bad URL, no access, an
+    empty or relative file:// URL, a store whose files die with the worker). A plain path comes
+    back absolute: a worker resolves no path against a folder of its own."""
     import fsspec
 
+    if not isinstance(store, str) or not store.strip():
+        raise ArmcosimError("--store: give a folder or a URL (s3://bucket/runs, file:///shared/runs), not ''")
+    protocol = store.split("://", 1)[0].lower() if "://" in store else ""
+    if protocol in EPHEMERAL:
+        raise ArmcosimError(f"--store {store}: a {protocol}:// store lives in each worker's memory, so its logs "
+                            "would be gone when the workers exit; give a folder or a shared URL (s3://, file://)")
+    if protocol == "file" and not store.split("://", 1)[1].startswith("/"):
+        raise ArmcosimError(f"--store {store}: a file:// URL needs an absolute path (file:///shared/runs)")
     try:
         fs, root = fsspec.core.url_to_fs(store)
         fs.makedirs(root, exist_ok=True)

@@ -641,3 +641,18 @@ def test_sigterm_ends_a_local_campaign_past_its_first_pool(tmp_path, fmu_dir):
     rows = list(csv.DictReader(open(tmp_path / "c" / "results.csv")))
     assert 55 < len(rows) < 200 and all(r["completed"] == "True" for r in rows)
     assert sorted(p.name for p in (tmp_path / "c").glob("*.mcap")) == sorted(r["log"] for r in rows)
+
+
+@pytest.mark.parametrize("store, message", [
+    ("memory://runs", "lives in each worker's memory"),
+    ("", "give a folder or a URL"),
+    ("file://runs", "needs an absolute path"),
+])
+def test_a_store_whose_logs_would_not_outlive_the_workers_is_refused(tmp_path, fmu_dir, capsys, store, message):
+    """memory:// rows pointed at logs gone with the workers; '' and file://runs wrote into the
+    current folder. Refused before anything runs, one line, exit 2."""
+    code = main(["campaign", str(_mini(tmp_path)), "-o", str(tmp_path / "c"), "--fmus", str(fmu_dir),
+                 "--store", store])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 2 and len(err) == 1 and message in err[0], err
+    assert not (tmp_path / "c").exists() and not (Path.cwd() / "runs").exists()
