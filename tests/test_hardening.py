@@ -204,3 +204,27 @@ def test_a_killed_run_leaves_the_earlier_log_whole_and_its_own_as_a_partial_file
     assert len(partial) == 1
     log = read_log(partial[0])  # readable up to its last chunk, and says it is cut short
     assert not log.complete and log.topics["plant"]["time"].size >= 100_000 and log.info["seed"] == "9"
+
+
+@pytest.mark.parametrize("model", ["ArmController", "ArmPlant", "ArmOperator"])
+def test_a_step_that_jumps_forward_in_time_is_refused_in_bounded_time(kind_fmus, model):
+    """The native controller ran every sample between: doStep(t = 1e4) took 7.4 s, 1e9 would take
+    days. FMI 2.0 has a step start where the last one ended; a gap is refused, as is going back."""
+    from drive import Driver
+
+    from armcosim.cosim.fmu_instance import FmuInstance
+    from armcosim.cosim.instance import FmuCallError
+
+    inst = FmuInstance(kind_fmus[model], "x")
+    inst.initialise(0.0, 1e12)
+    d = Driver(inst)
+    d.step(0.0, 1e-3)
+    d.step(1e-3, 1e-3)
+    with pytest.raises(FmuCallError, match=r"the last step ended at t = 0\.002.*go unsimulated"):
+        d.step(1e9, 1e-3)
+    inst.close()
+    fresh = FmuInstance(kind_fmus[model], "y")  # nor may the first step start after the experiment's start
+    fresh.initialise(0.0, 1e12)
+    with pytest.raises(FmuCallError, match="go unsimulated"):
+        Driver(fresh).step(1e4, 1e-3)
+    fresh.close()

@@ -28,9 +28,12 @@ def test_the_built_fmu_reproduces_its_reference_output(fmu_dir, model):
     assert np.ptp(ref[ref.dtype.names[1]]) > 0  # the standard run moves something
 
 
-# another CPU (or numpy's generic kernels) changes the last bits of the controller's arithmetic: the
-# committed files are compared as numbers, each column within this many ulps of its largest value
-ULPS = 64
+# another CPU, or numpy's generic kernels, changes the last bits of the controller's design
+# arithmetic (its discretisation runs through numpy's matrix kernels), and 200 samples carry them
+# on: its u came out 3e-15 relative off on an AMD EPYC and 9e-14 under OPENBLAS_CORETYPE=Prescott
+# (400 ulps). The committed files are compared as numbers, each column within this relative
+# tolerance of its largest value, as the FMUs' own replay above is
+RELATIVE = 1e-12
 
 
 def test_the_reference_command_writes_the_committed_files(fmu_dir, tmp_path):
@@ -42,7 +45,7 @@ def test_the_reference_command_writes_the_committed_files(fmu_dir, tmp_path):
             assert np.array_equal(got["time"], ref["time"]), f"{model}/{name}: time"
             for column in ref.dtype.names[1:]:
                 scale = max(1.0, float(np.max(np.abs(ref[column]))))
-                tolerance = ULPS * np.finfo(float).eps * scale
+                tolerance = RELATIVE * scale
                 assert np.max(np.abs(got[column] - ref[column])) <= tolerance, f"{model}/{name}: {column}"
 
 

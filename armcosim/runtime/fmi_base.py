@@ -196,6 +196,9 @@ class GuardedSlave(Fmi2Slave):
                 self.fail(f"fmi2Set{kind.__name__}: {exc}")
 
     # ---- FMI life cycle ---------------------------------------------------------------------
+    def setup_experiment(self, start_time: float, stop_time=None, tolerance=None):
+        self._start_time = float(start_time)
+
     def enter_initialization_mode(self):
         if self._phase != "instantiated":
             if self._phase != "failed":  # a failed instance has said why already
@@ -214,6 +217,7 @@ class GuardedSlave(Fmi2Slave):
             self.fail(f"initialisation failed: {exc}")
             return
         self._phase = "stepping"
+        self._t_next = getattr(self, "_start_time", 0.0)  # the first step starts at the experiment's start
 
     def do_step(self, current_time: float, step_size: float) -> bool:
         if self._phase != "stepping":
@@ -226,6 +230,10 @@ class GuardedSlave(Fmi2Slave):
         if current_time < self._t_next - 1e-9 * max(1.0, abs(self._t_next)):
             return self.fail(f"doStep(t={current_time}): time went backwards (the last step ended at "
                              f"t = {self._t_next}); FMUstate rollback is not supported")
+        if current_time > self._t_next + 1e-9 * max(1.0, abs(self._t_next)):
+            return self.fail(f"doStep(t={current_time!r}): the last step ended at t = {self._t_next!r}; a step "
+                             f"starts where the last one ended (FMI 2.0), so the {current_time - self._t_next:g} s "
+                             "between would go unsimulated")
         try:
             ok = self.step(current_time, step_size)
         except Exception as exc:

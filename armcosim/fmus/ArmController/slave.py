@@ -193,6 +193,7 @@ class ArmController(GuardedSlave):
         self.fault = 0
 
     def setup_experiment(self, start_time, stop_time, tolerance):
+        super().setup_experiment(start_time, stop_time, tolerance)
         self.start_time = float(start_time)
 
     def step(self, current_time: float, step_size: float) -> bool:

@@ -113,4 +113,5 @@ class ArmOperator(GuardedSlave):
         return True
 
     def setup_experiment(self, start_time, stop_time, tolerance):
+        super().setup_experiment(start_time, stop_time, tolerance)
         self.start_time = float(start_time)

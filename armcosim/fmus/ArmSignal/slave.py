@@ -86,6 +86,7 @@ class ArmSignal(GuardedSlave):
             self.state[name] = float(v)
 
     def setup_experiment(self, start_time, stop_time, tolerance):
+        super().setup_experiment(start_time, stop_time, tolerance)
         self.start_time = float(start_time)
 
     def initialise(self) -> None:

@@ -256,6 +256,7 @@ fmi2Status fmi2ExitInitializationMode(fmi2Component c) {
     if (!allowed(inst, CALL_EXIT_INITIALIZATION_MODE)) return fmi2Error;
     if (model_initialise(inst->model, inst->start_time, err, sizeof err) != 0) return fail(inst, "initialisation failed: %s", err);
     inst->phase = PHASE_STEPPING;
+    inst->t_next = inst->start_time; /* the first step starts at the experiment's start */
     return fmi2OK;
 }
 
@@ -385,6 +386,9 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real t, fmi2Real h, fmi2Boolean noSet
     if (t < inst->t_next - 1e-9 * fmax(1.0, fabs(inst->t_next)))
         return fail(inst, "doStep(t=%.17g): time went backwards (the last step ended at t = %.17g); to go back, "
                     "restore an earlier FMUstate (fmi2SetFMUstate)", t, inst->t_next);
+    if (t > inst->t_next + 1e-9 * fmax(1.0, fabs(inst->t_next)))
+        return fail(inst, "doStep(t=%.17g): the last step ended at t = %.17g; a step starts where the last one "
+                    "ended (FMI 2.0), so the %g s between would go unsimulated", t, inst->t_next, t - inst->t_next);
     if (model_step(inst->model, t, h, err, sizeof err) != 0) return fail(inst, "%s", err);
     inst->t_next = t + h;
     return fmi2OK;
