@@ -474,14 +474,20 @@ def _end_problems(buf: bytes) -> tuple[bool, list[str]]:
     if not len(MAGIC) + DATA_END_SIZE <= summary_start <= end:
         return False, [f"the footer's summary offset {summary_start} lies outside the file"]
     problems = []
-    if summary_crc and zlib.crc32(buf[summary_start:end]) != summary_crc:
+    # MCAP lets a writer leave a CRC at 0 ("not computed"); armcosim computes every one, so a zero
+    # means the log cannot be verified (an altered chunk whose CRC was zeroed would pass otherwise)
+    if not summary_crc:
+        problems.append("the summary section's CRC is 0 (not computed): the index and statistics cannot be verified")
+    elif zlib.crc32(buf[summary_start:end]) != summary_crc:
         problems.append("the summary section's CRC does not match (the index or statistics were changed)")
     data_end = summary_start - DATA_END_SIZE
     if buf[data_end] != Opcode.DATA_END:
         problems.append("no DataEnd record where the footer says the data section ends")
     else:
         (data_crc,) = struct.unpack_from("<I", buf, data_end + 9)
-        if data_crc and zlib.crc32(buf[:data_end]) != data_crc:
+        if not data_crc:
+            problems.append("the data section's CRC is 0 (not computed): the log cannot be verified")
+        elif zlib.crc32(buf[:data_end]) != data_crc:
             problems.append("the data section's CRC does not match: a byte of the log was changed")
     return True, problems
 
@@ -611,7 +617,9 @@ def _decode_chunk(chunk, chan_fields, data, times) -> str | None:
         return f"cannot be decompressed ({type(exc).__name__})"
     if len(raw) != chunk.uncompressed_size:
         return f"{len(raw)} bytes after decompression, {chunk.uncompressed_size} declared"
-    if chunk.uncompressed_crc and zlib.crc32(raw) != chunk.uncompressed_crc:
+    if not chunk.uncompressed_crc:
+        return "its CRC is 0 (not computed): its messages cannot be verified"
+    if zlib.crc32(raw) != chunk.uncompressed_crc:
         return "CRC mismatch (the chunk was changed)"
     buf = np.frombuffer(raw, dtype=np.uint8)
     pos, n = 0, len(raw)

@@ -281,3 +281,35 @@ def test_the_2dof_tracking_error_is_judged_on_both_joints(logs, tmp_path):
     verdict = failed(bad)
     assert set(verdict) == {"error: swing"}
     assert "(controller2.theta_d - plant.theta2)" in verdict["error: swing"]
+
+
+def test_a_log_whose_crcs_were_zeroed_cannot_pass(logs, tmp_path, monkeypatch, capsys):
+    """MCAP reads a zero CRC as "not computed", so a log altered and written again with its CRCs
+    zeroed read as sound (5 of 5 passed). armcosim computes every CRC: a zero fails integrity."""
+    import zlib
+
+    from armcosim import mcaplog
+
+    log = logs["fig10"]
+    theta = log.topics["plant"]["theta"] + 1.0  # altered: the angle shifted by a radian
+    with monkeypatch.context() as patch:
+        patch.setattr(mcaplog, "zlib", type("NoCrc", (), {"crc32": staticmethod(lambda data, value=0: 0)}))
+        rewrite(log, tmp_path / "zeroed.mcap", {"plant": {"theta": theta}})
+    assert zlib.crc32(b"x") != 0  # the real one is untouched
+    zeroed = read_log(tmp_path / "zeroed.mcap")
+    verdict = failed(zeroed)
+    assert "log integrity" in verdict and "CRC is 0 (not computed)" in verdict["log integrity"]
+    assert main(["check", str(tmp_path / "zeroed.mcap")]) == 1
+    assert "FAIL  log integrity" in capsys.readouterr().out
+
+
+def test_junit_stays_well_formed_for_a_log_named_with_control_characters(logs, tmp_path, junit_schema):
+    import shutil
+
+    odd = tmp_path / "run\x01\x1b[31m.mcap"
+    shutil.copy(logs["fig10"].path, odd)
+    junit = tmp_path / "odd.xml"
+    assert main(["check", str(odd), "--junit", str(junit)]) == 0
+    doc = _junit(junit)
+    assert junit_schema.validate(doc), junit_schema.error_log
+    assert doc.getroot().find("testsuite").get("name") == "run\ufffd\ufffd[31m"

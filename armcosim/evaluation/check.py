@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import importlib.metadata
 import math
+import re
 import socket
 import time
 from datetime import datetime
@@ -261,20 +262,31 @@ def junit_xml(results: list[CheckResult], suite: str, properties: dict[str, str]
     counts = {"tests": str(len(results)), "failures": str(failures), "errors": str(errors),
               "time": f"{total:.3f}"}  # junit-10.xsd: at most 3 decimals
     root = Element("testsuites", name="armcosim check", **counts)
-    ts = SubElement(root, "testsuite", name=suite, timestamp=timestamp or now_iso(), hostname=socket.gethostname(),
-                    skipped="0", **counts)
+    ts = SubElement(root, "testsuite", name=xml_text(suite), timestamp=timestamp or now_iso(),
+                    hostname=socket.gethostname(), skipped="0", **counts)
     props = SubElement(ts, "properties")
     for key, value in (properties or {}).items():
-        SubElement(props, "property", name=key, value=str(value))
+        SubElement(props, "property", name=key, value=xml_text(value))
     for r in results:
-        case = SubElement(ts, "testcase", classname=f"armcosim.check.{suite}", name=r.name, time=f"{r.seconds:.3f}")
+        case = SubElement(ts, "testcase", classname=xml_text(f"armcosim.check.{suite}"), name=r.name,
+                          time=f"{r.seconds:.3f}")
+        message = xml_text(r.message)
         if not r.passed:
-            f = SubElement(case, "failure" if r.judged else "error", message=r.message,
+            f = SubElement(case, "failure" if r.judged else "error", message=message,
                            type="limit exceeded" if r.judged else "log not judged")
-            f.text = r.message
+            f.text = message
         else:
-            SubElement(case, "system-out").text = r.message
+            SubElement(case, "system-out").text = message
     return b'<?xml version="1.0" encoding="UTF-8"?>\n' + tostring(root)
+
+
+_NOT_XML = re.compile("[^\t\n\r\x20-\ud7ff\ue000-\ufffd\U00010000-\U0010ffff]")
+
+
+def xml_text(value) -> str:
+    """``value`` as text XML 1.0 can hold: a character it cannot (a control character from a log's
+    file name, say) becomes U+FFFD, so the JUnit file stays well-formed."""
+    return _NOT_XML.sub("\ufffd", str(value))
 
 
 def now_iso() -> str:
