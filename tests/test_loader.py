@@ -50,6 +50,16 @@ CASES = [
      r"connections\[1\].to: controller.regulator_on is a Boolean; only Real variables can be connected"),
     ('set = { "controller.regulator_on" = true }', 'set = { "controller.regulator_on" = 1.0 }',
      r"events\[1\].set.controller.regulator_on: = 1.0 must be true or false"),
+    # a signal the run does not log, named where a check or the report would look for it
+    ('error = "controller.theta_d - plant.theta"', 'error = "controller.theta_d - plant.thetta"',
+     r"checks.error: = 'plant.thetta': plant logs no signal 'thetta' \(it logs .*theta_meas"),
+    ('error = "controller.theta_d - plant.theta"', 'error = "controller.theta_d - plant.b"',
+     r"checks.error: = 'plant.b': plant logs no signal 'b'"),
+    ("max_torque = 500.0", 'max_torque = 500.0\ntorque = "disturbance.rate"',
+     r"checks.torque: = 'disturbance.rate': disturbance logs no signal 'rate' \(it logs value\)"),
+    ("[checks]", '[report]\ncompare = [{ kind = "max_abs", signal = "plant.omeg" }]\n[checks]',
+     r"report.compare\[0\].signal: = 'plant.omeg': plant logs no signal 'omeg'"),
+    ("max_error = [", '"max\\nerror" = 1\nmax_error = [', r"checks.max\\x0aerror: unknown key"),
 ]
 
 
@@ -154,3 +164,15 @@ def test_a_missing_scenario_file_is_an_error_not_the_builtin_of_that_name(tmp_pa
         with pytest.raises(ArmcosimError, match="scenario file .* not found"):
             scenario.load(missing)
     assert scenario.load("fig10").name == "fig10"
+
+
+def test_an_operator_delay_beyond_a_second_is_refused_before_it_is_allocated(tmp_path):
+    """A 1e7-s reaction delay was a ring buffer of 1e10 samples: a MemoryError."""
+    text = scenario.resolve("fig13_workload").read_text(encoding="utf-8")
+    assert "delay = " in text
+    import re
+
+    path = tmp_path / "s.toml"
+    path.write_text(re.sub(r"delay = [\d.e-]+", "delay = 1e7", text, count=1), encoding="utf-8")
+    with pytest.raises(ArmcosimError, match=r"operator.delay: = 10000000.0 must be >= 0 and <= 1"):
+        scenario.load(path)

@@ -171,11 +171,42 @@ REPORT_KEYS = ("title", "notes", "identify", "angles", "torques", "workload", "c
 
 
 def _ref(p: Problems, value, names, path: str) -> str:
-    """'fmu.variable' with fmu one of ``names``; '' (after recording why) otherwise."""
+    """'fmu.variable' with fmu one of ``names``; '' (after recording why) otherwise. Where ``names``
+    maps each log channel to the fields it will log, the variable must be one of them: a signal
+    the run does not log would fail only when a check or the report looks for it."""
     if not isinstance(value, str) or value.count(".") != 1 or value.split(".")[0] not in names:
         p.add(path, f"= {schema.describe(value)} must be 'name.variable' with name one of {', '.join(names)}")
         return ""
+    topic, var = value.split(".")
+    fields = names.get(topic) if isinstance(names, dict) else None
+    if fields is not None and var not in fields:
+        p.add(path, f"= {value!r}: {topic} logs no signal {var!r} (it logs {', '.join(sorted(fields))})")
+        return ""
     return value
+
+
+def _logged(p: Problems, fmus: dict, connections: list, injections: list, events: list) -> dict:
+    """Each log channel and the fields a run will log on it, as the master lays them out: an FMU's
+    outputs and the inputs something drives (a connection, an injection, an event), an injected
+    signal's value (and rate). None where the FMU's variables are not known here (offline)."""
+    from ..fmus.catalogue import catalogue
+
+    out: dict[str, set | None] = {}
+    for name, entry in fmus.items():
+        try:
+            out[name] = None if p.offline else {v for v, (_, causality) in catalogue(entry.model).items()
+                                                if causality == "output"}
+        except (KeyError, ImportError, ArmcosimError):  # an unknown model is reported where it stands
+            out[name] = None
+    driven = [c.target for c in connections] + [j.target for j in injections] + \
+        [j.rate_target for j in injections if j.rate_target] + [key for ev in events for key in ev.set]
+    for ref in driven:
+        fmu, _, var = str(ref).partition(".")
+        if out.get(fmu) is not None:
+            out[fmu].add(var)
+    for j in sorted(injections, key=lambda j: j.name):
+        out[j.name] = {"value", "rate"} if j.rate_target else {"value"}
+    return out
 
 
 def _variable(p: Problems, ref: str, fmus: dict, path: str, causalities: tuple[str, ...],
@@ -333,7 +364,7 @@ def parse(raw: dict, text: str, path: Path, check_parameters: bool = True, offli
     names = {inj.name for inj in injections}
     events = _events(p, raw, fmus, names, duration)
     phases = _phases(p, raw, duration)
-    topics = list(fmus) + sorted(names)
+    topics = _logged(p, fmus, connections, injections, events)
     checks = _checks(p, raw, topics, phases)
     report = _report(p, raw, topics, phases)
     if check_parameters and not offline:  # names and types always; the slaves' range checks once the rest is sound

@@ -22,6 +22,7 @@ from . import schema
 from .schema import Problems
 
 TARGET_KEYS = {"sine": ("amplitude", "frequency", "ramp"), "lift": ("from", "to", "start", "duration")}
+MAX_DELAY = 1.0  # s: a human's reaction delay is a fraction of a second (the ArmOperator FMU holds 1000 samples)
 OPERATOR_KEYS = ("source", "stiffness", "damping", "delay", "torque_limit", "feedforward_inertia", "tremor_std",
                  "target")
 
@@ -36,8 +37,9 @@ def validate_operator(spec, fmus: dict, where: str, problems: Problems) -> None:
     src = schema.string(p, spec, "source", where)
     if src and (src.count(".") != 1 or src.split(".")[0] not in fmus):
         p.add(schema.join(where, "source"), f"= {src!r} must be 'fmu.output' with fmu one of {', '.join(fmus)}")
-    for key in ("stiffness", "damping", "delay", "torque_limit"):
+    for key in ("stiffness", "damping", "torque_limit"):
         schema.number(p, spec, key, where, ge=0.0)
+    schema.number(p, spec, "delay", where, ge=0.0, le=MAX_DELAY)
     schema.number(p, spec, "feedforward_inertia", where, 0.0)
     schema.number(p, spec, "tremor_std", where, 0.0, ge=0.0)
     target = schema.table(p, spec, "target", where, required=True)

@@ -14,12 +14,16 @@ from __future__ import annotations
 
 import difflib
 import math
+import re
 from collections.abc import Iterable
 from dataclasses import dataclass, field
 
 from ..errors import ArmcosimError, describe
 
 _MISSING = object()
+
+
+_CONTROL = re.compile(r"[\x00-\x1f\x7f]")
 
 
 @dataclass
@@ -33,7 +37,10 @@ class Problems:
     offline: bool = False
 
     def add(self, path: str, message: str) -> None:
-        self.items.append(f"{path}: {message}" if path else message)
+        """One problem; a control character in a key or value (a newline in a key name) is written
+        as its escape, so that every problem, and the error they make, stays on one line."""
+        text = f"{path}: {message}" if path else message
+        self.items.append(_CONTROL.sub(lambda m: f"\\x{ord(m.group()):02x}", text))
 
     def raise_if_any(self) -> None:
         if not self.items:
