@@ -306,7 +306,7 @@ def test_a_bundle_carries_the_files_a_scenario_names_by_their_place_beside_it(tm
     assert sorted(b.files) == ["push.csv", "rel.toml"]
     from armcosim.cosim import native_loop
 
-    stepper = f"native/{native_loop.library_name()}"  # the C stepper too, so no worker needs a compiler
+    stepper = f"native/{native_loop.library(fmu_dir).name}"  # the C stepper too, so no worker needs a compiler
     assert sorted(b.fmus) == ["native/ArmController.fmu", "native/ArmPlant.fmu", stepper]  # what it runs, no more
     assert b.fmus[stepper] == (Path(fmu_dir) / stepper).read_bytes()
     path, fmus = unpacked(b)

@@ -610,11 +610,14 @@ def test_a_failing_fmu_stops_the_c_stepper_where_it_stops_the_python_loop(fmu_di
 def test_a_stepper_library_this_machine_cannot_load_leaves_the_run_to_the_python_loop(fmu_dir, natives, tmp_path):
     """A campaign ships the client's C stepper with the FMUs; a worker that cannot load it (another
     C library, a truncated copy) runs the Python loop and gives the same log, it does not fail."""
+    import hashlib
+
     from armcosim.cosim import native_loop
 
     fmus = tmp_path / "fmus"
     shutil.copytree(fmu_dir, fmus, ignore=shutil.ignore_patterns("armcosim-loop-*"))
-    (fmus / "native" / native_loop.library_name()).write_bytes(b"\x7fELF not a library")
+    junk = b"\x7fELF not a library"  # named for its own bytes, so it passes the cache's check
+    (fmus / "native" / f"{native_loop.library_stem()}-{hashlib.sha256(junk).hexdigest()[:16]}.so").write_bytes(junk)
     sc = scenario.load("passivity_probe")
     shipped = master.run(sc, tmp_path / "shipped", str(fmus))
     reference = master.run(sc, tmp_path / "reference", fmu_dir)

@@ -228,3 +228,79 @@ def test_a_step_that_jumps_forward_in_time_is_refused_in_bounded_time(kind_fmus,
     with pytest.raises(FmuCallError, match="go unsimulated"):
         Driver(fresh).step(1e4, 1e-3)
     fresh.close()
+
+
+def _loop_of(log_path) -> str:
+    from armcosim.mcaplog import read_log
+
+    return read_log(log_path).metadata["result"]["loop"]
+
+
+def test_a_cached_stepper_with_altered_bytes_is_never_loaded(natives, fmu_dir, tmp_path):
+    """The C stepper was trusted by its file name: a cached library whose bytes changed crashed
+    the run. Its name records its bytes now; an altered one is passed over and built again."""
+    import os
+    import shutil
+
+    from armcosim import scenario
+    from armcosim.cosim import master, native_loop
+
+    fmus = tmp_path / "fmus"
+    shutil.copytree(fmu_dir, fmus)
+    good = native_loop.library(fmus)
+    data = bytearray(good.read_bytes())
+    data[len(data) // 2: len(data) // 2 + 64] = b"\xcc" * 64  # int3 over a stretch of code
+    good.write_bytes(bytes(data))
+    assert not native_loop.verified(good)
+    res = master.run(scenario.load("passivity_probe"), tmp_path / "out", str(fmus))
+    assert res.completed and _loop_of(res.log_path) == "native"
+    rebuilt = [p for p in (fmus / "native").glob("armcosim-loop-*.so") if native_loop.verified(p)]
+    assert len(rebuilt) == 1 and rebuilt[0].read_bytes() != bytes(data)
+    os.remove(good)
+
+
+def test_a_stepper_without_its_entry_point_leaves_the_run_to_the_python_loop(natives, fmu_dir, tmp_path):
+    import hashlib
+    import shutil
+    import subprocess
+
+    from armcosim import scenario
+    from armcosim.cosim import master, native_loop
+    from armcosim.native_build import compiler
+
+    fmus = tmp_path / "fmus"
+    shutil.copytree(fmu_dir, fmus, ignore=shutil.ignore_patterns("armcosim-loop-*"))
+    (tmp_path / "other.c").write_text("int something_else(void) { return 1; }\n")
+    lib = tmp_path / "other.so"
+    subprocess.run([compiler(), "-shared", "-fPIC", str(tmp_path / "other.c"), "-o", str(lib)], check=True)
+    name = f"{native_loop.library_stem()}-{hashlib.sha256(lib.read_bytes()).hexdigest()[:16]}.so"
+    shutil.copy(lib, fmus / "native" / name)
+    res = master.run(scenario.load("passivity_probe"), tmp_path / "out", str(fmus))
+    assert res.completed and _loop_of(res.log_path) == "python"
+
+
+def test_a_read_only_fmu_folder_builds_the_stepper_in_the_scratch_folder(natives, fmu_dir, tmp_path):
+    """As documented: the compiler cannot write into a read-only FMU folder, so the stepper is
+    built in the scratch folder (it was a compile error, and the run fell back to the Python loop)."""
+    import os
+    import shutil
+
+    from armcosim import scenario, scratch
+    from armcosim.cosim import master, native_loop
+
+    ro = tmp_path / "ro"
+    ro.mkdir()
+    if os.geteuid() != 0:
+        pytest.skip("mounting a read-only tmpfs needs root (CI runs as root)")
+    if subprocess.run(["mount", "-t", "tmpfs", "-o", "size=20m", "tmpfs", str(ro)]).returncode:
+        pytest.skip("cannot mount a tmpfs here")
+    try:
+        shutil.copytree(fmu_dir, ro / "fmus", ignore=shutil.ignore_patterns("armcosim-loop-*"))
+        subprocess.run(["mount", "-o", "remount,ro", str(ro)], check=True)
+        for old in scratch.folder().glob(f"{native_loop.library_stem()}-*.so"):
+            old.unlink()
+        res = master.run(scenario.load("passivity_probe"), tmp_path / "out", str(ro / "fmus"), build=False)
+        assert res.completed and _loop_of(res.log_path) == "native"
+        assert [p.parent for p in scratch.folder().glob(f"{native_loop.library_stem()}-*.so")] == [scratch.folder()]
+    finally:
+        subprocess.run(["umount", "-l", str(ro)], check=False)

@@ -10,6 +10,7 @@ Python loop runs: it stays the reference, and the two give the same log bit for 
 
 from __future__ import annotations
 
+import contextlib
 import ctypes
 import hashlib
 import os
@@ -70,13 +71,26 @@ class _Failure(ctypes.Structure):
     _fields_ = [("part", _LONG), ("call", _LONG), ("status", _LONG), ("step", _LONG)]
 
 
-def library_name() -> str:
-    """The compiled loop's file name: it names the source's and the flags' version, so a library
-    of another armcosim version is never taken for this one."""
+def library_stem() -> str:
+    """The compiled loop's name before its content hash: it names the source's and the flags'
+    version, so a library of another armcosim version is never taken for this one."""
     from ..native_build import CFLAGS
 
     digest = hashlib.sha256(SOURCE.read_bytes() + " ".join(CFLAGS).encode()).hexdigest()[:16]
-    return f"armcosim-loop-{digest}.so"
+    return f"armcosim-loop-{digest}"
+
+
+def _content(path: Path) -> str:
+    return hashlib.sha256(path.read_bytes()).hexdigest()[:16]
+
+
+def verified(path: Path) -> bool:
+    """A cached library is used only if its bytes are the ones its name records (STEM-CONTENT.so):
+    a file altered or cut short in a cache is never loaded (it could crash the process)."""
+    try:
+        return path.name == f"{library_stem()}-{_content(path)}.so"
+    except OSError:
+        return False
 
 
 def library(fmu_dir: Path | None) -> Path | None:
@@ -84,26 +98,29 @@ def library(fmu_dir: Path | None) -> Path | None:
     cannot be built here (no compiler, or the compiler refuses). A campaign ships the client's
     library beside the FMUs, so a worker with no compiler finds it in the FMU folder."""
     from ..errors import ArmcosimError
-    from ..files import replacing
     from ..native_build import CFLAGS, compile_library, compiler
 
-    name = library_name()
+    stem = library_stem()
     places = ([Path(fmu_dir) / "native"] if fmu_dir else []) + [scratch.folder()]
     for place in places:
-        if (place / name).is_file():
-            return place / name
+        for candidate in sorted(place.glob(f"{stem}-*.so")):
+            if verified(candidate):
+                return candidate
     try:
         cc = compiler()
-        for place in places:
-            try:
-                place.mkdir(parents=True, exist_ok=True)
-                with replacing(place / name) as part:
-                    compile_library(cc, CFLAGS, [SOURCE], part, "the C stepper", "-lm")
-                return place / name
-            except OSError:  # a read-only FMU folder: the scratch folder next
-                continue
     except ArmcosimError:
         return None
+    for place in places:
+        part = place / f".{stem}.{os.getpid()}.part"
+        try:
+            place.mkdir(parents=True, exist_ok=True)
+            compile_library(cc, CFLAGS, [SOURCE], part, "the C stepper", "-lm")
+            final = place / f"{stem}-{_content(part)}.so"
+            os.replace(part, final)
+            return final
+        except (OSError, ArmcosimError):  # a read-only FMU folder (the compiler cannot write there): the next
+            with contextlib.suppress(OSError):  # (even a missing file's unlink fails on a read-only mount)
+                part.unlink(missing_ok=True)
     return None
 
 
@@ -223,6 +240,6 @@ def native_loop(wiring, plan, algorithm: str, h: float, fmu_dir) -> NativeLoop |
         return None
     try:
         lib = ctypes.PyDLL(str(path))  # the GIL held, as the Python loop's calls hold it
-    except OSError:  # a shipped library this machine cannot load (another C library, say)
+        return NativeLoop(lib, wiring, plan, algorithm, h)
+    except (OSError, AttributeError):  # a library this machine cannot load, or one without the loop's entry
         return None
-    return NativeLoop(lib, wiring, plan, algorithm, h)
