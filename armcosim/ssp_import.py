@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import math
 import zipfile
+import zlib
 from pathlib import Path, PurePosixPath
 from xml.etree import ElementTree as ET
 
@@ -23,7 +24,7 @@ from fmpy import read_model_description
 
 from .errors import ArmcosimError
 from .scenario import Scenario
-from .scenario.loader import ALGORITHMS, Connection, FmuEntry, file_name, parse
+from .scenario.loader import ALGORITHMS, MAX_STEPS, NAME_PATTERN, Connection, FmuEntry, file_name, parse
 from .ssp import ARMCOSIM, OSP, SCENARIO_BASES, SCENARIO_TEXT, SSC, SSD, SSV
 
 TYPES = ("Real", "Integer", "Boolean", "String")
@@ -48,7 +49,11 @@ def safe_extract(archive: Path, dest: Path) -> Path:
                 raise SspError(f"{archive}: entry {name!r} points outside the archive's folder (refused, nothing "
                                "extracted)")
         dest.mkdir(parents=True, exist_ok=True)
-        z.extractall(dest)
+        try:
+            z.extractall(dest)
+        except (zipfile.BadZipFile, RuntimeError, NotImplementedError, ValueError, EOFError, zlib.error) as exc:
+            # a CRC mismatch, an encrypted entry, a compression method zipfile does not know
+            raise SspError(f"{archive}: an entry cannot be unpacked ({type(exc).__name__}: {exc})") from None
     return dest
 
 
@@ -148,7 +153,21 @@ def _duration(archive: Path, root: ET.Element) -> float:
         raise SspError(f"{archive}: DefaultExperiment: startTime = {start:g}; armcosim runs start at 0")
     if not stop > 0:
         raise SspError(f"{archive}: DefaultExperiment: no stopTime > 0 (how long to run)")
+    if not math.isfinite(stop):
+        raise SspError(f"{archive}: DefaultExperiment: stopTime = {stop:g} must be finite")
     return stop
+
+
+def _steps(archive: Path, duration: float, step: float) -> None:
+    """The run the archive asks for is one armcosim runs: a whole number of steps, and not more
+    than a run holds (the loader's rules for a scenario file)."""
+    n = duration / step
+    if n > MAX_STEPS:
+        raise SspError(f"{archive}: DefaultExperiment: stopTime = {duration:g} s is {n:.3g} steps of {step:g} s; "
+                       f"a run holds at most {MAX_STEPS:,} steps")
+    if abs(round(n) * step - duration) > 1e-9 * max(duration, 1.0):
+        raise SspError(f"{archive}: step size {step:g} s does not divide stopTime = {duration:g} s "
+                       f"({n:.6g} steps)")
 
 
 def _carried_scenario(archive: Path, folder: Path) -> Scenario | None:
@@ -156,11 +175,15 @@ def _carried_scenario(archive: Path, folder: Path) -> Scenario | None:
     path = folder / SCENARIO_TEXT
     if not path.is_file():
         return None
-    text = path.read_text(encoding="utf-8")
-    bases = {p.name.removeprefix(Path(SCENARIO_BASES).name): p.read_text(encoding="utf-8")
-             for p in (folder / "resources").glob(Path(SCENARIO_BASES).name + "*")}
     try:
+        text = path.read_text(encoding="utf-8")
+        bases = {p.name.removeprefix(Path(SCENARIO_BASES).name): p.read_text(encoding="utf-8")
+                 for p in (folder / "resources").glob(Path(SCENARIO_BASES).name + "*")}
         return parse(tomllib.loads(text), text, archive, check_parameters=False, offline=True, bases=bases)
+    except UnicodeDecodeError:
+        raise SspError(f"{archive}: {SCENARIO_TEXT}: not UTF-8 text") from None
+    except RecursionError:  # arrays nested thousands deep
+        raise SspError(f"{archive}: {SCENARIO_TEXT}: nested too deeply to be a scenario") from None
     except (tomllib.TOMLDecodeError, ArmcosimError) as exc:
         raise SspError(f"{archive}: {SCENARIO_TEXT}: {exc}") from None
 
@@ -208,6 +231,9 @@ def load_ssp(archive: str | Path, folder: str | Path, algorithm: str | None = No
         name, source = comp.get("name"), comp.get("source")
         if not name or not source:
             raise SspError(f"{archive}: a Component needs a name and a source")
+        if not NAME_PATTERN.fullmatch(name) or "." in name:  # it names a log channel and 'name.variable'
+            raise SspError(f"{archive}: Component {name!r}: a name of letters, digits, '_' and '-' is needed "
+                           "(it names the component's log channel and its 'name.variable' references)")
         if name in fmus:
             raise SspError(f"{archive}: Component {name!r} appears twice")
         path = _archive_file(archive, folder, source, f"Component {name!r}")
@@ -252,6 +278,7 @@ def load_ssp(archive: str | Path, folder: str | Path, algorithm: str | None = No
     carried = _carried_scenario(archive, folder)
     name = file_name(root.get("name") or archive.stem, file_name(archive.stem))
     duration, step = _duration(archive, root), _step(archive, root)
+    _steps(archive, duration, step)
     if carried is not None:
         algorithm = algorithm or carried.algorithm
     algorithm = algorithm or (own.get("algorithm") if own is not None else None) or "jacobi"

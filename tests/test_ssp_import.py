@@ -137,3 +137,86 @@ def test_the_systems_name_from_an_archive_becomes_a_safe_log_name_inside_o(archi
     assert written and all(out in p.parents for p in written), sorted(written)
     assert (out / f"{expected}.mcap").is_file(), sorted(written)
     assert not Path("/tmp/armcosim-absolute.mcap").exists()
+
+
+def _corrupt_entry(src, dest, entry: str) -> str:
+    """A copy whose ``entry`` has one byte changed in its compressed data (a CRC mismatch)."""
+    import shutil
+
+    shutil.copy(src, dest)
+    with zipfile.ZipFile(dest) as z:
+        info = z.getinfo(entry)
+        start = info.header_offset + 30 + len(info.filename.encode()) + len(info.extra)
+    data = bytearray(Path(dest).read_bytes())
+    data[start + info.compress_size // 2] ^= 0xFF
+    Path(dest).write_bytes(bytes(data))
+    return str(dest)
+
+
+@pytest.mark.parametrize("case, message", [
+    ("crc", "an entry cannot be unpacked"),
+    ("stop_inf", "stopTime = inf must be finite"),
+    ("stop_huge", "a run holds at most 1,000,000,000 steps"),
+    ("stop_not_whole", "does not divide stopTime = 0.0105 s"),
+    ("dotted_component", "Component 'con.troller'"),
+    ("slash_component", "Component 'a/b'"),
+    ("nested_toml", "nested too deeply"),
+    ("no_binary", "ArmPlant.fmu cannot be loaded here"),
+    ("changed_guid", "ArmPlant.fmu refused to be instantiated (the GUID does not match"),
+])
+def test_a_hostile_archive_is_one_line_exit_2_and_leaves_no_log(archive, tmp_path, capsys, case, message):
+    """Each of these was an internal error (exit 3), or ran 10^15 steps, or a silent rounding."""
+    src = tmp_path / "in"
+    src.mkdir()
+    out = tmp_path / "out"
+    if case == "crc":
+        path = _corrupt_entry(archive, src / "x.ssp", "SystemStructure.ssd")
+    elif case.startswith("stop_"):
+        stop = {"stop_inf": "inf", "stop_huge": "1e12", "stop_not_whole": "0.0105"}[case]
+        path = _rewritten(archive, src / "x.ssp", _ssd_re(rb'stopTime="[^"]*"', f'stopTime="{stop}"'.encode()))
+    elif case.endswith("_component"):
+        new = {"dotted_component": b"con.troller", "slash_component": b"a/b"}[case]
+        path = _rewritten(archive, src / "x.ssp", _ssd_re(rb'name="controller"', b'name="' + new + b'"'))
+    elif case in ("no_binary", "changed_guid"):
+        path = _rewritten(archive, src / "x.ssp", _inner_fmu("ArmPlant", case))
+    else:
+        def deep(name, data):
+            if name == "resources/armcosim-scenario.toml":
+                data = data + b"\nx = " + b"[" * 5000 + b"]" * 5000 + b"\n"
+            return name, data
+        path = _rewritten(archive, src / "x.ssp", deep)
+    err = _one_line_error(capsys, ["run", path, "-o", str(out)])
+    assert message in err, err
+    assert not list(out.glob("*.mcap")) if out.exists() else True
+
+
+def _ssd_re(pattern: bytes, new: bytes):
+    import re
+
+    def change(name, data):
+        if name == "SystemStructure.ssd":
+            assert re.search(pattern, data), pattern
+            data = re.sub(pattern, new, data, count=1)
+        return name, data
+    return change
+
+
+def _inner_fmu(model: str, case: str):
+    """The archive's ``model`` FMU without its binaries, or with another GUID in its description."""
+    import io
+    import re
+
+    def change(name, data):
+        if name.endswith(f"/{model}.fmu"):
+            inner, out = zipfile.ZipFile(io.BytesIO(data)), io.BytesIO()
+            with zipfile.ZipFile(out, "w") as z:
+                for item in inner.infolist():
+                    body = inner.read(item)
+                    if case == "no_binary" and item.filename.startswith("binaries/"):
+                        continue
+                    if case == "changed_guid" and item.filename == "modelDescription.xml":
+                        body = re.sub(rb'guid="[^"]*"', b'guid="{00000000-0000-0000-0000-000000000000}"', body)
+                    z.writestr(item, body)
+            data = out.getvalue()
+        return name, data
+    return change

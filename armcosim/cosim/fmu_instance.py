@@ -75,9 +75,16 @@ class FmuInstance:
         # with the last instance created (pythonfmu passes plain strings, no printf arguments)
         folder, identifier = unpacked(path), self.md.coSimulation.modelIdentifier
         library = os.path.join(os.path.abspath(folder), "binaries", platform, identifier + sharedLibraryExtension)
-        self.fmu = FMU2Slave(guid=self.md.guid, unzipDirectory=folder, modelIdentifier=identifier,
-                             instanceName=name, libraryPath=library)
-        self.fmu.instantiate(callbacks=self._callbacks, loggingOn=True)
+        try:
+            self.fmu = FMU2Slave(guid=self.md.guid, unzipDirectory=folder, modelIdentifier=identifier,
+                                 instanceName=name, libraryPath=library)
+        except Exception as exc:  # no binary for this platform, or one this machine cannot load
+            raise ArmcosimError(f"{name}: {path.name} cannot be loaded here: {exc}") from None
+        try:
+            self.fmu.instantiate(callbacks=self._callbacks, loggingOn=True)
+        except Exception:  # fmi2Instantiate returned NULL: a changed GUID, say
+            said = "; ".join(m.text for m in self.messages) or "no message"
+            raise ArmcosimError(f"{name}: {path.name} refused to be instantiated ({said})") from None
         self._comp = self.fmu.component
         self._set, self._get, self._do_step = _raw_functions(library)
         self._library = library

@@ -607,14 +607,22 @@ def _run(scenario, out_dir, fmu_dir, progress, seed, parameters, log_name, flush
     except OSError as exc:  # the log cannot be written (full or read-only disk): stop, keep what is there
         disk_error = exc
         diagnosis = f"the log could not be written ({exc.strerror or exc})"
+    except ArmcosimError:  # the run could not be set up (an FMU that cannot be loaded): it leaves no log
+        for p in participants.values():
+            p.inst.close()
+        participants = {}
+        log.discard()
+        writer.abandon()
+        raise
     finally:
         done = stepper.done if stepper is not None else 0
         wall = time.perf_counter() - t_wall
         try:
-            writer.add_metadata("result", {"completed": str(completed).lower(), "steps": str(done),
-                                           "diagnosis": diagnosis or "", "wall_seconds": f"{wall:.3f}",
-                                           "loop": stepper.loop_kind if stepper is not None else ""})
-            writer.close()
+            if not log.discarded:
+                writer.add_metadata("result", {"completed": str(completed).lower(), "steps": str(done),
+                                               "diagnosis": diagnosis or "", "wall_seconds": f"{wall:.3f}",
+                                               "loop": stepper.loop_kind if stepper is not None else ""})
+                writer.close()
         except OSError as exc:
             if done == 0:  # not even its header could be closed, and it holds no step: leave no torso
                 log.discard()
