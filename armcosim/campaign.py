@@ -327,9 +327,19 @@ def _run_locally(tasks, workers: int, path: str, out_dir: Path, fmus: str, backe
     return False
 
 
+def _leave_signals() -> None:
+    """A local worker ignores SIGINT and SIGTERM: they reach the whole process group (Ctrl-C), and
+    the campaign decides (no new run; the runs in flight finish and are recorded). Without this an
+    idle worker printed a KeyboardInterrupt traceback and a busy one cut its run short."""
+    import signal
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_IGN)
+
+
 def _run_pool(tasks, workers: int, path: str, out_dir: Path, fmus: str, backend, fmu_kind, store, collect) -> bool:
     """One pool of local workers over ``tasks``; True when SIGINT/SIGTERM stopped it."""
-    with ProcessPoolExecutor(max_workers=max(1, workers), mp_context=_CONTEXT) as pool:
+    with ProcessPoolExecutor(max_workers=max(1, workers), mp_context=_CONTEXT, initializer=_leave_signals) as pool:
         futures = {pool.submit(run_one, path, t, str(out_dir), fmus, backend, fmu_kind, store): t for t in tasks}
         pending = set(futures)
         try:

@@ -656,3 +656,28 @@ def test_a_store_whose_logs_would_not_outlive_the_workers_is_refused(tmp_path, f
     err = capsys.readouterr().err.strip().splitlines()
     assert code == 2 and len(err) == 1 and message in err[0], err
     assert not (tmp_path / "c").exists() and not (Path.cwd() / "runs").exists()
+
+
+def test_sigint_to_the_process_group_records_every_finished_run_and_prints_one_line(tmp_path, fmu_dir):
+    """Ctrl-C reaches the workers too: an idle one printed a KeyboardInterrupt traceback, a busy
+    one cut its run short. The workers leave the signal to the campaign: every log has its row."""
+    import os
+    import signal
+
+    longer = write_loop(tmp_path, name="longer", duration=20.0, seed=3, noise=1e-10, design="", rate="",
+                        human='{ kind = "sine", amplitude = 5.0, frequency = 1.0 }')
+    proc = subprocess.Popen([sys.executable, "-m", "armcosim", "campaign", str(longer), "--monte-carlo", "200",
+                             "-o", str(tmp_path / "c"), "--fmus", str(fmu_dir), "--workers", "2"],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
+    for line in proc.stdout:  # a few runs are done: the campaign is under way
+        done = re.search(r"(\d+)/200 runs done", line)
+        if done and int(done.group(1)) >= 3:
+            break
+    os.killpg(proc.pid, signal.SIGINT)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 130, err
+    assert len(err.strip().splitlines()) == 1 and "campaign interrupted" in err, err
+    rows = list(csv.DictReader(open(tmp_path / "c" / "results.csv")))
+    assert 3 <= len(rows) < 200 and all(r["completed"] == "True" for r in rows)
+    assert sorted(p.name for p in (tmp_path / "c").glob("*.mcap")) == sorted(r["log"] for r in rows)
+    assert not list((tmp_path / "c").glob(".*.part"))

@@ -100,7 +100,10 @@ class _StopSignals:
         self._previous: dict = {}
 
     def __enter__(self):
-        if threading.current_thread() is threading.main_thread():
+        # a campaign's worker leaves SIGINT and SIGTERM to the campaign (it ignores them): a run it
+        # was given is finished and recorded, whatever reaches the process group
+        ignored = all(signal.getsignal(getattr(signal, name)) is signal.SIG_IGN for name in self.SIGNALS)
+        if threading.current_thread() is threading.main_thread() and not ignored:
             for name in self.SIGNALS:
                 number = getattr(signal, name)
                 self._previous[number] = signal.signal(number, self._on_signal)
