@@ -304,3 +304,20 @@ def test_a_read_only_fmu_folder_builds_the_stepper_in_the_scratch_folder(natives
         assert [p.parent for p in scratch.folder().glob(f"{native_loop.library_stem()}-*.so")] == [scratch.folder()]
     finally:
         subprocess.run(["umount", "-l", str(ro)], check=False)
+
+
+def test_a_log_named_with_html_reaches_the_report_as_text_not_markup(fmu_dir, tmp_path):
+    """A log's file name went into report.md as it stood: HTML in it was markup there."""
+    import shutil
+
+    from armcosim import scenario
+    from armcosim.cli import main
+    from armcosim.cosim import master
+
+    log = master.run(scenario.load("passivity_probe"), tmp_path, fmu_dir).log_path
+    odd = tmp_path / "x<img src=y onerror=alert(1)>`).mcap"
+    shutil.copy(log, odd)
+    assert main(["report", str(odd), "-o", str(tmp_path / "r")]) == 0
+    for page in ("report.md", "index.html"):
+        text = (tmp_path / "r" / page).read_text(encoding="utf-8")
+        assert "<img src=y" not in text and "&lt;img src=y onerror=alert(1)&gt;" in text, page

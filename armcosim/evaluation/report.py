@@ -93,11 +93,21 @@ def paper_rows(log: RunLog) -> list[list[str]]:
     return rows
 
 
+def _md(text) -> str:
+    """Text from a log (its file name, a diagnosis, a check's message) as Markdown shows it, never as
+    markup: HTML's special characters and the backtick escaped."""
+    return html.escape(str(text), quote=False).replace("`", "&#96;")
+
+
+def _md_image(alt: str, file: str) -> str:
+    return f"![{_md(alt).replace(']', '&#93;')}]({urllib.parse.quote(file)})"
+
+
 def _md_table(rows: list[list[str]]) -> str:
     if not rows:
         return ""
     def cells(r):
-        return "| " + " | ".join(c.replace("|", "\\|") for c in r) + " |"
+        return "| " + " | ".join(_md(c).replace("|", "\\|") for c in r) + " |"
 
     out = [cells(rows[0]), "|" + "---|" * len(rows[0])]
     out += [cells(r) for r in rows[1:]]
@@ -139,7 +149,8 @@ def write_run_report(log: RunLog, out_dir: Path, figures=None) -> dict:
     title = spec.get("title", (sc.description if sc else "") or name)
     if not any(fields["time"].size for fields in log.topics.values()):
         diagnosis = log.metadata.get("result", {}).get("diagnosis", "no samples")
-        md = f"## {html.escape(title)}\n\nLog: `{log.path.name}` — STOPPED before the first step: {diagnosis}\n"
+        md = (f"## {html.escape(title)}\n\nLog: <code>{_md(log.path.name)}</code> — STOPPED before the first step: "
+              f"{_md(diagnosis)}\n")
         return {"name": name, "title": title, "png": None, "table": [], "compare": [], "extra": [], "bode": None,
                 "notes": "", "status": f"STOPPED: {diagnosis}", "md": md, "log": log.path.name,
                 "seed": log.info.get("seed", "?"), "checks": check_rows(log), "overrides": _overrides(log)}
@@ -169,12 +180,12 @@ def write_run_report(log: RunLog, out_dir: Path, figures=None) -> dict:
     if overrides:  # a variant of the scenario (a probe its [report] asks for): say which in its title
         title = f"{title} ({overrides.removeprefix(', ')})"
     md = [f"## {html.escape(title)}", "",
-          f"Log: `{log.path.name}` — seed {log.info.get('seed', '?')}{overrides} — {status}", "",
-          f"![{name}]({png.name})", "", _md_table(table), ""]
+          f"Log: <code>{_md(log.path.name)}</code> — seed {_md(log.info.get('seed', '?'))}{_md(overrides)} — "
+          f"{_md(status)}", "", _md_image(name, png.name), "", _md_table(table), ""]
     if compare:
         md += ["Beside the paper:", "", _md_table([["quantity", "simulated", "paper", "note"]] + compare), ""]
     if bode is not None:
-        md += [f"![identified admittance]({bode.name})", ""]
+        md += [_md_image("identified admittance", bode.name), ""]
     if extra:
         md += ["Workload between the paper's points A and B:" if spec.get("workload") else
                "Identified admittance at the excited frequencies:", "", _md_table(extra), ""]
