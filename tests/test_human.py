@@ -45,7 +45,7 @@ def test_sine_target_ramps_in():
 def test_a_bad_operator_is_refused_with_the_key():
     p = Problems("f.toml")
     validate_operator({**BASE, "delay": -1, "target": {"kind": "sine"}}, {"plant": None}, "inputs[0].operator", p)
-    assert "inputs[0].operator.delay: = -1 must be >= 0" in p.items
+    assert "inputs[0].operator.delay: = -1 must be >= 0 and <= 1" in p.items
     assert "inputs[0].operator.target.frequency: missing (a number)" in p.items
     p = Problems("f.toml")
     validate_operator({**BASE, "target": {"kind": "jump"}}, {"plant": None}, "inputs[0].operator", p)

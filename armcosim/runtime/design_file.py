@@ -8,15 +8,59 @@ Bf (nf×1), Cf (1×nf), as nested lists; ``plant`` and ``desired`` hold m, b, k 
 
 from __future__ import annotations
 
+import json
+import os
+
 GAIN_NAMES = ("K1", "L", "K2", "K3", "Af", "Bf", "Cf")
 MODEL_NAMES = ("m", "b", "k", "md", "bd", "kd")
+MAX_FILE = 16 * 1024 * 1024  # bytes: a design file is a few kB
+MAX_DEPTH = 64  # containers nested deeper are refused (the native reader's limit too)
 
 
-def _flat(value) -> list[float]:
+def read(path: str | os.PathLike) -> dict:
+    """A design file as both kinds of the controller FMU read it: strict JSON (RFC 8259) in UTF-8,
+    no NaN or Infinity, at most 64 levels deep and 16 MiB; ValueError says what is wrong."""
+    with open(path, "rb") as fh:
+        raw = fh.read(MAX_FILE + 1)
+    if len(raw) > MAX_FILE:
+        raise ValueError(f"design_file '{path}' cannot be read (larger than 16 MiB or unreadable)")
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError:
+        raise ValueError(f"design_file '{path}' is not UTF-8 text") from None
+
+    def no_constant(name):
+        raise ValueError(name)
+
+    try:
+        design = json.loads(text, parse_constant=no_constant)
+    except (ValueError, RecursionError):
+        raise ValueError(f"design_file '{path}' is not valid JSON") from None
+    if not _shallow(design, 0):
+        raise ValueError(f"design_file '{path}' is not valid JSON (nested more than {MAX_DEPTH} levels)")
+    return design
+
+
+def _shallow(value, depth: int) -> bool:
+    """Containers at most MAX_DEPTH deep, as the native reader counts them (a value at depth d)."""
+    if depth > MAX_DEPTH:
+        return False
+    children = value.values() if isinstance(value, dict) else value if isinstance(value, list) else ()
+    return all(_shallow(child, depth + 1) for child in children)
+
+
+def _number(value, what: str) -> float:
+    """A JSON number (a Boolean or a string is not one)."""
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise ValueError(f"design file: {what} must be a number")
+    return float(value)
+
+
+def _flat(value, what: str = "a gain") -> list[float]:
     """A number or a nested list of numbers, flattened row by row."""
     if isinstance(value, (list, tuple)):
-        return [x for item in value for x in _flat(item)]
-    return [float(value)]
+        return [x for item in value for x in _flat(item, what)]
+    return [_number(value, what)]
 
 
 def gains(design: dict) -> dict:
@@ -33,14 +77,21 @@ def gains(design: dict) -> dict:
 def law_parameters(design: dict) -> dict:
     """The control laws' parameters (lists, as ``make_law`` takes them) from a design."""
     g = gains(design)
-    af = [[float(x) for x in row] for row in g["Af"]]
+    if not isinstance(g["Af"], list) or any(not isinstance(row, list) for row in g["Af"]):
+        raise ValueError("design file: gains Af must be a list of rows of numbers")
+    af = [[_number(x, "gains Af") for x in row] for row in g["Af"]]
     nf = len(af)
-    bf, cf = _flat(g["Bf"]), _flat(g["Cf"])
+    bf, cf = _flat(g["Bf"], "gains Bf"), _flat(g["Cf"], "gains Cf")
     if any(len(row) != nf for row in af) or len(bf) != nf or len(cf) != nf:
         raise ValueError(f"design file: Af must be nf x nf, Bf nf x 1, Cf 1 x nf (nf = {nf})")
-    model = {**design.get("plant", {}), **design.get("desired", {})}
-    return {**{key: float(model[key]) for key in MODEL_NAMES if key in model},
-            "K1": _flat(g["K1"]), "L": _flat(g["L"]), "K2": _flat(g["K2"]), "K3": float(g["K3"]),
+    model = {}
+    for table in ("plant", "desired"):  # a key in both: desired wins
+        entries = design.get(table, {})
+        if not isinstance(entries, dict):
+            raise ValueError(f"design file: {table} must be a table of numbers")
+        model.update({key: _number(entries[key], f"{table}.{key}") for key in MODEL_NAMES if key in entries})
+    return {**model, "K1": _flat(g["K1"], "gains K1"), "L": _flat(g["L"], "gains L"),
+            "K2": _flat(g["K2"], "gains K2"), "K3": _number(g["K3"], "gains K3 (one number)"),
             "Af": af, "Bf": [[x] for x in bf], "Cf": [cf]}
 
 

@@ -8,7 +8,6 @@ written by ``armcosim design`` (parameter ``design_file``) or the individual par
 
 from __future__ import annotations
 
-import json
 from math import isfinite
 
 from pythonfmu import Boolean, Fmi2Causality, Integer, String
@@ -156,9 +155,7 @@ class ArmController(GuardedSlave):
 
     # ---- life cycle -------------------------------------------------------------------------
     def _load_design_file(self) -> None:
-        with open(self.design_file, encoding="utf-8") as fh:
-            d = json.load(fh)
-        law = design_file.law_parameters(d)
+        law = design_file.law_parameters(design_file.read(self.design_file))
         for name in ("K1", "L", "K2"):
             self.vec[name] = law[name]
         Af = law["Af"]

@@ -1,6 +1,7 @@
 /* A small JSON reader for the design file (see design_json.h): it walks the text with a cursor,
- * checks the syntax of everything it skips (Python's json module accepts the same documents,
- * NaN and Infinity included) and keeps only the numbers it is asked for. */
+ * checks the syntax of everything it skips and keeps only the numbers it is asked for. The grammar
+ * is strict JSON (RFC 8259) in UTF-8, as runtime/design_file.py reads it: no NaN or Infinity, no
+ * '+1', '01', '.5' or '1.', only JSON's escapes, keys compared after their escapes are decoded. */
 #include <errno.h>
 #include <math.h>
 #include <stdio.h>
@@ -27,14 +28,30 @@ static int literal(Cursor *c, const char *word) {
     return 1;
 }
 
-/* a string: on success the cursor is past its closing quote, and [*start, *stop) its raw text */
+static int hex(char ch) {
+    if (ch >= '0' && ch <= '9') return ch - '0';
+    if (ch >= 'a' && ch <= 'f') return ch - 'a' + 10;
+    if (ch >= 'A' && ch <= 'F') return ch - 'A' + 10;
+    return -1;
+}
+
+/* a string: on success the cursor is past its closing quote, and [*start, *stop) its raw text;
+ * every escape must be one of JSON's (\" \\ \/ \b \f \n \r \t \uXXXX) */
 static int string(Cursor *c, const char **start, const char **stop) {
     if (c->p >= c->end || *c->p != '"') return -1;
     c->p++;
     *start = c->p;
     while (c->p < c->end && *c->p != '"') {
         if ((unsigned char)*c->p < 0x20) return -1;
-        if (*c->p == '\\') c->p++;
+        if (*c->p == '\\') {
+            if (++c->p >= c->end || !strchr("\"\\/bfnrtu", *c->p) || *c->p == 0) return -1;
+            if (*c->p == 'u') {
+                if (c->end - c->p < 5) return -1;
+                for (int i = 1; i <= 4; i++)
+                    if (hex(c->p[i]) < 0) return -1;
+                c->p += 4;
+            }
+        }
         c->p++;
     }
     if (c->p >= c->end) return -1;
@@ -42,20 +59,77 @@ static int string(Cursor *c, const char **start, const char **stop) {
     return 0;
 }
 
-static int number(Cursor *c, double *value) {
-    char text[64];
+/* does the raw string text [a, b) read as ``key`` (an ASCII name) once its escapes are decoded? */
+static int key_is(const char *a, const char *b, const char *key) {
+    const char *k = key;
+    while (a < b) {
+        int ch = (unsigned char)*a++;
+        if (ch == '\\') {
+            char e = *a++;
+            if (e == 'u') {
+                ch = (hex(a[0]) << 12) | (hex(a[1]) << 8) | (hex(a[2]) << 4) | hex(a[3]);
+                a += 4;
+            } else {
+                const char *from = "\"\\/bfnrt", *to = "\"\\/\b\f\n\r\t";
+                ch = (unsigned char)to[strchr(from, e) - from];
+            }
+        }
+        if (*k == 0 || ch != (unsigned char)*k) return 0;
+        k++;
+    }
+    return *k == 0;
+}
+
+static int digits(Cursor *c) {
     const char *start = c->p;
-    if (literal(c, "NaN")) { *value = NAN; return 0; }
-    if (literal(c, "Infinity")) { *value = INFINITY; return 0; }
-    if (literal(c, "-Infinity")) { *value = -INFINITY; return 0; }
-    while (c->p < c->end && strchr("+-0123456789.eE", *c->p)) c->p++;
+    while (c->p < c->end && *c->p >= '0' && *c->p <= '9') c->p++;
+    return c->p > start;
+}
+
+/* a number as RFC 8259 writes one: -?(0|[1-9][0-9]*)(.[0-9]+)?([eE][+-]?[0-9]+)?, of any length */
+static int number(Cursor *c, double *value) {
+    const char *start = c->p;
+    if (c->p < c->end && *c->p == '-') c->p++;
+    if (c->p < c->end && *c->p == '0') c->p++;
+    else if (!(c->p < c->end && *c->p >= '1' && *c->p <= '9') || !digits(c)) return -1;
+    if (c->p < c->end && *c->p == '.') {
+        c->p++;
+        if (!digits(c)) return -1;
+    }
+    if (c->p < c->end && (*c->p == 'e' || *c->p == 'E')) {
+        c->p++;
+        if (c->p < c->end && (*c->p == '+' || *c->p == '-')) c->p++;
+        if (!digits(c)) return -1;
+    }
     size_t n = (size_t)(c->p - start);
-    if (n == 0 || n >= sizeof text) return -1;
+    char small[64], *text = n < sizeof small ? small : malloc(n + 1);
+    if (!text) return -1;
     memcpy(text, start, n);
     text[n] = 0;
-    char *rest;
-    *value = strtod(text, &rest);
-    return *rest == 0 ? 0 : -1;
+    *value = strtod(text, NULL); /* the text is a JSON number: strtod reads all of it */
+    if (text != small) free(text);
+    return 0;
+}
+
+/* is the whole text valid UTF-8 (no overlong form, no surrogate, nothing past U+10FFFF), as
+ * Python's decoder demands? */
+static int utf8(const unsigned char *s, size_t n) {
+    size_t i = 0;
+    while (i < n) {
+        unsigned char b = s[i];
+        size_t len = b < 0x80 ? 1 : (b >> 5) == 6 ? 2 : (b >> 4) == 14 ? 3 : (b >> 3) == 30 ? 4 : 0;
+        if (!len || i + len > n) return 0;
+        unsigned long cp = len == 1 ? b : len == 2 ? b & 0x1F : len == 3 ? b & 0x0F : b & 0x07;
+        for (size_t j = 1; j < len; j++) {
+            if ((s[i + j] & 0xC0) != 0x80) return 0;
+            cp = (cp << 6) | (s[i + j] & 0x3F);
+        }
+        if ((len == 2 && cp < 0x80) || (len == 3 && cp < 0x800) || (len == 4 && cp < 0x10000) || cp > 0x10FFFF ||
+            (cp >= 0xD800 && cp <= 0xDFFF))
+            return 0;
+        i += len;
+    }
+    return 1;
 }
 
 static int skip(Cursor *c, int depth);
@@ -114,7 +188,7 @@ static int member(Cursor object, const char *key, Cursor *value) {
         blank(&c);
         if (c.p >= c.end || *c.p++ != ':') return -1;
         blank(&c);
-        if ((size_t)(b - a) == strlen(key) && strncmp(a, key, (size_t)(b - a)) == 0) {
+        if (key_is(a, b, key)) {
             *value = c;
             found = 1;
         }
@@ -159,6 +233,37 @@ static int gain(Cursor gains, const char *name, double *out, int max, int *count
     return 0;
 }
 
+/* a row of Af: '[' numbers ']' (a number, not a list, in every place) */
+static int row_numbers(Cursor *c, double *out, int max, int *count) {
+    blank(c);
+    if (c->p >= c->end || *c->p != '[') return -1;
+    c->p++;
+    blank(c);
+    if (c->p < c->end && *c->p == ']') { c->p++; return 0; }
+    for (;;) {
+        double v;
+        blank(c);
+        if (number(c, &v) != 0 || *count >= max) return -1;
+        out[(*count)++] = v;
+        blank(c);
+        if (c->p < c->end && *c->p == ',') { c->p++; continue; }
+        if (c->p < c->end && *c->p == ']') { c->p++; return 0; }
+        return -1;
+    }
+}
+
+/* a gain that is one number (K3): a list holding one is not one */
+static int scalar(Cursor gains, const char *name, double *out, char *err, size_t n) {
+    Cursor v;
+    member(gains, name, &v);
+    blank(&v);
+    if (number(&v, out) != 0) {
+        snprintf(err, n, "design file: gains %s must be one number", name);
+        return -1;
+    }
+    return 0;
+}
+
 /* Af: nf rows of nf numbers each */
 static int square(Cursor gains, double *out, int *nf, char *err, size_t n) {
     Cursor c;
@@ -178,7 +283,7 @@ static int square(Cursor gains, double *out, int *nf, char *err, size_t n) {
             return -1;
         }
         blank(&c);
-        if (c.p >= c.end || *c.p != '[' || flat(&c, row, NF_MAX + 1, &count, 1) != 0) goto bad;
+        if (row_numbers(&c, row, NF_MAX + 1, &count) != 0) goto bad;
         widths[rows] = count;
         for (int j = 0; j < count && j < NF_MAX; j++) out[rows * NF_MAX + j] = row[j];
         rows++;
@@ -209,9 +314,9 @@ static char *slurp(const char *path, size_t *size, char *err, size_t n) {
         snprintf(err, n, "design_file '%s' cannot be read: %s", path, strerror(errno));
         return NULL;
     }
-    char *text = malloc(MAX_FILE);
-    *size = text ? fread(text, 1, MAX_FILE, fh) : 0;
-    int failed = !text || ferror(fh) || !feof(fh);
+    char *text = malloc(MAX_FILE + 1);
+    *size = text ? fread(text, 1, MAX_FILE + 1, fh) : 0;
+    int failed = !text || ferror(fh) || *size > MAX_FILE;
     fclose(fh);
     if (failed) {
         snprintf(err, n, "design_file '%s' cannot be read (%s)", path, text ? "larger than 16 MiB or unreadable" : "out of memory");
@@ -227,11 +332,15 @@ int design_file_read(const char *path, LawParams *p, char *err, size_t n) {
     if (!text) return -1;
     Cursor doc = {text, text + size}, check = doc, gains;
     int status = -1;
+    if (!utf8((const unsigned char *)text, size)) {
+        snprintf(err, n, "design_file '%s' is not UTF-8 text", path);
+        goto done;
+    }
     if (skip(&check, 0) != 0 || (blank(&check), check.p != check.end)) {
         snprintf(err, n, "design_file '%s' is not valid JSON (near byte %ld)", path, (long)(check.p - text));
         goto done;
     }
-    if (member(doc, "gains", &gains) != 1 || (blank(&gains), *gains.p != '{')) {
+    if (member(doc, "gains", &gains) != 1 || (blank(&gains), gains.p >= gains.end || *gains.p != '{')) {
         snprintf(err, n, "design file: no 'gains' table (write it with 'armcosim design')");
         goto done;
     }
@@ -247,9 +356,9 @@ int design_file_read(const char *path, LawParams *p, char *err, size_t n) {
         goto done;
     }
     double K1[3], L[3], K2[3], K3[1], Af[NF_MAX * NF_MAX], Bf[NF_MAX + 1], Cf[NF_MAX + 1];
-    int c1, cl, c2, c3, nf, cb, cc;
+    int c1, cl, c2, nf, cb, cc;
     if (gain(gains, "K1", K1, 3, &c1, err, n) || gain(gains, "L", L, 3, &cl, err, n) ||
-        gain(gains, "K2", K2, 3, &c2, err, n) || gain(gains, "K3", K3, 1, &c3, err, n) || square(gains, Af, &nf, err, n) ||
+        gain(gains, "K2", K2, 3, &c2, err, n) || scalar(gains, "K3", K3, err, n) || square(gains, Af, &nf, err, n) ||
         gain(gains, "Bf", Bf, NF_MAX + 1, &cb, err, n) || gain(gains, "Cf", Cf, NF_MAX + 1, &cc, err, n))
         goto done;
     if (cb != nf || cc != nf) {
@@ -263,10 +372,6 @@ int design_file_read(const char *path, LawParams *p, char *err, size_t n) {
             snprintf(err, n, "%s must hold 2 finite numbers", vectors[i]);
             goto done;
         }
-    if (c3 != 1) {
-        snprintf(err, n, "design file: gains K3 must be one number");
-        goto done;
-    }
     for (int i = 0; i < 2; i++) {
         p->K1[i] = K1[i];
         p->L[i] = L[i];
@@ -286,6 +391,11 @@ int design_file_read(const char *path, LawParams *p, char *err, size_t n) {
     for (int t = 0; t < 2; t++) {
         Cursor table, v;
         if (member(doc, tables[t], &table) != 1) continue;
+        blank(&table);
+        if (*table.p != '{') {
+            snprintf(err, n, "design file: %s must be a table of numbers", tables[t]);
+            goto done;
+        }
         for (int i = 0; i < 6; i++) {
             double value;
             if (member(table, keys[i], &v) != 1) continue;
