@@ -38,7 +38,8 @@ int model_state_problem(const Model *m, char *err, size_t n) {
     const Path *paths[] = {&law->ff, &law->fb, &law->desired};
     int bad = !((unsigned)m->law_kind < LAW_COUNT) || !((unsigned)law->kind < LAW_COUNT) ||
               !(m->p.nf >= 0 && m->p.nf <= NF_MAX) || !(law->n >= 0 && law->n <= NZ_MAX) ||
-              memchr(m->design_file, 0, sizeof m->design_file) == NULL;
+              memchr(m->design_file, 0, sizeof m->design_file) == NULL || m->samples < 0 || !isfinite(m->start_time) ||
+              !(m->sample_period >= SAMPLE_PERIOD_MIN && m->sample_period <= 1.0);
     for (int i = 0; i < 3; i++) bad = bad || !(paths[i]->n >= 0 && paths[i]->n <= 2);
     if (bad) snprintf(err, n, "the state's law, regulator order, sizes or design_file are out of range");
     return bad ? -1 : 0;
@@ -200,6 +201,14 @@ int model_step(Model *m, double t, double step, char *err, size_t n) {
         return -1;
     }
     double end = t + step - 1e-6 * h;
+    /* the samples due in this step: at most step / h + 1 (a state whose sample count or clock was
+     * edited must not make a step run for ever: found by tests/test_sanitizers.py) */
+    double due = ceil((end - m->start_time) / h) - (double)m->samples;
+    if (!(due <= step / fmax(h, SAMPLE_PERIOD_MIN) + 2.0)) {
+        snprintf(err, n, "t = %.6f s: the controller's clock (%lld samples from t = %.17g) does not match the step",
+                 t, m->samples, m->start_time);
+        return -1;
+    }
     while (m->start_time + (double)m->samples * h < end) { /* every sample instant inside this step */
         law_step(&m->law, theta, tau, m->regulator_on);
         m->samples++;

@@ -22,7 +22,21 @@ struct Model {
 
 size_t model_size(void) { return sizeof(Model); }
 PLAIN_MODEL_HOOKS
-PLAIN_STATE_HOOKS
+
+/* the ring buffer's size and place, the clock and the target's name: an edited state must not
+ * index outside the history or divide by a zero size (found by tests/test_sanitizers.py) */
+int model_state_problem(const Model *m, char *err, size_t n) {
+    int ok = m->n >= 2 && m->n <= MAX_DELAY_STEPS + 2 && m->delay_steps >= 0 && m->delay_steps == m->n - 2 &&
+             m->count >= 0 && memchr(m->target, 0, sizeof m->target) != NULL &&
+             isfinite(m->sample_period) && m->sample_period > 0;
+    if (!ok) snprintf(err, n, "the state's delay buffer, clock or target are out of range");
+    return ok ? 0 : -1;
+}
+
+int model_restored(Model *m, int initialised, char *err, size_t n) {
+    (void)initialised;
+    return model_state_problem(m, err, n);
+}
 
 void model_defaults(Model *m) {
     *m = (Model){.stiffness = 8.0, .damping = 1.0, .delay = 0.03, .torque_limit = 20.0, .amplitude = 0.5,
