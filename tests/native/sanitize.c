@@ -71,7 +71,7 @@ static int state(int argc, char **argv) {
     fmi2Byte *bytes = malloc(n), *edited = malloc(n);
     if (!bytes || !edited || fmi2SerializeFMUstate(c, s, bytes, n) != fmi2OK) return 1;
     /* every aligned 32-bit word (indices, sizes and counts are ints and longs) set to -1 and to
-     * the largest int in turn (0 and the smallest int found nothing more in 5 models) */
+     * the largest int in turn: two values keep the controller's 10 kB state within the suite's time */
     const unsigned int values[] = {0xffffffffu, 0x7fffffffu};
     long accepted = 0;
     for (size_t i = 0; i + 4 <= n; i += 4)
