@@ -350,24 +350,26 @@ class McapLogWriter:
     def abandon(self) -> None:
         """Close without a summary (when even that cannot be written): the file, under its name,
         stays readable up to its last complete chunk, and readers report it as truncated."""
-        self._release_reserve()
-        if not self.closed:
-            self._fh.close()
-            self._chunk_spill.close()
-            self.closed = True
+        if self._close_files():
             with contextlib.suppress(OSError):
                 os.replace(self.partial, self.path)
 
     def discard(self) -> None:
         """Close and remove what was written (a run that never started): ``path`` is not touched."""
-        self._release_reserve()
-        if not self.closed:
-            self._fh.close()
-            self._chunk_spill.close()
-            self.closed = True
+        self._close_files()
         with contextlib.suppress(OSError):
             self.partial.unlink()
         self.discarded = True
+
+    def _close_files(self) -> bool:
+        """Close the log, its spill file and its reserve without a summary; False if already closed."""
+        self._release_reserve()
+        if self.closed:
+            return False
+        self._fh.close()
+        self._chunk_spill.close()
+        self.closed = True
+        return True
 
 
 def _write_all(fh, data: bytes) -> None:

@@ -189,6 +189,17 @@ static int sample(Model *m, double t, int inputs, char *err, size_t n) {
     return 0;
 }
 
+static const char *COLUMN_NAMES[] = {"column", "rate_column", "on_column", "flag_column"};
+
+/* the names of the columns a model uses (", "-joined into used; "" when none) */
+static void used_columns(const Model *m, char *used, size_t n) {
+    int cols[] = {m->column, m->rate_column, m->on_column, m->flag_column};
+    used[0] = 0;
+    for (int i = 0; i < 4; i++)
+        if (cols[i] != -1)
+            snprintf(used + strlen(used), n - strlen(used), "%s%s", used[0] ? ", " : "", COLUMN_NAMES[i]);
+}
+
 int model_state_problem(const Model *m, char *err, size_t n) {
     int cols[] = {m->column, m->rate_column, m->on_column, m->flag_column};
     for (int i = 0; i < 4; i++)
@@ -202,28 +213,26 @@ int model_state_problem(const Model *m, char *err, size_t n) {
 /* a state restored after fmi2Reset, or into a fresh instance, names columns of a table this
  * instance has not loaded: load it, and check the columns against it */
 int model_restored(Model *m, int initialised, char *err, size_t n) {
-    const char *names[] = {"column", "rate_column", "on_column", "flag_column"};
     int cols[] = {m->column, m->rate_column, m->on_column, m->flag_column};
-    char used[80] = "";
+    char used[80];
     if (model_state_problem(m, err, n) != 0) return -1;
-    for (int i = 0; i < 4; i++)
-        if (cols[i] != -1) snprintf(used + strlen(used), sizeof used - strlen(used), "%s%s", used[0] ? ", " : "", names[i]);
+    used_columns(m, used, sizeof used);
     if (!initialised || !used[0]) return 0;
     if (!m->table && load_table(m, used, err, n) != 0) return -1;
     for (int i = 0; i < 4; i++)
         if (cols[i] != -1 && (unsigned long long)cols[i] >= m->cols) {
-            snprintf(err, n, "the state's %s = %d is beyond the signal table (%llu columns)", names[i], cols[i], m->cols);
+            snprintf(err, n, "the state's %s = %d is beyond the signal table (%llu columns)", COLUMN_NAMES[i], cols[i],
+                     m->cols);
             return -1;
         }
     return 0;
 }
 
 int model_initialise(Model *m, double start_time, char *err, size_t n) {
-    const char *names[] = {"column", "rate_column", "on_column", "flag_column"};
+    const char **names = COLUMN_NAMES;
     int cols[] = {m->column, m->rate_column, m->on_column, m->flag_column};
-    char used[80] = "";
-    for (int i = 0; i < 4; i++)
-        if (cols[i] != -1) snprintf(used + strlen(used), sizeof used - strlen(used), "%s%s", used[0] ? ", " : "", names[i]);
+    char used[80];
+    used_columns(m, used, sizeof used);
     if (used[0] && load_table(m, used, err, n) != 0) return -1;
     Problems ps = problems_in(err, n);
     for (int i = 0; i < 4; i++)
