@@ -38,16 +38,19 @@ int model_state_problem(const Model *m, char *err, size_t n) {
     const Path *paths[] = {&law->ff, &law->fb, &law->desired};
     int bad = !((unsigned)m->law_kind < LAW_COUNT) || !((unsigned)law->kind < LAW_COUNT) ||
               !(m->p.nf >= 0 && m->p.nf <= NF_MAX) || !(law->n >= 0 && law->n <= NZ_MAX) ||
-              memchr(m->design_file, 0, sizeof m->design_file) == NULL || m->samples < 0 || !isfinite(m->start_time) ||
-              !(m->sample_period >= SAMPLE_PERIOD_MIN && m->sample_period <= 1.0);
+              memchr(m->design_file, 0, sizeof m->design_file) == NULL || m->samples < 0 || !isfinite(m->start_time);
     for (int i = 0; i < 3; i++) bad = bad || !(paths[i]->n >= 0 && paths[i]->n <= 2);
     if (bad) snprintf(err, n, "the state's law, regulator order, sizes or design_file are out of range");
     return bad ? -1 : 0;
 }
 
 int model_restored(Model *m, int initialised, char *err, size_t n) {
-    (void)initialised;
-    return model_state_problem(m, err, n);
+    if (model_state_problem(m, err, n) != 0) return -1;
+    if (initialised && !(m->sample_period >= SAMPLE_PERIOD_MIN && m->sample_period <= SAMPLE_PERIOD_MAX)) {
+        snprintf(err, n, "the state's sample_period is out of range for a stepping controller");
+        return -1;
+    }
+    return 0;
 }
 
 /* the storage of a Real parameter or input, found by name for the vectors and matrices */

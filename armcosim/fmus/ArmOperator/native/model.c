@@ -26,16 +26,20 @@ PLAIN_MODEL_HOOKS
 /* the ring buffer's size and place, the clock and the target's name: an edited state must not
  * index outside the history or divide by a zero size (found by tests/test_sanitizers.py) */
 int model_state_problem(const Model *m, char *err, size_t n) {
-    int ok = m->n >= 2 && m->n <= MAX_DELAY_STEPS + 2 && m->delay_steps >= 0 && m->delay_steps == m->n - 2 &&
-             m->count >= 0 && memchr(m->target, 0, sizeof m->target) != NULL &&
-             isfinite(m->sample_period) && m->sample_period > 0;
+    int fresh = m->n == 0 && m->delay_steps == 0 && m->count == 0; /* before initialisation */
+    int ok = (fresh || (m->n >= 2 && m->n <= MAX_DELAY_STEPS + 2 && m->delay_steps == m->n - 2)) &&
+             m->count >= 0 && memchr(m->target, 0, sizeof m->target) != NULL;
     if (!ok) snprintf(err, n, "the state's delay buffer, clock or target are out of range");
     return ok ? 0 : -1;
 }
 
 int model_restored(Model *m, int initialised, char *err, size_t n) {
-    (void)initialised;
-    return model_state_problem(m, err, n);
+    if (model_state_problem(m, err, n) != 0) return -1;
+    if (initialised && !(m->n >= 2 && isfinite(m->sample_period) && m->sample_period > 0)) {
+        snprintf(err, n, "the state is one of a stepping operator, but its delay buffer or sample period is not");
+        return -1;
+    }
+    return 0;
 }
 
 void model_defaults(Model *m) {
