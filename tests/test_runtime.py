@@ -14,7 +14,7 @@ import armcosim.runtime
 from armcosim.build import FMUS, fmu_path, runtime_closure
 
 RUNTIME = Path(armcosim.runtime.__file__).parent
-ALLOWED = {"numpy", "pythonfmu", "math", "os", "sys", "dataclasses", "xml", "__future__", "cmath", "struct"}
+ALLOWED = {"numpy", "pythonfmu", "math", "os", "sys", "dataclasses", "xml", "__future__", "cmath", "struct", "json"}
 
 
 def test_runtime_imports_only_numpy_pythonfmu_the_standard_library_and_itself_relatively():
