@@ -379,8 +379,10 @@ def parser() -> argparse.ArgumentParser:
     c = sub.add_parser("check", help="gate on a log: error per phase, stability, saturation, passivity")
     c.add_argument("log")
     c.add_argument("--max-error", type=float, nargs="+", help="rad; one value, or one per phase")
-    c.add_argument("--max-torque", type=float, help="N·m, peak |u|")
-    c.add_argument("--theta-bound", type=float, help="rad, bound on |θ| (default 10)")
+    c.add_argument("--max-torque", type=float,
+                   help="N·m, > 0: bound on every FMU output in N.m (or the scenario's torque_outputs), every sample")
+    c.add_argument("--theta-bound", type=float,
+                   help="rad, > 0: bound on every FMU output in rad (or the scenario's angle_outputs); default 10")
     c.add_argument("--settle", type=float, help="s ignored at the start of each phase")
     c.add_argument("--passivity-tolerance", type=float, help="J; run the passivity observer")
     c.add_argument("--admittance-gap-db", type=float, help="dB; identify τ→θ̇ and compare with the design's Z̄2")
