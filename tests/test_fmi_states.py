@@ -6,18 +6,10 @@ and leaves the instance in the error state. fmpy's own loader makes the calls.""
 from __future__ import annotations
 
 import pytest
-from fmpy import extract, read_model_description
+from fmpy import read_model_description
 from fmpy.fmi1 import FMICallException
-from fmpy.fmi2 import (
-    FMU2Slave,
-    calloc,
-    fmi2CallbackAllocateMemoryTYPE,
-    fmi2CallbackFreeMemoryTYPE,
-    fmi2CallbackFunctions,
-    fmi2CallbackLoggerTYPE,
-    free,
-)
 
+from armcosim.cosim.fmu_instance import FmuInstance
 from armcosim.native_build import NATIVE_MODELS
 
 STATES = ("instantiated", "initializing", "stepping", "terminated", "error")
@@ -91,20 +83,11 @@ assert set(CALLS) == set(ALLOWED)
 
 
 class Instance:
-    """A native FMU instance through fmpy, its logged messages kept."""
+    """A native FMU instance through fmpy (armcosim's FmuInstance: its logged messages kept)."""
 
-    def __init__(self, folder: str, md, name: str):
-        self.messages: list[tuple[int, str]] = []
-        self.callbacks = fmi2CallbackFunctions()
-        self.callbacks.logger = fmi2CallbackLoggerTYPE(self._log)
-        self.callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
-        self.callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
-        self.slave = FMU2Slave(guid=md.guid, unzipDirectory=folder, modelIdentifier=md.coSimulation.modelIdentifier,
-                               instanceName=name)
-        self.slave.instantiate(callbacks=self.callbacks, loggingOn=True)
-
-    def _log(self, env, instance, status, category, message):
-        self.messages.append((int(status), message.decode("utf-8", "replace")))
+    def __init__(self, fmu, name: str):
+        self.inst = FmuInstance(fmu, name)
+        self.slave, self.messages = self.inst.fmu, self.inst.messages
 
     def drive(self, state: str) -> None:
         """From instantiated to ``state`` by legal calls (the error state: a step of negative size)."""
@@ -131,31 +114,20 @@ class Instance:
         return 0
 
     def close(self) -> None:
-        self.slave.freeInstance()
-        self.slave.freeLibrary()
-
-
-@pytest.fixture(scope="module")
-def unpacked(natives, tmp_path_factory):
-    out = {}
-    for model in NATIVE_MODELS:
-        folder = extract(str(natives[model]), str(tmp_path_factory.mktemp(model)))
-        out[model] = (folder, read_model_description(str(natives[model])))
-    return out
+        self.inst.close()
 
 
 @pytest.mark.parametrize("model", NATIVE_MODELS)
-def test_every_function_in_every_state_follows_the_fmi_2_table(unpacked, model):
-    folder, md = unpacked[model]
+def test_every_function_in_every_state_follows_the_fmi_2_table(natives, model):
     wrong = []
     for function, call in CALLS.items():
         for state in STATES:
-            inst = Instance(folder, md, f"{function}-{state}")
+            inst = Instance(natives[model], f"{function}-{state}")
             try:
                 inst.drive(state)
                 status = inst.status(call)
                 legal = state in ALLOWED[function]
-                errors = [text for level, text in inst.messages if level >= 3]
+                errors = [m.text for m in inst.messages if m.status >= 3]
                 if legal and status != 0:
                     wrong.append(f"{function} in {state}: status {status}, allowed ({errors})")
                 elif not legal:
@@ -171,27 +143,27 @@ def test_every_function_in_every_state_follows_the_fmi_2_table(unpacked, model):
 
 
 @pytest.mark.parametrize("model", NATIVE_MODELS)
-def test_the_issues_illegal_sequences_answer_fmi2_error(unpacked, model):
+def test_the_issues_illegal_sequences_answer_fmi2_error(natives, model):
     """GetReal before initialisation, Terminate before it and twice, SetReal after Terminate."""
-    folder, md = unpacked[model]
+    md = read_model_description(str(natives[model]))
     output = next(v.valueReference for v in md.modelVariables if v.causality == "output" and v.type == "Real")
     inputs = [v.valueReference for v in md.modelVariables if v.causality == "input" and v.type == "Real"]
-    inst = Instance(folder, md, "a")
+    inst = Instance(natives[model], "a")
     assert inst.status(lambda s: s.getReal([output])) == 3
-    assert any("fmi2GetReal called in state instantiated" in text for _, text in inst.messages)
+    assert any("fmi2GetReal called in state instantiated" in m.text for m in inst.messages)
     inst.close()
-    inst = Instance(folder, md, "b")
+    inst = Instance(natives[model], "b")
     assert inst.status(lambda s: s.terminate()) == 3
     inst.close()
-    inst = Instance(folder, md, "c")
+    inst = Instance(natives[model], "c")
     inst.drive("stepping")
     assert inst.status(lambda s: s.terminate()) == 0
     assert inst.status(lambda s: s.terminate()) == 3
     inst.close()
-    inst = Instance(folder, md, "d")
+    inst = Instance(natives[model], "d")
     inst.drive("terminated")
     if inputs:
         assert inst.status(lambda s: s.setReal(inputs[:1], [0.0])) == 3
-        assert any("fmi2SetReal called in state terminated" in text for _, text in inst.messages)
+        assert any("fmi2SetReal called in state terminated" in m.text for m in inst.messages)
     assert inst.status(lambda s: s.getReal([output])) == 0  # values stay readable after the end
     inst.close()
