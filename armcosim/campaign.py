@@ -16,10 +16,10 @@ import multiprocessing
 import os
 import socket
 import time
-from concurrent.futures import ProcessPoolExecutor, as_completed
+from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from pathlib import Path
 
-from . import stores
+from . import campaign_signals, stores
 from .errors import ArmcosimError
 from .files import replacing, write_text
 from .fmus.catalogue import override_problems
@@ -327,32 +327,25 @@ def _run_locally(tasks, workers: int, path: str, out_dir: Path, fmus: str, backe
     return False
 
 
-def _leave_signals() -> None:
-    """A local worker ignores SIGINT and SIGTERM: they reach the whole process group (Ctrl-C), and
-    the campaign decides (no new run; the runs in flight finish and are recorded). Without this an
-    idle worker printed a KeyboardInterrupt traceback and a busy one cut its run short."""
-    import signal
-
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-    signal.signal(signal.SIGTERM, signal.SIG_IGN)
-
-
 def _run_pool(tasks, workers: int, path: str, out_dir: Path, fmus: str, backend, fmu_kind, store, collect) -> bool:
     """One pool of local workers over ``tasks``; True when SIGINT/SIGTERM stopped it."""
-    with ProcessPoolExecutor(max_workers=max(1, workers), mp_context=_CONTEXT, initializer=_leave_signals) as pool:
+    with ProcessPoolExecutor(max_workers=max(1, workers), mp_context=_CONTEXT,
+                             initializer=campaign_signals.leave_signals) as pool:
         futures = {pool.submit(run_one, path, t, str(out_dir), fmus, backend, fmu_kind, store): t for t in tasks}
         pending = set(futures)
-        try:
-            for f in as_completed(futures):
-                pending.discard(f)
-                collect(futures[f], f, "campaign")
-        except KeyboardInterrupt:
+        with campaign_signals.noted() as stop:
+            while pending and not stop.is_set():
+                done, _ = wait(pending, timeout=0.1, return_when=FIRST_COMPLETED)
+                for f in done:
+                    pending.discard(f)
+                    collect(futures[f], f, "campaign")
+            if not stop.is_set():
+                return False
             for f in pending:
                 f.cancel()
             for f in [f for f in pending if not f.cancelled()]:
                 collect(futures[f], f, "campaign (interrupted)")
             return True
-    return False
 
 
 def _remove_unlisted(out_dir: Path, names: list[str], rows: list[dict]) -> None:
@@ -437,8 +430,10 @@ def _dask_client(workers: int, scheduler: str | None):
     # no dashboard, so nothing shows what the workers' sampling profiler and system monitor record;
     # both cost the runs CPU on every worker (benchmarks/bench_local_cluster_config.py)
     with dask.config.set(LOCAL_CLUSTER_CONFIG):
+        # the workers leave SIGINT/SIGTERM to the campaign (campaign_signals): the whole process group
+        # gets Ctrl-C, and a worker that died of it made the scheduler print its losses
         cluster = LocalCluster(n_workers=max(1, workers), threads_per_worker=1, processes=True,
-                               dashboard_address=None)
+                               dashboard_address=None, preload=[campaign_signals.__name__])
     return Client(cluster), cluster
 
 
@@ -471,28 +466,30 @@ def _run_on_dask(dask, tasks, shipped, out_dir: Path, backend, fmu_kind, store, 
     attempts: collections.Counter = collections.Counter()  # task index -> attempts announced by workers
     client.subscribe_topic(ATTEMPT_TOPIC, lambda event: attempts.update([event[1]["index"]]))
     try:
-        [bundle] = client.scatter([shipped], broadcast=True, hash=False)
-        futures = {client.submit(run_shipped, bundle, t, backend, fmu_kind, store,
-                                 str(in_place) if in_place else None, pure=False): t
-                   for t in tasks}
-        finished = dask_completed(list(futures))
-        try:
-            for f in finished:
-                # a collected run is forgotten at once: the cluster and this client then release
-                # its result (the row and the log's bytes), so memory stays flat over a campaign.
-                # Released by an explicit call, not by the future's __del__: a SIGINT that lands in
-                # a __del__ is printed and swallowed, and the campaign would not stop
-                task = futures.pop(f)
-                collect(task, _Received(f, out_dir, attempts[task["index"]]), "campaign (dask)")
-                f.release()
-        except KeyboardInterrupt:
+        with campaign_signals.noted() as stop:
+            [bundle] = client.scatter([shipped], broadcast=True, hash=False)
+            futures = {client.submit(run_shipped, bundle, t, backend, fmu_kind, store,
+                                     str(in_place) if in_place else None, pure=False): t
+                       for t in tasks}
+            finished = dask_completed(list(futures))
+            while not stop.is_set() and not finished.is_empty():
+                batch = finished.next_batch(block=False)
+                if not batch:
+                    stop.wait(0.1)
+                for f in batch:
+                    # a collected run is forgotten at once: the cluster and this client then release
+                    # its result (the row and the log's bytes), so memory stays flat over a campaign
+                    task = futures.pop(f)
+                    collect(task, _Received(f, out_dir, attempts[task["index"]]), "campaign (dask)")
+                    f.release()
+            if not stop.is_set():
+                return False
             finished.clear()
             client.cancel([f for f in futures if not f.done()])
             for f, task in futures.items():
                 if f.done() and f.status == "finished":
                     collect(task, _Received(f, out_dir, attempts[task["index"]]), "campaign (dask, interrupted)")
             return True
-        return False
     finally:
         client.close()
         if cluster is not None:

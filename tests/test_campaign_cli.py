@@ -618,6 +618,7 @@ def test_a_campaign_of_more_than_three_pools_worth_of_runs_per_worker_finishes(t
                            str(runs), "--workers", str(workers), "--engine", engine, "--fmu-kind", kind, "-o",
                            str(tmp_path / "c"), "--fmus", str(fmu_dir)], capture_output=True, text=True, timeout=300)
     assert proc.returncode == 0, proc.stderr[-2000:]
+    assert proc.stderr == ""  # no warning noise from Dask or matplotlib in a normal campaign
     rows = json.loads((tmp_path / "c" / "results.json").read_text())
     assert len(rows) == runs and all(r["completed"] for r in rows)
     assert sorted(r["seed"] for r in rows) == list(range(3, 3 + runs))
@@ -658,22 +659,26 @@ def test_a_store_whose_logs_would_not_outlive_the_workers_is_refused(tmp_path, f
     assert not (tmp_path / "c").exists() and not (Path.cwd() / "runs").exists()
 
 
-def test_sigint_to_the_process_group_records_every_finished_run_and_prints_one_line(tmp_path, fmu_dir):
+@pytest.mark.parametrize("engine, signal_name", [("local", "SIGINT"), ("dask", "SIGINT"), ("dask", "SIGTERM")])
+def test_a_signal_to_the_process_group_records_every_finished_run_and_prints_one_line(tmp_path, fmu_dir, engine,
+                                                                                       signal_name):
     """Ctrl-C reaches the workers too: an idle one printed a KeyboardInterrupt traceback, a busy
-    one cut its run short. The workers leave the signal to the campaign: every log has its row."""
+    one cut its run short; a LocalCluster's worker died of it, and the scheduler and a bug of
+    distributed's sync() printed 30-100 lines. The workers leave the signal to the campaign: every
+    log has its row, and stderr has one line."""
     import os
     import signal
 
     longer = write_loop(tmp_path, name="longer", duration=20.0, seed=3, noise=1e-10, design="", rate="",
                         human='{ kind = "sine", amplitude = 5.0, frequency = 1.0 }')
     proc = subprocess.Popen([sys.executable, "-m", "armcosim", "campaign", str(longer), "--monte-carlo", "200",
-                             "-o", str(tmp_path / "c"), "--fmus", str(fmu_dir), "--workers", "2"],
+                             "-o", str(tmp_path / "c"), "--fmus", str(fmu_dir), "--workers", "2", "--engine", engine],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
     for line in proc.stdout:  # a few runs are done: the campaign is under way
         done = re.search(r"(\d+)/200 runs done", line)
         if done and int(done.group(1)) >= 3:
             break
-    os.killpg(proc.pid, signal.SIGINT)
+    os.killpg(proc.pid, getattr(signal, signal_name))
     _, err = proc.communicate(timeout=120)
     assert proc.returncode == 130, err
     assert len(err.strip().splitlines()) == 1 and "campaign interrupted" in err, err

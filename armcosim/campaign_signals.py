@@ -1,0 +1,73 @@
+"""SIGINT and SIGTERM in a campaign: the campaign decides, its workers leave them alone.
+
+Ctrl-C (and a SIGTERM sent to the process group) reaches every worker too. The campaign decides
+what happens: no new run starts, the runs in flight finish (local pool) or are cancelled (Dask),
+and every finished run is recorded. A worker that reacted itself printed a KeyboardInterrupt
+traceback when idle and cut its run short when busy; a Dask worker that died of it made the
+scheduler print its losses. The local pool calls :func:`leave_signals` as its initializer; a
+LocalCluster's workers load this module as their preload, which calls :func:`dask_setup`.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import logging
+import signal
+import threading
+from collections.abc import Iterator
+
+STOPPING = (signal.SIGINT, signal.SIGTERM)
+
+
+def leave_signals() -> None:
+    """Ignore SIGINT and SIGTERM in this process (a worker's; from its main thread only)."""
+    if threading.current_thread() is threading.main_thread():
+        for number in STOPPING:
+            signal.signal(number, signal.SIG_IGN)
+
+
+class _CancelledOnPurpose(logging.Filter):
+    """Drops the worker's warning that a task ended cancelled: the campaign cancelled it on
+    SIGINT, and says so in its one line."""
+
+    def filter(self, record: logging.LogRecord) -> bool:
+        return not (record.getMessage().startswith("Async instruction for")
+                    and record.getMessage().endswith("ended with CancelledError"))
+
+
+def dask_setup(worker) -> None:
+    """Dask's preload hook, run in each worker process of a LocalCluster as it starts."""
+    leave_signals()
+    logging.getLogger("distributed.worker.state_machine").addFilter(_CancelledOnPurpose())
+
+
+@contextlib.contextmanager
+def noted() -> Iterator[threading.Event]:
+    """SIGINT and SIGTERM set the event yielded instead of raising where they land.
+
+    A KeyboardInterrupt raised inside a Dask client call (a result, a release) hit a bug of
+    ``distributed.utils.sync`` that printed a NameError traceback, and could land between a run's
+    result and its row. Outside the main thread (where handlers cannot be set) the event is
+    never set, and the signals act as before. A second signal acts as before too: the way to stop
+    at once rather than after the runs in flight.
+    """
+    event = threading.Event()
+    if threading.current_thread() is not threading.main_thread():
+        yield event
+        return
+    previous = {number: signal.getsignal(number) for number in STOPPING}
+
+    def restore() -> None:
+        for number, handler in previous.items():
+            signal.signal(number, handler)
+
+    def note(*_) -> None:  # the first one is noted; a second one acts as before (to force a stop)
+        event.set()
+        restore()
+
+    for number in STOPPING:
+        signal.signal(number, note)
+    try:
+        yield event
+    finally:
+        restore()
