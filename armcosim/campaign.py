@@ -429,7 +429,11 @@ def _dask_client(workers: int, scheduler: str | None):
 
     # no dashboard, so nothing shows what the workers' sampling profiler and system monitor record;
     # both cost the runs CPU on every worker (benchmarks/bench_local_cluster_config.py)
-    with dask.config.set(LOCAL_CLUSTER_CONFIG):
+    from . import scratch
+
+    # its workers' spill and lock files go in this process's scratch folder, removed with it (not
+    # a dask-scratch-space left in the temp folder)
+    with dask.config.set({**LOCAL_CLUSTER_CONFIG, "temporary-directory": str(scratch.folder() / "dask")}):
         # the workers leave SIGINT/SIGTERM to the campaign (campaign_signals): the whole process group
         # gets Ctrl-C, and a worker that died of it made the scheduler print its losses
         cluster = LocalCluster(n_workers=max(1, workers), threads_per_worker=1, processes=True,

@@ -26,6 +26,7 @@ from .errors import ArmcosimError
 from .scenario import Scenario
 from .scenario.loader import ALGORITHMS, MAX_STEPS, NAME_PATTERN, Connection, FmuEntry, file_name, parse
 from .ssp import ARMCOSIM, OSP, SCENARIO_BASES, SCENARIO_TEXT, SSC, SSD, SSV
+from .unpacking import check_room, unpack_error
 
 TYPES = ("Real", "Integer", "Boolean", "String")
 
@@ -49,8 +50,11 @@ def safe_extract(archive: Path, dest: Path) -> Path:
                 raise SspError(f"{archive}: entry {name!r} points outside the archive's folder (refused, nothing "
                                "extracted)")
         dest.mkdir(parents=True, exist_ok=True)
+        check_room(archive, z.infolist(), dest)
         try:
             z.extractall(dest)
+        except OSError as exc:
+            raise unpack_error(archive, dest, exc) from None
         except (zipfile.BadZipFile, RuntimeError, NotImplementedError, ValueError, EOFError, zlib.error) as exc:
             # a CRC mismatch, an encrypted entry, a compression method zipfile does not know
             raise SspError(f"{archive}: an entry cannot be unpacked ({type(exc).__name__}: {exc})") from None

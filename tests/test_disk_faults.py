@@ -159,3 +159,22 @@ def test_a_read_only_output_folder_for_a_report_or_a_campaign_is_one_line(read_o
     assert res.returncode == 2 and len(errors(res)) == 1, res.stderr
     assert errors(res)[0].startswith("armcosim: error: ") and "Read-only file system" in errors(res)[0]
     assert list(ro.iterdir()) == []
+
+
+def test_an_archive_that_unpacks_past_the_free_space_is_refused_naming_it(tiny_disk, fmu_dir, tmp_path):
+    """A zip bomb (8 MB of zeros, 8 kB packed) in an SSP whose scratch folder is a 1 MB disk: it
+    filled the disk and ended in 'No space left on device' naming no file. Refused before anything
+    is unpacked, one line naming the archive and the room."""
+    import zipfile
+
+    res = armcosim("ssp", "fig10", "-o", str(tmp_path / "bomb.ssp"), "--fmus", str(fmu_dir))
+    assert res.returncode == 0, res.stderr
+    with zipfile.ZipFile(tmp_path / "bomb.ssp", "a", compression=zipfile.ZIP_DEFLATED) as z:
+        z.writestr("resources/zeros.bin", b"\0" * (8 << 20))
+    res = subprocess.run([sys.executable, "-m", "armcosim", "run", str(tmp_path / "bomb.ssp"), "-o",
+                          str(tmp_path / "run"), "--fmus", str(fmu_dir)], capture_output=True, text=True,
+                         timeout=300, env={**os.environ, "TMPDIR": str(tiny_disk)})
+    assert res.returncode == 2 and len(errors(res)) == 1, res.stderr
+    assert errors(res)[0].startswith(f"armcosim: error: {tmp_path / 'bomb.ssp'}: unpacks to ")
+    assert " MB free (nothing was unpacked" in errors(res)[0]
+    assert list(tiny_disk.iterdir()) == [] and not list((tmp_path / "run").glob("*.mcap"))

@@ -14,6 +14,7 @@ from __future__ import annotations
 import ctypes
 import os
 import tempfile
+import zipfile
 from collections.abc import Callable
 from pathlib import Path
 
@@ -23,6 +24,7 @@ from fmpy.fmi2 import FMU2Slave, fmi2CallbackFunctions, fmi2CallbackLoggerTYPE
 
 from .. import scratch
 from ..errors import ArmcosimError
+from ..unpacking import check_room, unpack_error
 from .instance import FMI_ERROR, FmuCallError, LoggedMessage, Port, RawCalls, errors
 
 _UNPACKED: dict[str, str] = {}  # FMU file (path, size, mtime) -> where this process unpacked it
@@ -38,7 +40,12 @@ def unpacked(path: Path) -> str:
     key = f"{path.resolve()}:{stat.st_size}:{stat.st_mtime_ns}"
     if key not in _UNPACKED:
         folder = tempfile.mkdtemp(prefix=f"{path.stem}-", dir=scratch.folder())
-        _UNPACKED[key] = extract(str(path), unzipdir=folder)
+        try:
+            with zipfile.ZipFile(path) as z:
+                check_room(path, z.infolist(), folder)
+            _UNPACKED[key] = extract(str(path), unzipdir=folder)
+        except OSError as exc:
+            raise unpack_error(path, folder, exc) from None
     return _UNPACKED[key]
 
 

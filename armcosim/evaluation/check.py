@@ -314,4 +314,6 @@ def _version() -> str:
 
 def write_junit(results: list[CheckResult], path: Path, suite: str, properties: dict[str, str] | None = None,
                 timestamp: str | None = None, seconds: float | None = None) -> None:
+    """The JUnit file at ``path``, its folder made if missing (as ``run -o`` and ``ssp -o`` do)."""
+    Path(path).parent.mkdir(parents=True, exist_ok=True)
     write_bytes(path, junit_xml(results, suite, properties, timestamp, seconds))
