@@ -181,12 +181,15 @@ def source_hash(spec: FmuSpec) -> str:
 
 
 def fmu_path(dest: Path, spec: FmuSpec) -> Path:
-    return Path(dest) / f"{spec.model}.fmu"
+    """The pythonfmu kind of ``spec`` in an FMU folder."""
+    return fmu_file(dest, spec.model, "python")
 
 
-def fmu_file(dest: Path, model: str, kind: str = "python") -> Path:
-    """Where the FMU of ``model`` of one kind lives in an FMU folder (native ones in native/)."""
-    return Path(dest) / ("native" if kind == "native" else "") / f"{model}.fmu"
+def fmu_file(dest: Path, model: str, kind: str = "native") -> Path:
+    """Where the FMU of ``model`` of one kind lives in an FMU folder: the self-contained native kind
+    at ``<Model>.fmu`` (the file a user drops into another tool), the pythonfmu kind, which needs
+    Python in its host, in ``python/``."""
+    return Path(dest) / ("python" if kind == "python" else "") / f"{model}.fmu"
 
 
 def is_stale(dest: Path, spec: FmuSpec) -> bool:
@@ -223,6 +226,7 @@ def build_one(spec: FmuSpec, dest: Path) -> Path:
         built = FmuBuilder.build_FMU(script, dest=tmp / "out", project_files=[pkg_dir, info],
                                      needsExecutionTool="true")
         final = fmu_path(dest, spec)
+        final.parent.mkdir(parents=True, exist_ok=True)
         with replacing(final) as part:  # never a half-written FMU where a stale-check would trust it
             shutil.copyfile(built, part)
     return final
@@ -250,12 +254,7 @@ def build_all(dest: Path | str = "fmus", only_stale: bool = False, progress=prin
         path = fmu_path(Path(dest), spec)
         if only_stale and not is_stale(Path(dest), spec):
             continue
-        progress(f"building {path} ...")
+        progress(f"building {path} (pythonfmu) ...")
         built.append(validated(build_one(spec, Path(dest))))
     return built
 
-
-def clean(dest: Path | str) -> None:
-    for spec in FMUS:
-        fmu_path(Path(dest), spec).unlink(missing_ok=True)
-    shutil.rmtree(Path(dest) / ".cache", ignore_errors=True)

@@ -19,7 +19,7 @@ import time
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from pathlib import Path
 
-from . import campaign_signals, stores
+from . import campaign_signals, fmu_folder, stores
 from .errors import ArmcosimError
 from .files import replacing, write_text
 from .fmus.catalogue import override_problems
@@ -174,10 +174,10 @@ def _run_and_judge(sc, task: dict, out_dir: str, fmu_dir: str, backend: str, bui
     return row
 
 
-def run_campaign(scenario_path: str, out_dir: str | Path, sweep: dict[str, list] | None = None, monte_carlo: int = 1,
-                 engine: str = "local", workers: int = 2, fmu_dir: str = "fmus", scheduler: str | None = None,
-                 progress=print, backend: str = "fmu", fresh: bool = False, fmu_kind: str | None = None,
-                 store: str | None = None) -> Path:
+def run_campaign(scenario_path: str | Path, out_dir: str | Path, sweep: dict[str, list] | None = None,
+                 monte_carlo: int = 1, engine: str = "local", workers: int = 2, fmu_dir: str | Path | None = None,
+                 scheduler: str | None = None, progress=print, backend: str = "fmu", fresh: bool = False,
+                 fmu_kind: str | None = None, store: str | None = None) -> Path:
     """Run a sweep × Monte Carlo campaign of one scenario and write its results table.
 
     Parameters
@@ -195,8 +195,9 @@ def run_campaign(scenario_path: str, out_dir: str | Path, sweep: dict[str, list]
     workers : int
         Processes of the local pool, or of the Dask LocalCluster when no scheduler is given
         (1 .. 1024).
-    fmu_dir : str
-        Folder of the built FMUs (built first if missing or stale).
+    fmu_dir : str or Path, optional
+        Folder of the built FMUs (built first if missing or stale). Default: the user's FMU
+        folder (``$ARMCOSIM_FMUS``, else ``fmus-<version>`` in the user cache folder).
     scheduler : str, optional
         Address of a running Dask scheduler (``engine='dask'``).
     progress : callable
@@ -254,7 +255,7 @@ def run_campaign(scenario_path: str, out_dir: str | Path, sweep: dict[str, list]
     with FigureHelper(enabled=spare) as figures:
         out_dir.mkdir(parents=True, exist_ok=True)
         scenario_fmus(sc, fmu_dir, progress=progress)  # the FMUs of both kinds it runs, built once, here
-        path, fmus = str(sc.path), str(Path(fmu_dir).resolve())
+        path, fmus = str(sc.path), str(fmu_folder.chosen(fmu_dir).resolve())
         # the scheduler first: one that cannot be reached must not cost the tables of an earlier campaign
         dask = _dask_client(workers, scheduler) if engine == "dask" and todo else None
         if kept:

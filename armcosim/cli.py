@@ -93,27 +93,30 @@ def _design(args) -> int:
 
 
 def _build(args) -> int:
+    from . import fmu_folder
     from .build import build_all, validate
+    from .native_build import build_natives
 
-    built = build_all(args.dest, only_stale=not args.force)
+    with fmu_folder.locked(args.dest):
+        built = build_all(args.dest, only_stale=not args.force)
+        if args.kind == "all":  # after the pythonfmu kind they are made from: without a compiler those stay
+            built += build_natives(args.dest, only_stale=not args.force)
     for path in built:
         print(f"{path}: valid ({len(validate(path))} problems)")
     if not built:
         print(f"FMUs in {args.dest} are up to date")
-    if args.native:  # after the pythonfmu kind: without a compiler those are still there
-        from .native_build import build_natives
-
-        for path in build_natives(args.dest):
-            print(f"{path}: valid ({len(validate(path))} problems)")
     return 0
 
 
 def _reference(args) -> int:
+    from . import fmu_folder
     from .build import build_all
     from .fmus.reference import write_references
 
-    build_all(args.fmus, only_stale=True, progress=print)
-    for path in write_references(Path(args.fmus), Path(args.dest)):
+    fmus = fmu_folder.chosen(args.fmus)
+    with fmu_folder.locked(fmus):
+        build_all(fmus, only_stale=True, progress=print)
+    for path in write_references(fmus, Path(args.dest)):
         print(path)
     return 0
 
@@ -318,6 +321,12 @@ def _fmu_kind_option(command) -> None:
                          help="run every FMU as this kind (default: each FMU's 'kind' in the scenario, else native)")
 
 
+def _fmus_option(command) -> None:
+    command.add_argument("--fmus", metavar="DIR",
+                         help="FMU folder; missing or stale FMUs are built there (default: $ARMCOSIM_FMUS, else "
+                              "fmus-<version> in the user cache folder, shared by every folder you run in)")
+
+
 def parser() -> argparse.ArgumentParser:
     p = _Parser(prog="armcosim", description=__doc__.splitlines()[0])
     sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
@@ -342,15 +351,17 @@ def parser() -> argparse.ArgumentParser:
     d.add_argument("-o", "--output", metavar="JSON", help="write the design here")
     d.set_defaults(func=_design)
     b = sub.add_parser("build", help="build and validate the FMUs")
-    b.add_argument("--dest", default="fmus", help="output folder (default fmus/)")
+    b.add_argument("--dest", default="fmus",
+                   help="output folder (default fmus/): the native kind at DEST/<Model>.fmu, the pythonfmu kind in "
+                        "DEST/python/")
     b.add_argument("--force", action="store_true", help="rebuild even if up to date")
-    b.add_argument("--native", action="store_true",
-                   help="also build the native (C) kind into DEST/native/")
+    b.add_argument("--kind", choices=["all", "python"], default="all",
+                   help="all (default): both kinds; python: only the pythonfmu kind (no C compiler needed)")
     b.set_defaults(func=_build)
     f = sub.add_parser("reference", help="write each FMU's standard run: <dest>/<Model>/input.csv, reference.csv")
     f.add_argument("--dest", default="references",
                    help="output folder (default references/; the committed ones: armcosim/fmus)")
-    f.add_argument("--fmus", default="fmus", help="FMU folder; missing or stale FMUs are built")
+    _fmus_option(f)
     f.set_defaults(func=_reference)
     r = sub.add_parser("run", help="co-simulate a scenario, write MCAP, a plot and a table")
     r.add_argument("scenario", help="scenario file or built-in name (see 'armcosim scenarios'), or an SSP "
@@ -361,7 +372,7 @@ def parser() -> argparse.ArgumentParser:
     r.add_argument("-o", "--output", default="out", help="output folder (default out/)")
     r.add_argument("--seed", type=int, help="override the scenario's seed")
     r.add_argument("--set", action="append", metavar="FMU.PARAM=VALUE", help="override an FMU parameter")
-    r.add_argument("--fmus", default="fmus", help="FMU folder; missing or stale FMUs are built")
+    _fmus_option(r)
     r.add_argument("--no-report", action="store_true", help="skip the PNG and table")
     _fmu_kind_option(r)
     r.add_argument("--backend", choices=["fmu", "local"], default="fmu",
@@ -373,7 +384,7 @@ def parser() -> argparse.ArgumentParser:
     x.add_argument("-o", "--output", help="the .ssp file (default SCENARIO.ssp)")
     x.add_argument("--set", action="append", metavar="FMU.PARAM=VALUE", help="override an FMU parameter")
     x.add_argument("--seed", type=int, help="seed of the noise the archive carries (default: the scenario's)")
-    x.add_argument("--fmus", default="fmus", help="FMU folder; missing or stale FMUs are built")
+    _fmus_option(x)
     _fmu_kind_option(x)
     x.set_defaults(func=_ssp)
     c = sub.add_parser("check", help="gate on a log: error per phase, stability, saturation, passivity")
@@ -393,7 +404,7 @@ def parser() -> argparse.ArgumentParser:
     rp.add_argument("logs", nargs="*", help="MCAP logs, or campaign folders (holding results.json)")
     rp.add_argument("--scenarios", nargs="+", metavar="NAME", help="run these built-in scenarios first ('all')")
     rp.add_argument("-o", "--output", default="report", help="output folder (default report/)")
-    rp.add_argument("--fmus", default="fmus")
+    _fmus_option(rp)
     _fmu_kind_option(rp)
     rp.set_defaults(func=_report)
     cp = sub.add_parser("campaign", help="sweeps and Monte Carlo over a scenario")
@@ -408,7 +419,7 @@ def parser() -> argparse.ArgumentParser:
     cp.add_argument("--fresh", action="store_true",
                     help="start over in an -o that holds this campaign (default: resume, keeping the runs done)")
     cp.add_argument("-o", "--output", default="campaign")
-    cp.add_argument("--fmus", default="fmus")
+    _fmus_option(cp)
     cp.add_argument("--backend", choices=["fmu", "local"], default="fmu", help="as for 'run'")
     cp.add_argument("--store", metavar="URL", help="the workers write the logs here themselves (an fsspec URL such "
                     "as s3://bucket/runs, or a folder); default: back to the client, into -o")

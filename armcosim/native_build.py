@@ -25,6 +25,7 @@ import zipfile
 from pathlib import Path
 from xml.etree import ElementTree as ET
 
+from . import fmu_folder
 from .build import FMUS, PKG, FmuSpec, build_all, fmu_file, fmu_path, validated
 from .errors import ArmcosimError
 from .files import replacing
@@ -167,7 +168,7 @@ def _compile(cc: str, flags: list[str], src: Path, output: Path, model: str, *li
 
 
 def build_native(spec: FmuSpec, dest: Path, cc: str | None = None) -> Path:
-    """Build ``<dest>/native/<Model>.fmu`` from the pythonfmu FMU in ``dest`` (built if missing)."""
+    """Build ``<dest>/<Model>.fmu`` from the pythonfmu FMU in ``<dest>/python/`` (built if missing)."""
     if spec.model not in NATIVE_MODELS:
         raise ArmcosimError(f"{spec.model}: no native kind yet (native: {', '.join(NATIVE_MODELS)})")
     cc = cc or compiler()
@@ -205,23 +206,34 @@ def build_natives(dest: Path | str = "fmus", progress=print, only_stale: bool = 
     """The native kind of ``models`` (all that have one by default), validated by fmpy."""
     if not sys.platform.startswith("linux"):
         raise ArmcosimError("the native FMUs are built for linux64 here (their sources/ build elsewhere)")
+    todo = [spec for spec in FMUS if spec.model in models and not (only_stale and not is_stale(spec, Path(dest)))]
+    cc = compiler() if todo else None  # no compiler: one error before any line that says a build began
     built = []
-    for spec in FMUS:
-        if spec.model in models and not (only_stale and not is_stale(spec, Path(dest))):
-            progress(f"building {fmu_file(dest, spec.model, 'native')} (native) ...")
-            built.append(validated(build_native(spec, Path(dest))))
+    for spec in todo:
+        progress(f"building {fmu_file(dest, spec.model, 'native')} (native C) ...")
+        built.append(validated(build_native(spec, Path(dest), cc)))
     return built
 
 
-def scenario_fmus(scenario, fmu_dir: Path | str, build: bool = True, progress=lambda s: None) -> dict[str, Path]:
+def scenario_fmus(scenario, fmu_dir: Path | str | None, build: bool = True, progress=None) -> dict[str, Path]:
     """The FMU file each FMU of a scenario runs, of the kind it asks for; with ``build``, what is
-    missing or stale is built first (both kinds), else what is missing is an error. The one place
-    a run, an SSP export and a campaign find their FMUs."""
+    missing or stale is built first (both kinds; one line per FMU built on stderr, or to
+    ``progress``), else what is missing is an error. ``fmu_dir`` None is the user's FMU folder
+    (``fmu_folder``). The one place a run, an SSP export and a campaign find their FMUs."""
+    fmu_dir = fmu_folder.chosen(fmu_dir)
+    progress = progress or _announce
     paths = {name: e.path or fmu_file(fmu_dir, e.model, e.kind) for name, e in scenario.fmus.items()}
     if build and not all(e.path for e in scenario.fmus.values()):
-        build_all(fmu_dir, only_stale=True, progress=progress)
-        if natives := tuple(sorted({e.model for e in scenario.fmus.values() if e.kind == "native" and not e.path})):
-            build_natives(fmu_dir, progress=progress, only_stale=True, models=natives)
+        natives = tuple(sorted({e.model for e in scenario.fmus.values() if e.kind == "native" and not e.path}))
+        with fmu_folder.locked(fmu_dir):
+            build_all(fmu_dir, only_stale=True, progress=progress)
+            if natives:
+                build_natives(fmu_dir, progress=progress, only_stale=True, models=natives)
     elif missing := [str(p) for p in paths.values() if not p.is_file()]:
         raise ArmcosimError(f"FMUs missing: {', '.join(missing)} (and this run may not build them)")
     return paths
+
+
+def _announce(text: str) -> None:
+    """A build's line on stderr (stdout stays the command's own output)."""
+    print(text, file=sys.stderr, flush=True)

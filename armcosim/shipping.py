@@ -66,7 +66,7 @@ def bundle(sc: Scenario, fmu_dir: Path) -> Bundle:
         fmus[rel] = fmu_file(fmu_dir, entry.model, entry.kind).read_bytes()
     stepper = native_loop.library(fmu_dir)  # the C stepper goes too: no worker compiles it again
     if stepper is not None:
-        fmus[f"native/{stepper.name}"] = stepper.read_bytes()
+        fmus[f"{native_loop.STEPPER_FOLDER}/{stepper.name}"] = stepper.read_bytes()
     h = hashlib.sha256()
     for key in sorted(files):
         h.update(key.encode() + b"\0" + hashlib.sha256(files[key]).digest())

@@ -137,7 +137,7 @@ def _ssd(scenario: Scenario, starts: dict, models: dict, left_out: list[str]) ->
     return b'<?xml version="1.0" encoding="UTF-8"?>\n' + tostring(root, encoding="utf-8")
 
 
-def write_ssp(scenario: Scenario, path: str | Path, fmu_dir: str | Path = "fmus",
+def write_ssp(scenario: Scenario, path: str | Path, fmu_dir: str | Path | None = None,
               parameters: dict | None = None, seed: int | None = None) -> SspExport:
     """Write a scenario as an SSP archive: its FMUs and, as ArmSignal and ArmOperator components,
     what drives it (injected signals, connection noise, events, human operators), every
@@ -149,8 +149,9 @@ def write_ssp(scenario: Scenario, path: str | Path, fmu_dir: str | Path = "fmus"
         From ``armcosim.scenario.load``.
     path : str or Path
         The archive to write; it must end in ``.ssp``.
-    fmu_dir : str or Path
-        Folder of the built FMUs; missing or stale ones are built first.
+    fmu_dir : str or Path, optional
+        Folder of the built FMUs; missing or stale ones are built first. Default: the user's FMU
+        folder (``$ARMCOSIM_FMUS``, else ``fmus-<version>`` in the user cache folder).
     parameters : dict, optional
         FMU parameters that override the scenario's, as ``{"controller.K3": 4.0}``.
     seed : int, optional

@@ -1,6 +1,14 @@
-"""Shared fixtures: the FMUs are built once per test session into a temporary folder."""
+"""Shared fixtures: the FMUs are built once per test session into a temporary folder.
+
+That folder is also the session's user FMU folder (``ARMCOSIM_FMUS``): a test that runs without
+``--fmus`` uses it, and never builds into the real user cache."""
 
 from __future__ import annotations
+
+import os
+import shutil
+import tempfile
+from pathlib import Path
 
 import pytest
 
@@ -8,9 +16,13 @@ from armcosim.build import FMUS, build_all, fmu_file
 from armcosim.errors import ArmcosimError
 
 
+def pytest_configure(config):
+    os.environ["ARMCOSIM_FMUS"] = tempfile.mkdtemp(prefix="armcosim-test-fmus-")
+
+
 @pytest.fixture(scope="session")
-def fmu_dir(tmp_path_factory):
-    dest = tmp_path_factory.mktemp("fmus")
+def fmu_dir():
+    dest = Path(os.environ["ARMCOSIM_FMUS"])
     build_all(dest, progress=lambda s: None)
     return dest
 
@@ -54,4 +66,5 @@ def pytest_unconfigure(config):
         sys.stderr.flush()
         if "armcosim.scratch" in sys.modules:
             sys.modules["armcosim.scratch"].remove()
+        shutil.rmtree(os.environ["ARMCOSIM_FMUS"], ignore_errors=True)
         os._exit(_STATUS["code"])

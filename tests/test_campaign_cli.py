@@ -306,13 +306,13 @@ def test_a_bundle_carries_the_files_a_scenario_names_by_their_place_beside_it(tm
     assert sorted(b.files) == ["push.csv", "rel.toml"]
     from armcosim.cosim import native_loop
 
-    stepper = f"native/{native_loop.library(fmu_dir).name}"  # the C stepper too, so no worker needs a compiler
-    assert sorted(b.fmus) == ["native/ArmController.fmu", "native/ArmPlant.fmu", stepper]  # what it runs, no more
+    stepper = f"stepper/{native_loop.library(fmu_dir).name}"  # the C stepper too, so no worker needs a compiler
+    assert sorted(b.fmus) == ["ArmController.fmu", "ArmPlant.fmu", stepper]  # what it runs, no more
     assert b.fmus[stepper] == (Path(fmu_dir) / stepper).read_bytes()
     path, fmus = unpacked(b)
     assert (fmus / stepper).read_bytes() == b.fmus[stepper]
     assert (path.parent / "push.csv").read_bytes() == (tmp_path / "my" / "push.csv").read_bytes()
-    assert scenario.load(path).name == "rel" and (fmus / "native" / "ArmPlant.fmu").is_file()
+    assert scenario.load(path).name == "rel" and (fmus / "ArmPlant.fmu").is_file()
     outside = tmp_path / "outside.csv"
     outside.write_text("# t, v\n0.0, 1.0\n0.5, 1.0\n")
     write_loop(Path("my"), name="far", duration=0.5, seed=3, noise=1e-10, design="", rate="",

@@ -224,7 +224,7 @@ def test_the_fmus_declare_which_inputs_their_outputs_follow(fmu_dir):
 
     deps = {}
     for model in ("ArmController", "ArmPlant", "ArmPlant2Dof"):
-        md = read_model_description(str(fmu_dir / f"{model}.fmu"))
+        md = read_model_description(str(fmu_dir / "python" / f"{model}.fmu"))
         deps.update({(model, u.variable.name): sorted(v.name for v in u.dependencies) for u in md.outputs})
     assert all(d == [] for (m, _), d in deps.items() if m == "ArmController")  # u changes only in doStep
     assert deps[("ArmPlant", "tau_meas")] == ["tau"] and deps[("ArmPlant", "theta")] == []
@@ -321,9 +321,9 @@ def test_unknown_parameter_override_is_refused(fmu_dir, tmp_path):
 def test_stale_fmus_are_rebuilt(fmu_dir, tmp_path):
     local = tmp_path / "fmus"
     shutil.copytree(fmu_dir, local)
-    (local / "ArmPlant.fmu").unlink()
+    (local / "python" / "ArmPlant.fmu").unlink()
     result = master.run(write(tmp_path, duration=0.1), tmp_path, local)
-    assert result.completed and (local / "ArmPlant.fmu").exists()
+    assert result.completed and (local / "python" / "ArmPlant.fmu").exists()
 
 
 def test_the_official_mcap_reader_reads_the_log_with_its_index(fig10):
@@ -617,7 +617,9 @@ def test_a_stepper_library_this_machine_cannot_load_leaves_the_run_to_the_python
     fmus = tmp_path / "fmus"
     shutil.copytree(fmu_dir, fmus, ignore=shutil.ignore_patterns("armcosim-loop-*"))
     junk = b"\x7fELF not a library"  # named for its own bytes, so it passes the cache's check
-    (fmus / "native" / f"{native_loop.library_stem()}-{hashlib.sha256(junk).hexdigest()[:16]}.so").write_bytes(junk)
+    cache = fmus / native_loop.STEPPER_FOLDER
+    cache.mkdir(exist_ok=True)
+    (cache / f"{native_loop.library_stem()}-{hashlib.sha256(junk).hexdigest()[:16]}.so").write_bytes(junk)
     sc = scenario.load("passivity_probe")
     shipped = master.run(sc, tmp_path / "shipped", str(fmus))
     reference = master.run(sc, tmp_path / "reference", fmu_dir)

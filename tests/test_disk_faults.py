@@ -50,12 +50,13 @@ def test_build_and_ssp_on_a_full_disk_leave_whole_files_or_none(tiny_disk, fmu_d
 
     res = armcosim("build", "--dest", str(tiny_disk / "fmus"))
     assert res.returncode == 2 and errors(res)[-1].endswith("No space left on device"), res.stderr
-    built = list((tiny_disk / "fmus").iterdir())
+    built = list((tiny_disk / "fmus" / "python").iterdir())
     assert [p.name for p in built] == ["ArmController.fmu"]  # the one that fitted, whole
     assert ZipFile(built[0]).testzip() is None
     res = armcosim("ssp", "fig10", "-o", str(tiny_disk / "f.ssp"), "--fmus", str(fmu_dir))  # ≈ 0.25 MB left
     assert res.returncode == 2 and errors(res) == [f"armcosim: error: {tiny_disk / 'f.ssp'}: No space left on device"]
-    assert [p.name for p in tiny_disk.rglob("*") if p.is_file()] == ["ArmController.fmu"]
+    # the build lock is an empty file: what the disk holds besides is the FMU that fitted
+    assert sorted(p.name for p in tiny_disk.rglob("*") if p.is_file()) == [".build.lock", "ArmController.fmu"]
 
 
 def _fill(disk):

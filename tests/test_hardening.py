@@ -254,7 +254,7 @@ def test_a_cached_stepper_with_altered_bytes_is_never_loaded(natives, fmu_dir, t
     assert not native_loop.verified(good)
     res = master.run(scenario.load("passivity_probe"), tmp_path / "out", str(fmus))
     assert res.completed and _loop_of(res.log_path) == "native"
-    rebuilt = [p for p in (fmus / "native").glob("armcosim-loop-*.so") if native_loop.verified(p)]
+    rebuilt = [p for p in (fmus / native_loop.STEPPER_FOLDER).glob("armcosim-loop-*.so") if native_loop.verified(p)]
     assert len(rebuilt) == 1 and rebuilt[0].read_bytes() != bytes(data)
     os.remove(good)
 
@@ -274,7 +274,8 @@ def test_a_stepper_without_its_entry_point_leaves_the_run_to_the_python_loop(nat
     lib = tmp_path / "other.so"
     subprocess.run([compiler(), "-shared", "-fPIC", str(tmp_path / "other.c"), "-o", str(lib)], check=True)
     name = f"{native_loop.library_stem()}-{hashlib.sha256(lib.read_bytes()).hexdigest()[:16]}.so"
-    shutil.copy(lib, fmus / "native" / name)
+    (fmus / native_loop.STEPPER_FOLDER).mkdir(exist_ok=True)
+    shutil.copy(lib, fmus / native_loop.STEPPER_FOLDER / name)
     res = master.run(scenario.load("passivity_probe"), tmp_path / "out", str(fmus))
     assert res.completed and _loop_of(res.log_path) == "python"
 

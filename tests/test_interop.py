@@ -72,7 +72,7 @@ def libcosim_loop(controller, plant):
 
 def _wired_by_hand(fmu_dir) -> dict[str, np.ndarray]:
     """The loop built with libcosim's own calls, run and observed."""
-    return _observe(*libcosim_loop(fmu_dir / "ArmController.fmu", fmu_dir / "ArmPlant.fmu"))
+    return _observe(*libcosim_loop(fmu_dir / "python" / "ArmController.fmu", fmu_dir / "python" / "ArmPlant.fmu"))
 
 
 def _from_ssp(path) -> dict[str, np.ndarray]:
@@ -185,7 +185,7 @@ def test_a_user_string_with_printf_conversions_does_not_crash_libcosim(fmu_dir, 
 
     script = tmp_path / "probe.py"
     script.write_text(FORMAT_PROBE)
-    res = subprocess.run([sys.executable, str(script), str(fmu_dir / "ArmController.fmu"), text],
+    res = subprocess.run([sys.executable, str(script), str(fmu_dir / "python" / "ArmController.fmu"), text],
                          capture_output=True, text=True, timeout=120)
     assert res.returncode == 0, (res.returncode, res.stderr[-2000:])
     assert "simulated: False" in res.stdout  # the FMU refused the law and the run

@@ -257,11 +257,12 @@ def test_no_compiler_is_one_line_and_the_pythonfmu_fmus_still_build_and_run(tmp_
 
     monkeypatch.setenv("CC", "")
     monkeypatch.setattr(shutil, "which", lambda name, *a, **k: None)
+    (tmp_path / "python").mkdir()
     for spec in FMUS:  # the pythonfmu kind is there already (copied, so the build is quick)
         shutil.copy(fmu_path(fmu_dir, spec), fmu_path(tmp_path, spec))
-    assert main(["build", "--dest", str(tmp_path), "--native"]) == 2
+    assert main(["build", "--dest", str(tmp_path)]) == 2
     assert all(fmu_path(tmp_path, s).is_file() for s in FMUS)
-    assert not (tmp_path / "native" / "ArmPlant.fmu").exists()
+    assert not (tmp_path / "ArmPlant.fmu").exists()
     capsys.readouterr()
     run = ["run", "fig10", "--fmus", str(tmp_path), "-o", str(tmp_path / "out"), "--no-report"]
     assert main(run) == 2  # the default kind is native: one line that names the way out
@@ -319,7 +320,7 @@ def test_a_scenario_picks_the_kind_per_fmu_native_by_default_and_the_run_builds_
     assert sc.fmus["plant"].kind == "python" and sc.fmus["controller"].kind == "native"
     folder = tmp_path / "fmus"  # a fresh folder: the run builds both kinds itself
     a = read_log(master.run(sc, tmp_path / "a", folder).log_path)
-    assert (folder / "native" / "ArmController.fmu").is_file() and not (folder / "native" / "ArmPlant.fmu").exists()
+    assert (folder / "ArmController.fmu").is_file() and not (folder / "ArmPlant.fmu").exists()
     assert json.loads(a.metadata["run"]["kinds"]) == {"plant": "python", "controller": "native"}
     b = read_log(master.run(scenario.load("fig10"), tmp_path / "b", fmu_dir).log_path)
     assert np.max(np.abs(a.signal("plant.theta") - b.signal("plant.theta"))) <= 1e-9
@@ -349,7 +350,7 @@ def test_ssp_export_and_a_shared_nothing_bundle_carry_the_native_kind(natives, f
                 assert ET.fromstring(fmu.read("modelDescription.xml")).find("CoSimulation").get(
                     "needsExecutionTool") == needs, model
     shipped = sorted(bundle(sc, Path(fmu_dir)).fmus)
-    assert [f for f in shipped if f.endswith(".fmu")] == ["ArmPlant.fmu", "native/ArmController.fmu"]
+    assert [f for f in shipped if f.endswith(".fmu")] == ["ArmController.fmu", "python/ArmPlant.fmu"]
 
 
 @pytest.mark.parametrize("model", NATIVE)
@@ -386,7 +387,7 @@ def test_a_campaign_with_a_native_plant_builds_and_ships_it_from_a_fresh_fmu_fol
                          fmu_dir=str(tmp_path / "fresh"), progress=lambda s: None)
     rows = list(csv.DictReader(open(table)))
     assert len(rows) == 2 and all(r["completed"] == "True" for r in rows)
-    assert (tmp_path / "fresh" / "native" / "ArmPlant.fmu").is_file()
+    assert (tmp_path / "fresh" / "ArmPlant.fmu").is_file()
 
 
 def test_a_native_fmu_is_stale_when_its_sources_change(natives, fmu_dir, tmp_path, monkeypatch):
@@ -405,7 +406,7 @@ def test_libcosim_runs_the_native_plant_like_the_pythonfmu_one(natives, fmu_dir,
     from test_interop import _wired_by_hand
 
     mixed = tmp_path / "fmus"
-    mixed.mkdir()
+    (mixed / "python").mkdir(parents=True)
     for spec in FMUS:
         shutil.copy(natives.get(spec.model, fmu_path(fmu_dir, spec)), fmu_path(mixed, spec))
     a, b = _wired_by_hand(mixed), _wired_by_hand(Path(fmu_dir))

@@ -14,7 +14,6 @@ import sys
 from pathlib import Path
 
 import pytest
-
 from loop_scenario import write_loop
 
 

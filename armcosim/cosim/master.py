@@ -47,7 +47,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from .. import __version__
+from .. import __version__, fmu_folder
 from ..errors import ArmcosimError
 from ..fmus import SAMPLED_MODELS
 from ..mcaplog import BASE_ATTACHMENT, McapLogWriter
@@ -498,7 +498,7 @@ class _Stepper:
         raise FmuCallError(p.name, call if "t=" in call else f"{call} at t = {t:.6f} s", status, p.inst.messages)
 
 
-def run(scenario: Scenario, out_dir: str | Path, fmu_dir: str | Path = "fmus", progress=None,
+def run(scenario: Scenario, out_dir: str | Path, fmu_dir: str | Path | None = None, progress=None,
         seed: int | None = None, parameters: dict | None = None, log_name: str | None = None,
         flush_steps: int = 1000, backend: str = "fmu", observers: list[Observer] | None = None,
         build: bool = True) -> RunResult:
@@ -513,8 +513,9 @@ def run(scenario: Scenario, out_dir: str | Path, fmu_dir: str | Path = "fmus", p
         What to run, from ``armcosim.scenario.load``.
     out_dir : str or Path
         Folder of the log (created if missing).
-    fmu_dir : str or Path
-        Folder of the built FMUs; missing or stale ones are built first.
+    fmu_dir : str or Path, optional
+        Folder of the built FMUs; missing or stale ones are built first. Default: the user's FMU
+        folder (``$ARMCOSIM_FMUS``, else ``fmus-<version>`` in the user cache folder).
     progress : callable, optional
         Called with the fraction done (0..1) after every flushed block.
     seed : int, optional
@@ -562,7 +563,7 @@ def _run(scenario, out_dir, fmu_dir, progress, seed, parameters, log_name, flush
     seed = scenario.seed if seed is None else seed
     if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
         raise ArmcosimError(f"seed = {seed!r}: must be an integer >= 0")
-    out_dir, fmu_dir = Path(out_dir), Path(fmu_dir)
+    out_dir, fmu_dir = Path(out_dir), fmu_folder.chosen(fmu_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     paths = scenario_fmus(scenario, fmu_dir, build) if backend == "fmu" else {}
     log_path = out_dir / (log_name or f"{scenario.name}.mcap")

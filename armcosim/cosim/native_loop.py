@@ -2,7 +2,7 @@
 the FMUs' own function pointers and the same frame, instead of one ctypes call each from Python.
 
 It is compiled once per source version with the host's C compiler (the one the native FMUs need)
-into the FMU folder's ``native/`` (or this process's scratch folder when that is read-only), and
+into the FMU folder's ``stepper/`` (or this process's scratch folder when that is read-only), and
 used where it applies: FMUs loaded through fmpy, no operator's tremor and no Integer/Boolean
 connection in the run. Anywhere else, or with no compiler, or with ``ARMCOSIM_PYTHON_LOOP=1``, the
 Python loop runs: it stays the reference, and the two give the same log bit for bit (tested).
@@ -71,6 +71,9 @@ class _Failure(ctypes.Structure):
     _fields_ = [("part", _LONG), ("call", _LONG), ("status", _LONG), ("step", _LONG)]
 
 
+STEPPER_FOLDER = "stepper"  # in the FMU folder: the compiled loop, beside the FMUs it steps
+
+
 def library_stem() -> str:
     """The compiled loop's name before its content hash: it names the source's and the flags'
     version, so a library of another armcosim version is never taken for this one."""
@@ -101,7 +104,7 @@ def library(fmu_dir: Path | None) -> Path | None:
     from ..native_build import CFLAGS, compile_library, compiler
 
     stem = library_stem()
-    places = ([Path(fmu_dir) / "native"] if fmu_dir else []) + [scratch.folder()]
+    places = ([Path(fmu_dir) / STEPPER_FOLDER] if fmu_dir else []) + [scratch.folder()]
     for place in places:
         for candidate in sorted(place.glob(f"{stem}-*.so")):
             if verified(candidate):
