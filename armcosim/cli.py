@@ -204,6 +204,34 @@ def _ssp(args) -> int:
     return 0
 
 
+def _readable_log(path: str):
+    """The log at ``path``; one line when it is missing or no MCAP log (before any other work)."""
+    from .mcaplog import read_log
+
+    if not Path(path).is_file():
+        raise ArmcosimError(f"log {path!r} not found")
+    log = read_log(path)  # an ArmcosimError naming the file when it is not an MCAP log
+    if log.problems:  # damaged: the data may still be worth having, so say so and go on
+        print(f"armcosim: warning: {path}: {'; '.join(log.problems)[:300]}", file=sys.stderr)
+    return log
+
+
+def _export(args) -> int:
+    from .evaluation.export import write_table
+
+    path = write_table(_readable_log(args.log), args.output, args.channels, args.every)
+    print(f"wrote {path}")
+    return 0
+
+
+def _plot(args) -> int:
+    from .evaluation.fieldplot import plot_fields
+
+    path = plot_fields(_readable_log(args.log), args.fields, args.output, args.every)
+    print(f"wrote {path}")
+    return 0
+
+
 def _check(args) -> int:
     from .evaluation.check import limit_problems, log_properties, now_iso, run_checks, unreadable, write_junit
     from .mcaplog import read_log
@@ -313,7 +341,7 @@ class _Parser(argparse.ArgumentParser):
     """argparse with the project's one-line errors (argparse prints the whole usage first)."""
 
     def error(self, message: str):
-        self.exit(2, f"armcosim: error: {self.prog}: {message} (see '{self.prog} --help')\n")
+        self.exit(2, f"armcosim: error: {message} (see '{self.prog} --help')\n")
 
 
 def _fmu_kind_option(command) -> None:
@@ -328,8 +356,13 @@ def _fmus_option(command) -> None:
 
 
 def parser() -> argparse.ArgumentParser:
-    p = _Parser(prog="armcosim", description=__doc__.splitlines()[0])
+    from . import provenance
+
+    p = _Parser(prog="armcosim", description=__doc__.splitlines()[0].replace("``", "'"))
+    p.add_argument("--version", action="version", version=provenance.version_line(),
+                   help="print armcosim's version (and commit, where installed from git) and exit")
     sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
+    p.set_defaults(commands=sub.choices)
     d = sub.add_parser("design", help="synthesise and analyse the controller gains")
     d.add_argument("--m", type=float, default=paper.M, help=f"plant inertia (Table I: {paper.M:g})")
     d.add_argument("--b", type=float, default=paper.B, help=f"plant damping ({paper.B:g})")
@@ -387,6 +420,21 @@ def parser() -> argparse.ArgumentParser:
     _fmus_option(x)
     _fmu_kind_option(x)
     x.set_defaults(func=_ssp)
+    e = sub.add_parser("export", help="write a log's fields as a table: CSV (a units row) or Parquet (units in "
+                                      "the schema)")
+    e.add_argument("log", help="an MCAP log written by 'armcosim run'")
+    e.add_argument("-o", "--output", required=True, metavar="FILE",
+                   help="FILE.csv or FILE.parquet (Parquet needs pyarrow: pip install 'armcosim[data]')")
+    e.add_argument("--channels", nargs="+", metavar="NAME",
+                   help="topics or topic.field names, '*' patterns allowed (default: every field)")
+    e.add_argument("--every", type=int, default=1, metavar="N", help="keep every N-th sample (default 1: all)")
+    e.set_defaults(func=_export)
+    pl = sub.add_parser("plot", help="plot any fields of a log against time, one panel per unit, phases shaded")
+    pl.add_argument("log", help="an MCAP log written by 'armcosim run'")
+    pl.add_argument("fields", nargs="+", metavar="FIELD", help="topic.field names, topics or '*' patterns")
+    pl.add_argument("-o", "--output", required=True, metavar="FILE.png", help="the figure")
+    pl.add_argument("--every", type=int, default=1, metavar="N", help="plot every N-th sample (default 1: all)")
+    pl.set_defaults(func=_plot)
     c = sub.add_parser("check", help="gate on a log: error per phase, stability, saturation, passivity")
     c.add_argument("log")
     c.add_argument("--max-error", type=float, nargs="+", help="rad; one value, or one per phase")
@@ -431,7 +479,9 @@ def parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
-    args = parser().parse_args(argv)
+    args, extra = parser().parse_known_args(argv)
+    if extra:  # named by the subcommand, whose help lists what it takes
+        args.commands[args.command].error(f"unrecognized arguments: {' '.join(extra)}")
     try:
         return args.func(args)
     except KeyboardInterrupt:  # outside a run's loop (a run stops cleanly by itself, see master.run)

@@ -448,6 +448,31 @@ class RunLog:
     def info(self) -> dict[str, str]:
         return self.metadata.get("run", {})
 
+    def __repr__(self) -> str:  # the dataclass's would print every array (8 kB in a notebook)
+        n = max((d["time"].size for d in self.topics.values()), default=0)
+        state = "complete" if self.complete and not self.problems else (
+            f"{len(self.problems)} problems" if self.problems else "incomplete")
+        return (f"RunLog({str(self.path)!r}, scenario={self.info.get('scenario', '?')!r}, topics={list(self.topics)}, "
+                f"samples={n}, {state})")
+
+    def to_pandas(self):
+        """A pandas DataFrame: index ``time`` (s), one column per field named ``topic.field``;
+        channels on other time bases are joined on time (NaN where one has no sample). The units,
+        from the FMUs' modelDescriptions, are in ``df.attrs["units"]``."""
+        try:
+            import pandas as pd
+        except ImportError:
+            raise ImportError("RunLog.to_pandas needs pandas: pip install 'armcosim[data]'") from None
+        frames = [pd.DataFrame({f"{topic}.{name}": values for name, values in data.items() if name != "time"},
+                               index=pd.Index(data["time"], name="time"))
+                  for topic, data in self.topics.items()]
+        same = all(f.index.equals(frames[0].index) for f in frames[1:])
+        df = pd.concat(frames, axis=1, join="outer") if frames and not same else (
+            pd.concat(frames, axis=1) if frames else pd.DataFrame(index=pd.Index([], name="time")))
+        df.attrs["units"] = {f"{topic}.{name}": info.unit for topic in self.topics
+                             for name, info in self.fields(topic).items() if name in self.topics[topic]}
+        return df
+
     @property
     def design(self) -> dict:
         out = {}

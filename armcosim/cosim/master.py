@@ -47,7 +47,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from .. import __version__, fmu_folder
+from .. import __version__, fmu_folder, provenance
 from ..errors import ArmcosimError
 from ..fmus import SAMPLED_MODELS
 from ..mcaplog import BASE_ATTACHMENT, McapLogWriter
@@ -118,14 +118,21 @@ class _StopSignals:
 
 
 def _describe(writer: Observer, scenario: Scenario, seed: int, parameters: dict | None, designs: dict,
-              backend: str) -> None:
-    """What every observer learns before the first step: the run's metadata and attachments."""
+              backend: str, paths: dict[str, Path]) -> None:
+    """What every observer learns before the first step: the run's metadata and attachments.
+
+    Besides the scenario's settings: what made the run (armcosim's version and commit, each FMU
+    file's kind and SHA-256), where and when (host, UTC date)."""
+    kinds = {name: e.kind if backend == "fmu" else "local" for name, e in scenario.fmus.items()}
+    fmus = {name: {"kind": kinds[name], "file": path.name, "sha256": provenance.sha256(path)}
+            for name, path in paths.items()}
     writer.add_metadata("run", {"scenario": scenario.name, "seed": seed, "step": scenario.step,
                                 "duration": scenario.duration, "algorithm": scenario.algorithm,
-                                "armcosim": __version__, "python": platform.python_version(),
+                                "armcosim": __version__, "commit": provenance.commit() or "",
+                                "date": provenance.now_utc(), "host": provenance.host(),
+                                "python": platform.python_version(),
                                 "numpy": np.__version__, "parameters": json.dumps(parameters or {}),
-                                "kinds": json.dumps({name: e.kind if backend == "fmu" else "local"
-                                                    for name, e in scenario.fmus.items()})})
+                                "kinds": json.dumps(kinds), "fmus": json.dumps(fmus)})
     writer.add_attachment("scenario.toml", scenario.text.encode(), "application/toml")
     for name, text in scenario.bases.items():  # what the scenario builds on, so the log stands alone
         writer.add_attachment(f"{BASE_ATTACHMENT}{name}", text.encode(), "application/toml")
@@ -572,7 +579,7 @@ def _run(scenario, out_dir, fmu_dir, progress, seed, parameters, log_name, flush
     try:
         log = McapLogWriter(log_path)
         writer = Observers([log, *extra_observers])  # the log first: a full disk stops the run
-        _describe(writer, scenario, seed, parameters, designs, backend)
+        _describe(writer, scenario, seed, parameters, designs, backend, paths)
     except OSError as exc:  # not even the log's beginning could be written: no torso is left
         if writer is not None:
             log.discard()

@@ -1,0 +1,109 @@
+"""A log's data out as a table: CSV with a units row, Parquet with the units in its schema.
+
+Columns are ``time`` and one per field, named ``topic.field`` as everywhere else in armcosim
+(``check``, ``[report]``, ``plot``). Each field's unit is the FMU's, from the channel's
+``armcosim.fields`` metadata (its modelDescription); a field a log does not describe has none.
+Channels that share their time base (every channel armcosim writes) are side by side; others are
+joined on time, with blanks where a channel has no sample.
+"""
+
+from __future__ import annotations
+
+import csv
+import fnmatch
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import ArmcosimError
+from ..files import replacing
+from ..mcaplog import RunLog
+
+FORMATS = (".csv", ".parquet")
+
+
+def columns(log: RunLog, patterns: list[str] | None = None) -> list[str]:
+    """The ``topic.field`` names selected: all, or those matching a pattern (``plant``,
+    ``plant.*``, ``controller.u``); an error naming a pattern that matches nothing."""
+    every = [f"{topic}.{name}" for topic, data in log.topics.items() for name in data if name != "time"]
+    if not patterns:
+        return every
+    chosen: list[str] = []
+    for pattern in patterns:
+        if not pattern:
+            raise ArmcosimError("--channels: an empty name selects nothing (give TOPIC or TOPIC.FIELD)")
+        found = [c for c in every if fnmatch.fnmatchcase(c, pattern) or c.split(".", 1)[0] == pattern]
+        if not found:
+            raise ArmcosimError(f"--channels {pattern!r}: matches no field of {log.path.name} (topics: "
+                                f"{', '.join(log.topics)})")
+        chosen += [c for c in found if c not in chosen]
+    return chosen
+
+
+def unit(log: RunLog, column: str) -> str:
+    topic, name = column.split(".", 1)
+    info = log.fields(topic).get(name)
+    return info.unit if info else ""
+
+
+def table(log: RunLog, selected: list[str], every: int = 1) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+    """(time, {column: values}) on the union of the selected channels' times, every ``every``-th row."""
+    if isinstance(every, bool) or not isinstance(every, int) or every < 1:
+        raise ArmcosimError(f"--every {every!r}: must be an integer >= 1 (1 keeps every sample)")
+    topics = list(dict.fromkeys(c.split(".", 1)[0] for c in selected))
+    times = [log.time(t) for t in topics]
+    if all(np.array_equal(times[0], t) for t in times[1:]):
+        time = times[0]
+        values = {c: log.signal(c) for c in selected}
+    else:
+        time = np.unique(np.concatenate(times))
+        values = {}
+        for c in selected:
+            own = log.time(c.split(".", 1)[0])
+            column = np.full(time.shape, np.nan)
+            column[np.searchsorted(time, own)] = log.signal(c)
+            values[c] = column
+    return time[::every], {c: v[::every] for c, v in values.items()}
+
+
+def write_table(log: RunLog, path: str | Path, patterns: list[str] | None = None, every: int = 1) -> Path:
+    """``path`` (``.csv`` or ``.parquet``) with the selected fields of ``log``; written whole or not at all."""
+    path = Path(path)
+    if path.suffix.lower() not in FORMATS:
+        raise ArmcosimError(f"-o {path}: the file must end in .csv or .parquet")
+    selected = columns(log, patterns)
+    time, values = table(log, selected, every)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    if path.suffix.lower() == ".csv":
+        _write_csv(log, path, selected, time, values)
+    else:
+        _write_parquet(log, path, selected, time, values)
+    return path
+
+
+def _write_csv(log: RunLog, path: Path, selected: list[str], time, values) -> None:
+    """Row 1 the names, row 2 the units (``pandas.read_csv(path, header=[0, 1])`` reads both, or
+    ``skiprows=[1]`` the names alone); numbers in ``repr`` form, so they read back to the bit."""
+    data = np.column_stack([time, *(values[c] for c in selected)]) if selected else time[:, None]
+    with replacing(path) as tmp, open(tmp, "w", newline="", encoding="utf-8") as fh:
+        out = csv.writer(fh)
+        out.writerow(["time", *selected])
+        out.writerow(["s", *(unit(log, c) for c in selected)])
+        for row in data.tolist():
+            out.writerow(["" if v != v else repr(v) for v in row])
+
+
+def _write_parquet(log: RunLog, path: Path, selected: list[str], time, values) -> None:
+    """One float64 column per field, its unit in the field's metadata (``unit``), the run's
+    metadata (scenario, seed, versions) in the schema's."""
+    try:
+        import pyarrow as pa
+        import pyarrow.parquet as pq
+    except ImportError:
+        raise ArmcosimError("Parquet export needs pyarrow: pip install 'armcosim[data]' (or write .csv)") from None
+    fields = [pa.field("time", pa.float64(), metadata={"unit": "s"})]
+    fields += [pa.field(c, pa.float64(), metadata={"unit": unit(log, c)}) for c in selected]
+    schema = pa.schema(fields, metadata={f"armcosim.run.{k}": str(v) for k, v in log.info.items()})
+    arrays = [pa.array(time, pa.float64()), *(pa.array(values[c], pa.float64()) for c in selected)]
+    with replacing(path) as tmp:
+        pq.write_table(pa.Table.from_arrays(arrays, schema=schema), tmp)

@@ -1,0 +1,92 @@
+"""What made a result: armcosim's version and commit, the FMU files' digests, the host and the date.
+
+A log or a report says ``armcosim = 0.1.0`` for every commit of 0.1.0; the commit tells them apart.
+It is read without running git: from the checkout an editable install points at (``.git/HEAD``
+and the ref it names), else from the ``vcs_info`` pip records for an install from a git URL
+(``direct_url.json``). A plain install from an archive has no commit, and says so (None).
+"""
+
+from __future__ import annotations
+
+import datetime
+import hashlib
+import json
+import os
+import socket
+from pathlib import Path
+
+from . import __version__
+
+PACKAGE = Path(__file__).resolve().parent
+_DIGESTS: dict[str, str] = {}  # FMU file (path, size, mtime) -> its SHA-256, once per process
+
+
+def _git_commit(checkout: Path) -> str | None:
+    """The commit ``checkout``'s HEAD names, read from its files (a worktree's ``.git`` file too)."""
+    git = checkout / ".git"
+    try:
+        if git.is_file():  # a worktree or submodule: "gitdir: PATH"
+            git = (checkout / git.read_text().split(":", 1)[1].strip()).resolve()
+        head = (git / "HEAD").read_text().strip()
+        if not head.startswith("ref: "):
+            return head or None  # a detached HEAD is the commit itself
+        ref = head[5:]
+        common = git / "commondir"
+        base = (git / common.read_text().strip()).resolve() if common.is_file() else git
+        for root in (git, base):
+            if (root / ref).is_file():
+                return (root / ref).read_text().strip() or None
+        packed = base / "packed-refs"
+        if packed.is_file():
+            for line in packed.read_text().splitlines():
+                if line.endswith(" " + ref):
+                    return line.split(" ", 1)[0]
+    except (OSError, IndexError):
+        return None
+    return None
+
+
+def commit() -> str | None:
+    """armcosim's commit where it was installed from git, else None."""
+    found = _git_commit(PACKAGE.parent)
+    if found:
+        return found
+    try:
+        from importlib.metadata import PackageNotFoundError, distribution
+
+        text = distribution("armcosim").read_text("direct_url.json")
+    except (PackageNotFoundError, OSError):
+        return None
+    try:
+        return json.loads(text or "{}").get("vcs_info", {}).get("commit_id")
+    except (json.JSONDecodeError, AttributeError):
+        return None
+
+
+def version_line() -> str:
+    """``armcosim 0.1.0 (commit 1a2b3c4d5e6f)``, or without the commit where there is none."""
+    found = commit()
+    return f"armcosim {__version__}" + (f" (commit {found[:12]})" if found else "")
+
+
+def sha256(path: str | os.PathLike) -> str:
+    """The SHA-256 of a file, computed once per process for one (path, size, mtime)."""
+    path = Path(path)
+    stat = path.stat()
+    key = f"{path.resolve()}:{stat.st_size}:{stat.st_mtime_ns}"
+    if key not in _DIGESTS:
+        h = hashlib.sha256()
+        with open(path, "rb") as fh:
+            for block in iter(lambda: fh.read(1 << 20), b""):
+                h.update(block)
+        _DIGESTS[key] = h.hexdigest()
+    return _DIGESTS[key]
+
+
+def now_utc() -> str:
+    """The time now in UTC, ISO 8601 to the second (``2026-12-17T20:55:29Z``)."""
+    return datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ")
+
+
+def host() -> str:
+    return socket.gethostname()

@@ -1,0 +1,142 @@
+"""A log's data out (CSV, Parquet, pandas, a plot of any field) and what a log says about itself."""
+
+from __future__ import annotations
+
+import datetime
+import hashlib
+import json
+import shutil
+import socket
+import struct
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+from loop_scenario import write_loop
+
+from armcosim import provenance, scenario
+from armcosim.cli import main
+from armcosim.cosim import master
+from armcosim.mcaplog import read_log
+
+REPO = Path(__file__).resolve().parent.parent
+
+
+@pytest.fixture(scope="module")
+def log(fmu_dir, tmp_path_factory):
+    folder = tmp_path_factory.mktemp("data-out")
+    path = write_loop(folder, name="dataout", duration=0.5, seed=3, noise=1e-10, design="")
+    return read_log(master.run(scenario.load(path), folder, fmu_dir).log_path)
+
+
+def test_csv_has_a_units_row_and_numbers_that_read_back_to_the_bit(log, tmp_path, capsys):
+    out = tmp_path / "t.csv"
+    assert main(["export", str(log.path), "-o", str(out), "--channels", "plant", "controller.u"]) == 0
+    rows = out.read_text().splitlines()
+    names, units = rows[0].split(","), rows[1].split(",")
+    plant = [f"plant.{f}" for f in log.topics["plant"] if f != "time"]
+    assert names == ["time", *plant, "controller.u"]
+    assert dict(zip(names, units, strict=True))["time"] == "s"
+    assert dict(zip(names, units, strict=True))["plant.theta"] == "rad"
+    assert dict(zip(names, units, strict=True))["controller.u"] == "N.m"
+    data = np.array([[float(v) for v in r.split(",")] for r in rows[2:]])
+    assert data.shape == (log.topics["plant"]["time"].size, len(names))
+    assert np.array_equal(data[:, 0], log.time("plant"))
+    assert np.array_equal(data[:, names.index("plant.theta")], log.signal("plant.theta"))
+    assert np.array_equal(data[:, -1], log.signal("controller.u"))
+    assert main(["export", str(log.path), "-o", str(out), "--channels", "plant.theta", "--every", "7"]) == 0
+    assert len(out.read_text().splitlines()) == 2 + len(range(0, log.time("plant").size, 7))
+
+
+def test_parquet_carries_the_units_in_its_schema(log, tmp_path):
+    pq = pytest.importorskip("pyarrow.parquet", reason="Parquet export needs pyarrow (the data extra)")
+    out = tmp_path / "t.parquet"
+    assert main(["export", str(log.path), "-o", str(out)]) == 0
+    table = pq.read_table(out)
+    every = [f"{t}.{f}" for t, d in log.topics.items() for f in d if f != "time"]
+    assert table.column_names == ["time", *every]
+    assert table.schema.field("plant.theta").metadata == {b"unit": b"rad"}
+    assert table.schema.field("time").metadata == {b"unit": b"s"}
+    assert table.schema.metadata[b"armcosim.run.scenario"] == b"dataout"
+    assert np.array_equal(table.column("controller.u").to_numpy(), log.signal("controller.u"))
+
+
+def test_a_run_log_as_a_dataframe_and_its_short_repr(log):
+    pytest.importorskip("pandas", reason="RunLog.to_pandas needs pandas (the data extra)")
+    df = log.to_pandas()
+    assert df.index.name == "time" and np.array_equal(df.index.to_numpy(), log.time("plant"))
+    assert np.array_equal(df["plant.omega"].to_numpy(), log.signal("plant.omega"))
+    assert df.shape[1] == sum(len(d) - 1 for d in log.topics.values())
+    assert df.attrs["units"]["plant.omega"] == "rad/s"
+    text = repr(log)
+    assert len(text) < 300 and "dataout" in text and f"samples={log.time('plant').size}" in text
+
+
+def _png_size(path: Path) -> tuple[int, int]:
+    return struct.unpack(">II", path.read_bytes()[16:24])
+
+
+def test_plot_draws_one_panel_per_unit(log, tmp_path):
+    out = tmp_path / "f" / "p.png"
+    assert main(["plot", str(log.path), "plant.theta", "controller.theta_d", "controller.u", "-o", str(out)]) == 0
+    # two units (rad, N.m): 2.2 + 2 × 2.0 in at 110 dpi; one unit more adds a panel (2.0 in)
+    assert _png_size(out) == (990, 682)
+    assert main(["plot", str(log.path), "plant.*", "-o", str(out)]) == 0
+    units = {log.fields("plant")[f].unit for f in log.topics["plant"] if f != "time"}
+    assert len(units) >= 3 and _png_size(out)[1] == round((2.2 + 2.0 * len(units)) * 110)
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["export", "LOG", "-o", "t.txt"], "-o t.txt: the file must end in .csv or .parquet"),
+    (["export", "LOG", "-o", "t.csv", "--channels", "nope"], "--channels 'nope': matches no field of"),
+    (["export", "LOG", "-o", "t.csv", "--every", "0"], "--every 0: must be an integer >= 1"),
+    (["plot", "LOG", "plant.theta", "-o", "p.pdf"], "-o p.pdf: the figure must end in .png"),
+    (["plot", "missing.mcap", "plant.theta", "-o", "p.png"], "log 'missing.mcap' not found"),
+    (["run", "fig10", "--bogus"], "unrecognized arguments: --bogus (see 'armcosim run --help')"),
+])
+def test_bad_input_to_the_data_commands_is_one_line(log, tmp_path, monkeypatch, capsys, argv, message):
+    monkeypatch.chdir(tmp_path)
+    argv = [str(log.path) if a == "LOG" else a for a in argv]
+    try:
+        code = main(argv)
+    except SystemExit as exc:  # argparse's own errors
+        code = exc.code
+    assert code == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("armcosim: error: ") and message in err[0], err
+    assert not list(tmp_path.iterdir())
+
+
+def test_the_log_names_its_fmus_by_digest_its_commit_host_and_date(log):
+    info = log.info
+    fmus = json.loads(info["fmus"])
+    assert sorted(fmus) == ["controller", "plant"]
+    for name, entry in fmus.items():
+        assert entry["kind"] == json.loads(info["kinds"])[name] == "native"
+        assert entry["file"] == {"plant": "ArmPlant.fmu", "controller": "ArmController.fmu"}[name]
+    assert info["host"] == socket.gethostname()
+    stamp = datetime.datetime.strptime(info["date"], "%Y-%m-%dT%H:%M:%SZ").replace(tzinfo=datetime.timezone.utc)
+    assert abs((datetime.datetime.now(datetime.timezone.utc) - stamp).total_seconds()) < 3600
+    assert info["commit"] == (provenance.commit() or "")
+
+
+def test_the_digests_are_those_of_the_fmu_files_that_ran(fmu_dir, tmp_path):
+    from armcosim.native_build import scenario_fmus
+
+    path = write_loop(tmp_path, name="digest", duration=0.05, seed=3, noise=1e-10, design="")
+    sc = scenario.load(path)
+    ran = read_log(master.run(sc, tmp_path, fmu_dir).log_path)
+    files = scenario_fmus(sc, fmu_dir, build=False)
+    assert {n: e["sha256"] for n, e in json.loads(ran.info["fmus"]).items()} == {
+        n: hashlib.sha256(p.read_bytes()).hexdigest() for n, p in files.items()}
+
+
+@pytest.mark.skipif(not (REPO / ".git").exists() or shutil.which("git") is None,
+                    reason="the commit is read from a git checkout: this one is not (or git is missing)")
+def test_version_names_the_commit_of_a_git_checkout():
+    head = subprocess.run(["git", "-C", str(REPO), "rev-parse", "HEAD"], capture_output=True, text=True,
+                          check=True).stdout.strip()
+    out = subprocess.run([sys.executable, "-m", "armcosim", "--version"], capture_output=True, text=True, timeout=60)
+    assert out.returncode == 0 and out.stdout.strip() == f"armcosim {provenance.__version__} (commit {head[:12]})"
