@@ -8,6 +8,7 @@ cluster). Every run is independent and reproducible from (scenario, parameters, 
 from __future__ import annotations
 
 import collections
+import contextlib
 import csv
 import itertools
 import json
@@ -15,7 +16,9 @@ import math
 import multiprocessing
 import os
 import socket
+import sys
 import time
+from collections.abc import Iterator
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from pathlib import Path
 
@@ -328,11 +331,35 @@ def _run_locally(tasks, workers: int, path: str, out_dir: Path, fmus: str, backe
     return False
 
 
+@contextlib.contextmanager
+def _main_left_out() -> Iterator[None]:
+    """Workers started meanwhile do not import the caller's ``__main__``.
+
+    A spawned worker imports the parent's main script (so that functions defined there unpickle);
+    a script that calls ``run_campaign`` without an ``if __name__ == "__main__":`` guard then ran
+    its campaign again in every worker, which failed with RuntimeError and BrokenProcessPool
+    tracebacks. The workers run armcosim's functions only, so the main module's ``__file__`` and
+    ``__spec__`` (what multiprocessing looks at) are hidden while they start, and put back."""
+    main = sys.modules.get("__main__")
+    saved = {key: main.__dict__[key] for key in ("__file__", "__spec__") if main is not None and key in main.__dict__}
+    try:
+        for key in saved:
+            if key == "__spec__":
+                main.__spec__ = None
+            else:
+                del main.__dict__[key]
+        yield
+    finally:
+        if main is not None:
+            main.__dict__.update(saved)
+
+
 def _run_pool(tasks, workers: int, path: str, out_dir: Path, fmus: str, backend, fmu_kind, store, collect) -> bool:
     """One pool of local workers over ``tasks``; True when SIGINT/SIGTERM stopped it."""
     with ProcessPoolExecutor(max_workers=max(1, workers), mp_context=_CONTEXT,
                              initializer=campaign_signals.leave_signals) as pool:
-        futures = {pool.submit(run_one, path, t, str(out_dir), fmus, backend, fmu_kind, store): t for t in tasks}
+        with _main_left_out():  # the workers start at the first submit (spawn): without the caller's script
+            futures = {pool.submit(run_one, path, t, str(out_dir), fmus, backend, fmu_kind, store): t for t in tasks}
         pending = set(futures)
         with campaign_signals.noted() as stop:
             while pending and not stop.is_set():
@@ -437,8 +464,9 @@ def _dask_client(workers: int, scheduler: str | None):
     with dask.config.set({**LOCAL_CLUSTER_CONFIG, "temporary-directory": str(scratch.folder() / "dask")}):
         # the workers leave SIGINT/SIGTERM to the campaign (campaign_signals): the whole process group
         # gets Ctrl-C, and a worker that died of it made the scheduler print its losses
-        cluster = LocalCluster(n_workers=max(1, workers), threads_per_worker=1, processes=True,
-                               dashboard_address=None, preload=[campaign_signals.__name__])
+        with _main_left_out():  # its worker processes start here, as a local pool's do (see there)
+            cluster = LocalCluster(n_workers=max(1, workers), threads_per_worker=1, processes=True,
+                                   dashboard_address=None, preload=[campaign_signals.__name__])
     return Client(cluster), cluster
 
 

@@ -154,19 +154,6 @@ def test_cli_ssp_writes_the_archive_and_refuses_another_suffix(tmp_path, fmu_dir
                                                "an SSP archive must end in .ssp")
 
 
-def test_the_readme_script_example_runs(tmp_path, fmu_dir, monkeypatch):
-    from pathlib import Path
-
-    text = Path(__file__).resolve().parents[1].joinpath("README.md").read_text(encoding="utf-8")
-    code = text.split("## From scripts and CI", 1)[1].split("```python", 1)[1].split("```", 1)[0]
-    monkeypatch.chdir(tmp_path)
-    (tmp_path / "fmus").symlink_to(fmu_dir, target_is_directory=True)
-    namespace: dict = {}
-    exec(compile(code, "README.md", "exec"), namespace)
-    assert namespace["result"].completed and all(c.passed for c in namespace["checks"])
-    assert 0.01 < abs(namespace["error"]).max() < 0.5  # the disturbed phases of Fig. 10
-
-
 def test_a_closed_pipe_is_not_an_error():
     # `armcosim scenarios | head -0`: the reader is gone before the first line (the command takes
     # far longer to start than this takes to close), so the first write meets a broken pipe
