@@ -6,9 +6,6 @@ That folder is also the session's user FMU folder (``ARMCOSIM_FMUS``): a test th
 from __future__ import annotations
 
 import os
-import shutil
-import tempfile
-from pathlib import Path
 
 import pytest
 
@@ -16,15 +13,19 @@ from armcosim.build import FMUS, build_all, fmu_file
 from armcosim.errors import ArmcosimError
 
 
-def pytest_configure(config):
-    os.environ["ARMCOSIM_FMUS"] = tempfile.mkdtemp(prefix="armcosim-test-fmus-")
+@pytest.fixture(scope="session", autouse=True)
+def user_fmu_folder(tmp_path_factory):
+    """The session's user FMU folder, inside pytest's temporary folder (which the cluster tests
+    hide from their workers, so an FMU they find must have been shipped)."""
+    folder = tmp_path_factory.mktemp("fmus")
+    os.environ["ARMCOSIM_FMUS"] = str(folder)
+    return folder
 
 
 @pytest.fixture(scope="session")
-def fmu_dir():
-    dest = Path(os.environ["ARMCOSIM_FMUS"])
-    build_all(dest, progress=lambda s: None)
-    return dest
+def fmu_dir(user_fmu_folder):
+    build_all(user_fmu_folder, progress=lambda s: None)
+    return user_fmu_folder
 
 
 @pytest.fixture(scope="session")
@@ -66,5 +67,4 @@ def pytest_unconfigure(config):
         sys.stderr.flush()
         if "armcosim.scratch" in sys.modules:
             sys.modules["armcosim.scratch"].remove()
-        shutil.rmtree(os.environ["ARMCOSIM_FMUS"], ignore_errors=True)
         os._exit(_STATUS["code"])

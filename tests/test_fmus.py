@@ -296,8 +296,8 @@ def test_instances_leave_sys_path_as_they_found_it_and_share_one_unpacked_copy(f
             inst = FmuInstance(fmu_path(fmu_dir, model), f"i{i}")
             inst.close()
     assert sys.path == before_path
-    folders = {v for k, v in fmu_instance._UNPACKED.items()
-               if k.startswith(str(fmu_dir.resolve())) and "/native/" not in k}
+    python = str((fmu_dir / "python").resolve()) + "/"
+    folders = {v for k, v in fmu_instance._UNPACKED.items() if k.startswith(python)}
     assert len(folders) == len(FMUS)  # one copy per FMU for the whole process, so one library each
 
 

@@ -16,7 +16,8 @@ def test_the_from_python_block_runs_as_a_plain_script_without_a_main_guard(fmu_d
     text = README.read_text(encoding="utf-8")
     code = text.split("## From Python", 1)[1].split("```python", 1)[1].split("```", 1)[0]
     assert 'if __name__ == "__main__"' not in code
-    (tmp_path / "example.py").write_text(code + "\nprint('K3-ROWS', len(runs), sorted(float(k) for k in runs['controller.K3']))\n")
+    tail = "\nprint('K3-ROWS', len(runs), sorted(float(k) for k in runs['controller.K3']))\n"
+    (tmp_path / "example.py").write_text(code + tail)
     proc = subprocess.run([sys.executable, "example.py"], cwd=tmp_path, capture_output=True, text=True, timeout=600)
     assert proc.returncode == 0, proc.stderr[-3000:]
     assert "Traceback" not in proc.stderr and "BrokenProcessPool" not in proc.stderr, proc.stderr[-3000:]
