@@ -82,6 +82,7 @@ def run_one(scenario_path: str, task: dict, out_dir: str, fmu_dir: str, backend:
     from . import scenario
 
     sc = scenario.with_kind(scenario.load(scenario_path, check_parameters=False), fmu_kind)  # run checks values
+    sc = scenario.with_duration(sc, task.get("duration"))
     return _run_into(sc, task, fmu_dir, backend, build=True, out_dir=out_dir, store=store)[0]
 
 
@@ -122,6 +123,7 @@ def run_shipped(bundle, task: dict, backend: str = "fmu", fmu_kind: str | None =
         pass
     path, fmus = shipping.unpacked(bundle)
     sc = scenario.with_kind(scenario.load(path, check_parameters=False), fmu_kind)
+    sc = scenario.with_duration(sc, task.get("duration"))
     return _run_into(sc, task, str(fmus), backend, build=False, out_dir=out_dir, store=store)
 
 
@@ -180,7 +182,7 @@ def _run_and_judge(sc, task: dict, out_dir: str, fmu_dir: str, backend: str, bui
 def run_campaign(scenario_path: str | Path, out_dir: str | Path, sweep: dict[str, list] | None = None,
                  monte_carlo: int = 1, engine: str = "local", workers: int = 2, fmu_dir: str | Path | None = None,
                  scheduler: str | None = None, progress=print, backend: str = "fmu", fresh: bool = False,
-                 fmu_kind: str | None = None, store: str | None = None) -> Path:
+                 fmu_kind: str | None = None, store: str | None = None, duration: float | None = None) -> Path:
     """Run a sweep × Monte Carlo campaign of one scenario and write its results table.
 
     Parameters
@@ -218,6 +220,8 @@ def run_campaign(scenario_path: str | Path, out_dir: str | Path, sweep: dict[str
         Where the workers write the logs themselves: an fsspec URL (``s3://bucket/runs``,
         ``file:///shared/runs``) or a local folder; the table's ``log`` is then that URL. By
         default each log comes back to the client and is written into ``out_dir``.
+    duration : float, optional
+        Every run cut (or stretched) to this many seconds (``scenario.with_duration``).
 
     Returns
     -------
@@ -240,7 +244,10 @@ def run_campaign(scenario_path: str | Path, out_dir: str | Path, sweep: dict[str
         raise ArmcosimError(f"--workers {workers!r}: allowed range is 1 .. {MAX_WORKERS}")
     out_dir = Path(out_dir)
     sc = scenario.with_kind(scenario.load(scenario_path), fmu_kind)  # fail early on a bad file
+    sc = scenario.with_duration(sc, duration)  # and on a duration the scenario cannot be cut to
     tasks = points(sweep or {}, monte_carlo, sc.seed)
+    if duration is not None:  # each run cuts its scenario as this one was
+        tasks = [{**t, "duration": sc.duration} for t in tasks]
     problems = sorted({problem for t in tasks if t["seed"] == sc.seed
                        for problem in override_problems(sc.fmus, t["parameters"], "--sweep")})
     if problems:
@@ -397,6 +404,7 @@ def _identity(sc, tasks: list[dict], backend: str) -> dict:
         h.update(name.encode() + b"\0" + sc.bases[name].encode())
     return {"table": 2, "scenario": sc.name, "scenario_sha256": h.hexdigest(), "backend": backend,
             "kinds": {name: e.kind for name, e in sorted(sc.fmus.items())},
+            "duration": sc.duration,
             "tasks": [[t["index"], t["point"], t["seed"], t["parameters"]] for t in tasks]}
 
 

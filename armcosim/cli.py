@@ -144,13 +144,14 @@ def _run_scenario(args):
         from .ssp_import import load_ssp
 
         for option, given in (("--fmu-kind", args.fmu_kind), ("--seed", args.seed is not None),
+                              ("--duration", args.duration is not None),
                               ("--backend local", args.backend == "local")):
             if given:
                 raise ArmcosimError(f"{option}: an SSP archive runs its own FMUs with the noise it carries")
         import tempfile
 
         return load_ssp(args.scenario, tempfile.mkdtemp(prefix="ssp-", dir=scratch.folder()), args.algorithm)
-    sc = scenario.with_kind(scenario.load(args.scenario), args.fmu_kind)
+    sc = scenario.with_duration(scenario.with_kind(scenario.load(args.scenario), args.fmu_kind), args.duration)
     return replace(sc, algorithm=args.algorithm) if args.algorithm else sc
 
 
@@ -192,7 +193,7 @@ def _ssp(args) -> int:
     from . import scenario
     from .ssp import PARAMETER_SET, write_ssp
 
-    sc = scenario.with_kind(scenario.load(args.scenario), args.fmu_kind)
+    sc = scenario.with_duration(scenario.with_kind(scenario.load(args.scenario), args.fmu_kind), args.duration)
     export = write_ssp(sc, args.output or f"{sc.name}.ssp", args.fmus, parameters=_parse_sets(args.set),
                        seed=args.seed)
     print(f"{export.path}: {sc.name} as a system of FMUs (its signals, noise, events and operators included), "
@@ -314,7 +315,8 @@ def _campaign(args) -> int:
                               monte_carlo=args.monte_carlo, engine=engine,
                               workers=2 if args.workers is None else args.workers,
                               fmu_dir=args.fmus, scheduler=args.scheduler, progress=display, backend=args.backend,
-                              fresh=args.fresh, fmu_kind=args.fmu_kind, store=args.store)
+                              fresh=args.fresh, fmu_kind=args.fmu_kind, store=args.store,
+                              duration=args.duration)
     except CampaignInterrupted as exc:
         display.close()
         print(f"armcosim: {exc}", file=sys.stderr)
@@ -347,6 +349,12 @@ class _Parser(argparse.ArgumentParser):
 def _fmu_kind_option(command) -> None:
     command.add_argument("--fmu-kind", choices=("native", "python"),
                          help="run every FMU as this kind (default: each FMU's 'kind' in the scenario, else native)")
+
+
+def _duration_option(command) -> None:
+    command.add_argument("--duration", type=float, metavar="S",
+                         help="s: run this long instead of the scenario's duration; phases, events and per-phase "
+                              "limits from then on are dropped")
 
 
 def _fmus_option(command) -> None:
@@ -408,6 +416,7 @@ def parser() -> argparse.ArgumentParser:
     _fmus_option(r)
     r.add_argument("--no-report", action="store_true", help="skip the PNG and table")
     _fmu_kind_option(r)
+    _duration_option(r)
     r.add_argument("--backend", choices=["fmu", "local"], default="fmu",
                    help="fmu: the built FMUs through fmpy; local: the same slaves in this process (bit-identical)")
     r.set_defaults(func=_run)
@@ -419,6 +428,7 @@ def parser() -> argparse.ArgumentParser:
     x.add_argument("--seed", type=int, help="seed of the noise the archive carries (default: the scenario's)")
     _fmus_option(x)
     _fmu_kind_option(x)
+    _duration_option(x)
     x.set_defaults(func=_ssp)
     e = sub.add_parser("export", help="write a log's fields as a table: CSV (a units row) or Parquet (units in "
                                       "the schema)")
@@ -472,6 +482,7 @@ def parser() -> argparse.ArgumentParser:
     cp.add_argument("--store", metavar="URL", help="the workers write the logs here themselves (an fsspec URL such "
                     "as s3://bucket/runs, or a folder); default: back to the client, into -o")
     _fmu_kind_option(cp)
+    _duration_option(cp)
     cp.set_defaults(func=_campaign)
     s = sub.add_parser("scenarios", help="list the built-in scenarios")
     s.set_defaults(func=_scenarios)

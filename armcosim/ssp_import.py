@@ -24,7 +24,7 @@ from fmpy import read_model_description
 
 from .errors import ArmcosimError
 from .scenario import Scenario
-from .scenario.loader import ALGORITHMS, MAX_STEPS, NAME_PATTERN, Connection, FmuEntry, file_name, parse
+from .scenario.loader import ALGORITHMS, MAX_STEPS, NAME_PATTERN, Connection, FmuEntry, file_name, parse, with_duration
 from .ssp import ARMCOSIM, OSP, SCENARIO_BASES, SCENARIO_TEXT, SSC, SSD, SSV
 from .unpacking import check_room, unpack_error
 
@@ -291,6 +291,8 @@ def load_ssp(archive: str | Path, folder: str | Path, algorithm: str | None = No
     if seed < 0:
         raise SspError(f"{archive}: armcosim Export annotation seed: {seed} must be >= 0")
     text = carried.text if carried else f'# {archive.name}: run from its SSP archive\nname = "{name}"\n'
+    if carried is not None and carried.duration != duration:  # exported with --duration, or stopTime edited:
+        carried = with_duration(carried, duration, "DefaultExperiment stopTime")  # its phases and checks cut to it
     return Scenario(
         name=name, description=system.get("description", name), path=archive, duration=duration, step=step,
         seed=seed, algorithm=algorithm, order=order, fmus=fmus, connections=connections, injections=[],

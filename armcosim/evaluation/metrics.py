@@ -15,7 +15,7 @@ import numpy as np
 
 from ..errors import ArmcosimError
 from ..mcaplog import RunLog
-from ..scenario import Scenario, parse
+from ..scenario import Scenario, parse, with_duration
 from ..scenario.loader import CHECK_DEFAULTS, WORKLOAD_DEFAULTS
 
 if sys.version_info >= (3, 11):
@@ -36,7 +36,10 @@ def log_scenario(log: RunLog) -> Scenario | None:
                 name = log.info.get("scenario") or log.path.stem
                 sc = parse(tomllib.loads(text), text, Path(f"{name}.toml"), check_parameters=False, offline=True,
                            bases=log.scenario_bases)
-        except (UnicodeDecodeError, tomllib.TOMLDecodeError, RecursionError, ArmcosimError):
+                ran = float(log.info.get("duration", sc.duration))
+                if ran != sc.duration:  # run with --duration: its phases and checks as that run cut them
+                    sc = with_duration(sc, ran)
+        except (ValueError, tomllib.TOMLDecodeError, RecursionError, ArmcosimError):  # ValueError: a bad duration
             sc = None
         log.derived["scenario"] = sc
     return log.derived["scenario"]

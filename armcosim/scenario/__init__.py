@@ -21,9 +21,10 @@ from .loader import (
     parse,
     resolve,
     split_ref,
+    with_duration,
     with_kind,
 )
 
 __all__ = ["ALGORITHMS", "MAX_STEPS", "MODELS", "STEP_RANGE", "Connection", "Event", "FmuEntry", "Injection",
            "Scenario", "builtin_scenarios", "load", "parse", "resolve",
-           "split_ref", "with_kind"]
+           "split_ref", "with_duration", "with_kind"]

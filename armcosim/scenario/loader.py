@@ -281,6 +281,42 @@ def with_kind(sc: Scenario, kind: str | None) -> Scenario:
     return replace(sc, fmus={name: replace(e, kind=kind) for name, e in sc.fmus.items()})
 
 
+def with_duration(sc: Scenario, duration: float | None, option: str = "--duration") -> Scenario:
+    """``sc`` cut (or stretched) to ``duration`` s; None keeps the file's.
+
+    Phases that start at or after the new end are dropped, and with them their entries of a
+    per-phase ``max_error`` list; events from the new end on, which could no longer fire, too. A
+    duration that is no whole number of steps, or that would leave a check with nothing to judge
+    (every phase ``passivity_phases`` names), is refused in one line naming ``option``."""
+    if duration is None:
+        return sc
+    if isinstance(duration, bool) or not isinstance(duration, (int, float)) or not math.isfinite(duration) \
+            or duration <= 0:
+        raise ArmcosimError(f"{option} {duration!r}: must be a number of seconds > 0")
+    duration = float(duration)
+    n = duration / sc.step
+    if n > MAX_STEPS:
+        raise ArmcosimError(f"{option} {duration:g}: {n:.3g} steps of {sc.step:g} s; a run holds at most "
+                            f"{MAX_STEPS:,} steps")
+    if n < 1 or abs(round(n) * sc.step - duration) > 1e-9 * max(duration, 1.0):
+        raise ArmcosimError(f"{option} {duration:g}: must be a whole number (>= 1) of the scenario's {sc.step:g} s "
+                            "steps")
+    phases = [ph for ph in sc.phases if ph["start"] < duration]
+    checks = dict(sc.checks)
+    limits = checks.get("max_error")
+    if isinstance(limits, list) and len(limits) == len(sc.phases) > 1:
+        checks["max_error"] = limits[:len(phases)]
+    kept = {ph["name"] for ph in phases}
+    if "passivity_phases" in checks:
+        left = [name for name in checks["passivity_phases"] if name in kept]
+        if not left:
+            raise ArmcosimError(f"{option} {duration:g}: the passivity check's phases "
+                                f"({', '.join(checks['passivity_phases'])}) all start after it")
+        checks["passivity_phases"] = left
+    return replace(sc, duration=duration, phases=phases, checks=checks,
+                   events=[e for e in sc.events if e.time < duration])
+
+
 def merged(base: dict, own: dict) -> dict:
     """``own`` over ``base``: tables merge key by key, at every depth; anything else (a number, a
     string, an array such as [[connections]] or [[phases]]) replaces the base's whole."""
