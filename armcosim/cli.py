@@ -446,7 +446,7 @@ def parser() -> argparse.ArgumentParser:
     pl.add_argument("--every", type=int, default=1, metavar="N", help="plot every N-th sample (default 1: all)")
     pl.set_defaults(func=_plot)
     c = sub.add_parser("check", help="gate on a log: error per phase, stability, saturation, passivity")
-    c.add_argument("log")
+    c.add_argument("log", help="an MCAP log written by 'armcosim run' (or a campaign)")
     c.add_argument("--max-error", type=float, nargs="+", help="rad; one value, or one per phase")
     c.add_argument("--max-torque", type=float,
                    help="N·m, > 0: bound on every FMU output in N.m (or the scenario's torque_outputs), every sample")
@@ -466,7 +466,7 @@ def parser() -> argparse.ArgumentParser:
     _fmu_kind_option(rp)
     rp.set_defaults(func=_report)
     cp = sub.add_parser("campaign", help="sweeps and Monte Carlo over a scenario")
-    cp.add_argument("scenario")
+    cp.add_argument("scenario", help="scenario file or built-in name (see 'armcosim scenarios')")
     cp.add_argument("--sweep", action="append", metavar="FMU.PARAM=V1,V2,...", help="a swept parameter")
     cp.add_argument("--monte-carlo", type=int, default=1, metavar="N", help="seeds per point")
     cp.add_argument("--engine", choices=["local", "dask"], help="local process pool (default) or Dask")
@@ -476,7 +476,8 @@ def parser() -> argparse.ArgumentParser:
                     help="exit 0 even when runs failed or their checks failed")
     cp.add_argument("--fresh", action="store_true",
                     help="start over in an -o that holds this campaign (default: resume, keeping the runs done)")
-    cp.add_argument("-o", "--output", default="campaign")
+    cp.add_argument("-o", "--output", default="campaign",
+                    help="campaign folder: results.csv/.json/.jsonl, results.png, the logs (default campaign/)")
     _fmus_option(cp)
     cp.add_argument("--backend", choices=["fmu", "local"], default="fmu", help="as for 'run'")
     cp.add_argument("--store", metavar="URL", help="the workers write the logs here themselves (an fsspec URL such "

@@ -128,21 +128,30 @@ def test_every_command_option_is_in_the_readme_and_every_documented_one_exists()
     text = Path(__file__).resolve().parents[1].joinpath("README.md").read_text(encoding="utf-8")
     block = text.split("## Commands", 1)[1].split("```text", 1)[1].split("```", 1)[0]
     documented: dict[str, set[str]] = {}
+    top: set[str] = set()  # armcosim --version
     command = None
     for line in block.splitlines():
         words = line.split()
         if words and words[0] == "armcosim":
-            command = words[1]
+            command = None if words[1].startswith("-") else words[1]
+            if command is None:
+                top |= set(words[1:])
+                continue
             documented[command] = set()
         if command:
             documented[command] |= set(re.findall(r"(?<![\w-])(--?[a-z][\w-]*)", line))
-    sub = next(a for a in parser()._actions if a.dest == "command")
+    main_parser = parser()
+    sub = next(a for a in main_parser._actions if a.dest == "command")
     assert set(documented) == set(sub.choices)
+    assert top == {o for a in main_parser._actions if a.option_strings and "-h" not in a.option_strings
+                   for o in a.option_strings}
     for name, p in sub.choices.items():
         actions = [a for a in p._actions if a.option_strings and "-h" not in a.option_strings]
         missing = [a.option_strings for a in actions if not documented[name] & set(a.option_strings)]
         unknown = documented[name] - {o for a in actions for o in a.option_strings}
         assert not missing and not unknown, (name, missing, unknown)
+        # and every argument, positional or not, says what it is in --help
+        assert [a.dest for a in p._actions if not a.help] == [], name
 
 
 def test_cli_ssp_writes_the_archive_and_refuses_another_suffix(tmp_path, fmu_dir, capsys):

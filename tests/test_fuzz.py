@@ -143,7 +143,8 @@ def test_design_arguments_design_or_refuse_in_one_line(tmp_path, capsys, options
         code = main(argv)
     except SystemExit as exc:  # argparse: a value that is not a number at all
         err = capsys.readouterr().err.strip()
-        assert exc.code == 2 and err.startswith("armcosim: error: armcosim design: argument") and "\n" not in err
+        assert exc.code == 2 and err.startswith("armcosim: error: argument ") and "\n" not in err
+        assert err.endswith("(see 'armcosim design --help')")
         return
     err = capsys.readouterr().err.strip()
     assert code in (0, 2), err

@@ -176,3 +176,33 @@ def test_an_operator_delay_beyond_a_second_is_refused_before_it_is_allocated(tmp
     path.write_text(re.sub(r"delay = [\d.e-]+", "delay = 1e7", text, count=1), encoding="utf-8")
     with pytest.raises(ArmcosimError, match=r"operator.delay: = 10000000.0 must be >= 0 and <= 1"):
         scenario.load(path)
+
+
+def _fig10_with(tmp_path, *replacements):
+    from armcosim.scenario import resolve
+
+    text = resolve("fig10").read_text()
+    for old, new in replacements:
+        assert old in text
+        text = text.replace(old, new, 1)
+    path = tmp_path / "edited.toml"
+    path.write_text(text)
+    return path
+
+
+def test_a_model_name_typo_is_one_problem_with_a_did_you_mean(tmp_path):
+    """It was 12 problems in a 1017-character line: every reference to the FMU again."""
+    with pytest.raises(ArmcosimError) as err:
+        scenario.load(_fig10_with(tmp_path, ('model = "ArmPlant"', 'model = "ArmPlnt"')))
+    assert str(err.value) == (f"{tmp_path / 'edited.toml'}: fmus.plant.model: = 'ArmPlnt'; did you mean 'ArmPlant'? "
+                              "(allowed: ArmController, ArmPlant, ArmPlant2Dof)")
+
+
+def test_problems_of_every_kind_come_in_one_pass(tmp_path):
+    """A key typo used to hide the slaves' range checks until it was fixed and the file rerun."""
+    with pytest.raises(ArmcosimError) as err:
+        scenario.load(_fig10_with(tmp_path, ("noise_psd", "noise_pds"), ('law = "complementary"', 'law = "nacc"')))
+    message = str(err.value)
+    assert message.startswith(f"{tmp_path / 'edited.toml'}: 2 problems: ")
+    assert "connections[0].noise_pds: unknown key; did you mean 'noise_psd'?" in message
+    assert "fmus.controller.parameters: law = 'nacc': allowed values are" in message

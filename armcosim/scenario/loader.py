@@ -174,6 +174,8 @@ def _ref(p: Problems, value, names, path: str) -> str:
     """'fmu.variable' with fmu one of ``names``; '' (after recording why) otherwise. Where ``names``
     maps each log channel to the fields it will log, the variable must be one of them: a signal
     the run does not log would fail only when a check or the report looks for it."""
+    if isinstance(value, str) and value.count(".") == 1 and value.split(".")[0] in p.unresolved:
+        return ""  # an FMU whose entry is wrong: said once, at the entry
     if not isinstance(value, str) or value.count(".") != 1 or value.split(".")[0] not in names:
         p.add(path, f"= {schema.describe(value)} must be 'name.variable' with name one of {', '.join(names)}")
         return ""
@@ -406,8 +408,10 @@ def parse(raw: dict, text: str, path: Path, check_parameters: bool = True, offli
     if check_parameters and not offline:  # names and types always; the slaves' range checks once the rest is sound
         from ..fmus.catalogue import parameter_problems
 
-        dry_run = not p.items
         for fmu_name, entry in fmus.items():
+            # the slave's own range checks where this FMU's entry is sound (the rest need not be:
+            # every problem of a file comes in one pass, not one kind per rerun)
+            dry_run = not any(item.startswith(f"fmus.{fmu_name}.") for item in p.items)
             p.items += parameter_problems(entry.model, entry.parameters, f"fmus.{fmu_name}.parameters", dry_run)
     p.raise_if_any()
     return Scenario(
@@ -428,6 +432,7 @@ def _fmus(p: Problems, raw: dict, base_dir: Path) -> dict[str, FmuEntry]:
             p.add(w, "an FMU name must be letters, digits, '_' or '-' (it prefixes 'name.variable')")
         if not isinstance(entry, dict):
             p.add(w, f"= {schema.describe(entry)} must be a table")
+            p.unresolved.add(name)
             continue
         schema.keys(p, entry, ("model", "kind", "parameters", "design"), w)
         model = schema.string(p, entry, "model", w, choices=MODELS)
@@ -440,6 +445,8 @@ def _fmus(p: Problems, raw: dict, base_dir: Path) -> dict[str, FmuEntry]:
             design = _design(p, entry["design"], f"{w}.design", base_dir)
         if model:
             fmus[name] = FmuEntry(name, model, dict(params), design, kind)
+        else:
+            p.unresolved.add(name)
     return fmus
 
 
@@ -495,7 +502,7 @@ def _order(p: Problems, raw: dict, fmus: dict) -> list[str]:
     if "order" not in raw:
         return default
     order = schema.array(p, raw, "order", "")
-    if isinstance(raw["order"], list) and sorted(map(str, order)) != sorted(fmus):
+    if isinstance(raw["order"], list) and sorted(map(str, order)) != sorted({*fmus, *p.unresolved}):
         p.add("order", f"= {schema.describe(order)} must list every FMU once ({', '.join(fmus)})")
         return default
     return list(order)

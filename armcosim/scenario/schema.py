@@ -35,6 +35,9 @@ class Problems:
     # a scenario carried by a log: nothing outside its text is consulted (no file it names, no FMU
     # catalogue), so that evaluating a log needs neither the files nor the co-simulation
     offline: bool = False
+    # FMU names whose entry could not be read (a model-name typo): that problem is reported once,
+    # and references to 'name.variable' are not reported again as unknown names
+    unresolved: set = field(default_factory=set)
 
     def add(self, path: str, message: str) -> None:
         """One problem; a control character in a key or value (a newline in a key name) is written
@@ -184,6 +187,10 @@ def string(p: Problems, parent: dict, key: str, path: str, default=_MISSING,
         p.add(join(path, key), f"= {describe(value)} must be a string")
         return "" if default is _MISSING or default is None else default
     if choices is not None and value not in choices:
-        p.add(join(path, key), f"= {value!r}; allowed: {', '.join(choices)}")
+        choices = list(choices)
+        close = difflib.get_close_matches(value, choices, n=1)
+        hint = f"did you mean {close[0]!r}? (allowed: {', '.join(choices)})" if close else \
+            f"allowed: {', '.join(choices)}"
+        p.add(join(path, key), f"= {value!r}; {hint}")
         return "" if default is _MISSING or default is None else default
     return value
