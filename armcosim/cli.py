@@ -217,6 +217,17 @@ def _readable_log(path: str):
     return log
 
 
+def _is_a_log(path: Path) -> None:
+    """An error naming ``path`` when it is missing or does not begin as an MCAP file does."""
+    from .mcaplog import MAGIC
+
+    if not path.is_file():
+        raise ArmcosimError(f"log {str(path)!r} not found")
+    with open(path, "rb") as fh:
+        if fh.read(len(MAGIC)) != MAGIC:
+            raise ArmcosimError(f"{path} is not an MCAP log (it does not start with the MCAP magic)")
+
+
 def _export(args) -> int:
     from .evaluation.export import write_table
 
@@ -270,6 +281,8 @@ def _report(args) -> int:
     out = Path(args.output)
     campaigns = [Path(p) for p in args.logs if Path(p).is_dir()]
     logs = [Path(p) for p in args.logs if not Path(p).is_dir()]
+    for p in logs:  # before any work (a design, a run): a file that is no log is one line at once
+        _is_a_log(p)
     if campaigns:  # a campaign folder: the distributions of its results
         from .evaluation.campaign_report import write_campaign_report
 

@@ -140,3 +140,16 @@ def test_version_names_the_commit_of_a_git_checkout():
                           check=True).stdout.strip()
     out = subprocess.run([sys.executable, "-m", "armcosim", "--version"], capture_output=True, text=True, timeout=60)
     assert out.returncode == 0 and out.stdout.strip() == f"armcosim {provenance.__version__} (commit {head[:12]})"
+
+
+def test_report_refuses_a_file_that_is_no_log_before_any_work(tmp_path, capsys, monkeypatch):
+    """`report fig10.png` computed the design (seconds) before rejecting the file."""
+    from armcosim.design import pipeline
+
+    png = tmp_path / "fig10.png"
+    png.write_bytes(b"\x89PNG\r\n\x1a\n" + bytes(64))
+    monkeypatch.setattr(pipeline, "design_controller", lambda *a, **k: pytest.fail("the design was computed first"))
+    assert main(["report", str(png), "-o", str(tmp_path / "r")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err == [f"armcosim: error: {png} is not an MCAP log (it does not start with the MCAP magic)"]
+    assert not (tmp_path / "r").exists()
