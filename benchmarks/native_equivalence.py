@@ -17,7 +17,7 @@ from armcosim.mcaplog import read_log
 FIGURES = ["fig10", "fig12_nac", "fig12_tda", "fig12_eso", "fig12_proposed", "fig13_workload", "fig14_2dof"]
 
 
-def main(fmu_dir: str = "fmus") -> None:
+def main(fmu_dir: str | None = None) -> None:
     print(f"{'scenario':16s} {'steps':>6s}  {'max |Δθ| (rad)':>15s}  {'max |Δu| (N·m)':>15s}")
     with tempfile.TemporaryDirectory() as tmp:
         for name in FIGURES:
@@ -38,6 +38,9 @@ def main(fmu_dir: str = "fmus") -> None:
 
 
 if __name__ == "__main__":
-    import sys
+    import argparse
 
-    main(*sys.argv[1:2])  # the FMU folder (default fmus/; what is missing or stale is built)
+    ap = argparse.ArgumentParser(description=__doc__)
+    ap.add_argument("--fmus", metavar="DIR", help="FMU folder; what is missing or stale is built (default: the "
+                                                 "user's FMU folder, as for 'armcosim run')")
+    main(ap.parse_args().fmus)
