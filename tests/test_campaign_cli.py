@@ -540,14 +540,13 @@ def test_a_store_that_cannot_be_written_is_one_line(tmp_path, fmu_dir, capsys):
 
 
 def test_the_readme_cluster_example_runs_against_a_localhost_cluster(tmp_path, fmu_dir):
-    """The README's "Running on a cluster" commands, as written (HOST = 127.0.0.1), in a folder
-    holding the user's own my/fig10.toml: a scheduler, two workers, the campaign through them."""
+    """The README's "Running on a cluster" commands, as written (HOST = 127.0.0.1): a scheduler,
+    two workers, the campaign of the built-in fig10 through them."""
     import os
     import shlex
     import socket
     from pathlib import Path
 
-    from loop_scenario import write_loop
 
     with socket.socket() as probe:
         if probe.connect_ex(("127.0.0.1", 8786)) == 0:
@@ -557,19 +556,19 @@ def test_the_readme_cluster_example_runs_against_a_localhost_cluster(tmp_path, f
     lines = [line.split("  #")[0].strip().replace("HOST", "127.0.0.1") for line in block.strip().splitlines()]
     assert [shlex.split(line)[:2] for line in lines] == [["dask", "scheduler"], ["dask", "worker"],
                                                           ["armcosim", "campaign"]]
-    (tmp_path / "my").mkdir()
-    write_loop(tmp_path / "my", name="fig10", duration=0.5, seed=3, noise=1e-10, design="", rate="")
-    (tmp_path / "fmus").symlink_to(fmu_dir, target_is_directory=True)  # built already: the campaign checks them
+    # the FMUs: the session's user FMU folder (ARMCOSIM_FMUS), built already
     background = [line.removesuffix("&") + " >>cluster.log 2>&1 &" for line in lines[:2]]  # scheduler, workers
     script = "\n".join([*background, lines[2], "rc=$?", "kill $(jobs -p) 2>/dev/null; wait", "exit $rc"])
     env = {**os.environ, "PATH": f"{Path(sys.executable).parent}:{os.environ['PATH']}"}
     res = subprocess.run(["bash", "-c", script], cwd=tmp_path, capture_output=True, text=True, timeout=300, env=env)
     assert res.returncode == 0, (res.stdout[-1000:], res.stderr[-1000:],
                                  (tmp_path / "cluster.log").read_text()[-1000:])
-    rows = list(csv.DictReader(open(tmp_path / "runs" / "results.csv")))
-    assert sorted(float(r["controller.K3"]) for r in rows) == [3.0, 4.0]
-    assert all(r["completed"] == "True" and (tmp_path / "runs" / r["log"]).is_file() for r in rows)
-    assert "2 runs: 2 completed and passed their checks" in res.stdout
+    rows = {float(r["controller.K3"]): r for r in csv.DictReader(open(tmp_path / "runs" / "results.csv"))}
+    assert sorted(rows) == [3.0, 4.0]
+    assert all(r["completed"] == "True" and (tmp_path / "runs" / r["log"]).is_file() for r in rows.values())
+    assert rows[4.0]["checks_passed"] == "True" and rows[3.0]["checks_passed"] == "False"
+    assert rows[3.0]["checks_failed"].startswith("error: nominal")
+    assert "2 runs: 1 completed and passed their checks, 1 did not" in res.stdout
 
 
 def test_every_check_the_evaluators_make_has_a_unit():
