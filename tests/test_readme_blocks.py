@@ -57,7 +57,9 @@ def test_the_ci_block_exits_0_and_writes_the_junit_file(tmp_path):
 
 
 def test_the_cluster_block_is_run_by_its_own_test():
+    import inspect
+
     from test_campaign_cli import test_the_readme_cluster_example_runs_against_a_localhost_cluster as runs_it
 
-    assert "Running on a cluster" in (runs_it.__doc__ or "") or runs_it.__doc__
+    assert 'split("### Running on a cluster", 1)' in inspect.getsource(runs_it)  # it reads this very block
     assert _block("dask scheduler").strip().splitlines()[-1].startswith("armcosim campaign fig10 --scheduler")
