@@ -79,6 +79,25 @@ def field_metadata(fields: dict[str, FieldInfo]) -> dict[str, str]:
     return {FIELDS_KEY: json.dumps({name: info._asdict() for name, info in fields.items()})}
 
 
+def schema_text(fields: list[str], described: str | None = None) -> str:
+    """The ros2msg text of a channel: one ``float64`` per field, with the field's unit and
+    causality as a ros2msg comment (``float64 theta  # rad, output``), so a viewer that shows the
+    schema (Foxglove, ``mcap info``) shows the units too (a message's time is its log time)."""
+    try:
+        infos = json.loads(described) if described else {}
+    except ValueError:
+        infos = {}
+    lines = []
+    for name in fields:
+        info = infos.get(name) if isinstance(infos, dict) else None
+        if isinstance(info, dict):
+            note = ", ".join(str(info[k]) for k in ("unit", "causality") if info.get(k))
+        else:
+            note = ""
+        lines.append(f"float64 {name}  # {note}" if note else f"float64 {name}")
+    return "\n".join(lines)
+
+
 SPILL_AFTER = 1 << 20  # bytes of chunk indexes kept in memory before they go to the spill file
 RESERVE_BASE = 64 << 10  # bytes held for the records a full disk must still take (metadata, summary, footer)
 RESERVE_PER_CHUNK = 256  # and per chunk written: its index in the summary (about 150 bytes for 5 channels)
@@ -153,7 +172,7 @@ class McapLogWriter:
                     metadata: dict[str, str] | None = None) -> str:
         """A channel; ``metadata`` describes its fields (see :func:`field_metadata`)."""
         schema = Schema(id=len(self._schemas) + 1, name=schema_name, encoding="ros2msg",
-                        data="\n".join(f"float64 {f}" for f in fields).encode())
+                        data=schema_text(fields, (metadata or {}).get(FIELDS_KEY)).encode())
         self._schemas.append(schema)
         self._write_record(schema)
         chan = _Chan(len(self._channels) + 1, topic, tuple(fields), schema.id, dict(metadata or {}))

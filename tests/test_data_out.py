@@ -153,3 +153,22 @@ def test_report_refuses_a_file_that_is_no_log_before_any_work(tmp_path, capsys, 
     err = capsys.readouterr().err.strip().splitlines()
     assert err == [f"armcosim: error: {png} is not an MCAP log (it does not start with the MCAP magic)"]
     assert not (tmp_path / "r").exists()
+
+
+def test_each_schema_names_its_fields_units_as_ros2msg_comments(log):
+    """Read with the mcap library, as any MCAP tool reads it: every field's line carries the unit
+    its FMU declares and its causality."""
+    from mcap.reader import make_reader
+
+    with open(log.path, "rb") as fh:
+        summary = make_reader(fh).get_summary()
+    by_topic = {c.topic: summary.schemas[c.schema_id] for c in summary.channels.values()}
+    for topic, schema in by_topic.items():
+        described = log.fields(topic.lstrip("/"))
+        lines = schema.data.decode().splitlines()
+        assert [line.split()[1] for line in lines] == [f for f in log.topics[topic.lstrip("/")] if f != "time"]
+        for line in lines:
+            name = line.split()[1]
+            info = described[name]
+            expected = ", ".join(x for x in (info.unit, info.causality) if x)
+            assert line == f"float64 {name}  # {expected}", line
