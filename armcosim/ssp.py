@@ -30,13 +30,15 @@ SSC = "http://ssp-standard.org/SSP1/SystemStructureCommon"
 SSV = "http://ssp-standard.org/SSP1/SystemStructureParameterValues"
 OSP = "http://opensimulationplatform.com/SSP/OSPAnnotations"
 ARMCOSIM = "urn:armcosim:ssp:1"  # the archive's own annotation: its parameter set, what it cannot carry
+OMS = "https://raw.githubusercontent.com/OpenModelica/OMSimulator/master/schema/oms.xsd"  # OMSimulator's
 PARAMETER_SET = "scenario"  # the name of every component's parameter set (ecos must be told it)
 NOT_CARRIED = "resources/armcosim-not-carried.txt"
 SCENARIO_TEXT = "resources/armcosim-scenario.toml"  # the scenario it was made from (its checks, phases)
 SCENARIO_BASES = "resources/armcosim-base-"
 BASE_UNIT_FIELDS = ("kg", "m", "s", "A", "K", "mol", "cd", "rad")
 # the conventional prefixes: some readers (libcosim's) match the prefixed tag names literally
-for _prefix, _uri in (("ssd", SSD), ("ssc", SSC), ("ssv", SSV), ("osp", OSP), ("armcosim", ARMCOSIM)):
+for _prefix, _uri in (("ssd", SSD), ("ssc", SSC), ("ssv", SSV), ("osp", OSP), ("armcosim", ARMCOSIM),
+                      ("oms", OMS)):
     register_namespace(_prefix, _uri)
 
 
@@ -63,10 +65,17 @@ def _component(system_elements: Element, name: str, model: str, md, starts: dict
             c = SubElement(connectors, f"{{{SSD}}}Connector", name=v.name, kind=v.causality)
             attrs = {"unit": v.unit} if v.type == "Real" and getattr(v, "unit", None) else {}
             SubElement(c, f"{{{SSC}}}{v.type}", **attrs)
+    by_name = {v.name: v for v in md.modelVariables}
+    # a String equal to the FMU's own start value is left out: OMSimulator reads no ssv:String (its
+    # binding fails), so an archive that sets none runs there unmodified; one that sets another
+    # value (law = "nac") still carries it
+    starts = {var: value for var, value in starts.items()
+              if not (var in by_name and by_name[var].type == "String" and value == by_name[var].start)}
     if not starts:
         return
-    by_name = {v.name: v for v in md.modelVariables}
-    binding = SubElement(SubElement(comp, f"{{{SSD}}}ParameterBindings"), f"{{{SSD}}}ParameterBinding")
+    # the type is SSP's default, written out: OMSimulator reads no binding without it
+    binding = SubElement(SubElement(comp, f"{{{SSD}}}ParameterBindings"), f"{{{SSD}}}ParameterBinding",
+                         type="application/x-ssp-parameter-set")
     pset = SubElement(SubElement(binding, f"{{{SSD}}}ParameterValues"), f"{{{SSV}}}ParameterSet",
                       version="1.0", name=PARAMETER_SET)
     params = SubElement(pset, f"{{{SSV}}}Parameters")
@@ -121,13 +130,22 @@ def _ssd(scenario: Scenario, starts: dict, models: dict, left_out: list[str]) ->
                           endElement=ee, endConnector=ec)
         if c.gain != 1.0:
             SubElement(conn, f"{{{SSC}}}LinearTransformation", factor=repr(float(c.gain)), offset="0.0")
+    # OMSimulator's system type: a weakly coupled (co-simulation) system on its fixed-step master;
+    # without it OMSimulator cannot make the system ("[NewSystem] internal error"). Only its own
+    # annotation may stand in the System's Annotations (another type there fails the same way)
+    oms = SubElement(SubElement(SubElement(SubElement(system, f"{{{SSD}}}Annotations"), f"{{{SSC}}}Annotation",
+                                           type="org.openmodelica"), f"{{{OMS}}}Annotations"),
+                     f"{{{OMS}}}SimulationInformation")
+    SubElement(oms, f"{{{OMS}}}FixedStepMaster", description="oms-ma", stepSize=repr(scenario.step))
     _units(root, descriptions)
     experiment = SubElement(root, f"{{{SSD}}}DefaultExperiment", startTime="0.0", stopTime=repr(scenario.duration))
-    annotation = SubElement(SubElement(experiment, f"{{{SSD}}}Annotations"), f"{{{SSC}}}Annotation",
-                            type="com.opensimulationplatform")
+    annotations = SubElement(experiment, f"{{{SSD}}}Annotations")
+    annotation = SubElement(annotations, f"{{{SSC}}}Annotation", type="com.opensimulationplatform")
     SubElement(SubElement(annotation, f"{{{OSP}}}Algorithm"), f"{{{OSP}}}FixedStepAlgorithm",
                baseStepSize=repr(scenario.step))
-    own = SubElement(SubElement(root, f"{{{SSD}}}Annotations"), f"{{{SSC}}}Annotation", type="org.armcosim.export")
+    # armcosim's own beside OSP's: OMSimulator refuses Annotations at the root ("wrong xml schema
+    # detected"), which the SSP 1.0 schema allows, and reads the DefaultExperiment's
+    own = SubElement(annotations, f"{{{SSC}}}Annotation", type="org.armcosim.export")
     export = SubElement(own, f"{{{ARMCOSIM}}}Export", parameterSet=PARAMETER_SET, notCarried=NOT_CARRIED,
                         stepSize=repr(scenario.step), algorithm=scenario.algorithm, order=" ".join(scenario.order),
                         seed=str(scenario.seed), scenario=SCENARIO_TEXT)

@@ -97,8 +97,13 @@ def _archive_file(archive: Path, folder: Path, source: str, where: str) -> Path:
 
 
 def _export(root: ET.Element) -> ET.Element | None:
-    """armcosim's own Export annotation of an SSD (None in an archive made elsewhere)."""
-    return root.find(f"{{{SSD}}}Annotations/{{{SSC}}}Annotation/{{{ARMCOSIM}}}Export")
+    """armcosim's own Export annotation of an SSD (None in an archive made elsewhere): in the
+    DefaultExperiment's Annotations, or at the root where archives before 0.1 wrote it."""
+    for where in (f"{{{SSD}}}DefaultExperiment/{{{SSD}}}Annotations", f"{{{SSD}}}Annotations"):
+        found = root.find(f"{where}/{{{SSC}}}Annotation/{{{ARMCOSIM}}}Export")
+        if found is not None:
+            return found
+    return None
 
 
 def _real(archive: Path, where: str, text: str) -> float:

@@ -11,6 +11,11 @@ What is kept from FMPy: ``read_ssd`` (the archive read and validated against the
 ``FMU2Slave``. What is ours: the bindings applied with their types, one transfer of the
 initialised outputs, and t_k = k·h. The algorithm is simulate_ssp's: every component steps on the
 inputs of the step before (Jacobi), then the connections transfer.
+
+``exchange="feedthrough"`` transfers as OMSimulator's fixed-step master does: the connections in
+the order of the dependency graph (each FMU's ModelStructure: which outputs follow which inputs
+without a step), so an output that follows an input (a torque sensor's) is read after that input
+was set in the same exchange, not before.
 """
 
 from __future__ import annotations
@@ -33,14 +38,38 @@ def _getter(fmu, kind):
     return {"Real": fmu.getReal, "Integer": fmu.getInteger, "Boolean": fmu.getBoolean}[kind]
 
 
-def simulate(archive: str, step: float, stop: float, observe: list[str]) -> dict[str, np.ndarray]:
+def _in_dependency_order(connections: list, follows: dict) -> list:
+    """``connections`` sorted so that a connection out of an output comes after every connection
+    into an input that output follows (``follows[(component, output)]``: those inputs)."""
+    into = {dst: (src, dst) for src, dst in connections}
+    done: list = []
+    seen: set = set()
+
+    def visit(conn) -> None:
+        if conn in seen:
+            return
+        seen.add(conn)
+        (comp, out), _ = conn
+        for var in follows.get((comp, out), ()):
+            if (comp, var) in into:
+                visit(into[(comp, var)])
+        done.append(conn)
+
+    for conn in connections:
+        visit(conn)
+    return done
+
+
+def simulate(archive: str, step: float, stop: float, observe: list[str],
+             exchange: str = "jacobi") -> dict[str, np.ndarray]:
     """Run ``archive`` for ``stop`` s at ``step``; each of ``observe`` ('component.variable') at
-    t_k = k·h, k = 0..N (the outputs after each step, and the initialised ones first)."""
+    t_k = k·h, k = 0..N (the outputs after each step, and the initialised ones first). With
+    ``exchange="feedthrough"`` the connections transfer in dependency order (OMSimulator's)."""
     ssd = read_ssd(archive)
     components = find_components(ssd.system)
     connections = [((a.parent.name, a.name), (b.parent.name, b.name)) for a, b in get_connections(ssd.system)]
     unpacked = extract(archive)
-    slaves, variables, folders = {}, {}, []
+    slaves, variables, folders, follows = {}, {}, [], {}
     try:
         for comp in components:
             path = f"{unpacked}/{comp.source}"
@@ -51,6 +80,8 @@ def simulate(archive: str, step: float, stop: float, observe: list[str]) -> dict
             fmu.instantiate()
             fmu.setupExperiment(startTime=0.0)
             variables[comp.name] = {v.name: v for v in md.modelVariables}
+            for output in md.outputs:  # which inputs each output follows within a step
+                follows[(comp.name, output.variable.name)] = [d.name for d in (output.dependencies or [])]
             for binding in comp.parameterBindings:
                 for pset in binding.parameterValues:
                     for par in pset.parameters:
@@ -66,11 +97,17 @@ def simulate(archive: str, step: float, stop: float, observe: list[str]) -> dict
             return _getter(slaves[name], v.type)([v.valueReference])[0]
 
         def transfer():
+            if exchange == "feedthrough":  # one by one, each read after what it follows was set
+                for src, (name, var) in ordered:
+                    v = variables[name][var]
+                    _setter(slaves[name], v.type)([v.valueReference], [get(src)])
+                return
             values = [get(src) for src, _ in connections]
             for (_, (name, var)), value in zip(connections, values, strict=True):
                 v = variables[name][var]
                 _setter(slaves[name], v.type)([v.valueReference], [value])
 
+        ordered = _in_dependency_order(connections, follows)
         refs = [tuple(r.split(".", 1)) for r in observe]
         n = int(round(stop / step))
         out = np.empty((n + 1, len(refs)))

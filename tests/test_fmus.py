@@ -25,6 +25,11 @@ def test_fmpy_validation_reports_no_problem(fmu_dir):
         assert not is_stale(fmu_dir, spec)
 
 
+# an ArmSignal drives whatever a scenario connects it to (a torque, an angle): any one unit, "1"
+# included, is wrong for most of its uses, and OMSimulator refused every such connection
+UNITLESS = {("ArmSignal", name) for name in ("x", "link_in", "value", "rate", "state_amplitude")}
+
+
 def test_every_variable_has_a_description_and_every_real_a_declared_unit(fmu_dir):
     for spec in FMUS:
         with zipfile.ZipFile(fmu_path(fmu_dir, spec)) as z:
@@ -33,8 +38,10 @@ def test_every_variable_has_a_description_and_every_real_a_declared_unit(fmu_dir
         for sv in root.iter("ScalarVariable"):
             assert sv.get("description"), sv.get("name")
             real = sv.find("Real")
-            if real is not None:
+            if real is not None and (spec.model, sv.get("name")) not in UNITLESS:
                 assert real.get("unit") in units, sv.get("name")
+            elif real is not None:  # the signal source's: the unit of what it is connected to, so none
+                assert real.get("unit") is None, sv.get("name")
         # pythonfmu writes no InitialUnknowns: every output must then be initial="exact" (FMI 2.0, 2.2.8)
         for sv in root.iter("ScalarVariable"):
             if sv.get("causality") == "output":

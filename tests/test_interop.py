@@ -140,7 +140,11 @@ def test_the_ssp_export_of_fig10_carries_the_gains_and_what_drives_it(fmu_dir, t
     for name in ("K2[1]", "K2[2]", "Af[1,2]", "Cf[3]", "K3"):
         kind, text = values[("controller", name)]
         assert kind == "Real" and float(text) == starts["controller"][name], name
-    assert values[("controller", "law")] == ("String", "complementary")
+    # the default law is left out (OMSimulator reads no ssv:String); another one is carried
+    assert ("controller", "law") not in values
+    nac = write_ssp(scenario.load("fig12_nac"), tmp_path / "nac.ssp", fmu_dir)
+    text = zipfile.ZipFile(nac.path).read("SystemStructure.ssd").decode()
+    assert '<ssv:Parameter name="law">' in text and '<ssv:String value="nac" />' in text
     assert values[("plant", "linear")] == ("Boolean", "true")
     assert values[("disturbance", "state_sine")] == ("Boolean", "true")  # its 30 sin θ
     assert values[("disturbance", "state_amplitude")] == ("Real", "30.0")
@@ -203,7 +207,8 @@ def test_the_archive_says_what_it_does_not_carry_and_names_its_parameter_set(fmu
         text = z.read(NOT_CARRIED).decode().splitlines()
         root = ElementTree.fromstring(z.read("SystemStructure.ssd"))
     assert text[2:] == export.left_out and "'scenario'" in text[0]
-    own = root.find(f"{{{SSD}}}Annotations/*/{{{ARMCOSIM}}}Export")
+    # beside OSP's, in the DefaultExperiment: OMSimulator refuses Annotations at the root
+    own = root.find(f"{{{SSD}}}DefaultExperiment/{{{SSD}}}Annotations/*/{{{ARMCOSIM}}}Export")
     assert own.get("parameterSet") == "scenario" and own.get("notCarried") == NOT_CARRIED
     assert (own.get("stepSize"), own.get("algorithm"), own.get("seed")) == ("0.001", "gauss-seidel", "1")
     assert "step is 0.001 s" in text[0] and "40.0 s" in text[0]

@@ -35,7 +35,7 @@ class SourceSystem:
     """A scenario rewritten as FMUs only, with the table its ArmSignal components play."""
 
     scenario: Scenario
-    table: np.ndarray  # (steps, columns)
+    table: np.ndarray  # (steps + 1, columns): the last row held for a step at the stop time
     columns: list[str]  # what each column is
     left_out: list[str] = field(default_factory=list)  # what the FMUs cannot carry, one line each
 
@@ -165,6 +165,9 @@ def with_sources(scenario: Scenario, seed: int | None = None, kind: str | None =
     system = replace(scenario, fmus=fmus, order=order, connections=connections, injections=[], events=events,
                      seed=seed)
     values = np.column_stack(data) if data else np.zeros((N, 0))
+    # one row more, the last one held: a master that adds up its time (OMSimulator) can end a hair
+    # short of the stop time and make one more step there; without the row that step was refused
+    values = np.vstack([values, values[-1:]])
     return SourceSystem(system, values, columns, left_out)
 
 

@@ -41,17 +41,20 @@ UNITS: dict[str, dict[str, int]] = {
 
 
 class UnitReal(Real):
-    """A Real with a unit (pythonfmu's Real has none)."""
+    """A Real with a unit (pythonfmu's Real has none). ``unit = ""`` declares none: for a
+    variable whose unit is that of whatever it is connected to (a signal source's value), where
+    any one unit, "1" included, would be wrong (an SSP tool that checks units refuses the link)."""
 
     def __init__(self, name: str, unit: str, **kwargs):
-        if unit not in UNITS:
+        if unit and unit not in UNITS:
             raise ValueError(f"unit {unit!r} is not declared in UNITS")
         super().__init__(name, **kwargs)
         self.unit = unit
 
     def to_xml(self) -> Element:
         node = super().to_xml()
-        node.find("Real").set("unit", self.unit)
+        if self.unit:
+            node.find("Real").set("unit", self.unit)
         return node
 
 
@@ -246,7 +249,7 @@ class GuardedSlave(Fmi2Slave):
 
     def to_xml(self, model_options=None) -> Element:
         root = super().to_xml(model_options or {})
-        used = sorted({v.unit for v in self.vars.values() if isinstance(v, UnitReal)})
+        used = sorted({v.unit for v in self.vars.values() if isinstance(v, UnitReal) and v.unit})
         units = Element("UnitDefinitions")
         for name in used:
             u = SubElement(units, "Unit", attrib={"name": name})

@@ -99,7 +99,7 @@ class ArmOperator(GuardedSlave):
 
     def step(self, current_time: float, step_size: float) -> bool:
         h = self.p["sample_period"]
-        if abs(step_size - h) > 1e-9 * h:
+        if abs(step_size - h) > 1e-6 * h:  # 1e-6: a master that adds up its time (OMSimulator) is off by 1e-9
             return self.fail(f"doStep(h = {step_size!r}): the operator samples once per step of sample_period "
                              f"= {h!r} s")
         t = self.start_time + self.human.count * h  # its own clock: k·h exactly, however the host adds up time

@@ -53,7 +53,8 @@ class ArmSignal(GuardedSlave):
             self.register_variable(Integer(name, causality=PAR, variability=Fmi2Variability.fixed, description=desc,
                                            start=-1, getter=lambda n=name: self.columns[n],
                                            setter=lambda v, n=name: self._set_column(n, v)))
-        for name, unit, desc in (("state_amplitude", "1", "amplitude a of the state term a · g(x)"),
+        # the signal's variables have no unit: theirs is that of what they drive (a torque, an angle)
+        for name, unit, desc in (("state_amplitude", "", "amplitude a of the state term a · g(x)"),
                                  ("state_start", "s", "the state term acts from this time"),
                                  ("state_stop", "s", "the state term acts until this time (1e300: never stops)"),
                                  ("link_gain", "1", "gain of link_in in the value (a connection's noise)")):
@@ -63,10 +64,10 @@ class ArmSignal(GuardedSlave):
                                        description="true: g = sin (sin_of); false: g(x) = x (gain_of)",
                                        getter=lambda: self.state_sine,
                                        setter=lambda v: setattr(self, "state_sine", bool(v))))
-        self.add_input("x", "1", "the output the state term reads (for example plant.theta)")
-        self.add_input("link_in", "1", "the connection's source, when the signal is its noise")
-        self.add_real("value", "1", OUT, "the signal", getter=lambda: self.out[0])
-        self.add_real("rate", "1", OUT, "its time derivative (rate_column)", getter=lambda: self.out[1])
+        self.add_input("x", "", "the output the state term reads (for example plant.theta)")
+        self.add_input("link_in", "", "the connection's source, when the signal is its noise")
+        self.add_real("value", "", OUT, "the signal (in the unit of what it drives)", getter=lambda: self.out[0])
+        self.add_real("rate", "", OUT, "its time derivative (rate_column)", getter=lambda: self.out[1])
         self.register_variable(Boolean("flag", causality=OUT, variability=Fmi2Variability.discrete,
                                        initial=Fmi2Initial.exact, description="the Boolean of flag_column",
                                        getter=lambda: self.flag))

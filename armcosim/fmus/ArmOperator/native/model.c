@@ -147,7 +147,7 @@ static void target_at(const Model *m, double t, double *pos, double *vel, double
 }
 
 int model_step(Model *m, double t, double h, char *err, size_t n) {
-    if (fabs(h - m->sample_period) > 1e-9 * m->sample_period) {
+    if (fabs(h - m->sample_period) > 1e-6 * m->sample_period) {  /* a master adding up its time is off by ~1e-9 */
         snprintf(err, n, "doStep(h = %.17g): the operator samples once per step of sample_period = %.17g s", h,
                  m->sample_period);
         return -1;
