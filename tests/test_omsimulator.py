@@ -96,7 +96,7 @@ def test_omsimulator_imports_and_runs_the_archive_without_an_error(runs, name):
 
 
 @pytest.mark.parametrize("name", ARCHIVES)
-def test_omsimulator_agrees_with_fmpy_under_the_same_exchange(runs, name):
+def test_omsimulator_agrees_with_fmpy_under_the_same_exchange(runs, name, capsys):
     sc, archive, res, result = runs[name]
     assert res.returncode == 0, (res.stdout + res.stderr)[-3000:]
     theirs = _result(result, f"{sc.name}.{sc.name}.")
@@ -106,6 +106,10 @@ def test_omsimulator_agrees_with_fmpy_under_the_same_exchange(runs, name):
                if f"{n}.{v}" in theirs]
     assert plants and torques
     ours = simulate(str(archive), sc.step, sc.duration, plants + torques, exchange="feedthrough")
+    with capsys.disabled():  # the figures the README quotes
+        print(f"\nOMSimulator vs FMPy with its exchange, {name}: max |Δθ| "
+              f"{max(float(np.max(np.abs(theirs[r] - ours[r]))) for r in plants):.2g} rad, max |Δu| "
+              f"{max(float(np.max(np.abs(theirs[r] - ours[r]))) for r in torques):.2g} N·m", file=sys.stderr)
     for ref in plants:  # rad
         assert np.max(np.abs(theirs[ref] - ours[ref])) <= 1e-9, ref
     for ref in torques:  # N·m, relative to the run's peak torque
