@@ -2,15 +2,17 @@
 alone, with its inputs in ``input.csv`` and its outputs in ``reference.csv`` beside its slave.
 
 The run uses fmpy's own ``simulate_fmu`` (not armcosim's master) with the FMU's default
-parameters (a few set where the defaults would do nothing) for 2 s; it steps and records every
-10 ms (simulate_fmu's communication step is its output interval; a plant cuts a step into RK4
-steps of at most 1 ms, a controller samples at its own 1 ms). A user of another FMI tool can
-replay ``input.csv`` and compare with ``reference.csv``. The tests rerun it on freshly built FMUs and compare to 1e-12.
+parameters only, for 2 s; it steps and records every 10 ms (simulate_fmu's communication step is
+its output interval; a plant cuts a step into RK4 steps of at most 1 ms, a controller samples at
+its own 1 ms), the operator every 1 ms (its default sample period). ``reference.opt`` says so in
+the FMI Cross-Check format (StartTime, StopTime, StepSize, RelTol), so another FMI tool replays
+``input.csv`` from the files alone and compares with ``reference.csv``. The tests rerun it on
+freshly built FMUs, from those files only, and compare to 1e-12.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -29,7 +31,11 @@ class StandardRun:
 
     model: str
     inputs: dict  # name -> (value at 0, value at STOP)
-    parameters: dict = field(default_factory=dict)  # start values besides the defaults
+    interval: float = OUTPUT_INTERVAL  # s: communication step and output interval
+
+    def options(self) -> str:
+        """``reference.opt``, the FMI Cross-Check format: what a tool needs to replay the run."""
+        return (f"StartTime, 0.0\nStopTime,  {STOP!r}\nStepSize,  {self.interval!r}\nRelTol,    0.0001\n")
 
     def input_table(self, fmu: Path) -> np.ndarray:
         """Every input of the FMU (so that no tool has to guess one): the named ones as given, the
@@ -53,11 +59,10 @@ STANDARD_RUNS = {
     "ArmController": StandardRun("ArmController", {"theta_meas": (0.0, 0.1), "tau_meas": (2.0, 2.0)}),
     "ArmPlant": StandardRun("ArmPlant", {"tau": (3.0, 3.0), "u": (0.0, 4.0)}),
     "ArmPlant2Dof": StandardRun("ArmPlant2Dof", {"tau1": (2.0, 2.0), "tau2": (1.0, 1.0)}),
-    # no table: 30 sin x from 0.5 s on, plus the link input (a table needs a scenario: armcosim ssp)
-    "ArmSignal": StandardRun("ArmSignal", {"x": (0.0, 1.0), "link_in": (2.0, 2.0)},
-                             {"state_amplitude": 30.0, "state_sine": True, "state_start": 0.5, "link_gain": 1.0}),
-    # the default operator, sampled at the run's 10 ms, pushing against a joint that moves away
-    "ArmOperator": StandardRun("ArmOperator", {"theta": (0.0, 0.4)}, {"sample_period": OUTPUT_INTERVAL}),
+    # no table (a table needs a scenario: armcosim ssp): the link input passed on (link_gain 1)
+    "ArmSignal": StandardRun("ArmSignal", {"x": (0.0, 1.0), "link_in": (0.0, 2.0)}),
+    # the default operator, at its default 1 ms, pushing against a joint that moves away
+    "ArmOperator": StandardRun("ArmOperator", {"theta": (0.0, 0.4)}, interval=1e-3),
 }
 
 
@@ -74,9 +79,9 @@ def simulate(model: str, fmu: Path) -> np.ndarray:
 
     # no logger= here: fmpy keeps the one it is given in a process-wide proxy that outlives the
     # call, so every later FMU on fmpy's default callbacks would call a freed function (a segfault)
-    return simulate_fmu(str(fmu), start_time=0.0, stop_time=STOP, step_size=STEP, output_interval=OUTPUT_INTERVAL,
-                        input=STANDARD_RUNS[model].input_table(fmu), output=real_outputs(fmu),
-                        start_values=STANDARD_RUNS[model].parameters)
+    run = STANDARD_RUNS[model]
+    return simulate_fmu(str(fmu), start_time=0.0, stop_time=STOP, step_size=STEP, output_interval=run.interval,
+                        input=run.input_table(fmu), output=real_outputs(fmu))
 
 
 def to_csv(table: np.ndarray) -> str:
@@ -105,4 +110,5 @@ def write_references(fmu_dir: Path, dest: Path) -> list[Path]:
                             ("reference.csv", simulate(spec.model, fmu))):
             write_text(folder / name, to_csv(table))
             written.append(folder / name)
+        written.append(write_text(folder / "reference.opt", STANDARD_RUNS[spec.model].options()))
     return written

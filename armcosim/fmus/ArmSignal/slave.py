@@ -39,7 +39,7 @@ class ArmSignal(GuardedSlave):
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
         self.columns = dict.fromkeys(COLUMNS, -1)
-        self.state = {"state_amplitude": 0.0, "state_start": 0.0, "state_stop": STATE_STOP, "link_gain": 0.0}
+        self.state = {"state_amplitude": 0.0, "state_start": 0.0, "state_stop": STATE_STOP, "link_gain": 1.0}
         self.state_sine = False
         self.table = None
         self.step_of_table = 1.0
@@ -57,7 +57,7 @@ class ArmSignal(GuardedSlave):
         for name, unit, desc in (("state_amplitude", "", "amplitude a of the state term a · g(x)"),
                                  ("state_start", "s", "the state term acts from this time"),
                                  ("state_stop", "s", "the state term acts until this time (1e300: never stops)"),
-                                 ("link_gain", "1", "gain of link_in in the value (a connection's noise)")):
+                                 ("link_gain", "1", "gain of link_in in the value (a connection's noise; 1: as is)")):
             self.add_real(name, unit, PAR, desc, getter=lambda n=name: self.state[n],
                           setter=lambda v, n=name: self._set_state(n, v))
         self.register_variable(Boolean("state_sine", causality=PAR, variability=Fmi2Variability.fixed,
