@@ -85,6 +85,7 @@ def test_the_native_fmu_reproduces_the_reference_output(natives, model):
 def test_a_c_host_without_python_runs_the_native_fmu(native, tmp_path):
     from armcosim.native_build import compiler, fmi_headers
 
+    tmp_path.mkdir(exist_ok=True)
     host = tmp_path / "host"
     subprocess.run([compiler(), "-std=c99", "-O2", f"-I{fmi_headers()}", str(ROOT / "native" / "host.c"), "-ldl",
                     "-o", str(host)], check=True)
@@ -525,8 +526,9 @@ def test_the_native_controller_refuses_bad_parameters_naming_them(natives, tmp_p
 @pytest.mark.parametrize("model", NATIVE)
 def test_the_archived_sources_build_with_fmpys_helper_into_the_same_fmu(natives, model, tmp_path):
     """What a tool on another platform does with sources/: fmpy's build_platform_binary (CMake,
-    its own CMakeLists, no armcosim flags) compiles them, and the rebuilt FMU's standard run equals
-    the committed reference as the shipped binary does."""
+    its own CMakeLists, no armcosim flags but the libm the README names) compiles them, and the
+    rebuilt FMU's standard run equals the committed reference as the shipped binary does, under
+    fmpy and (the plant) in a C host with no Python, which loads only what the binary names."""
     import shutil as sh
 
     if sh.which("cmake") is None:
@@ -538,8 +540,10 @@ def test_the_archived_sources_build_with_fmpys_helper_into_the_same_fmu(natives,
         z.extractall(folder)
     sh.rmtree(folder / "binaries")
     (tmp_path / "build").mkdir()
-    build_platform_binary(folder, build_dir=tmp_path / "build")
-    assert (folder / "binaries" / "linux64" / f"{model}.so").is_file()
+    build_platform_binary(folder, build_dir=tmp_path / "build", cmake_options={"CMAKE_C_STANDARD_LIBRARIES": "-lm"})
+    binary = folder / "binaries" / "linux64" / f"{model}.so"
+    needed = subprocess.run(["objdump", "-p", str(binary)], capture_output=True, text=True).stdout
+    assert "NEEDED               libm.so.6" in needed, needed[-800:]
     rebuilt = tmp_path / f"{model}.fmu"
     with zipfile.ZipFile(rebuilt, "w") as z:
         for path in sorted(folder.rglob("*")):
@@ -548,3 +552,5 @@ def test_the_archived_sources_build_with_fmpys_helper_into_the_same_fmu(natives,
     got, ref = simulate(model, rebuilt), read_csv(HERE / model / "reference.csv")
     for name in ref.dtype.names:
         assert np.max(np.abs(got[name] - ref[name])) <= 1e-12 * max(1.0, np.max(np.abs(ref[name]))), name
+    if model == "ArmPlant":
+        test_a_c_host_without_python_runs_the_native_fmu(rebuilt, tmp_path / "host")
