@@ -9,7 +9,7 @@ Its fixed-step master exchanges the connections in the order of the dependency g
 that follows an input without a step (the plant's torque sensor, ``tau_meas`` of ``tau``) is read
 after that input was set in the same exchange. Its result is therefore compared with FMPy driving
 the same archive with the same exchange (``tests/fmpy_ssp.py``, ``exchange="feedthrough"``), where
-it agrees to 1e-11 rad; against a Jacobi master (armcosim's, libcosim's) it differs by what that
+it agrees to rounding (below 1e-10 rad); against a Jacobi master (armcosim's, libcosim's) it differs by what that
 exchange changes, which the README quotes from ``test_how_far_omsimulator_is_from_a_jacobi_master``.
 """
 
@@ -25,6 +25,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from fmpy_ssp import simulate
+from readme_numbers import README, check
 
 from armcosim import scenario
 from armcosim.ssp import write_ssp
@@ -110,8 +111,9 @@ def test_omsimulator_agrees_with_fmpy_under_the_same_exchange(runs, name, capsys
         print(f"\nOMSimulator vs FMPy with its exchange, {name}: max |Δθ| "
               f"{max(float(np.max(np.abs(theirs[r] - ours[r]))) for r in plants):.2g} rad, max |Δu| "
               f"{max(float(np.max(np.abs(theirs[r] - ours[r]))) for r in torques):.2g} N·m", file=sys.stderr)
-    for ref in plants:  # rad
-        assert np.max(np.abs(theirs[ref] - ours[ref])) <= 1e-9, ref
+    for ref in plants:  # rad; the README says what was measured: rounding only (5.5e-12 rad in fig10 here)
+        assert np.max(np.abs(theirs[ref] - ours[ref])) <= 1e-10, ref
+    assert "(measured: below 1e−10 rad in all three, rounding apart)" in README
     for ref in torques:  # N·m, relative to the run's peak torque
         assert np.max(np.abs(theirs[ref] - ours[ref])) <= 1e-9 * max(1.0, np.max(np.abs(ours[ref]))), ref
 
@@ -132,6 +134,8 @@ def test_how_far_omsimulator_is_from_a_jacobi_master(runs, capsys):
               + ", ".join(f"{n} {g:.2g}" for n, g in gaps.items()), file=sys.stderr)
     # the exchange is the whole difference: it is small beside the motion, and not zero
     assert all(1e-6 < g < 0.05 for g in gaps.values()), gaps
+    check(r"OMSimulator's θ differs by {n} rad \(fig10\), {n} \(fig12_proposed\) and {n}\s+\(fig14_2dof\)",
+          gaps["fig10"], gaps["fig12_proposed"], gaps["fig14_2dof"])
 
 
 def test_the_controller_and_plant_wired_by_hand_through_the_capi(omsimulator, fmu_dir, tmp_path):
