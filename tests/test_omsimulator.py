@@ -2,8 +2,8 @@
 
 OMSimulator is an external tool here: ``ARMCOSIM_OMSIMULATOR`` names its archive
 (``omsimulator-linux64.tar.xz``) or an unpacked ``install/`` folder, else the build in
-``../shared/tools/omsimulator/`` beside the checkout is used; without either the tests say so in
-their skip reason. It needs libicu72 (``.ci/run`` installs it).
+``shared/tools/omsimulator/`` beside the checkout (or beside a folder above it) is used; without
+either the tests say so in their skip reason. It needs libicu72 (``.ci/run`` installs it).
 
 Its fixed-step master exchanges the connections in the order of the dependency graph: an output
 that follows an input without a step (the plant's torque sensor, ``tau_meas`` of ``tau``) is read
@@ -31,7 +31,9 @@ from armcosim import scenario
 from armcosim.ssp import write_ssp
 
 ROOT = Path(__file__).resolve().parents[1]
-SHIPPED = ROOT.parent / "shared" / "tools" / "omsimulator" / "omsimulator-linux64.tar.xz"
+BUILD = Path("shared") / "tools" / "omsimulator" / "omsimulator-linux64.tar.xz"
+# ../shared beside the checkout, or beside any folder above it (a CI clone may sit deeper)
+SHIPPED = next((p / BUILD for p in ROOT.parents if (p / BUILD).is_file()), ROOT.parent / BUILD)
 ARCHIVES = ("fig10", "fig12_proposed", "fig14_2dof")
 
 
