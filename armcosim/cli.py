@@ -420,7 +420,7 @@ def parser() -> argparse.ArgumentParser:
     r = sub.add_parser("run", help="co-simulate a scenario, write MCAP, a plot and a table")
     r.add_argument("scenario", help="scenario file or built-in name (see 'armcosim scenarios'), or an SSP "
                                     "archive (.ssp)")
-    r.add_argument("--algorithm", choices=["gauss-seidel", "jacobi"],
+    r.add_argument("--algorithm", choices=["gauss-seidel", "jacobi", "jacobi-feedthrough"],
                    help="the master's algorithm (default: the scenario's; an SSP archive's: its armcosim annotation, "
                         "else jacobi)")
     r.add_argument("-o", "--output", default="out", help="output folder (default out/)")

@@ -120,6 +120,36 @@ def test_omsimulator_agrees_with_fmpy_under_the_same_exchange(runs, name, capsys
         assert np.max(np.abs(theirs[ref] - ours[ref])) <= 1e-9 * max(1.0, np.max(np.abs(ours[ref]))), ref
 
 
+@pytest.mark.parametrize("name", ARCHIVES)
+def test_armcosim_runs_the_archive_as_omsimulator_does_with_its_exchange(runs, name, tmp_path):
+    """armcosim's own master under --algorithm jacobi-feedthrough (Jacobi steps, a plant's
+    connected inputs set before its outputs are read): θ to rounding, u to 1e-9 of its peak. A
+    controller's u is logged in the row of the step that computed it, OMSimulator's at the next
+    communication point: one row apart."""
+    from armcosim.cli import main
+    from armcosim.mcaplog import read_log
+
+    sc, archive, res, result = runs[name]
+    assert res.returncode == 0, (res.stdout + res.stderr)[-3000:]
+    theirs = _result(result, f"{sc.name}.{sc.name}.")
+    assert main(["run", str(archive), "--algorithm", "jacobi-feedthrough", "-o", str(tmp_path), "--no-report"]) == 0
+    log = read_log(tmp_path / f"{sc.name}.mcap")
+    assert log.info["algorithm"] == "jacobi-feedthrough" and log.metadata["result"]["loop"] == "python"
+    compared = 0
+    for fmu, entry in sc.fmus.items():
+        for field in log.topics[fmu]:
+            ref = f"{fmu}.{field}"
+            if field == "time" or ref not in theirs or log.fields(fmu)[field].causality != "output":
+                continue
+            ours = log.signal(ref)
+            if entry.model.startswith("ArmPlant"):
+                assert np.max(np.abs(ours - theirs[ref][:-1])) <= 1e-10 * max(1.0, np.max(np.abs(ours))), ref
+            elif entry.model == "ArmController":
+                assert np.max(np.abs(ours - theirs[ref][1:])) <= 1e-9 * max(1.0, np.max(np.abs(ours))), ref
+            compared += 1
+    assert compared >= 10
+
+
 def test_how_far_omsimulator_is_from_a_jacobi_master(runs, capsys):
     """The number the README quotes: max |Δθ| of OMSimulator against a Jacobi master (FMPy's
     simulate_ssp algorithm, which armcosim's Jacobi run of the archive equals to 1e-12)."""

@@ -319,7 +319,7 @@ class _Stepper:
                            [Refresh(q, calls[q.name].set_real, calls[q.name].get_real, calls[q.name].comp,
                                     q.conn_port.handle, len(q.conn_port.names), column_offset(q.conn_col),
                                     q.out_port.handle, len(q.out_port.names), column_offset(q.out_col), q.connections)
-                            for q in w.refresh[p.name]] if self.scenario.algorithm != "jacobi" else [])
+                            for q in w.refresh[p.name]] if self.scenario.algorithm == "gauss-seidel" else [])
                  for p in w.order]
 
         def evaluation(signals):
@@ -366,11 +366,16 @@ class _Stepper:
         events = [e for e in sc.events if e.set]
         event_steps = [sc.step_at(ev.time) for ev in events] + [N]
         ev_i = 0
-        jacobi = sc.algorithm == "jacobi"
+        jacobi = sc.algorithm.startswith("jacobi")
+        # the plants' connected inputs set before their outputs are read (OMSimulator's exchange)
+        resolved = [(p, calls[p.name].set_real, calls[p.name].comp, p.conn_port.handle, len(p.conn_port.names),
+                     column_offset(p.conn_col), p.connections)
+                    for p in w.order if not p.sampled and p.connections] if sc.algorithm == "jacobi-feedthrough" else []
         progress = self.progress
         if progress:
             progress(0.0)
-        native = native_loop(w, (pre, sweep, state_reads), sc.algorithm, h, self.fmu_dir)
+        # the C stepper knows Gauss-Seidel and Jacobi; the feedthrough exchange runs in Python
+        native = None if resolved else native_loop(w, (pre, sweep, state_reads), sc.algorithm, h, self.fmu_dir)
         self.loop_kind = "native" if native else "python"
         if native:
             self._run_native(native, events, event_steps, early_on, late_on, d_in_cols, calls)
@@ -398,6 +403,11 @@ class _Stepper:
                     if (status := get_real(comp, outputs, n_outputs, a + outputs_offset)) > failing:
                         self._failed(p, "fmi2GetReal", status, t)
                 evaluate(early, row, t, r, prev)
+            for p, set_real, comp, inputs, n_inputs, inputs_offset, connections in resolved:
+                for dst, this_step, src, gain, noise in connections:
+                    r[dst] = (r if this_step else prev)[src] * gain + noise[row]
+                if (status := set_real(comp, inputs, n_inputs, a + inputs_offset)) > failing:
+                    self._failed(p, "fmi2SetReal", status, t)
             for (p, set_real, get_real, comp, injected, n_injected, injected_offset, outputs, n_outputs,
                  outputs_offset, discrete_reads) in pre:
                 if n_injected and (status := set_real(comp, injected, n_injected,

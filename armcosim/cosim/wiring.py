@@ -167,7 +167,7 @@ class Wiring:
                     self.published[src].append(var)
         self.column = {(n, v): p.col + i for n, p in participants.items() for i, v in enumerate(p.out_port.names)}
         position = {p.name: i for i, p in enumerate(self.order)}
-        jacobi = scenario.algorithm == "jacobi"
+        jacobi = scenario.algorithm.startswith("jacobi")
         self.noise_buffers: list[tuple[int, list]] = []  # (connection index, its block's noise)
         for name, p in participants.items():
             p.connections = []

@@ -26,7 +26,10 @@ else:  # pragma: no cover
     import tomli as tomllib
 
 MODELS = ("ArmController", "ArmPlant", "ArmPlant2Dof")
-ALGORITHMS = ("gauss-seidel", "jacobi")
+# jacobi-feedthrough: Jacobi stepping, with a plant's connected inputs set before its outputs are
+# read, so an output that follows an input (a torque sensor's) shows this exchange's input: the
+# exchange of OMSimulator's fixed-step master
+ALGORITHMS = ("gauss-seidel", "jacobi", "jacobi-feedthrough")
 
 
 @dataclass
