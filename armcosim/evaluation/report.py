@@ -10,6 +10,7 @@ from __future__ import annotations
 import html
 import json
 import math
+import re
 import urllib.parse
 from pathlib import Path
 
@@ -235,6 +236,76 @@ def check_rows(log: RunLog) -> list[list[str]]:
     return rows
 
 
+def verdict(part: dict) -> str:
+    """A run's verdict in a few words: PASS, FAIL naming the checks that failed, or STOPPED."""
+    failed = [row[0] for row in part["checks"][1:] if row[1] != "PASS"]
+    if part["status"] != "completed":
+        return f"STOPPED: {part['status'].removeprefix('STOPPED: ')}"[:160]
+    return "PASS" if not failed else "FAIL: " + ", ".join(failed)
+
+
+def _number(text: str) -> float:
+    """A table cell as a number to rank by: -inf for one that is none or not finite (nan, a word)."""
+    try:
+        value = float(text)
+    except ValueError:
+        return -math.inf
+    return value if math.isfinite(value) else -math.inf
+
+
+def anchor(part: dict) -> str:
+    """The section's id: its place and its log's stem as letters, digits and '-' (the place keeps
+    two logs whose names differ only in other characters apart)."""
+    return f"run-{part['place']}-" + re.sub(r"[^A-Za-z0-9]+", "-", Path(part["log"]).stem).strip("-")
+
+
+def summary_rows(parts: list[dict]) -> list[list[str]]:
+    """One row per run: its section, scenario, seed, verdict and its first numbers beside the paper's."""
+    rows = [["run", "scenario", "seed", "verdict", "key numbers (beside the paper's)"]]
+    for p in parts:
+        key = "; ".join(f"{q}: {sim} (paper {paper})" for q, sim, paper, *_ in p["compare"][:2])
+        if not key and len(p["table"]) > 1:  # no paper figure: the worst phase's tracking error
+            worst = max(p["table"][1:], key=lambda r: _number(r[3]))
+            key = f"max |e| {worst[3]} rad ({worst[0]})"
+        rows.append([p["title"], p["name"], str(p["seed"]), verdict(p), key])
+    return rows
+
+
+def _summary_html(parts: list[dict], design: bool) -> str:
+    """The verdict table, each run linked to its section, and the contents: what a reader scans first."""
+    rows = summary_rows(parts)
+    body = []
+    for p, row in zip(parts, rows[1:], strict=True):
+        cls = "pass" if row[3] == "PASS" else "fail"
+        body.append(f"<tr><td><a href='#{anchor(p)}'>{html.escape(row[0])}</a></td><td>{html.escape(row[1])}</td>"
+                    f"<td>{html.escape(row[2])}</td><td class='{cls}'>{html.escape(row[3])}</td>"
+                    f"<td>{html.escape(row[4])}</td></tr>")
+    failed = sum(r[3] != "PASS" for r in rows[1:])
+    head = "".join(f"<th>{html.escape(c)}</th>" for c in rows[0])
+    contents = (["<li><a href='#design'>Design (Fig. 9, Fig. 11)</a></li>"] if design else []) + [
+        f"<li><a href='#{anchor(p)}'>{html.escape(p['title'])}</a></li>" for p in parts]
+    return (f"<h2 id='summary'>Summary: {len(rows) - 1 - failed} of {len(rows) - 1} runs passed their checks</h2>"
+            f"<table><tr>{head}</tr>{''.join(body)}</table><h2>Contents</h2><ul>{''.join(contents)}</ul>")
+
+
+def _summary_md(parts: list[dict], design: bool) -> list[str]:
+    rows = summary_rows(parts)
+    failed = sum(r[3] != "PASS" for r in rows[1:])
+
+    def cells(row: list[str], link: str | None = None) -> str:
+        texts = [_md(c).replace("|", "\\|") for c in row]
+        if link:
+            texts[0] = f"[{texts[0]}](#{link})"
+        return "| " + " | ".join(texts) + " |"
+
+    table = [cells(rows[0]), "|" + "---|" * len(rows[0])]
+    table += [cells(r, anchor(p)) for p, r in zip(parts, rows[1:], strict=True)]
+    contents = (["- [Design (Fig. 9, Fig. 11)](#design)"] if design else []) + [
+        f"- [{_md(p['title'])}](#{anchor(p)})" for p in parts]
+    return [f"## Summary: {len(rows) - 1 - failed} of {len(rows) - 1} runs passed their checks", "", *table, "",
+            "## Contents", "", *contents, ""]
+
+
 def write_report(logs: list[Path], out_dir: Path, progress=None, design: bool = True) -> Path:
     """A report over the logs; with ``design``, first the Fig. 9 / Fig. 11 figures and design table."""
     out_dir = Path(out_dir)
@@ -246,9 +317,9 @@ def write_report(logs: list[Path], out_dir: Path, progress=None, design: bool = 
         if progress:
             progress("report: design figures (Fig. 9, Fig. 11)")
         files, rows = write_paper_figures(out_dir)
-        design_md = ["## Design (section V.A–B, Fig. 9, Fig. 11)", "", _md_table(rows), ""]
+        design_md = ['<a id="design"></a>', "", "## Design (section V.A–B, Fig. 9, Fig. 11)", "", _md_table(rows), ""]
         design_md += [f"![{f.stem}]({f.name})" for f in files] + [""]
-        design_html = ["<h2>Design (section V.A–B, Fig. 9, Fig. 11)</h2>", _html_table(rows)]
+        design_html = ["<h2 id='design'>Design (section V.A–B, Fig. 9, Fig. 11)</h2>", _html_table(rows)]
         design_html += [_img(f.name, f.stem.replace("_", " ")) for f in files]
     parts = []
     for i, path in enumerate(logs):
@@ -256,15 +327,18 @@ def write_report(logs: list[Path], out_dir: Path, progress=None, design: bool = 
             progress(f"report {i + 1}/{len(logs)}: {path}")
         parts.append(write_run_report(read_log(path), out_dir))
     parts = paper_order(parts)
+    for place, part in enumerate(parts, 1):
+        part["place"] = place
     md = ["# armcosim report", "", "Simulated results beside the paper's figures and numbers. A simulation is not "
           "the physical rig: see each section's note for what it lacks.", ""]
-    md += design_md + [p["md"] for p in parts]
+    md += _summary_md(parts, design) + design_md + [f'<a id="{anchor(p)}"></a>\n\n{p["md"]}' for p in parts]
     write_text(out_dir / "report.md", "\n".join(md))
     body = ["<h1>armcosim report</h1><p>Simulated results beside the paper's figures and numbers.</p>"]
+    body.append(_summary_html(parts, design))
     body += design_html
     for p in parts:
-        body.append(f"<h2>{html.escape(p['title'])}</h2><p>Log <code>{html.escape(p['log'])}</code>, seed "
-                    f"{html.escape(str(p['seed']))}{html.escape(p['overrides'])}: {html.escape(p['status'])}</p>")
+        body.append(f"<h2 id='{anchor(p)}'>{html.escape(p['title'])}</h2><p>Log <code>{html.escape(p['log'])}</code>, "
+                    f"seed {html.escape(str(p['seed']))}{html.escape(p['overrides'])}: {html.escape(p['status'])}</p>")
         if p["png"]:
             body.append(_img(p["png"], f"time response of {p['name']}"))
         body.append(_html_table(p["table"]))
