@@ -172,6 +172,8 @@ def _run_and_judge(sc, task: dict, out_dir: str, fmu_dir: str, backend: str, bui
         row[f"check[{c.name}]"] = c.passed
         if c.unit:
             row[f"check[{c.name}] ({c.unit})"] = c.value
+            if math.isfinite(c.limit):  # what the figures draw as the check's line
+                row[f"check[{c.name}] limit ({c.unit})"] = c.limit
     if res.steps:  # a run refused at its start (a bad parameter) has no samples to judge
         for st in phase_stats(log):
             row[f"max_error[{st.name}] (rad)"] = st.max_error

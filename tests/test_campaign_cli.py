@@ -271,8 +271,9 @@ def test_a_campaign_draws_its_distribution_one_dot_per_run(tmp_path, fmu_dir):
     drawn = []
     original = matplotlib.figure.Figure.savefig
 
-    def keep(fig, *args, **kwargs):
-        drawn.extend(len(line.get_xdata()) for ax in fig.axes for line in ax.get_lines())
+    def keep(fig, *args, **kwargs):  # the dots: lines of markers only (a limit is a dashed line)
+        drawn.extend(len(line.get_xdata()) for ax in fig.axes for line in ax.get_lines()
+                     if line.get_linestyle() == "None")
         return original(fig, *args, **kwargs)
 
     matplotlib.figure.Figure.savefig = keep
@@ -282,6 +283,59 @@ def test_a_campaign_draws_its_distribution_one_dot_per_run(tmp_path, fmu_dir):
         matplotlib.figure.Figure.savefig = original
     assert sum(drawn) == len(rows) == 4
     assert distribution_figure([{"index": 0, "point": 0, "completed": False}], tmp_path / "none.png", "t") is None
+
+
+def _drawn(draw, *args) -> list[dict]:
+    """What ``draw`` put on each axes: its y label, its dots by colour, its horizontal lines' y,
+    and whether its legend lies outside it."""
+    import matplotlib.figure
+    from matplotlib.colors import to_hex
+
+    seen: list[dict] = []
+    original = matplotlib.figure.Figure.savefig
+
+    def keep(fig, *a, **k):
+        result = original(fig, *a, **k)  # drawn first: the layout is final, the renderer exists
+        renderer = fig._get_renderer()
+        for ax in fig.axes:
+            dots: dict = {}
+            for line in ax.get_lines():
+                if line.get_linestyle() == "None":
+                    dots.setdefault(to_hex(line.get_color()), []).extend(line.get_ydata())
+            legend = ax.get_legend()
+            box = ax.get_window_extent(renderer)
+            seen.append({"ylabel": ax.get_ylabel(), "dots": dots,
+                         "lines": [line.get_ydata()[0] for line in ax.get_lines() if line.get_linestyle() == "--"],
+                         "legend_outside": legend is None or legend.get_window_extent(renderer).x0 >= box.x1})
+        return result
+
+    matplotlib.figure.Figure.savefig = keep
+    try:
+        draw(*args)
+    finally:
+        matplotlib.figure.Figure.savefig = original
+    return seen
+
+
+def test_campaign_figures_colour_each_phase_by_its_own_check_and_draw_its_limit(tmp_path):
+    """A run that failed one phase's error check but passed the other's was red in both; the
+    limits were not drawn, a legend covered dots and the unit stood twice in the label."""
+    from armcosim.evaluation.campaign_figure import distribution_figure
+    from armcosim.evaluation.campaign_report import against_parameters
+
+    rows = [{"index": i, "point": i, "seed": 1, "controller.K3": k, "completed": True, "checks_passed": ok_a and ok_b,
+             "max_error[a] (rad)": ea, "max_error[b] (rad)": eb, "check[error: a]": ok_a, "check[error: b]": ok_b,
+             "check[error: a] limit (rad)": 0.002, "check[error: b] limit (rad)": 0.5}
+            for i, (k, ea, eb, ok_a, ok_b) in enumerate([(3.0, 0.01, 0.1, False, True), (4.0, 0.001, 0.2, True, True)])]
+    red, blue = "#d62728", "#1f77b4"
+    for seen in (_drawn(distribution_figure, rows, tmp_path / "d.png", "t"),
+                 _drawn(against_parameters, rows, ["max_error[a] (rad)", "max_error[b] (rad)"], ["controller.K3"],
+                        tmp_path / "p.png", "t")):
+        a, b = seen
+        assert a["dots"] == {red: [0.01], blue: [0.001]} and b["dots"] == {blue: [0.1, 0.2]}
+        assert a["lines"] == [0.002] and b["lines"] == [0.5]
+        assert a["ylabel"] == "max |e|, a (rad)" and b["ylabel"].count("(rad)") == 1
+        assert all(s["legend_outside"] for s in seen)
 
 
 def test_a_bundle_carries_the_files_a_scenario_names_by_their_place_beside_it(tmp_path, fmu_dir, monkeypatch):

@@ -16,7 +16,7 @@ from pathlib import Path
 from ..errors import ArmcosimError
 from ..files import write_text
 from ..plotting import save, subplots
-from .campaign_figure import METRICS
+from .campaign_figure import METRICS, outside_legend, phase_limit, phase_passed
 
 PHASE_ERROR = "max_error["  # the per-phase max |e| columns: "max_error[PHASE] (rad)"
 
@@ -62,7 +62,7 @@ def histograms(rows: list[dict], errors: list[str], swept: list[str], path: Path
     if not errors:
         return None
     points = sorted({r.get("point", 0) for r in rows})
-    fig, axes = subplots(len(errors), 1, figsize=(8, 2.6 * len(errors) + 0.8), squeeze=False)
+    fig, axes = subplots(len(errors), 1, figsize=(10, 2.6 * len(errors) + 0.8), squeeze=False)
     for ax, column in zip(axes[:, 0], errors, strict=True):
         values = [r[column] for r in rows if _finite(r.get(column))]
         if not values:
@@ -74,9 +74,12 @@ def histograms(rows: list[dict], errors: list[str], swept: list[str], path: Path
                 mine = [r[column] for r in rows if r.get("point", 0) == p and _finite(r.get(column))]
                 if mine:
                     label = _point_label(next(r for r in rows if r.get("point", 0) == p), swept)
-                    ax.hist(mine, bins=bins, range=(lo, hi) if hi > lo else None, alpha=0.6,
+                    # outlines, not filled bars: one point's bars never hide another's
+                    ax.hist(mine, bins=bins, range=(lo, hi) if hi > lo else None, histtype="step", lw=1.6,
                             label=f"{label} ({len(mine)} runs)")
-            ax.legend(fontsize=7)
+            if (limit := phase_limit(rows, _phase(column))) is not None:
+                ax.axvline(limit, color="k", ls="--", lw=0.9, label=f"limit {limit:g} rad")
+            outside_legend(ax)
         ax.set_xlabel(f"max |e| in phase '{_phase(column)}' (rad)")
         ax.set_ylabel("runs")
     axes[0, 0].set_title(title)
@@ -89,22 +92,25 @@ def against_parameters(rows: list[dict], errors: list[str], swept: list[str], pa
     numeric = [k for k in swept if any(_finite(r.get(k)) for r in rows)]
     if not errors or not numeric:
         return None
-    fig, axes = subplots(len(errors), len(numeric), figsize=(4.2 * len(numeric) + 1, 2.6 * len(errors) + 0.8),
+    fig, axes = subplots(len(errors), len(numeric), figsize=(4.2 * len(numeric) + 3, 2.6 * len(errors) + 0.8),
                          squeeze=False)
     for i, column in enumerate(errors):
+        phase = _phase(column)
+        limit = phase_limit(rows, phase)
         for j, key in enumerate(numeric):
             ax = axes[i, j]
-            for good, colour, name in ((True, "tab:blue", "passed"), (False, "tab:red", "failed or failing checks")):
-                xs = [r[key] for r in rows if _finite(r.get(key)) and _finite(r.get(column))
-                      and (bool(r.get("completed")) and bool(r.get("checks_passed", True))) == good]
-                ys = [r[column] for r in rows if _finite(r.get(key)) and _finite(r.get(column))
-                      and (bool(r.get("completed")) and bool(r.get("checks_passed", True))) == good]
-                if xs:
-                    ax.plot(xs, ys, "o", color=colour, alpha=0.7, label=name)
+            for good, colour, name in ((True, "tab:blue", "passed its check"), (False, "tab:red", "failed it")):
+                mine = [r for r in rows if _finite(r.get(key)) and _finite(r.get(column))
+                        and phase_passed(r, phase) == good]
+                if mine:
+                    ax.plot([r[key] for r in mine], [r[column] for r in mine], "o", color=colour, alpha=0.7,
+                            label=name)
+            if limit is not None:
+                ax.axhline(limit, color="k", ls="--", lw=0.9, label=f"limit {limit:g} rad")
             ax.set_xlabel(key)
-            ax.set_ylabel(f"max |e| '{_phase(column)}' (rad)")
-            if i == 0 and j == 0:
-                ax.legend(fontsize=7)
+            ax.set_ylabel(f"max |e|, {phase} (rad)", fontsize=8)
+            if j == len(numeric) - 1:  # one legend a row, beside its last panel
+                outside_legend(ax)
     axes[0, 0].set_title(title)
     return save(fig, path, axes.ravel())
 
