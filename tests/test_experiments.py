@@ -108,11 +108,11 @@ def test_one_command_reports_all_scenarios(tmp_path, fmu_dir, fig12):
     assert len(list(tmp_path.glob("*.png"))) >= len(scenario.builtin_scenarios())
     # sections in the paper's order (V.A-B design, Fig. 10, the identified admittance, Fig. 12 a-d, 13, 14),
     # then the README's probe and its K2[2] = 0 variant; each names its log and seed
-    logs = re.findall(r"<h2>[^<]*</h2><p>Log <code>([^<]+)</code>, seed \d+", page)
+    logs = re.findall(r"<h2 id='run-[^']+'>[^<]*</h2><p>Log <code>([^<]+)</code>, seed \d+", page)
     assert logs == ["fig10.mcap", "admittance_id.mcap", "fig12_nac.mcap", "fig12_tda.mcap", "fig12_eso.mcap",
                     "fig12_proposed.mcap", "fig13_workload.mcap", "fig14_2dof.mcap", "passivity_probe.mcap",
                     "passivity_probe-K2_2_0.mcap"]
-    assert page.index("<h2>Design") < page.index("fig10.mcap")
+    assert page.index("<h2 id='summary'>") < page.index("<h2 id='design'>Design") < page.index("fig10.mcap")
     # each section's checks, as `armcosim check` judges its log, with their numbers
     assert page.count("<h3>Checks: ") == len(logs)
     probe = page[page.index("passivity_probe.mcap"):]  # the probe's two sections are the last

@@ -25,27 +25,39 @@ SHADES = ["#f2f2f2", "#e0ecf8", "#fbeee0", "#e6f4e6", "#f4e6f4", "#eeeeee"]
 
 
 def time_figure(log: RunLog, path: Path, title: str) -> Path:
+    """θd and θ, e and the torques over time, the phases shaded (Fig. 10's layout). With several
+    joints each joint has one colour (desired dashed, actual solid), the curves are named in
+    words (``[report] labels``, else 'joint i desired') and the legends stand beside the axes."""
     spec = report_table(log)
     pairs = spec.get("angles", [["controller.theta_d", "plant.theta"]])
     torques = spec.get("torques", ["controller.u"])
-    fig, axes = subplots(3, 1, sharex=True, figsize=(9, 7))
+    labels = spec.get("labels", {})
+    several = len(pairs) > 1
+    fig, axes = subplots(3, 1, sharex=True, figsize=(11, 7) if several else (9, 7))
     for ax in axes:
         for i, p in enumerate(phases(log)):
             ax.axvspan(p["start"], p["end"], color=SHADES[i % len(SHADES)], zorder=0)
-    for desired, actual in pairs:
+    for j, (desired, actual) in enumerate(pairs, 1):
         t = log.time(desired.split(".")[0])
-        axes[0].plot(t, log.signal(desired), "k--", lw=1, label=f"{desired} (desired)")
-        axes[0].plot(log.time(actual.split(".")[0]), log.signal(actual), lw=1, label=f"{actual} (actual)")
-        axes[1].plot(t, log.signal(desired) - log.signal(actual), lw=0.8, label=f"e = {desired} − {actual}")
+        colour = f"C{j - 1}"
+        named = (labels.get(desired, f"joint {j} desired"), labels.get(actual, f"joint {j} actual")) if several else (
+            labels.get(desired, f"{desired} (desired)"), labels.get(actual, f"{actual} (actual)"))
+        axes[0].plot(t, log.signal(desired), "--", color=colour if several else "k", lw=1, label=named[0])
+        axes[0].plot(log.time(actual.split(".")[0]), log.signal(actual), color=colour, lw=1, alpha=0.8 if several
+                     else 1.0, label=named[1])
+        axes[1].plot(t, log.signal(desired) - log.signal(actual), color=colour, lw=0.8,
+                     label=f"joint {j} error" if several else f"e = {desired} − {actual}")
     axes[0].set_ylabel("angle (rad)")
-    axes[0].legend(loc="upper right", fontsize=7)
     axes[1].set_ylabel("error (rad)")
-    axes[1].legend(loc="upper right", fontsize=7)
     for ref in torques:
-        axes[2].plot(log.time(ref.split(".")[0]), log.signal(ref), lw=0.6, label=ref)
+        axes[2].plot(log.time(ref.split(".")[0]), log.signal(ref), lw=0.6, label=labels.get(ref, ref))
     axes[2].set_ylabel("torque (N·m)")
     axes[2].set_xlabel("time (s)")
-    axes[2].legend(loc="upper right", fontsize=7)
+    for ax in axes:
+        if several or len(torques) > 1:  # beside the data, never over it
+            ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=7, borderaxespad=0.0)
+        else:
+            ax.legend(loc="upper right", fontsize=7)
     for p in phases(log):  # above the frame, clear of the curves and the legend
         axes[0].text(p["start"], 1.01, " " + p["name"], fontsize=7, va="bottom",
                      transform=axes[0].get_xaxis_transform())
@@ -153,6 +165,7 @@ def write_run_report(log: RunLog, out_dir: Path, figures=None) -> dict:
         md = (f"## {html.escape(title)}\n\nLog: <code>{_md(log.path.name)}</code> — STOPPED before the first step: "
               f"{_md(diagnosis)}\n")
         return {"name": name, "title": title, "png": None, "table": [], "compare": [], "extra": [], "bode": None,
+                "more": [],
                 "notes": "", "status": f"STOPPED: {diagnosis}", "md": md, "log": log.path.name,
                 "seed": log.info.get("seed", "?"), "checks": check_rows(log), "overrides": _overrides(log)}
     png_path = out_dir / f"{log.path.stem}.png"
@@ -180,6 +193,15 @@ def write_run_report(log: RunLog, out_dir: Path, figures=None) -> dict:
     overrides = _overrides(log)
     if overrides:  # a variant of the scenario (a probe its [report] asks for): say which in its title
         title = f"{title} ({overrides.removeprefix(', ')})"
+    from .extra_figures import passivity_figure, workload_figure
+
+    more = []  # (file, what it shows): the figures the paper has beside the time response
+    if spec.get("workload"):
+        more.append((workload_figure(log, out_dir / f"{log.path.stem}_workload.png", title).name,
+                     "workload: θ with A and B, τh, the robot's torque, W_h and W_r"))
+    if (passivity := passivity_figure(log, out_dir / f"{log.path.stem}_passivity.png",
+                                      f"{title}: dissipated energy W − E_d")) is not None:
+        more.append((passivity.name, "passivity observer: W − E_d against 0 and the tolerance"))
     md = [f"## {html.escape(title)}", "",
           f"Log: <code>{_md(log.path.name)}</code> — seed {_md(log.info.get('seed', '?'))}{_md(overrides)} — "
           f"{_md(status)}", "", _md_image(name, png.name), "", _md_table(table), ""]
@@ -187,6 +209,8 @@ def write_run_report(log: RunLog, out_dir: Path, figures=None) -> dict:
         md += ["Beside the paper:", "", _md_table([["quantity", "simulated", "paper", "note"]] + compare), ""]
     if bode is not None:
         md += [_md_image("identified admittance", bode.name), ""]
+    for file, what in more:
+        md += [_md_image(what, file), ""]
     if extra:
         md += ["Workload between the paper's points A and B:" if spec.get("workload") else
                "Identified admittance at the excited frequencies:", "", _md_table(extra), ""]
@@ -196,7 +220,7 @@ def write_run_report(log: RunLog, out_dir: Path, figures=None) -> dict:
         md += [spec["notes"].strip(), ""]
     write_text(out_dir / f"{log.path.stem}.md", "\n".join(md))
     return {"name": name, "title": title, "png": png.name, "table": table, "compare": compare, "extra": extra,
-            "bode": bode.name if bode is not None else None,
+            "bode": bode.name if bode is not None else None, "more": more,
             "notes": spec.get("notes", ""), "status": status, "md": "\n".join(md), "log": log.path.name,
             "seed": log.info.get("seed", "?"), "checks": checks, "overrides": overrides}
 
@@ -347,6 +371,8 @@ def write_report(logs: list[Path], out_dir: Path, progress=None, design: bool = 
             body.append("<h3>Beside the paper</h3>" + _html_table(rows))
         if p["bode"]:
             body.append(_img(p["bode"], f"identified admittance of {p['name']} against the design"))
+        for file, what in p["more"]:
+            body.append(_img(file, what))
         if p["extra"]:
             body.append("<h3>Details</h3>" + _html_table(p["extra"]))
         if p["checks"]:

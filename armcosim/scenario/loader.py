@@ -170,7 +170,7 @@ COMPARE_KEYS = {
 WORK_QUANTITIES = ("t_A", "t_B", "W_h", "W_r", "W_q_paper_formula", "W_q_load_physics", "W_q_link_physics",
                    "max_abs_tau")
 WORKLOAD_KEYS = ("theta_A", "theta_B", "load_mass", "load_arm", "k", "angle", "human", "robot", "velocity")
-REPORT_KEYS = ("title", "notes", "identify", "angles", "torques", "workload", "compare", "variants")
+REPORT_KEYS = ("title", "notes", "identify", "angles", "torques", "labels", "workload", "compare", "variants")
 
 
 def _ref(p: Problems, value, names, path: str) -> str:
@@ -686,6 +686,10 @@ def _report(p: Problems, raw: dict, topics: list[str], phases: list[dict]) -> di
             _ref(p, ref, topics, f"report.angles[{i}]")
     for i, ref in enumerate(schema.array(p, report, "torques", "report")):
         _ref(p, ref, topics, f"report.torques[{i}]")
+    for ref, text in schema.table(p, report, "labels", "report").items():  # 'fmu.variable' -> words
+        _ref(p, ref, topics, f"report.labels.{ref}")
+        if not isinstance(text, str) or not text.strip():
+            p.add(f"report.labels.{ref}", f"= {schema.describe(text)} must be the curve's name in words")
     workload = schema.table(p, report, "workload", "report")
     schema.keys(p, workload, WORKLOAD_KEYS, "report.workload")
     for key in ("theta_A", "theta_B"):

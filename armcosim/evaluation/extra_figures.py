@@ -1,0 +1,101 @@
+"""The figures a scenario's report adds beside its time response, as the paper draws them.
+
+* Fig. 13 (``[report] workload``): θ and θd with the paper's points A and B, the human torque τh,
+  the robot's torque, and the works W_h(t) and W_r(t) from A, each with its value at B beside the
+  paper's 1.8376 J and 113.7887 J.
+* The passivity observer (``[checks] passivity_tolerance``): the dissipated energy W(t) − E_d(t)
+  with the zero line and the tolerance, the watched phases shaded.
+"""
+
+from __future__ import annotations
+
+import math
+import textwrap
+from pathlib import Path
+
+import numpy as np
+
+from ..mcaplog import RunLog
+from ..plotting import save, subplots
+from .metrics import check_setting, phases, report_table, workload_setting
+
+PAPER_WORK = {"W_h": 1.8376, "W_r": 113.7887}  # J, section V.C (Fig. 13)
+
+
+def cumulative_work(t: np.ndarray, torque: np.ndarray, velocity: np.ndarray, t0: float) -> np.ndarray:
+    """∫ from t0 of torque · velocity dt up to each sample: the trapezoids between samples at or
+    after t0, as ``metrics.work`` sums them (so its value at B is the table's W); 0 before t0."""
+    power = torque * velocity
+    segments = 0.5 * (power[1:] + power[:-1]) * np.diff(t) * (t[:-1] >= t0)
+    return np.concatenate([[0.0], np.cumsum(segments)])
+
+
+def sample_at(t: np.ndarray, when: float) -> int:
+    """The last sample at or before ``when`` (the one metrics.work integrates up to)."""
+    return int(np.searchsorted(t, when, side="right")) - 1
+
+
+def workload_figure(log: RunLog, path: Path, title: str) -> Path:
+    """Fig. 13: the lift from A to B and the two works, each against the paper's."""
+    from .workload import workload
+
+    w = workload(log)
+    angle, velocity = workload_setting(log, "angle"), workload_setting(log, "velocity")
+    human, robot = workload_setting(log, "human"), workload_setting(log, "robot")
+    t = log.time(angle.split(".")[0])
+    fig, axes = subplots(4, 1, sharex=True, figsize=(9, 9))
+    desired = (report_table(log).get("angles") or [["controller.theta_d", angle]])[0][0]
+    axes[0].plot(log.time(desired.split(".")[0]), log.signal(desired), "k--", lw=1, label=f"θd, desired ({desired})")
+    axes[0].plot(t, log.signal(angle), lw=1, label=f"θ, actual ({angle})")
+    for name in ("A", "B"):
+        at, level = w[f"t_{name}"], float(workload_setting(log, f"theta_{name}"))
+        axes[0].plot([at], [level], "o", color="tab:red")
+        axes[0].annotate(f" {name} ({at:.2f} s, {level:g} rad)", (at, level), fontsize=8, va="bottom")
+    axes[0].set_ylabel("angle (rad)")
+    axes[1].plot(t, log.signal(human), color="tab:green", lw=1, label=f"τh, the human's torque ({human})")
+    axes[1].set_ylabel("τh (N·m)")
+    axes[2].plot(t, log.signal(robot), color="tab:purple", lw=0.8, label=f"the robot's torque ({robot})")
+    axes[2].set_ylabel("torque (N·m)")
+    omega = log.signal(velocity)
+    handles = []  # W_h on the left axis, W_r (60 times larger) on the right one: one legend for both
+    for ax, key, torque, colour in ((axes[3], "W_h", human, "tab:green"), (axes[3].twinx(), "W_r", robot,
+                                                                          "tab:purple")):
+        cumulative = cumulative_work(t, log.signal(torque), omega, w["t_A"])
+        handles += ax.plot(t, cumulative, color=colour, lw=1,
+                           label=f"{key}(t) from A: {w[key]:.4g} J at B (paper {PAPER_WORK[key]} J)")
+        at_b = sample_at(t, w["t_B"])
+        ax.plot([t[at_b]], [cumulative[at_b]], "o", color=colour)
+        ax.set_ylabel(f"{key} (J)", color=colour)
+    axes[3].set_xlabel("time (s)")
+    for ax in axes:
+        for name in ("A", "B"):
+            ax.axvline(w[f"t_{name}"], color="tab:red", lw=0.6, ls=":")
+    for ax in axes[:3]:
+        ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=7, borderaxespad=0.0)
+    axes[3].legend(handles, [h.get_label() for h in handles], loc="upper left", bbox_to_anchor=(1.13, 1.0),
+                   fontsize=7, borderaxespad=0.0)
+    fig.suptitle(textwrap.fill(title, 90))
+    return save(fig, path, axes)
+
+
+def passivity_figure(log: RunLog, path: Path, title: str) -> Path | None:
+    """W(t) − E_d(t), the dissipated energy, against 0 and −tolerance; None without a tolerance."""
+    from .passivity import dissipation
+
+    tolerance = check_setting(log, "passivity_tolerance")
+    if tolerance is None or not math.isfinite(float(tolerance)):
+        return None
+    t, W, D = dissipation(log)
+    fig, ax = subplots(1, 1, figsize=(9, 3.6))
+    for p in phases(log):
+        ax.axvspan(p["start"], p["end"], color="#f2f2f2", zorder=0)
+    ax.plot(t, D, lw=0.9, label="W(t) − E_d(t): the energy the port dissipated")
+    ax.axhline(0.0, color="k", lw=0.8, label="0: a passive port never goes below")
+    ax.axhline(-float(tolerance), color="tab:red", ls="--", lw=0.9, label=f"−tolerance ({-float(tolerance):g} J)")
+    i = int(np.argmin(D))
+    ax.plot([t[i]], [D[i]], "o", color="tab:red", label=f"min {D[i]:.4g} J at t = {t[i]:.3f} s")
+    ax.set_xlabel("time (s)")
+    ax.set_ylabel("energy (J)")
+    ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=7, borderaxespad=0.0)
+    ax.set_title(textwrap.fill(title, 100), fontsize=9)  # a variant's title is long: wrapped, never cut
+    return save(fig, path, [ax])
