@@ -3,6 +3,7 @@ observer's W − E_d, Fig. 14's curves named in words with their legends beside 
 
 from __future__ import annotations
 
+import numpy as np
 import pytest
 
 from armcosim import scenario
@@ -110,3 +111,24 @@ def test_a_label_for_a_signal_the_run_does_not_log_is_refused(tmp_path):
     (tmp_path / "bad.toml").write_text(text)
     with pytest.raises(ArmcosimError, match=r"report\.labels\.plant\.nope: .* logs no signal 'nope'"):
         scenario.load(tmp_path / "bad.toml")
+
+
+def test_fig11_for_three_bounds_each_regulator_meets_its_own_and_a_lower_bound_lowers_the_peak(tmp_path):
+    """The paper: 'reducing the given bound γ2 also brings down the maximum singular value'. Each
+    own order-3 regulator's curve, computed on its own frequency grid, stays under its γ2, and the
+    peaks fall with γ2; the figure labels each curve with its bound and its norms."""
+    from armcosim.design.model import DesiredAdmittance, Plant, Weights
+    from armcosim.design.paper_figures import GAMMA2_VARIANTS, gamma2_curves, gamma2_figure
+    from armcosim.design.pipeline import design_controller
+
+    plant, weights = Plant(), Weights()
+    desired = DesiredAdmittance.from_ratios(plant, 0.2, 0.2, 0.2)
+    designs = {g: design_controller(plant, weights, desired, regulator="synthesize", gamma2=g) for g in GAMMA2_VARIANTS}
+    w = np.logspace(-2, 4, 2000)
+    peaks = {g: float(sv.max()) for g, sv in gamma2_curves(plant, weights, desired, designs, w).items()}
+    assert sorted(GAMMA2_VARIANTS) == list(GAMMA2_VARIANTS) and 1.2 in GAMMA2_VARIANTS
+    for g, peak in peaks.items():
+        assert peak <= g * (1 + 1e-6) and peak <= designs[g]["hinf_z1w1"] * (1 + 1e-6), (g, peak)
+    assert peaks[1.05] < peaks[1.2] < peaks[2.0]
+    fig = _figure_of(gamma2_figure, plant, weights, desired, designs, w / (2 * np.pi), w, tmp_path / "g.png")
+    assert [t.split(":")[0] for t in _legend_texts(fig.axes[0])] == ["γ2 = 1.05", "γ2 = 1.2", "γ2 = 2"]

@@ -14,6 +14,9 @@ from .norms import freqresp, singular_values
 from .pipeline import design_controller, gains_from_json
 
 CASES = {"case 1 (0.2 m, 0.2 b, 0.2 k)": (0.2, 0.2, 0.2), "case 2 (0.1 m, 0.5 b, 0.5 k)": (0.1, 0.5, 0.5)}
+# the bound of eq. (20) besides the paper's 1.2: "reducing the given bound γ2 also brings down the
+# maximum singular value" (section V.B); each an own order-3 synthesis of case 1
+GAMMA2_VARIANTS = (1.05, 1.2, 2.0)
 
 
 def _designs() -> dict:
@@ -26,7 +29,35 @@ def _designs() -> dict:
                                              regulator="synthesize")
     out["youla regulator"] = design_controller(plant, Weights(), DesiredAdmittance.from_ratios(plant, 0.2, 0.2, 0.2),
                                                regulator="youla")
+    out["gamma2"] = {g: out["own regulator"] if g == 1.2 else
+                     design_controller(plant, Weights(), DesiredAdmittance.from_ratios(plant, 0.2, 0.2, 0.2),
+                                       regulator="synthesize", gamma2=g) for g in GAMMA2_VARIANTS}
     return out
+
+
+def gamma2_curves(plant, weights, desired, designs: dict, w) -> dict[float, np.ndarray]:
+    """γ2 -> σ_max(T̄_z1w1(jω)) of the loop with that γ2's regulator on."""
+    return {g: singular_values(full_loop_channels(full_loop(plant, weights, desired, gains_from_json(d)), 3)["z1w1"],
+                               w)[:, 0] for g, d in designs.items()}
+
+
+def gamma2_figure(plant, weights, desired, designs: dict, f, w, path: Path) -> Path:
+    """Fig. 11 for several γ2: each regulator's disturbance response with its bound as a line."""
+    from ..plotting import save, subplots
+
+    fig, ax = subplots(figsize=(8, 4))
+    for (g, sv), colour in zip(gamma2_curves(plant, weights, desired, designs, w).items(), ("tab:green", "tab:red",
+                                                                                           "tab:blue"), strict=True):
+        d = designs[g]
+        ax.semilogx(f, 20 * np.log10(sv), color=colour, lw=1,
+                    label=f"γ2 = {g:g}: ‖T_z1w1‖∞ = {d['hinf_z1w1']:.3f}, μ2 = {d['mu2']:.4f}")
+        ax.axhline(20 * np.log10(g), color=colour, lw=0.6, ls="--")
+    ax.set_xlabel("frequency (Hz)")
+    ax.set_ylabel("σ_max(T̄_z1w1) (dB)")
+    ax.legend(fontsize=8)
+    ax.set_title(f"Fig. 11 for γ2 = {', '.join(f'{g:g}' for g in designs)}: own order-3 regulators, case 1 "
+                 "(dashed: the bounds)", fontsize=10)
+    return save(fig, path, (ax,))
 
 
 def fmt(v) -> str:
@@ -93,6 +124,7 @@ def write_paper_figures(folder: Path) -> tuple[list[Path], list[list[str]]]:
     ax.legend(fontsize=8)
     ax.set_title("Fig. 11: disturbance to objective output (grey: γ2 = 1.2)")
     files.append(save(fig, folder / "paper_fig11.png", (ax,)))
+    files.append(gamma2_figure(plant, weights, desired1, designs["gamma2"], f, w, folder / "paper_fig11_gamma2.png"))
 
     c1, c2 = designs["case 1 (0.2 m, 0.2 b, 0.2 k)"], designs["case 2 (0.1 m, 0.5 b, 0.5 k)"]
 
