@@ -132,3 +132,15 @@ def test_fig11_for_three_bounds_each_regulator_meets_its_own_and_a_lower_bound_l
     assert peaks[1.05] < peaks[1.2] < peaks[2.0]
     fig = _figure_of(gamma2_figure, plant, weights, desired, designs, w / (2 * np.pi), w, tmp_path / "g.png")
     assert [t.split(":")[0] for t in _legend_texts(fig.axes[0])] == ["γ2 = 1.05", "γ2 = 1.2", "γ2 = 2"]
+
+
+def test_a_variants_figures_carry_its_own_title(fmu_dir, tmp_path):
+    """The probe's K2[2] = 0 variant had the base run's title on its time figure."""
+    from loop_scenario import write_loop
+
+    from armcosim.evaluation.report import write_run_report
+
+    path = write_loop(tmp_path, name="variant", duration=0.2, seed=3, noise=1e-10, design="")
+    log = read_log(master.run(scenario.load(path), tmp_path, fmu_dir, parameters={"controller.K3": 3.5}).log_path)
+    fig = _figure_of(write_run_report, log, tmp_path / "r")
+    assert fig._suptitle.get_text().endswith("(with controller.K3 = 3.5)")

@@ -168,6 +168,9 @@ def write_run_report(log: RunLog, out_dir: Path, figures=None) -> dict:
                 "more": [],
                 "notes": "", "status": f"STOPPED: {diagnosis}", "md": md, "log": log.path.name,
                 "seed": log.info.get("seed", "?"), "checks": check_rows(log), "overrides": _overrides(log)}
+    overrides = _overrides(log)
+    if overrides:  # a variant of the scenario (a probe its [report] asks for): say which in its titles
+        title = f"{title} ({overrides.removeprefix(', ')})"
     png_path = out_dir / f"{log.path.stem}.png"
     png = figures.draw(draw_time_figure, log.path, png_path, title) if figures else time_figure(log, png_path, title)
     table = phase_table(log)
@@ -190,9 +193,6 @@ def write_run_report(log: RunLog, out_dir: Path, figures=None) -> dict:
 
         extra = workload_rows(log)
     checks = check_rows(log)
-    overrides = _overrides(log)
-    if overrides:  # a variant of the scenario (a probe its [report] asks for): say which in its title
-        title = f"{title} ({overrides.removeprefix(', ')})"
     from .extra_figures import passivity_figure, workload_figure
 
     more = []  # (file, what it shows): the figures the paper has beside the time response
