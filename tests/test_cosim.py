@@ -390,13 +390,13 @@ def test_the_loop_unpacks_each_plan_by_its_field_names():
 
     plans = {cls.__name__: cls._fields for cls in (master.PlantRead, master.SweepStep, master.StateRead,
                                                    master.Refresh, master.DiscreteRead, manipulators.SignalPlan,
-                                                   wiring.Link)}
+                                                   wiring.Link, master.ResolvedInputs)}
     unpacked = []
     for fn in (master._Stepper.run, manipulators.evaluate):
         for node in ast.walk(ast.parse(textwrap.dedent(inspect.getsource(fn)))):
             if isinstance(node, ast.For) and isinstance(node.target, ast.Tuple) and len(node.target.elts) >= 5:
                 unpacked.append(tuple(e.id for e in node.target.elts))
-    assert len(unpacked) == 10
+    assert len(unpacked) == 12
     assert all(names in plans.values() for names in unpacked), set(unpacked) - set(plans.values())
 
 

@@ -189,6 +189,19 @@ class SweepStep(NamedTuple):
     refresh: list  # of Refresh: plants whose feedthrough inputs it feeds (Gauss-Seidel)
 
 
+class ResolvedInputs(NamedTuple):
+    """jacobi-feedthrough: a plant's connected inputs, set before its outputs are read, so that an
+    output that follows one of them shows this exchange's value (OMSimulator's exchange)."""
+
+    p: Participant
+    set_real: object
+    comp: object
+    inputs: object  # port handle of its connected inputs
+    n_inputs: int
+    inputs_offset: int  # bytes from the row's address
+    connections: list  # of wiring.Link
+
+
 class Refresh(NamedTuple):
     """A plant read once more after a sampled participant earlier in the sweep wrote one of its
     feedthrough inputs (a source FMU's torque into a torque sensor): later readers see t_k's value."""
@@ -368,8 +381,8 @@ class _Stepper:
         ev_i = 0
         jacobi = sc.algorithm.startswith("jacobi")
         # the plants' connected inputs set before their outputs are read (OMSimulator's exchange)
-        resolved = [(p, calls[p.name].set_real, calls[p.name].comp, p.conn_port.handle, len(p.conn_port.names),
-                     column_offset(p.conn_col), p.connections)
+        resolved = [ResolvedInputs(p, calls[p.name].set_real, calls[p.name].comp, p.conn_port.handle,
+                                   len(p.conn_port.names), column_offset(p.conn_col), p.connections)
                     for p in w.order if not p.sampled and p.connections] if sc.algorithm == "jacobi-feedthrough" else []
         progress = self.progress
         if progress:
