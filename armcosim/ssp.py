@@ -23,6 +23,8 @@ from .cosim.start_values import start_values
 from .errors import ArmcosimError
 from .files import replacing
 from .native_build import scenario_fmus
+from .runtime.human import TARGETS
+from .runtime.laws import LAW_NAMES
 from .scenario import Scenario, split_ref
 
 SSD = "http://ssp-standard.org/SSP1/SystemStructureDescription"
@@ -31,6 +33,8 @@ SSV = "http://ssp-standard.org/SSP1/SystemStructureParameterValues"
 OSP = "http://opensimulationplatform.com/SSP/OSPAnnotations"
 ARMCOSIM = "urn:armcosim:ssp:1"  # the archive's own annotation: its parameter set, what it cannot carry
 OMS = "https://raw.githubusercontent.com/OpenModelica/OMSimulator/master/schema/oms.xsd"  # OMSimulator's
+# the String parameters with an Integer twin '<name>_code' (its value: the index in these)
+STRING_CODES = {"law": LAW_NAMES, "target": TARGETS}
 PARAMETER_SET = "scenario"  # the name of every component's parameter set (ecos must be told it)
 NOT_CARRIED = "resources/armcosim-not-carried.txt"
 SCENARIO_TEXT = "resources/armcosim-scenario.toml"  # the scenario it was made from (its checks, phases)
@@ -66,11 +70,13 @@ def _component(system_elements: Element, name: str, model: str, md, starts: dict
             attrs = {"unit": v.unit} if v.type == "Real" and getattr(v, "unit", None) else {}
             SubElement(c, f"{{{SSC}}}{v.type}", **attrs)
     by_name = {v.name: v for v in md.modelVariables}
-    # a String equal to the FMU's own start value is left out: OMSimulator reads no ssv:String (its
-    # binding fails), so an archive that sets none runs there unmodified; one that sets another
-    # value (law = "nac") still carries it
+    # OMSimulator reads no ssv:String (its binding fails): a String equal to the FMU's own start
+    # value is left out, and one with an Integer twin (law -> law_code) is carried as the twin
     starts = {var: value for var, value in starts.items()
               if not (var in by_name and by_name[var].type == "String" and value == by_name[var].start)}
+    for var, choices in STRING_CODES.items():
+        if var in starts and f"{var}_code" in by_name and starts[var] in choices:
+            starts[f"{var}_code"] = choices.index(starts.pop(var))
     if not starts:
         return
     # the type is SSP's default, written out: OMSimulator reads no binding without it

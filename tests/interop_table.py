@@ -31,11 +31,14 @@ def _bound(x: float) -> str:
 
 
 def rows() -> list[Row]:
-    from test_omsimulator import ARCHIVES
+    from test_omsimulator import ARCHIVES, EVERY
     from test_ssp_masters import SCENARIOS, TOLERANCE
+
+    from armcosim.scenario import builtin_scenarios
 
     archives = ", ".join(SCENARIOS)
     assert tuple(SCENARIOS) == ARCHIVES  # the masters and OMSimulator run the same three archives
+    assert list(EVERY) == builtin_scenarios()  # and OMSimulator every built-in one
     return [
         Row("FMPy `simulate_fmu`", "each FMU's standard run, both kinds, from `input.csv` and `reference.opt` alone",
             "≤ 1e−12 of each output's peak (pythonfmu), ≤ 1e−9 (native)",
@@ -50,13 +53,14 @@ def rows() -> list[Row]:
         Row("libcosim (libcosimpy)", f"the {archives} archives", f"≤ {_bound(TOLERANCE)} rad in θ, against armcosim's "
             "Jacobi run of the archive", "`CosimExecution.from_ssp_file(...)`",
             "test_ssp_masters.py::test_another_master_runs_the_archive_as_armcosim_does"),
-        Row("ecos (ecospy)", f"the {archives} archives", f"≤ {_bound(TOLERANCE)} rad in θ, against armcosim's Jacobi run",
+        Row("ecos (ecospy)", f"the {archives} archives",
+            f"≤ {_bound(TOLERANCE)} rad in θ, against armcosim's Jacobi run",
             "`EcosSimulation(step_size=1e-3, ssp_path=…)`, `init(parameter_set=\"scenario\")`",
             "test_ssp_masters.py::test_another_master_runs_the_archive_as_armcosim_does"),
         Row("FMPy (`read_ssd`, `FMU2Slave`)", f"the {archives} archives", f"≤ {_bound(TOLERANCE)} rad in θ, against "
             "armcosim's Jacobi run", "`tests/fmpy_ssp.py`",
             "test_ssp_masters.py::test_another_master_runs_the_archive_as_armcosim_does"),
-        Row("OMSimulator 2.1.2", f"the {archives} archives, unmodified",
+        Row("OMSimulator 2.1.2", "the archive of every built-in scenario, unmodified",
             "≤ 1e−10 of each plant output's peak, ≤ 1e−9 of each controller output's, against armcosim "
             "`--algorithm jacobi-feedthrough`", "`OMSimulator fig10.ssp --stopTime=40 --resultFile=fig10.csv`",
             "test_omsimulator.py::test_armcosim_runs_the_archive_as_omsimulator_does_with_its_exchange"),

@@ -401,3 +401,36 @@ def test_a_campaign_leaves_nothing_of_armcosim_in_the_temp_folder(fmu_dir, tmp_p
                          capture_output=True, text=True, timeout=300, env={**os.environ, "TMPDIR": str(own_tmp)})
     assert res.returncode == 0, res.stderr[-800:]
     assert [p.name for p in own_tmp.iterdir() if p.name.startswith("armcosim")] == []
+
+
+def _response(fmus, model: str, starts: dict) -> list[float]:
+    """The model's output over 200 steps of 1 ms from the same inputs (a sine angle, a push)."""
+    inst = FmuInstance(fmus[model], "twin")
+    inst.set_start(starts)
+    inst.initialise(0.0, 1.0)
+    names = ["theta_meas", "tau_meas"] if model == "ArmController" else ["theta"]
+    out = inst.port(["u"] if model == "ArmController" else ["tau"])
+    drive, got = Driver(inst), []
+    for k in range(200):
+        t = k * 1e-3
+        got += drive.exchange(inst.port(names), [0.2 * np.sin(3 * t), 2.0][:len(names)], out, t, 1e-3)
+    inst.close()
+    return got
+
+
+@pytest.mark.parametrize("model, twin, values", [("ArmController", "law", ("complementary", "pd", "nac", "tda", "eso")),
+                                                 ("ArmOperator", "target", ("sine", "lift"))])
+def test_a_string_parameters_integer_twin_sets_it_for_tools_without_strings(kind_fmus, model, twin, values):
+    """OMSimulator sets no String parameter: law_code and target_code carry the choice as a
+    number, in both kinds: each code runs exactly as its String does (and the choices differ);
+    out of range it is refused, naming the range."""
+    extra = {"lift_to": 0.5, "lift_duration": 0.1} if model == "ArmOperator" else {}
+    by_string = [_response(kind_fmus, model, {twin: value, **extra}) for value in values]
+    by_code = [_response(kind_fmus, model, {f"{twin}_code": code, **extra}) for code in range(len(values))]
+    assert by_code == by_string
+    assert len({tuple(r) for r in by_string}) == len(values)
+    inst = FmuInstance(kind_fmus[model], "twin")
+    with pytest.raises(FmuCallError, match=rf"{twin}_code = {len(values)}: allowed range is 0\.\.{len(values) - 1}"):
+        inst.set_start({f"{twin}_code": len(values)})  # refused when set (native) or at initialisation
+        inst.initialise(0.0, 1.0)
+    inst.close()

@@ -140,11 +140,12 @@ def test_the_ssp_export_of_fig10_carries_the_gains_and_what_drives_it(fmu_dir, t
     for name in ("K2[1]", "K2[2]", "Af[1,2]", "Cf[3]", "K3"):
         kind, text = values[("controller", name)]
         assert kind == "Real" and float(text) == starts["controller"][name], name
-    # the default law is left out (OMSimulator reads no ssv:String); another one is carried
-    assert ("controller", "law") not in values
+    # the default law is left out, another one goes as its Integer twin: OMSimulator reads no ssv:String
+    assert ("controller", "law") not in values and ("controller", "law_code") not in values
     nac = write_ssp(scenario.load("fig12_nac"), tmp_path / "nac.ssp", fmu_dir)
     text = zipfile.ZipFile(nac.path).read("SystemStructure.ssd").decode()
-    assert '<ssv:Parameter name="law">' in text and '<ssv:String value="nac" />' in text
+    law = ElementTree.fromstring(text).find(".//ssv:Parameter[@name='law_code']/ssv:Integer", {"ssv": SSV})
+    assert "ssv:String" not in text and law.get("value") == "2"  # nac
     assert values[("plant", "linear")] == ("Boolean", "true")
     assert values[("disturbance", "state_sine")] == ("Boolean", "true")  # its 30 sin θ
     assert values[("disturbance", "state_amplitude")] == ("Real", "30.0")

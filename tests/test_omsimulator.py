@@ -34,7 +34,8 @@ ROOT = Path(__file__).resolve().parents[1]
 BUILD = Path("shared") / "tools" / "omsimulator" / "omsimulator-linux64.tar.xz"
 # ../shared beside the checkout, or beside any folder above it (a CI clone may sit deeper)
 SHIPPED = next((p / BUILD for p in ROOT.parents if (p / BUILD).is_file()), ROOT.parent / BUILD)
-ARCHIVES = ("fig10", "fig12_proposed", "fig14_2dof")
+ARCHIVES = ("fig10", "fig12_proposed", "fig14_2dof")  # compared with FMPy too; the README quotes them
+EVERY = tuple(scenario.builtin_scenarios())  # each exports, and OMSimulator runs each unmodified
 
 
 @pytest.fixture(scope="session")
@@ -77,7 +78,7 @@ def _result(path: Path, prefix: str) -> dict[str, np.ndarray]:
 def runs(omsimulator, fmu_dir, tmp_path_factory) -> dict:
     """Each archive exported, run by OMSimulator, and its result read."""
     out = {}
-    for name in ARCHIVES:
+    for name in EVERY:
         folder = tmp_path_factory.mktemp(name)
         sc = scenario.load(name)
         archive = write_ssp(sc, folder / f"{name}.ssp", fmu_dir).path
@@ -86,7 +87,7 @@ def runs(omsimulator, fmu_dir, tmp_path_factory) -> dict:
     return out
 
 
-@pytest.mark.parametrize("name", ARCHIVES)
+@pytest.mark.parametrize("name", EVERY)
 def test_omsimulator_imports_and_runs_the_archive_without_an_error(runs, name):
     sc, archive, res, result = runs[name]
     said = res.stdout + res.stderr
@@ -120,20 +121,25 @@ def test_omsimulator_agrees_with_fmpy_under_the_same_exchange(runs, name, capsys
         assert np.max(np.abs(theirs[ref] - ours[ref])) <= 1e-9 * max(1.0, np.max(np.abs(ours[ref]))), ref
 
 
-@pytest.mark.parametrize("name", ARCHIVES)
+@pytest.mark.parametrize("name", EVERY)
 def test_armcosim_runs_the_archive_as_omsimulator_does_with_its_exchange(runs, name, tmp_path):
     """armcosim's own master under --algorithm jacobi-feedthrough (Jacobi steps, a plant's
     connected inputs set before its outputs are read): θ to rounding, u to 1e-9 of its peak. A
     controller's u is logged in the row of the step that computed it, OMSimulator's at the next
-    communication point: one row apart."""
+    communication point: one row apart. Every built-in scenario: the laws and the operator's
+    target a scenario names travel as their Integer twins (law_code, target_code), which
+    OMSimulator sets where it sets no String. A run armcosim stops (ESO diverges) is compared
+    over the steps it logged."""
     from armcosim.cli import main
     from armcosim.mcaplog import read_log
 
     sc, archive, res, result = runs[name]
     assert res.returncode == 0, (res.stdout + res.stderr)[-3000:]
     theirs = _result(result, f"{sc.name}.{sc.name}.")
-    assert main(["run", str(archive), "--algorithm", "jacobi-feedthrough", "-o", str(tmp_path), "--no-report"]) == 0
+    code = main(["run", str(archive), "--algorithm", "jacobi-feedthrough", "-o", str(tmp_path), "--no-report"])
     log = read_log(tmp_path / f"{sc.name}.mcap")
+    assert code == (0 if log.metadata["result"]["completed"] == "true" else 1)
+    assert log.time("plant").size > 1000
     assert log.info["algorithm"] == "jacobi-feedthrough" and log.metadata["result"]["loop"] == "python"
     compared = 0
     for fmu, entry in sc.fmus.items():
@@ -142,10 +148,11 @@ def test_armcosim_runs_the_archive_as_omsimulator_does_with_its_exchange(runs, n
             if field == "time" or ref not in theirs or log.fields(fmu)[field].causality != "output":
                 continue
             ours = log.signal(ref)
+            n = ours.size
             if entry.model.startswith("ArmPlant"):
-                assert np.max(np.abs(ours - theirs[ref][:-1])) <= 1e-10 * max(1.0, np.max(np.abs(ours))), ref
+                assert np.max(np.abs(ours - theirs[ref][:n])) <= 1e-10 * max(1.0, np.max(np.abs(ours))), ref
             elif entry.model == "ArmController":
-                assert np.max(np.abs(ours - theirs[ref][1:])) <= 1e-9 * max(1.0, np.max(np.abs(ours))), ref
+                assert np.max(np.abs(ours - theirs[ref][1:n + 1])) <= 1e-9 * max(1.0, np.max(np.abs(ours))), ref
             compared += 1
     assert compared >= 10
 

@@ -114,6 +114,11 @@ class ArmController(GuardedSlave):
                                        description="0 ok; 1 non-finite input, 2 non-finite output "
                                                    "(u held at its last value)",
                                        getter=lambda: self.fault))
+        # last, so that every other variable keeps its value reference
+        self.register_variable(Integer("law_code", causality=PAR, variability=Fmi2Variability.fixed,
+                                       description="the law as a number, for tools that set no String (OMSimulator): "
+                                                   + ", ".join(f"{i} {n}" for i, n in enumerate(LAW_NAMES)),
+                                       getter=lambda: LAW_NAMES.index(self.law_name), setter=self._set_law_code))
 
     output_order = SampledLaw.outputs
     output_dependencies: dict = {}  # a sampled controller: its outputs change only in doStep
@@ -129,6 +134,14 @@ class ArmController(GuardedSlave):
                 self.fail(f"law = {v!r}: allowed values are {', '.join(LAW_NAMES)}")
                 return
             self.law_name = v
+
+    def _set_law_code(self, v: int) -> None:
+        if self.guard_parameter("law_code", float(v)):
+            if not 0 <= int(v) < len(LAW_NAMES):
+                self.fail(f"law_code = {v}: allowed range is 0..{len(LAW_NAMES) - 1} "
+                          f"({', '.join(f'{i} {n}' for i, n in enumerate(LAW_NAMES))})")
+                return
+            self.law_name = LAW_NAMES[int(v)]
 
     def _set_design_file(self, v: str) -> None:
         if self.guard_parameter("design_file", 0.0):

@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import math
 
-from pythonfmu import Fmi2Causality, String
+from pythonfmu import Fmi2Causality, Integer, String
 from pythonfmu.enums import Fmi2Variability
 
 from armcosim.runtime.fmi_base import GuardedSlave
@@ -58,6 +58,13 @@ class ArmOperator(GuardedSlave):
                                       getter=lambda: self.target, setter=self._set_target))
         self.add_input("theta", "rad", "the joint angle the operator sees (e.g. plant.theta_meas)")
         self.add_real("tau", "N.m", OUT, "the operator's torque on the arm", getter=lambda: self.tau)
+        # last, so that every other variable keeps its value reference
+        self.register_variable(Integer("target_code", causality=PAR, variability=Fmi2Variability.fixed,
+                                       description="the target as a number, for tools that set no String "
+                                                   "(OMSimulator): " + ", ".join(f"{i} {n}" for i, n in
+                                                                               enumerate(TARGETS)),
+                                       getter=lambda: TARGETS.index(self.target) if self.target in TARGETS else -1,
+                                       setter=self._set_target_code))
 
     output_order = ("tau",)
     output_dependencies: dict = {}  # sampled: tau changes only in doStep
@@ -72,6 +79,14 @@ class ArmOperator(GuardedSlave):
     def _set_target(self, v: str) -> None:
         if self.guard_parameter("target", 0.0):
             self.target = str(v)
+
+    def _set_target_code(self, v: int) -> None:
+        if self.guard_parameter("target_code", float(v)):
+            if not 0 <= int(v) < len(TARGETS):
+                self.fail(f"target_code = {v}: allowed range is 0..{len(TARGETS) - 1} "
+                          f"({', '.join(f'{i} {n}' for i, n in enumerate(TARGETS))})")
+                return
+            self.target = TARGETS[int(v)]
 
     def initialise(self) -> None:
         p = self.p

@@ -119,10 +119,20 @@ int model_set_real(Model *m, fmi2ValueReference vr, double v, char *err, size_t 
 int model_get_integer(const Model *m, fmi2ValueReference vr, int *v) {
     if (vr == VR_nf) { *v = m->p.nf; return 0; }
     if (vr == VR_fault) { *v = m->fault; return 0; }
+    if (vr == VR_law_code) { *v = (int)m->law_kind; return 0; }
     return -1;
 }
 
 int model_set_integer(Model *m, fmi2ValueReference vr, int v, char *err, size_t n) {
+    if (vr == VR_law_code) { /* the law as a number: for tools that set no String (OMSimulator) */
+        if (v < 0 || v >= LAW_COUNT) {
+            snprintf(err, n, "law_code = %d: allowed range is 0..%d (0 complementary, 1 pd, 2 nac, 3 tda, 4 eso)", v,
+                     LAW_COUNT - 1);
+            return -1;
+        }
+        m->law_kind = (LawKind)v;
+        return 0;
+    }
     if (vr != VR_nf) return -1;
     if (v < 0 || v > NF_MAX) {
         snprintf(err, n, "nf = %d: allowed range is 0..%d", v, NF_MAX);

@@ -82,8 +82,22 @@ int model_set_real(Model *m, fmi2ValueReference vr, double v, char *err, size_t 
     return 0;
 }
 
-int model_get_integer(const Model *m, fmi2ValueReference vr, int *v) { return -1; }
-int model_set_integer(Model *m, fmi2ValueReference vr, int v, char *err, size_t n) { return -1; }
+/* target_code: the target as a number, for tools that set no String (OMSimulator): 0 sine, 1 lift */
+int model_get_integer(const Model *m, fmi2ValueReference vr, int *v) {
+    if (vr != VR_target_code) return -1;
+    *v = !strcmp(m->target, "sine") ? 0 : !strcmp(m->target, "lift") ? 1 : -1;
+    return 0;
+}
+
+int model_set_integer(Model *m, fmi2ValueReference vr, int v, char *err, size_t n) {
+    if (vr != VR_target_code) return -1;
+    if (v != 0 && v != 1) {
+        snprintf(err, n, "target_code = %d: allowed range is 0..1 (0 sine, 1 lift)", v);
+        return -1;
+    }
+    snprintf(m->target, sizeof m->target, "%s", v == 0 ? "sine" : "lift");
+    return 0;
+}
 int model_get_boolean(const Model *m, fmi2ValueReference vr, int *v) { return -1; }
 int model_set_boolean(Model *m, fmi2ValueReference vr, int v, char *err, size_t n) { return -1; }
 
