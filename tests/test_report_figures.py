@@ -10,8 +10,8 @@ from armcosim import scenario
 from armcosim.cosim import master
 from armcosim.errors import ArmcosimError
 from armcosim.evaluation.check import run_checks
-from armcosim.evaluation.extra_figures import cumulative_work, passivity_figure, sample_at, workload_figure
-from armcosim.evaluation.metrics import workload_setting
+from armcosim.evaluation.extra_figures import passivity_figure, sample_at, workload_figure
+from armcosim.evaluation.metrics import cumulative_work, workload_setting
 from armcosim.evaluation.report import time_figure
 from armcosim.evaluation.workload import workload
 from armcosim.mcaplog import read_log

@@ -17,17 +17,9 @@ import numpy as np
 
 from ..mcaplog import RunLog
 from ..plotting import save, subplots
-from .metrics import check_setting, phases, report_table, workload_setting
+from .metrics import check_setting, cumulative_work, phases, report_table, workload_setting
 
 PAPER_WORK = {"W_h": 1.8376, "W_r": 113.7887}  # J, section V.C (Fig. 13)
-
-
-def cumulative_work(t: np.ndarray, torque: np.ndarray, velocity: np.ndarray, t0: float) -> np.ndarray:
-    """∫ from t0 of torque · velocity dt up to each sample: the trapezoids between samples at or
-    after t0, as ``metrics.work`` sums them (so its value at B is the table's W); 0 before t0."""
-    power = torque * velocity
-    segments = 0.5 * (power[1:] + power[:-1]) * np.diff(t) * (t[:-1] >= t0)
-    return np.concatenate([[0.0], np.cumsum(segments)])
 
 
 def sample_at(t: np.ndarray, when: float) -> int:

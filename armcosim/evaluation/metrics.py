@@ -134,6 +134,14 @@ def phase_stats(log: RunLog, settle: float | None = None, error: str | list[str]
     return stats
 
 
+def cumulative_work(t: np.ndarray, torque: np.ndarray, velocity: np.ndarray, t0: float = -math.inf) -> np.ndarray:
+    """∫ from t0 of torque · velocity dt up to each sample: the trapezoids between samples at or
+    after t0, as :func:`work` sums them (so its value at t1 is work's); 0 before t0."""
+    power = torque * velocity
+    segments = 0.5 * (power[1:] + power[:-1]) * np.diff(t) * (t[:-1] >= t0)
+    return np.concatenate([[0.0], np.cumsum(segments)])
+
+
 def work(log: RunLog, torque: str, velocity: str, t0: float = -math.inf, t1: float = math.inf) -> float:
     """∫ torque · velocity dt over [t0, t1] (trapezoid on the logged samples)."""
     t = log.time(torque.split(".")[0])

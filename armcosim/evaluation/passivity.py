@@ -16,7 +16,7 @@ import math
 import numpy as np
 
 from ..mcaplog import RunLog
-from .metrics import check_setting, log_scenario, phases
+from .metrics import check_setting, cumulative_work, log_scenario, phases
 from .results import CheckResult
 
 
@@ -36,8 +36,7 @@ def dissipation(log: RunLog) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     omega = log.signal(check_setting(log, "port_velocity"))
     theta = log.signal(check_setting(log, "port_angle"))
     t = log.time(torque.split(".")[0])
-    power = tau * omega
-    W = np.concatenate([[0.0], np.cumsum(0.5 * (power[1:] + power[:-1]) * np.diff(t))])
+    W = cumulative_work(t, tau, omega)
     md, kd = _desired(log)
     D = W - (0.5 * md * omega**2 + 0.5 * kd * theta**2)
     return t, W, D
