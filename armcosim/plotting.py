@@ -38,6 +38,15 @@ def plain_log_ticks(ax) -> None:
     ax.xaxis.set_minor_formatter(NullFormatter())
 
 
+def legend_beside(ax, handles=None, x: float = 1.01) -> None:
+    """A legend to the right of the axes (at ``x`` in axes widths), never over the data; none when
+    the axes have nothing labelled. ``handles``: the lines to list (a twin axis's too)."""
+    handles = ax.get_legend_handles_labels()[0] if handles is None else handles
+    if handles:
+        ax.legend(handles, [h.get_label() for h in handles], loc="upper left", bbox_to_anchor=(x, 1.0), fontsize=7,
+                  borderaxespad=0.0)
+
+
 def save(fig, path: Path, axes=(), dpi: int = 110) -> Path:
     """Grid the given axes, lay out and write the PNG (whole, or not at all)."""
     for ax in axes:

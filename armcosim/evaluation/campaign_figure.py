@@ -8,7 +8,7 @@ from __future__ import annotations
 import math
 from pathlib import Path
 
-from ..plotting import save, subplots
+from ..plotting import legend_beside, save, subplots
 
 METRICS = ("max_error[", "rms_error[", "check[")  # the columns that are results, not sweep parameters
 
@@ -39,12 +39,6 @@ def phase_limit(rows: list[dict], phase: str) -> float | None:
     return limits.pop() if len(limits) == 1 else None
 
 
-def outside_legend(ax) -> None:
-    """A legend beside the axes, never over the data."""
-    if ax.get_legend_handles_labels()[0]:
-        ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=7, borderaxespad=0.0)
-
-
 def distribution_figure(rows: list[dict], path: Path, title: str) -> Path | None:
     """The figure, or None when no run has a metric to show (every run refused, say)."""
     metrics = list(dict.fromkeys(k for r in rows for k in r if k.startswith("max_error[")))  # phase order
@@ -70,7 +64,7 @@ def distribution_figure(rows: list[dict], path: Path, title: str) -> Path | None
         if (limit := phase_limit(rows, phase)) is not None:
             ax.axhline(limit, color="k", ls="--", lw=0.9, label=f"limit {limit:g} rad")
         ax.set_ylabel(f"max |e|, {phase} (rad)", fontsize=8)
-        outside_legend(ax)
+        legend_beside(ax)
     bottom = axes[-1, 0]
     bottom.set_xticks(range(len(points)), [labels[p] for p in points], rotation=20, ha="right", fontsize=8)
     bottom.set_xlim(-0.5, len(points) - 0.5)

@@ -15,8 +15,8 @@ from pathlib import Path
 
 from ..errors import ArmcosimError
 from ..files import write_text
-from ..plotting import save, subplots
-from .campaign_figure import METRICS, outside_legend, phase_limit, phase_passed
+from ..plotting import legend_beside, save, subplots
+from .campaign_figure import METRICS, phase_limit, phase_passed
 
 PHASE_ERROR = "max_error["  # the per-phase max |e| columns: "max_error[PHASE] (rad)"
 
@@ -79,7 +79,7 @@ def histograms(rows: list[dict], errors: list[str], swept: list[str], path: Path
                             label=f"{label} ({len(mine)} runs)")
             if (limit := phase_limit(rows, _phase(column))) is not None:
                 ax.axvline(limit, color="k", ls="--", lw=0.9, label=f"limit {limit:g} rad")
-            outside_legend(ax)
+            legend_beside(ax)
         ax.set_xlabel(f"max |e| in phase '{_phase(column)}' (rad)")
         ax.set_ylabel("runs")
     axes[0, 0].set_title(title)
@@ -110,7 +110,7 @@ def against_parameters(rows: list[dict], errors: list[str], swept: list[str], pa
             ax.set_xlabel(key)
             ax.set_ylabel(f"max |e|, {phase} (rad)", fontsize=8)
             if j == len(numeric) - 1:  # one legend a row, beside its last panel
-                outside_legend(ax)
+                legend_beside(ax)
     axes[0, 0].set_title(title)
     return save(fig, path, axes.ravel())
 

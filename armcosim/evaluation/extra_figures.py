@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from ..mcaplog import RunLog
-from ..plotting import save, subplots
+from ..plotting import legend_beside, save, subplots
 from .metrics import check_setting, cumulative_work, phases, report_table, workload_setting
 
 PAPER_WORK = {"W_h": 1.8376, "W_r": 113.7887}  # J, section V.C (Fig. 13)
@@ -63,9 +63,8 @@ def workload_figure(log: RunLog, path: Path, title: str) -> Path:
         for name in ("A", "B"):
             ax.axvline(w[f"t_{name}"], color="tab:red", lw=0.6, ls=":")
     for ax in axes[:3]:
-        ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=7, borderaxespad=0.0)
-    axes[3].legend(handles, [h.get_label() for h in handles], loc="upper left", bbox_to_anchor=(1.13, 1.0),
-                   fontsize=7, borderaxespad=0.0)
+        legend_beside(ax)
+    legend_beside(axes[3], handles, x=1.13)  # clear of the twin axis's labels
     fig.suptitle(textwrap.fill(title, 90))
     return save(fig, path, axes)
 
@@ -88,6 +87,6 @@ def passivity_figure(log: RunLog, path: Path, title: str) -> Path | None:
     ax.plot([t[i]], [D[i]], "o", color="tab:red", label=f"min {D[i]:.4g} J at t = {t[i]:.3f} s")
     ax.set_xlabel("time (s)")
     ax.set_ylabel("energy (J)")
-    ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=7, borderaxespad=0.0)
+    legend_beside(ax)
     ax.set_title(textwrap.fill(title, 100), fontsize=9)  # a variant's title is long: wrapped, never cut
     return save(fig, path, [ax])

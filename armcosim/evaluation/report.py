@@ -18,7 +18,7 @@ import numpy as np
 
 from ..files import write_text
 from ..mcaplog import RunLog, read_log
-from ..plotting import save, subplots
+from ..plotting import legend_beside, save, subplots
 from .metrics import error_signal, log_scenario, phase_stats, phases, report_table
 
 SHADES = ["#f2f2f2", "#e0ecf8", "#fbeee0", "#e6f4e6", "#f4e6f4", "#eeeeee"]
@@ -55,7 +55,7 @@ def time_figure(log: RunLog, path: Path, title: str) -> Path:
     axes[2].set_xlabel("time (s)")
     for ax in axes:
         if several or len(torques) > 1:  # beside the data, never over it
-            ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=7, borderaxespad=0.0)
+            legend_beside(ax)
         else:
             ax.legend(loc="upper right", fontsize=7)
     for p in phases(log):  # above the frame, clear of the curves and the legend
