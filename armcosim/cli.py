@@ -219,13 +219,11 @@ def _readable_log(path: str):
 
 def _is_a_log(path: Path) -> None:
     """An error naming ``path`` when it is missing or does not begin as an MCAP file does."""
-    from .mcaplog import MAGIC
+    from .mcaplog import check_magic
 
     if not path.is_file():
         raise ArmcosimError(f"log {str(path)!r} not found")
-    with open(path, "rb") as fh:
-        if fh.read(len(MAGIC)) != MAGIC:
-            raise ArmcosimError(f"{path} is not an MCAP log (it does not start with the MCAP magic)")
+    check_magic(path)
 
 
 def _export(args) -> int:

@@ -561,6 +561,16 @@ def _records(buf: bytes):
     raise ValueError("the file ends inside its records")
 
 
+def check_magic(path: Path, head: bytes | None = None) -> None:
+    """An ArmcosimError naming ``path`` unless it begins as an MCAP file does (``head``: its first
+    bytes, else read here): what every reader refuses before any other work."""
+    if head is None:
+        with open(path, "rb") as fh:
+            head = fh.read(len(MAGIC))
+    if head != MAGIC:
+        raise ArmcosimError(f"{path} is not an MCAP file (it does not start with the MCAP magic)")
+
+
 def read_log(path: str | Path) -> RunLog:
     """Read every message and check the file: CRCs of every chunk and of both sections, summary
     statistics against what was read. What is wrong goes to ``RunLog.problems``; a chunk whose CRC
@@ -587,8 +597,7 @@ def read_log(path: str | Path) -> RunLog:
         buf = path.read_bytes()
     except OSError as exc:
         raise ArmcosimError(f"cannot read log {str(path)!r}: {exc.strerror}") from None
-    if not buf.startswith(MAGIC):
-        raise ArmcosimError(f"{path} is not an MCAP file (it does not start with the MCAP magic)")
+    check_magic(path, buf[:len(MAGIC)])
     complete, problems = _end_problems(buf)
     schemas: dict[int, tuple[str, ...]] = {}
     chan_fields: dict[int, tuple[str, tuple[str, ...]]] = {}

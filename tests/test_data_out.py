@@ -151,7 +151,7 @@ def test_report_refuses_a_file_that_is_no_log_before_any_work(tmp_path, capsys, 
     monkeypatch.setattr(pipeline, "design_controller", lambda *a, **k: pytest.fail("the design was computed first"))
     assert main(["report", str(png), "-o", str(tmp_path / "r")]) == 2
     err = capsys.readouterr().err.strip().splitlines()
-    assert err == [f"armcosim: error: {png} is not an MCAP log (it does not start with the MCAP magic)"]
+    assert err == [f"armcosim: error: {png} is not an MCAP file (it does not start with the MCAP magic)"]
     assert not (tmp_path / "r").exists()
 
 
