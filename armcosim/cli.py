@@ -374,11 +374,22 @@ def _fmus_option(command) -> None:
                               "fmus-<version> in the user cache folder, shared by every folder you run in)")
 
 
-def parser() -> argparse.ArgumentParser:
-    from . import provenance
+class _Version(argparse.Action):
+    """--version: the version line (and commit) read when asked, not on every command's start."""
 
+    def __init__(self, option_strings, dest=argparse.SUPPRESS, default=argparse.SUPPRESS, help=None):
+        super().__init__(option_strings, dest=dest, default=default, nargs=0, help=help)
+
+    def __call__(self, parser, namespace, values, option_string=None):
+        from .provenance import version_line
+
+        print(version_line())  # on stdout, as argparse's own version action prints
+        parser.exit()
+
+
+def parser() -> argparse.ArgumentParser:
     p = _Parser(prog="armcosim", description=__doc__.splitlines()[0].replace("``", "'"))
-    p.add_argument("--version", action="version", version=provenance.version_line(),
+    p.add_argument("--version", action=_Version,
                    help="print armcosim's version (and commit, where installed from git) and exit")
     sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
     p.set_defaults(commands=sub.choices)
