@@ -111,6 +111,18 @@ class GuardedSlave(Fmi2Slave):
             return False
         return True
 
+    def choice_of_code(self, name: str, value, choices: tuple[str, ...]) -> str | None:
+        """The choice an Integer twin ``name`` (``law_code``, ``target_code``: a String parameter
+        as a number, for tools that set no String) stands for; None, after failing the instance
+        with the allowed range, when it is out of range or set too late."""
+        if not self.guard_parameter(name, float(value)):
+            return None
+        if not 0 <= int(value) < len(choices):
+            self.fail(f"{name} = {value}: allowed range is 0..{len(choices) - 1} "
+                      f"({', '.join(f'{i} {c}' for i, c in enumerate(choices))})")
+            return None
+        return choices[int(value)]
+
     # ---- Real access: inputs and outputs without a getter or setter call each on the hot path ----
     # the Real outputs a subclass can give as one list (``output_list``), in this order
     output_order: tuple[str, ...] = ()

@@ -136,12 +136,8 @@ class ArmController(GuardedSlave):
             self.law_name = v
 
     def _set_law_code(self, v: int) -> None:
-        if self.guard_parameter("law_code", float(v)):
-            if not 0 <= int(v) < len(LAW_NAMES):
-                self.fail(f"law_code = {v}: allowed range is 0..{len(LAW_NAMES) - 1} "
-                          f"({', '.join(f'{i} {n}' for i, n in enumerate(LAW_NAMES))})")
-                return
-            self.law_name = LAW_NAMES[int(v)]
+        if (law := self.choice_of_code("law_code", v, LAW_NAMES)) is not None:
+            self.law_name = law
 
     def _set_design_file(self, v: str) -> None:
         if self.guard_parameter("design_file", 0.0):

@@ -81,12 +81,8 @@ class ArmOperator(GuardedSlave):
             self.target = str(v)
 
     def _set_target_code(self, v: int) -> None:
-        if self.guard_parameter("target_code", float(v)):
-            if not 0 <= int(v) < len(TARGETS):
-                self.fail(f"target_code = {v}: allowed range is 0..{len(TARGETS) - 1} "
-                          f"({', '.join(f'{i} {n}' for i, n in enumerate(TARGETS))})")
-                return
-            self.target = TARGETS[int(v)]
+        if (target := self.choice_of_code("target_code", v, TARGETS)) is not None:
+            self.target = target
 
     def initialise(self) -> None:
         p = self.p
