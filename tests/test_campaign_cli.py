@@ -11,6 +11,7 @@ from pathlib import Path
 
 import pytest
 from loop_scenario import write_loop
+from saved_figures import legend_outside, saved_figures
 
 from armcosim.campaign import parse_sweep, points, run_campaign
 from armcosim.cli import main
@@ -266,21 +267,9 @@ def test_a_campaign_draws_its_distribution_one_dot_per_run(tmp_path, fmu_dir):
     png = tmp_path / "c" / "results.png"
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and png.stat().st_size > 10_000
     rows = json.loads((tmp_path / "c" / "results.json").read_text())
-    import matplotlib.figure
-
-    drawn = []
-    original = matplotlib.figure.Figure.savefig
-
-    def keep(fig, *args, **kwargs):  # the dots: lines of markers only (a limit is a dashed line)
-        drawn.extend(len(line.get_xdata()) for ax in fig.axes for line in ax.get_lines()
-                     if line.get_linestyle() == "None")
-        return original(fig, *args, **kwargs)
-
-    matplotlib.figure.Figure.savefig = keep
-    try:
-        distribution_figure(rows, tmp_path / "again.png", "t")
-    finally:
-        matplotlib.figure.Figure.savefig = original
+    (fig,) = saved_figures(distribution_figure, rows, tmp_path / "again.png", "t")
+    # the dots: lines of markers only (a limit is a dashed line)
+    drawn = [len(line.get_xdata()) for ax in fig.axes for line in ax.get_lines() if line.get_linestyle() == "None"]
     assert sum(drawn) == len(rows) == 4
     assert distribution_figure([{"index": 0, "point": 0, "completed": False}], tmp_path / "none.png", "t") is None
 
@@ -288,32 +277,18 @@ def test_a_campaign_draws_its_distribution_one_dot_per_run(tmp_path, fmu_dir):
 def _drawn(draw, *args) -> list[dict]:
     """What ``draw`` put on each axes: its y label, its dots by colour, its horizontal lines' y,
     and whether its legend lies outside it."""
-    import matplotlib.figure
     from matplotlib.colors import to_hex
 
     seen: list[dict] = []
-    original = matplotlib.figure.Figure.savefig
-
-    def keep(fig, *a, **k):
-        result = original(fig, *a, **k)  # drawn first: the layout is final, the renderer exists
-        renderer = fig._get_renderer()
+    for fig in saved_figures(draw, *args):
         for ax in fig.axes:
             dots: dict = {}
             for line in ax.get_lines():
                 if line.get_linestyle() == "None":
                     dots.setdefault(to_hex(line.get_color()), []).extend(line.get_ydata())
-            legend = ax.get_legend()
-            box = ax.get_window_extent(renderer)
             seen.append({"ylabel": ax.get_ylabel(), "dots": dots,
                          "lines": [line.get_ydata()[0] for line in ax.get_lines() if line.get_linestyle() == "--"],
-                         "legend_outside": legend is None or legend.get_window_extent(renderer).x0 >= box.x1})
-        return result
-
-    matplotlib.figure.Figure.savefig = keep
-    try:
-        draw(*args)
-    finally:
-        matplotlib.figure.Figure.savefig = original
+                         "legend_outside": legend_outside(fig, ax)})
     return seen
 
 

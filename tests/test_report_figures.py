@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from saved_figures import legend_outside, saved_figures
 
 from armcosim import scenario
 from armcosim.cosim import master
@@ -18,34 +19,14 @@ from armcosim.mcaplog import read_log
 
 
 def _figure_of(draw, *args):
-    """The Figure ``draw`` saved (taken at savefig), with its layout done."""
-    import matplotlib.figure
-
-    kept = []
-    original = matplotlib.figure.Figure.savefig
-
-    def keep(fig, *a, **k):
-        result = original(fig, *a, **k)
-        kept.append(fig)
-        return result
-
-    matplotlib.figure.Figure.savefig = keep
-    try:
-        draw(*args)
-    finally:
-        matplotlib.figure.Figure.savefig = original
-    return kept[0]
+    """The one Figure ``draw`` saved."""
+    (fig,) = saved_figures(draw, *args)
+    return fig
 
 
 def _legend_texts(ax) -> list[str]:
     legend = ax.get_legend()
     return [t.get_text() for t in legend.get_texts()] if legend else []
-
-
-def _outside(fig, ax) -> bool:
-    renderer = fig._get_renderer()
-    legend = ax.get_legend()
-    return legend is None or legend.get_window_extent(renderer).x0 >= ax.get_window_extent(renderer).x1
 
 
 @pytest.fixture(scope="module")
@@ -75,7 +56,7 @@ def test_fig13_draws_the_lift_from_a_to_b_and_both_works_beside_the_papers(logs,
     assert [t.get_text().split(" (")[0] for t in angle.texts] == [" A", " B"]
     assert _legend_texts(tau_h) == ["τh, the human's torque (plant.tau)"]
     assert _legend_texts(robot) == ["the robot's torque (plant.u_applied)"]
-    assert all(_outside(fig, ax) for ax in (angle, tau_h, robot))
+    assert all(legend_outside(fig, ax) for ax in (angle, tau_h, robot))
 
 
 def test_the_passivity_figure_shows_w_minus_e_d_against_zero_and_the_tolerance(logs, tmp_path):
@@ -89,7 +70,7 @@ def test_the_passivity_figure_shows_w_minus_e_d_against_zero_and_the_tolerance(l
     assert flat == [-0.01, 0.0]  # the tolerance and the zero line
     lowest = next(line for line in ax.get_lines() if line.get_marker() == "o")
     assert float(lowest.get_ydata()[0]) == pytest.approx(observer.value, rel=1e-12)
-    assert _outside(fig, ax)
+    assert legend_outside(fig, ax)
 
 
 def test_fig14_names_each_curve_once_in_words_beside_the_data(logs, tmp_path):
@@ -101,7 +82,7 @@ def test_fig14_names_each_curve_once_in_words_beside_the_data(logs, tmp_path):
                                      "joint 2 human torque"]
     colours = [line.get_color() for line in angle.get_lines()]
     assert colours[0] == colours[1] != colours[2] == colours[3]  # a joint's desired and actual share one
-    assert all(_outside(fig, ax) for ax in fig.axes)
+    assert all(legend_outside(fig, ax) for ax in fig.axes)
 
 
 def test_a_label_for_a_signal_the_run_does_not_log_is_refused(tmp_path):
