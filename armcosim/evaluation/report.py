@@ -116,27 +116,35 @@ def _md_image(alt: str, file: str) -> str:
     return f"![{_md(alt).replace(']', '&#93;')}]({urllib.parse.quote(file)})"
 
 
-def _md_table(rows: list[list[str]]) -> str:
+def _md_table(rows: list[list[str]], links: list[str] | None = None) -> str:
+    """A Markdown table; with ``links``, each body row's first cell links to that anchor."""
     if not rows:
         return ""
-    def cells(r):
-        return "| " + " | ".join(_md(c).replace("|", "\\|") for c in r) + " |"
+    def cells(r, link=None):
+        texts = [_md(c).replace("|", "\\|") for c in r]
+        if link:
+            texts[0] = f"[{texts[0]}](#{link})"
+        return "| " + " | ".join(texts) + " |"
 
     out = [cells(rows[0]), "|" + "---|" * len(rows[0])]
-    out += [cells(r) for r in rows[1:]]
+    out += [cells(r, link) for r, link in zip(rows[1:], links or [None] * (len(rows) - 1), strict=True)]
     return "\n".join(out)
 
 
-def _cell(text: str) -> str:
-    mark = {"PASS": " class='pass'", "FAIL": " class='fail'"}.get(text, "")
-    return f"<td{mark}>{html.escape(text)}</td>"
+def _cell(text: str, link: str | None = None) -> str:
+    """A cell, a verdict marked (PASS green; FAIL or STOPPED, with or without its reasons, red)."""
+    mark = " class='pass'" if text == "PASS" else " class='fail'" if text.startswith(("FAIL", "STOPPED")) else ""
+    inner = f"<a href='#{link}'>{html.escape(text)}</a>" if link else html.escape(text)
+    return f"<td{mark}>{inner}</td>"
 
 
-def _html_table(rows: list[list[str]]) -> str:
+def _html_table(rows: list[list[str]], links: list[str] | None = None) -> str:
+    """An HTML table; with ``links``, each body row's first cell links to that anchor."""
     if not rows:
         return ""
     head = "".join(f"<th>{html.escape(c)}</th>" for c in rows[0])
-    body = "".join("<tr>" + "".join(_cell(c) for c in r) + "</tr>" for r in rows[1:])
+    body = "".join("<tr>" + "".join(_cell(c, link if i == 0 else None) for i, c in enumerate(r)) + "</tr>"
+                   for r, link in zip(rows[1:], links or [None] * (len(rows) - 1), strict=True))
     return f"<table><tr>{head}</tr>{body}</table>"
 
 
@@ -298,32 +306,17 @@ def summary_rows(parts: list[dict]) -> list[list[str]]:
 def _summary_html(parts: list[dict], design: bool) -> str:
     """The verdict table, each run linked to its section, and the contents: what a reader scans first."""
     rows = summary_rows(parts)
-    body = []
-    for p, row in zip(parts, rows[1:], strict=True):
-        cls = "pass" if row[3] == "PASS" else "fail"
-        body.append(f"<tr><td><a href='#{anchor(p)}'>{html.escape(row[0])}</a></td><td>{html.escape(row[1])}</td>"
-                    f"<td>{html.escape(row[2])}</td><td class='{cls}'>{html.escape(row[3])}</td>"
-                    f"<td>{html.escape(row[4])}</td></tr>")
     failed = sum(r[3] != "PASS" for r in rows[1:])
-    head = "".join(f"<th>{html.escape(c)}</th>" for c in rows[0])
     contents = (["<li><a href='#design'>Design (Fig. 9, Fig. 11)</a></li>"] if design else []) + [
         f"<li><a href='#{anchor(p)}'>{html.escape(p['title'])}</a></li>" for p in parts]
     return (f"<h2 id='summary'>Summary: {len(rows) - 1 - failed} of {len(rows) - 1} runs passed their checks</h2>"
-            f"<table><tr>{head}</tr>{''.join(body)}</table><h2>Contents</h2><ul>{''.join(contents)}</ul>")
+            f"{_html_table(rows, [anchor(p) for p in parts])}<h2>Contents</h2><ul>{''.join(contents)}</ul>")
 
 
 def _summary_md(parts: list[dict], design: bool) -> list[str]:
     rows = summary_rows(parts)
     failed = sum(r[3] != "PASS" for r in rows[1:])
-
-    def cells(row: list[str], link: str | None = None) -> str:
-        texts = [_md(c).replace("|", "\\|") for c in row]
-        if link:
-            texts[0] = f"[{texts[0]}](#{link})"
-        return "| " + " | ".join(texts) + " |"
-
-    table = [cells(rows[0]), "|" + "---|" * len(rows[0])]
-    table += [cells(r, anchor(p)) for p, r in zip(parts, rows[1:], strict=True)]
+    table = _md_table(rows, [anchor(p) for p in parts]).splitlines()
     contents = (["- [Design (Fig. 9, Fig. 11)](#design)"] if design else []) + [
         f"- [{_md(p['title'])}](#{anchor(p)})" for p in parts]
     return [f"## Summary: {len(rows) - 1 - failed} of {len(rows) - 1} runs passed their checks", "", *table, "",
