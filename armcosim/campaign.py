@@ -534,6 +534,10 @@ def _run_on_dask(dask, tasks, shipped, out_dir: Path, backend, fmu_kind, store, 
                     collect(task, _Received(f, out_dir, attempts[task["index"]]), "campaign (dask, interrupted)")
             return True
     finally:
+        # the scheduler stops sending this client the workers' attempt events before the client
+        # goes: one sent after (a run starting while the campaign closes) made the scheduler log
+        # a CRITICAL "Closed comm" traceback; the messages arrive in order on one stream
+        client.unsubscribe_topic(ATTEMPT_TOPIC)
         client.close()
         if cluster is not None:
             cluster.close()  # its workers are gone: none writes into -o any more
