@@ -35,10 +35,24 @@ class _CancelledOnPurpose(logging.Filter):
                     and record.getMessage().endswith("ended with CancelledError"))
 
 
+class _SchedulerClosing(logging.Filter):
+    """Drops a LocalCluster worker's traceback of a heartbeat that found the scheduler gone.
+
+    The scheduler lives in the campaign's own process: it is gone only when the campaign closes
+    the cluster (a worker still closing under load sends one more heartbeat, and distributed logs
+    the closed stream as an ERROR with its traceback) or when that process died, which says so
+    itself. Either way the worker's traceback tells the user nothing (seen in CI: a plain script's
+    campaign printed one after its table)."""
+
+    def filter(self, record: logging.LogRecord) -> bool:
+        return not record.getMessage().startswith("Failed to communicate with scheduler during heartbeat")
+
+
 def dask_setup(worker) -> None:
     """Dask's preload hook, run in each worker process of a LocalCluster as it starts."""
     leave_signals()
     logging.getLogger("distributed.worker.state_machine").addFilter(_CancelledOnPurpose())
+    logging.getLogger("distributed.worker").addFilter(_SchedulerClosing())
 
 
 @contextlib.contextmanager

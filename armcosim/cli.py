@@ -164,18 +164,45 @@ def _run(args) -> int:
         return _run_with(args, figures)
 
 
+def _speed(args) -> float | None:
+    """The pacing speed asked (--realtime, --speed X), or None: as fast as it goes."""
+    import math
+
+    if args.speed is not None and not (math.isfinite(args.speed) and args.speed > 0):
+        raise ArmcosimError(f"--speed {args.speed:g}: must be a finite number > 0 (1 is real time)")
+    return args.speed if args.speed is not None else (1.0 if args.realtime or args.live else None)
+
+
+def realtime_line(summary: dict[str, str]) -> str:
+    """A paced run's summary in one line (what the log's ``realtime`` metadata holds)."""
+    ms = {k: 1e3 * float(summary[f"lateness_{k}_s"]) for k in ("p50", "p99", "max")}
+    return (f"  paced at {summary['speed']}x real time: {summary['overruns']} of {summary['steps']} steps overran; "
+            f"step start lateness p50 {ms['p50']:.3f} ms, p99 {ms['p99']:.3f} ms, max {ms['max']:.3f} ms; "
+            f"wall {float(summary['wall_seconds']):.3f} s for {float(summary['sim_seconds']):g} s simulated")
+
+
 def _run_with(args, figures) -> int:
     from .cosim import master
-    from .evaluation.report import write_run_report
-    from .mcaplog import read_log
 
+    speed = _speed(args)
     sc = _run_scenario(args)
+    if args.live:
+        from .cosim.live import address
+
+        host, port = address(args.live)
+        print(f"live: ws://{host}:{port} (Foxglove: Open connection, Foxglove WebSocket), at {speed:g}x real time")
     progress = Progress(f"run {sc.name}")
     result = master.run(sc, args.output, args.fmus, progress=progress, seed=args.seed,
-                        parameters=_parse_sets(args.set), backend=args.backend)
+                        parameters=_parse_sets(args.set), backend=args.backend, realtime=speed,
+                        step_times=not args.no_step_times, live=args.live)
     print(f"{result.log_path}: {result.steps} steps, {result.sim_seconds:g} s simulated in "
           f"{result.wall_seconds:.2f} s ({result.real_time_factor:.1f}x real time)")
+    if speed is not None and result.realtime:
+        print(realtime_line(result.realtime))
     if not args.no_report and result.steps > 0 and not result.interrupted:
+        from .evaluation.report import write_run_report
+        from .mcaplog import read_log
+
         part = write_run_report(read_log(result.log_path), Path(args.output), figures)
         print(f"{Path(args.output) / part['png']}")
         widths = [max(len(r[i]) for r in part["table"]) for i in range(len(part["table"][0]))]
@@ -247,7 +274,8 @@ def _check(args) -> int:
     from .mcaplog import read_log
 
     limits = {key: getattr(args, key) for key in ("max_error", "max_torque", "theta_bound", "settle",
-                                                  "passivity_tolerance", "admittance_gap_db")}
+                                                  "passivity_tolerance", "admittance_gap_db", "max_step_time",
+                                                  "step_time_quantile")}
     if problems := limit_problems(limits, spell=lambda key: "--" + key.replace("_", "-")):
         raise ArmcosimError("; ".join(problems))
     if not Path(args.log).is_file():
@@ -260,7 +288,8 @@ def _check(args) -> int:
     else:
         results = run_checks(log, max_error=args.max_error, max_torque=args.max_torque,
                              theta_bound=args.theta_bound, settle=args.settle,
-                             passivity_tolerance=args.passivity_tolerance, admittance_gap_db=args.admittance_gap_db)
+                             passivity_tolerance=args.passivity_tolerance, admittance_gap_db=args.admittance_gap_db,
+                             max_step_time=args.max_step_time, step_time_quantile=args.step_time_quantile)
     for r in results:
         print(f"{'PASS' if r.passed else 'FAIL'}  {r.name}: {r.message}")
     if args.junit:  # the suite's time includes reading the log
@@ -441,6 +470,15 @@ def parser() -> argparse.ArgumentParser:
     _duration_option(r)
     r.add_argument("--backend", choices=["fmu", "local"], default="fmu",
                    help="fmu: the built FMUs through fmpy; local: the same slaves in this process (bit-identical)")
+    r.add_argument("--realtime", action="store_true",
+                   help="pace the steps to the wall clock (absolute deadlines); lateness and overruns are logged")
+    r.add_argument("--speed", type=float, metavar="X",
+                   help="with --realtime: X times real time (default 1; implies --realtime)")
+    r.add_argument("--live", nargs="?", const="127.0.0.1:8765", metavar="[HOST:]PORT",
+                   help="serve the run to Foxglove live (WebSocket, default 127.0.0.1:8765; a bare port binds to "
+                        "localhost only); implies --realtime unless --speed is given")
+    r.add_argument("--no-step-times", action="store_true",
+                   help="do not log each FMU's doStep time (the /step_time channel; a paced run keeps it)")
     r.set_defaults(func=_run)
     x = sub.add_parser("ssp", help="export a whole scenario (FMUs, signals, noise, events, operators) as an SSP "
                                    "archive")
@@ -477,6 +515,10 @@ def parser() -> argparse.ArgumentParser:
     c.add_argument("--settle", type=float, help="s ignored at the start of each phase")
     c.add_argument("--passivity-tolerance", type=float, help="J; run the passivity observer")
     c.add_argument("--admittance-gap-db", type=float, help="dB; identify τ→θ̇ and compare with the design's Z̄2")
+    c.add_argument("--max-step-time", type=float, metavar="SECONDS",
+                   help="limit on every FMU's doStep wall time (the log's /step_time; 0.001 is the 1 kHz period)")
+    c.add_argument("--step-time-quantile", type=float, metavar="Q",
+                   help="the quantile of the doStep times judged by --max-step-time (default 0.99; 1: the maximum)")
     c.add_argument("--junit", metavar="FILE", help="write JUnit XML")
     c.set_defaults(func=_check)
     rp = sub.add_parser("report", help="figures and tables beside the paper's, for logs or scenarios; "

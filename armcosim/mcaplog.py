@@ -62,9 +62,10 @@ class _Chan:
 
 
 class FieldInfo(NamedTuple):
-    """What a logged field is: its causality ('output', 'input', or 'injected' for a signal the
-    master injects), the unit its FMU declares ('' when none; an injected signal takes its
-    target's) and the variable it logs ('fmu.variable' for an injected one)."""
+    """What a logged field is: its causality ('output', 'input', 'injected' for a signal the
+    master injects, or 'measured' for a wall-clock time of ``/step_time``), the unit its FMU
+    declares ('' when none; an injected signal takes its target's) and the variable it logs
+    ('fmu.variable' for an injected one)."""
 
     causality: str
     unit: str
@@ -72,6 +73,8 @@ class FieldInfo(NamedTuple):
 
 
 FIELDS_KEY = "armcosim.fields"  # the channel metadata key that describes the channel's fields
+STEP_TIME_TOPIC = "/step_time"  # the master's wall-clock times per step (cosim.timing); no FMU takes the name
+DO_STEP_SUFFIX = "_do_step"  # its field of one participant's fmi2DoStep: <participant>_do_step
 
 
 def field_metadata(fields: dict[str, FieldInfo]) -> dict[str, str]:

@@ -8,11 +8,11 @@ and the ref it names), else from the ``vcs_info`` pip records for an install fro
 
 from __future__ import annotations
 
-import datetime
 import hashlib
 import json
 import os
-import socket
+import platform
+import time
 from pathlib import Path
 
 from . import __version__
@@ -85,8 +85,8 @@ def sha256(path: str | os.PathLike) -> str:
 
 def now_utc() -> str:
     """The time now in UTC, ISO 8601 to the second (``2026-12-17T20:55:29Z``)."""
-    return datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ")
+    return time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())
 
 
 def host() -> str:
-    return socket.gethostname()
+    return platform.node()  # gethostname's answer, without importing socket at every run's start

@@ -710,3 +710,31 @@ def test_a_signal_to_the_process_group_records_every_finished_run_and_prints_one
     assert 3 <= len(rows) < 200 and all(r["completed"] == "True" for r in rows)
     assert sorted(p.name for p in (tmp_path / "c").glob("*.mcap")) == sorted(r["log"] for r in rows)
     assert not list((tmp_path / "c").glob(".*.part"))
+
+
+def test_a_local_clusters_workers_drop_only_the_teardown_noise_they_log(capsys, monkeypatch):
+    """A LocalCluster's worker (its preload, campaign_signals.dask_setup) drops the two messages
+    a campaign's own ending causes (a task cancelled on SIGINT; a last heartbeat to the closed
+    scheduler, which CI saw printed after a plain script's table) and nothing else."""
+    import logging
+
+    from armcosim import campaign_signals
+
+    monkeypatch.setattr(campaign_signals, "leave_signals", lambda: None)  # not the test process's signals
+    worker = logging.getLogger("distributed.worker")
+    state_machine = logging.getLogger("distributed.worker.state_machine")
+    handler = logging.StreamHandler()  # on the parent: the state machine's records reach it too
+    kept = {lg: list(lg.filters) for lg in (worker, state_machine)}
+    worker.addHandler(handler)
+    try:
+        campaign_signals.dask_setup(None)
+        worker.error("Failed to communicate with scheduler during heartbeat.")
+        state_machine.warning("Async instruction for <Task pending> ended with CancelledError")
+        worker.error("Failed to start worker")
+        state_machine.warning("Async instruction for <Task pending> ended with ValueError")
+    finally:
+        for lg, filters in kept.items():
+            lg.filters[:] = filters
+        worker.removeHandler(handler)
+    err = capsys.readouterr().err
+    assert err.splitlines() == ["Failed to start worker", "Async instruction for <Task pending> ended with ValueError"]

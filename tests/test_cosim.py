@@ -146,7 +146,7 @@ def test_pythonfmu_cosimulation_equals_the_in_process_run(fmu_dir, tmp_path):
     sc = scenario.with_kind(write(tmp_path, noise=1e-12), "python")  # the same slaves, in FMUs or not
     a = read_log(master.run(sc, tmp_path / "a", fmu_dir).log_path)
     b = read_log(master.run(sc, tmp_path / "b", fmu_dir, backend="local").log_path)
-    for topic, fields in a.topics.items():
+    for topic, fields in simulated(a).items():
         for name, values in fields.items():
             assert np.array_equal(values, b.topics[topic][name]), f"{topic}.{name}"  # bit for bit
 
@@ -239,7 +239,7 @@ def test_the_log_does_not_depend_on_the_flush_block(fmu_dir, tmp_path):
         master.run(sc, tmp_path / "one", fmu_dir, flush_steps=1)
     logs = [read_log(master.run(sc, tmp_path / str(n), fmu_dir, flush_steps=n).log_path) for n in (2, 7, 1000)]
     for other in logs[1:]:
-        for topic, fields in logs[0].topics.items():
+        for topic, fields in simulated(logs[0]).items():
             for name, values in fields.items():
                 assert np.array_equal(values, other.topics[topic][name]), f"{topic}.{name}"
 
@@ -564,11 +564,19 @@ def test_chunk_indexes_beyond_the_spill_limit_go_to_a_file_and_the_log_stays_who
     assert len(summary.chunk_indexes) == summary.statistics.chunk_count == 40
 
 
+def simulated(log) -> dict:
+    """The log's channels of simulated values: all but /step_time, whose wall-clock times differ
+    from run to run (its log times do not, and are compared)."""
+    if "step_time" in log.topics:
+        assert np.array_equal(log.topics["step_time"]["time"], next(iter(log.topics.values()))["time"])
+    return {topic: fields for topic, fields in log.topics.items() if topic != "step_time"}
+
+
 def _same_logs(a, b) -> int:
-    """Every field of every channel equal, bit for bit; the number of fields compared."""
+    """Every field of every simulated channel equal, bit for bit; the number of fields compared."""
     n = 0
     assert a.topics.keys() == b.topics.keys()
-    for topic, fields in a.topics.items():
+    for topic, fields in simulated(a).items():
         for name, values in fields.items():
             assert np.array_equal(values, b.topics[topic][name]), (topic, name)
             n += 1

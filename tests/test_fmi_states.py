@@ -167,3 +167,26 @@ def test_the_issues_illegal_sequences_answer_fmi2_error(natives, model):
         assert any("fmi2SetReal called in state terminated" in m.text for m in inst.messages)
     assert inst.status(lambda s: s.getReal([output])) == 0  # values stay readable after the end
     inst.close()
+
+
+@pytest.mark.parametrize("model", ["ArmPlant", "ArmPlant2Dof"])
+def test_a_restored_state_whose_parameters_are_out_of_range_is_refused_not_stepped(natives, model):
+    """A state's parameters pass the initialisation's checks: an edited substeps of 2^31 - 1 (found
+    by tests/test_sanitizers.py) made one doStep of the plant run for 90 s; now
+    fmi2DeSerializeFMUstate refuses it, naming the parameter and its range."""
+    import struct
+
+    inst = Instance(natives[model], "plant")
+    s = inst.slave
+    substeps = next(v.valueReference for v in inst.inst.md.modelVariables if v.name == "substeps")
+    s.setInteger([substeps], [7919])  # a value no other word of the state holds
+    inst.drive("stepping")
+    s.doStep(currentCommunicationPoint=0.0, communicationStepSize=1e-3)
+    state = s.getFMUState()
+    data = bytearray(s.serializeFMUState(state))
+    s.freeFMUState(state)
+    [at] = [i for i in range(0, len(data) - 3, 4) if data[i:i + 4] == struct.pack("<i", 7919)]
+    data[at:at + 4] = struct.pack("<i", 2**31 - 1)
+    assert inst.status(lambda slave: slave.deserializeFMUState(bytes(data))) == 3  # fmi2Error, at once
+    assert any("substeps = 2147483647: must be an integer 1..10000" in m.text for m in inst.messages), inst.messages
+    inst.close()

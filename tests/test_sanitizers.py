@@ -46,7 +46,7 @@ def hosts(natives, tmp_path_factory):
 
 
 def _run(host: Path, *args: str) -> subprocess.CompletedProcess:
-    res = subprocess.run([str(host), *args], capture_output=True, text=True, timeout=600,
+    res = subprocess.run([str(host), *args], capture_output=True, text=True, timeout=300,
                          env={"ASAN_OPTIONS": "detect_leaks=1:abort_on_error=0", "UBSAN_OPTIONS": "print_stacktrace=1"})
     report = next((line for line in res.stderr.splitlines() if any(r in line for r in REPORTS)), None)
     assert res.returncode == 0 and report is None, (args[:2], report, res.stderr[-3000:])

@@ -69,7 +69,14 @@ class FmuInstance:
         path = Path(path)
         self.name = name
         self.path = path
-        self.md = read_model_description(str(path))
+        # not validated again: the FMUs are validated by fmpy where they are built (validation
+        # loads the XSDs and lark, a sixth of a short run's whole process); a file that is not
+        # a model description at all is still refused here
+        try:
+            self.md = read_model_description(str(path), validate=False)
+        except Exception as exc:  # lxml's XMLSyntaxError, a zip without modelDescription.xml, ...
+            raise ArmcosimError(f"{name}: {path.name} has no readable modelDescription.xml "
+                                f"({type(exc).__name__}: {' '.join(str(exc).split())[:200]})") from None
         self.variables = {v.name: v for v in self.md.modelVariables}
         self.messages: list[LoggedMessage] = []
         self._callbacks = fmi2CallbackFunctions()

@@ -55,11 +55,11 @@ from ..native_build import scenario_fmus
 from ..scenario import Scenario, split_ref
 from .fmu_instance import FmuInstance
 from .instance import FMI_WARNING, FmuCallError, column_offset, row_addresses
-from .local_instance import LocalInstance
 from .manipulators import SignalPlan, evaluate
 from .native_loop import native_loop
 from .observers import Observer, Observers
 from .start_values import start_values
+from .timing import PACED_ROWS, TOPIC, Pace, StepTiming, pace
 from .wiring import Participant, Wiring
 
 
@@ -74,6 +74,7 @@ class RunResult:
     designs: dict = field(default_factory=dict)
     loop_seconds: float = math.nan  # the stepping loop alone (no FMU loading, no design)
     interrupted: bool = False  # stopped by SIGINT / SIGTERM
+    realtime: dict = field(default_factory=dict)  # a paced run's summary (the log's 'realtime' metadata)
 
     @property
     def real_time_factor(self) -> float:
@@ -187,6 +188,7 @@ class SweepStep(NamedTuple):
     discrete_out: list  # of (key, variable) it publishes after its step
     discrete_reads: list  # of DiscreteRead, after its step (a sampled participant)
     refresh: list  # of Refresh: plants whose feedthrough inputs it feeds (Gauss-Seidel)
+    timing_col: int  # its doStep time's column in the timing frame (timing.StepTiming)
 
 
 class ResolvedInputs(NamedTuple):
@@ -234,8 +236,13 @@ class _Stepper:
     """The stepping loop; it keeps what it has done so that a failure still flushes every row."""
 
     def __init__(self, scenario: Scenario, wiring: Wiring, writer: Observer, rows: int, progress,
-                 stop: _StopSignals | None = None, fmu_dir: Path | None = None):
+                 stop: _StopSignals | None = None, fmu_dir: Path | None = None, timing: StepTiming | None = None,
+                 live=None):
         self.scenario, self.wiring, self.writer, self.rows, self.progress = scenario, wiring, writer, rows, progress
+        self.timing = timing  # step times (and pacing) or None
+        self.live = live  # a live.LiveView, handed the rows as they are computed, or None
+        self.t0_ns = 0  # the monotonic clock at step 0's release
+        self.wall_ns = 0  # from step 0's release to the last step's end
         self.stop = stop or _StopSignals()
         self.done = 0  # completed steps
         self.row = 0  # completed steps not yet flushed
@@ -251,14 +258,27 @@ class _Stepper:
             keep = rows if problem is None else problem[0] + 1  # nothing after the step that diverged
             t_ns = np.round(np.arange(first, first + keep) * h * 1e9).astype(np.uint64)
             self.row = 0
+            blocks = self.wiring.blocks(keep)
+            if self.timing is not None:
+                blocks[TOPIC] = self.timing.block(keep)
             try:
-                self.writer.write_block(t_ns, self.wiring.blocks(keep))
+                self.writer.write_block(t_ns, blocks)
             except OSError:
                 self.done = first  # the log holds the steps before this block, and says so
                 raise
             if problem:
                 self.done = first + keep
                 raise Diverged(problem[1])
+
+    def _publish(self, start_row: int, end_row: int, first_step: int) -> None:
+        """Rows [start_row, end_row) of the block, from step ``first_step``, to the live view."""
+        if end_row <= start_row:
+            return
+        blocks = self.wiring.blocks(end_row, start_row)
+        if self.timing is not None:
+            blocks[TOPIC] = self.timing.frame[start_row:end_row]
+        t_ns = np.round(np.arange(first_step, first_step + end_row - start_row) * self.scenario.step * 1e9)
+        self.live.publish(first_step, t_ns.astype(np.uint64), blocks)
 
     def _apply(self, event) -> None:
         for key, value in event.set.items():
@@ -332,8 +352,9 @@ class _Stepper:
                            [Refresh(q, calls[q.name].set_real, calls[q.name].get_real, calls[q.name].comp,
                                     q.conn_port.handle, len(q.conn_port.names), column_offset(q.conn_col),
                                     q.out_port.handle, len(q.out_port.names), column_offset(q.out_col), q.connections)
-                            for q in w.refresh[p.name]] if self.scenario.algorithm == "gauss-seidel" else [])
-                 for p in w.order]
+                            for q in w.refresh[p.name]] if self.scenario.algorithm == "gauss-seidel" else [],
+                           i)
+                 for i, p in enumerate(w.order)]
 
         def evaluation(signals):
             return [SignalPlan(j.on, j.values, j.state_terms, j.operator, j.operator_col, j.operator_now,
@@ -388,13 +409,24 @@ class _Stepper:
         if progress:
             progress(0.0)
         # the C stepper knows Gauss-Seidel and Jacobi; the feedthrough exchange runs in Python
-        native = None if resolved else native_loop(w, (pre, sweep, state_reads), sc.algorithm, h, self.fmu_dir)
+        native = None if resolved else native_loop(w, (pre, sweep, state_reads), sc.algorithm, h, self.fmu_dir,
+                                                     self.timing)
         self.loop_kind = "native" if native else "python"
         if native:
             self._run_native(native, events, event_steps, early_on, late_on, d_in_cols, calls)
             return
         stop = self.stop
         failing = FMI_WARNING  # statuses above it fail (a local: read 7 times a step)
+        timing = self.timing
+        timed = timing is not None
+        trows = [memoryview(row) for row in timing.frame] if timed else []
+        paced = timed and timing.pacing is not None
+        period_ns = timing.pacing.period_ns(h) if paced else 0.0
+        step_col, late_col = (timing.step_col, timing.late_col) if timed else (0, 0)
+        clock, sleep = time.monotonic_ns, time.sleep
+        live = self.live is not None
+        t0 = self.t0_ns = clock()
+        row_start = trow = None
         for k in range(N):
             if stop.received:
                 raise Interrupted(f"interrupted by {stop.received} at t = {k * h:.3f} s")
@@ -409,6 +441,15 @@ class _Stepper:
             while event_steps[ev_i] <= k:
                 self._apply(events[ev_i])
                 ev_i += 1
+            if timed:
+                trow = trows[row]
+                if paced:  # an absolute deadline: a late step does not shift the later ones
+                    release = t0 + round(k * period_ns)
+                    if (now := clock()) < release:
+                        sleep((release - now) * 1e-9)
+                        now = clock()
+                    trow[late_col] = (now - release) * 1e-9
+                row_start = clock()
             # each plan is unpacked into local names, exactly its NamedTuple's fields in their order
             # (tests/test_cosim.py checks that): locals are what keeps this loop at its speed
             if early_on[row]:
@@ -439,7 +480,7 @@ class _Stepper:
                     for dst, this_step, src, gain, noise in step.connections:
                         r[dst] = (r if this_step else prev)[src] * gain + noise[row]
             for (p, set_real, do_step, get_real, comp, inputs, n_inputs, inputs_offset, sampled, outputs, n_outputs,
-                 outputs_offset, connections, discrete_in, discrete_out, discrete_reads, refresh) in sweep:
+                 outputs_offset, connections, discrete_in, discrete_out, discrete_reads, refresh, timing_col) in sweep:
                 if not jacobi:  # Gauss-Seidel: each gathers what the earlier ones just computed
                     for dst, this_step, src, gain, noise in connections:
                         r[dst] = (r if this_step else prev)[src] * gain + noise[row]
@@ -452,7 +493,13 @@ class _Stepper:
                         self._hold(target.name, variable, row)
                 if n_inputs and (status := set_real(comp, inputs, n_inputs, a + inputs_offset)) > failing:
                     self._failed(p, "fmi2SetReal", status, t)
-                if (status := do_step(comp, t, h, 1)) > failing:
+                if timed:
+                    t_call = clock()
+                    status = do_step(comp, t, h, 1)
+                    trow[timing_col] = (clock() - t_call) * 1e-9
+                else:
+                    status = do_step(comp, t, h, 1)
+                if status > failing:
                     self._failed(p, f"fmi2DoStep(t={t:.6f})", status, t)
                 if sampled and (status := get_real(comp, outputs, n_outputs, a + outputs_offset)) > failing:
                     self._failed(p, "fmi2GetReal", status, t)
@@ -469,12 +516,18 @@ class _Stepper:
                         self._failed(q, "fmi2SetReal", status, t)
                     if (status := q_get(q_comp, q_outputs, q_n_outputs, a + q_outputs_offset)) > failing:
                         self._failed(q, "fmi2GetReal", status, t)
+            if timed:
+                trow[step_col] = (clock() - row_start) * 1e-9
             self.row = row + 1
             self.done = k + 1
+            if live and (self.row % PACED_ROWS == 0 or self.row == B or self.done == N):
+                first = self.row - 1 - (self.row - 1) % PACED_ROWS
+                self._publish(first, self.row, k + 1 - (self.row - first))
             if self.row == B:
                 self.flush()
                 if progress:
                     progress(self.done / N)
+        self.wall_ns = clock() - t0
         self.flush()
         self._final_state(calls, N * h)
 
@@ -484,6 +537,10 @@ class _Stepper:
         sc, w = self.scenario, self.wiring
         h, N, B = sc.step, sc.steps, self.rows
         k, ev_i = 0, 0
+        # paced: a few rows per call, so that a signal (or a viewer) is served within milliseconds
+        most = PACED_ROWS if (self.timing is not None and self.timing.pacing) or self.live is not None else B
+        self.t0_ns = time.monotonic_ns()
+        native.start(self.t0_ns)
         while k < N:
             if self.stop.received:
                 raise Interrupted(f"interrupted by {self.stop.received} at t = {k * h:.3f} s")
@@ -493,8 +550,10 @@ class _Stepper:
             while event_steps[ev_i] <= k:
                 self._apply(events[ev_i])
                 ev_i += 1
-            end_row = min(B, row + (event_steps[ev_i] - k))
+            end_row = min(B, row + (event_steps[ev_i] - k), row + most)
             done, failure = native.step(row, end_row, k)
+            if self.live is not None:
+                self._publish(row, row + done, k)
             self.row, self.done = row + done, k + done
             k += done
             if failure:
@@ -505,6 +564,7 @@ class _Stepper:
                 self.flush()
                 if self.progress:
                     self.progress(self.done / N)
+        self.wall_ns = time.monotonic_ns() - self.t0_ns
         self.flush()
         self._final_state(calls, N * h)
 
@@ -531,7 +591,8 @@ class _Stepper:
 def run(scenario: Scenario, out_dir: str | Path, fmu_dir: str | Path | None = None, progress=None,
         seed: int | None = None, parameters: dict | None = None, log_name: str | None = None,
         flush_steps: int = 1000, backend: str = "fmu", observers: list[Observer] | None = None,
-        build: bool = True) -> RunResult:
+        build: bool = True, realtime: float | None = None, step_times: bool = True,
+        live: str | None = None) -> RunResult:
     """Co-simulate one scenario at its fixed step and log every step to MCAP.
 
     SIGINT and SIGTERM stop the run between two steps; its log is closed with what was done and
@@ -565,6 +626,16 @@ def run(scenario: Scenario, out_dir: str | Path, fmu_dir: str | Path | None = No
     build : bool
         Build missing or stale FMUs first; False runs the FMUs in ``fmu_dir`` as they are (a
         campaign worker runs the FMUs the client sent) and refuses to start if one is missing.
+    realtime : float, optional
+        Pace the steps to the wall clock at this speed (1: real time; > 0); each step's lateness
+        goes to ``/step_time`` and a summary (overruns, lateness quantiles, wall against simulated
+        time) to the log's ``realtime`` metadata. None (the default) runs as fast as it can.
+    step_times : bool
+        Time each FMU's doStep and each whole step into the ``/step_time`` channel (on by
+        default; a paced run always logs them).
+    live : str, optional
+        Serve the run over Foxglove's WebSocket protocol at ``'[HOST:]PORT'`` (a bare port binds
+        to 127.0.0.1; ``cosim.live``), with the log's channels; pace it with ``realtime``.
 
     Returns
     -------
@@ -580,11 +651,12 @@ def run(scenario: Scenario, out_dir: str | Path, fmu_dir: str | Path | None = No
     """
     with _StopSignals() as stop:
         return _run(scenario, out_dir, fmu_dir, progress, seed, parameters, log_name, flush_steps, backend, stop,
-                    observers or [], build)
+                    observers or [], build, pace(realtime), step_times, live)
 
 
 def _run(scenario, out_dir, fmu_dir, progress, seed, parameters, log_name, flush_steps, backend,
-         stop: _StopSignals, extra_observers: list, build: bool) -> RunResult:
+         stop: _StopSignals, extra_observers: list, build: bool, pacing: Pace | None, step_times: bool,
+         live: str | None) -> RunResult:
     if backend not in ("fmu", "local"):
         raise ArmcosimError(f"backend = {backend!r}: allowed values are 'fmu' and 'local'")
     if isinstance(flush_steps, bool) or not isinstance(flush_steps, int) or flush_steps < 2:
@@ -598,6 +670,12 @@ def _run(scenario, out_dir, fmu_dir, progress, seed, parameters, log_name, flush
     paths = scenario_fmus(scenario, fmu_dir, build) if backend == "fmu" else {}
     log_path = out_dir / (log_name or f"{scenario.name}.mcap")
     starts, designs = start_values(scenario, parameters)
+    viewer = None
+    if live is not None:  # a port that cannot be served is refused before any log is written
+        from .live import LiveView
+
+        viewer = LiveView(live, scenario.step)
+        extra_observers = [*extra_observers, viewer]
     writer = log = None
     try:
         log = McapLogWriter(log_path)
@@ -611,19 +689,28 @@ def _run(scenario, out_dir, fmu_dir, progress, seed, parameters, log_name, flush
                       str(log_path)) from None
     participants: dict[str, Participant] = {}
     stepper = None
-    completed, diagnosis, loop_seconds, interrupted = False, None, math.nan, False
+    completed, diagnosis, loop_seconds, interrupted, realtime = False, None, math.nan, False, {}
     disk_error: OSError | None = None
     t_wall = time.perf_counter()
     try:
         for name in scenario.order:
             entry = scenario.fmus[name]
-            inst = FmuInstance(paths[name], name) if backend == "fmu" else LocalInstance(entry.model, name)
+            if backend == "fmu":
+                inst = FmuInstance(paths[name], name)
+            else:  # imported here: it loads pythonfmu, which a run of the FMUs does not need
+                from .local_instance import LocalInstance
+
+                inst = LocalInstance(entry.model, name)
             participants[name] = Participant(name, inst, entry.model in SAMPLED_MODELS)
             inst.set_start(starts[name])
         wiring = Wiring(scenario, participants, np.random.default_rng(seed), writer, flush_steps)
+        timing = StepTiming(scenario.order, flush_steps, pacing) if step_times or pacing else None
+        if timing is not None:
+            timing.describe(writer)
         for p in participants.values():
             p.inst.initialise(0.0, scenario.duration)
-        stepper = _Stepper(scenario, wiring, writer, flush_steps, progress, stop, fmu_dir if backend == "fmu" else None)
+        stepper = _Stepper(scenario, wiring, writer, flush_steps, progress, stop, fmu_dir if backend == "fmu" else None,
+                           timing, viewer)
         t_loop = time.perf_counter()
         stepper.run()
         loop_seconds = time.perf_counter() - t_loop
@@ -652,6 +739,10 @@ def _run(scenario, out_dir, fmu_dir, progress, seed, parameters, log_name, flush
         done = stepper.done if stepper is not None else 0
         wall = time.perf_counter() - t_wall
         try:
+            if not log.discarded and stepper is not None and stepper.timing is not None and pacing:
+                ns = stepper.wall_ns or time.monotonic_ns() - stepper.t0_ns  # stopped early: until now
+                realtime = stepper.timing.realtime_summary(scenario.step, ns * 1e-9)
+                writer.add_metadata("realtime", realtime)
             if not log.discarded:
                 writer.add_metadata("result", {"completed": str(completed).lower(), "steps": str(done),
                                                "diagnosis": diagnosis or "", "wall_seconds": f"{wall:.3f}",
@@ -669,4 +760,4 @@ def _run(scenario, out_dir, fmu_dir, progress, seed, parameters, log_name, flush
         raise OSError(disk_error.errno, f"{disk_error.strerror or disk_error}: the run stopped at "
                       f"t = {done * scenario.step:.3f} s; {kept}", str(log_path))
     return RunResult(log_path, done, completed, diagnosis, wall, done * scenario.step, designs, loop_seconds,
-                     interrupted)
+                     interrupted, realtime)

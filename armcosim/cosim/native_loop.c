@@ -9,9 +9,17 @@
  * (amplitude * sin(x) or amplitude * x of an output, with start and stop), Integer / Boolean
  * outputs read into the discrete frame, the human-operator model without tremor. Not supported
  * (the Python loop runs them): an operator's tremor, discrete connections. Compiled with -ffp-contract=off: a * b + c is two roundings, as
- * in Python. */
+ * in Python.
+ *
+ * Step times: with a timing frame, each participant's fmi2DoStep is timed around the call, and
+ * the whole row, on CLOCK_MONOTONIC (Python's time.monotonic_ns reads the same clock). Pacing:
+ * with a period, row k waits for its release t0 + k * period with an absolute-deadline sleep
+ * (no drift: a late step does not shift the later ones), and records how late it started. */
+#define _POSIX_C_SOURCE 200112L
+#include <errno.h>
 #include <math.h>
 #include <stddef.h>
+#include <time.h>
 
 typedef int (*set_real_f)(void *, const unsigned *, size_t, const double *);
 typedef int (*get_real_f)(void *, const unsigned *, size_t, double *);
@@ -105,7 +113,27 @@ typedef struct {
     long jacobi, width, dwidth;
     double h;
     double *frame; int *dframe; long rows;    /* the block's rows */
+    double *timing; long twidth;              /* per row: each part's doStep (s), the row's, its lateness; or NULL */
+    double period_ns; long long t0_ns;        /* pacing: release of step k at t0 + k * period; period 0: none */
 } Plan;
+
+static long long now_ns(void) {
+    struct timespec ts;
+    clock_gettime(CLOCK_MONOTONIC, &ts);
+    return (long long)ts.tv_sec * 1000000000LL + ts.tv_nsec;
+}
+
+/* wait for step k's release; how late (s) it began */
+static double paced(const Plan *pl, long k) {
+    long long release = pl->t0_ns + llround((double)k * pl->period_ns);
+    long long now = now_ns();
+    if (now < release) {
+        struct timespec at = {(time_t)(release / 1000000000LL), (long)(release % 1000000000LL)};
+        while (clock_nanosleep(CLOCK_MONOTONIC, TIMER_ABSTIME, &at, NULL) == EINTR) {}
+        now = now_ns();
+    }
+    return (double)(now - release) * 1e-9;
+}
 
 typedef struct {
     long part, call, status, step;
@@ -162,6 +190,12 @@ long armcosim_loop(const Plan *pl, long first_row, long end_row, long k0, Failur
         double *r = pl->frame + row * W;
         const double *prev = pl->frame + (row ? row - 1 : B - 1) * W;
         int *drow = pl->dframe + row * DW;
+        double *tim = pl->timing ? pl->timing + row * pl->twidth : NULL;
+        if (pl->period_ns > 0) {
+            double late = paced(pl, k);
+            if (tim) tim[pl->n_parts + 1] = late;
+        }
+        long long row_start = tim ? now_ns() : 0;
         if (any_on(pl, 0, row)) {
             for (long i = 0; i < pl->n_state_reads; i++) {
                 const Part *p = &pl->parts[pl->state_reads[i]];
@@ -186,7 +220,10 @@ long armcosim_loop(const Plan *pl, long first_row, long end_row, long k0, Failur
             if (!pl->jacobi) gather(p->links, p->n_links, r, prev, row);
             if (p->n_sweep && (status = p->set_real(p->comp, p->sweep_vr, (size_t)p->n_sweep, r + p->sweep_col)) > FMI_WARNING)
                 FAIL(i, CALL_SET, status);
-            if ((status = p->do_step(p->comp, t, h, 1)) > FMI_WARNING) FAIL(i, CALL_STEP, status);
+            long long before = tim ? now_ns() : 0;
+            status = p->do_step(p->comp, t, h, 1);
+            if (tim) tim[i] = (double)(now_ns() - before) * 1e-9;
+            if (status > FMI_WARNING) FAIL(i, CALL_STEP, status);
             if (p->sampled) {
                 if ((status = p->get_real(p->comp, p->out_vr, (size_t)p->n_out, r + p->out_col)) > FMI_WARNING)
                     FAIL(i, CALL_GET, status);
@@ -201,6 +238,7 @@ long armcosim_loop(const Plan *pl, long first_row, long end_row, long k0, Failur
                     FAIL(p->refresh[j], CALL_GET, status);
             }
         }
+        if (tim) tim[pl->n_parts] = (double)(now_ns() - row_start) * 1e-9;
     }
     return end_row - first_row;
 }

@@ -64,7 +64,8 @@ class _Plan(ctypes.Structure):
     _fields_ = [("parts", _VOID), ("n_parts", _LONG), ("pre", _VOID), ("n_pre", _LONG),
                 ("state_reads", _VOID), ("n_state_reads", _LONG), ("signals", _VOID), ("n_signals", _LONG),
                 ("jacobi", _LONG), ("width", _LONG), ("dwidth", _LONG), ("h", _DOUBLE),
-                ("frame", _VOID), ("dframe", _VOID), ("rows", _LONG)]
+                ("frame", _VOID), ("dframe", _VOID), ("rows", _LONG),
+                ("timing", _VOID), ("twidth", _LONG), ("period_ns", _DOUBLE), ("t0_ns", ctypes.c_longlong)]
 
 
 class _Failure(ctypes.Structure):
@@ -143,9 +144,12 @@ def applies(wiring) -> bool:
 class NativeLoop:
     """The plan of one run in C structures, and the call that steps a block's rows."""
 
-    def __init__(self, lib: ctypes.PyDLL, wiring, plan, algorithm: str, h: float):
+    def __init__(self, lib: ctypes.PyDLL, wiring, plan, algorithm: str, h: float, timing=None):
         self._lib = lib
-        self._run = self._lib.armcosim_loop
+        # paced, the loop sleeps in C: called with the GIL released then (ctypes.CDLL), so that the
+        # process's other threads (a live view's) run meanwhile; else the GIL stays held (PyDLL)
+        paced = timing is not None and timing.pacing is not None
+        self._run = (ctypes.CDLL(lib._name) if paced else self._lib).armcosim_loop
         self._run.argtypes = [_VOID, _LONG, _LONG, _LONG, _VOID]
         self._run.restype = _LONG
         pre, sweep, state_reads = plan
@@ -199,7 +203,10 @@ class NativeLoop:
         self.plan = _Plan(ctypes.addressof(parts), len(sweep), pre_index.ctypes.data, len(pre),
                           state_index.ctypes.data, len(state_reads), ctypes.addressof(signals), len(dynamic),
                           int(algorithm == "jacobi"), w.frame.shape[1], w.discrete_frame.shape[1], h,
-                          w.frame.ctypes.data, w.discrete_frame.ctypes.data, B)
+                          w.frame.ctypes.data, w.discrete_frame.ctypes.data, B,
+                          timing.frame.ctypes.data if timing is not None else None,
+                          timing.frame.shape[1] if timing is not None else 0,
+                          timing.pacing.period_ns(h) if timing is not None and timing.pacing else 0.0, 0)
         self.parts = [s.p for s in sweep]
         self.failure = _Failure()
         assert column_offset(1) == 8  # the frame's columns are float64, as the C side indexes them
@@ -214,6 +221,10 @@ class NativeLoop:
                        tg.frequency, tg.ramp, tg.lift_from, tg.lift_to, tg.lift_start, tg.lift_duration)
         self.keep += [history, count, op]
         return op
+
+    def start(self, t0_ns: int) -> None:
+        """Step 0 is released at ``t0_ns`` on the monotonic clock (what pacing counts from)."""
+        self.plan.t0_ns = t0_ns
 
     def fill(self, wiring, block, m: int) -> None:
         """The block's noise and state-dependent signals where the C side reads them."""
@@ -234,7 +245,7 @@ class NativeLoop:
         return done, (self.parts[f.part], CALLS[f.call], int(f.status), int(f.step))
 
 
-def native_loop(wiring, plan, algorithm: str, h: float, fmu_dir) -> NativeLoop | None:
+def native_loop(wiring, plan, algorithm: str, h: float, fmu_dir, timing=None) -> NativeLoop | None:
     """The C loop for this run, or None (the Python loop runs)."""
     if not applies(wiring):
         return None
@@ -243,6 +254,6 @@ def native_loop(wiring, plan, algorithm: str, h: float, fmu_dir) -> NativeLoop |
         return None
     try:
         lib = ctypes.PyDLL(str(path))  # the GIL held, as the Python loop's calls hold it
-        return NativeLoop(lib, wiring, plan, algorithm, h)
+        return NativeLoop(lib, wiring, plan, algorithm, h, timing)
     except (OSError, AttributeError):  # a library this machine cannot load, or one without the loop's entry
         return None

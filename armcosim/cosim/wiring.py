@@ -229,9 +229,9 @@ class Wiring:
         self.limits = {p.name: np.array([bound if p.inst.unit(n) == "rad" else DIVERGENCE_LIMIT
                                          for n in p.out_port.names]) for p in self.order if not p.sampled}
 
-    def blocks(self, rows: int) -> dict[str, np.ndarray]:
-        """The first ``rows`` rows of every log channel."""
-        f, d = self.frame[:rows], self.discrete_frame[:rows]
+    def blocks(self, rows: int, start: int = 0) -> dict[str, np.ndarray]:
+        """Rows [start, rows) of every log channel (the first ``rows`` by default)."""
+        f, d = self.frame[start:rows], self.discrete_frame[start:rows]
         out = {}
         for p in self.order:
             n = len(p.discrete_in) + len(p.discrete_out)

@@ -23,11 +23,13 @@ from .identify import identify
 from .metrics import check_setting, error_expressions, log_scenario, phase_stats
 from .passivity import passivity_check
 from .results import EVALUATION_ERRORS, CheckResult
+from .step_time import step_time_check
 
 # the limits a check takes, with the range in which each means something (a bound of 0 or below,
 # a negative settle time, NaN or inf is a mistake to report, not a limit to judge by)
 LIMIT_RANGES = {"max_error": {"gt": 0.0}, "max_torque": {"gt": 0.0}, "theta_bound": {"gt": 0.0},
-                "settle": {"ge": 0.0}, "passivity_tolerance": {"ge": 0.0}, "admittance_gap_db": {"gt": 0.0}}
+                "settle": {"ge": 0.0}, "passivity_tolerance": {"ge": 0.0}, "admittance_gap_db": {"gt": 0.0},
+                "max_step_time": {"gt": 0.0}, "step_time_quantile": {"gt": 0.0, "le": 1.0}}
 
 
 def limit_problems(limits: dict, spell=lambda key: key) -> list[str]:
@@ -48,7 +50,8 @@ def limit_problems(limits: dict, spell=lambda key: key) -> list[str]:
 
 def run_checks(log: RunLog, max_error: list[float] | float | None = None, max_torque: float | None = None,
                theta_bound: float | None = None, settle: float | None = None,
-               passivity_tolerance: float | None = None, admittance_gap_db: float | None = None) -> list[CheckResult]:
+               passivity_tolerance: float | None = None, admittance_gap_db: float | None = None,
+               max_step_time: float | None = None, step_time_quantile: float | None = None) -> list[CheckResult]:
     """The checks a CI pipeline gates on, judged from a log alone.
 
     Every limit comes from the argument when given, else from the scenario's ``[checks]`` table
@@ -74,6 +77,11 @@ def run_checks(log: RunLog, max_error: list[float] | float | None = None, max_to
         How far below zero the passivity observer's energy may go (J, >= 0).
     admittance_gap_db : float, optional
         Limit on the identified admittance's gap to the design's Z̄2 (dB, > 0).
+    max_step_time : float, optional
+        Limit on every FMU's doStep wall time (s, > 0), judged at ``step_time_quantile``; the
+        log's ``/step_time`` channel holds the times (1e-3 is the paper's 1 kHz sample period).
+    step_time_quantile : float, optional
+        The quantile of the doStep times judged (0 < q <= 1; 0.99 by default, 1 is the maximum).
 
     Returns
     -------
@@ -86,9 +94,12 @@ def run_checks(log: RunLog, max_error: list[float] | float | None = None, max_to
         A limit outside its range (naming it and the range).
     """
     given = {"max_error": max_error, "max_torque": max_torque, "theta_bound": theta_bound, "settle": settle,
-             "passivity_tolerance": passivity_tolerance, "admittance_gap_db": admittance_gap_db}
+             "passivity_tolerance": passivity_tolerance, "admittance_gap_db": admittance_gap_db,
+             "max_step_time": max_step_time, "step_time_quantile": step_time_quantile}
     if problems := limit_problems(given):
         raise ArmcosimError("; ".join(problems))
+    if step_time_quantile is not None and max_step_time is None:
+        raise ArmcosimError("step_time_quantile: judges max_step_time, which is not given (--max-step-time SECONDS)")
     sc = log_scenario(log)
     cfg = sc.checks if sc else {}  # what the scenario asks to check; defaults from check_setting
     results = _TimedResults()
@@ -144,6 +155,9 @@ def run_checks(log: RunLog, max_error: list[float] | float | None = None, max_to
         except EVALUATION_ERRORS as exc:
             results.append(CheckResult("passivity observer", False, math.nan, -float(tol), _reason(exc),
                                        judged=False))
+    if max_step_time is not None:
+        results.append(step_time_check(log, float(max_step_time),
+                                       0.99 if step_time_quantile is None else float(step_time_quantile)))
     return list(results)
 
 

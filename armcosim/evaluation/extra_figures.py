@@ -5,6 +5,8 @@
   paper's 1.8376 J and 113.7887 J.
 * The passivity observer (``[checks] passivity_tolerance``): the dissipated energy W(t) − E_d(t)
   with the zero line and the tolerance, the watched phases shaded.
+* Step times (a log with ``/step_time``): each FMU's doStep time as a distribution against the
+  sample period.
 """
 
 from __future__ import annotations
@@ -89,4 +91,31 @@ def passivity_figure(log: RunLog, path: Path, title: str) -> Path | None:
     ax.set_ylabel("energy (J)")
     legend_beside(ax)
     ax.set_title(textwrap.fill(title, 100), fontsize=9)  # a variant's title is long: wrapped, never cut
+    return save(fig, path, [ax])
+
+
+def step_time_figure(log: RunLog, path: Path, title: str) -> Path | None:
+    """The distribution of each FMU's doStep time (and a paced run's lateness) on a log scale,
+    against the sample period: the budget a 1 kHz target must keep. None without step times."""
+    from .step_time import NAME
+
+    fields = {f: v for f, v in log.topics.get(NAME, {}).items() if f != "time" and v.size and f != "step"}
+    if not fields:
+        return None
+    period = float(np.median(np.diff(log.topics[NAME]["time"]))) if log.topics[NAME]["time"].size > 1 else 1e-3
+    fig, ax = subplots(1, 1, figsize=(9, 3.6))
+    low = max(min(float(np.min(v[v > 0])) for v in fields.values() if np.any(v > 0)), 1e-9)
+    high = max(max(float(np.max(v)) for v in fields.values()), period) * 1.5
+    bins = np.geomspace(low, high, 80)
+    for name, v in fields.items():
+        p50, p99 = np.quantile(v, [0.5, 0.99])
+        ax.hist(np.clip(v, low, None), bins=bins, histtype="step", lw=1.1,
+                label=f"{name}: p50 {p50 * 1e6:.3g} µs, p99 {p99 * 1e6:.3g} µs, max {v.max() * 1e6:.3g} µs")
+    ax.axvline(period, color="tab:red", ls="--", lw=1, label=f"sample period {period * 1e3:g} ms: the budget")
+    ax.set_xscale("log")
+    ax.set_yscale("log")
+    ax.set_xlabel("wall time per step (s)")
+    ax.set_ylabel("steps")
+    legend_beside(ax)
+    ax.set_title(textwrap.fill(title, 100), fontsize=9)
     return save(fig, path, [ax])

@@ -201,7 +201,7 @@ def write_run_report(log: RunLog, out_dir: Path, figures=None) -> dict:
 
         extra = workload_rows(log)
     checks = check_rows(log)
-    from .extra_figures import passivity_figure, workload_figure
+    from .extra_figures import passivity_figure, step_time_figure, workload_figure
 
     more = []  # (file, what it shows): the figures the paper has beside the time response
     if spec.get("workload"):
@@ -210,6 +210,10 @@ def write_run_report(log: RunLog, out_dir: Path, figures=None) -> dict:
     if (passivity := passivity_figure(log, out_dir / f"{log.path.stem}_passivity.png",
                                       f"{title}: dissipated energy W − E_d")) is not None:
         more.append((passivity.name, "passivity observer: W − E_d against 0 and the tolerance"))
+    if (timing := step_time_figure(log, out_dir / f"{log.path.stem}_step_time.png",
+                                   f"{title}: wall time per step")) is not None:
+        more.append((timing.name, "step times: each FMU's doStep against the sample period"))
+    timing_rows = step_time_rows(log)
     md = [f"## {html.escape(title)}", "",
           f"Log: <code>{_md(log.path.name)}</code> — seed {_md(log.info.get('seed', '?'))}{_md(overrides)} — "
           f"{_md(status)}", "", _md_image(name, png.name), "", _md_table(table), ""]
@@ -222,6 +226,8 @@ def write_run_report(log: RunLog, out_dir: Path, figures=None) -> dict:
     if extra:
         md += ["Workload between the paper's points A and B:" if spec.get("workload") else
                "Identified admittance at the excited frequencies:", "", _md_table(extra), ""]
+    if timing_rows:
+        md += [STEP_TIMES_TITLE + ":", "", _md_table(timing_rows), ""]
     md += [f"Checks ({sum(r[1] == 'PASS' for r in checks[1:])} of {len(checks) - 1} passed):", "",
            _md_table(checks), ""]
     if spec.get("notes"):
@@ -230,7 +236,28 @@ def write_run_report(log: RunLog, out_dir: Path, figures=None) -> dict:
     return {"name": name, "title": title, "png": png.name, "table": table, "compare": compare, "extra": extra,
             "bode": bode.name if bode is not None else None, "more": more,
             "notes": spec.get("notes", ""), "status": status, "md": "\n".join(md), "log": log.path.name,
-            "seed": log.info.get("seed", "?"), "checks": checks, "overrides": overrides}
+            "seed": log.info.get("seed", "?"), "checks": checks, "overrides": overrides, "timing": timing_rows}
+
+
+STEP_TIMES_TITLE = "Wall time per step (this machine, this run; the budget is the sample period)"
+
+
+def step_time_rows(log: RunLog) -> list[list[str]]:
+    """p50/p99/max of every timed field against the sample period, and a paced run's summary."""
+    from .step_time import NAME, spreads
+
+    found = spreads(log)
+    if not found:
+        return []
+    t = log.topics[NAME]["time"]
+    period = float(np.median(np.diff(t))) if t.size > 1 else math.nan
+    rows = [["timed", "p50 (µs)", "p99 (µs)", "max (µs)", "p99 / period"]]
+    rows += [[s.field, f"{s.p50 * 1e6:.3g}", f"{s.p99 * 1e6:.3g}", f"{s.max * 1e6:.3g}", f"{s.p99 / period:.2%}"]
+             for s in found]
+    if rt := log.metadata.get("realtime"):
+        rows.append([f"paced at {rt['speed']}x", f"{rt['overruns']} of {rt['steps']} steps overran", "",
+                     f"wall {float(rt['wall_seconds']):.3f} s", f"for {float(rt['sim_seconds']):g} s simulated"])
+    return rows
 
 
 def _overrides(log: RunLog) -> str:
@@ -368,6 +395,8 @@ def write_report(logs: list[Path], out_dir: Path, progress=None, design: bool = 
             body.append(_img(file, what))
         if p["extra"]:
             body.append("<h3>Details</h3>" + _html_table(p["extra"]))
+        if p.get("timing"):
+            body.append(f"<h3>{html.escape(STEP_TIMES_TITLE)}</h3>" + _html_table(p["timing"]))
         if p["checks"]:
             passed = sum(row[1] == "PASS" for row in p["checks"][1:])
             body.append(f"<h3>Checks: {passed} of {len(p['checks']) - 1} passed</h3>" + _html_table(p["checks"]))

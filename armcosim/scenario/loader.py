@@ -133,6 +133,7 @@ def resolve(name_or_path: str) -> Path:
     raise ArmcosimError(f"scenario {name_or_path!r} not found (built-in: {', '.join(builtin_scenarios())})")
 
 
+RESERVED_CHANNEL = "step_time"  # the master's channel of step times (mcaplog.STEP_TIME_TOPIC, tested alike)
 NAME_PATTERN = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.-]{0,99}")
 
 
@@ -433,6 +434,8 @@ def _fmus(p: Problems, raw: dict, base_dir: Path) -> dict[str, FmuEntry]:
         w = f"fmus.{name}"
         if not NAME_PATTERN.fullmatch(name) or "." in name:
             p.add(w, "an FMU name must be letters, digits, '_' or '-' (it prefixes 'name.variable')")
+        elif name == RESERVED_CHANNEL:
+            p.add(w, f"{name!r} is the log's channel of step times; give the FMU another name")
         if not isinstance(entry, dict):
             p.add(w, f"= {schema.describe(entry)} must be a table")
             p.unresolved.add(name)
@@ -544,6 +547,8 @@ def _injections(p: Problems, raw: dict, fmus: dict, base_dir: Path) -> list[Inje
             p.add(f"{w}.name", f"= {name!r} must be letters, digits, '_' or '-' (it names a log channel)")
         elif name in fmus:
             p.add(f"{w}.name", f"= {name!r} is also an FMU name (both name log channels)")
+        elif name == RESERVED_CHANNEL:
+            p.add(f"{w}.name", f"= {name!r} is the log's channel of step times; give the signal another name")
         operator = inj.get("operator")
         if operator is None and "signal" not in inj:
             p.add(w, "needs 'signal' (or 'operator')")

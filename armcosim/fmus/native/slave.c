@@ -8,6 +8,9 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#ifdef ARMCOSIM_TEST_STEP_DELAY_NS
+#include <time.h>
+#endif
 
 #include "slave.h"
 
@@ -389,6 +392,16 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real t, fmi2Real h, fmi2Boolean noSet
     if (t > inst->t_next + 1e-9 * fmax(1.0, fabs(inst->t_next)))
         return fail(inst, "doStep(t=%.17g): the last step ended at t = %.17g; a step starts where the last one "
                     "ended (FMI 2.0), so the %g s between would go unsimulated", t, inst->t_next, t - inst->t_next);
+#ifdef ARMCOSIM_TEST_STEP_DELAY_NS
+    /* never in a built FMU: tests/test_step_time.py compiles a controller with it (and
+     * -D_POSIX_C_SOURCE=200112L), a doStep made slow on purpose for the step-time budget */
+    {
+        struct timespec a, b;
+        clock_gettime(CLOCK_MONOTONIC, &a);
+        do clock_gettime(CLOCK_MONOTONIC, &b);
+        while ((b.tv_sec - a.tv_sec) * 1000000000LL + (b.tv_nsec - a.tv_nsec) < ARMCOSIM_TEST_STEP_DELAY_NS);
+    }
+#endif
     if (model_step(inst->model, t, h, err, sizeof err) != 0) return fail(inst, "%s", err);
     inst->t_next = t + h;
     return fmi2OK;

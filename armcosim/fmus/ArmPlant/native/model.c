@@ -24,7 +24,6 @@ struct Model {
 
 size_t model_size(void) { return sizeof(Model); }
 PLAIN_MODEL_HOOKS
-PLAIN_STATE_HOOKS
 
 void model_defaults(Model *m) {
     *m = (Model){.m = 1.2, .b = 7.232, .k = 10.0, .load_mass = 8.8, .load_arm = 0.91, .load_inertia = -1.0,
@@ -114,8 +113,8 @@ int model_set_boolean(Model *m, fmi2ValueReference vr, int v, char *err, size_t 
 int model_get_string(const Model *m, fmi2ValueReference vr, const char **v) { return -1; }
 int model_set_string(Model *m, fmi2ValueReference vr, const char *v, char *err, size_t n) { return -1; }
 
-/* the checks of ArmParams.problems(), with its messages */
-int model_initialise(Model *m, double start_time, char *err, size_t n) {
+/* the checks of ArmParams.problems(), with its messages; -1 when any fails */
+static int parameter_problems(const Model *m, char *err, size_t n) {
     Problems ps = problems_in(err, n);
     if (!(isfinite(m->encoder_resolution) && m->encoder_resolution >= 0)) {
         snprintf(err, n, "encoder_resolution = %.17g: must be >= 0", m->encoder_resolution);
@@ -133,7 +132,22 @@ int model_initialise(Model *m, double start_time, char *err, size_t n) {
     if (!(m->substeps >= 1 && m->substeps <= 10000)) problem(&ps, "substeps = %d: must be an integer 1..10000", m->substeps);
     if (!isfinite(m->theta0)) problem(&ps, "theta0 must be finite");
     if (!isfinite(m->omega0)) problem(&ps, "omega0 must be finite");
-    if (ps.used) return -1;
+    return ps.used ? -1 : 0;
+}
+
+/* a restored state that has been initialised steps with its own parameters: they pass the
+ * initialisation's checks (an edited substeps of 2^31 - 1 made one doStep run for 90 s) */
+int model_state_problem(const Model *m, char *err, size_t n) {
+    return m->started ? parameter_problems(m, err, n) : 0;
+}
+
+int model_restored(Model *m, int initialised, char *err, size_t n) {
+    (void)m; (void)initialised; (void)err; (void)n;
+    return 0;
+}
+
+int model_initialise(Model *m, double start_time, char *err, size_t n) {
+    if (parameter_problems(m, err, n) != 0) return -1;
     m->theta = m->theta0;
     m->omega = m->omega0;
     m->applied = 0.0;

@@ -22,7 +22,6 @@ struct Model {
 
 size_t model_size(void) { return sizeof(Model); }
 PLAIN_MODEL_HOOKS
-PLAIN_STATE_HOOKS
 
 void model_defaults(Model *m) {
     *m = (Model){.m = 1.2, .b = 7.232, .k = 10.0, .lc = 0.3, .link1 = 0.455, .link2 = 0.455, .load_mass = 8.8,
@@ -107,8 +106,8 @@ int model_set_boolean(Model *m, fmi2ValueReference vr, int v, char *err, size_t 
 int model_get_string(const Model *m, fmi2ValueReference vr, const char **v) { return -1; }
 int model_set_string(Model *m, fmi2ValueReference vr, const char *v, char *err, size_t n) { return -1; }
 
-/* the checks of Arm2Params.problems(), with its messages */
-int model_initialise(Model *m, double start_time, char *err, size_t n) {
+/* the checks of Arm2Params.problems(), with its messages; -1 when any fails */
+static int parameter_problems(const Model *m, char *err, size_t n) {
     Problems ps = problems_in(err, n);
     const char *pos_names[] = {"m", "b", "k", "lc", "link1", "link2", "v_stribeck", "v_smooth"};
     double pos[] = {m->m, m->b, m->k, m->lc, m->link1, m->link2, m->v_stribeck, m->v_smooth};
@@ -122,7 +121,23 @@ int model_initialise(Model *m, double start_time, char *err, size_t n) {
     if (ps.used == 0 && mass * pow(m->lc, 2.0) >= m->m)
         problem(&ps, "lc = %.17g: too long for m = %.17g and k = %.17g (link inertia would be < 0)", m->lc, m->m, m->k);
     if (!(m->substeps >= 1 && m->substeps <= 10000)) problem(&ps, "substeps = %d: must be an integer 1..10000", m->substeps);
-    if (ps.used) return -1;
+    return ps.used ? -1 : 0;
+}
+
+/* a restored state that has been initialised steps with its own parameters: they pass the
+ * initialisation's checks (an edited substeps made one doStep run for minutes) */
+int model_state_problem(const Model *m, char *err, size_t n) {
+    return m->started ? parameter_problems(m, err, n) : 0;
+}
+
+int model_restored(Model *m, int initialised, char *err, size_t n) {
+    (void)m; (void)initialised; (void)err; (void)n;
+    return 0;
+}
+
+int model_initialise(Model *m, double start_time, char *err, size_t n) {
+    if (parameter_problems(m, err, n) != 0) return -1;
+    double mass = m->k / (G * m->lc);
     m->a = mass * m->link1 * m->lc + m->load_mass * m->link1 * m->link2;
     m->m22 = m->m + m->load_mass * pow(m->link2, 2.0);
     m->m11 = m->m + m->m22 + (mass + m->load_mass) * pow(m->link1, 2.0);
