@@ -154,7 +154,7 @@ def _run_and_judge(sc, task: dict, out_dir: str, fmu_dir: str, backend: str, bui
            "scenario": sc.name, "host": socket.gethostname(), "attempts": 1}
     try:
         res = master.run(sc, out_dir, fmu_dir, seed=task["seed"], parameters=task["parameters"], log_name=name,
-                         backend=backend, build=build)
+                         backend=backend, build=build, layout=False)  # one layout per run would be 1000s of files
     except ArmcosimError as exc:
         return {**row, "completed": False, "diagnosis": str(exc), "log": "", "checks_passed": False,
                 "checks_failed": "run refused"}

@@ -45,7 +45,7 @@ def tiny_disk(tmp_path):
     subprocess.run(["umount", "-l", str(tmp_path / "tiny")], check=False)
 
 
-def test_build_and_ssp_on_a_full_disk_leave_whole_files_or_none(tiny_disk, fmu_dir):
+def test_build_and_ssp_on_a_full_disk_leave_whole_files_or_none(tiny_disk, fmu_dir, natives):
     from zipfile import ZipFile
 
     res = armcosim("build", "--dest", str(tiny_disk / "fmus"))
@@ -80,14 +80,18 @@ def errors(res) -> list[str]:
     return [x for x in res.stderr.splitlines() if not x.startswith("run ")]
 
 
-def test_a_run_that_fills_the_disk_keeps_a_valid_log_of_what_it_flushed(small_disk, fmu_dir):
-    res = armcosim("run", "fig10", "-o", str(small_disk), "--fmus", str(fmu_dir), "--no-report")
+@pytest.mark.parametrize("paced", [[], ["--speed", "1000"]], ids=["unpaced", "paced"])
+def test_a_run_that_fills_the_disk_keeps_a_valid_log_of_what_it_flushed(small_disk, fmu_dir, natives, paced):
+    """Paced, the blocks are 100 steps: the log and the message still say where it stopped."""
+    res = armcosim("run", "fig10", "-o", str(small_disk), "--fmus", str(fmu_dir), "--no-report", *paced)
     assert res.returncode == 2 and len(errors(res)) == 1, res.stderr
     assert "No space left on device: the run stopped at t = " in errors(res)[0]
     log = read_log(small_disk / "fig10.mcap")
     assert log.complete and not log.problems  # a footer, and every CRC right
     steps = int(log.metadata["result"]["steps"])
-    assert 1000 <= steps < 40_000 and steps % 1000 == 0 and log.topics["plant"]["time"].size == steps
+    assert 1000 <= steps < 40_000 and steps % (100 if paced else 1000) == 0  # whole blocks
+    assert log.topics["plant"]["time"].size == steps
+    assert f"the run stopped at t = {steps / 1000:.3f} s" in errors(res)[0]
     assert "No space left on device" in log.metadata["result"]["diagnosis"]
     check = armcosim("check", str(small_disk / "fig10.mcap"))
     assert check.returncode == 1 and "FAIL  run completed" in check.stdout

@@ -40,7 +40,8 @@ def test_the_main_job_writes_the_log_the_figure_and_the_table(tmp_path):
     assert command == "armcosim run fig10 -o out"
     res = _bash(command, tmp_path)
     assert res.returncode == 0, res.stderr[-2000:]
-    assert sorted(p.name for p in (tmp_path / "out").iterdir()) == ["fig10.mcap", "fig10.md", "fig10.png"]
+    assert sorted(p.name for p in (tmp_path / "out").iterdir()) == [
+        "fig10.layout.json", "fig10.mcap", "fig10.md", "fig10.png", "fig10_layout.png", "fig10_step_time.png"]
 
 
 def test_the_test_command_is_the_one_ci_runs():

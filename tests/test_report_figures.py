@@ -123,6 +123,7 @@ def test_a_variants_figures_carry_its_own_title(fmu_dir, tmp_path):
 
     path = write_loop(tmp_path, name="variant", duration=0.2, seed=3, noise=1e-10, design="")
     log = read_log(master.run(scenario.load(path), tmp_path, fmu_dir, parameters={"controller.K3": 3.5}).log_path)
-    time_response, step_times = saved_figures(write_run_report, log, tmp_path / "r")
+    time_response, step_times, layout = saved_figures(write_run_report, log, tmp_path / "r")
     assert time_response._suptitle.get_text().endswith("(with controller.K3 = 3.5)")
     assert "(with controller.K3 = 3.5): wall time per step" in step_times.axes[0].get_title().replace("\n", " ")
+    assert "(with controller.K3 = 3.5): the Foxglove layout's" in layout._suptitle.get_text().replace("\n", " ")

@@ -123,9 +123,13 @@ def test_a_paced_run_keeps_to_the_wall_clock_and_says_how_late_it_was(natives, t
     assert float(rt["lateness_p99_s"]) == pytest.approx(float(np.quantile(late, 0.99)), rel=1e-5, abs=1e-9)
     assert float(rt["lateness_max_s"]) == pytest.approx(float(late.max()), rel=1e-5, abs=1e-9)
     assert float(rt["wall_per_sim"]) == pytest.approx(float(rt["wall_seconds"]) / 0.4, rel=1e-5)
-    # and the simulation is the unpaced one, bit for bit
+    # and the simulation is the unpaced one, bit for bit (in blocks of 100 steps, not 1000)
     fast = read_log(master.run(sc, tmp_path / "fast", natives["ArmController"].parent).log_path)
-    assert np.array_equal(fast.signal("plant.theta"), log.signal("plant.theta"))
+    for topic, fields in fast.topics.items():
+        if topic != "step_time":
+            for name, values in fields.items():
+                assert np.array_equal(values, log.topics[topic][name]), (topic, name)
+    assert log.metadata["final"] == fast.metadata["final"] and not log.problems
 
 
 def test_bad_speeds_are_refused_naming_the_option(natives, tmp_path):
@@ -161,6 +165,6 @@ def test_the_report_shows_the_step_time_distribution_against_the_sample_period(n
     assert rows["controller_do_step"][4] == f"{np.quantile(v, 0.99) / 1e-3:.2%}"  # of the 1 ms period
     assert set(rows) == {"timed", "controller_do_step", "plant_do_step", "step", "lateness", "paced at 4x"}
     assert f"{STEP_TIMES_TITLE}:" in (tmp_path / "r" / "fig10.md").read_text()
-    _, figure = saved_figures(write_run_report, log, tmp_path / "r2")
+    _, figure, _ = saved_figures(write_run_report, log, tmp_path / "r2")  # time response, step times, layout
     labels = [t.get_text() for t in figure.axes[0].get_legend().get_texts()]
     assert labels[-1] == "sample period 1 ms: the budget" and labels[0].startswith("controller_do_step: p50")

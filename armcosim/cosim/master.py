@@ -57,7 +57,7 @@ from .fmu_instance import FmuInstance
 from .instance import FMI_WARNING, FmuCallError, column_offset, row_addresses
 from .manipulators import SignalPlan, evaluate
 from .native_loop import native_loop
-from .observers import Observer, Observers
+from .observers import FoxgloveLayout, Observer, Observers
 from .start_values import start_values
 from .timing import PACED_ROWS, TOPIC, Pace, StepTiming, pace
 from .wiring import Participant, Wiring
@@ -588,11 +588,19 @@ class _Stepper:
         raise FmuCallError(p.name, call if "t=" in call else f"{call} at t = {t:.6f} s", status, p.inst.messages)
 
 
+FLUSH_STEPS = 1000  # steps per MCAP chunk and frame block: one simulated second at 1 kHz
+# paced: the master's work between two blocks (the next block's noise, writing this one) takes
+# 1-4 ms per 1000 rows, which made the first steps of every second start late; per 100 rows it
+# fits the slack of a 1 ms step (block-start lateness p50 3.2 -> 0.35 ms here; a writer thread
+# gained nothing measurable on top, so there is none)
+PACED_FLUSH_STEPS = 100
+
+
 def run(scenario: Scenario, out_dir: str | Path, fmu_dir: str | Path | None = None, progress=None,
         seed: int | None = None, parameters: dict | None = None, log_name: str | None = None,
-        flush_steps: int = 1000, backend: str = "fmu", observers: list[Observer] | None = None,
+        flush_steps: int | None = None, backend: str = "fmu", observers: list[Observer] | None = None,
         build: bool = True, realtime: float | None = None, step_times: bool = True,
-        live: str | None = None) -> RunResult:
+        live: str | None = None, layout: bool = True) -> RunResult:
     """Co-simulate one scenario at its fixed step and log every step to MCAP.
 
     SIGINT and SIGTERM stop the run between two steps; its log is closed with what was done and
@@ -615,8 +623,9 @@ def run(scenario: Scenario, out_dir: str | Path, fmu_dir: str | Path | None = No
         FMU parameters that override the scenario's, as ``{"controller.K3": 4.0}``.
     log_name : str, optional
         File name of the log; ``<scenario name>.mcap`` by default.
-    flush_steps : int
-        Steps per MCAP chunk (and per row block of the frame), at least 2.
+    flush_steps : int, optional
+        Steps per MCAP chunk (and per row block of the frame), at least 2; 1000 by default, 100
+        in a paced or live run (the work between two blocks then fits in a step's slack).
     backend : {'fmu', 'local'}
         'fmu' loads the built FMUs through fmpy; 'local' drives the same slave classes in this
         process (the reference the FMU run must reproduce bit for bit).
@@ -636,6 +645,9 @@ def run(scenario: Scenario, out_dir: str | Path, fmu_dir: str | Path | None = No
     live : str, optional
         Serve the run over Foxglove's WebSocket protocol at ``'[HOST:]PORT'`` (a bare port binds
         to 127.0.0.1; ``cosim.live``), with the log's channels; pace it with ``realtime``.
+    layout : bool
+        Write the run's Foxglove layout beside its log (``NAME.layout.json``: ``scenario.layout``);
+        a campaign's runs write none.
 
     Returns
     -------
@@ -650,13 +662,15 @@ def run(scenario: Scenario, out_dir: str | Path, fmu_dir: str | Path | None = No
         The log could not be written (full or read-only disk); the log keeps the steps before.
     """
     with _StopSignals() as stop:
+        if flush_steps is None:  # paced: the work between two blocks fits in a step's slack
+            flush_steps = PACED_FLUSH_STEPS if realtime is not None or live is not None else FLUSH_STEPS
         return _run(scenario, out_dir, fmu_dir, progress, seed, parameters, log_name, flush_steps, backend, stop,
-                    observers or [], build, pace(realtime), step_times, live)
+                    observers or [], build, pace(realtime), step_times, live, layout)
 
 
 def _run(scenario, out_dir, fmu_dir, progress, seed, parameters, log_name, flush_steps, backend,
          stop: _StopSignals, extra_observers: list, build: bool, pacing: Pace | None, step_times: bool,
-         live: str | None) -> RunResult:
+         live: str | None, layout: bool) -> RunResult:
     if backend not in ("fmu", "local"):
         raise ArmcosimError(f"backend = {backend!r}: allowed values are 'fmu' and 'local'")
     if isinstance(flush_steps, bool) or not isinstance(flush_steps, int) or flush_steps < 2:
@@ -676,6 +690,8 @@ def _run(scenario, out_dir, fmu_dir, progress, seed, parameters, log_name, flush
 
         viewer = LiveView(live, scenario.step)
         extra_observers = [*extra_observers, viewer]
+    if layout:
+        extra_observers = [*extra_observers, FoxgloveLayout(scenario, log_path.with_suffix(".layout.json"))]
     writer = log = None
     try:
         log = McapLogWriter(log_path)

@@ -65,3 +65,36 @@ class Observers:
     def abandon(self) -> None:
         for o in self.observers:
             o.abandon()
+
+
+class FoxgloveLayout:
+    """An observer that writes the run's Foxglove layout (``scenario.layout``) beside its log when
+    the run is over: the panels of the channels it was given, importable in Foxglove."""
+
+    def __init__(self, scenario, path):
+        self.scenario, self.path = scenario, path
+        self.channels: dict[str, list[str]] = {}
+
+    def add_channel(self, topic: str, fields: list[str], schema_name: str,
+                    metadata: dict[str, str] | None = None) -> None:
+        self.channels[topic.lstrip("/")] = list(fields)
+
+    def add_metadata(self, name: str, data: dict[str, str]) -> None:
+        """Not in a layout."""
+
+    def add_attachment(self, name: str, data: bytes, media_type: str = "text/plain", log_time: int = 0) -> None:
+        """Not in a layout."""
+
+    def write_block(self, times_ns: np.ndarray, blocks: dict[str, np.ndarray]) -> None:
+        """Not in a layout."""
+
+    def close(self) -> None:
+        import json
+
+        from ..files import write_text
+        from ..scenario.layout import foxglove_layout
+
+        write_text(self.path, json.dumps(foxglove_layout(self.scenario, self.channels), indent=1) + "\n")
+
+    def abandon(self) -> None:
+        """The log could not be closed: no layout for it."""

@@ -7,6 +7,7 @@
   with the zero line and the tolerance, the watched phases shaded.
 * Step times (a log with ``/step_time``): each FMU's doStep time as a distribution against the
   sample period.
+* The run's Foxglove layout (``scenario.layout``), its panels drawn from the log.
 """
 
 from __future__ import annotations
@@ -117,5 +118,50 @@ def step_time_figure(log: RunLog, path: Path, title: str) -> Path | None:
     ax.set_xlabel("wall time per step (s)")
     ax.set_ylabel("steps")
     legend_beside(ax)
-    ax.set_title(textwrap.fill(title, 100), fontsize=9)
+    ax.set_title(textwrap.fill(title, 70), fontsize=9)  # over axes narrowed by the legend beside them
     return save(fig, path, [ax])
+
+
+def series_values(log: RunLog, series) -> tuple[np.ndarray, np.ndarray]:
+    """(t, values) of a layout series (``scenario.layout.Series``): a field, or a sum/difference."""
+    t = log.time(series.refs[0].split(".")[0])
+    values = sum(sign * log.signal(ref) for ref, sign in zip(series.refs, series.signs, strict=True))
+    return t, np.asarray(values, dtype=float)
+
+
+def layout_figure(log: RunLog, path: Path, title: str) -> Path | None:
+    """The panels of the run's Foxglove layout (``scenario.layout``), drawn from the log: what
+    Foxglove shows of the same log, one axis per panel, the phases shaded."""
+    from ..scenario.layout import panels
+    from .metrics import log_scenario
+
+    sc = log_scenario(log)
+    if sc is None:
+        return None
+    shown = panels(sc, {topic: [f for f in fields if f != "time"] for topic, fields in log.topics.items()})
+    fig, axes = subplots(len(shown), 1, sharex=True, figsize=(9, 2.0 * len(shown) + 1))
+    axes = list(np.atleast_1d(axes))
+    ph = phases(log)
+    for ax, panel in zip(axes, shown, strict=True):
+        for i, p in enumerate(ph):
+            ax.axvspan(p["start"], p["end"], color="#f2f2f2" if i % 2 == 0 else "#e0ecf8", zorder=0)
+        for s in panel.series:
+            if s.refs == ("phase",):
+                for p in ph:
+                    ax.text(p["start"], 0.5, " " + p["name"], fontsize=7, va="center",
+                            transform=ax.get_xaxis_transform())
+                continue
+            t, v = series_values(log, s)
+            if panel.kind == "states":
+                ax.step(t, v, where="post", lw=1, label=s.label)
+            else:
+                ax.plot(t, v, lw=0.8, label=s.label)
+        if panel.unit == "s":
+            ax.set_yscale("log")
+        ax.set_ylabel(panel.unit or "state")
+        ax.set_title(panel.title, fontsize=8, loc="left")
+        if ax.get_legend_handles_labels()[0]:
+            legend_beside(ax)
+    axes[-1].set_xlabel("time (s)")
+    fig.suptitle(textwrap.fill(title, 90))
+    return save(fig, path, axes)

@@ -201,7 +201,7 @@ def write_run_report(log: RunLog, out_dir: Path, figures=None) -> dict:
 
         extra = workload_rows(log)
     checks = check_rows(log)
-    from .extra_figures import passivity_figure, step_time_figure, workload_figure
+    from .extra_figures import layout_figure, passivity_figure, step_time_figure, workload_figure
 
     more = []  # (file, what it shows): the figures the paper has beside the time response
     if spec.get("workload"):
@@ -213,6 +213,9 @@ def write_run_report(log: RunLog, out_dir: Path, figures=None) -> dict:
     if (timing := step_time_figure(log, out_dir / f"{log.path.stem}_step_time.png",
                                    f"{title}: wall time per step")) is not None:
         more.append((timing.name, "step times: each FMU's doStep against the sample period"))
+    if (panels := layout_figure(log, out_dir / f"{log.path.stem}_layout.png",
+                                f"{title}: the Foxglove layout's panels ({log.path.stem}.layout.json), from the log")):
+        more.append((panels.name, "the panels of the run's Foxglove layout, drawn from the log"))
     timing_rows = step_time_rows(log)
     md = [f"## {html.escape(title)}", "",
           f"Log: <code>{_md(log.path.name)}</code> — seed {_md(log.info.get('seed', '?'))}{_md(overrides)} — "
