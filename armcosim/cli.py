@@ -476,7 +476,7 @@ def parser() -> argparse.ArgumentParser:
                    help="with --realtime: X times real time (default 1; implies --realtime)")
     r.add_argument("--live", nargs="?", const="127.0.0.1:8765", metavar="[HOST:]PORT",
                    help="serve the run to Foxglove live (WebSocket, default 127.0.0.1:8765; a bare port binds to "
-                        "localhost only); implies --realtime unless --speed is given")
+                        "localhost only); paced at 1x real time, or at --speed X")
     r.add_argument("--no-step-times", action="store_true",
                    help="do not log each FMU's doStep time (the /step_time channel; a paced run keeps it)")
     r.set_defaults(func=_run)

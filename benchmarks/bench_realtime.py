@@ -54,8 +54,10 @@ def cost(tmp: Path, kind: str, pairs: int) -> dict:
         on.append(a.loop_seconds)
         off.append(b.loop_seconds)
         size_on, size_off = a.log_path.stat().st_size, b.log_path.stat().st_size
+    do_step = read_log(a.log_path).topics["step_time"]["controller_do_step"] * 1e6
     return {"on": statistics.median(on), "off": statistics.median(off),
-            "ratio": statistics.median(x / y for x, y in zip(on, off, strict=True)), "size": size_on / size_off}
+            "ratio": statistics.median(x / y for x, y in zip(on, off, strict=True)), "size": size_on / size_off,
+            "do_step": (float(np.quantile(do_step, 0.5)), float(np.quantile(do_step, 0.99)))}
 
 
 def main() -> None:
@@ -80,7 +82,8 @@ def main() -> None:
         for kind in ("c", "python"):
             c = cost(tmp, kind, args.pairs)
             print(f"step times, {kind:6} loop: loop {c['on']:.3f} s with, {c['off']:.3f} s without "
-                  f"(median ratio {c['ratio']:.3f}); log size ratio {c['size']:.3f}")
+                  f"(median ratio {c['ratio']:.3f}); log size ratio {c['size']:.3f}; the controller's doStep "
+                  f"p50 {c['do_step'][0]:.3g} µs, p99 {c['do_step'][1]:.3g} µs")
     print(f"load average after: {' '.join(f'{x:.2f}' for x in os.getloadavg())}")
 
 

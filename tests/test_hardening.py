@@ -174,7 +174,8 @@ def test_two_runs_into_one_name_each_write_a_whole_log(fmu_dir, tmp_path):
         assert proc.returncode == 0, err
     log = read_log(tmp_path / "fig10.mcap")
     assert log.complete and not log.problems and log.info["seed"] in ("1", "2")
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["fig10.mcap"]  # no partial file left
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["fig10.layout.json", "fig10.mcap"]  # no partial file left
+    assert json.loads((tmp_path / "fig10.layout.json").read_text())["configById"]  # one whole layout, too
 
 
 def test_a_killed_run_leaves_the_earlier_log_whole_and_its_own_as_a_partial_file(fmu_dir, tmp_path):
