@@ -17,12 +17,13 @@ import multiprocessing
 import os
 import socket
 import sys
+import threading
 import time
 from collections.abc import Iterator
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from pathlib import Path
 
-from . import campaign_signals, fmu_folder, stores
+from . import campaign_signals, fmu_folder, provenance, stores
 from .errors import ArmcosimError
 from .files import replacing, write_text
 from .fmus.catalogue import override_problems
@@ -59,6 +60,7 @@ def parse_sweep(items: list[str] | None) -> dict[str, list]:
     return out
 
 
+WORKER_TIMEOUT = 60.0  # s: how long a campaign waits for a first worker to join its scheduler
 MAX_WORKERS = 1024  # processes of a local pool or LocalCluster; more on one machine is surely a mistake
 
 
@@ -151,7 +153,7 @@ def _run_and_judge(sc, task: dict, out_dir: str, fmu_dir: str, backend: str, bui
 
     name = log_name(sc.name, task["index"])
     row = {"index": task["index"], "point": task["point"], "seed": task["seed"], **task["parameters"],
-           "scenario": sc.name, "host": socket.gethostname(), "attempts": 1}
+           "scenario": sc.name, "host": socket.gethostname(), "armcosim": provenance.version_line(), "attempts": 1}
     try:
         res = master.run(sc, out_dir, fmu_dir, seed=task["seed"], parameters=task["parameters"], log_name=name,
                          backend=backend, build=build, layout=False)  # one layout per run would be 1000s of files
@@ -184,7 +186,8 @@ def _run_and_judge(sc, task: dict, out_dir: str, fmu_dir: str, backend: str, bui
 def run_campaign(scenario_path: str | Path, out_dir: str | Path, sweep: dict[str, list] | None = None,
                  monte_carlo: int = 1, engine: str = "local", workers: int = 2, fmu_dir: str | Path | None = None,
                  scheduler: str | None = None, progress=print, backend: str = "fmu", fresh: bool = False,
-                 fmu_kind: str | None = None, store: str | None = None, duration: float | None = None) -> Path:
+                 fmu_kind: str | None = None, store: str | None = None, duration: float | None = None,
+                 worker_timeout: float = WORKER_TIMEOUT) -> Path:
     """Run a sweep × Monte Carlo campaign of one scenario and write its results table.
 
     Parameters
@@ -224,6 +227,8 @@ def run_campaign(scenario_path: str | Path, out_dir: str | Path, sweep: dict[str
         default each log comes back to the client and is written into ``out_dir``.
     duration : float, optional
         Every run cut (or stretched) to this many seconds (``scenario.with_duration``).
+    worker_timeout : float
+        Seconds to wait for a first worker on a scheduler that has none yet (> 0; 60 by default).
 
     Returns
     -------
@@ -244,6 +249,9 @@ def run_campaign(scenario_path: str | Path, out_dir: str | Path, sweep: dict[str
         raise ArmcosimError(f"engine = {engine!r}: allowed values are 'local' and 'dask'")
     if isinstance(workers, bool) or not isinstance(workers, int) or not 1 <= workers <= MAX_WORKERS:
         raise ArmcosimError(f"--workers {workers!r}: allowed range is 1 .. {MAX_WORKERS}")
+    if isinstance(worker_timeout, bool) or not isinstance(worker_timeout, (int, float)) or \
+            not math.isfinite(worker_timeout) or worker_timeout <= 0:
+        raise ArmcosimError(f"--worker-timeout {worker_timeout!r}: must be a number of seconds > 0")
     out_dir = Path(out_dir)
     sc = scenario.with_kind(scenario.load(scenario_path), fmu_kind)  # fail early on a bad file
     sc = scenario.with_duration(sc, duration)  # and on a duration the scenario cannot be cut to
@@ -270,6 +278,12 @@ def run_campaign(scenario_path: str | Path, out_dir: str | Path, sweep: dict[str
         path, fmus = str(sc.path), str(fmu_folder.chosen(fmu_dir).resolve())
         # the scheduler first: one that cannot be reached must not cost the tables of an earlier campaign
         dask = _dask_client(workers, scheduler) if engine == "dask" and todo else None
+        if dask is not None:
+            try:
+                _workers_ready(dask[0], progress, worker_timeout)
+            except BaseException:
+                _close_dask(dask)
+                raise
         if kept:
             progress(f"resuming: {len(kept)} of {len(tasks)} runs already done in {out_dir}")
         write_text(out_dir / "campaign.json", json.dumps(identity, indent=1))
@@ -312,7 +326,8 @@ def run_campaign(scenario_path: str | Path, out_dir: str | Path, sweep: dict[str
                         if in_place is not None:
                             _remove_unlisted(in_place, [log_name(sc.name, t["index"]) for t in todo], rows)
             finally:
-                _write_tables(rows, out_dir)
+                if note := _write_tables(rows, out_dir, identity):
+                    progress(note)
         from .evaluation.campaign_figure import distribution_figure
 
         figure = figures.draw(distribution_figure, sorted(rows, key=lambda r: r["index"]), out_dir / "results.png",
@@ -453,16 +468,81 @@ LOCAL_CLUSTER_CONFIG = {"distributed.worker.profile.enabled": False,
                         "distributed.admin.system-monitor.interval": "5s"}
 
 
+def _workers_ready(client, progress, wait: float) -> None:
+    """At least one worker, every one running this client's armcosim; the dashboard's link said.
+
+    A scheduler that scales from zero gets ``wait`` seconds for a first worker. A worker whose
+    armcosim code differs from the client's (another version, another checkout) would fail its
+    runs with whatever the difference breaks: it is refused before any run, naming both."""
+
+    if not client.scheduler_info().get("workers"):
+        progress(f"waiting up to {wait:g} s for a worker to join {client.scheduler.address}")
+        try:
+            client.wait_for_workers(1, timeout=wait)
+        except (TimeoutError, OSError):
+            raise ArmcosimError(f"--scheduler {client.scheduler.address}: no worker joined within {wait:g} s "
+                                "(--worker-timeout)") from None
+    mine = provenance.identity()
+    try:
+        theirs = client.run(provenance.identity)
+    except Exception as exc:  # noqa: BLE001 - a worker without armcosim at all, say
+        raise ArmcosimError(f"the Dask workers cannot report their armcosim ({type(exc).__name__}: "
+                            f"{' '.join(str(exc).split())[:160]}): install armcosim on every worker") from None
+    for worker, found in sorted(theirs.items()):
+        if found["code"] != mine["code"]:
+            raise ArmcosimError(f"worker {worker} runs {found['line']} (code {found['code'][:12]}) but this client "
+                                f"runs {mine['line']} (code {mine['code'][:12]}): install the same armcosim on every "
+                                "worker")
+    link = getattr(client, "dashboard_link", None)
+    if link and client.scheduler_info().get("services", {}).get("dashboard"):
+        progress(f"Dask dashboard: {link}")
+
+
+def _close_dask(dask) -> None:
+    client, cluster = dask
+    client.close()
+    if cluster is not None:
+        cluster.close()
+
+
+def _answering_client(scheduler: str):
+    """A client of the scheduler at ``scheduler``, or one line within about SCHEDULER_TIMEOUT s.
+
+    Client's own timeout covers the TCP connect only: a port that accepts and never answers (the
+    dashboard's, by mistake, or a hung scheduler) kept the handshake waiting for good. The client
+    is made in a thread and waited for; one that has not answered by then is given up (its
+    thread is a daemon and waits on, harmless, until the process ends)."""
+    from dask.distributed import Client
+
+    made: dict = {}
+
+    def connect() -> None:
+        try:
+            made["client"] = Client(scheduler, timeout=f"{SCHEDULER_TIMEOUT}s")
+        except Exception as exc:  # noqa: BLE001 - reported below, in the caller's thread
+            made["error"] = exc
+
+    thread = threading.Thread(target=connect, name="armcosim-scheduler-connect", daemon=True)
+    thread.start()
+    thread.join(SCHEDULER_TIMEOUT + 2)
+    if thread.is_alive():
+        raise ArmcosimError(f"--scheduler {scheduler}: the port accepted the connection but no Dask scheduler "
+                            f"answered within {SCHEDULER_TIMEOUT} s (a dashboard port, or a hung scheduler?)")
+    if "error" in made:
+        exc = made["error"]
+        if isinstance(exc, (OSError, ValueError)):  # TimeoutError is an OSError; a malformed address a ValueError
+            raise ArmcosimError(f"--scheduler {scheduler}: no Dask scheduler answered within {SCHEDULER_TIMEOUT} s "
+                                f"({type(exc).__name__}: {' '.join(str(exc).split())[:160]})") from None
+        raise exc
+    return made["client"]
+
+
 def _dask_client(workers: int, scheduler: str | None):
     """(client, cluster): a client of the scheduler at ``scheduler``, or of a new LocalCluster."""
     from dask.distributed import Client, LocalCluster
 
     if scheduler:
-        try:
-            return Client(scheduler, timeout=f"{SCHEDULER_TIMEOUT}s"), None
-        except (OSError, ValueError) as exc:  # TimeoutError is an OSError; a malformed address a ValueError
-            raise ArmcosimError(f"--scheduler {scheduler}: no Dask scheduler answered within {SCHEDULER_TIMEOUT} s "
-                                f"({type(exc).__name__}: {' '.join(str(exc).split())[:160]})") from None
+        return _answering_client(scheduler), None
     import dask
 
     # no dashboard, so nothing shows what the workers' sampling profiler and system monitor record;
@@ -543,8 +623,11 @@ def _run_on_dask(dask, tasks, shipped, out_dir: Path, backend, fmu_kind, store, 
             cluster.close()  # its workers are gone: none writes into -o any more
 
 
-def _write_tables(rows: list[dict], out_dir: Path) -> None:
-    """results.csv and results.json, one row per run in task order."""
+def _write_tables(rows: list[dict], out_dir: Path, identity: dict | None = None) -> str | None:
+    """results.csv, results.json and results.parquet, one row per run in task order; what kept
+    the Parquet table from being written (no pyarrow), if anything."""
+    from .evaluation.export import write_results_parquet
+
     rows = sorted(rows, key=lambda r: r["index"])
     table = out_dir / "results.csv"
     fields = list(dict.fromkeys(k for r in rows for k in r))
@@ -554,3 +637,10 @@ def _write_tables(rows: list[dict], out_dir: Path) -> None:
         for r in rows:
             w.writerow({k: (f"{v:.6g}" if isinstance(v, float) and math.isfinite(v) else v) for k, v in r.items()})
     write_text(out_dir / "results.json", json.dumps(rows, indent=1, default=str))
+    try:
+        write_results_parquet(rows, out_dir / "results.parquet",
+                              {k: json.dumps(v, default=str) for k, v in (identity or {}).items() if k != "tasks"})
+    except ArmcosimError as exc:  # no pyarrow here: the CSV and JSON tables hold the same rows
+        (out_dir / "results.parquet").unlink(missing_ok=True)  # never an earlier campaign's
+        return f"{out_dir / 'results.parquet'} not written: {exc}"
+    return None

@@ -356,7 +356,7 @@ def _campaign(args) -> int:
                               workers=2 if args.workers is None else args.workers,
                               fmu_dir=args.fmus, scheduler=args.scheduler, progress=display, backend=args.backend,
                               fresh=args.fresh, fmu_kind=args.fmu_kind, store=args.store,
-                              duration=args.duration)
+                              duration=args.duration, worker_timeout=args.worker_timeout)
     except CampaignInterrupted as exc:
         display.close()
         print(f"armcosim: {exc}", file=sys.stderr)
@@ -536,6 +536,8 @@ def parser() -> argparse.ArgumentParser:
     cp.add_argument("--engine", choices=["local", "dask"], help="local process pool (default) or Dask")
     cp.add_argument("--workers", type=int, help="local workers or LocalCluster workers (default 2)")
     cp.add_argument("--scheduler", help="address of a running Dask scheduler (implies --engine dask)")
+    cp.add_argument("--worker-timeout", type=float, default=60.0, metavar="S",
+                    help="s to wait for a first worker on a scheduler that has none yet (default 60)")
     cp.add_argument("--allow-failures", action="store_true",
                     help="exit 0 even when runs failed or their checks failed")
     cp.add_argument("--fresh", action="store_true",

@@ -90,3 +90,25 @@ def now_utc() -> str:
 
 def host() -> str:
     return platform.node()  # gethostname's answer, without importing socket at every run's start
+
+
+_CODE: list[str] = []  # the package's code digest, once per process
+
+CODE_SUFFIXES = (".py", ".c", ".h", ".toml")
+
+
+def code_digest() -> str:
+    """The SHA-256 of armcosim's own code (every .py, .c, .h and .toml file of the package, by
+    path): what a campaign compares between its client and each Dask worker. The version string
+    is the same for every commit of a release, and a commit says nothing of an edited checkout."""
+    if not _CODE:
+        h = hashlib.sha256()
+        for path in sorted(p for p in PACKAGE.rglob("*") if p.suffix in CODE_SUFFIXES and "__pycache__" not in p.parts):
+            h.update(path.relative_to(PACKAGE).as_posix().encode() + b"\0" + path.read_bytes() + b"\0")
+        _CODE.append(h.hexdigest())
+    return _CODE[0]
+
+
+def identity() -> dict[str, str]:
+    """This process's armcosim: its version line and code digest (run on each Dask worker)."""
+    return {"line": version_line(), "code": code_digest()}

@@ -44,6 +44,18 @@ def test_campaign_runs_every_point_and_tables_the_results(engine, tmp_path, fmu_
     # same point, different seed: different noise, so different errors
     by = {(float(r["controller.K3"]), int(r["seed"])): float(r["max_error[run] (rad)"]) for r in rows}
     assert by[(2.0, 3)] != by[(2.0, 4)]
+    # the same rows as a typed table pandas loads: verdicts are bools, units in the fields' metadata
+    import pandas as pd
+    import pyarrow.parquet as pq
+
+    df = pd.read_parquet(tmp_path / engine / "results.parquet")
+    assert df["index"].tolist() == [0, 1, 2, 3] and df["controller.K3"].tolist() == [2.0, 2.0, 4.0, 4.0]
+    assert df["completed"].dtype == bool and df["checks_passed"].dtype == bool
+    full = json.loads((tmp_path / engine / "results.json").read_text())  # the CSV rounds to 6 digits
+    assert df["max_error[run] (rad)"].tolist() == [r["max_error[run] (rad)"] for r in full]
+    schema = pq.read_schema(tmp_path / engine / "results.parquet")
+    assert schema.field("max_error[run] (rad)").metadata == {b"unit": b"rad"}
+    assert json.loads(schema.metadata[b"armcosim.campaign.scenario"]) == "mini"
 
 
 def test_a_sweep_point_the_fmu_would_refuse_stops_the_campaign_before_any_run(tmp_path, fmu_dir):
@@ -229,6 +241,24 @@ def test_scheduler_options_that_conflict_or_a_scheduler_that_does_not_answer_are
     assert err[1].startswith("armcosim: error: --workers does not apply with --scheduler")
     assert err[2].startswith("armcosim: error: --scheduler tcp://127.0.0.1:9: no Dask scheduler answered within 10 s")
     assert len(err) == 3 and kept.read_text() == "from an earlier campaign\n"  # the old tables untouched
+
+
+def test_a_scheduler_port_that_accepts_but_never_answers_is_one_line_not_a_hang(tmp_path):
+    """The dashboard's port given by mistake, or a hung scheduler: the TCP connect succeeds, the
+    handshake never comes (the campaign waited for over 150 s)."""
+    import socket
+
+    with socket.socket() as mute:
+        mute.bind(("127.0.0.1", 0))
+        mute.listen(16)  # accepted by the kernel, never answered
+        port = mute.getsockname()[1]
+        res = subprocess.run([sys.executable, "-m", "armcosim", "campaign", str(_mini(tmp_path)), "-o",
+                              str(tmp_path / "c"), "--scheduler", f"tcp://127.0.0.1:{port}"],
+                             capture_output=True, text=True, timeout=240)
+    assert res.returncode == 2, res.stderr
+    assert res.stderr.strip() == (f"armcosim: error: --scheduler tcp://127.0.0.1:{port}: the port accepted the "
+                                  "connection but no Dask scheduler answered within 10 s (a dashboard port, or a hung "
+                                  "scheduler?)")
 
 
 def test_a_rerun_into_the_same_folder_resumes_and_another_campaign_there_is_refused(tmp_path, fmu_dir):

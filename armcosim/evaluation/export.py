@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import csv
 import fnmatch
+import re
 from pathlib import Path
 
 import numpy as np
@@ -107,3 +108,51 @@ def _write_parquet(log: RunLog, path: Path, selected: list[str], time, values) -
     arrays = [pa.array(time, pa.float64()), *(pa.array(values[c], pa.float64()) for c in selected)]
     with replacing(path) as tmp:
         pq.write_table(pa.Table.from_arrays(arrays, schema=schema), tmp)
+
+
+UNIT_IN_NAME = re.compile(r"\(([^()]+)\)$")  # a campaign column's unit: 'max_error[nominal] (rad)'
+
+
+def _column_type(values: list):
+    """The Arrow type a campaign column's values share: bool, int64, float64 or string (a column
+    of several kinds, a swept law name beside a number say, is text)."""
+    import pyarrow as pa
+
+    present = [v for v in values if v is not None and v != ""]
+    if present and all(isinstance(v, bool) for v in present):
+        return pa.bool_()
+    if present and all(isinstance(v, int) and not isinstance(v, bool) for v in present):
+        return pa.int64()
+    if present and all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in present):
+        return pa.float64()
+    return pa.string()
+
+
+def write_results_parquet(rows: list[dict], path: str | Path, metadata: dict[str, str] | None = None) -> Path:
+    """A campaign's rows as Parquet: one typed column per key (each check's verdict a bool
+    column), the unit a column name ends in ('(rad)') in that field's metadata, the campaign's
+    identity in the schema's; written whole or not at all."""
+    try:
+        import pyarrow as pa
+        import pyarrow.parquet as pq
+    except ImportError:
+        raise ArmcosimError("results.parquet needs pyarrow: pip install 'armcosim[data]'") from None
+    names = list(dict.fromkeys(k for r in rows for k in r))
+    fields, arrays = [], []
+    for name in names:
+        values = [r.get(name) for r in rows]
+        kind = _column_type(values)
+        if kind == pa.string():
+            values = [None if v is None else str(v) for v in values]
+        elif kind == pa.float64():
+            values = [None if v is None or v == "" else float(v) for v in values]
+        else:
+            values = [None if v == "" else v for v in values]
+        found = UNIT_IN_NAME.search(name)
+        fields.append(pa.field(name, kind, metadata={"unit": found.group(1)} if found else None))
+        arrays.append(pa.array(values, kind))
+    schema = pa.schema(fields, metadata={f"armcosim.campaign.{k}": str(v) for k, v in (metadata or {}).items()})
+    path = Path(path)
+    with replacing(path) as tmp:
+        pq.write_table(pa.Table.from_arrays(arrays, schema=schema), tmp)
+    return path

@@ -1,0 +1,95 @@
+"""What a campaign on a Dask scheduler checks of its workers before any run (issue 28): one whose
+armcosim code differs from the client's is refused in one line naming both; a scheduler with no
+worker yet gets --worker-timeout seconds for one to join (a cluster that scales from zero), and
+one that never comes is one line too."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+from loop_scenario import write_loop
+
+DASK = Path(sys.executable).with_name("dask")
+
+
+def _mini(directory):
+    return write_loop(directory, name="mini", duration=0.2, seed=3, noise=1e-10, design="", rate="",
+                      human='{ kind = "sine", amplitude = 5.0, frequency = 1.0 }')
+
+
+@pytest.fixture()
+def scheduler(tmp_path):
+    """(address, start_worker): a scheduler with no worker, and a way to start workers on it."""
+    if not DASK.exists():
+        pytest.skip(f"no dask command beside {sys.executable} (pip install -e '.[test]' installs distributed)")
+    sched_file = tmp_path / "scheduler.json"
+    procs = [subprocess.Popen([str(DASK), "scheduler", "--scheduler-file", str(sched_file), "--port", "0",
+                               "--no-dashboard"], cwd=tmp_path, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)]
+
+    def start_worker(*extra: str) -> None:
+        wd = tmp_path / f"worker{len(procs)}"
+        wd.mkdir()
+        procs.append(subprocess.Popen([str(DASK), "worker", address, "--nworkers", "1", "--nthreads", "1",
+                                       "--local-directory", str(wd), "--no-dashboard", *extra], cwd=wd,
+                                      stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL))
+
+    try:
+        while not sched_file.exists():  # a state waited for: the scheduler writes its file when it listens
+            assert procs[0].poll() is None, "the scheduler ended"
+            time.sleep(0.1)
+        address = json.loads(sched_file.read_text())["address"]
+        yield address, start_worker
+    finally:
+        for p in procs[::-1]:
+            p.terminate()
+        for p in procs[::-1]:
+            try:
+                p.wait(timeout=20)
+            except subprocess.TimeoutExpired:
+                p.kill()
+
+
+def _campaign(tmp_path, address: str, *extra: str, wait: bool = True):
+    cmd = [sys.executable, "-m", "armcosim", "campaign", str(_mini(tmp_path)), "-o", str(tmp_path / "c"),
+           "--scheduler", address, *extra]
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    return proc.communicate(timeout=300) + (proc.returncode,) if wait else proc
+
+
+def test_a_worker_with_other_armcosim_code_is_refused_before_any_run(scheduler, tmp_path, fmu_dir):
+    address, start_worker = scheduler
+    other = tmp_path / "other_armcosim.py"  # the worker's armcosim as another checkout's
+    other.write_text("from armcosim import provenance\nprovenance._CODE[:] = ['f' * 64]\n")
+    start_worker("--preload", str(other))
+    out, err, code = _campaign(tmp_path, address)
+    from armcosim.provenance import code_digest, version_line
+
+    line = err.strip().splitlines()[-1]
+    assert code == 2 and line.startswith("armcosim: error: worker tcp://")
+    assert f"runs {version_line()} (code ffffffffffff) but this client runs {version_line()} " \
+           f"(code {code_digest()[:12]}): install the same armcosim on every worker" in line
+    assert not list((tmp_path / "c").glob("*.mcap"))  # refused before any run
+
+
+def test_a_campaign_waits_for_a_first_worker_and_runs_when_one_joins(scheduler, tmp_path, fmu_dir):
+    address, start_worker = scheduler
+    proc = _campaign(tmp_path, address, "--worker-timeout", "240", wait=False)
+    waiting = proc.stdout.readline()  # a state waited for: the campaign says it waits
+    assert waiting.startswith(f"waiting up to 240 s for a worker to join {address}"), waiting
+    start_worker()
+    out, err = proc.communicate(timeout=300)
+    assert proc.returncode == 0, err
+    rows = json.loads((tmp_path / "c" / "results.json").read_text())
+    assert len(rows) == 1 and rows[0]["completed"] is True
+
+
+def test_no_worker_within_the_timeout_is_one_line(scheduler, tmp_path, fmu_dir):
+    address, _ = scheduler
+    out, err, code = _campaign(tmp_path, address, "--worker-timeout", "1.5")
+    assert code == 2 and err.strip().splitlines()[-1] == (
+        f"armcosim: error: --scheduler {address}: no worker joined within 1.5 s (--worker-timeout)")
