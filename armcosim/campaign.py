@@ -119,8 +119,8 @@ def run_shipped(bundle, task: dict, backend: str = "fmu", fmu_kind: str | None =
         from distributed import get_worker
 
         worker = get_worker()
-        worker.log_event(ATTEMPT_TOPIC, {"index": task["index"], "host": socket.gethostname(),
-                                         "worker": worker.address})
+        worker.log_event(ATTEMPT_TOPIC, {"index": task["index"], "campaign": task.get("campaign"),
+                                         "host": socket.gethostname(), "worker": worker.address})
     except (ImportError, ValueError):  # not on a Dask worker
         pass
     path, fmus = shipping.unpacked(bundle)
@@ -585,9 +585,19 @@ def _run_on_dask(dask, tasks, shipped, out_dir: Path, backend, fmu_kind, store, 
     write logs no table lists), records what has, and returns True."""
     from dask.distributed import as_completed as dask_completed
 
+    import uuid
+
     client, cluster = dask
     attempts: collections.Counter = collections.Counter()  # task index -> attempts announced by workers
-    client.subscribe_topic(ATTEMPT_TOPIC, lambda event: attempts.update([event[1]["index"]]))
+    # the scheduler's events reach every client of it: this campaign counts its own runs' only
+    token = uuid.uuid4().hex
+    tasks = [{**t, "campaign": token} for t in tasks]
+
+    def attempted(event) -> None:
+        if event[1].get("campaign") == token:
+            attempts.update([event[1]["index"]])
+
+    client.subscribe_topic(ATTEMPT_TOPIC, attempted)
     try:
         with campaign_signals.noted() as stop:
             [bundle] = client.scatter([shipped], broadcast=True, hash=False)

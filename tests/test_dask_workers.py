@@ -93,3 +93,23 @@ def test_no_worker_within_the_timeout_is_one_line(scheduler, tmp_path, fmu_dir):
     out, err, code = _campaign(tmp_path, address, "--worker-timeout", "1.5")
     assert code == 2 and err.strip().splitlines()[-1] == (
         f"armcosim: error: --scheduler {address}: no worker joined within 1.5 s (--worker-timeout)")
+
+
+def test_two_campaigns_on_one_scheduler_count_only_their_own_attempts(scheduler, tmp_path, fmu_dir):
+    """The workers announce each attempt as a scheduler event, which reaches every client: 18 of
+    20 rows once said attempts = 2 with no fault, counting the other campaign's runs."""
+    address, start_worker = scheduler
+    start_worker()
+    start_worker()
+    procs = []
+    for name in ("a", "b"):
+        (tmp_path / name).mkdir()
+        procs.append(subprocess.Popen([sys.executable, "-m", "armcosim", "campaign", str(_mini(tmp_path / name)),
+                                       "-o", str(tmp_path / name / "c"), "--scheduler", address, "--monte-carlo", "10"],
+                                      stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True))
+    for proc in procs:
+        out, err = proc.communicate(timeout=300)
+        assert proc.returncode == 0, err
+    for name in ("a", "b"):
+        rows = json.loads((tmp_path / name / "c" / "results.json").read_text())
+        assert len(rows) == 10 and [r["attempts"] for r in rows] == [1] * 10, name
