@@ -291,6 +291,8 @@ def run_campaign(scenario_path: str | Path, out_dir: str | Path, sweep: dict[str
         rows: list[dict] = list(kept)
         # every finished run is appended at once, so an interrupted campaign keeps what it has done
         with open(out_dir / "results.jsonl", "a", encoding="utf-8") as journal:
+            store_reached = [store is None]  # a store the client reads back: seen at the first log in it
+
             def collect(task: dict, future, label: str) -> None:
                 try:
                     row = future.result()
@@ -298,6 +300,13 @@ def run_campaign(scenario_path: str | Path, out_dir: str | Path, sweep: dict[str
                     row = {"index": task["index"], "point": task["point"], "seed": task["seed"], **task["parameters"],
                            "scenario": sc.name, "host": "", "attempts": getattr(future, "attempts", 1),
                            "completed": False, "diagnosis": f"worker failed: {type(exc).__name__}: {exc}", "log": ""}
+                if not store_reached[0] and row.get("log"):
+                    if not stores.holds(row["log"]):  # the worker wrote where only it can see
+                        raise ArmcosimError(f"--store {store}: run {row['index']}'s worker (on "
+                                            f"{row.get('host') or '?'}) wrote its log, but this client cannot read it "
+                                            f"at {row['log']}: a folder only the workers see? Give a store both reach "
+                                            "(a shared path, s3://...)")
+                    store_reached[0] = True
                 rows.append(row)
                 journal.write(json.dumps(row, default=str) + "\n")
                 journal.flush()
@@ -583,9 +592,9 @@ def _run_on_dask(dask, tasks, shipped, out_dir: Path, backend, fmu_kind, store, 
     or the workers write it into ``in_place`` themselves (a LocalCluster's, on this machine).
     SIGINT/SIGTERM cancels what has not finished on the cluster (nothing keeps running there to
     write logs no table lists), records what has, and returns True."""
-    from dask.distributed import as_completed as dask_completed
-
     import uuid
+
+    from dask.distributed import as_completed as dask_completed
 
     client, cluster = dask
     attempts: collections.Counter = collections.Counter()  # task index -> attempts announced by workers

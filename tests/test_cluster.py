@@ -107,3 +107,19 @@ def test_a_cluster_that_shares_no_disk_runs_the_users_own_scenario(cluster, tmp_
         assert tau[-1] == pytest.approx(4.0) and tau[0] == 0.0  # the user's CSV, carried to the worker
         assert json.loads(log.info["parameters"]) == {"controller.K3": float(r["controller.K3"])}
         assert log.metadata["result"]["loop"] == "native"  # the client's C stepper, shipped with the FMUs
+
+
+def test_a_store_only_the_workers_see_is_one_line_at_the_first_run_not_all_passed(cluster, tmp_path, fmu_dir):
+    """--store under a folder the workers have a private tmpfs over: each wrote its log where the
+    client cannot read it, and the campaign said 'all passed' with every log lost."""
+    address, hidden = cluster
+    store = tmp_path / "store"  # under the hidden folder: the workers write into their own tmpfs
+    res = subprocess.run([sys.executable, "-m", "armcosim", "campaign",
+                          str(write_loop(tmp_path, name="mini", duration=0.2, seed=3, noise=1e-10, design="", rate="")),
+                          "-o", str(tmp_path / "c"), "--scheduler", address, "--store", str(store),
+                          "--monte-carlo", "4", "--fmus", str(fmu_dir)], capture_output=True, text=True, timeout=300)
+    assert res.returncode == 2, res.stdout + res.stderr
+    line = res.stderr.strip().splitlines()[-1]
+    assert line.startswith(f"armcosim: error: --store {store}: run ") and "this client cannot read it at" in line
+    rows = json.loads((tmp_path / "c" / "results.json").read_text())
+    assert rows == []  # no run recorded as done with a log nobody can read
