@@ -46,6 +46,11 @@ class CampaignInterrupted(RuntimeError):
     """SIGINT or SIGTERM stopped a campaign; the runs done (and those in flight) are in its tables."""
 
 
+class ClusterLost(ArmcosimError):
+    """The Dask scheduler went away mid-campaign: the runs it had not returned never ran, as far as
+    the tables know (none is recorded as failed), and the same command again runs them."""
+
+
 def parse_sweep(items: list[str] | None) -> dict[str, list]:
     from .fmus.catalogue import parse_value, split_assignment
 
@@ -296,6 +301,8 @@ def run_campaign(scenario_path: str | Path, out_dir: str | Path, sweep: dict[str
             def collect(task: dict, future, label: str) -> None:
                 try:
                     row = future.result()
+                except ClusterLost:  # no row: the run never ran as far as the tables know
+                    raise
                 except Exception as exc:  # the worker died or hit a bug: record it, go on with the others
                     row = {"index": task["index"], "point": task["point"], "seed": task["seed"], **task["parameters"],
                            "scenario": sc.name, "host": "", "attempts": getattr(future, "attempts", 1),
@@ -329,8 +336,13 @@ def run_campaign(scenario_path: str | Path, out_dir: str | Path, sweep: dict[str
                     # a LocalCluster's workers run on this machine: they write the logs into -o in place
                     in_place = out_dir.resolve() if scheduler is None and store is None else None
                     try:
-                        interrupted = _run_on_dask(dask, todo, bundle(sc, Path(fmus)), out_dir, backend, fmu_kind,
-                                                   store, collect, in_place)
+                        with campaign_signals.lost_scheduler_quiet():
+                            interrupted = _run_on_dask(dask, todo, bundle(sc, Path(fmus)), out_dir, backend,
+                                                       fmu_kind, store, collect, in_place)
+                    except ClusterLost as exc:
+                        raise ClusterLost(f"lost the Dask cluster ({exc}): {len(rows) - len(kept)} of {len(todo)} runs "
+                                          f"recorded in {out_dir / 'results.csv'}; the same command again runs the "
+                                          "rest") from None
                     finally:  # the cluster is closed: a LocalCluster's workers no longer write into -o
                         if in_place is not None:
                             _remove_unlisted(in_place, [log_name(sc.name, t["index"]) for t in todo], rows)
@@ -569,6 +581,18 @@ def _dask_client(workers: int, scheduler: str | None):
     return Client(cluster), cluster
 
 
+def _lost_errors() -> tuple[type[BaseException], ...]:
+    """What a future's result raises when the cluster, not the run, failed: the scheduler gone
+    (its futures cancelled, its connections closed)."""
+    import asyncio
+    import concurrent.futures
+
+    from distributed.client import FutureCancelledError
+    from distributed.comm.core import CommClosedError
+
+    return (FutureCancelledError, CommClosedError, asyncio.CancelledError, concurrent.futures.CancelledError)
+
+
 class _Received:
     """A Dask run's result as the collector wants it: the row, once its log is written here, with
     the number of attempts the cluster made (more than 1 when a worker was lost during the run)."""
@@ -579,7 +603,10 @@ class _Received:
     def result(self) -> dict:
         from .files import write_bytes
 
-        row, data = self.future.result()
+        try:
+            row, data = self.future.result()
+        except _lost_errors() as exc:  # the cluster lost it, not the run: it is not recorded at all
+            raise ClusterLost(f"{type(exc).__name__}: {' '.join(str(exc).split())[:120]}") from None
         if row.get("log") and data:
             write_bytes(self.out_dir / row["log"], data)  # whole, or not at all
         return {**row, "attempts": self.attempts}
@@ -636,7 +663,8 @@ def _run_on_dask(dask, tasks, shipped, out_dir: Path, backend, fmu_kind, store, 
         # the scheduler stops sending this client the workers' attempt events before the client
         # goes: one sent after (a run starting while the campaign closes) made the scheduler log
         # a CRITICAL "Closed comm" traceback; the messages arrive in order on one stream
-        client.unsubscribe_topic(ATTEMPT_TOPIC)
+        with contextlib.suppress(Exception):  # a scheduler that is gone takes no message
+            client.unsubscribe_topic(ATTEMPT_TOPIC)
         client.close()
         if cluster is not None:
             cluster.close()  # its workers are gone: none writes into -o any more

@@ -55,6 +55,34 @@ def dask_setup(worker) -> None:
     logging.getLogger("distributed.worker").addFilter(_SchedulerClosing())
 
 
+class _LostScheduler(logging.Filter):
+    """Drops the client's tracebacks of a connection to the scheduler that closed: the campaign
+    says in one line that it lost the cluster, how many runs it recorded, and how to go on."""
+
+    def filter(self, record: logging.LogRecord) -> bool:
+        if record.exc_info and record.exc_info[0] is not None:
+            import asyncio
+
+            from distributed.comm.core import CommClosedError
+
+            return not issubclass(record.exc_info[0], (CommClosedError, OSError, asyncio.CancelledError))
+        return True
+
+
+@contextlib.contextmanager
+def lost_scheduler_quiet() -> Iterator[None]:
+    """While a campaign runs on Dask: the client's reports of a lost scheduler left to it."""
+    quiet = _LostScheduler()
+    loggers = [logging.getLogger(name) for name in ("distributed.client", "distributed.batched")]
+    for lg in loggers:
+        lg.addFilter(quiet)
+    try:
+        yield
+    finally:
+        for lg in loggers:
+            lg.removeFilter(quiet)
+
+
 @contextlib.contextmanager
 def noted() -> Iterator[threading.Event]:
     """SIGINT and SIGTERM set the event yielded instead of raising where they land.

@@ -22,36 +22,61 @@ def _mini(directory):
                       human='{ kind = "sine", amplitude = 5.0, frequency = 1.0 }')
 
 
-@pytest.fixture()
-def scheduler(tmp_path):
-    """(address, start_worker): a scheduler with no worker, and a way to start workers on it."""
-    if not DASK.exists():
-        pytest.skip(f"no dask command beside {sys.executable} (pip install -e '.[test]' installs distributed)")
-    sched_file = tmp_path / "scheduler.json"
-    procs = [subprocess.Popen([str(DASK), "scheduler", "--scheduler-file", str(sched_file), "--port", "0",
-                               "--no-dashboard"], cwd=tmp_path, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)]
+class _Cluster:
+    """A scheduler and workers as processes of this test, started and killed at will."""
 
-    def start_worker(*extra: str) -> None:
-        wd = tmp_path / f"worker{len(procs)}"
-        wd.mkdir()
-        procs.append(subprocess.Popen([str(DASK), "worker", address, "--nworkers", "1", "--nthreads", "1",
-                                       "--local-directory", str(wd), "--no-dashboard", *extra], cwd=wd,
-                                      stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL))
+    def __init__(self, folder: Path):
+        self.folder, self.procs, self.address, self.scheduler = folder, [], "", None
 
-    try:
+    def start_scheduler(self) -> str:
+        sched_file = self.folder / f"scheduler{len(self.procs)}.json"
+        self.scheduler = subprocess.Popen([str(DASK), "scheduler", "--scheduler-file", str(sched_file), "--port", "0",
+                                           "--no-dashboard"], cwd=self.folder, stdout=subprocess.DEVNULL,
+                                          stderr=subprocess.DEVNULL)
+        self.procs.append(self.scheduler)
         while not sched_file.exists():  # a state waited for: the scheduler writes its file when it listens
-            assert procs[0].poll() is None, "the scheduler ended"
+            assert self.scheduler.poll() is None, "the scheduler ended"
             time.sleep(0.1)
-        address = json.loads(sched_file.read_text())["address"]
-        yield address, start_worker
-    finally:
-        for p in procs[::-1]:
+        self.address = json.loads(sched_file.read_text())["address"]
+        return self.address
+
+    def start_worker(self, *extra: str) -> None:
+        wd = self.folder / f"worker{len(self.procs)}"
+        wd.mkdir()
+        self.procs.append(subprocess.Popen([str(DASK), "worker", self.address, "--nworkers", "1", "--nthreads", "1",
+                                            "--local-directory", str(wd), "--no-dashboard", *extra], cwd=wd,
+                                           stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL))
+
+    def kill_scheduler(self) -> None:
+        self.scheduler.kill()
+        self.scheduler.wait(timeout=20)
+
+    def stop(self) -> None:
+        for p in self.procs[::-1]:
             p.terminate()
-        for p in procs[::-1]:
+        for p in self.procs[::-1]:
             try:
                 p.wait(timeout=20)
             except subprocess.TimeoutExpired:
                 p.kill()
+
+
+@pytest.fixture()
+def cluster(tmp_path):
+    if not DASK.exists():
+        pytest.skip(f"no dask command beside {sys.executable} (pip install -e '.[test]' installs distributed)")
+    c = _Cluster(tmp_path)
+    try:
+        c.start_scheduler()
+        yield c
+    finally:
+        c.stop()
+
+
+@pytest.fixture()
+def scheduler(cluster):
+    """(address, start_worker): a scheduler with no worker, and a way to start workers on it."""
+    return cluster.address, cluster.start_worker
 
 
 def _campaign(tmp_path, address: str, *extra: str, wait: bool = True):
@@ -113,3 +138,36 @@ def test_two_campaigns_on_one_scheduler_count_only_their_own_attempts(scheduler,
     for name in ("a", "b"):
         rows = json.loads((tmp_path / name / "c" / "results.json").read_text())
         assert len(rows) == 10 and [r["attempts"] for r in rows] == [1] * 10, name
+
+
+def test_a_lost_scheduler_records_no_run_it_did_not_return_and_the_same_command_runs_the_rest(cluster, tmp_path,
+                                                                                              fmu_dir):
+    """The scheduler killed mid-campaign: the runs it had not returned were written as failed rows
+    ("worker failed: FutureCancelledError"), with a 40-line traceback; now none is recorded, the
+    campaign says so in one line, and a rerun on a new scheduler runs exactly the rest."""
+    cluster.start_worker()
+    args = [sys.executable, "-m", "armcosim", "campaign", str(_mini(tmp_path)), "-o", str(tmp_path / "c"),
+            "--monte-carlo", "400"]
+    proc = subprocess.Popen([*args, "--scheduler", cluster.address], stdout=subprocess.DEVNULL,
+                            stderr=subprocess.PIPE, text=True)
+    journal = tmp_path / "c" / "results.jsonl"
+    while not (journal.exists() and len(journal.read_text().splitlines()) >= 20):  # a state waited for
+        assert proc.poll() is None, proc.stderr.read()
+        time.sleep(0.05)
+    cluster.kill_scheduler()
+    _, err = proc.communicate(timeout=300)
+    assert proc.returncode == 2 and len(err.strip().splitlines()) == 1, err
+    assert err.startswith("armcosim: error: lost the Dask cluster (") and "the same command again runs the rest" in err
+    rows = json.loads((tmp_path / "c" / "results.json").read_text())
+    if len(rows) < 400:  # the campaign may have got every result before the loss reached it
+        assert f": {len(rows)} of 400 runs recorded in" in err
+    assert rows and all(r["completed"] and r["diagnosis"] == "" for r in rows)  # no run the cluster lost is a row
+    kept = {r["log"]: (tmp_path / "c" / r["log"]).stat().st_mtime_ns for r in rows}
+    cluster.start_scheduler()
+    cluster.start_worker()
+    res = subprocess.run([*args, "--scheduler", cluster.address], capture_output=True, text=True, timeout=300)
+    assert res.returncode == 0, res.stderr
+    assert f"resuming: {len(rows)} of 400 runs already done" in res.stdout
+    again = json.loads((tmp_path / "c" / "results.json").read_text())
+    assert sorted(r["index"] for r in again) == list(range(400))
+    assert all((tmp_path / "c" / log).stat().st_mtime_ns == t for log, t in kept.items())  # not run again
