@@ -10,6 +10,7 @@ from __future__ import annotations
 import collections
 import contextlib
 import csv
+import importlib.util
 import itertools
 import json
 import math
@@ -22,6 +23,7 @@ import time
 from collections.abc import Iterator
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from pathlib import Path
+from typing import NamedTuple
 
 from . import campaign_signals, fmu_folder, provenance, stores
 from .errors import ArmcosimError
@@ -189,7 +191,7 @@ def _run_and_judge(sc, task: dict, out_dir: str, fmu_dir: str, backend: str, bui
 
 
 def run_campaign(scenario_path: str | Path, out_dir: str | Path, sweep: dict[str, list] | None = None,
-                 monte_carlo: int = 1, engine: str = "local", workers: int = 2, fmu_dir: str | Path | None = None,
+                 monte_carlo: int = 1, engine: str | None = None, workers: int = 2, fmu_dir: str | Path | None = None,
                  scheduler: str | None = None, progress=print, backend: str = "fmu", fresh: bool = False,
                  fmu_kind: str | None = None, store: str | None = None, duration: float | None = None,
                  worker_timeout: float = WORKER_TIMEOUT) -> Path:
@@ -205,16 +207,18 @@ def run_campaign(scenario_path: str | Path, out_dir: str | Path, sweep: dict[str
         ``{"fmu.parameter": [values...]}``; the runs are the product of all lists.
     monte_carlo : int
         Seeds per sweep point (the scenario's seed, then the following ones).
-    engine : {'local', 'dask'}
-        A local process pool or a Dask cluster.
+    engine : {'local', 'dask'}, optional
+        A local process pool or a Dask cluster; Dask when a ``scheduler`` is given, else local.
     workers : int
         Processes of the local pool, or of the Dask LocalCluster when no scheduler is given
         (1 .. 1024).
     fmu_dir : str or Path, optional
         Folder of the built FMUs (built first if missing or stale). Default: the user's FMU
         folder (``$ARMCOSIM_FMUS``, else ``fmus-<version>`` in the user cache folder).
-    scheduler : str, optional
-        Address of a running Dask scheduler (``engine='dask'``).
+    scheduler : str, distributed.Client or a Dask cluster, optional
+        Where to run (``engine='dask'``): a scheduler's address (``tcp://...``, ``tls://...`` with
+        Dask's TLS settings), a ``Client`` of the caller's (made with its ``Security``, say; the
+        campaign leaves it open) or a cluster object (``LocalCluster``, a deployment's).
     progress : callable
         Called with a ``progress.CampaignStatus`` per finished run (its text is one line: runs
         done of all, failures, time spent and left) and with a string for any other message;
@@ -250,6 +254,10 @@ def run_campaign(scenario_path: str | Path, out_dir: str | Path, sweep: dict[str
     """
     from . import scenario
 
+    if engine is None:
+        engine = "dask" if scheduler is not None else "local"
+    elif engine == "local" and scheduler is not None:
+        raise ArmcosimError("scheduler is given: it runs on Dask (engine='dask', or leave engine out)")
     if engine not in ("local", "dask"):
         raise ArmcosimError(f"engine = {engine!r}: allowed values are 'local' and 'dask'")
     if isinstance(workers, bool) or not isinstance(workers, int) or not 1 <= workers <= MAX_WORKERS:
@@ -285,7 +293,7 @@ def run_campaign(scenario_path: str | Path, out_dir: str | Path, sweep: dict[str
         dask = _dask_client(workers, scheduler) if engine == "dask" and todo else None
         if dask is not None:
             try:
-                _workers_ready(dask[0], progress, worker_timeout)
+                _workers_ready(dask.client, progress, worker_timeout, local=dask.cluster is not None)
             except BaseException:
                 _close_dask(dask)
                 raise
@@ -489,7 +497,7 @@ LOCAL_CLUSTER_CONFIG = {"distributed.worker.profile.enabled": False,
                         "distributed.admin.system-monitor.interval": "5s"}
 
 
-def _workers_ready(client, progress, wait: float) -> None:
+def _workers_ready(client, progress, wait: float, local: bool = False) -> None:
     """At least one worker, every one running this client's armcosim; the dashboard's link said.
 
     A scheduler that scales from zero gets ``wait`` seconds for a first worker. A worker whose
@@ -515,15 +523,26 @@ def _workers_ready(client, progress, wait: float) -> None:
                                 f"runs {mine['line']} (code {mine['code'][:12]}): install the same armcosim on every "
                                 "worker")
     link = getattr(client, "dashboard_link", None)
-    if link and client.scheduler_info().get("services", {}).get("dashboard"):
+    # a LocalCluster's scheduler is this process: its dashboard's pages need bokeh here
+    shown = not local or importlib.util.find_spec("bokeh") is not None
+    if link and shown and client.scheduler_info().get("services", {}).get("dashboard"):
         progress(f"Dask dashboard: {link}")
 
 
-def _close_dask(dask) -> None:
-    client, cluster = dask
-    client.close()
-    if cluster is not None:
-        cluster.close()
+class _Dask(NamedTuple):
+    """The campaign's Dask client, the LocalCluster it made (or None), and whether it made the
+    client (one the caller passed in is the caller's to close)."""
+
+    client: object
+    cluster: object | None
+    owned: bool = True
+
+
+def _close_dask(dask: _Dask) -> None:
+    if dask.owned:
+        dask.client.close()
+    if dask.cluster is not None:
+        dask.cluster.close()
 
 
 def _answering_client(scheduler: str):
@@ -551,6 +570,10 @@ def _answering_client(scheduler: str):
                             f"answered within {SCHEDULER_TIMEOUT} s (a dashboard port, or a hung scheduler?)")
     if "error" in made:
         exc = made["error"]
+        if isinstance(exc, TypeError) and "ssl_context" in str(exc):  # tls:// without Dask's TLS settings
+            raise ArmcosimError(f"--scheduler {scheduler}: TLS needs Dask's TLS settings (distributed.comm.tls: "
+                                "ca-file, client.cert, client.key; e.g. DASK_DISTRIBUTED__COMM__TLS__CA_FILE=...), or "
+                                "pass run_campaign a Client made with a distributed.Security") from None
         if isinstance(exc, (OSError, ValueError)):  # TimeoutError is an OSError; a malformed address a ValueError
             raise ArmcosimError(f"--scheduler {scheduler}: no Dask scheduler answered within {SCHEDULER_TIMEOUT} s "
                                 f"({type(exc).__name__}: {' '.join(str(exc).split())[:160]})") from None
@@ -558,12 +581,20 @@ def _answering_client(scheduler: str):
     return made["client"]
 
 
-def _dask_client(workers: int, scheduler: str | None):
-    """(client, cluster): a client of the scheduler at ``scheduler``, or of a new LocalCluster."""
+def _dask_client(workers: int, scheduler) -> _Dask:
+    """A client of the scheduler at ``scheduler`` (an address), the caller's own ``Client``, a
+    client of the caller's cluster object, or of a new LocalCluster."""
     from dask.distributed import Client, LocalCluster
 
+    if isinstance(scheduler, Client):
+        return _Dask(scheduler, None, owned=False)
+    if scheduler is not None and not isinstance(scheduler, str):  # a cluster object (LocalCluster, a deployment's)
+        if not hasattr(scheduler, "scheduler_address"):
+            raise ArmcosimError(f"scheduler = {type(scheduler).__name__}: give an address, a distributed.Client "
+                                "or a Dask cluster object")
+        return _Dask(Client(scheduler), None)
     if scheduler:
-        return _answering_client(scheduler), None
+        return _Dask(_answering_client(scheduler), None)
     import dask
 
     # no dashboard, so nothing shows what the workers' sampling profiler and system monitor record;
@@ -576,9 +607,11 @@ def _dask_client(workers: int, scheduler: str | None):
         # the workers leave SIGINT/SIGTERM to the campaign (campaign_signals): the whole process group
         # gets Ctrl-C, and a worker that died of it made the scheduler print its losses
         with _main_left_out():  # its worker processes start here, as a local pool's do (see there)
+            # its HTTP server on a free port (None still took 8787, and warned when another
+            # campaign or notebook had it)
             cluster = LocalCluster(n_workers=max(1, workers), threads_per_worker=1, processes=True,
-                                   dashboard_address=None, preload=[campaign_signals.__name__])
-    return Client(cluster), cluster
+                                   dashboard_address=":0", preload=[campaign_signals.__name__])
+    return _Dask(Client(cluster), cluster)
 
 
 def _lost_errors() -> tuple[type[BaseException], ...]:
@@ -623,7 +656,7 @@ def _run_on_dask(dask, tasks, shipped, out_dir: Path, backend, fmu_kind, store, 
 
     from dask.distributed import as_completed as dask_completed
 
-    client, cluster = dask
+    client = dask.client
     attempts: collections.Counter = collections.Counter()  # task index -> attempts announced by workers
     # the scheduler's events reach every client of it: this campaign counts its own runs' only
     token = uuid.uuid4().hex
@@ -665,9 +698,7 @@ def _run_on_dask(dask, tasks, shipped, out_dir: Path, backend, fmu_kind, store, 
         # a CRITICAL "Closed comm" traceback; the messages arrive in order on one stream
         with contextlib.suppress(Exception):  # a scheduler that is gone takes no message
             client.unsubscribe_topic(ATTEMPT_TOPIC)
-        client.close()
-        if cluster is not None:
-            cluster.close()  # its workers are gone: none writes into -o any more
+        _close_dask(dask)  # a LocalCluster's workers are gone: none writes into -o any more
 
 
 def _write_tables(rows: list[dict], out_dir: Path, identity: dict | None = None) -> str | None:

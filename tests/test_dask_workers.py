@@ -171,3 +171,43 @@ def test_a_lost_scheduler_records_no_run_it_did_not_return_and_the_same_command_
     again = json.loads((tmp_path / "c" / "results.json").read_text())
     assert sorted(r["index"] for r in again) == list(range(400))
     assert all((tmp_path / "c" / log).stat().st_mtime_ns == t for log, t in kept.items())  # not run again
+
+
+def test_run_campaign_takes_the_callers_client_and_leaves_it_open(cluster, tmp_path, fmu_dir):
+    from dask.distributed import Client
+
+    from armcosim.campaign import run_campaign
+
+    cluster.start_worker()
+    with Client(cluster.address, timeout="30s") as client:
+        table = run_campaign(str(_mini(tmp_path)), tmp_path / "c", monte_carlo=3, scheduler=client,
+                             fmu_dir=str(fmu_dir), progress=lambda line: None)
+        assert client.status == "running"  # the caller's: still open
+        assert len(client.scheduler_info()["workers"]) == 1
+    rows = json.loads(table.with_suffix(".json").read_text())
+    assert [r["completed"] for r in rows] == [True] * 3 and all((tmp_path / "c" / r["log"]).is_file() for r in rows)
+
+
+def test_tls_without_dasks_tls_settings_is_one_line(tmp_path, fmu_dir):
+    res = subprocess.run([sys.executable, "-m", "armcosim", "campaign", str(_mini(tmp_path)), "-o", str(tmp_path / "c"),
+                          "--scheduler", "tls://127.0.0.1:9"], capture_output=True, text=True, timeout=300)
+    assert res.returncode == 2 and res.stderr.strip().splitlines()[-1].startswith(
+        "armcosim: error: --scheduler tls://127.0.0.1:9: TLS needs Dask's TLS settings (distributed.comm.tls")
+
+
+def test_a_local_cluster_campaign_beside_another_dask_is_quiet(tmp_path, fmu_dir, natives):
+    """A LocalCluster made with dashboard_address=None still took port 8787 and warned ('Port 8787
+    is already in use') when another campaign or a notebook's cluster had it."""
+    import socket
+
+    with socket.socket() as other:
+        other.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        try:
+            other.bind(("0.0.0.0", 8787))
+            other.listen()
+        except OSError:
+            pass  # something holds it already: the same situation
+        res = subprocess.run([sys.executable, "-m", "armcosim", "campaign", str(_mini(tmp_path)), "-o",
+                              str(tmp_path / "c"), "--engine", "dask", "--workers", "1", "--fmus", str(fmu_dir)],
+                             capture_output=True, text=True, timeout=300)
+    assert res.returncode == 0 and res.stderr == "", res.stderr
