@@ -67,6 +67,7 @@ def parse_sweep(items: list[str] | None) -> dict[str, list]:
     return out
 
 
+MEMORY_JUDGED_STEPS = 200_000  # a run this long or shorter is judged from memory (≈ 50 MB of Fig. 10)
 WORKER_TIMEOUT = 60.0  # s: how long a campaign waits for a first worker to join its scheduler
 MAX_WORKERS = 1024  # processes of a local pool or LocalCluster; more on one machine is surely a mistake
 
@@ -156,14 +157,18 @@ def _run_and_judge(sc, task: dict, out_dir: str, fmu_dir: str, backend: str, bui
     from .cosim import master
     from .evaluation.check import run_checks
     from .evaluation.metrics import phase_stats
-    from .mcaplog import read_log
+    from .mcaplog import MemoryLog, read_log
 
     name = log_name(sc.name, task["index"])
+    # judged from what the run logged, kept in memory (reading the log back took as long as the
+    # run's stepping); a long run is read back instead, so memory stays bounded
+    memory = MemoryLog(Path(out_dir) / name) if sc.steps <= MEMORY_JUDGED_STEPS else None
     row = {"index": task["index"], "point": task["point"], "seed": task["seed"], **task["parameters"],
            "scenario": sc.name, "host": socket.gethostname(), "armcosim": provenance.version_line(), "attempts": 1}
     try:
         res = master.run(sc, out_dir, fmu_dir, seed=task["seed"], parameters=task["parameters"], log_name=name,
-                         backend=backend, build=build, layout=False)  # one layout per run would be 1000s of files
+                         backend=backend, build=build, layout=False,  # one layout per run would be 1000s of files
+                         observers=[memory] if memory is not None else None)
     except ArmcosimError as exc:
         return {**row, "completed": False, "diagnosis": str(exc), "log": "", "checks_passed": False,
                 "checks_failed": "run refused"}
@@ -173,7 +178,7 @@ def _run_and_judge(sc, task: dict, out_dir: str, fmu_dir: str, backend: str, bui
                 "log": name if kept else "", "checks_passed": False, "checks_failed": "log not written"}
     row.update({"completed": res.completed, "diagnosis": res.diagnosis or "", "log": name,
                 "wall (s)": round(res.wall_seconds, 3)})
-    log = read_log(res.log_path)
+    log = memory.run_log() if memory is not None and memory.closed else read_log(res.log_path)
     checks = run_checks(log)  # the scenario's [checks], as `armcosim check` judges the log
     row["checks_passed"] = all(c.passed for c in checks)
     row["checks_failed"] = "; ".join(c.name for c in checks if not c.passed)

@@ -419,6 +419,7 @@ class RunLog:
     problems: list[str] = field(default_factory=list)  # integrity: CRCs, truncation, summary mismatches
     derived: dict = field(default_factory=dict, repr=False, compare=False)  # what readers computed once
     channels: dict[str, dict[str, str]] = field(default_factory=dict)  # topic -> the channel's metadata
+    read_back: bool = True  # False: kept in memory as the run wrote it (MemoryLog), the file not read
 
     def fields(self, topic: str) -> dict[str, FieldInfo]:
         """What each field of a channel is ({} when its channel does not describe its fields: a log
@@ -572,6 +573,62 @@ def check_magic(path: Path, head: bytes | None = None) -> None:
             head = fh.read(len(MAGIC))
     if head != MAGIC:
         raise ArmcosimError(f"{path} is not an MCAP file (it does not start with the MCAP magic)")
+
+
+class MemoryLog:
+    """An observer (``cosim.observers``) that keeps what the run logs, as ``read_log`` would give
+    it back: a campaign judges its runs from this instead of reading each log back (which took as
+    long as the run's stepping). The same arrays bit for bit; only the file's own integrity (its
+    CRCs, read back) is not checked here, and the log says so (``read_back``)."""
+
+    def __init__(self, path: str | Path):
+        self.path = Path(path)
+        self._fields: dict[str, list[str]] = {}
+        self._channels: dict[str, dict[str, str]] = {}
+        self._blocks: dict[str, list[np.ndarray]] = {}
+        self._times: list[np.ndarray] = []
+        self._metadata: dict[str, dict[str, str]] = {}
+        self._attachments: dict[str, bytes] = {}
+        self.closed = False
+
+    def add_channel(self, topic: str, fields: list[str], schema_name: str,
+                    metadata: dict[str, str] | None = None) -> None:
+        self._fields[topic.lstrip("/")] = list(fields)
+        self._channels[topic.lstrip("/")] = dict(metadata or {})
+
+    def add_metadata(self, name: str, data: dict[str, str]) -> None:
+        self._metadata[name] = {k: str(v) for k, v in data.items()}
+
+    def add_attachment(self, name: str, data: bytes, media_type: str = "text/plain", log_time: int = 0) -> None:
+        self._attachments[name] = bytes(data)
+
+    def write_block(self, times_ns: np.ndarray, blocks: dict[str, np.ndarray]) -> None:
+        n = int(times_ns.size)
+        if not n:
+            return
+        self._times.append(np.ascontiguousarray(times_ns, dtype="<u8").copy())
+        for topic, values in blocks.items():
+            name = topic.lstrip("/")
+            self._blocks.setdefault(name, []).append(
+                np.array(values, dtype="<f8", copy=True).reshape(n, len(self._fields[name])))
+
+    def close(self) -> None:
+        self.closed = True
+
+    def abandon(self) -> None:
+        """The log could not be closed: nothing of it is judged from here."""
+
+    def run_log(self) -> RunLog:
+        """What was logged, as a RunLog (complete when the run closed its log)."""
+        t = np.concatenate(self._times).astype(np.float64) * 1e-9 if self._times else np.zeros(0)
+        topics = {}
+        for topic, fields in self._fields.items():
+            parts = self._blocks.get(topic)
+            arr = np.concatenate(parts) if parts else np.zeros((0, len(fields)))
+            times = t if parts else np.zeros(0)
+            topics[topic] = {"time": times, **{f: arr[:, i].copy() for i, f in enumerate(fields)}}
+        return RunLog(self.path, topics, self._metadata, self._attachments, self.closed, [],
+                      channels=self._channels, read_back=False)
 
 
 def read_log(path: str | Path) -> RunLog:

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import csv
 import json
+import math
 import re
 import subprocess
 import sys
@@ -768,3 +769,29 @@ def test_a_local_clusters_workers_drop_only_the_teardown_noise_they_log(capsys, 
         worker.removeHandler(handler)
     err = capsys.readouterr().err
     assert err.splitlines() == ["Failed to start worker", "Async instruction for <Task pending> ended with ValueError"]
+
+
+@pytest.mark.parametrize("name,parameters", [("fig10", {}), ("fig10", {"controller.K3": 3.0}), ("fig14_2dof", {})])
+def test_a_campaign_row_judged_from_memory_has_the_numbers_check_gives_on_the_log(natives, tmp_path, name,
+                                                                                  parameters):
+    """A run's checks are computed from what it logged, kept in memory, not by reading the log back:
+    every verdict, value and limit, and every phase's error, equal to `armcosim check` on the file."""
+    from armcosim import scenario
+    from armcosim.campaign import _run_and_judge
+    from armcosim.evaluation.check import run_checks
+    from armcosim.evaluation.metrics import phase_stats
+    from armcosim.mcaplog import read_log
+
+    sc = scenario.with_duration(scenario.load(name), 12.0 if name == "fig10" else 5.0)  # fig10: two phases
+    task = {"index": 0, "point": 0, "seed": sc.seed, "parameters": parameters}
+    row = _run_and_judge(sc, task, str(tmp_path), str(natives["ArmPlant"].parent), "fmu", True)
+    log = read_log(tmp_path / row["log"])
+    checks = run_checks(log)
+    assert row["checks_passed"] == all(c.passed for c in checks) and (parameters == {}) == row["checks_passed"]
+    for c in checks:
+        assert row[f"check[{c.name}]"] == c.passed, c.name
+        if c.unit:
+            assert row[f"check[{c.name}] ({c.unit})"] == c.value or (math.isnan(c.value) and math.isnan(
+                row[f"check[{c.name}] ({c.unit})"])), c.name
+    for st in phase_stats(log):
+        assert row[f"max_error[{st.name}] (rad)"] == st.max_error and row[f"rms_error[{st.name}] (rad)"] == st.rms_error

@@ -254,8 +254,10 @@ def per_phase(limits, names: list[str]) -> list[float]:
 def integrity_check(log: RunLog) -> CheckResult:
     """The log file itself: every CRC, the footer, the summary against the data."""
     ok = not log.problems
+    said = "CRCs, footer and summary consistent" if log.read_back else (
+        "written whole by this run (judged from memory; 'armcosim check' reads the file and its CRCs)")
     return CheckResult("log integrity", ok, float(len(log.problems)), 0.0,
-                       "CRCs, footer and summary consistent" if ok else "; ".join(log.problems), judged=ok)
+                       said if ok else "; ".join(log.problems), judged=ok)
 
 
 def unreadable(reason: str) -> list[CheckResult]:
