@@ -168,7 +168,8 @@ def _run_and_judge(sc, task: dict, out_dir: str, fmu_dir: str, backend: str, bui
     try:
         res = master.run(sc, out_dir, fmu_dir, seed=task["seed"], parameters=task["parameters"], log_name=name,
                          backend=backend, build=build, layout=False,  # one layout per run would be 1000s of files
-                         observers=[memory] if memory is not None else None)
+                         observers=[memory] if memory is not None else None,
+                         step_times=False)  # beside other workers a step's wall time says little; 12 % of a log
     except ArmcosimError as exc:
         return {**row, "completed": False, "diagnosis": str(exc), "log": "", "checks_passed": False,
                 "checks_failed": "run refused"}

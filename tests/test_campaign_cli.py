@@ -578,7 +578,7 @@ def test_a_local_cluster_starts_its_workers_without_the_dashboards_profiler_and_
 
     from armcosim.campaign import LOCAL_CLUSTER_CONFIG, _dask_client
 
-    client, cluster = _dask_client(1, None)
+    client, cluster, _ = _dask_client(1, None)
     try:
         seen = client.run(lambda: {k: dask.config.get(k) for k in LOCAL_CLUSTER_CONFIG})
     finally:
