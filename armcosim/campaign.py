@@ -97,18 +97,18 @@ def run_one(scenario_path: str, task: dict, out_dir: str, fmu_dir: str, backend:
 
 
 def _run_into(sc, task: dict, fmu_dir: str, backend: str, build: bool, out_dir: str | None,
-              store: str | None) -> tuple[dict, bytes]:
+              store: str | None, stop_when=None) -> tuple[dict, bytes]:
     """Run and judge one task with its log written where it belongs: in place into a folder of
     this machine (``out_dir``, or a store on the local file system), else (a remote store, or no
     folder at all) into a scratch folder first, then copied to the store or handed back as the
     bytes, for the client to write. The row, and those bytes (empty when the log is in place)."""
     folder = stores.local_folder(store) if store is not None else out_dir
     if folder is not None:
-        row = _run_and_judge(sc, task, folder, fmu_dir, backend, build)
+        row = _run_and_judge(sc, task, folder, fmu_dir, backend, build, stop_when)
         if store is not None and row.get("log"):
             row["log"] = stores.url(store, row["log"])
         return row, b""
-    row, data = _run_in_scratch(sc, task, fmu_dir, backend, build)
+    row, data = _run_in_scratch(sc, task, fmu_dir, backend, build, stop_when)
     if store is not None and row.get("log"):
         row["log"], data = stores.write(store, row["log"], data), b""
     return row, data
@@ -123,27 +123,60 @@ def run_shipped(bundle, task: dict, backend: str = "fmu", fmu_kind: str | None =
     as local workers do."""
     from . import scenario, shipping
 
+    stop_when = None
     try:  # every attempt is announced, so the client can count the retries after a lost worker
         from distributed import get_worker
 
         worker = get_worker()
         worker.log_event(ATTEMPT_TOPIC, {"index": task["index"], "campaign": task.get("campaign"),
                                          "host": socket.gethostname(), "worker": worker.address})
+        stop_when = _campaign_stop(task.get("campaign"))
     except (ImportError, ValueError):  # not on a Dask worker
         pass
     path, fmus = shipping.unpacked(bundle)
     sc = scenario.with_kind(scenario.load(path, check_parameters=False), fmu_kind)
     sc = scenario.with_duration(sc, task.get("duration"))
-    return _run_into(sc, task, str(fmus), backend, build=False, out_dir=out_dir, store=store)
+    return _run_into(sc, task, str(fmus), backend, build=False, out_dir=out_dir, store=store, stop_when=stop_when)
 
 
-def _run_in_scratch(sc, task: dict, fmu_dir: str, backend: str, build: bool) -> tuple[dict, bytes]:
+STOP_POLL = 0.25  # s: how often a run on a worker asks whether its campaign was stopped
+
+
+def stop_event_name(token: str) -> str:
+    return f"armcosim-stop-{token}"
+
+
+def _campaign_stop(token: str | None):
+    """On a Dask worker: whether the campaign ``token`` was stopped (a Dask Event the client sets on
+    SIGINT), asked at most every STOP_POLL s, so that a run already on a worker stops too (Dask
+    cannot cancel a task that is running). A scheduler that does not answer stops nothing."""
+    if not token:
+        return None
+    from distributed import Event
+
+    event = Event(stop_event_name(token))
+    seen = {"at": -math.inf, "set": False}
+
+    def stopped() -> bool:
+        now = time.monotonic()
+        if not seen["set"] and now - seen["at"] >= STOP_POLL:
+            seen["at"] = now
+            try:
+                seen["set"] = bool(event.is_set())
+            except Exception:  # noqa: BLE001 - the scheduler gone: the run goes on, the client decides
+                seen["set"] = False
+        return seen["set"]
+
+    return stopped
+
+
+def _run_in_scratch(sc, task: dict, fmu_dir: str, backend: str, build: bool, stop_when=None) -> tuple[dict, bytes]:
     """Run and judge one task in a folder of its own that is removed after: the row and the log's
     bytes (empty when there is no log), for a store or for the client."""
     import tempfile
 
     with tempfile.TemporaryDirectory(prefix="armcosim-run-") as out:
-        row = _run_and_judge(sc, task, out, fmu_dir, backend, build)
+        row = _run_and_judge(sc, task, out, fmu_dir, backend, build, stop_when)
         return row, (Path(out) / row["log"]).read_bytes() if row.get("log") else b""
 
 
@@ -152,8 +185,10 @@ def log_name(scenario_name: str, index: int) -> str:
     return f"{scenario_name}_{index:04d}.mcap"
 
 
-def _run_and_judge(sc, task: dict, out_dir: str, fmu_dir: str, backend: str, build: bool) -> dict:
-    """Run one task and judge its log as ``armcosim check`` would: the results row."""
+def _run_and_judge(sc, task: dict, out_dir: str, fmu_dir: str, backend: str, build: bool, stop_when=None) -> dict:
+    """Run one task and judge its log as ``armcosim check`` would: the results row. A run that
+    ``stop_when`` stopped (its campaign was interrupted) leaves no log, and its row says
+    ``stopped``: the campaign records no row of it."""
     from .cosim import master
     from .evaluation.check import run_checks
     from .evaluation.metrics import phase_stats
@@ -169,7 +204,8 @@ def _run_and_judge(sc, task: dict, out_dir: str, fmu_dir: str, backend: str, bui
         res = master.run(sc, out_dir, fmu_dir, seed=task["seed"], parameters=task["parameters"], log_name=name,
                          backend=backend, build=build, layout=False,  # one layout per run would be 1000s of files
                          observers=[memory] if memory is not None else None,
-                         step_times=False)  # beside other workers a step's wall time says little; 12 % of a log
+                         step_times=False,  # beside other workers a step's wall time says little; 12 % of a log
+                         stop_when=stop_when)
     except ArmcosimError as exc:
         return {**row, "completed": False, "diagnosis": str(exc), "log": "", "checks_passed": False,
                 "checks_failed": "run refused"}
@@ -177,6 +213,9 @@ def _run_and_judge(sc, task: dict, out_dir: str, fmu_dir: str, backend: str, bui
         kept = (Path(out_dir) / name).is_file()
         return {**row, "completed": False, "diagnosis": f"{exc.strerror or exc}: {exc.filename or ''}".strip(": "),
                 "log": name if kept else "", "checks_passed": False, "checks_failed": "log not written"}
+    if res.interrupted and stop_when is not None and stop_when():
+        res.log_path.unlink(missing_ok=True)  # its campaign stopped it: no table will name this log
+        return {**row, "stopped": True, "completed": False, "diagnosis": res.diagnosis or "", "log": ""}
     row.update({"completed": res.completed, "diagnosis": res.diagnosis or "", "log": name,
                 "wall (s)": round(res.wall_seconds, 3)})
     log = memory.run_log() if memory is not None and memory.closed else read_log(res.log_path)
@@ -321,6 +360,8 @@ def run_campaign(scenario_path: str | Path, out_dir: str | Path, sweep: dict[str
                     row = {"index": task["index"], "point": task["point"], "seed": task["seed"], **task["parameters"],
                            "scenario": sc.name, "host": "", "attempts": getattr(future, "attempts", 1),
                            "completed": False, "diagnosis": f"worker failed: {type(exc).__name__}: {exc}", "log": ""}
+                if row.get("stopped"):  # its campaign stopped it on the worker: it did not run, as far as we know
+                    return
                 if not store_reached[0] and row.get("log"):
                     if not stores.holds(row["log"]):  # the worker wrote where only it can see
                         raise ArmcosimError(f"--store {store}: run {row['index']}'s worker (on "
@@ -693,6 +734,10 @@ def _run_on_dask(dask, tasks, shipped, out_dir: Path, backend, fmu_kind, store, 
             if not stop.is_set():
                 return False
             finished.clear()
+            from distributed import Event
+
+            with contextlib.suppress(Exception):  # the runs on the workers stop at their next block
+                Event(stop_event_name(token), client=client).set()
             client.cancel([f for f in futures if not f.done()])
             for f, task in futures.items():
                 if f.done() and f.status == "finished":

@@ -211,3 +211,34 @@ def test_a_local_cluster_campaign_beside_another_dask_is_quiet(tmp_path, fmu_dir
                               str(tmp_path / "c"), "--engine", "dask", "--workers", "1", "--fmus", str(fmu_dir)],
                              capture_output=True, text=True, timeout=300)
     assert res.returncode == 0 and res.stderr == "", res.stderr
+
+
+def test_sigint_stops_the_runs_already_on_the_workers_and_leaves_no_log_no_row_names(cluster, tmp_path, fmu_dir):
+    """Dask cannot cancel a running task: the runs on the workers finished after Ctrl-C and, with
+    --store, left logs that no row named. The campaign now sets a Dask Event its runs poll between
+    blocks: they stop, and remove their logs."""
+    import signal
+
+    cluster.start_worker()
+    cluster.start_worker()
+    long = write_loop(tmp_path, name="long", duration=1000.0, seed=3, noise=1e-10, design="", rate="",
+                      human='{ kind = "sine", amplitude = 5.0, frequency = 1.0 }')
+    store = tmp_path / "store"
+    proc = subprocess.Popen([sys.executable, "-m", "armcosim", "campaign", str(long), "-o", str(tmp_path / "c"),
+                             "--scheduler", cluster.address, "--store", str(store), "--monte-carlo", "40",
+                             "--fmus", str(fmu_dir)], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    journal = tmp_path / "c" / "results.jsonl"
+    while not (journal.exists() and len(journal.read_text().splitlines()) >= 2):  # a state waited for
+        assert proc.poll() is None, proc.stderr.read()
+        time.sleep(0.05)
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=300)
+    assert proc.returncode == 130 and len(err.strip().splitlines()) == 1, err
+    rows = json.loads((tmp_path / "c" / "results.json").read_text())
+    assert rows and all(r["completed"] for r in rows)
+    from dask.distributed import Client
+
+    with Client(cluster.address, timeout="30s") as client:  # the workers stop their runs, not finish them
+        while any(client.processing().values()):
+            time.sleep(0.05)
+    assert sorted(p.name for p in store.iterdir()) == sorted(Path(r["log"]).name for r in rows)

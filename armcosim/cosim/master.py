@@ -96,8 +96,9 @@ class _StopSignals:
 
     SIGNALS = ("SIGINT", "SIGTERM")
 
-    def __init__(self):
+    def __init__(self, external=None):
         self.received: str | None = None
+        self.external = external  # a callable polled between blocks: True stops the run as a signal does
         self._previous: dict = {}
 
     def __enter__(self):
@@ -269,6 +270,8 @@ class _Stepper:
             if problem:
                 self.done = first + keep
                 raise Diverged(problem[1])
+            if self.stop.external is not None and not self.stop.received and self.stop.external():
+                self.stop.received = "its caller"  # the loop stops at its next step, as for a signal
 
     def _publish(self, start_row: int, end_row: int, first_step: int) -> None:
         """Rows [start_row, end_row) of the block, from step ``first_step``, to the live view."""
@@ -600,7 +603,7 @@ def run(scenario: Scenario, out_dir: str | Path, fmu_dir: str | Path | None = No
         seed: int | None = None, parameters: dict | None = None, log_name: str | None = None,
         flush_steps: int | None = None, backend: str = "fmu", observers: list[Observer] | None = None,
         build: bool = True, realtime: float | None = None, step_times: bool = True,
-        live: str | None = None, layout: bool = True) -> RunResult:
+        live: str | None = None, layout: bool = True, stop_when=None) -> RunResult:
     """Co-simulate one scenario at its fixed step and log every step to MCAP.
 
     SIGINT and SIGTERM stop the run between two steps; its log is closed with what was done and
@@ -648,6 +651,9 @@ def run(scenario: Scenario, out_dir: str | Path, fmu_dir: str | Path | None = No
     layout : bool
         Write the run's Foxglove layout beside its log (``NAME.layout.json``: ``scenario.layout``);
         a campaign's runs write none.
+    stop_when : callable, optional
+        Polled after every flushed block: True stops the run as SIGINT would (``interrupted by
+        its caller``); a Dask campaign stops its runs on the workers so.
 
     Returns
     -------
@@ -661,7 +667,7 @@ def run(scenario: Scenario, out_dir: str | Path, fmu_dir: str | Path | None = No
     OSError
         The log could not be written (full or read-only disk); the log keeps the steps before.
     """
-    with _StopSignals() as stop:
+    with _StopSignals(stop_when) as stop:
         if flush_steps is None:  # paced: the work between two blocks fits in a step's slack
             flush_steps = PACED_FLUSH_STEPS if realtime is not None or live is not None else FLUSH_STEPS
         return _run(scenario, out_dir, fmu_dir, progress, seed, parameters, log_name, flush_steps, backend, stop,
