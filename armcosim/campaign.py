@@ -677,14 +677,24 @@ class _Received:
     """A Dask run's result as the collector wants it: the row, once its log is written here, with
     the number of attempts the cluster made (more than 1 when a worker was lost during the run)."""
 
-    def __init__(self, future, out_dir: Path, attempts: int):
-        self.future, self.out_dir, self.attempts = future, out_dir, max(1, attempts)
+    def __init__(self, future, out_dir: Path, attempts: int, direct: bool = False):
+        self.future, self.out_dir, self.attempts, self.direct = future, out_dir, max(1, attempts), direct
+
+    def _fetched(self):
+        """The result, straight from the worker that holds it where it can be reached (not relayed
+        through the scheduler), else through the scheduler."""
+        if self.direct:
+            try:
+                return self.future.client.gather(self.future, direct=True)
+            except (OSError, _lost_errors()[1]):  # the worker cannot be reached from here: the usual way
+                pass
+        return self.future.result()
 
     def result(self) -> dict:
         from .files import write_bytes
 
         try:
-            row, data = self.future.result()
+            row, data = self._fetched()
         except _lost_errors() as exc:  # the cluster lost it, not the run: it is not recorded at all
             raise ClusterLost(f"{type(exc).__name__}: {' '.join(str(exc).split())[:120]}") from None
         if row.get("log") and data:
@@ -714,6 +724,7 @@ def _run_on_dask(dask, tasks, shipped, out_dir: Path, backend, fmu_kind, store, 
             attempts.update([event[1]["index"]])
 
     client.subscribe_topic(ATTEMPT_TOPIC, attempted)
+    direct = dask.cluster is None  # a LocalCluster's workers write the logs in place: nothing to fetch
     try:
         with campaign_signals.noted() as stop:
             [bundle] = client.scatter([shipped], broadcast=True, hash=False)
@@ -729,7 +740,7 @@ def _run_on_dask(dask, tasks, shipped, out_dir: Path, backend, fmu_kind, store, 
                     # a collected run is forgotten at once: the cluster and this client then release
                     # its result (the row and the log's bytes), so memory stays flat over a campaign
                     task = futures.pop(f)
-                    collect(task, _Received(f, out_dir, attempts[task["index"]]), "campaign (dask)")
+                    collect(task, _Received(f, out_dir, attempts[task["index"]], direct), "campaign (dask)")
                     f.release()
             if not stop.is_set():
                 return False
@@ -741,7 +752,8 @@ def _run_on_dask(dask, tasks, shipped, out_dir: Path, backend, fmu_kind, store, 
             client.cancel([f for f in futures if not f.done()])
             for f, task in futures.items():
                 if f.done() and f.status == "finished":
-                    collect(task, _Received(f, out_dir, attempts[task["index"]]), "campaign (dask, interrupted)")
+                    collect(task, _Received(f, out_dir, attempts[task["index"]], direct),
+                            "campaign (dask, interrupted)")
             return True
     finally:
         # the scheduler stops sending this client the workers' attempt events before the client
