@@ -204,6 +204,9 @@ def _run_with(args, figures) -> int:
         from .mcaplog import read_log
 
         part = write_run_report(read_log(result.log_path), Path(args.output), figures)
+        if part["png"] is None:  # nothing to draw: a log of no samples, or of no time series
+            print(f"  no figure: {part['status']}")
+            return 0 if result.completed else 1
         print(f"{Path(args.output) / part['png']}")
         widths = [max(len(r[i]) for r in part["table"]) for i in range(len(part["table"][0]))]
         for row in part["table"]:

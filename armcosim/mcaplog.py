@@ -73,6 +73,25 @@ class FieldInfo(NamedTuple):
 
 
 FIELDS_KEY = "armcosim.fields"  # the channel metadata key that describes the channel's fields
+
+
+class LogSelection(NamedTuple):
+    """What a log file keeps (a scenario's ``[log]``): the channels or fields matching one of
+    ``patterns`` ('topic', 'topic.field', '*' patterns; None: all, (): no time series) at every
+    ``every``-th step. The run itself, its checks in a campaign and a live view see everything."""
+
+    patterns: tuple[str, ...] | None = None
+    every: int = 1
+
+    def columns(self, topic: str, fields: list[str]) -> list[int] | None:
+        """The indices of ``fields`` kept on ``topic`` (None: all of them)."""
+        if self.patterns is None:
+            return None
+        import fnmatch
+
+        if any(fnmatch.fnmatchcase(topic, p) for p in self.patterns):
+            return None
+        return [i for i, f in enumerate(fields) if any(fnmatch.fnmatchcase(f"{topic}.{f}", p) for p in self.patterns)]
 STEP_TIME_TOPIC = "/step_time"  # the master's wall-clock times per step (cosim.timing); no FMU takes the name
 DO_STEP_SUFFIX = "_do_step"  # its field of one participant's fmi2DoStep: <participant>_do_step
 
@@ -120,8 +139,11 @@ class McapLogWriter:
     through). Two runs into one name each write a whole log: the one that ends last owns the name.
     A process killed mid-run leaves its ``.part`` file, readable up to its last chunk."""
 
-    def __init__(self, path: str | Path, library: str = "armcosim"):
+    def __init__(self, path: str | Path, library: str = "armcosim", keep: LogSelection | None = None):
         self.path = Path(path)
+        self.keep = keep or LogSelection()
+        self._kept_cols: dict[str, list[int] | None] = {}  # topic -> the columns written (None: all)
+        self._rows_seen = 0  # rows handed to write_block so far (what ``keep.every`` counts)
         self.path.parent.mkdir(parents=True, exist_ok=True)
         self.partial = self.path.with_name(f".{self.path.name}.{os.getpid()}-{secrets.token_hex(4)}.part")
         flags = os.O_WRONLY | os.O_CREAT | os.O_EXCL | getattr(os, "O_NOFOLLOW", 0) | getattr(os, "O_BINARY", 0)
@@ -173,7 +195,17 @@ class McapLogWriter:
 
     def add_channel(self, topic: str, fields: list[str], schema_name: str,
                     metadata: dict[str, str] | None = None) -> str:
-        """A channel; ``metadata`` describes its fields (see :func:`field_metadata`)."""
+        """A channel; ``metadata`` describes its fields (see :func:`field_metadata`). Only the
+        fields ``keep`` selects are written; a channel with none is not written at all."""
+        cols = self.keep.columns(topic.lstrip("/"), fields)
+        self._kept_cols[topic] = None if cols is None else cols
+        if cols is not None:
+            if not cols:
+                return topic
+            fields = [fields[i] for i in cols]
+            if metadata and FIELDS_KEY in metadata:
+                described = json.loads(metadata[FIELDS_KEY])
+                metadata = {**metadata, FIELDS_KEY: json.dumps({f: described[f] for f in fields if f in described})}
         schema = Schema(id=len(self._schemas) + 1, name=schema_name, encoding="ros2msg",
                         data=schema_text(fields, (metadata or {}).get(FIELDS_KEY)).encode())
         self._schemas.append(schema)
@@ -202,6 +234,9 @@ class McapLogWriter:
 
         All or nothing: when the disk refuses it (full, read-only), the file is cut back to the end
         of the previous chunk, so that ``close`` can still write a valid summary and footer."""
+        times_ns, blocks = self._selected(times_ns, blocks)
+        if not times_ns.size:
+            return
         good, crc, counts = self._fh.tell(), self._crc, dict(self._counts)
         span = (self._start, self._end)
         try:
@@ -218,6 +253,22 @@ class McapLogWriter:
                 self._chunk_count -= 1
                 self._last_index = None
             raise
+
+    def _selected(self, times_ns: np.ndarray, blocks: dict[str, np.ndarray]):
+        """The rows (every ``keep.every``-th step, counted from the first) and columns ``keep`` selects."""
+        n = int(times_ns.size)
+        rows = slice(None)
+        if self.keep.every > 1:
+            rows = np.flatnonzero((self._rows_seen + np.arange(n)) % self.keep.every == 0)
+        self._rows_seen += n
+        out = {}
+        for topic, values in blocks.items():
+            cols = self._kept_cols.get(topic)
+            if cols is None:
+                out[topic] = values[rows]
+            elif cols:
+                out[topic] = np.asarray(values)[rows][:, cols]
+        return times_ns[rows], out
 
     def _hold_reserve(self) -> None:
         """Keep room for the summary: the bytes its indexes will take so far, and some to spare."""

@@ -97,8 +97,9 @@ def test_a_controller_slower_than_the_budget_fails_the_step_time_check_and_the_r
 def test_the_check_on_the_command_line_gates_on_the_step_time(natives, slow_fmus, tmp_path):
     log = master.run(_short(), tmp_path, slow_fmus, build=False).log_path
     cmd = [sys.executable, "-m", "armcosim", "check", str(log), "--max-step-time", "0.001"]
-    res = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
+    res = subprocess.run([*cmd, "--junit", str(tmp_path / "j.xml")], capture_output=True, text=True, timeout=300)
     assert res.returncode == 1 and "FAIL  step time: controller, plant: q0.99 of controller's doStep" in res.stdout
+    assert 'name="step time"' in (tmp_path / "j.xml").read_text()  # its unit (s) known to the JUnit writer
     res = subprocess.run([*cmd, "--step-time-quantile", "0"], capture_output=True, text=True, timeout=300)
     assert res.returncode == 2
     assert res.stderr.strip() == "armcosim: error: --step-time-quantile = 0.0 must be > 0 and <= 1"

@@ -50,7 +50,7 @@ import numpy as np
 from .. import __version__, fmu_folder, provenance
 from ..errors import ArmcosimError
 from ..fmus import SAMPLED_MODELS
-from ..mcaplog import BASE_ATTACHMENT, McapLogWriter
+from ..mcaplog import BASE_ATTACHMENT, LogSelection, McapLogWriter
 from ..native_build import scenario_fmus
 from ..scenario import Scenario, split_ref
 from .fmu_instance import FmuInstance
@@ -134,7 +134,8 @@ def _describe(writer: Observer, scenario: Scenario, seed: int, parameters: dict 
                                 "date": provenance.now_utc(), "host": provenance.host(),
                                 "python": platform.python_version(),
                                 "numpy": np.__version__, "parameters": json.dumps(parameters or {}),
-                                "kinds": json.dumps(kinds), "fmus": json.dumps(fmus)})
+                                "kinds": json.dumps(kinds), "fmus": json.dumps(fmus),
+                                "log": json.dumps(scenario.log)})  # what the file keeps ([log]; {}: all)
     writer.add_attachment("scenario.toml", scenario.text.encode(), "application/toml")
     for name, text in scenario.bases.items():  # what the scenario builds on, so the log stands alone
         writer.add_attachment(f"{BASE_ATTACHMENT}{name}", text.encode(), "application/toml")
@@ -696,11 +697,13 @@ def _run(scenario, out_dir, fmu_dir, progress, seed, parameters, log_name, flush
 
         viewer = LiveView(live, scenario.step)
         extra_observers = [*extra_observers, viewer]
+    keep = LogSelection(tuple(scenario.log["channels"]) if "channels" in scenario.log else None,
+                        scenario.log.get("every", 1))  # what the log file keeps ([log])
     if layout:
-        extra_observers = [*extra_observers, FoxgloveLayout(scenario, log_path.with_suffix(".layout.json"))]
+        extra_observers = [*extra_observers, FoxgloveLayout(scenario, log_path.with_suffix(".layout.json"), keep)]
     writer = log = None
     try:
-        log = McapLogWriter(log_path)
+        log = McapLogWriter(log_path, keep=keep)
         writer = Observers([log, *extra_observers])  # the log first: a full disk stops the run
         _describe(writer, scenario, seed, parameters, designs, backend, paths)
     except OSError as exc:  # not even the log's beginning could be written: no torso is left

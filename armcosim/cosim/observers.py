@@ -71,13 +71,16 @@ class FoxgloveLayout:
     """An observer that writes the run's Foxglove layout (``scenario.layout``) beside its log when
     the run is over: the panels of the channels it was given, importable in Foxglove."""
 
-    def __init__(self, scenario, path):
-        self.scenario, self.path = scenario, path
+    def __init__(self, scenario, path, keep=None):
+        self.scenario, self.path, self.keep = scenario, path, keep  # keep: the log's mcaplog.LogSelection
         self.channels: dict[str, list[str]] = {}
 
     def add_channel(self, topic: str, fields: list[str], schema_name: str,
                     metadata: dict[str, str] | None = None) -> None:
-        self.channels[topic.lstrip("/")] = list(fields)
+        cols = self.keep.columns(topic.lstrip("/"), fields) if self.keep is not None else None
+        kept = list(fields) if cols is None else [fields[i] for i in cols]
+        if kept:  # the panels name only what the log file holds
+            self.channels[topic.lstrip("/")] = kept
 
     def add_metadata(self, name: str, data: dict[str, str]) -> None:
         """Not in a layout."""
@@ -94,6 +97,8 @@ class FoxgloveLayout:
         from ..files import write_text
         from ..scenario.layout import foxglove_layout
 
+        if not self.channels:  # a log of no time series ([log] channels = []): nothing to lay out
+            return
         write_text(self.path, json.dumps(foxglove_layout(self.scenario, self.channels), indent=1) + "\n")
 
     def abandon(self) -> None:

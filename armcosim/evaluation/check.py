@@ -5,6 +5,7 @@ the command exits 1 if any fails and can write JUnit XML."""
 from __future__ import annotations
 
 import importlib.metadata
+import json
 import math
 import re
 import socket
@@ -109,6 +110,11 @@ def run_checks(log: RunLog, max_error: list[float] | float | None = None, max_to
     results.append(CheckResult("run completed", completed, float(info.get("steps", "nan") or "nan"), math.nan,
                                "run finished" if completed else
                                f"run stopped early: {info.get('diagnosis') or 'log has no footer (killed?)'}"))
+    if kept_nothing(log):  # nothing to judge the signals by: one line says why, and it fails
+        results.append(CheckResult("time series", False, 0.0, math.nan, "this log keeps no time series ([log] "
+                                   "channels = []): its signals cannot be judged from it; its run's campaign table "
+                                   "holds the checks judged where it ran", judged=False))
+        return list(results)
     results.append(finite_check(log))
     bound = float(theta_bound if theta_bound is not None else check_setting(log, "theta_bound"))
     results.append(peak_check(log, "bounded angle", "rad", bound, cfg.get("angle_outputs")))
@@ -172,6 +178,17 @@ class _TimedResults(list):
         now = time.perf_counter()
         result.seconds, self._last = now - self._last, now
         super().append(result)
+
+
+def kept_nothing(log: RunLog) -> bool:
+    """A log file whose scenario's [log] kept no channel (a campaign's summary log); a run judged
+    from memory (``read_back`` False) has every channel whatever its file keeps."""
+    if not log.read_back:
+        return False
+    try:
+        return json.loads(log.info.get("log", "{}")).get("channels") == []
+    except (ValueError, AttributeError):
+        return False
 
 
 def finite_check(log: RunLog) -> CheckResult:

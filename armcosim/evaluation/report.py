@@ -169,7 +169,11 @@ def write_run_report(log: RunLog, out_dir: Path, figures=None) -> dict:
     spec = report_table(log)
     title = spec.get("title", (sc.description if sc else "") or name)
     if not any(fields["time"].size for fields in log.topics.values()):
-        diagnosis = log.metadata.get("result", {}).get("diagnosis", "no samples")
+        from .check import kept_nothing
+
+        diagnosis = log.metadata.get("result", {}).get("diagnosis", "") or "no samples"
+        if kept_nothing(log):
+            diagnosis = "the log keeps no time series ([log] channels = [])"
         md = (f"## {html.escape(title)}\n\nLog: <code>{_md(log.path.name)}</code> — STOPPED before the first step: "
               f"{_md(diagnosis)}\n")
         return {"name": name, "title": title, "png": None, "table": [], "compare": [], "extra": [], "bode": None,

@@ -15,7 +15,8 @@ EVALUATION_ERRORS = (ArmcosimError, KeyError, ValueError, IndexError)
 # a test asserts that every check ``run_checks`` makes has one
 UNITS = {"run completed": "steps", "finite signals": "signals", "bounded angle": "rad", "messages logged": "samples",
          "admittance error": "rad", "error": "rad", "peak torque": "N·m", "identified admittance": "dB",
-         "passivity observer": "J", "log integrity": "problems", "fault flags": "samples"}
+         "passivity observer": "J", "log integrity": "problems", "fault flags": "samples", "step time": "s",
+         "time series": "channels"}
 
 
 @dataclass

@@ -87,6 +87,7 @@ class Scenario:
     report: dict
     text: str
     bases: dict[str, str] = field(default_factory=dict)  # the base files it builds on: name -> TOML text
+    log: dict = field(default_factory=dict)  # [log]: which fields the log file keeps, every how many steps
 
     @property
     def steps(self) -> int:
@@ -147,7 +148,8 @@ def file_name(text: str, fallback: str = "run") -> str:
 STEP_RANGE = (1e-5, 1.0)  # s: the communication step; below it a run of any length is hopeless
 MAX_STEPS = 1_000_000_000  # steps per run (a run draws its signals block by block: its memory does not grow)
 TOP_KEYS = ("base", "name", "description", "duration", "step", "seed", "algorithm", "order", "fmus", "connections",
-            "inputs", "events", "phases", "checks", "report")
+            "inputs", "events", "phases", "checks", "report", "log")
+LOG_KEYS = ("channels", "every")
 MAX_BASES = 8  # a chain of bases longer than this is surely a mistake
 DESIGN_KEYS = ("file", "plant", "ratios", "desired", "lqg", "feedforward", "regulator", "nf", "gamma2", "seed")
 CHECK_KEYS = ("error", "torque", "settle", "max_error", "max_torque", "theta_bound", "passivity_tolerance",
@@ -409,6 +411,7 @@ def parse(raw: dict, text: str, path: Path, check_parameters: bool = True, offli
     topics = _logged(p, fmus, connections, injections, events)
     checks = _checks(p, raw, topics, phases)
     report = _report(p, raw, topics, phases)
+    log = _log(p, raw, topics)
     if check_parameters and not offline:  # names and types always; the slaves' range checks once the rest is sound
         from ..fmus.catalogue import parameter_problems
 
@@ -421,7 +424,7 @@ def parse(raw: dict, text: str, path: Path, check_parameters: bool = True, offli
     return Scenario(
         name=name, description=description, path=path, duration=duration, step=step, seed=seed,
         algorithm=algorithm, order=order, fmus=fmus, connections=connections, injections=injections,
-        events=events, phases=phases, checks=checks, report=report, text=text, bases=used_bases,
+        events=events, phases=phases, checks=checks, report=report, text=text, bases=used_bases, log=log,
     )
 
 
@@ -675,6 +678,42 @@ def _checks(p: Problems, raw: dict, topics: list[str], phases: list[dict]) -> di
         if not isinstance(n, str) or n not in names:
             p.add("checks.passivity_phases", f"{schema.describe(n)} is not a phase ({', '.join(names)})")
     return dict(checks)
+
+
+def log_problems(log: dict, topics: dict, where: str = "log") -> list[tuple[str, str]]:
+    """What is wrong with a [log] selection, as (where, why): ``every`` an integer >= 1,
+    ``channels`` a list of 'topic' / 'topic.field' patterns each matching a logged field
+    (``step_time`` too; FMUs not known here, offline, are not judged)."""
+    import fnmatch
+
+    out = []
+    every = log.get("every", 1)
+    if isinstance(every, bool) or not isinstance(every, int) or every < 1:
+        out.append((f"{where}.every", f"= {schema.describe(every)} must be an integer >= 1 (1 keeps every step)"))
+    channels = log.get("channels")
+    if channels is None:
+        return out
+    if not isinstance(channels, list) or not all(isinstance(c, str) and c for c in channels):
+        return [*out, (f"{where}.channels", f"= {schema.describe(channels)} must be a list of 'topic' or "
+                                            "'topic.field' names ('*' patterns allowed; [] keeps no time series)")]
+    if not topics or any(fields is None for fields in topics.values()):  # nothing here to match against
+        return out
+    names = set(topics) | {RESERVED_CHANNEL}
+    known = {f"{t}.{f}" for t, fs in topics.items() for f in fs}
+    for i, pattern in enumerate(channels):
+        if not (fnmatch.filter(names, pattern) or fnmatch.filter(known, pattern)
+                or pattern.startswith(RESERVED_CHANNEL + ".")):
+            out.append((f"{where}.channels[{i}]", f"= {pattern!r} matches no logged channel or field "
+                                                  f"(channels: {', '.join(sorted(names))})"))
+    return out
+
+
+def _log(p: Problems, raw: dict, topics: dict) -> dict:
+    table = schema.table(p, raw, "log", "")
+    schema.keys(p, table, LOG_KEYS, "log")
+    for where, why in log_problems(table, topics):
+        p.add(where, why)
+    return {k: table[k] for k in LOG_KEYS if k in table}
 
 
 def _report(p: Problems, raw: dict, topics: list[str], phases: list[dict]) -> dict:
