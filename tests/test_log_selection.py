@@ -38,6 +38,7 @@ def test_a_log_keeps_the_named_fields_every_nth_step_the_same_values(natives, tm
             assert np.array_equal(values, full.topics[topic][name][::10]), (topic, name)  # the same bits
     assert json.loads(small.info["log"]) == {"channels": ["plant.theta", "controller"], "every": 10}
     assert not small.problems and small.complete
+    assert small.path.stat().st_size < 0.06 * full.path.stat().st_size  # the README's "under 6 %"
     # the layout names only what the file holds
     layout = json.loads(result.log_path.with_suffix(".layout.json").read_text())
     paths = [p["value"] for panel in layout["configById"].values() for p in panel["paths"]]
