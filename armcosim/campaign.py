@@ -92,7 +92,7 @@ def run_one(scenario_path: str, task: dict, out_dir: str, fmu_dir: str, backend:
     from . import scenario
 
     sc = scenario.with_kind(scenario.load(scenario_path, check_parameters=False), fmu_kind)  # run checks values
-    sc = scenario.with_duration(sc, task.get("duration"))
+    sc = scenario.with_log(scenario.with_duration(sc, task.get("duration")), task.get("log"))
     return _run_into(sc, task, fmu_dir, backend, build=True, out_dir=out_dir, store=store)[0]
 
 
@@ -135,7 +135,7 @@ def run_shipped(bundle, task: dict, backend: str = "fmu", fmu_kind: str | None =
         pass
     path, fmus = shipping.unpacked(bundle)
     sc = scenario.with_kind(scenario.load(path, check_parameters=False), fmu_kind)
-    sc = scenario.with_duration(sc, task.get("duration"))
+    sc = scenario.with_log(scenario.with_duration(sc, task.get("duration")), task.get("log"))
     return _run_into(sc, task, str(fmus), backend, build=False, out_dir=out_dir, store=store, stop_when=stop_when)
 
 
@@ -239,7 +239,7 @@ def run_campaign(scenario_path: str | Path, out_dir: str | Path, sweep: dict[str
                  monte_carlo: int = 1, engine: str | None = None, workers: int = 2, fmu_dir: str | Path | None = None,
                  scheduler: str | None = None, progress=print, backend: str = "fmu", fresh: bool = False,
                  fmu_kind: str | None = None, store: str | None = None, duration: float | None = None,
-                 worker_timeout: float = WORKER_TIMEOUT) -> Path:
+                 worker_timeout: float = WORKER_TIMEOUT, log: dict | None = None) -> Path:
     """Run a sweep × Monte Carlo campaign of one scenario and write its results table.
 
     Parameters
@@ -283,6 +283,9 @@ def run_campaign(scenario_path: str | Path, out_dir: str | Path, sweep: dict[str
         Every run cut (or stretched) to this many seconds (``scenario.with_duration``).
     worker_timeout : float
         Seconds to wait for a first worker on a scheduler that has none yet (> 0; 60 by default).
+    log : dict, optional
+        What each run's log file keeps, over the scenario's ``[log]``: ``{"channels": [...],
+        "every": N}`` (``channels=[]``: no time series; the rows are judged from memory anyway).
 
     Returns
     -------
@@ -313,9 +316,12 @@ def run_campaign(scenario_path: str | Path, out_dir: str | Path, sweep: dict[str
     out_dir = Path(out_dir)
     sc = scenario.with_kind(scenario.load(scenario_path), fmu_kind)  # fail early on a bad file
     sc = scenario.with_duration(sc, duration)  # and on a duration the scenario cannot be cut to
+    sc = scenario.with_log(sc, log, "--log")  # and on a selection that names nothing it logs
     tasks = points(sweep or {}, monte_carlo, sc.seed)
     if duration is not None:  # each run cuts its scenario as this one was
         tasks = [{**t, "duration": sc.duration} for t in tasks]
+    if log is not None:  # and keeps in its file what this one asks
+        tasks = [{**t, "log": sc.log} for t in tasks]
     problems = sorted({problem for t in tasks if t["seed"] == sc.seed
                        for problem in override_problems(sc.fmus, t["parameters"], "--sweep")})
     if problems:

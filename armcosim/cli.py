@@ -344,6 +344,16 @@ def _report(args) -> int:
     return 0
 
 
+def _log_option(args) -> dict | None:
+    """--log-channels / --log-every as a [log] selection over the scenario's, or None."""
+    log = {}
+    if args.log_channels is not None:
+        log["channels"] = list(args.log_channels)
+    if args.log_every is not None:
+        log["every"] = args.log_every
+    return log or None
+
+
 def _campaign(args) -> int:
     from .campaign import CampaignInterrupted, parse_sweep, run_campaign
 
@@ -359,7 +369,7 @@ def _campaign(args) -> int:
                               workers=2 if args.workers is None else args.workers,
                               fmu_dir=args.fmus, scheduler=args.scheduler, progress=display, backend=args.backend,
                               fresh=args.fresh, fmu_kind=args.fmu_kind, store=args.store,
-                              duration=args.duration, worker_timeout=args.worker_timeout)
+                              duration=args.duration, worker_timeout=args.worker_timeout, log=_log_option(args))
     except CampaignInterrupted as exc:
         display.close()
         print(f"armcosim: {exc}", file=sys.stderr)
@@ -539,6 +549,10 @@ def parser() -> argparse.ArgumentParser:
     cp.add_argument("--engine", choices=["local", "dask"], help="local process pool (default) or Dask")
     cp.add_argument("--workers", type=int, help="local workers or LocalCluster workers (default 2)")
     cp.add_argument("--scheduler", help="address of a running Dask scheduler (implies --engine dask)")
+    cp.add_argument("--log-channels", nargs="*", metavar="NAME",
+                    help="what each log file keeps: topics or topic.field names, '*' patterns (none: no time "
+                         "series); the rows are judged from every step anyway")
+    cp.add_argument("--log-every", type=int, metavar="N", help="each log file keeps every N-th step (default 1)")
     cp.add_argument("--worker-timeout", type=float, default=60.0, metavar="S",
                     help="s to wait for a first worker on a scheduler that has none yet (default 60)")
     cp.add_argument("--allow-failures", action="store_true",

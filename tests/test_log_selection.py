@@ -74,3 +74,28 @@ def test_a_bad_log_table_is_a_problem_naming_the_key(tmp_path, table, message):
 
     with pytest.raises(ArmcosimError, match=re.escape(message)):
         _with_log(tmp_path, table)
+
+
+def test_campaign_log_options_shrink_the_files_not_the_rows(natives, tmp_path):
+    """--log-channels / --log-every over the scenario's [log]: every file keeps what they name, and
+    every row is the one a full campaign gives (judged from memory, from every step)."""
+    import subprocess
+    import sys
+
+    fmus = str(natives["ArmPlant"].parent)
+    base = [sys.executable, "-m", "armcosim", "campaign", "fig10", "--duration", "12", "--monte-carlo", "2",
+            "--workers", "1", "--fmus", fmus]
+    for name, extra in (("full", []), ("small", ["--log-channels", "plant", "--log-every", "10"])):
+        res = subprocess.run([*base, "-o", str(tmp_path / name), *extra], capture_output=True, text=True, timeout=300)
+        assert res.returncode == 0, res.stderr
+    full = json.loads((tmp_path / "full" / "results.json").read_text())
+    small = json.loads((tmp_path / "small" / "results.json").read_text())
+    judged = [k for k in full[0] if k.startswith(("check[", "max_error", "rms_error")) or k == "checks_passed"]
+    assert judged and [[r[k] for k in judged] for r in small] == [[r[k] for k in judged] for r in full]
+    for r in small:
+        log = read_log(tmp_path / "small" / r["log"])
+        assert list(log.topics) == ["plant"] and log.topics["plant"]["time"].size == 1200
+    bad = subprocess.run([*base, "-o", str(tmp_path / "bad"), "--log-channels", "plnat"], capture_output=True,
+                         text=True, timeout=300)
+    assert bad.returncode == 2 and bad.stderr.strip().startswith(
+        "armcosim: error: --log-channels: = 'plnat' matches no logged channel or field")

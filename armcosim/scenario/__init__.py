@@ -23,8 +23,9 @@ from .loader import (
     split_ref,
     with_duration,
     with_kind,
+    with_log,
 )
 
 __all__ = ["ALGORITHMS", "MAX_STEPS", "MODELS", "STEP_RANGE", "Connection", "Event", "FmuEntry", "Injection",
            "Scenario", "builtin_scenarios", "load", "parse", "resolve",
-           "split_ref", "with_duration", "with_kind"]
+           "split_ref", "with_duration", "with_kind", "with_log"]

@@ -289,6 +289,20 @@ def with_kind(sc: Scenario, kind: str | None) -> Scenario:
     return replace(sc, fmus={name: replace(e, kind=kind) for name, e in sc.fmus.items()})
 
 
+def with_log(sc: Scenario, log: dict | None, option: str = "--log") -> Scenario:
+    """``sc`` with its [log] selection replaced by ``log`` (``channels``, ``every``); None keeps
+    the file's. The same checks as the table's, each problem naming the option (``--log-every``,
+    ``--log-channels``)."""
+    if log is None:
+        return sc
+    if not isinstance(log, dict) or set(log) - set(LOG_KEYS):
+        raise ArmcosimError(f"{option}: give {' and/or '.join(LOG_KEYS)} (got {schema.describe(log)})")
+    topics = _logged(Problems(str(sc.path)), sc.fmus, sc.connections, sc.injections, sc.events)
+    if problems := log_problems(log, topics, lambda key: f"{option}-{key.split('[')[0]}"):
+        raise ArmcosimError("; ".join(f"{where}: {why}" for where, why in problems))
+    return replace(sc, log={**sc.log, **log})
+
+
 def with_duration(sc: Scenario, duration: float | None, option: str = "--duration") -> Scenario:
     """``sc`` cut (or stretched) to ``duration`` s; None keeps the file's.
 
@@ -680,7 +694,7 @@ def _checks(p: Problems, raw: dict, topics: list[str], phases: list[dict]) -> di
     return dict(checks)
 
 
-def log_problems(log: dict, topics: dict, where: str = "log") -> list[tuple[str, str]]:
+def log_problems(log: dict, topics: dict, spell=lambda key: f"log.{key}") -> list[tuple[str, str]]:
     """What is wrong with a [log] selection, as (where, why): ``every`` an integer >= 1,
     ``channels`` a list of 'topic' / 'topic.field' patterns each matching a logged field
     (``step_time`` too; FMUs not known here, offline, are not judged)."""
@@ -689,12 +703,12 @@ def log_problems(log: dict, topics: dict, where: str = "log") -> list[tuple[str,
     out = []
     every = log.get("every", 1)
     if isinstance(every, bool) or not isinstance(every, int) or every < 1:
-        out.append((f"{where}.every", f"= {schema.describe(every)} must be an integer >= 1 (1 keeps every step)"))
+        out.append((spell("every"), f"= {schema.describe(every)} must be an integer >= 1 (1 keeps every step)"))
     channels = log.get("channels")
     if channels is None:
         return out
     if not isinstance(channels, list) or not all(isinstance(c, str) and c for c in channels):
-        return [*out, (f"{where}.channels", f"= {schema.describe(channels)} must be a list of 'topic' or "
+        return [*out, (spell("channels"), f"= {schema.describe(channels)} must be a list of 'topic' or "
                                             "'topic.field' names ('*' patterns allowed; [] keeps no time series)")]
     if not topics or any(fields is None for fields in topics.values()):  # nothing here to match against
         return out
@@ -703,7 +717,7 @@ def log_problems(log: dict, topics: dict, where: str = "log") -> list[tuple[str,
     for i, pattern in enumerate(channels):
         if not (fnmatch.filter(names, pattern) or fnmatch.filter(known, pattern)
                 or pattern.startswith(RESERVED_CHANNEL + ".")):
-            out.append((f"{where}.channels[{i}]", f"= {pattern!r} matches no logged channel or field "
+            out.append((spell(f"channels[{i}]"), f"= {pattern!r} matches no logged channel or field "
                                                   f"(channels: {', '.join(sorted(names))})"))
     return out
 
