@@ -689,10 +689,12 @@ class _Received:
     def _fetched(self):
         """The result, straight from the worker that holds it where it can be reached (not relayed
         through the scheduler), else through the scheduler."""
+        from distributed.comm.core import CommClosedError
+
         if self.direct:
             try:
                 return self.future.client.gather(self.future, direct=True)
-            except (OSError, _lost_errors()[1]):  # the worker cannot be reached from here: the usual way
+            except (OSError, CommClosedError):  # the worker cannot be reached from here: the usual way
                 pass
         return self.future.result()
 

@@ -83,6 +83,11 @@ class LogSelection(NamedTuple):
     patterns: tuple[str, ...] | None = None
     every: int = 1
 
+    def kept(self, topic: str, fields: list[str]) -> list[str]:
+        """The names of the ``fields`` of ``topic`` the file keeps."""
+        cols = self.columns(topic, fields)
+        return list(fields) if cols is None else [fields[i] for i in cols]
+
     def columns(self, topic: str, fields: list[str]) -> list[int] | None:
         """The indices of ``fields`` kept on ``topic`` (None: all of them)."""
         if self.patterns is None:

@@ -1,5 +1,6 @@
-"""A run served live over Foxglove's WebSocket protocol (``foxglove.websocket.v1``), through the
-``foxglove-sdk`` package: the same channels, schemas (ros2msg) and CDR messages as the MCAP log,
+"""A run served live over Foxglove's WebSocket protocol (``foxglove.websocket.v1``, which
+foxglove-sdk's server names ``foxglove.sdk.v1``: the same messages), through the ``foxglove-sdk``
+package: the same channels, schemas (ros2msg) and CDR messages as the MCAP log,
 with the simulated time as each message's log time, so a Foxglove layout made for the log shows
 the live run too.
 

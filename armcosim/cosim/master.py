@@ -258,7 +258,7 @@ class _Stepper:
             first = self.done - rows
             problem = self.wiring.divergence(rows, first, h)
             keep = rows if problem is None else problem[0] + 1  # nothing after the step that diverged
-            t_ns = np.round(np.arange(first, first + keep) * h * 1e9).astype(np.uint64)
+            t_ns = self._log_times(first, keep)
             self.row = 0
             blocks = self.wiring.blocks(keep)
             if self.timing is not None:
@@ -274,6 +274,10 @@ class _Stepper:
             if self.stop.external is not None and not self.stop.received and self.stop.external():
                 self.stop.received = "its caller"  # the loop stops at its next step, as for a signal
 
+    def _log_times(self, first_step: int, n: int) -> np.ndarray:
+        """The log times (ns) of ``n`` steps from ``first_step``: the log's and the live view's alike."""
+        return np.round(np.arange(first_step, first_step + n) * self.scenario.step * 1e9).astype(np.uint64)
+
     def _publish(self, start_row: int, end_row: int, first_step: int) -> None:
         """Rows [start_row, end_row) of the block, from step ``first_step``, to the live view."""
         if end_row <= start_row:
@@ -281,8 +285,7 @@ class _Stepper:
         blocks = self.wiring.blocks(end_row, start_row)
         if self.timing is not None:
             blocks[TOPIC] = self.timing.frame[start_row:end_row]
-        t_ns = np.round(np.arange(first_step, first_step + end_row - start_row) * self.scenario.step * 1e9)
-        self.live.publish(first_step, t_ns.astype(np.uint64), blocks)
+        self.live.publish(first_step, self._log_times(first_step, end_row - start_row), blocks)
 
     def _apply(self, event) -> None:
         for key, value in event.set.items():

@@ -77,8 +77,7 @@ class FoxgloveLayout:
 
     def add_channel(self, topic: str, fields: list[str], schema_name: str,
                     metadata: dict[str, str] | None = None) -> None:
-        cols = self.keep.columns(topic.lstrip("/"), fields) if self.keep is not None else None
-        kept = list(fields) if cols is None else [fields[i] for i in cols]
+        kept = self.keep.kept(topic.lstrip("/"), fields) if self.keep is not None else list(fields)
         if kept:  # the panels name only what the log file holds
             self.channels[topic.lstrip("/")] = kept
 

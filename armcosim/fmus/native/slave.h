@@ -81,9 +81,14 @@ int model_restored(Model *m, int initialised, char *err, size_t n);
     void model_attach(Model *m, const char *resources) { (void)m; (void)resources; } \
     void model_release(Model *m) { (void)m; }
 
-/* the two restore hooks of a model whose state holds no index, size or string */
-#define PLAIN_STATE_HOOKS                                                                     \
-    int model_state_problem(const Model *m, char *err, size_t n) { (void)m; (void)err; (void)n; return 0; } \
+/* the two restore hooks of a model whose state holds no index, size or string: a restored state
+ * that was initialised steps with its own parameters, so they pass the model's own checks, its
+ * static parameter_problems (defined before this; an edited substeps of 2^31 - 1 made one doStep
+ * of a plant run for 90 s) */
+#define PARAMETER_STATE_HOOKS                                                                 \
+    int model_state_problem(const Model *m, char *err, size_t n) {                            \
+        return m->started ? parameter_problems(m, err, n) : 0;                                \
+    }                                                                                         \
     int model_restored(Model *m, int initialised, char *err, size_t n) {                      \
         (void)m; (void)initialised; (void)err; (void)n;                                       \
         return 0;                                                                             \

@@ -135,16 +135,7 @@ static int parameter_problems(const Model *m, char *err, size_t n) {
     return ps.used ? -1 : 0;
 }
 
-/* a restored state that has been initialised steps with its own parameters: they pass the
- * initialisation's checks (an edited substeps of 2^31 - 1 made one doStep run for 90 s) */
-int model_state_problem(const Model *m, char *err, size_t n) {
-    return m->started ? parameter_problems(m, err, n) : 0;
-}
-
-int model_restored(Model *m, int initialised, char *err, size_t n) {
-    (void)m; (void)initialised; (void)err; (void)n;
-    return 0;
-}
+PARAMETER_STATE_HOOKS
 
 int model_initialise(Model *m, double start_time, char *err, size_t n) {
     if (parameter_problems(m, err, n) != 0) return -1;
