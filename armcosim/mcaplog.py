@@ -240,7 +240,7 @@ class McapLogWriter:
         All or nothing: when the disk refuses it (full, read-only), the file is cut back to the end
         of the previous chunk, so that ``close`` can still write a valid summary and footer."""
         times_ns, blocks = self._selected(times_ns, blocks)
-        if not times_ns.size:
+        if not times_ns.size or not blocks:  # nothing kept ([log] channels = []): no chunk, not an empty one
             return
         good, crc, counts = self._fh.tell(), self._crc, dict(self._counts)
         span = (self._start, self._end)

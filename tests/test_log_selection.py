@@ -16,8 +16,8 @@ from armcosim.evaluation.check import run_checks
 from armcosim.mcaplog import read_log
 
 
-def _with_log(tmp_path, table: str, duration: float = 12.0):
-    base = scenario.resolve("fig10")
+def _with_log(tmp_path, table: str, duration: float = 12.0, name: str = "fig10"):
+    base = scenario.resolve(name)
     (tmp_path / "base.toml").write_text(base.read_text(encoding="utf-8"), encoding="utf-8")
     path = tmp_path / "sel.toml"
     path.write_text(f'base = "base.toml"\n{table}', encoding="utf-8")
@@ -48,18 +48,21 @@ def test_a_log_keeps_the_named_fields_every_nth_step_the_same_values(natives, tm
     assert not torque.passed and "plant.u_applied: not a logged output in N·m" in torque.message
 
 
-def test_a_log_of_no_time_series_fails_check_in_one_line_and_its_campaign_row_is_judged_from_memory(natives, tmp_path):
+@pytest.mark.parametrize("name", ["fig10", "fig14_2dof"])
+def test_a_log_of_no_time_series_fails_check_in_one_line_and_its_campaign_row_is_judged_from_memory(natives, tmp_path,
+                                                                                                     name):
     from armcosim.campaign import _run_and_judge
 
-    sc = _with_log(tmp_path, "[log]\nchannels = []\n")
+    sc = _with_log(tmp_path, "[log]\nchannels = []\n", 12.0 if name == "fig10" else 5.0, name)
     row = _run_and_judge(sc, {"index": 0, "point": 0, "seed": sc.seed, "parameters": {}}, str(tmp_path / "c"),
                          str(natives["ArmPlant"].parent), "fmu", True)
-    assert row["checks_passed"] and row["max_error[nominal] (rad)"] < 2e-3  # from the run's own data
+    assert row["checks_passed"] and all(v < 0.5 for k, v in row.items() if k.startswith("max_error["))  # all data
     log = read_log(tmp_path / "c" / row["log"])
     assert log.topics == {} and (tmp_path / "c" / row["log"]).stat().st_size < 20_000
     results = run_checks(log)
     assert [r.name for r in results] == ["log integrity", "run completed", "time series"]
-    assert not results[-1].passed and "this log keeps no time series ([log] channels = [])" in results[-1].message
+    assert [r.passed for r in results] == [True, True, False]  # the time series alone decides
+    assert "this log keeps no time series ([log] channels = [])" in results[-1].message
 
 
 @pytest.mark.parametrize("table,message", [

@@ -8,6 +8,7 @@ gives, and a doStep that busy-waits 1.5 ms cannot take less."""
 
 from __future__ import annotations
 
+import re
 import shutil
 import subprocess
 import sys
@@ -26,8 +27,8 @@ from armcosim.mcaplog import read_log
 DELAY = 1.5e-3  # s: the slow controller's busy wait in every doStep
 
 
-def _short(duration: float = 0.3):
-    return scenario.with_duration(scenario.load("fig10"), duration)
+def _short(duration: float = 0.3, name: str = "fig10"):
+    return scenario.with_duration(scenario.load(name), duration)
 
 
 @pytest.fixture(params=["c", "python"])
@@ -78,20 +79,26 @@ def slow_fmus(natives, tmp_path_factory):
     return folder
 
 
+@pytest.mark.parametrize("name", ["fig10", "fig14_2dof"])
 def test_a_controller_slower_than_the_budget_fails_the_step_time_check_and_the_real_one_passes(
-        natives, slow_fmus, tmp_path, loop):
-    real = read_log(master.run(_short(), tmp_path / "real", natives["ArmController"].parent).log_path)
-    slow = read_log(master.run(_short(), tmp_path / "slow", slow_fmus, build=False).log_path)
-    assert np.all(slow.topics["step_time"]["controller_do_step"] >= DELAY)  # a busy wait cannot be shorter
-    [bad] = [r for r in run_checks(slow, max_step_time=1e-3) if r.name == "step time"]
-    assert not bad.passed and bad.value >= DELAY and "controller's doStep" in bad.message
+        natives, slow_fmus, tmp_path, loop, name):
+    sc = _short(1.0, name)  # past the checks' settle time: every other check has samples to pass on
+    real = read_log(master.run(sc, tmp_path / "real", natives["ArmController"].parent).log_path)
+    slow = read_log(master.run(sc, tmp_path / "slow", slow_fmus, build=False).log_path)
+    controller = "controller" if name == "fig10" else "controller1"
+    assert np.all(slow.topics["step_time"][f"{controller}_do_step"] >= DELAY)  # a busy wait cannot be shorter
+    verdicts = run_checks(slow, max_step_time=1e-3)
+    [bad] = [r for r in verdicts if not r.passed]  # the step time alone decides: every other check passes
+    assert bad.name == "step time" and bad.value >= DELAY
+    assert re.search(r"q0\.99 of controller\d?'s doStep", bad.message)  # the worse of fig14's two controllers
     assert "100.00% of steps over 1000 µs" in bad.message
     # the real controller: 1 ms is 10 000 times its typical doStep here; judged at the median, so
     # that no preemption of a loaded machine can decide the test
     [good] = [r for r in run_checks(real, max_step_time=1e-3, step_time_quantile=0.5) if r.name == "step time"]
     assert good.passed and good.value < 1e-3
     # the slow one's simulated channels are the real one's: only the time differs
-    assert np.array_equal(slow.signal("plant.theta"), real.signal("plant.theta"))
+    angle = "plant.theta" if name == "fig10" else "plant.theta1"
+    assert np.array_equal(slow.signal(angle), real.signal(angle))
 
 
 def test_the_check_on_the_command_line_gates_on_the_step_time(natives, slow_fmus, tmp_path):
