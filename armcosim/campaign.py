@@ -97,7 +97,7 @@ def run_one(scenario_path: str, task: dict, out_dir: str, fmu_dir: str, backend:
 
 
 def _run_into(sc, task: dict, fmu_dir: str, backend: str, build: bool, out_dir: str | None,
-              store: str | None, stop_when=None) -> tuple[dict, bytes]:
+              store: str | None, stop_when: CampaignStop | None = None) -> tuple[dict, bytes]:
     """Run and judge one task with its log written where it belongs: in place into a folder of
     this machine (``out_dir``, or a store on the local file system), else (a remote store, or no
     folder at all) into a scratch folder first, then copied to the store or handed back as the
@@ -130,7 +130,7 @@ def run_shipped(bundle, task: dict, backend: str = "fmu", fmu_kind: str | None =
         worker = get_worker()
         worker.log_event(ATTEMPT_TOPIC, {"index": task["index"], "campaign": task.get("campaign"),
                                          "host": socket.gethostname(), "worker": worker.address})
-        stop_when = _campaign_stop(task.get("campaign"))
+        stop_when = CampaignStop(task["campaign"]) if task.get("campaign") else None
     except (ImportError, ValueError):  # not on a Dask worker
         pass
     path, fmus = shipping.unpacked(bundle)
@@ -146,31 +146,38 @@ def stop_event_name(token: str) -> str:
     return f"armcosim-stop-{token}"
 
 
-def _campaign_stop(token: str | None):
+class CampaignStop:
     """On a Dask worker: whether the campaign ``token`` was stopped (a Dask Event the client sets on
-    SIGINT), asked at most every STOP_POLL s, so that a run already on a worker stops too (Dask
-    cannot cancel a task that is running). A scheduler that does not answer stops nothing."""
-    if not token:
-        return None
-    from distributed import Event
+    SIGINT), so that a run already on a worker stops too (Dask cannot cancel a task that is
+    running). Called between blocks it asks at most every STOP_POLL s; ``final()`` asks now, once a
+    run has completed, so a run that ended between two polls after the stop leaves no log that no
+    table names. A scheduler that does not answer stops nothing."""
 
-    event = Event(stop_event_name(token))
-    seen = {"at": -math.inf, "set": False}
+    def __init__(self, token: str):
+        from distributed import Event
 
-    def stopped() -> bool:
-        now = time.monotonic()
-        if not seen["set"] and now - seen["at"] >= STOP_POLL:
-            seen["at"] = now
-            try:
-                seen["set"] = bool(event.is_set())
-            except Exception:  # noqa: BLE001 - the scheduler gone: the run goes on, the client decides
-                seen["set"] = False
-        return seen["set"]
+        self._event = Event(stop_event_name(token))
+        self._asked_at, self._set = -math.inf, False
 
-    return stopped
+    def _ask(self) -> bool:
+        self._asked_at = time.monotonic()
+        try:
+            self._set = bool(self._event.is_set())
+        except Exception:  # noqa: BLE001 - the scheduler gone: the run goes on, the client decides
+            self._set = False
+        return self._set
+
+    def __call__(self) -> bool:
+        if not self._set and time.monotonic() - self._asked_at >= STOP_POLL:
+            self._ask()
+        return self._set
+
+    def final(self) -> bool:
+        return self._set or self._ask()
 
 
-def _run_in_scratch(sc, task: dict, fmu_dir: str, backend: str, build: bool, stop_when=None) -> tuple[dict, bytes]:
+def _run_in_scratch(sc, task: dict, fmu_dir: str, backend: str, build: bool,
+                    stop_when: CampaignStop | None = None) -> tuple[dict, bytes]:
     """Run and judge one task in a folder of its own that is removed after: the row and the log's
     bytes (empty when there is no log), for a store or for the client."""
     import tempfile
@@ -185,7 +192,8 @@ def log_name(scenario_name: str, index: int) -> str:
     return f"{scenario_name}_{index:04d}.mcap"
 
 
-def _run_and_judge(sc, task: dict, out_dir: str, fmu_dir: str, backend: str, build: bool, stop_when=None) -> dict:
+def _run_and_judge(sc, task: dict, out_dir: str, fmu_dir: str, backend: str, build: bool,
+                   stop_when: CampaignStop | None = None) -> dict:
     """Run one task and judge its log as ``armcosim check`` would: the results row. A run that
     ``stop_when`` stopped (its campaign was interrupted) leaves no log, and its row says
     ``stopped``: the campaign records no row of it."""
@@ -213,7 +221,7 @@ def _run_and_judge(sc, task: dict, out_dir: str, fmu_dir: str, backend: str, bui
         kept = (Path(out_dir) / name).is_file()
         return {**row, "completed": False, "diagnosis": f"{exc.strerror or exc}: {exc.filename or ''}".strip(": "),
                 "log": name if kept else "", "checks_passed": False, "checks_failed": "log not written"}
-    if res.interrupted and stop_when is not None and stop_when():
+    if stop_when is not None and (stop_when() if res.interrupted else stop_when.final()):
         res.log_path.unlink(missing_ok=True)  # its campaign stopped it: no table will name this log
         return {**row, "stopped": True, "completed": False, "diagnosis": res.diagnosis or "", "log": ""}
     row.update({"completed": res.completed, "diagnosis": res.diagnosis or "", "log": name,
@@ -710,13 +718,37 @@ class _Received:
         return {**row, "attempts": self.attempts}
 
 
+DRAIN_SECONDS = 30.0  # s: how long an interrupted campaign waits for the runs on its workers to end
+
+
+def _drain(client, token: str, futures: dict) -> None:
+    """After SIGINT: stop the campaign's runs on the workers (its Dask Event, which a run polls
+    between blocks and asks once more when it completed), wait up to DRAIN_SECONDS for those the
+    workers hold to end (stopped, leaving no log; or completed, to be recorded), cancel the rest.
+    Cancelling a running task would leave it running and its result unrecorded: a completed
+    run's log in a store that no table names."""
+    from distributed import Event
+    from distributed import wait as dask_wait
+
+    with contextlib.suppress(Exception):  # a scheduler that is gone takes no message
+        Event(stop_event_name(token), client=client).set()
+    held: set = set()
+    with contextlib.suppress(Exception):
+        held = {key for keys in client.processing().values() for key in keys}
+    running = [f for f in futures if f.key in held and not f.done()]
+    if running:
+        with contextlib.suppress(Exception):  # a lost worker or time out: what ended is recorded
+            dask_wait(running, timeout=DRAIN_SECONDS)
+    client.cancel([f for f in futures if not f.done()])
+
+
 def _run_on_dask(dask, tasks, shipped, out_dir: Path, backend, fmu_kind, store, collect,
                  in_place: Path | None) -> bool:
     """Every task on the cluster, shared-nothing: the bundle (FMUs, scenario, its files) goes to
     the workers once, through Dask; each log comes back as bytes and is written into ``out_dir``,
     or the workers write it into ``in_place`` themselves (a LocalCluster's, on this machine).
-    SIGINT/SIGTERM cancels what has not finished on the cluster (nothing keeps running there to
-    write logs no table lists), records what has, and returns True."""
+    SIGINT/SIGTERM stops what has not finished on the cluster (nothing keeps running there to
+    write logs no table lists; ``_drain``), records what has, and returns True."""
     import uuid
 
     from dask.distributed import as_completed as dask_completed
@@ -753,11 +785,7 @@ def _run_on_dask(dask, tasks, shipped, out_dir: Path, backend, fmu_kind, store, 
             if not stop.is_set():
                 return False
             finished.clear()
-            from distributed import Event
-
-            with contextlib.suppress(Exception):  # the runs on the workers stop at their next block
-                Event(stop_event_name(token), client=client).set()
-            client.cancel([f for f in futures if not f.done()])
+            _drain(client, token, futures)
             for f, task in futures.items():
                 if f.done() and f.status == "finished":
                     collect(task, _Received(f, out_dir, attempts[task["index"]], direct),
