@@ -311,3 +311,36 @@ def test_the_stop_asks_the_scheduler_when_the_run_ends():
         assert stop() is False and stop.final() is False
         Event(stop_event_name("t2"), client=client).set()
         assert stop.final() is True and stop() is True
+
+
+def test_the_workers_profiler_is_off_while_a_campaign_runs_and_on_again_after(cluster):
+    """Issue 28: Dask's sampling profiler (a stack walk every 10 ms) cost a run on a cluster that
+    is already up about 32 ms of CPU. A campaign stops it on every worker, a worker that joins
+    meanwhile included, and starts it again when done (when the last of two campaigns is done)."""
+    from distributed import Client
+
+    from armcosim.campaign import worker_profiler_paused
+
+    cluster.start_worker()
+    cluster.start_worker()
+    with Client(cluster.address, timeout="30s") as client:
+        client.wait_for_workers(2, timeout=60)
+
+        def profiling() -> list[bool]:
+            return sorted(client.run(lambda dask_worker: "profile" in dask_worker.periodic_callbacks
+                                     and dask_worker.periodic_callbacks["profile"].is_running()).values())
+
+        assert profiling() == [True, True]
+        with worker_profiler_paused(client, "first"):
+            assert profiling() == [False, False]
+            with worker_profiler_paused(client, "second"):
+                assert profiling() == [False, False]
+            assert profiling() == [False, False]  # the first campaign still runs
+            cluster.start_worker()
+            client.wait_for_workers(3, timeout=60)
+            for _ in range(600):  # a state waited for (a minute at most): the newcomer's plugin set up
+                if profiling() == [False, False, False]:
+                    break
+                time.sleep(0.1)
+            assert profiling() == [False, False, False]
+        assert profiling() == [True, True, True]
