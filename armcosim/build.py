@@ -168,16 +168,35 @@ def slave_script(spec: FmuSpec, package: str) -> str:
     return "".join(lines[:at]) + PROLOGUE.format(package=package) + "\n" + "".join(lines[at:])
 
 
+_DIGESTS: dict[tuple, str] = {}  # (salt, each file's name, path, mtime and size) -> its digest
+MAX_DIGESTS = 256
+
+
+def digest_of(parts: list[tuple[bytes, Path]], salt: bytes = b"") -> str:
+    """SHA-256 (hex) of ``salt`` then each part's name and file content, in order. Whether a
+    built FMU is stale is asked at every run, and a campaign's worker asks it at each of its
+    runs: a file whose size and modification time (ns) are those of the last time is not read
+    again in this process."""
+    key = (salt, tuple((name, str(path), st.st_mtime_ns, st.st_size) for name, path in parts
+                       for st in [path.stat()]))
+    if key not in _DIGESTS:
+        if len(_DIGESTS) >= MAX_DIGESTS:  # a long session of edits: start afresh rather than grow
+            _DIGESTS.clear()
+        h = hashlib.sha256(salt)
+        for name, path in parts:
+            h.update(name)
+            h.update(path.read_bytes())
+        _DIGESTS[key] = h.hexdigest()
+    return _DIGESTS[key]
+
+
 def source_hash(spec: FmuSpec) -> str:
     """A digest of everything that can go into one FMU: the whole runtime folder, the slave, the
     prologue. A change anywhere in the runtime rebuilds every FMU; in exchange, telling whether an
     FMU is stale (at every run) reads files and parses none."""
-    h = hashlib.sha256(__version__.encode())
-    h.update(PROLOGUE.encode())
-    for path in [*sorted(RUNTIME.rglob("*.py")), spec.script]:
-        h.update(str(path.relative_to(PKG)).encode())
-        h.update(path.read_bytes())
-    return h.hexdigest()[:10]
+    files = [*sorted(RUNTIME.rglob("*.py")), spec.script]
+    return digest_of([(str(path.relative_to(PKG)).encode(), path) for path in files],
+                     __version__.encode() + PROLOGUE.encode())[:10]
 
 
 def fmu_path(dest: Path, spec: FmuSpec) -> Path:

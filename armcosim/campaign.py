@@ -85,13 +85,36 @@ def points(sweep: dict[str, list], monte_carlo: int, base_seed: int) -> list[dic
     return out
 
 
+# in a worker process: the scenario each campaign's runs run, by its file (loading and checking a
+# scenario took a quarter of a short run's cost, in every run). A local pool's workers are given
+# the one the campaign checked; a Dask worker loads its bundle's once (a bundle's files never change)
+_CAMPAIGN_SCENARIOS: dict[str, object] = {}
+
+
+def _start_local_worker(scenario_path: str, sc) -> None:
+    """A local pool's worker starts: SIGINT and SIGTERM are the campaign's, and its scenario is
+    the one the campaign loaded and checked (each run applies its duration and log to it)."""
+    campaign_signals.leave_signals()
+    _CAMPAIGN_SCENARIOS.clear()
+    _CAMPAIGN_SCENARIOS[scenario_path] = sc
+
+
+def _campaign_scenario(scenario_path: str):
+    """The scenario at ``scenario_path`` as this worker's campaign runs it, loaded once."""
+    if scenario_path not in _CAMPAIGN_SCENARIOS:
+        from . import scenario
+
+        _CAMPAIGN_SCENARIOS[scenario_path] = scenario.load(scenario_path, check_parameters=False)  # run checks values
+    return _CAMPAIGN_SCENARIOS[scenario_path]
+
+
 def run_one(scenario_path: str, task: dict, out_dir: str, fmu_dir: str, backend: str = "fmu",
             fmu_kind: str | None = None, store: str | None = None) -> dict:
     """One campaign run on this machine's disk (a local worker process); its log into ``out_dir``,
     or into ``store`` when one is given."""
     from . import scenario
 
-    sc = scenario.with_kind(scenario.load(scenario_path, check_parameters=False), fmu_kind)  # run checks values
+    sc = scenario.with_kind(_campaign_scenario(scenario_path), fmu_kind)
     sc = scenario.with_log(scenario.with_duration(sc, task.get("duration")), task.get("log"))
     return _run_into(sc, task, fmu_dir, backend, build=True, out_dir=out_dir, store=store)[0]
 
@@ -134,7 +157,7 @@ def run_shipped(bundle, task: dict, backend: str = "fmu", fmu_kind: str | None =
     except (ImportError, ValueError):  # not on a Dask worker
         pass
     path, fmus = shipping.unpacked(bundle)
-    sc = scenario.with_kind(scenario.load(path, check_parameters=False), fmu_kind)
+    sc = scenario.with_kind(_campaign_scenario(str(path)), fmu_kind)  # a bundle's path: its content's
     sc = scenario.with_log(scenario.with_duration(sc, task.get("duration")), task.get("log"))
     return _run_into(sc, task, str(fmus), backend, build=False, out_dir=out_dir, store=store, stop_when=stop_when)
 
@@ -225,7 +248,8 @@ def _run_and_judge(sc, task: dict, out_dir: str, fmu_dir: str, backend: str, bui
         res.log_path.unlink(missing_ok=True)  # its campaign stopped it: no table will name this log
         return {**row, "stopped": True, "completed": False, "diagnosis": res.diagnosis or "", "log": ""}
     row.update({"completed": res.completed, "diagnosis": res.diagnosis or "", "log": name,
-                "wall (s)": round(res.wall_seconds, 3)})
+                "wall (s)": round(res.wall_seconds, 3),  # the run as a whole: FMUs loaded, stepped, logged
+                "stepping (s)": round(res.loop_seconds, 4)})  # the stepping loop with its log's blocks
     log = memory.run_log() if memory is not None and memory.closed else read_log(res.log_path)
     checks = run_checks(log)  # the scenario's [checks], as `armcosim check` judges the log
     row["checks_passed"] = all(c.passed for c in checks)
@@ -322,7 +346,8 @@ def run_campaign(scenario_path: str | Path, out_dir: str | Path, sweep: dict[str
             not math.isfinite(worker_timeout) or worker_timeout <= 0:
         raise ArmcosimError(f"--worker-timeout {worker_timeout!r}: must be a number of seconds > 0")
     out_dir = Path(out_dir)
-    sc = scenario.with_kind(scenario.load(scenario_path), fmu_kind)  # fail early on a bad file
+    loaded = scenario.load(scenario_path)  # fail early on a bad file; what the local workers are given
+    sc = scenario.with_kind(loaded, fmu_kind)
     sc = scenario.with_duration(sc, duration)  # and on a duration the scenario cannot be cut to
     sc = scenario.with_log(sc, log, "--log")  # and on a selection that names nothing it logs
     tasks = points(sweep or {}, monte_carlo, sc.seed)
@@ -397,8 +422,8 @@ def run_campaign(scenario_path: str | Path, out_dir: str | Path, sweep: dict[str
             try:
                 if engine == "local":
                     leaks = backend == "fmu" and any(e.kind == "python" for e in sc.fmus.values())
-                    interrupted = _run_locally(todo, workers, path, out_dir, fmus, backend, fmu_kind, store, collect,
-                                               RUNS_PER_WORKER if leaks else None)
+                    interrupted = _run_locally(todo, workers, path, loaded, out_dir, fmus, backend, fmu_kind, store,
+                                               collect, RUNS_PER_WORKER if leaks else None)
                 elif todo:
                     from .shipping import bundle
 
@@ -430,7 +455,7 @@ def run_campaign(scenario_path: str | Path, out_dir: str | Path, sweep: dict[str
         return out_dir / "results.csv"
 
 
-def _run_locally(tasks, workers: int, path: str, out_dir: Path, fmus: str, backend, fmu_kind, store, collect,
+def _run_locally(tasks, workers: int, path: str, sc, out_dir: Path, fmus: str, backend, fmu_kind, store, collect,
                  recycle: int | None = None) -> bool:
     """Every task on a pool of local worker processes, each writing its log into ``out_dir`` (or
     ``store``); with ``recycle``, a new pool after that many runs per worker. SIGINT/SIGTERM starts
@@ -438,7 +463,8 @@ def _run_locally(tasks, workers: int, path: str, out_dir: Path, fmus: str, backe
     size = len(tasks) if recycle is None else max(1, workers) * recycle
     try:
         for first in range(0, len(tasks), max(1, size)):
-            if _run_pool(tasks[first:first + size], workers, path, out_dir, fmus, backend, fmu_kind, store, collect):
+            if _run_pool(tasks[first:first + size], workers, path, sc, out_dir, fmus, backend, fmu_kind, store,
+                         collect):
                 return True
     except KeyboardInterrupt:  # between two pools: every run so far is recorded, none is in flight
         return True
@@ -468,10 +494,12 @@ def _main_left_out() -> Iterator[None]:
             main.__dict__.update(saved)
 
 
-def _run_pool(tasks, workers: int, path: str, out_dir: Path, fmus: str, backend, fmu_kind, store, collect) -> bool:
-    """One pool of local workers over ``tasks``; True when SIGINT/SIGTERM stopped it."""
+def _run_pool(tasks, workers: int, path: str, sc, out_dir: Path, fmus: str, backend, fmu_kind, store,
+              collect) -> bool:
+    """One pool of local workers over ``tasks``, each given the campaign's scenario ``sc`` (the
+    file at ``path``) once; True when SIGINT/SIGTERM stopped it."""
     with ProcessPoolExecutor(max_workers=max(1, workers), mp_context=_CONTEXT,
-                             initializer=campaign_signals.leave_signals) as pool:
+                             initializer=_start_local_worker, initargs=(path, sc)) as pool:
         with _main_left_out():  # the workers start at the first submit (spawn): without the caller's script
             futures = {pool.submit(run_one, path, t, str(out_dir), fmus, backend, fmu_kind, store): t for t in tasks}
         pending = set(futures)

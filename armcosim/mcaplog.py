@@ -680,9 +680,10 @@ class MemoryLog:
         topics = {}
         for topic, fields in self._fields.items():
             parts = self._blocks.get(topic)
-            arr = np.concatenate(parts) if parts else np.zeros((0, len(fields)))
+            # one copy, field by field (each field's array contiguous, as read_log gives it)
+            cols = np.concatenate(parts).T.copy() if parts else np.zeros((len(fields), 0))
             times = t if parts else np.zeros(0)
-            topics[topic] = {"time": times, **{f: arr[:, i].copy() for i, f in enumerate(fields)}}
+            topics[topic] = {"time": times, **{f: cols[i] for i, f in enumerate(fields)}}
         return RunLog(self.path, topics, self._metadata, self._attachments, self.closed, [],
                       channels=self._channels, read_back=False)
 

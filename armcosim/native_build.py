@@ -12,7 +12,6 @@ with the host's C compiler (``$CC``, else ``cc`` or ``gcc``).
 
 from __future__ import annotations
 
-import hashlib
 import json
 import os
 import re
@@ -26,7 +25,7 @@ from pathlib import Path
 from xml.etree import ElementTree as ET
 
 from . import fmu_folder
-from .build import FMUS, PKG, FmuSpec, build_all, fmu_file, fmu_path, validated
+from .build import FMUS, PKG, FmuSpec, build_all, digest_of, fmu_file, fmu_path, validated
 from .errors import ArmcosimError
 from .files import replacing
 from .fmus import NATIVE_MODELS
@@ -133,11 +132,8 @@ def _native_description(python_fmu: Path, spec: FmuSpec, digest: str) -> tuple[b
 def source_digest(spec: FmuSpec, dest: Path) -> str:
     """What the native FMU is made of: the pythonfmu FMU it takes its interface from, its C sources,
     and this module (the header generator and the compiler flags)."""
-    h = hashlib.sha256(fmu_path(dest, spec).read_bytes())
-    h.update(Path(__file__).read_bytes())
-    for path in sources(spec):
-        h.update(path.name.encode() + path.read_bytes())
-    return h.hexdigest()
+    return digest_of([(b"", fmu_path(dest, spec)), (b"", Path(__file__)),
+                      *((path.name.encode(), path) for path in sources(spec))])
 
 
 def is_stale(spec: FmuSpec, dest: Path) -> bool:

@@ -1,27 +1,37 @@
-"""Campaign scaling, measured side by side in one run (Fig. 10 Monte Carlo, 40 s simulated per run
-unless --duration, the native FMUs unless --fmu-kind python), in --rounds rounds; each round runs
-every campaign once, in turn, and every ratio is taken within a round (the machine's speed drifts):
+"""Campaign throughput at scale against a yardstick measured in the same round (issue 28).
 
-* the same 8-run campaign on the local pool with 1 and with 2 workers (goal: 2 workers >= 1.8x);
-* a 20-run and a --large-run campaign on the local pool (2 workers), on a Dask LocalCluster (2
-  workers, started by the campaign) and on an external Dask cluster on localhost (`dask scheduler`
-  + 2 `dask worker` processes, started before its campaigns, as a cluster that is already up), each
-  against the local pool (goal: within 10 % on campaigns of 20 runs or more);
-* the external cluster with ``--store`` (the workers write the logs into a folder themselves
-  instead of sending them back to the client);
-* the fixed cost of a campaign on each engine: the wall time of a 1-run campaign minus that run's
-  own time (loading and checking the scenario, the FMU build check, starting the pool or
-  cluster, writing the tables and the figure).
+Every round runs --runs runs (default 300) of Fig. 10 (40 s simulated each, native FMUs) on each
+configuration in turn, and every ratio is taken within a round (the machine's speed drifts):
 
-Each figure is printed as the median over the rounds, with the smallest and the largest. On this
-2-core machine two workers cannot exceed 2x, and the fixed costs come off that.
+* the yardstick: a plain ``multiprocessing.Pool(2)`` calling armcosim's own one-run function
+  (``campaign.run_one``: the run, its log, its checks) for every task, nothing else;
+* ``run_campaign`` on the local pool with 2 workers and with 1;
+* on a Dask LocalCluster (2 workers, started by the campaign);
+* on an external Dask cluster on localhost (``dask scheduler`` + 2 ``dask worker`` processes, up
+  before its campaigns), with ``--store`` (the workers write the logs) and without (the logs
+  travel back to the client).
+
+Each configuration's CPU seconds per run (this process, its children and the external cluster's
+processes) are printed beside the wall times. After the rounds, once:
+
+* per-run cost on one worker: the 1-worker campaign's wall time per run against the runs' own
+  stepping time (the loop with its log's blocks, ``stepping (s)``), with the default log and
+  with a summary log (``[log] channels = []``: no time series);
+* fixed cost: a 1-run ``armcosim campaign`` as a process against ``armcosim run`` of the same run
+  (local pool), and a 1-run campaign on a LocalCluster and on the external cluster, as processes.
+
+Goals: local 2 workers ≥ 1.85× 1 worker and ≤ 1.05× the plain pool; Dask with --store ≤ 1.15×,
+without ≤ 1.25×; Dask ≤ +20 ms of CPU per run over the local pool; per-run cost ≤ 1.5× stepping
+(summary logs ≤ 1.2×); fixed cost ≤ 1.5× a run (local), ≤ 3 s (Dask).
 """
 
 from __future__ import annotations
 
 import argparse
 import json
-import re
+import multiprocessing
+import os
+import resource
 import shutil
 import statistics
 import subprocess
@@ -30,23 +40,63 @@ import tempfile
 import time
 from pathlib import Path
 
+import psutil
+
 from armcosim.build import build_all
-from armcosim.campaign import run_campaign
+from armcosim.campaign import points, run_campaign, run_one
 from armcosim.native_build import build_natives
 
 DASK = Path(sys.executable).with_name("dask")
+ENV = {k: v for k, v in os.environ.items() if k != "PYTHONDONTWRITEBYTECODE"}  # Python's default: .pyc cached
 
 
-def timed(scenario: str, out: Path, runs: int, kind: str, fmus: str, **engine) -> tuple[float, float]:
-    """(campaign wall time, the sum of its runs' own wall times)."""
-    t0 = time.perf_counter()
-    table = run_campaign(scenario, out, monte_carlo=runs, fmu_dir=fmus, progress=lambda s: None, fresh=True,
-                         fmu_kind=kind, **engine)
+def own_and_children_cpu() -> float:
+    """CPU seconds of this process and of its children that have ended (the pools' workers)."""
+    me, kids = resource.getrusage(resource.RUSAGE_SELF), resource.getrusage(resource.RUSAGE_CHILDREN)
+    return me.ru_utime + me.ru_stime + kids.ru_utime + kids.ru_stime
+
+
+def cluster_cpu(procs: list) -> float:
+    """CPU seconds so far of the external cluster's processes (scheduler, workers) and their children."""
+    total = 0.0
+    for p in procs:
+        try:
+            proc = psutil.Process(p.pid)
+            for q in [proc, *proc.children(recursive=True)]:
+                t = q.cpu_times()
+                total += t.user + t.system
+        except psutil.NoSuchProcess:
+            pass
+    return total
+
+
+def _one(args) -> dict:
+    sc, task, out, fmus = args
+    return run_one(sc, task, out, fmus, "fmu", None, None)
+
+
+def plain_pool(sc: str, out: Path, runs: int, fmus: str) -> list[dict]:
+    """The yardstick: every task through armcosim's one-run function on a plain pool of 2."""
+    out.mkdir(parents=True, exist_ok=True)
+    tasks = [(sc, t, str(out), fmus) for t in points({}, runs, 0)]
+    with multiprocessing.get_context("spawn").Pool(2) as pool:
+        rows = pool.map(_one, tasks, chunksize=1)
+    return rows
+
+
+def measured(fn, procs: list | None = None) -> tuple[float, float, list[dict]]:
+    """(wall s, CPU s, rows) of one configuration."""
+    c0, e0, t0 = own_and_children_cpu(), cluster_cpu(procs or []), time.perf_counter()
+    rows = fn()
     wall = time.perf_counter() - t0
-    rows = json.loads((table.parent / "results.json").read_text())
-    assert len(rows) == runs and all(r["completed"] for r in rows), rows
-    shutil.rmtree(out)  # the logs are not the measurement: the disk stays small over the rounds
-    return wall, sum(r["wall (s)"] for r in rows)
+    cpu = own_and_children_cpu() - c0 + cluster_cpu(procs or []) - e0
+    assert all(r["completed"] for r in rows), [r for r in rows if not r["completed"]][:1]
+    return wall, cpu, rows
+
+
+def campaign_rows(sc: str, out: Path, runs: int, fmus: str, **engine) -> list[dict]:
+    table = run_campaign(sc, out, monte_carlo=runs, fmu_dir=fmus, progress=lambda s: None, fresh=True, **engine)
+    return json.loads((table.parent / "results.json").read_text())
 
 
 def external_cluster(home: Path):
@@ -71,68 +121,38 @@ def external_cluster(home: Path):
     return address, procs
 
 
-def idle_cores(procs, seconds: float) -> float:
-    """Cores an idle cluster (these processes and their children) keeps busy over ``seconds``."""
-    import psutil
-
-    tree = [psutil.Process(p.pid) for p in procs]
-    tree += [c for p in tree for c in p.children(recursive=True)]
-
-    def cpu() -> float:
-        return sum(sum(p.cpu_times()[:2]) for p in tree)
-
-    before = cpu()
-    time.sleep(seconds)
-    return (cpu() - before) / seconds
+def stop(procs: list) -> None:
+    for p in procs[::-1]:
+        p.terminate()
+    for p in procs[::-1]:
+        p.wait(timeout=30)
 
 
-def scenario_of(duration: float, tmp: Path) -> str:
-    """fig10, or a copy of it made ``duration`` s long."""
-    if duration == 40.0:
-        return "fig10"
-    from armcosim import scenario
+def one_round(sc: str, out: Path, runs: int, fmus: str, address: str, procs: list) -> dict[str, tuple]:
+    """Every configuration once: name -> (wall s, CPU s)."""
+    configs = {
+        "plain pool (2)": (lambda: plain_pool(sc, out / "p", runs, fmus), None),
+        "local, 2 workers": (lambda: campaign_rows(sc, out / "l2", runs, fmus, engine="local", workers=2), None),
+        "local, 1 worker": (lambda: campaign_rows(sc, out / "l1", runs, fmus, engine="local", workers=1), None),
+        "Dask LocalCluster (2)": (lambda: campaign_rows(sc, out / "d", runs, fmus, engine="dask", workers=2), None),
+        "external Dask, --store": (lambda: campaign_rows(sc, out / "s", runs, fmus, engine="dask", scheduler=address,
+                                                         store=str(out / "store")), procs),
+        "external Dask, logs back": (lambda: campaign_rows(sc, out / "e", runs, fmus, engine="dask",
+                                                           scheduler=address), procs),
+    }
+    result = {}
+    for name, (fn, watched) in configs.items():
+        wall, cpu, _ = measured(fn, watched)
+        result[name] = (wall, cpu)
+        for folder in ("p", "l2", "l1", "d", "s", "e", "store"):  # the logs are not the measurement
+            shutil.rmtree(out / folder, ignore_errors=True)
+    return result
 
-    text = scenario.resolve("fig10").read_text(encoding="utf-8")
-    path = tmp / "fig10.toml"
-    path.write_text(re.sub(r"^duration = .*$", f"duration = {duration!r}", text, count=1, flags=re.M),
-                    encoding="utf-8")
-    return str(path)
 
-
-def one_round(sc: str, out: Path, kind: str, fmus: str, large: int) -> dict[str, float]:
-    """Every campaign once: name -> wall time (and, for the 1-run campaigns, the fixed cost). The
-    external cluster is started before its campaigns (a cluster that is up already) and stopped
-    after them: an idle one on this machine would take CPU from the others (0.28 of a core here)."""
-    local = {"engine": "local", "workers": 2}
-    lc = {"engine": "dask", "workers": 2}
-    walls = {"8 runs, 1 worker": timed(sc, out / "l1", 8, kind, fmus, engine="local", workers=1)[0],
-             "8 runs, 2 workers": timed(sc, out / "l2", 8, kind, fmus, **local)[0]}
-    for runs in sorted({20, large}):
-        walls[f"{runs} local"] = timed(sc, out / "l", runs, kind, fmus, **local)[0]
-        walls[f"{runs} LocalCluster"] = timed(sc, out / "d", runs, kind, fmus, **lc)[0]
-    engines = {"local pool": local, "Dask LocalCluster": lc}
-    for name, engine in engines.items():
-        wall, run = timed(sc, out / "f", 1, kind, fmus, **engine)
-        walls[f"fixed {name}"] = wall - run
-    home = Path(tempfile.mkdtemp(dir=out))
-    address, procs = external_cluster(home)
-    try:
-        walls["idle external cluster"] = idle_cores(procs, 5.0)
-        ext = {"engine": "dask", "scheduler": address}
-        for runs in sorted({20, large}):
-            walls[f"{runs} external"] = timed(sc, out / "e", runs, kind, fmus, **ext)[0]
-            walls[f"{runs} external --store"] = timed(sc, out / "s", runs, kind, fmus, store=str(out / "store"),
-                                                      **ext)[0]
-            shutil.rmtree(out / "store", ignore_errors=True)
-        wall, run = timed(sc, out / "f", 1, kind, fmus, **ext)
-        walls["fixed external Dask cluster"] = wall - run
-    finally:
-        for p in procs[::-1]:
-            p.terminate()
-        for p in procs[::-1]:
-            p.wait(timeout=30)
-        shutil.rmtree(home, ignore_errors=True)
-    return walls
+def process_wall(cmd: list[str], cwd: Path) -> float:
+    t = time.perf_counter()
+    subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, cwd=cwd, env=ENV)
+    return time.perf_counter() - t
 
 
 def spread(values: list[float], fmt: str) -> str:
@@ -141,47 +161,89 @@ def spread(values: list[float], fmt: str) -> str:
             else f"{values[0]:{fmt}}")
 
 
+def verdict(values: list[float], goal: float, at_least: bool = False) -> str:
+    med = statistics.median(values)
+    met = med >= goal if at_least else med <= goal
+    return f"(goal {'>=' if at_least else '<='} {goal:g}: {'met' if met else 'NOT met'})"
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--fmu-kind", default="native", choices=["native", "python"])
-    ap.add_argument("--duration", type=float, default=40.0,
-                    help="s simulated per run (Fig. 10's scenario made that long; default its own 40 s)")
-    ap.add_argument("--rounds", type=int, default=3, help="rounds of every campaign (default 3)")
-    ap.add_argument("--large", type=int, default=100, help="runs of the large campaign (default 100)")
+    ap.add_argument("--runs", type=int, default=300, help="runs per campaign (default 300)")
+    ap.add_argument("--rounds", type=int, default=3, help="rounds of every configuration (default 3)")
+    ap.add_argument("--cost-runs", type=int, default=40, help="runs of the per-run cost campaigns (default 40)")
+    ap.add_argument("--pairs", type=int, default=5, help="pairs of processes for the fixed costs (default 5)")
     args = ap.parse_args()
-    kind, large = args.fmu_kind, args.large
-    rounds: list[dict[str, float]] = []
+    rounds: list[dict[str, tuple]] = []
     with tempfile.TemporaryDirectory() as tmp:
         out = Path(tmp)
-        sc = scenario_of(args.duration, out)
         fmus = f"{tmp}/fmus"
         build_all(fmus, progress=lambda s: None)
         build_natives(fmus, progress=lambda s: None)
-        for i in range(args.rounds):
-            rounds.append(one_round(sc, out, kind, fmus, large))
-            print(f"round {i + 1} of {args.rounds} done", file=sys.stderr, flush=True)
+        home = out / "cluster"
+        home.mkdir()
+        address, procs = external_cluster(home)
+        try:
+            for i in range(args.rounds):
+                rounds.append(one_round("fig10", out, args.runs, fmus, address, procs))
+                print(f"round {i + 1} of {args.rounds} done", file=sys.stderr, flush=True)
+            cost = {}
+            for label, log in (("default log", None), ("summary log", {"channels": []})):
+                rows = campaign_rows("fig10", out / "c", args.cost_runs, fmus, engine="local", workers=1, log=log)
+                t0 = time.perf_counter()
+                rows = campaign_rows("fig10", out / "c", args.cost_runs, fmus, engine="local", workers=1, log=log)
+                wall = time.perf_counter() - t0
+                cost[label] = (wall / args.cost_runs, statistics.mean(r["stepping (s)"] for r in rows),
+                               sum((out / "c" / r["log"]).stat().st_size for r in rows) / len(rows))
+                shutil.rmtree(out / "c")
+            py = [sys.executable, "-m", "armcosim"]
+            fixed = {"local": [], "LocalCluster": [], "external": []}
+            run_walls = []
+            for i in range(args.pairs):
+                run_walls.append(process_wall([*py, "run", "fig10", "--no-report", "-o", f"{tmp}/r{i}",
+                                               "--fmus", fmus], out))
+                for engine, extra in (("local", ["--engine", "local"]), ("LocalCluster", ["--engine", "dask"]),
+                                      ("external", ["--scheduler", address])):
+                    fixed[engine].append(process_wall([*py, "campaign", "fig10", "--monte-carlo", "1", "-o",
+                                                       f"{tmp}/f{engine}{i}", "--fmus", fmus, *extra], out))
+        finally:
+            stop(procs)
 
-    def col(name: str) -> list[float]:
-        return [r[name] for r in rounds]
+    def wall(name: str) -> list[float]:
+        return [r[name][0] for r in rounds]
 
     def ratio(a: str, b: str) -> list[float]:
-        return [r[a] / r[b] for r in rounds]
+        return [r[a][0] / r[b][0] for r in rounds]
 
-    print(f"Fig. 10 Monte Carlo, runs of {args.duration:g} s simulated, {kind} FMUs, {args.rounds} rounds "
-          f"(python {sys.version.split()[0]}); median (min–max):")
-    print(f"  8 runs, local pool, 1 worker     {spread(col('8 runs, 1 worker'), '.2f')} s")
-    print(f"  8 runs, local pool, 2 workers    {spread(col('8 runs, 2 workers'), '.2f')} s   speed-up "
-          f"{spread(ratio('8 runs, 1 worker', '8 runs, 2 workers'), '.2f')} (goal >= 1.8)")
-    for runs in sorted({20, large}):
-        print(f"  {runs} runs, local pool, 2 workers  {spread(col(f'{runs} local'), '.2f')} s")
-        for label, key in (("Dask LocalCluster (2)", "LocalCluster"), ("external Dask (2)", "external"),
-                           ("external Dask, --store", "external --store")):
-            print(f"  {runs} runs, {label:22s} {spread(col(f'{runs} {key}'), '.2f')} s   ratio to the local pool "
-                  f"{spread(ratio(f'{runs} {key}', f'{runs} local'), '.2f')} (goal <= 1.10)")
-    for name in ("local pool", "Dask LocalCluster", "external Dask cluster"):
-        print(f"  fixed cost, {name:22s} {spread(col(f'fixed {name}'), '.2f')} s")
-    print(f"  an idle external cluster (scheduler, 2 workers) keeps {spread(col('idle external cluster'), '.2f')} "
-          "cores busy")
+    n = args.runs
+    print(f"Fig. 10 Monte Carlo, {n} runs of 40 s simulated, native FMUs, {args.rounds} rounds "
+          f"(python {sys.version.split()[0]}, {os.cpu_count()} cores); median (min–max) over the rounds:")
+    print(f"  {'configuration':26s} {'wall (s)':22s} {'/ plain pool':22s} CPU per run (ms)")
+    goals = {"local, 2 workers": 1.05, "Dask LocalCluster (2)": 1.25, "external Dask, --store": 1.15,
+             "external Dask, logs back": 1.25}
+    for name in rounds[0]:
+        cpu = [r[name][1] / n * 1e3 for r in rounds]
+        rel = ratio(name, "plain pool (2)")
+        goal = f" {verdict(rel, goals[name])}" if name in goals else ""
+        print(f"  {name:26s} {spread(wall(name), '.1f'):22s} {spread(rel, '.2f'):22s} {spread(cpu, '.0f')}{goal}")
+    speed = ratio("local, 1 worker", "local, 2 workers")
+    print(f"  local, 2 workers against 1: {spread(speed, '.2f')}x {verdict(speed, 1.85, at_least=True)}; "
+          f"the plain pool's own 2 processes against the 1-worker campaign: "
+          f"{spread(ratio('local, 1 worker', 'plain pool (2)'), '.2f')}x")
+    for name in ("Dask LocalCluster (2)", "external Dask, --store", "external Dask, logs back"):
+        extra = [(r[name][1] - r["local, 2 workers"][1]) / n * 1e3 for r in rounds]
+        print(f"  {name}: CPU per run over the local pool {spread(extra, '+.0f')} ms {verdict(extra, 20)}")
+    for label, (per_run, stepping, size) in cost.items():
+        goal = 1.5 if label == "default log" else 1.2
+        print(f"  per-run cost on one worker, {label}: {per_run * 1e3:.0f} ms against {stepping * 1e3:.0f} ms "
+              f"of stepping = {per_run / stepping:.2f}x {verdict([per_run / stepping], goal)}; "
+              f"{size / 1e6:.3f} MB per log")
+    local = [f / r for f, r in zip(fixed["local"], run_walls, strict=True)]
+    print(f"  fixed cost: a 1-run campaign (local pool) as a process {spread(fixed['local'], '.2f')} s against "
+          f"'armcosim run' {spread(run_walls, '.2f')} s = {spread(local, '.2f')}x {verdict(local, 1.5)}")
+    for engine in ("LocalCluster", "external"):
+        print(f"  fixed cost: a 1-run campaign on {engine} as a process {spread(fixed[engine], '.2f')} s "
+              f"{verdict(fixed[engine], 3.0)}")
 
 
 if __name__ == "__main__":

@@ -399,7 +399,7 @@ def test_a_campaign_row_names_its_scenario_host_attempts_and_each_check_with_its
                 assert r[f"check[{c.name}] ({c.unit})"] == pytest.approx(c.value, nan_ok=True)
         assert r["check[run completed]"] is True and r["check[run completed] (steps)"] == 500
         assert "max_error[run] (rad)" in r and "rms_error[run] (rad)" in r
-        assert r["wall (s)"] > 0
+        assert r["wall (s)"] > r["stepping (s)"] > 0
 
 
 def test_a_run_retried_after_its_worker_was_lost_says_so_in_its_row(tmp_path, fmu_dir):
