@@ -6,7 +6,9 @@ Goal (issue 13): client and workers grow by less than 5 MB per 1000 runs. The en
 the last run is collected, before the tables and the figure (matplotlib alone is ≈ 30 MB). The local pool of a
 pythonfmu campaign is replaced after 50 runs per worker (campaign.RUNS_PER_WORKER), so its workers' memory is bounded
 by construction; the Dask workers live for the whole campaign, so they are what this measures.
-usage: python benchmarks/bench_campaign_memory.py [RUNS] [--fmu-kind native|python]
+With --summary the logs keep no time series (``[log] channels = []``), and the disk the campaign
+folder takes is printed (issue 28: what a 10 000-run campaign of summaries costs).
+usage: python benchmarks/bench_campaign_memory.py [RUNS] [--fmu-kind native|python] [--summary] [--external]
 """
 
 from __future__ import annotations
@@ -35,6 +37,8 @@ def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("runs", nargs="?", type=int, default=1000)
     ap.add_argument("--fmu-kind", default="native", choices=["native", "python"])
+    ap.add_argument("--summary", action="store_true",
+                    help="summary logs ([log] channels = []: no time series, metrics and checks only)")
     ap.add_argument("--external", action="store_true",
                     help="a scheduler and two workers in processes of their own (the client alone in this one)")
     args = ap.parse_args()
@@ -77,16 +81,24 @@ def main() -> None:
             t0 = time.perf_counter()
             run_campaign(str(path), Path(tmp) / "c", monte_carlo=args.runs, engine="dask",
                          scheduler=cluster.scheduler_address, fmu_dir=str(Path(tmp) / "fmus"), progress=progress,
-                         fmu_kind=args.fmu_kind)
+                         fmu_kind=args.fmu_kind, log={"channels": []} if args.summary else None)
             wall = time.perf_counter() - t0
+            files = [f for f in (Path(tmp) / "c").rglob("*") if f.is_file()]
+            logs = [f for f in files if f.suffix == ".mcap"]
+            disk = sum(f.stat().st_size for f in files)
+            blocks = sum(f.stat().st_blocks * 512 for f in files)
+            per_log = sum(f.stat().st_size for f in logs) / max(1, len(logs))
         for proc in procs[::-1]:
             proc.terminate()
             proc.wait(timeout=30)
     names = ["client", "worker 1", "worker 2"]
     half = args.runs // 2
     where = "an external Dask cluster on localhost" if args.external else "a Dask LocalCluster"
-    print(f"{args.runs} runs of a 4-s Fig. 10 scenario on {where} (2 workers, {args.fmu_kind} FMUs), "
-          f"{wall:.1f} s; resident memory after {warm} runs, after {half}, after the last:")
+    kind = "summary logs" if args.summary else "full logs"
+    print(f"{args.runs} runs of a 4-s Fig. 10 scenario on {where} (2 workers, {args.fmu_kind} FMUs, {kind}), "
+          f"{wall:.1f} s; the campaign folder: {len(files)} files, {disk / 1e6:.1f} MB ({blocks / 1e6:.1f} MB on "
+          f"disk), {len(logs)} logs of {per_log / 1e3:.1f} kB "
+          f"each; resident memory after {warm} runs, after {half}, after the last:")
     for i, name in enumerate(names):
         w, m, e = samples["warm"][i], samples["half"][i], samples["end"][i]
         early, late = (e - w) * 1000 / (args.runs - warm), (e - m) * 1000 / (args.runs - half)
