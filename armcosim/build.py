@@ -17,7 +17,6 @@ stored in ``resources/build_info.json``, tells whether an FMU is stale.
 from __future__ import annotations
 
 import ast
-import hashlib
 import json
 import shutil
 import tempfile
@@ -28,6 +27,7 @@ from pathlib import Path
 from . import __version__
 from .errors import ArmcosimError
 from .files import replacing
+from .provenance import digest_of
 
 PKG = Path(__file__).resolve().parent
 RUNTIME = PKG / "runtime"
@@ -166,28 +166,6 @@ def slave_script(spec: FmuSpec, package: str) -> str:
                  and not (isinstance(n, ast.ImportFrom) and n.module == "__future__"))
     at = first.lineno - 1
     return "".join(lines[:at]) + PROLOGUE.format(package=package) + "\n" + "".join(lines[at:])
-
-
-_DIGESTS: dict[tuple, str] = {}  # (salt, each file's name, path, mtime and size) -> its digest
-MAX_DIGESTS = 256
-
-
-def digest_of(parts: list[tuple[bytes, Path]], salt: bytes = b"") -> str:
-    """SHA-256 (hex) of ``salt`` then each part's name and file content, in order. Whether a
-    built FMU is stale is asked at every run, and a campaign's worker asks it at each of its
-    runs: a file whose size and modification time (ns) are those of the last time is not read
-    again in this process."""
-    key = (salt, tuple((name, str(path), st.st_mtime_ns, st.st_size) for name, path in parts
-                       for st in [path.stat()]))
-    if key not in _DIGESTS:
-        if len(_DIGESTS) >= MAX_DIGESTS:  # a long session of edits: start afresh rather than grow
-            _DIGESTS.clear()
-        h = hashlib.sha256(salt)
-        for name, path in parts:
-            h.update(name)
-            h.update(path.read_bytes())
-        _DIGESTS[key] = h.hexdigest()
-    return _DIGESTS[key]
 
 
 def source_hash(spec: FmuSpec) -> str:

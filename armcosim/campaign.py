@@ -798,8 +798,11 @@ def worker_profiler_paused(client, token: str) -> Iterator[None]:
     try:
         yield
     finally:
-        with contextlib.suppress(Exception):  # a scheduler that is gone takes no message
-            client.unregister_worker_plugin(plugin.name)
+        # a lost scheduler takes no message (and asking made the client wait 10 s to reconnect,
+        # then log an error); its workers are gone or will join another scheduler, plugin-free
+        if getattr(client, "status", "running") == "running":
+            with contextlib.suppress(Exception):
+                client.unregister_worker_plugin(plugin.name)
 
 
 DRAIN_SECONDS = 30.0  # s: how long an interrupted campaign waits for the runs on its workers to end

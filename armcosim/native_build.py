@@ -25,10 +25,11 @@ from pathlib import Path
 from xml.etree import ElementTree as ET
 
 from . import fmu_folder
-from .build import FMUS, PKG, FmuSpec, build_all, digest_of, fmu_file, fmu_path, validated
+from .build import FMUS, PKG, FmuSpec, build_all, fmu_file, fmu_path, validated
 from .errors import ArmcosimError
 from .files import replacing
 from .fmus import NATIVE_MODELS
+from .provenance import digest_of
 
 COMMON = PKG / "fmus" / "native"
 CFLAGS = ["-std=c99", "-O2", "-fPIC", "-shared", "-ffp-contract=off", "-Wall", "-Wno-unused-parameter",

@@ -18,7 +18,8 @@ from pathlib import Path
 from . import __version__
 
 PACKAGE = Path(__file__).resolve().parent
-_DIGESTS: dict[str, str] = {}  # FMU file (path, size, mtime) -> its SHA-256, once per process
+_DIGESTS: dict[tuple, str] = {}  # (salt, each file's name, path, mtime and size) -> its SHA-256
+MAX_DIGESTS = 256
 
 
 def _git_commit(checkout: Path) -> str | None:
@@ -69,18 +70,29 @@ def version_line() -> str:
     return f"armcosim {__version__}" + (f" (commit {found[:12]})" if found else "")
 
 
-def sha256(path: str | os.PathLike) -> str:
-    """The SHA-256 of a file, computed once per process for one (path, size, mtime)."""
-    path = Path(path)
-    stat = path.stat()
-    key = f"{path.resolve()}:{stat.st_size}:{stat.st_mtime_ns}"
+def digest_of(parts: list[tuple[bytes, Path]], salt: bytes = b"") -> str:
+    """SHA-256 (hex) of ``salt`` then each part's name and file content, in order, computed once
+    per process while no file's size and modification time (ns) change: whether a built FMU is
+    stale, and each FMU file's checksum for a log, are asked at every run, and a campaign's
+    worker asks them at each of its runs."""
+    key = (salt, tuple((name, str(path), st.st_mtime_ns, st.st_size) for name, path in parts
+                       for st in [path.stat()]))
     if key not in _DIGESTS:
-        h = hashlib.sha256()
-        with open(path, "rb") as fh:
-            for block in iter(lambda: fh.read(1 << 20), b""):
-                h.update(block)
+        if len(_DIGESTS) >= MAX_DIGESTS:  # a long session of edits: start afresh rather than grow
+            _DIGESTS.clear()
+        h = hashlib.sha256(salt)
+        for name, path in parts:
+            h.update(name)
+            with open(path, "rb") as fh:
+                for block in iter(lambda: fh.read(1 << 20), b""):
+                    h.update(block)
         _DIGESTS[key] = h.hexdigest()
     return _DIGESTS[key]
+
+
+def sha256(path: str | os.PathLike) -> str:
+    """The SHA-256 of a file, computed once per process for one (path, size, mtime)."""
+    return digest_of([(b"", Path(path).resolve())])
 
 
 def now_utc() -> str:

@@ -28,7 +28,30 @@ from ..unpacking import check_room, unpack_error
 from .instance import FMI_ERROR, FmuCallError, LoggedMessage, Port, RawCalls, errors
 
 _UNPACKED: dict[str, str] = {}  # FMU file (path, size, mtime) -> where this process unpacked it
+_DESCRIPTIONS: dict[str, object] = {}  # FMU file (path, size, mtime) -> its parsed model description
 scratch.on_remove(_UNPACKED.clear)
+
+
+def _file_key(path: Path) -> str:
+    """One FMU file as it is now: its path, size and modification time."""
+    stat = path.stat()
+    return f"{path.resolve()}:{stat.st_size}:{stat.st_mtime_ns}"
+
+
+def model_description(path: Path, name: str):
+    """The FMU's model description (fmpy's, read-only), parsed once per process per file, as
+    ``unpacked`` unpacks it once: a campaign's worker instantiates the same FMUs at every run.
+    Not validated again: the FMUs are validated by fmpy where they are built (validation loads
+    the XSDs and lark, a sixth of a short run's whole process); a file that is not a model
+    description at all is refused, naming the instance."""
+    key = _file_key(path)
+    if key not in _DESCRIPTIONS:
+        try:
+            _DESCRIPTIONS[key] = read_model_description(str(path), validate=False)
+        except Exception as exc:  # lxml's XMLSyntaxError, a zip without modelDescription.xml, ...
+            raise ArmcosimError(f"{name}: {path.name} has no readable modelDescription.xml "
+                                f"({type(exc).__name__}: {' '.join(str(exc).split())[:200]})") from None
+    return _DESCRIPTIONS[key]
 
 
 def unpacked(path: Path) -> str:
@@ -36,8 +59,7 @@ def unpacked(path: Path) -> str:
     instance of one FMU shares one copy, so its library is loaded once (a new copy per run would be
     a new library in memory each time). It lies in this process's scratch folder (``scratch``),
     removed when the process ends."""
-    stat = path.stat()
-    key = f"{path.resolve()}:{stat.st_size}:{stat.st_mtime_ns}"
+    key = _file_key(path)
     if key not in _UNPACKED:
         folder = tempfile.mkdtemp(prefix=f"{path.stem}-", dir=scratch.folder())
         try:
@@ -69,14 +91,7 @@ class FmuInstance:
         path = Path(path)
         self.name = name
         self.path = path
-        # not validated again: the FMUs are validated by fmpy where they are built (validation
-        # loads the XSDs and lark, a sixth of a short run's whole process); a file that is not
-        # a model description at all is still refused here
-        try:
-            self.md = read_model_description(str(path), validate=False)
-        except Exception as exc:  # lxml's XMLSyntaxError, a zip without modelDescription.xml, ...
-            raise ArmcosimError(f"{name}: {path.name} has no readable modelDescription.xml "
-                                f"({type(exc).__name__}: {' '.join(str(exc).split())[:200]})") from None
+        self.md = model_description(path, name)
         self.variables = {v.name: v for v in self.md.modelVariables}
         self.messages: list[LoggedMessage] = []
         self._callbacks = fmi2CallbackFunctions()
