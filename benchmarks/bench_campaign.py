@@ -14,9 +14,10 @@ configuration in turn, and every ratio is taken within a round (the machine's sp
 Each configuration's CPU seconds per run (this process, its children and the external cluster's
 processes) are printed beside the wall times. After the rounds, once:
 
-* per-run cost on one worker: the 1-worker campaign's wall time per run against the runs' own
-  stepping time (the loop with its log's blocks, ``stepping (s)``), with the default log and
-  with a summary log (``[log] channels = []``: no time series);
+* per-run cost on one worker: the slope of a 1-worker campaign's wall time (--cost-runs runs,
+  then twice as many: the fixed cost cancels) against the runs' own stepping time (the loop with
+  its log's blocks, ``stepping (s)``), with the default log and with a summary log
+  (``[log] channels = []``: no time series);
 * fixed cost: a 1-run ``armcosim campaign`` as a process against ``armcosim run`` of the same run
   (local pool), and a 1-run campaign on a LocalCluster and on the external cluster, as processes.
 
@@ -171,7 +172,8 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--runs", type=int, default=300, help="runs per campaign (default 300)")
     ap.add_argument("--rounds", type=int, default=3, help="rounds of every configuration (default 3)")
-    ap.add_argument("--cost-runs", type=int, default=40, help="runs of the per-run cost campaigns (default 40)")
+    ap.add_argument("--cost-runs", type=int, default=40,
+                    help="runs of the per-run cost campaigns, then twice as many (default 40)")
     ap.add_argument("--pairs", type=int, default=5, help="pairs of processes for the fixed costs (default 5)")
     args = ap.parse_args()
     rounds: list[dict[str, tuple]] = []
@@ -189,11 +191,13 @@ def main() -> None:
                 print(f"round {i + 1} of {args.rounds} done", file=sys.stderr, flush=True)
             cost = {}
             for label, log in (("default log", None), ("summary log", {"channels": []})):
-                rows = campaign_rows("fig10", out / "c", args.cost_runs, fmus, engine="local", workers=1, log=log)
-                t0 = time.perf_counter()
-                rows = campaign_rows("fig10", out / "c", args.cost_runs, fmus, engine="local", workers=1, log=log)
-                wall = time.perf_counter() - t0
-                cost[label] = (wall / args.cost_runs, statistics.mean(r["stepping (s)"] for r in rows),
+                walls = {}
+                for n in (args.cost_runs, 2 * args.cost_runs):  # the slope: no fixed cost in it
+                    t0 = time.perf_counter()
+                    rows = campaign_rows("fig10", out / "c", n, fmus, engine="local", workers=1, log=log)
+                    walls[n] = time.perf_counter() - t0
+                per_run = (walls[2 * args.cost_runs] - walls[args.cost_runs]) / args.cost_runs
+                cost[label] = (per_run, statistics.mean(r["stepping (s)"] for r in rows),
                                sum((out / "c" / r["log"]).stat().st_size for r in rows) / len(rows))
                 shutil.rmtree(out / "c")
             py = [sys.executable, "-m", "armcosim"]
