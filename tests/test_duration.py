@@ -85,3 +85,15 @@ def test_a_campaign_with_a_duration_cuts_every_run_and_is_another_campaign(fmu_d
     capsys.readouterr()
     assert main([*argv, "--duration", "4"]) == 2  # not a resume of the 3 s campaign
     assert "holds another campaign" in capsys.readouterr().err
+
+
+def test_a_cut_shorter_than_the_settle_time_fails_its_error_check_saying_why(fmu_dir, tmp_path):
+    """fig10 cut to 0.3 s leaves no sample past the nominal phase's 0.5-s settle time: the error
+    check fails (a NaN never passes), and its line says there was nothing to judge, not max |e| = nan."""
+    from armcosim.cosim import master
+
+    res = master.run(scenario.with_duration(scenario.load("fig10"), 0.3), tmp_path, fmu_dir, layout=False)
+    [nominal] = [c for c in run_checks(read_log(res.log_path)) if c.name.startswith("error: ")]
+    assert nominal.name == "error: nominal" and not nominal.passed
+    assert nominal.message == ("no sample to judge: the log holds none from 0.5 s (the phase's start 0 s plus "
+                              "the 0.5-s settle time) to its end 0.3 s (limit 0.002)")

@@ -136,9 +136,13 @@ def run_checks(log: RunLog, max_error: list[float] | float | None = None, max_to
         for st, lim in zip(stats, limits, strict=True):
             ok = math.isfinite(st.max_error) and st.max_error <= float(lim)
             which = f" ({st.worst})" if len(error_expressions(log)) > 1 else ""
-            results.append(CheckResult(f"error: {st.name}", ok, st.max_error, float(lim),
-                                       f"max |e| = {st.max_error:.4g} rad, RMS {st.rms_error:.3g}{which} "
-                                       f"(limit {lim:g})"))
+            detail = f"max |e| = {st.max_error:.4g} rad, RMS {st.rms_error:.3g}{which} (limit {lim:g})"
+            if not st.worst:  # no sample of the phase is past its settle time (a run cut short, say)
+                settled = float(check_setting(log, "settle")) if settle is None else settle
+                detail = (f"no sample to judge: the log holds none from {st.start + settled:g} s (the phase's "
+                          f"start {st.start:g} s plus the {settled:g}-s settle time) to its end {st.end:g} s "
+                          f"(limit {lim:g})")
+            results.append(CheckResult(f"error: {st.name}", ok, st.max_error, float(lim), detail))
     # saturation: every torque at every sample, phase starts included
     torque_limit = max_torque if max_torque is not None else cfg.get("max_torque")
     if torque_limit is not None:
