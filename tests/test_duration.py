@@ -87,13 +87,17 @@ def test_a_campaign_with_a_duration_cuts_every_run_and_is_another_campaign(fmu_d
     assert "holds another campaign" in capsys.readouterr().err
 
 
-def test_a_cut_shorter_than_the_settle_time_fails_its_error_check_saying_why(fmu_dir, tmp_path):
-    """fig10 cut to 0.3 s leaves no sample past the nominal phase's 0.5-s settle time: the error
-    check fails (a NaN never passes), and its line says there was nothing to judge, not max |e| = nan."""
+@pytest.mark.parametrize("name", ["fig10", "fig14_2dof"])
+def test_a_cut_shorter_than_the_settle_time_fails_its_error_check_alone_saying_why(name, fmu_dir, tmp_path):
+    """A scenario cut to 0.3 s, judged with a 0.5-s settle time, leaves its first phase no sample
+    to judge: its error check alone fails (a NaN never passes; every other check passes), and its
+    line says there was nothing to judge, not max |e| = nan. The 1-DOF and the 2-DOF arm."""
     from armcosim.cosim import master
 
-    res = master.run(scenario.with_duration(scenario.load("fig10"), 0.3), tmp_path, fmu_dir, layout=False)
-    [nominal] = [c for c in run_checks(read_log(res.log_path)) if c.name.startswith("error: ")]
-    assert nominal.name == "error: nominal" and not nominal.passed
-    assert nominal.message == ("no sample to judge: the log holds none from 0.5 s (the phase's start 0 s plus "
-                              "the 0.5-s settle time) to its end 0.3 s (limit 0.002)")
+    res = master.run(scenario.with_duration(scenario.load(name), 0.3), tmp_path, fmu_dir, layout=False)
+    checks = run_checks(read_log(res.log_path), settle=0.5)
+    failed = [c for c in checks if not c.passed]
+    assert [c.name for c in failed] == [next(c.name for c in checks if c.name.startswith("error: "))]
+    expected = ("no sample to judge: the log holds none from 0.5 s (the phase's start 0 s plus the 0.5-s settle "
+                "time) to its end 0.3 s (limit ")
+    assert failed[0].message.startswith(expected), failed[0].message
