@@ -57,8 +57,14 @@ def compiler() -> str:
                         "the native FMUs need one; the pythonfmu kind does not: --fmu-kind python")
 
 
-def sources(spec: FmuSpec) -> list[Path]:
-    return sorted((PKG / "fmus" / spec.model / "native").glob("*.[ch]")) + sorted(COMMON.glob("*.[ch]"))
+LAYERS = {2: "fmi2.c", 3: "fmi3.c"}  # the thin layer per FMI version over core.c (Reference-FMUs style)
+
+
+def sources(spec: FmuSpec, fmi: int = 2) -> list[Path]:
+    """The model's C sources and the shared ones, with the FMI layer of version ``fmi``."""
+    others = {name for version, name in LAYERS.items() if version != fmi}
+    return sorted((PKG / "fmus" / spec.model / "native").glob("*.[ch]")) + \
+        sorted(p for p in COMMON.glob("*.[ch]") if p.name not in others)
 
 
 def _c_name(name: str) -> str:

@@ -1,11 +1,11 @@
-/* The FMI 2.0 co-simulation layer shared by armcosim's native FMUs: call order, logging, value
- * access by reference. A model supplies its variable table (model_vars.h, generated from the
- * pythonfmu FMU's modelDescription so both kinds have the same interface) and the hooks below. */
+/* What a native model supplies to the FMI layers (fmi2.c for FMI 2.0, fmi3.c for FMI 3.0, over the
+ * life cycle they share in core.c): its variable table (model_vars.h, generated from the pythonfmu
+ * FMU's modelDescription so every kind has the same interface) and the hooks below. Nothing here
+ * names an FMI version: the model's code is the same in both. */
 #ifndef ARMCOSIM_SLAVE_H
 #define ARMCOSIM_SLAVE_H
 
 #include <stddef.h>
-#include "fmi2Functions.h"
 
 /* glibc 2.29 gave exp, pow and log2 new symbol versions; binding to the old ones (the same code in
  * newer glibc) keeps the binary loadable on glibc 2.28 (Ubuntu 18.10+, RHEL 8). armcosim's build
@@ -17,11 +17,14 @@ __asm__(".symver pow,pow@GLIBC_2.2.5");
 __asm__(".symver log2,log2@GLIBC_2.2.5");
 #endif
 
+/* a value reference, as FMI 2.0 (unsigned int) and FMI 3.0 (uint32) both have it */
+typedef unsigned int ValueRef;
+
 typedef enum { KIND_REAL, KIND_INTEGER, KIND_BOOLEAN, KIND_STRING } VarKind;
 typedef enum { CAUS_PARAMETER, CAUS_INPUT, CAUS_OUTPUT, CAUS_OTHER } VarCausality;
 
 typedef struct {
-    fmi2ValueReference vr;
+    ValueRef vr;
     VarKind kind;
     VarCausality causality;
     const char *name;
@@ -29,20 +32,7 @@ typedef struct {
     const char *start_text; /* the start value of a String */
 } VarInfo;
 
-typedef enum { PHASE_INSTANTIATED, PHASE_INITIALIZING, PHASE_STEPPING, PHASE_TERMINATED, PHASE_FAILED } Phase;
-
 typedef struct Model Model;
-
-typedef struct {
-    fmi2CallbackFunctions cb;
-    char name[256];
-    Phase phase;
-    char failure[512];
-    double t_next;
-    double start_time;
-    char resources[1024]; /* the resources folder, decoded from fmuResourceLocation ("" if none) */
-    Model *model;
-} Instance;
 
 /* what each model implements */
 size_t model_size(void);
@@ -56,22 +46,22 @@ void model_attach(Model *m, const char *resources);
 void model_release(Model *m);
 /* a value by reference: 0 on success; else -1, with a message in err when the value is refused
  * (err left empty: the reference is not a variable of this kind) */
-int model_get_real(const Model *m, fmi2ValueReference vr, double *value);
-int model_set_real(Model *m, fmi2ValueReference vr, double value, char *err, size_t n);
-int model_get_integer(const Model *m, fmi2ValueReference vr, int *value);
-int model_set_integer(Model *m, fmi2ValueReference vr, int value, char *err, size_t n);
-int model_get_boolean(const Model *m, fmi2ValueReference vr, int *value);
-int model_set_boolean(Model *m, fmi2ValueReference vr, int value, char *err, size_t n);
-int model_get_string(const Model *m, fmi2ValueReference vr, const char **value);
-int model_set_string(Model *m, fmi2ValueReference vr, const char *value, char *err, size_t n);
+int model_get_real(const Model *m, ValueRef vr, double *value);
+int model_set_real(Model *m, ValueRef vr, double value, char *err, size_t n);
+int model_get_integer(const Model *m, ValueRef vr, int *value);
+int model_set_integer(Model *m, ValueRef vr, int value, char *err, size_t n);
+int model_get_boolean(const Model *m, ValueRef vr, int *value);
+int model_set_boolean(Model *m, ValueRef vr, int value, char *err, size_t n);
+int model_get_string(const Model *m, ValueRef vr, const char **value);
+int model_set_string(Model *m, ValueRef vr, const char *value, char *err, size_t n);
 /* 0 on success, else a message in err; start_time is the experiment's (0 unless set up) */
 int model_initialise(Model *m, double start_time, char *err, size_t n);
 int model_step(Model *m, double t, double h, char *err, size_t n);
 
 /* an FMU state's model bytes, from another instance or from a host's buffer: 0 when every index,
  * size and string in them is in range (so stepping from them cannot read out of bounds), else -1
- * with a message; and once such a state is the instance's own (fmi2SetFMUstate): load again what
- * the state needs and the instance lacks (after fmi2Reset, or in a fresh instance) */
+ * with a message; and once such a state is the instance's own (fmi2SetFMUstate, fmi3SetFMUState):
+ * load again what the state needs and the instance lacks (after a reset, or in a fresh instance) */
 int model_state_problem(const Model *m, char *err, size_t n);
 int model_restored(Model *m, int initialised, char *err, size_t n);
 
@@ -95,7 +85,7 @@ int model_restored(Model *m, int initialised, char *err, size_t n);
     }
 
 /* the variable with this value reference, or NULL */
-const VarInfo *slave_variable(fmi2ValueReference vr);
+const VarInfo *slave_variable(ValueRef vr);
 
 extern const VarInfo MODEL_VARS[];
 extern const size_t MODEL_NVARS;

@@ -54,7 +54,7 @@ int model_restored(Model *m, int initialised, char *err, size_t n) {
 }
 
 /* the storage of a Real parameter or input, found by name for the vectors and matrices */
-static double *real_slot(Model *m, fmi2ValueReference vr) {
+static double *real_slot(Model *m, ValueRef vr) {
     LawParams *p = &m->p;
     switch (vr) {
     case VR_m: return &p->m;
@@ -88,7 +88,7 @@ static double *real_slot(Model *m, fmi2ValueReference vr) {
     return NULL;
 }
 
-static int output_index(fmi2ValueReference vr) {
+static int output_index(ValueRef vr) {
     switch (vr) {
     case VR_u: return OUT_U;
     case VR_u1: return OUT_U1;
@@ -100,7 +100,7 @@ static int output_index(fmi2ValueReference vr) {
     }
 }
 
-int model_get_real(const Model *m, fmi2ValueReference vr, double *v) {
+int model_get_real(const Model *m, ValueRef vr, double *v) {
     int out = output_index(vr);
     if (out >= 0) { *v = m->held[out]; return 0; }
     const double *slot = real_slot((Model *)m, vr);
@@ -109,21 +109,21 @@ int model_get_real(const Model *m, fmi2ValueReference vr, double *v) {
     return 0;
 }
 
-int model_set_real(Model *m, fmi2ValueReference vr, double v, char *err, size_t n) {
+int model_set_real(Model *m, ValueRef vr, double v, char *err, size_t n) {
     double *slot = real_slot(m, vr);
     if (!slot) return -1;
     *slot = v;
     return 0;
 }
 
-int model_get_integer(const Model *m, fmi2ValueReference vr, int *v) {
+int model_get_integer(const Model *m, ValueRef vr, int *v) {
     if (vr == VR_nf) { *v = m->p.nf; return 0; }
     if (vr == VR_fault) { *v = m->fault; return 0; }
     if (vr == VR_law_code) { *v = (int)m->law_kind; return 0; }
     return -1;
 }
 
-int model_set_integer(Model *m, fmi2ValueReference vr, int v, char *err, size_t n) {
+int model_set_integer(Model *m, ValueRef vr, int v, char *err, size_t n) {
     if (vr == VR_law_code) { /* the law as a number: for tools that set no String (OMSimulator) */
         if (v < 0 || v >= LAW_COUNT) {
             snprintf(err, n, "law_code = %d: allowed range is 0..%d (0 complementary, 1 pd, 2 nac, 3 tda, 4 eso)", v,
@@ -142,23 +142,23 @@ int model_set_integer(Model *m, fmi2ValueReference vr, int v, char *err, size_t 
     return 0;
 }
 
-int model_get_boolean(const Model *m, fmi2ValueReference vr, int *v) {
+int model_get_boolean(const Model *m, ValueRef vr, int *v) {
     if (vr == VR_regulator_on) { *v = m->regulator_on; return 0; }
     return -1;
 }
 
-int model_set_boolean(Model *m, fmi2ValueReference vr, int v, char *err, size_t n) {
+int model_set_boolean(Model *m, ValueRef vr, int v, char *err, size_t n) {
     if (vr == VR_regulator_on) { m->regulator_on = v; return 0; }
     return -1;
 }
 
-int model_get_string(const Model *m, fmi2ValueReference vr, const char **v) {
+int model_get_string(const Model *m, ValueRef vr, const char **v) {
     if (vr == VR_law) { *v = LAW_NAMES[m->law_kind]; return 0; }
     if (vr == VR_design_file) { *v = m->design_file; return 0; }
     return -1;
 }
 
-int model_set_string(Model *m, fmi2ValueReference vr, const char *v, char *err, size_t n) {
+int model_set_string(Model *m, ValueRef vr, const char *v, char *err, size_t n) {
     if (vr == VR_law) {
         for (int i = 0; i < LAW_COUNT; i++)
             if (strcmp(v, LAW_NAMES[i]) == 0) { m->law_kind = (LawKind)i; return 0; }

@@ -47,7 +47,7 @@ void model_defaults(Model *m) {
                  .frequency = 0.5, .ramp = 1.0, .lift_duration = 1.0, .sample_period = 1e-3, .target = "sine"};
 }
 
-static double *real_of(Model *m, fmi2ValueReference vr) {
+static double *real_of(Model *m, ValueRef vr) {
     switch (vr) {
     case VR_stiffness: return &m->stiffness;
     case VR_damping: return &m->damping;
@@ -68,14 +68,14 @@ static double *real_of(Model *m, fmi2ValueReference vr) {
     }
 }
 
-int model_get_real(const Model *m, fmi2ValueReference vr, double *v) {
+int model_get_real(const Model *m, ValueRef vr, double *v) {
     const double *p = real_of((Model *)m, vr);
     if (!p) return -1;
     *v = *p;
     return 0;
 }
 
-int model_set_real(Model *m, fmi2ValueReference vr, double v, char *err, size_t n) {
+int model_set_real(Model *m, ValueRef vr, double v, char *err, size_t n) {
     double *p = vr == VR_tau ? NULL : real_of(m, vr);
     if (!p) return -1;
     *p = v;
@@ -83,13 +83,13 @@ int model_set_real(Model *m, fmi2ValueReference vr, double v, char *err, size_t 
 }
 
 /* target_code: the target as a number, for tools that set no String (OMSimulator): 0 sine, 1 lift */
-int model_get_integer(const Model *m, fmi2ValueReference vr, int *v) {
+int model_get_integer(const Model *m, ValueRef vr, int *v) {
     if (vr != VR_target_code) return -1;
     *v = !strcmp(m->target, "sine") ? 0 : !strcmp(m->target, "lift") ? 1 : -1;
     return 0;
 }
 
-int model_set_integer(Model *m, fmi2ValueReference vr, int v, char *err, size_t n) {
+int model_set_integer(Model *m, ValueRef vr, int v, char *err, size_t n) {
     if (vr != VR_target_code) return -1;
     if (v != 0 && v != 1) {
         snprintf(err, n, "target_code = %d: allowed range is 0..1 (0 sine, 1 lift)", v);
@@ -98,16 +98,16 @@ int model_set_integer(Model *m, fmi2ValueReference vr, int v, char *err, size_t 
     snprintf(m->target, sizeof m->target, "%s", v == 0 ? "sine" : "lift");
     return 0;
 }
-int model_get_boolean(const Model *m, fmi2ValueReference vr, int *v) { return -1; }
-int model_set_boolean(Model *m, fmi2ValueReference vr, int v, char *err, size_t n) { return -1; }
+int model_get_boolean(const Model *m, ValueRef vr, int *v) { return -1; }
+int model_set_boolean(Model *m, ValueRef vr, int v, char *err, size_t n) { return -1; }
 
-int model_get_string(const Model *m, fmi2ValueReference vr, const char **v) {
+int model_get_string(const Model *m, ValueRef vr, const char **v) {
     if (vr != VR_target) return -1;
     *v = m->target;
     return 0;
 }
 
-int model_set_string(Model *m, fmi2ValueReference vr, const char *v, char *err, size_t n) {
+int model_set_string(Model *m, ValueRef vr, const char *v, char *err, size_t n) {
     if (vr != VR_target) return -1;
     if (strcmp(v, "sine") != 0 && strcmp(v, "lift") != 0) {
         snprintf(err, n, "target = '%.60s': allowed values are 'sine', 'lift'", v);

@@ -31,7 +31,7 @@ void model_defaults(Model *m) {
                  .substeps = 4, .foh_h = -1.0};
 }
 
-int model_get_real(const Model *m, fmi2ValueReference vr, double *v) {
+int model_get_real(const Model *m, ValueRef vr, double *v) {
     double theta = m->started ? m->theta : m->theta0;
     switch (vr) {
     case VR_m: *v = m->m; return 0;
@@ -63,7 +63,7 @@ int model_get_real(const Model *m, fmi2ValueReference vr, double *v) {
     }
 }
 
-int model_set_real(Model *m, fmi2ValueReference vr, double v, char *err, size_t n) {
+int model_set_real(Model *m, ValueRef vr, double v, char *err, size_t n) {
     switch (vr) {
     case VR_m: m->m = v; return 0;
     case VR_b: m->b = v; return 0;
@@ -89,29 +89,29 @@ int model_set_real(Model *m, fmi2ValueReference vr, double v, char *err, size_t 
     }
 }
 
-int model_get_integer(const Model *m, fmi2ValueReference vr, int *v) {
+int model_get_integer(const Model *m, ValueRef vr, int *v) {
     if (vr == VR_substeps) { *v = m->substeps; return 0; }
     return -1;
 }
 
-int model_set_integer(Model *m, fmi2ValueReference vr, int v, char *err, size_t n) {
+int model_set_integer(Model *m, ValueRef vr, int v, char *err, size_t n) {
     if (vr == VR_substeps) { m->substeps = v; return 0; }
     return -1;
 }
 
-int model_get_boolean(const Model *m, fmi2ValueReference vr, int *v) {
+int model_get_boolean(const Model *m, ValueRef vr, int *v) {
     if (vr == VR_linear) { *v = m->linear; return 0; }
     return -1;
 }
 
-int model_set_boolean(Model *m, fmi2ValueReference vr, int v, char *err, size_t n) {
+int model_set_boolean(Model *m, ValueRef vr, int v, char *err, size_t n) {
     if (vr == VR_linear) { m->linear = v; return 0; }
     return -1;
 }
 
 /* the plants have no String variables (the FMI layer refuses a String reference before these) */
-int model_get_string(const Model *m, fmi2ValueReference vr, const char **v) { return -1; }
-int model_set_string(Model *m, fmi2ValueReference vr, const char *v, char *err, size_t n) { return -1; }
+int model_get_string(const Model *m, ValueRef vr, const char **v) { return -1; }
+int model_set_string(Model *m, ValueRef vr, const char *v, char *err, size_t n) { return -1; }
 
 /* the checks of ArmParams.problems(), with its messages; -1 when any fails */
 static int parameter_problems(const Model *m, char *err, size_t n) {

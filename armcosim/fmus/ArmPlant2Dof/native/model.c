@@ -28,7 +28,7 @@ void model_defaults(Model *m) {
                  .v_stribeck = 0.05, .v_smooth = 1e-3, .substeps = 4};
 }
 
-static double *param(Model *m, fmi2ValueReference vr) {
+static double *param(Model *m, ValueRef vr) {
     switch (vr) {
     case VR_m: return &m->m;
     case VR_b: return &m->b;
@@ -59,7 +59,7 @@ static double *param(Model *m, fmi2ValueReference vr) {
     }
 }
 
-int model_get_real(const Model *m, fmi2ValueReference vr, double *v) {
+int model_get_real(const Model *m, ValueRef vr, double *v) {
     double q[2] = {m->started ? m->q1 : m->theta1_0, m->started ? m->q2 : m->theta2_0};
     double w[2] = {m->started ? m->w1 : 0.0, m->started ? m->w2 : 0.0};
     switch (vr) {
@@ -82,29 +82,29 @@ int model_get_real(const Model *m, fmi2ValueReference vr, double *v) {
     }
 }
 
-int model_set_real(Model *m, fmi2ValueReference vr, double v, char *err, size_t n) {
+int model_set_real(Model *m, ValueRef vr, double v, char *err, size_t n) {
     double *p = param(m, vr);
     if (!p) return -1;
     *p = v;
     return 0;
 }
 
-int model_get_integer(const Model *m, fmi2ValueReference vr, int *v) {
+int model_get_integer(const Model *m, ValueRef vr, int *v) {
     if (vr == VR_substeps) { *v = m->substeps; return 0; }
     return -1;
 }
 
-int model_set_integer(Model *m, fmi2ValueReference vr, int v, char *err, size_t n) {
+int model_set_integer(Model *m, ValueRef vr, int v, char *err, size_t n) {
     if (vr == VR_substeps) { m->substeps = v; return 0; }
     return -1;
 }
 
-int model_get_boolean(const Model *m, fmi2ValueReference vr, int *v) { return -1; }
-int model_set_boolean(Model *m, fmi2ValueReference vr, int v, char *err, size_t n) { return -1; }
+int model_get_boolean(const Model *m, ValueRef vr, int *v) { return -1; }
+int model_set_boolean(Model *m, ValueRef vr, int v, char *err, size_t n) { return -1; }
 
 /* the plants have no String variables (the FMI layer refuses a String reference before these) */
-int model_get_string(const Model *m, fmi2ValueReference vr, const char **v) { return -1; }
-int model_set_string(Model *m, fmi2ValueReference vr, const char *v, char *err, size_t n) { return -1; }
+int model_get_string(const Model *m, ValueRef vr, const char **v) { return -1; }
+int model_set_string(Model *m, ValueRef vr, const char *v, char *err, size_t n) { return -1; }
 
 /* the checks of Arm2Params.problems(), with its messages; -1 when any fails */
 static int parameter_problems(const Model *m, char *err, size_t n) {

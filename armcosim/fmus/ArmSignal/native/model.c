@@ -43,7 +43,7 @@ void model_release(Model *m) {
     m->table = NULL;
 }
 
-int model_get_real(const Model *m, fmi2ValueReference vr, double *v) {
+int model_get_real(const Model *m, ValueRef vr, double *v) {
     switch (vr) {
     case VR_state_amplitude: *v = m->state_amplitude; return 0;
     case VR_state_start: *v = m->state_start; return 0;
@@ -57,7 +57,7 @@ int model_get_real(const Model *m, fmi2ValueReference vr, double *v) {
     }
 }
 
-int model_set_real(Model *m, fmi2ValueReference vr, double v, char *err, size_t n) {
+int model_set_real(Model *m, ValueRef vr, double v, char *err, size_t n) {
     switch (vr) {
     case VR_state_amplitude: m->state_amplitude = v; return 0;
     case VR_state_start: m->state_start = v; return 0;
@@ -69,7 +69,7 @@ int model_set_real(Model *m, fmi2ValueReference vr, double v, char *err, size_t 
     }
 }
 
-static int *column_of(Model *m, fmi2ValueReference vr) {
+static int *column_of(Model *m, ValueRef vr) {
     switch (vr) {
     case VR_column: return &m->column;
     case VR_rate_column: return &m->rate_column;
@@ -79,33 +79,33 @@ static int *column_of(Model *m, fmi2ValueReference vr) {
     }
 }
 
-int model_get_integer(const Model *m, fmi2ValueReference vr, int *v) {
+int model_get_integer(const Model *m, ValueRef vr, int *v) {
     int *c = column_of((Model *)m, vr);
     if (!c) return -1;
     *v = *c;
     return 0;
 }
 
-int model_set_integer(Model *m, fmi2ValueReference vr, int v, char *err, size_t n) {
+int model_set_integer(Model *m, ValueRef vr, int v, char *err, size_t n) {
     int *c = column_of(m, vr);
     if (!c) return -1;
     *c = v;
     return 0;
 }
 
-int model_get_boolean(const Model *m, fmi2ValueReference vr, int *v) {
+int model_get_boolean(const Model *m, ValueRef vr, int *v) {
     if (vr == VR_state_sine) { *v = m->state_sine; return 0; }
     if (vr == VR_flag) { *v = m->flag; return 0; }
     return -1;
 }
 
-int model_set_boolean(Model *m, fmi2ValueReference vr, int v, char *err, size_t n) {
+int model_set_boolean(Model *m, ValueRef vr, int v, char *err, size_t n) {
     if (vr == VR_state_sine) { m->state_sine = v != 0; return 0; }
     return -1;
 }
 
-int model_get_string(const Model *m, fmi2ValueReference vr, const char **v) { return -1; }
-int model_set_string(Model *m, fmi2ValueReference vr, const char *v, char *err, size_t n) { return -1; }
+int model_get_string(const Model *m, ValueRef vr, const char **v) { return -1; }
+int model_set_string(Model *m, ValueRef vr, const char *v, char *err, size_t n) { return -1; }
 
 static unsigned long long read_u64(const unsigned char *b) {
     unsigned long long v = 0;
