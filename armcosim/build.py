@@ -185,8 +185,8 @@ def fmu_path(dest: Path, spec: FmuSpec) -> Path:
 def fmu_file(dest: Path, model: str, kind: str = "native") -> Path:
     """Where the FMU of ``model`` of one kind lives in an FMU folder: the self-contained native kind
     at ``<Model>.fmu`` (the file a user drops into another tool), the pythonfmu kind, which needs
-    Python in its host, in ``python/``."""
-    return Path(dest) / ("python" if kind == "python" else "") / f"{model}.fmu"
+    Python in its host, in ``python/``; the native kind as FMI 3.0 (kind ``fmi3``) in ``fmi3/``."""
+    return Path(dest) / {"python": "python", "fmi3": "fmi3"}.get(kind, "") / f"{model}.fmu"
 
 
 def is_stale(dest: Path, spec: FmuSpec) -> bool:

@@ -100,7 +100,7 @@ def _build(args) -> int:
     with fmu_folder.locked(args.dest):
         built = build_all(args.dest, only_stale=not args.force)
         if args.kind == "all":  # after the pythonfmu kind they are made from: without a compiler those stay
-            built += build_natives(args.dest, only_stale=not args.force)
+            built += build_natives(args.dest, only_stale=not args.force, fmi=args.fmi)
     for path in built:
         print(f"{path}: valid ({len(validate(path))} problems)")
     if not built:
@@ -400,8 +400,23 @@ class _Parser(argparse.ArgumentParser):
 
 
 def _fmu_kind_option(command) -> None:
-    command.add_argument("--fmu-kind", choices=("native", "python"),
-                         help="run every FMU as this kind (default: each FMU's 'kind' in the scenario, else native)")
+    command.add_argument("--fmu-kind", choices=("native", "python", "fmi3"),
+                         help="run every FMU as this kind: native (C, FMI 2.0), python (pythonfmu) or fmi3 (the same "
+                              "C as FMI 3.0) (default: each FMU's 'kind' in the scenario, else native)")
+    command.add_argument("--fmi", type=int, choices=(2, 3),
+                         help="3: run the native FMUs as FMI 3.0 (the same as --fmu-kind fmi3); 2: as FMI 2.0")
+
+
+def _kind_from_fmi(args) -> None:
+    """--fmi N as the FMU kind it stands for, refused beside a --fmu-kind that says otherwise."""
+    fmi = getattr(args, "fmi", None)
+    if fmi is None or getattr(args, "fmu_kind", "absent") == "absent":
+        return
+    kind = "fmi3" if fmi == 3 else "native"
+    if args.fmu_kind not in (None, kind):
+        raise ArmcosimError(f"--fmi {fmi} runs the native FMUs as FMI {fmi}.0 (--fmu-kind {kind}); "
+                            f"--fmu-kind {args.fmu_kind} says otherwise: give one of the two")
+    args.fmu_kind = kind
 
 
 def _duration_option(command) -> None:
@@ -462,6 +477,9 @@ def parser() -> argparse.ArgumentParser:
     b.add_argument("--force", action="store_true", help="rebuild even if up to date")
     b.add_argument("--kind", choices=["all", "python"], default="all",
                    help="all (default): both kinds; python: only the pythonfmu kind (no C compiler needed)")
+    b.add_argument("--fmi", type=int, choices=(2, 3), default=2,
+                   help="the FMI version of the native kind: 2 (default, DEST/<Model>.fmu) or 3 (FMI 3.0 from the "
+                        "same C sources, DEST/fmi3/<Model>.fmu)")
     b.set_defaults(func=_build)
     f = sub.add_parser("reference", help="write each FMU's standard run: <dest>/<Model>/input.csv, reference.csv")
     f.add_argument("--dest", default="references",
@@ -578,6 +596,7 @@ def main(argv: list[str] | None = None) -> int:
     if extra:  # named by the subcommand, whose help lists what it takes
         args.commands[args.command].error(f"unrecognized arguments: {' '.join(extra)}")
     try:
+        _kind_from_fmi(args)
         return args.func(args)
     except KeyboardInterrupt:  # outside a run's loop (a run stops cleanly by itself, see master.run)
         print("armcosim: interrupted", file=sys.stderr)

@@ -24,7 +24,7 @@ import zipfile
 from pathlib import Path
 from xml.etree import ElementTree as ET
 
-from . import fmu_folder
+from . import fmi3_description, fmu_folder
 from .build import FMUS, PKG, FmuSpec, build_all, fmu_file, fmu_path, validated
 from .errors import ArmcosimError
 from .files import replacing
@@ -112,7 +112,7 @@ def model_vars_header(md: ET.Element, guid: str) -> str:
     return "\n".join(lines)
 
 
-def _native_description(python_fmu: Path, spec: FmuSpec, digest: str) -> tuple[bytes, str, ET.Element]:
+def _native_description(python_fmu: Path, spec: FmuSpec, digest: str, fmi: int = 2) -> tuple[bytes, str, ET.Element]:
     with zipfile.ZipFile(python_fmu) as z:
         root = ET.fromstring(z.read("modelDescription.xml"))
     guid = str(uuid.UUID(digest[:32]))
@@ -126,7 +126,7 @@ def _native_description(python_fmu: Path, spec: FmuSpec, digest: str) -> tuple[b
     for old in cs.findall("SourceFiles"):
         cs.remove(old)
     files = ET.SubElement(cs, "SourceFiles")
-    for path in [*sources(spec), Path("model_vars.c")]:
+    for path in [*sources(spec, fmi), Path("model_vars.c")]:
         if path.suffix == ".c":
             ET.SubElement(files, "File", name=path.name)
     if root.find("DefaultExperiment") is None:
@@ -136,21 +136,30 @@ def _native_description(python_fmu: Path, spec: FmuSpec, digest: str) -> tuple[b
     return b'<?xml version="1.0" encoding="UTF-8"?>\n' + ET.tostring(root), "{" + guid + "}", root
 
 
-def source_digest(spec: FmuSpec, dest: Path) -> str:
+def kind_of(fmi: int) -> str:
+    """The FMU kind of the native build of FMI version ``fmi``: 'native' (2.0) or 'fmi3'."""
+    if fmi not in LAYERS:
+        raise ArmcosimError(f"FMI version {fmi}: allowed: {', '.join(map(str, LAYERS))}")
+    return "native" if fmi == 2 else "fmi3"
+
+
+def source_digest(spec: FmuSpec, dest: Path, fmi: int = 2) -> str:
     """What the native FMU is made of: the pythonfmu FMU it takes its interface from, its C sources,
-    and this module (the header generator and the compiler flags)."""
-    return digest_of([(b"", fmu_path(dest, spec)), (b"", Path(__file__)),
-                      *((path.name.encode(), path) for path in sources(spec))])
+    and this module (the header generator and the compiler flags); for FMI 3.0 also the module that
+    writes its description (FMI 2.0's digest is unchanged by it)."""
+    extra = [(b"fmi3", Path(fmi3_description.__file__))] if fmi == 3 else []
+    return digest_of([(b"", fmu_path(dest, spec)), (b"", Path(__file__)), *extra,
+                      *((path.name.encode(), path) for path in sources(spec, fmi))])
 
 
-def is_stale(spec: FmuSpec, dest: Path) -> bool:
-    path = fmu_file(dest, spec.model, "native")
+def is_stale(spec: FmuSpec, dest: Path, fmi: int = 2) -> bool:
+    path = fmu_file(dest, spec.model, kind_of(fmi))
     try:
         with zipfile.ZipFile(path) as z:
             info = json.loads(z.read("resources/build_info.json"))
     except (OSError, KeyError, zipfile.BadZipFile, json.JSONDecodeError):
         return True
-    return info.get("source_hash") != source_digest(spec, dest)
+    return info.get("source_hash") != source_digest(spec, dest, fmi)
 
 
 def compile_library(cc: str, flags: list[str], sources: list[Path], output: Path, what: str, *libs: str,
@@ -170,51 +179,71 @@ def _compile(cc: str, flags: list[str], src: Path, output: Path, model: str, *li
     return compile_library(cc, flags, sorted(src.glob("*.c")), output, model, *libs, include=(fmi_headers(), src))
 
 
-def build_native(spec: FmuSpec, dest: Path, cc: str | None = None) -> Path:
-    """Build ``<dest>/<Model>.fmu`` from the pythonfmu FMU in ``<dest>/python/`` (built if missing)."""
+# where each FMI version keeps its binaries (FMI 2.0 section 2.1.2; FMI 3.0: platform tuples)
+BINARIES = {2: ("linux64", "win64"), 3: ("x86_64-linux", "x86_64-windows")}
+
+
+def build_native(spec: FmuSpec, dest: Path, cc: str | None = None, fmi: int = 2) -> Path:
+    """Build ``<dest>/<Model>.fmu`` (FMI 2.0) or ``<dest>/fmi3/<Model>.fmu`` (FMI 3.0) from the
+    pythonfmu FMU in ``<dest>/python/`` (built if missing)."""
     if spec.model not in NATIVE_MODELS:
         raise ArmcosimError(f"{spec.model}: no native kind yet (native: {', '.join(NATIVE_MODELS)})")
     cc = cc or compiler()
     build_all(dest, only_stale=True, progress=lambda s: None)
     python_fmu = fmu_path(dest, spec)
-    digest = source_digest(spec, dest)
-    description, guid, root = _native_description(python_fmu, spec, digest)
+    digest = source_digest(spec, dest, fmi)
+    description, guid, root = _native_description(python_fmu, spec, digest, fmi)
     header = model_vars_header(root, guid)
-    final = fmu_file(dest, spec.model, "native")
+    extra: dict[str, bytes] = {}
+    if fmi == 3:
+        description = fmi3_description.model_description(root, guid, spec.model)
+        extra["model_vars3.c"] = fmi3_description.model_vars3_table(root).encode()
+    final = fmu_file(dest, spec.model, kind_of(fmi))
     final.parent.mkdir(parents=True, exist_ok=True)
     with tempfile.TemporaryDirectory(prefix="armcosim_native_") as tmp:
         src = Path(tmp) / "sources"
         src.mkdir()
-        for path in sources(spec):
+        for path in sources(spec, fmi):
             shutil.copyfile(path, src / path.name)
         (src / "model_vars.h").write_text(header)
         (src / "model_vars.c").write_text('#define MODEL_VARS_TABLE\n#include "model_vars.h"\n')
+        for name, text in extra.items():
+            (src / name).write_bytes(text)
+        if fmi == 3:
+            c_files = sorted(p.name for p in src.glob("*.c"))
+            (src / "buildDescription.xml").write_bytes(
+                fmi3_description.build_description(spec.model, c_files, ["ARMCOSIM_GLIBC_2_28"]))
         library = _compile(cc, CFLAGS, src, Path(tmp) / f"{spec.model}.so", spec.model, "-lm")
         dll = None
         if shutil.which(WIN64_CC):  # a Windows binary too, where a cross compiler is installed
             dll = _compile(shutil.which(WIN64_CC), WIN64_FLAGS, src, Path(tmp) / f"{spec.model}.dll", spec.model)
+        linux, windows = BINARIES[fmi]
         with replacing(final) as part, zipfile.ZipFile(part, "w", zipfile.ZIP_DEFLATED) as z:
             z.writestr("modelDescription.xml", description)
-            z.write(library, f"binaries/linux64/{spec.model}.so")
+            z.write(library, f"binaries/{linux}/{spec.model}.so")
             if dll is not None:
-                z.write(dll, f"binaries/win64/{spec.model}.dll")
+                z.write(dll, f"binaries/{windows}/{spec.model}.dll")
             for path in sorted(src.iterdir()):
                 z.write(path, f"sources/{path.name}")
-            z.writestr("resources/build_info.json", json.dumps({"source_hash": digest, "kind": "native"}))
+            z.writestr("resources/build_info.json",
+                       json.dumps({"source_hash": digest, "kind": kind_of(fmi), "fmiVersion": f"{fmi}.0"}))
     return final
 
 
 def build_natives(dest: Path | str = "fmus", progress=print, only_stale: bool = False,
-                  models: tuple[str, ...] = NATIVE_MODELS) -> list[Path]:
-    """The native kind of ``models`` (all that have one by default), validated by fmpy."""
+                  models: tuple[str, ...] = NATIVE_MODELS, fmi: int = 2) -> list[Path]:
+    """The native kind of ``models`` (all that have one by default) as FMI ``fmi`` FMUs, validated
+    by fmpy."""
     if not sys.platform.startswith("linux"):
         raise ArmcosimError("the native FMUs are built for linux64 here (their sources/ build elsewhere)")
-    todo = [spec for spec in FMUS if spec.model in models and not (only_stale and not is_stale(spec, Path(dest)))]
+    todo = [spec for spec in FMUS
+            if spec.model in models and not (only_stale and not is_stale(spec, Path(dest), fmi))]
     cc = compiler() if todo else None  # no compiler: one error before any line that says a build began
     built = []
     for spec in todo:
-        progress(f"building {fmu_file(dest, spec.model, 'native')} (native C) ...")
-        built.append(validated(build_native(spec, Path(dest), cc)))
+        what = "native C" if fmi == 2 else "native C, FMI 3.0"
+        progress(f"building {fmu_file(dest, spec.model, kind_of(fmi))} ({what}) ...")
+        built.append(validated(build_native(spec, Path(dest), cc, fmi)))
     return built
 
 
@@ -227,11 +256,13 @@ def scenario_fmus(scenario, fmu_dir: Path | str | None, build: bool = True, prog
     progress = progress or _announce
     paths = {name: e.path or fmu_file(fmu_dir, e.model, e.kind) for name, e in scenario.fmus.items()}
     if build and not all(e.path for e in scenario.fmus.values()):
-        natives = tuple(sorted({e.model for e in scenario.fmus.values() if e.kind == "native" and not e.path}))
         with fmu_folder.locked(fmu_dir):
             build_all(fmu_dir, only_stale=True, progress=progress)
-            if natives:
-                build_natives(fmu_dir, progress=progress, only_stale=True, models=natives)
+            for fmi in LAYERS:
+                natives = tuple(sorted({e.model for e in scenario.fmus.values()
+                                        if e.kind == kind_of(fmi) and not e.path}))
+                if natives:
+                    build_natives(fmu_dir, progress=progress, only_stale=True, models=natives, fmi=fmi)
     elif missing := [str(p) for p in paths.values() if not p.is_file()]:
         raise ArmcosimError(f"FMUs missing: {', '.join(missing)} (and this run may not build them)")
     return paths

@@ -85,7 +85,11 @@ def _raw_functions(library_path: str) -> tuple[Callable, Callable, Callable]:
 
 
 class FmuInstance:
-    """One instance of an FMU, unpacked once per process (see :func:`unpacked`)."""
+    """One instance of an FMI 2.0 FMU, unpacked once per process (see :func:`unpacked`).
+    :func:`open_instance` picks this class or :class:`Fmu3Instance` by the FMU's version."""
+
+    # the FMI 2.0 type names the master speaks in, by the FMU's own (an FMI 3.0 FMU's Float64 is a Real)
+    TYPES = {"Real": "Real", "Integer": "Integer", "Boolean": "Boolean", "String": "String"}
 
     def __init__(self, path: str | Path, name: str):
         path = Path(path)
@@ -94,6 +98,19 @@ class FmuInstance:
         self.md = model_description(path, name)
         self.variables = {v.name: v for v in self.md.modelVariables}
         self.messages: list[LoggedMessage] = []
+        folder, identifier = unpacked(path), self.md.coSimulation.modelIdentifier
+        self._library = os.path.join(os.path.abspath(folder), "binaries", self._platform(), identifier +
+                                     sharedLibraryExtension)
+        self.fmu = self._instantiate(folder, identifier)
+        self._comp = self.fmu.component
+        self._set, self._get, self._do_step = self._raw_functions(self._library)
+        self._ports: list[np.ndarray] = []
+        self.alive = True
+
+    def _platform(self) -> str:
+        return platform
+
+    def _instantiate(self, folder: str, identifier: str):
         self._callbacks = fmi2CallbackFunctions()
         self._callbacks.logger = fmi2CallbackLoggerTYPE(self._on_log)
         from fmpy.fmi2 import calloc, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE, free
@@ -102,23 +119,24 @@ class FmuInstance:
         self._callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
         # no fmpy logger proxy: it keeps one global callback, so every instance's messages would land
         # with the last instance created (pythonfmu passes plain strings, no printf arguments)
-        folder, identifier = unpacked(path), self.md.coSimulation.modelIdentifier
-        library = os.path.join(os.path.abspath(folder), "binaries", platform, identifier + sharedLibraryExtension)
         try:
-            self.fmu = FMU2Slave(guid=self.md.guid, unzipDirectory=folder, modelIdentifier=identifier,
-                                 instanceName=name, libraryPath=library)
+            fmu = FMU2Slave(guid=self.md.guid, unzipDirectory=folder, modelIdentifier=identifier,
+                            instanceName=self.name, libraryPath=self._library)
         except Exception as exc:  # no binary for this platform, or one this machine cannot load
-            raise ArmcosimError(f"{name}: {path.name} cannot be loaded here: {exc}") from None
+            raise ArmcosimError(f"{self.name}: {self.path.name} cannot be loaded here: {exc}") from None
         try:
-            self.fmu.instantiate(callbacks=self._callbacks, loggingOn=True)
+            fmu.instantiate(callbacks=self._callbacks, loggingOn=True)
         except Exception:  # fmi2Instantiate returned NULL: a changed GUID, say
             said = "; ".join(m.text for m in self.messages) or "no message"
-            raise ArmcosimError(f"{name}: {path.name} refused to be instantiated ({said})") from None
-        self._comp = self.fmu.component
-        self._set, self._get, self._do_step = _raw_functions(library)
-        self._library = library
-        self._ports: list[np.ndarray] = []
-        self.alive = True
+            raise ArmcosimError(f"{self.name}: {self.path.name} refused to be instantiated ({said})") from None
+        return fmu
+
+    def _raw_functions(self, library_path: str) -> tuple[Callable, Callable, Callable]:
+        return _raw_functions(library_path)
+
+    def type_of(self, name: str) -> str:
+        """The variable's type in FMI 2.0's names (Real, Integer, Boolean, String)."""
+        return self.TYPES[self.variables[name].type]
 
     def _on_log(self, env, instance, status, category, message) -> None:
         # the FMUs send printf format strings with '%' doubled (see fmi_base.GuardedSlave.log)
@@ -126,7 +144,7 @@ class FmuInstance:
         self.messages.append(LoggedMessage(int(status), text))
 
     def real_outputs(self) -> list[str]:
-        return [v.name for v in self.md.modelVariables if v.causality == "output" and v.type == "Real"]
+        return [v.name for v in self.md.modelVariables if v.causality == "output" and self.type_of(v.name) == "Real"]
 
     def check(self, name: str) -> None:
         if name not in self.variables:
@@ -137,27 +155,32 @@ class FmuInstance:
         """Set parameters/inputs before initialisation, each by its declared type."""
         for name, value in values.items():
             self.check(name)
-            kind = self.variables[name].type
-            vr = [self.variables[name].valueReference]
             try:
-                if kind == "Real":
-                    self.fmu.setReal(vr, [float(value)])
-                elif kind == "Integer":
-                    self.fmu.setInteger(vr, [int(value)])
-                elif kind == "Boolean":
-                    self.fmu.setBoolean(vr, [bool(value)])
-                elif kind == "String":
-                    self.fmu.setString(vr, [str(value)])
+                self._set_one(name, value)
             except Exception as exc:
                 raise FmuCallError(self.name, f"set {name}", FMI_ERROR,
                                    self.messages or [LoggedMessage(FMI_ERROR, str(exc))]) from None
             if errors(self.messages[-1:]):
                 raise FmuCallError(self.name, f"set {name} = {value!r}", FMI_ERROR, self.messages)
 
+    def _set_one(self, name: str, value) -> None:
+        kind, vr = self.type_of(name), [self.variables[name].valueReference]
+        if kind == "Real":
+            self.fmu.setReal(vr, [float(value)])
+        elif kind == "Integer":
+            self.fmu.setInteger(vr, [int(value)])
+        elif kind == "Boolean":
+            self.fmu.setBoolean(vr, [bool(value)])
+        elif kind == "String":
+            self.fmu.setString(vr, [str(value)])
+
+    def _enter_initialisation(self, start_time: float, stop_time: float) -> None:
+        self.fmu.setupExperiment(startTime=start_time, stopTime=stop_time)
+        self.fmu.enterInitializationMode()
+
     def initialise(self, start_time: float, stop_time: float) -> None:
         try:
-            self.fmu.setupExperiment(startTime=start_time, stopTime=stop_time)
-            self.fmu.enterInitializationMode()
+            self._enter_initialisation(start_time, stop_time)
         except Exception:
             raise FmuCallError(self.name, "initialisation", FMI_ERROR, self.messages) from None
         if errors(self.messages[-1:]):
@@ -172,14 +195,15 @@ class FmuInstance:
     def port(self, names: list[str]) -> Port:
         for n in names:
             self.check(n)
-            if self.variables[n].type != "Real":
-                raise TypeError(f"{self.name}.{n} is {self.variables[n].type}; ports carry Reals")
+            if self.type_of(n) != "Real":
+                raise TypeError(f"{self.name}.{n} is {self.type_of(n)}; ports carry Reals")
         vr = np.array([self.variables[n].valueReference for n in names], dtype=np.uint32)
         self._ports.append(vr)  # the handle is its address: keep the array alive with the instance
         return Port(list(names), vr, vr.ctypes.data)
 
     def discrete_outputs(self) -> list[str]:
-        return [v.name for v in self.md.modelVariables if v.causality == "output" and v.type in ("Integer", "Boolean")]
+        return [v.name for v in self.md.modelVariables
+                if v.causality == "output" and self.type_of(v.name) in ("Integer", "Boolean")]
 
     def discrete_reader(self, kind: str, names: list[str]) -> tuple[Callable, int]:
         """(fmi2GetInteger or fmi2GetBoolean, the handle of ``names``): the call writes their n
@@ -221,17 +245,19 @@ class FmuInstance:
 
     def value_type(self, name: str) -> str:
         self.check(name)
-        return self.variables[name].type
+        return self.type_of(name)
+
+    def _get_one(self, name: str):
+        vr = [self.variables[name].valueReference]
+        get = {"Real": self.fmu.getReal, "Integer": self.fmu.getInteger, "Boolean": self.fmu.getBoolean}
+        return get[self.type_of(name)](vr)[0]
 
     def get_value(self, name: str):
         """One value of any type but String (a Boolean connection, each step)."""
-        vr = [self.variables[name].valueReference]
-        kind = self.variables[name].type
         try:
-            get = {"Real": self.fmu.getReal, "Integer": self.fmu.getInteger, "Boolean": self.fmu.getBoolean}[kind]
-            return get(vr)[0]
+            return self._get_one(name)
         except Exception:
-            raise FmuCallError(self.name, f"fmi2Get{kind}({name})", FMI_ERROR, self.messages) from None
+            raise FmuCallError(self.name, f"get {self.type_of(name)} {name}", FMI_ERROR, self.messages) from None
 
     def close(self) -> None:
         if not self.alive:
@@ -245,3 +271,12 @@ class FmuInstance:
             self.fmu.freeInstance()
         except Exception:
             pass
+
+
+def open_instance(path: str | Path, name: str) -> FmuInstance:
+    """An instance of the FMU at ``path``, FMI 2.0 or FMI 3.0 as its modelDescription says."""
+    if str(model_description(Path(path), name).fmiVersion).startswith("3."):
+        from .fmu3_instance import Fmu3Instance  # a module of its own: FMI 3.0's names and arrays
+
+        return Fmu3Instance(path, name)
+    return FmuInstance(path, name)

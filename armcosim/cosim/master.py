@@ -53,7 +53,7 @@ from ..fmus import SAMPLED_MODELS
 from ..mcaplog import BASE_ATTACHMENT, LogSelection, McapLogWriter
 from ..native_build import scenario_fmus
 from ..scenario import Scenario, split_ref
-from .fmu_instance import FmuInstance
+from .fmu_instance import open_instance
 from .instance import FMI_WARNING, FmuCallError, column_offset, row_addresses
 from .manipulators import SignalPlan, evaluate
 from .native_loop import native_loop
@@ -724,7 +724,7 @@ def _run(scenario, out_dir, fmu_dir, progress, seed, parameters, log_name, flush
         for name in scenario.order:
             entry = scenario.fmus[name]
             if backend == "fmu":
-                inst = FmuInstance(paths[name], name)
+                inst = open_instance(paths[name], name)
             else:  # imported here: it loads pythonfmu, which a run of the FMUs does not need
                 from .local_instance import LocalInstance
 

@@ -129,12 +129,14 @@ def library(fmu_dir: Path | None) -> Path | None:
 
 
 def applies(wiring) -> bool:
-    """Can this run's loop be made in C? (Every FMU through fmpy, no operator, no discrete link.)"""
+    """Can this run's loop be made in C? (Every FMU an FMI 2.0 one through fmpy, no operator's
+    tremor, no discrete link; the C stepper makes FMI 2.0's calls only.)"""
+    from .fmu3_instance import Fmu3Instance
     from .fmu_instance import FmuInstance
 
     if os.environ.get("ARMCOSIM_PYTHON_LOOP") == "1":
         return False
-    if any(not isinstance(p.inst, FmuInstance) for p in wiring.order):
+    if any(not isinstance(p.inst, FmuInstance) or isinstance(p.inst, Fmu3Instance) for p in wiring.order):
         return False
     if any(j.operator is not None and j.operator.noise > 0 for j in wiring.injections):
         return False  # the tremor comes from the run's generator, step by step

@@ -1,7 +1,7 @@
 """One folder per FMU, the Reference-FMUs way: its slave (``slave.py``), a README of its variables
 and equations, and the reference output of a short standard run (``reference.csv``)."""
 
-KINDS = ("python", "native")  # pythonfmu (the reference) and C
+KINDS = ("python", "native", "fmi3")  # pythonfmu (the reference), C (FMI 2.0), and the same C as FMI 3.0
 # what a scenario runs unless it says otherwise: the native kind is self-contained (it runs in any FMI
 # tool, with no Python in the host) and several times faster; the pythonfmu kind is the reference
 # that the native one is tested against (equal to 1e-9 on every figure scenario)

@@ -70,7 +70,7 @@ def real_outputs(fmu: Path) -> list[str]:
     from fmpy import read_model_description
 
     md = read_model_description(str(fmu))
-    return [v.name for v in md.modelVariables if v.causality == "output" and v.type == "Real"]
+    return [v.name for v in md.modelVariables if v.causality == "output" and v.type in ("Real", "Float64")]
 
 
 def simulate(model: str, fmu: Path) -> np.ndarray:

@@ -43,6 +43,23 @@ struct Core {
     const CoreNames *names;
 };
 
+/* a variable of the FMI 3.0 interface: one scalar of the model's table (n = 1), or an array of
+ * them (the FMI 2.0 interface's K1[1,1], K1[1,2], ... as one K1 with dimensions), its elements in
+ * row-major order; generated into an FMI 3.0 build's model_vars.h, with the value reference of
+ * the independent variable, time */
+typedef struct {
+    ValueRef vr;
+    VarKind kind;
+    VarCausality causality;
+    const char *name;
+    size_t n;
+    const ValueRef *elements;
+} Fmi3Var;
+
+extern const Fmi3Var MODEL_VARS3[];
+extern const size_t MODEL_NVARS3;
+extern const ValueRef MODEL_TIME_VR;
+
 /* the model made and given its defaults and resources: 0, or -1 when out of memory */
 int core_open(Core *core, const char *resources);
 void core_close(Core *core);
