@@ -93,7 +93,7 @@ def _split(group: Variable3, index: list[tuple[int, ...]]) -> list[Variable3]:
         return [group]
     names = [f"{group.name}[{','.join(map(str, i))}]" for i in index]
     return [Variable3(n, group.type, dict(group.attributes), dict(group.type_attributes), [s], [vr])
-            for n, s, vr in zip(names, group.starts, group.elements)]
+            for n, s, vr in zip(names, group.starts, group.elements, strict=True)]
 
 
 def time_reference(vars3: list[Variable3]) -> int:

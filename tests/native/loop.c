@@ -2,11 +2,15 @@
  * them in armcosim's Gauss-Seidel order at a fixed step and replay the injected inputs from a
  * table, so that the closed loop of a scenario (Fig. 10) runs with nothing but libc, libm and libdl.
  *
+ * Built from fmpy's FMI 2.0 headers, or with -DLOOP_FMI3 from its FMI 3.0 headers for the FMI 3.0
+ * FMUs: the loop is the same, only the few calls below (the FMI layer of the host) differ.
+ *
  * usage: loop PLAN TABLE > out.csv
  * PLAN, one directive per line (names are "controller" and "plant"):
  *   step H N                       communication step (s) and number of steps
- *   fmu NAME LIBRARY GUID URI      the controller first, then the plant
- *   real|int|bool NAME VR VALUE    a start value, set before initialisation
+ *   fmu NAME LIBRARY GUID WHERE    the controller first, then the plant (WHERE: the resources
+ *                                  folder, a file: URI for FMI 2.0, a path for FMI 3.0)
+ *   real|int|bool NAME VR VALUE... a start value (FMI 3.0: an array's values), set before initialisation
  *   string NAME VR VALUE           (VALUE is the rest of the line; may be empty)
  *   link FROM VR TO VR NOISECOL    TO.VR = FROM.VR (+ the table's column NOISECOL; -1: none)
  *   inject NAME VR COL             NAME.VR = the table's column COL, before the plant is read
@@ -24,11 +28,82 @@
 #include <string.h>
 #include <time.h>
 
+#ifdef LOOP_FMI3
+#include "fmi3Functions.h"
+#else
 #include "fmi2Functions.h"
 #include "logger.h"
+#endif
 
 #define MAXV 64
+#define MAXN 256 /* values of one start line: an FMI 3.0 array (the regulator's Af has 144) */
 
+static int die(const char *what) {
+    fprintf(stderr, "loop: %s\n", what);
+    return 2;
+}
+
+#define SYM(f, field, symbol) \
+    if (!((f)->field = dlsym((f)->lib, symbol))) return die("missing " symbol);
+
+#ifdef LOOP_FMI3
+typedef struct {
+    char name[32];
+    void *lib;
+    fmi3Instance c;
+    fmi3InstantiateCoSimulationTYPE *instantiate;
+    fmi3EnterInitializationModeTYPE *enter;
+    fmi3ExitInitializationModeTYPE *exit_init;
+    fmi3SetFloat64TYPE *set_real;
+    fmi3GetFloat64TYPE *get_real;
+    fmi3SetInt32TYPE *set_integer;
+    fmi3SetBooleanTYPE *set_boolean;
+    fmi3SetStringTYPE *set_string;
+    fmi3DoStepTYPE *do_step;
+    fmi3TerminateTYPE *terminate;
+    fmi3FreeInstanceTYPE *free_instance;
+} Fmu;
+
+static void logger(fmi3InstanceEnvironment env, fmi3Status status, fmi3String category, fmi3String message) {
+    (void)env; (void)category;
+    fprintf(stderr, "[%d] %s\n", (int)status, message);
+}
+
+static int load(Fmu *f, const char *name, const char *library, const char *token, const char *resources) {
+    snprintf(f->name, sizeof f->name, "%s", name);
+    if (!(f->lib = dlopen(library, RTLD_NOW | RTLD_LOCAL))) return die(dlerror());
+    SYM(f, instantiate, "fmi3InstantiateCoSimulation")
+    SYM(f, enter, "fmi3EnterInitializationMode") SYM(f, exit_init, "fmi3ExitInitializationMode")
+    SYM(f, set_real, "fmi3SetFloat64") SYM(f, get_real, "fmi3GetFloat64") SYM(f, set_integer, "fmi3SetInt32")
+    SYM(f, set_boolean, "fmi3SetBoolean") SYM(f, set_string, "fmi3SetString") SYM(f, do_step, "fmi3DoStep")
+    SYM(f, terminate, "fmi3Terminate") SYM(f, free_instance, "fmi3FreeInstance")
+    f->c = f->instantiate(name, token, resources, fmi3False, fmi3False, fmi3False, fmi3False, NULL, 0, NULL, logger, NULL);
+    return f->c ? 0 : die("fmi3InstantiateCoSimulation failed");
+}
+
+static int failed(int status) { return status > fmi3Warning; }
+static int set_reals(Fmu *f, unsigned vr, const double *v, size_t n) { return failed(f->set_real(f->c, &vr, 1, v, n)); }
+static int get_real(Fmu *f, unsigned vr, double *v) { return failed(f->get_real(f->c, &vr, 1, v, 1)); }
+static int set_integers(Fmu *f, unsigned vr, const double *v, size_t n) {
+    fmi3Int32 x[MAXN];
+    for (size_t i = 0; i < n; i++) x[i] = (fmi3Int32)v[i];
+    return failed(f->set_integer(f->c, &vr, 1, x, n));
+}
+static int set_booleans(Fmu *f, unsigned vr, const double *v, size_t n) {
+    fmi3Boolean x[MAXN];
+    for (size_t i = 0; i < n; i++) x[i] = v[i] != 0.0;
+    return failed(f->set_boolean(f->c, &vr, 1, x, n));
+}
+static int set_string(Fmu *f, unsigned vr, const char *v) { return failed(f->set_string(f->c, &vr, 1, &v, 1)); }
+static int initialise(Fmu *f) {
+    return failed(f->enter(f->c, fmi3False, 0.0, 0.0, fmi3False, 0.0)) || failed(f->exit_init(f->c));
+}
+static int do_step(Fmu *f, double t, double h) {
+    fmi3Boolean event, terminate, early;
+    fmi3Float64 last;
+    return failed(f->do_step(f->c, t, h, fmi3True, &event, &terminate, &early, &last));
+}
+#else
 typedef struct {
     char name[32];
     void *lib;
@@ -47,19 +122,6 @@ typedef struct {
     fmi2FreeInstanceTYPE *free_instance;
 } Fmu;
 
-typedef struct { int from, to; unsigned from_vr, to_vr; int noise; } Link;
-typedef struct { int fmu; unsigned vr; int col; } Column;
-typedef struct { int fmu; unsigned vr; char label[64]; } Output;
-
-
-static int die(const char *what) {
-    fprintf(stderr, "loop: %s\n", what);
-    return 2;
-}
-
-#define SYM(f, field, symbol) \
-    if (!((f)->field = dlsym((f)->lib, symbol))) return die("missing " symbol);
-
 static int load(Fmu *f, const char *name, const char *library, const char *guid, const char *uri) {
     static fmi2CallbackFunctions cb = {logger, calloc, free, NULL, NULL};
     snprintf(f->name, sizeof f->name, "%s", name);
@@ -73,6 +135,26 @@ static int load(Fmu *f, const char *name, const char *library, const char *guid,
     if (!f->c) return die("fmi2Instantiate failed");
     return f->setup(f->c, fmi2False, 0.0, 0.0, fmi2False, 0.0) > fmi2Warning ? die("fmi2SetupExperiment failed") : 0;
 }
+
+static int failed(int status) { return status > fmi2Warning; }
+static int set_reals(Fmu *f, unsigned vr, const double *v, size_t n) { return n != 1 || failed(f->set_real(f->c, &vr, 1, v)); }
+static int get_real(Fmu *f, unsigned vr, double *v) { return failed(f->get_real(f->c, &vr, 1, v)); }
+static int set_integers(Fmu *f, unsigned vr, const double *v, size_t n) {
+    fmi2Integer x = (fmi2Integer)v[0];
+    return n != 1 || failed(f->set_integer(f->c, &vr, 1, &x));
+}
+static int set_booleans(Fmu *f, unsigned vr, const double *v, size_t n) {
+    fmi2Boolean x = v[0] != 0.0;
+    return n != 1 || failed(f->set_boolean(f->c, &vr, 1, &x));
+}
+static int set_string(Fmu *f, unsigned vr, const char *v) { return failed(f->set_string(f->c, &vr, 1, &v)); }
+static int initialise(Fmu *f) { return failed(f->enter(f->c)) || failed(f->exit_init(f->c)); }
+static int do_step(Fmu *f, double t, double h) { return failed(f->do_step(f->c, t, h, fmi2True)); }
+#endif
+
+typedef struct { int from, to; unsigned from_vr, to_vr; int noise; } Link;
+typedef struct { int fmu; unsigned vr; int col; } Column;
+typedef struct { int fmu; unsigned vr; char label[64]; } Output;
 
 static int index_of(Fmu *fmus, int n, const char *name) {
     for (int i = 0; i < n; i++)
@@ -105,20 +187,24 @@ int main(int argc, char **argv) {
             if (load(&fmus[nfmu], b, a, c, d)) return 1;
             nfmu++;
         } else if (!strcmp(kind, "real") || !strcmp(kind, "int") || !strcmp(kind, "bool")) {
-            double value;
-            if (sscanf(line, "%*s %511s %u %lf", b, &vr, &value) != 3) return die("bad start line");
+            double values[MAXN];
+            size_t n = 0;
+            int used = 0;
+            if (sscanf(line, "%*s %511s %u %n", b, &vr, &used) != 2) return die("bad start line");
+            for (char *p = line + used, *end = NULL; n < MAXN; p = end) {
+                values[n] = strtod(p, &end);
+                if (end == p) break;
+                n++;
+            }
             Fmu *f = &fmus[index_of(fmus, nfmu, b)];
-            fmi2Status s;
-            if (kind[0] == 'r') s = f->set_real(f->c, &vr, 1, &value);
-            else if (kind[0] == 'i') { fmi2Integer v = (fmi2Integer)value; s = f->set_integer(f->c, &vr, 1, &v); }
-            else { fmi2Boolean v = value != 0.0; s = f->set_boolean(f->c, &vr, 1, &v); }
-            if (s > fmi2Warning) return die(line);
+            int bad = !n || (kind[0] == 'r' ? set_reals(f, vr, values, n)
+                             : kind[0] == 'i' ? set_integers(f, vr, values, n) : set_booleans(f, vr, values, n));
+            if (bad) return die(line);
         } else if (!strcmp(kind, "string")) {
             int used = 0;
             if (sscanf(line, "string %511s %u %n", b, &vr, &used) != 2) return die("bad string line");
             Fmu *f = &fmus[index_of(fmus, nfmu, b)];
-            fmi2String v = line + used;
-            if (f->set_string(f->c, &vr, 1, &v) > fmi2Warning) return die(line);
+            if (set_string(f, vr, line + used)) return die(line);
         } else if (!strcmp(kind, "link")) {
             if (nlink == MAXV || sscanf(line, "link %511s %u %511s %u %d", b, &vr, c, &vr2, &col) != 5)
                 return die("bad link line");
@@ -153,42 +239,33 @@ int main(int argc, char **argv) {
     fclose(tf);
     Fmu *ctrl = &fmus[0], *plant = &fmus[1];
     for (int i = 0; i < 2; i++)
-        if (fmus[i].enter(fmus[i].c) > fmi2Warning || fmus[i].exit_init(fmus[i].c) > fmi2Warning)
-            return die("initialisation failed");
+        if (initialise(&fmus[i])) return die("initialisation failed");
     struct timespec t0, t1;
     clock_gettime(CLOCK_MONOTONIC, &t0);
     for (long k = 0; k < steps; k++) {
         const double *row = &table[k * ncol];
         double t = k * h, v;
-        for (int i = 0; i < nev; i++) {
-            fmi2Boolean b = row[events[i].col] != 0.0;
-            if (fmus[events[i].fmu].set_boolean(fmus[events[i].fmu].c, &events[i].vr, 1, &b) > fmi2Warning) return 1;
-        }
+        for (int i = 0; i < nev; i++)
+            if (set_booleans(&fmus[events[i].fmu], events[i].vr, &row[events[i].col], 1)) return 1;
         for (int i = 0; i < ninj; i++)
-            if (fmus[injects[i].fmu].set_real(fmus[injects[i].fmu].c, &injects[i].vr, 1, &row[injects[i].col]) >
-                fmi2Warning)
-                return 1;
+            if (set_reals(&fmus[injects[i].fmu], injects[i].vr, &row[injects[i].col], 1)) return 1;
         /* sweep: the controller, then the plant; each takes its inputs from the other's latest outputs */
         for (int turn = 0; turn < 2; turn++) {
             Fmu *f = turn ? plant : ctrl;
             for (int i = 0; i < nlink; i++) {
                 if (&fmus[links[i].to] != f) continue;
                 Fmu *src = &fmus[links[i].from];
-                if (src->get_real(src->c, &links[i].from_vr, 1, &v) > fmi2Warning) return 1;
+                if (get_real(src, links[i].from_vr, &v)) return 1;
                 if (links[i].noise >= 0) v = v + row[links[i].noise];
-                if (f->set_real(f->c, &links[i].to_vr, 1, &v) > fmi2Warning) return 1;
+                if (set_reals(f, links[i].to_vr, &v, 1)) return 1;
             }
             if (turn) /* the plant's outputs as logged: read before its step */
                 for (int i = 0; i < nout; i++)
-                    if (outputs[i].fmu == 1 && plant->get_real(plant->c, &outputs[i].vr, 1, &out[k * (nout + 1) + 1 + i]) >
-                                                   fmi2Warning)
-                        return 1;
-            if (f->do_step(f->c, t, h, fmi2True) > fmi2Warning) return 1;
+                    if (outputs[i].fmu == 1 && get_real(plant, outputs[i].vr, &out[k * (nout + 1) + 1 + i])) return 1;
+            if (do_step(f, t, h)) return 1;
             if (!turn)
                 for (int i = 0; i < nout; i++)
-                    if (outputs[i].fmu == 0 && ctrl->get_real(ctrl->c, &outputs[i].vr, 1, &out[k * (nout + 1) + 1 + i]) >
-                                                   fmi2Warning)
-                        return 1;
+                    if (outputs[i].fmu == 0 && get_real(ctrl, outputs[i].vr, &out[k * (nout + 1) + 1 + i])) return 1;
         }
         out[k * (nout + 1)] = t;
     }
