@@ -69,9 +69,23 @@ class _LostScheduler(logging.Filter):
         return True
 
 
+class _ReconnectFailed(logging.Filter):
+    """Drops the client's "Failed to reconnect to scheduler after 10.00 seconds, closing": a
+    campaign that loses its scheduler says so itself, in its one line. The client logs it from its
+    own thread when its reconnect times out, which may be after the campaign has left its Dask
+    block (under load it came after, and made a second line), so this filter stays once set."""
+
+    def filter(self, record: logging.LogRecord) -> bool:
+        return not str(record.msg).startswith("Failed to reconnect to scheduler")
+
+
+_RECONNECT_FAILED = _ReconnectFailed()
+
+
 @contextlib.contextmanager
 def lost_scheduler_quiet() -> Iterator[None]:
     """While a campaign runs on Dask: the client's reports of a lost scheduler left to it."""
+    logging.getLogger("distributed.client").addFilter(_RECONNECT_FAILED)  # once: a filter is kept in a list once
     quiet = _LostScheduler()
     loggers = [logging.getLogger(name) for name in ("distributed.client", "distributed.batched")]
     for lg in loggers:

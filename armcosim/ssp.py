@@ -58,6 +58,34 @@ def _typed(parent: Element, ns: str, kind: str, value) -> None:
     SubElement(parent, f"{{{ns}}}{kind}", value=text)
 
 
+# SSP 1.0's types (ssc:Real, ...) for an FMI 3.0 FMU's: SSP 1.0 has FMI 2.0's four
+SSP_TYPES = {"Float64": "Real", "Int32": "Integer", "Real": "Real", "Integer": "Integer", "Boolean": "Boolean",
+             "String": "String"}
+
+
+def _array_starts_kept(name: str, md, starts: dict) -> dict:
+    """``starts`` without the elements of an FMI 3.0 array (``K1[1]``) that keep the FMU's own start
+    value; SSP 1.0's parameter sets hold scalars only, so an array element set to anything else is
+    refused with one line."""
+    arrays = {v.name: str(v.start or "").split() for v in md.modelVariables if getattr(v, "dimensions", None)}
+    if not arrays:
+        return starts
+    from .cosim.fmu3_instance import element_places
+
+    places = element_places(md)
+    kept = {}
+    for var, value in starts.items():
+        if var not in places:
+            kept[var] = value
+            continue
+        array, flat = places[var]
+        if float(arrays[array][flat]) != float(value):
+            raise ArmcosimError(f"{name}.{var} = {value!r}: an element of the FMI 3.0 array {array}, which SSP 1.0's "
+                                "parameter sets cannot carry (they hold scalars); export the FMI 2.0 kind (--fmi 2) "
+                                "or keep the FMU's own value")
+    return kept
+
+
 def _component(system_elements: Element, name: str, model: str, md, starts: dict, connected: set) -> None:
     """A component with its outputs and its connected inputs (an unconnected input listed in the
     SSD is what fmpy's simulate_ssp miswires) and its start values as the parameter set."""
@@ -67,9 +95,10 @@ def _component(system_elements: Element, name: str, model: str, md, starts: dict
     for v in md.modelVariables:
         if v.causality == "output" or (v.causality == "input" and v.name in connected):
             c = SubElement(connectors, f"{{{SSD}}}Connector", name=v.name, kind=v.causality)
-            attrs = {"unit": v.unit} if v.type == "Real" and getattr(v, "unit", None) else {}
-            SubElement(c, f"{{{SSC}}}{v.type}", **attrs)
+            attrs = {"unit": v.unit} if SSP_TYPES[v.type] == "Real" and getattr(v, "unit", None) else {}
+            SubElement(c, f"{{{SSC}}}{SSP_TYPES[v.type]}", **attrs)
     by_name = {v.name: v for v in md.modelVariables}
+    starts = _array_starts_kept(name, md, starts)
     # OMSimulator reads no ssv:String (its binding fails): a String equal to the FMU's own start
     # value is left out, and one with an Integer twin (law -> law_code) is carried as the twin
     starts = {var: value for var, value in starts.items()
@@ -88,7 +117,7 @@ def _component(system_elements: Element, name: str, model: str, md, starts: dict
     for var, value in starts.items():
         if var not in by_name:
             raise ArmcosimError(f"{name} ({model}) has no variable {var!r}")
-        _typed(SubElement(params, f"{{{SSV}}}Parameter", name=var), SSV, by_name[var].type, value)
+        _typed(SubElement(params, f"{{{SSV}}}Parameter", name=var), SSV, SSP_TYPES[by_name[var].type], value)
 
 
 def _units(root: Element, descriptions: list) -> None:

@@ -344,3 +344,21 @@ def test_the_workers_profiler_is_off_while_a_campaign_runs_and_on_again_after(cl
                 time.sleep(0.1)
             assert profiling() == [False, False, False]
         assert profiling() == [True, True, True]
+
+
+def test_the_clients_failed_reconnect_is_left_to_the_campaigns_one_line_even_after_its_dask_block(caplog):
+    """distributed's client logs "Failed to reconnect to scheduler after 10.00 seconds" from its own
+    thread when its reconnect times out; under load that came after the campaign had left its Dask
+    block and made a second line beside the campaign's own (CI). Once a campaign ran on Dask, the
+    line is dropped; the client's other errors still pass."""
+    import logging
+
+    from armcosim import campaign_signals
+
+    client_log = logging.getLogger("distributed.client")
+    with campaign_signals.lost_scheduler_quiet():
+        pass
+    with caplog.at_level(logging.ERROR, logger="distributed.client"):
+        client_log.error("Failed to reconnect to scheduler after %.2f seconds, closing client", 10.0)
+        client_log.error("another error")
+    assert [r.getMessage() for r in caplog.records] == ["another error"]

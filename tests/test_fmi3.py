@@ -356,3 +356,31 @@ def test_a_c_host_built_from_fmi3_headers_runs_the_fig10_loop_with_no_python(fmi
     assert got.size == sc.steps == 40000
     for ref in ("plant.theta", "controller.u"):
         assert np.max(np.abs(got[ref] - log.signal(ref))) <= 1e-12, ref
+
+
+def test_ecos_runs_an_ssp_archive_of_the_fmi3_fmus_as_armcosim_does(fmi3s, fmu_dir, tmp_path):
+    """ecos (ecospy) takes FMI 3.0 FMUs in an SSP archive: fig10's archive of the FMI 3.0 kind, cut
+    to 2 s, run by ecos equals armcosim's Jacobi run of the same archive within 1e-9 rad (ecos steps
+    every FMU on the outputs of the step before). libcosim and FMPy's SSP reader take FMI 2.0 only
+    (README)."""
+    from ssp_masters import ecos
+
+    from armcosim import scenario
+    from armcosim.cli import main
+    from armcosim.mcaplog import read_log
+    from armcosim.ssp import write_ssp
+
+    try:
+        import ecospy  # noqa: F401
+    except (ImportError, OSError) as exc:
+        pytest.skip(f"ecospy cannot be loaded: {exc} (pip install ecospy; apt-get install libtbb12)")
+    sc = scenario.with_duration(scenario.with_kind(scenario.load("fig10"), "fmi3"), 2.0)
+    path = write_ssp(sc, tmp_path / "fig10.ssp", fmu_dir).path
+    with zipfile.ZipFile(path) as z, zipfile.ZipFile(z.open("resources/ArmController.fmu")) as fmu:
+        assert ET.fromstring(fmu.read("modelDescription.xml")).get("fmiVersion") == "3.0"
+    assert main(["run", str(path), "-o", str(tmp_path), "--algorithm", "jacobi", "--no-report"]) == 0
+    ours = read_log(tmp_path / "fig10.mcap").signal("plant.theta")
+    theirs = ecos(path, ["plant.theta"], ours.size)["plant.theta"]
+    assert ours.size == 2000 and np.ptp(ours) > 0.01
+    print(f"ecos vs armcosim: max |dtheta| = {np.max(np.abs(theirs - ours)):.3g} rad")
+    assert np.max(np.abs(theirs - ours)) <= 1e-9, float(np.max(np.abs(theirs - ours)))

@@ -398,7 +398,7 @@ def test_a_native_fmu_is_stale_when_its_sources_change(natives, fmu_dir, tmp_pat
     extra = tmp_path / "changed.c"
     extra.write_text("/* a change */\n")
     sources = native_build.sources
-    monkeypatch.setattr(native_build, "sources", lambda spec: [*sources(spec), extra])
+    monkeypatch.setattr(native_build, "sources", lambda spec, fmi=2: [*sources(spec, fmi), extra])
     assert native_build.is_stale(PLANT, Path(fmu_dir))
 
 

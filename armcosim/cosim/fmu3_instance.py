@@ -37,6 +37,18 @@ def _array_starts(var) -> list:
     return values + [0] * (size - len(values)) if len(values) < size else values
 
 
+def element_places(md) -> dict[str, tuple[str, int]]:
+    """Each element of an FMI 3.0 description's arrays, by its FMI 2.0 name (``Af[2,3]``, from 1), as
+    (the array's name, its row-major place)."""
+    out = {}
+    for var in md.modelVariables:
+        if var.dimensions:
+            shape = [int(d.start) for d in var.dimensions]
+            for flat, index in enumerate(np.ndindex(*shape)):
+                out[f"{var.name}[{','.join(str(i + 1) for i in index)}]"] = (var.name, flat)
+    return out
+
+
 class Fmu3Instance(FmuInstance):
     """One instance of an FMI 3.0 FMU (see the module's docstring)."""
 
@@ -45,14 +57,8 @@ class Fmu3Instance(FmuInstance):
     def __init__(self, path, name: str):
         super().__init__(path, name)
         # each element of an array, by its FMI 2.0 name, as (the array, its row-major place)
-        self.elements: dict[str, tuple[object, int]] = {}
-        self._arrays: dict[str, list] = {}
-        for var in self.md.modelVariables:
-            if var.dimensions:
-                shape = [int(d.start) for d in var.dimensions]
-                for flat, index in enumerate(np.ndindex(*shape)):
-                    self.elements[f"{var.name}[{','.join(str(i + 1) for i in index)}]"] = (var, flat)
-                self._arrays[var.name] = _array_starts(var)
+        self.elements = {name: (self.variables[array], flat) for name, (array, flat) in element_places(self.md).items()}
+        self._arrays = {v.name: _array_starts(v) for v in self.md.modelVariables if v.dimensions}
 
     def _platform(self) -> str:
         return platform_tuple
