@@ -201,7 +201,12 @@ def model_vars3_table(root: ET.Element) -> str:
         rows.append(f"    {{{var.value_reference}u, {kinds[var.type]}, "
                     f"{causes.get(var.attributes.get('causality'), 'CAUS_OTHER')}, {name}, "
                     f"{len(var.elements)}, ELEMENTS_{i}}},")
+    index = [-1] * (time_reference(vars3) + 1)  # value reference -> row of MODEL_VARS3: O(1) per call
+    for i, var in enumerate(vars3):
+        index[var.value_reference] = i
     lines += ["const Fmi3Var MODEL_VARS3[] = {", *rows, "};",
               "const size_t MODEL_NVARS3 = sizeof MODEL_VARS3 / sizeof MODEL_VARS3[0];",
+              f"const int MODEL_VARS3_INDEX[] = {{{', '.join(map(str, index))}}};",
+              "const size_t MODEL_NINDEX3 = sizeof MODEL_VARS3_INDEX / sizeof MODEL_VARS3_INDEX[0];",
               f"const ValueRef MODEL_TIME_VR = {time_reference(vars3)}u;", ""]
     return "\n".join(lines)

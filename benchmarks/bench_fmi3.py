@@ -1,9 +1,8 @@
 """The FMI 3.0 kind of the native FMUs against the FMI 2.0 kind, measured side by side in one run
 (the repeats interleaved, so the machine's drift hits both alike), Fig. 10 (40 s at 1 kHz):
 
-* under armcosim's master, whole run with its MCAP log and the stepping loop alone: FMI 2.0 on the
-  C stepper (the default) and on the Python loop, FMI 3.0 on the Python loop (the C stepper makes
-  FMI 2.0 calls only);
+* under armcosim's master, whole run with its MCAP log and the stepping loop alone, each version on
+  the C stepper (the default) and on the Python loop (``ARMCOSIM_PYTHON_LOOP=1``);
 * in the plain C master of tests/native/loop.c (no Python), built for each version, replaying the
   inputs armcosim drew.
 
@@ -49,8 +48,8 @@ def main(repeats: int = 5) -> None:
     from test_native import loop_plan
 
     sc = scenario.load("fig10")
-    configs = {"FMI 2.0, C stepper": ("native", False), "FMI 2.0, Python loop": ("native", True),
-               "FMI 3.0, Python loop": ("fmi3", True)}
+    configs = {"FMI 2.0, C stepper": ("native", False), "FMI 3.0, C stepper": ("fmi3", False),
+               "FMI 2.0, Python loop": ("native", True), "FMI 3.0, Python loop": ("fmi3", True)}
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
         folder = tmp / "fmus"
@@ -79,11 +78,11 @@ def main(repeats: int = 5) -> None:
             c_loop[3].append(_c_loop(hosts[3], plan3, table))
     d = sc.duration
     print(f"Fig. 10, {d:g} s at 1 kHz, median of {repeats} (python {sys.version.split()[0]}); x = real time:")
-    base = statistics.median(wall["FMI 2.0, Python loop"])
     for name in configs:
         w, s = statistics.median(wall[name]), statistics.median(loop[name])
+        base = statistics.median(wall[name.replace("3.0", "2.0")])
         print(f"  {name:22s} whole run {w:6.3f} s ({d / w:6.1f}x)  loop {s:6.3f} s ({d / s:6.1f}x)  "
-              f"whole run / FMI 2.0 Python loop {w / base:.3f}")
+              f"whole run / FMI 2.0's {w / base:.3f}")
     c2, c3 = statistics.median(c_loop[2]), statistics.median(c_loop[3])
     print(f"  C master (tests/native/loop.c): FMI 2.0 {c2:.4f} s ({d / c2:.0f}x), FMI 3.0 {c3:.4f} s "
           f"({d / c3:.0f}x), ratio {c3 / c2:.3f}")

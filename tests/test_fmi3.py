@@ -94,10 +94,12 @@ def test_each_fmi3_fmu_replays_its_reference_run_through_fmpy(fmi3s, model):
         assert np.max(np.abs(got[name] - ref[name])) <= 1e-9 * max(1.0, np.max(np.abs(ref[name]))), name
 
 
-@pytest.mark.parametrize("name", ["fig10", "fig12_proposed", "fig14_2dof"])
-def test_an_fmi3_run_gives_the_fmi2_runs_log_within_1e_12(fmi3s, fmu_dir, tmp_path, name):
-    """Every logged field of every topic but the step times, over the whole run (measured: equal
-    bit for bit, the same C code and the same calls in the same order)."""
+@pytest.mark.parametrize("name, loop", [("fig10", "native"), ("fig12_proposed", "native"), ("fig14_2dof", "native"),
+                                        ("fig10", "python")])
+def test_an_fmi3_run_gives_the_fmi2_runs_log_within_1e_12(fmi3s, fmu_dir, tmp_path, monkeypatch, name, loop):
+    """Every logged field of every topic but the step times, over the whole run, on the C stepper
+    (FMI 3.0's own calls from C) and on the Python loop (measured: equal bit for bit, the same C
+    code and the same calls in the same order)."""
     import json
 
     from armcosim import scenario
@@ -105,9 +107,12 @@ def test_an_fmi3_run_gives_the_fmi2_runs_log_within_1e_12(fmi3s, fmu_dir, tmp_pa
     from armcosim.mcaplog import read_log
 
     sc = scenario.load(name)
-    a = read_log(master.run(scenario.with_kind(sc, "fmi3"), tmp_path / "3", fmu_dir).log_path)
     b = read_log(master.run(scenario.with_kind(sc, "native"), tmp_path / "2", fmu_dir).log_path)
+    if loop == "python":
+        monkeypatch.setenv("ARMCOSIM_PYTHON_LOOP", "1")
+    a = read_log(master.run(scenario.with_kind(sc, "fmi3"), tmp_path / "3", fmu_dir).log_path)
     assert json.loads(a.metadata["run"]["kinds"]) == {n: "fmi3" for n in sc.fmus}
+    assert a.metadata["result"]["loop"] == loop
     compared = 0
     for topic, fields in b.topics.items():
         if topic == "step_time":
@@ -384,3 +389,31 @@ def test_ecos_runs_an_ssp_archive_of_the_fmi3_fmus_as_armcosim_does(fmi3s, fmu_d
     assert ours.size == 2000 and np.ptp(ours) > 0.01
     print(f"ecos vs armcosim: max |dtheta| = {np.max(np.abs(theirs - ours)):.3g} rad")
     assert np.max(np.abs(theirs - ours)) <= 1e-9, float(np.max(np.abs(theirs - ours)))
+
+
+def test_a_bad_array_element_is_refused_naming_the_element(fmi3s):
+    """Through armcosim's instance: the elements of Af are gathered into one fmi3SetFloat64, and the
+    FMU names the element it refuses (the core's check, as in FMI 2.0)."""
+    from armcosim.cosim.fmu_instance import open_instance
+    from armcosim.cosim.instance import FmuCallError
+
+    inst = open_instance(fmi3s["ArmController"], "controller")
+    try:
+        assert type(inst).__name__ == "Fmu3Instance"
+        inst.set_start({"Af[1,1]": -2.0, "Af[12,12]": -3.0, "K3": 1.5})
+        assert inst._arrays["Af"][0] == -2.0 and inst._arrays["Af"][143] == -3.0
+        with pytest.raises(FmuCallError, match=r"Af\[2,3\] = nan: must be finite"):
+            inst.set_start({"Af[2,3]": float("nan")})
+    finally:
+        inst.close()
+
+
+def test_an_ssp_export_refuses_an_array_element_ssp_1_cannot_carry(fmi3s, fmu_dir, tmp_path):
+    from armcosim import scenario
+    from armcosim.errors import ArmcosimError
+    from armcosim.ssp import write_ssp
+
+    sc = scenario.with_kind(scenario.load("fig10"), "fmi3")
+    with pytest.raises(ArmcosimError, match=r"controller\.K1\[1\] = 5\.0: an element of the FMI 3\.0 array K1"):
+        write_ssp(sc, tmp_path / "fig10.ssp", fmu_dir, parameters={"controller.K1[1]": 5.0})
+    assert not (tmp_path / "fig10.ssp").exists()

@@ -5,8 +5,7 @@ FMU has Float64, Int32, ... and array variables. Here the two meet: the types ar
 element name such as ``Af[2,3]`` (the FMI 2.0 interface's scalar) is set as its place in the array
 ``Af`` (row-major, as FMI 3.0 serialises arrays), and the hot calls keep the FMI 2.0 shapes the
 Python loop makes (``set_real(comp, vr, n, address)``), adding the value count and the step's
-out-arguments of FMI 3.0. The C stepper drives FMI 2.0 FMUs only, so an FMI 3.0 run steps in the
-Python loop, which gives the same log (tested).
+out-arguments of FMI 3.0; the C stepper calls the FMU's own FMI 3.0 functions (``raw_calls3``).
 """
 
 from __future__ import annotations
@@ -21,7 +20,7 @@ from fmpy.fmi3 import FMU3Slave
 
 from ..errors import ArmcosimError
 from .fmu_instance import FmuInstance
-from .instance import LoggedMessage
+from .instance import FMI_ERROR, FmuCallError, LoggedMessage, errors
 
 _VOID, _SIZE, _DOUBLE, _INT, _BOOL = ctypes.c_void_p, ctypes.c_size_t, ctypes.c_double, ctypes.c_int, ctypes.c_bool
 
@@ -90,6 +89,7 @@ class Fmu3Instance(FmuInstance):
         last = _DOUBLE()
         out = [ctypes.addressof(flags) + i for i in range(3)] + [ctypes.addressof(last)]
         self._step_out = (flags, last)  # kept alive with the instance
+        self._raw3 = (set_f, get_f, step_f)
 
         def set_real(comp, vr, n, address) -> int:
             return set_f(comp, vr, n, address, n)
@@ -101,6 +101,10 @@ class Fmu3Instance(FmuInstance):
             return step_f(comp, t, h, bool(no_set_prior), *out)
 
         return set_real, get_real, do_step
+
+    def raw_calls3(self) -> tuple[Callable, Callable, Callable]:
+        """The FMU's own fmi3SetFloat64, fmi3GetFloat64 and fmi3DoStep (for the C stepper)."""
+        return self._raw3
 
     def type_of(self, name: str) -> str:
         if name in self.elements:
@@ -118,6 +122,31 @@ class Fmu3Instance(FmuInstance):
         if name in self.elements:
             return self.elements[name][0].unit or ""
         return super().unit(name)
+
+    def set_start(self, values: dict) -> None:
+        """As FMI 2.0's, with the elements of one array gathered into one call (``Af``'s 144
+        elements set one by one would send the whole array 144 times)."""
+        arrays: dict[str, str] = {}  # array -> the last element name given (for the error message)
+        scalars = {}
+        casts = {"Real": float, "Integer": int, "Boolean": bool, "String": str}
+        for name, value in values.items():
+            self.check(name)
+            if name in self.elements:
+                var, flat = self.elements[name]
+                self._arrays[var.name][flat] = casts[self.type_of(name)](value)
+                arrays[var.name] = name
+            else:
+                scalars[name] = value
+        super().set_start(scalars)
+        setters = {"Real": self.fmu.setFloat64, "Integer": self.fmu.setInt32, "Boolean": self.fmu.setBoolean}
+        for array, element in arrays.items():
+            try:
+                setters[self.type_of(element)]([self.variables[array].valueReference], list(self._arrays[array]))
+            except Exception as exc:
+                raise FmuCallError(self.name, f"set {array}", FMI_ERROR,
+                                   self.messages or [LoggedMessage(FMI_ERROR, str(exc))]) from None
+            if errors(self.messages[-1:]):
+                raise FmuCallError(self.name, f"set {array}", FMI_ERROR, self.messages)
 
     def _set_one(self, name: str, value) -> None:
         setters = {"Real": (self.fmu.setFloat64, float), "Integer": (self.fmu.setInt32, int),
@@ -155,6 +184,7 @@ class Fmu3Instance(FmuInstance):
         if kind == "Integer":
             def read(comp, handle, n, address) -> int:
                 return get(comp, handle, n, address, n)
+            read.raw, read.boolean = get, False  # for the C stepper: the function and how it writes
             return read, vr.ctypes.data
         buffer = (_BOOL * len(names))()
         self._ports.append(buffer)
@@ -164,4 +194,5 @@ class Fmu3Instance(FmuInstance):
             (ctypes.c_int32 * n).from_address(address)[:] = [int(b) for b in buffer[:n]]
             return status
 
+        read_booleans.raw, read_booleans.boolean = get, True
         return read_booleans, vr.ctypes.data

@@ -11,6 +11,9 @@
  * (the Python loop runs them): an operator's tremor, discrete connections. Compiled with -ffp-contract=off: a * b + c is two roundings, as
  * in Python.
  *
+ * FMI 3.0: a participant with fmi3 set is called through FMI 3.0's signatures (the value count,
+ * the step's out-arguments, one-byte Booleans widened into the discrete frame); the rest is equal.
+ *
  * Step times: with a timing frame, each participant's fmi2DoStep is timed around the call, and
  * the whole row, on CLOCK_MONOTONIC (Python's time.monotonic_ns reads the same clock). Pacing:
  * with a period, row k waits for its release t0 + k * period with an absolute-deadline sleep
@@ -18,6 +21,7 @@
 #define _POSIX_C_SOURCE 200112L
 #include <errno.h>
 #include <math.h>
+#include <stdbool.h>
 #include <stddef.h>
 #include <time.h>
 
@@ -25,6 +29,11 @@ typedef int (*set_real_f)(void *, const unsigned *, size_t, const double *);
 typedef int (*get_real_f)(void *, const unsigned *, size_t, double *);
 typedef int (*get_int_f)(void *, const unsigned *, size_t, int *);
 typedef int (*do_step_f)(void *, double, double, int);
+typedef int (*set_real3_f)(void *, const unsigned *, size_t, const double *, size_t);
+typedef int (*get_real3_f)(void *, const unsigned *, size_t, double *, size_t);
+typedef int (*get_int3_f)(void *, const unsigned *, size_t, int *, size_t);
+typedef int (*get_bool3_f)(void *, const unsigned *, size_t, bool *, size_t);
+typedef int (*do_step3_f)(void *, double, double, bool, bool *, bool *, bool *, double *);
 
 enum { CALL_SET = 0, CALL_GET = 1, CALL_STEP = 2, CALL_GET_DISCRETE = 3 };
 #define FMI_WARNING 1
@@ -48,7 +57,24 @@ typedef struct {
     const Link *links; long n_links;
     get_int_f d_get[2]; const unsigned *d_vr[2]; long d_n[2], d_col[2]; long n_discrete;
     const long *refresh; long n_refresh; /* participants read again after this one steps */
+    long fmi3; long d_bool[2]; /* FMI 3.0's calls; d_get[i] reads one-byte Booleans */
 } Part;
+
+/* the calls of one participant, in its FMI version's signatures */
+static int set_real(const Part *p, const unsigned *vr, long n, const double *v) {
+    return p->fmi3 ? ((set_real3_f)p->set_real)(p->comp, vr, (size_t)n, v, (size_t)n)
+                   : p->set_real(p->comp, vr, (size_t)n, v);
+}
+static int get_real(const Part *p, const unsigned *vr, long n, double *v) {
+    return p->fmi3 ? ((get_real3_f)p->get_real)(p->comp, vr, (size_t)n, v, (size_t)n)
+                   : p->get_real(p->comp, vr, (size_t)n, v);
+}
+static int do_step(const Part *p, double t, double h) {
+    bool event = false, terminate = false, early = false;
+    double last = 0.0;
+    return p->fmi3 ? ((do_step3_f)p->do_step)(p->comp, t, h, true, &event, &terminate, &early, &last)
+                   : p->do_step(p->comp, t, h, 1);
+}
 
 typedef struct {
     long src, now; /* the output's column; read at this step (a plant) or the step before */
@@ -141,7 +167,18 @@ typedef struct {
 
 static int read_discrete(const Part *p, int *drow) {
     for (long i = 0; i < p->n_discrete; i++) {
-        int status = p->d_get[i](p->comp, p->d_vr[i], (size_t)p->d_n[i], drow + p->d_col[i]);
+        size_t n = (size_t)p->d_n[i];
+        int status;
+        if (!p->fmi3) {
+            status = p->d_get[i](p->comp, p->d_vr[i], n, drow + p->d_col[i]);
+        } else if (!p->d_bool[i]) {
+            status = ((get_int3_f)p->d_get[i])(p->comp, p->d_vr[i], n, drow + p->d_col[i], n);
+        } else {
+            bool b[64];
+            if (n > 64) return 3; /* fmi3Error: the Python side never plans more */
+            status = ((get_bool3_f)p->d_get[i])(p->comp, p->d_vr[i], n, b, n);
+            for (size_t j = 0; j < n; j++) drow[p->d_col[i] + (long)j] = b[j];
+        }
         if (status > FMI_WARNING) return status;
     }
     return 0;
@@ -199,16 +236,16 @@ long armcosim_loop(const Plan *pl, long first_row, long end_row, long k0, Failur
         if (any_on(pl, 0, row)) {
             for (long i = 0; i < pl->n_state_reads; i++) {
                 const Part *p = &pl->parts[pl->state_reads[i]];
-                if ((status = p->get_real(p->comp, p->out_vr, (size_t)p->n_out, r + p->out_col)) > FMI_WARNING)
+                if ((status = get_real(p, p->out_vr, p->n_out, r + p->out_col)) > FMI_WARNING)
                     FAIL(pl->state_reads[i], CALL_GET, status);
             }
             evaluate(pl, 0, row, t, r, prev);
         }
         for (long i = 0; i < pl->n_pre; i++) {
             const Part *p = &pl->parts[pl->pre[i]];
-            if (p->n_pre && (status = p->set_real(p->comp, p->pre_vr, (size_t)p->n_pre, r + p->pre_col)) > FMI_WARNING)
+            if (p->n_pre && (status = set_real(p, p->pre_vr, p->n_pre, r + p->pre_col)) > FMI_WARNING)
                 FAIL(pl->pre[i], CALL_SET, status);
-            if ((status = p->get_real(p->comp, p->out_vr, (size_t)p->n_out, r + p->out_col)) > FMI_WARNING)
+            if ((status = get_real(p, p->out_vr, p->n_out, r + p->out_col)) > FMI_WARNING)
                 FAIL(pl->pre[i], CALL_GET, status);
             if ((status = read_discrete(p, drow)) > FMI_WARNING) FAIL(pl->pre[i], CALL_GET_DISCRETE, status);
         }
@@ -218,23 +255,23 @@ long armcosim_loop(const Plan *pl, long first_row, long end_row, long k0, Failur
         for (long i = 0; i < pl->n_parts; i++) {
             const Part *p = &pl->parts[i];
             if (!pl->jacobi) gather(p->links, p->n_links, r, prev, row);
-            if (p->n_sweep && (status = p->set_real(p->comp, p->sweep_vr, (size_t)p->n_sweep, r + p->sweep_col)) > FMI_WARNING)
+            if (p->n_sweep && (status = set_real(p, p->sweep_vr, p->n_sweep, r + p->sweep_col)) > FMI_WARNING)
                 FAIL(i, CALL_SET, status);
             long long before = tim ? now_ns() : 0;
-            status = p->do_step(p->comp, t, h, 1);
+            status = do_step(p, t, h);
             if (tim) tim[i] = (double)(now_ns() - before) * 1e-9;
             if (status > FMI_WARNING) FAIL(i, CALL_STEP, status);
             if (p->sampled) {
-                if ((status = p->get_real(p->comp, p->out_vr, (size_t)p->n_out, r + p->out_col)) > FMI_WARNING)
+                if ((status = get_real(p, p->out_vr, p->n_out, r + p->out_col)) > FMI_WARNING)
                     FAIL(i, CALL_GET, status);
                 if ((status = read_discrete(p, drow)) > FMI_WARNING) FAIL(i, CALL_GET_DISCRETE, status);
             }
             for (long j = 0; j < p->n_refresh; j++) {
                 const Part *q = &pl->parts[p->refresh[j]];
                 gather(q->links, q->n_links, r, prev, row);
-                if ((status = q->set_real(q->comp, q->conn_vr, (size_t)q->n_conn, r + q->conn_col)) > FMI_WARNING)
+                if ((status = set_real(q, q->conn_vr, q->n_conn, r + q->conn_col)) > FMI_WARNING)
                     FAIL(p->refresh[j], CALL_SET, status);
-                if ((status = q->get_real(q->comp, q->out_vr, (size_t)q->n_out, r + q->out_col)) > FMI_WARNING)
+                if ((status = get_real(q, q->out_vr, q->n_out, r + q->out_col)) > FMI_WARNING)
                     FAIL(p->refresh[j], CALL_GET, status);
             }
         }

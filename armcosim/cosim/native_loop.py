@@ -39,7 +39,8 @@ class _Part(ctypes.Structure):
                 ("conn_vr", _VOID), ("n_conn", _LONG), ("conn_col", _LONG),
                 ("links", _VOID), ("n_links", _LONG),
                 ("d_get", _VOID * 2), ("d_vr", _VOID * 2), ("d_n", _LONG * 2), ("d_col", _LONG * 2),
-                ("n_discrete", _LONG), ("refresh", _VOID), ("n_refresh", _LONG)]
+                ("n_discrete", _LONG), ("refresh", _VOID), ("n_refresh", _LONG),
+                ("fmi3", _LONG), ("d_bool", _LONG * 2)]
 
 
 class _Term(ctypes.Structure):
@@ -129,15 +130,17 @@ def library(fmu_dir: Path | None) -> Path | None:
 
 
 def applies(wiring) -> bool:
-    """Can this run's loop be made in C? (Every FMU an FMI 2.0 one through fmpy, no operator's
-    tremor, no discrete link; the C stepper makes FMI 2.0's calls only.)"""
+    """Can this run's loop be made in C? (Every FMU through fmpy, FMI 2.0 or 3.0, no operator's
+    tremor, no discrete link.)"""
     from .fmu3_instance import Fmu3Instance
     from .fmu_instance import FmuInstance
 
     if os.environ.get("ARMCOSIM_PYTHON_LOOP") == "1":
         return False
-    if any(not isinstance(p.inst, FmuInstance) or isinstance(p.inst, Fmu3Instance) for p in wiring.order):
+    if any(not isinstance(p.inst, FmuInstance) for p in wiring.order):
         return False
+    if any(isinstance(p.inst, Fmu3Instance) and len(p.inst.discrete_outputs()) > 64 for p in wiring.order):
+        return False  # the C side widens at most 64 one-byte Booleans a call
     if any(j.operator is not None and j.operator.noise > 0 for j in wiring.injections):
         return False  # the tremor comes from the run's generator, step by step
     return not any(wiring.discrete.values())
@@ -165,8 +168,9 @@ class NativeLoop:
             p, part = step.p, parts[i]
             calls = p.inst.calls()
             part.comp = calls.comp
-            part.set_real, part.get_real, part.do_step = (ctypes.cast(f, _VOID).value for f in
-                                                          (calls.set_real, calls.get_real, calls.do_step))
+            part.fmi3 = int(hasattr(p.inst, "raw_calls3"))  # an FMI 3.0 FMU: its own functions, not the wrappers
+            functions = p.inst.raw_calls3() if part.fmi3 else (calls.set_real, calls.get_real, calls.do_step)
+            part.set_real, part.get_real, part.do_step = (ctypes.cast(f, _VOID).value for f in functions)
             part.sampled = int(p.sampled)
             part.out_vr, part.n_out, part.out_col = p.out_port.handle, len(p.out_port.names), p.out_col
             part.pre_vr, part.n_pre, part.pre_col = p.pre_port.handle, len(p.pre_port.names), p.pre_col
@@ -180,7 +184,8 @@ class NativeLoop:
             self.keep.append(links)
             discrete = reads[p.name].discrete_reads if p.name in reads else step.discrete_reads
             for j, d in enumerate(discrete):
-                part.d_get[j] = ctypes.cast(d.d_get, _VOID).value
+                part.d_get[j] = ctypes.cast(getattr(d.d_get, "raw", d.d_get), _VOID).value
+                part.d_bool[j] = int(getattr(d.d_get, "boolean", False))
                 part.d_vr[j], part.d_n[j], part.d_col[j] = d.d_vrs, d.d_n, d.d_offset // 4
             part.n_discrete = len(discrete)
             refresh = np.array([index[q.q.name] for q in step.refresh] or [0], dtype=np.int64)

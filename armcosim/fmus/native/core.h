@@ -58,6 +58,8 @@ typedef struct {
 
 extern const Fmi3Var MODEL_VARS3[];
 extern const size_t MODEL_NVARS3;
+extern const int MODEL_VARS3_INDEX[]; /* by value reference: the row of MODEL_VARS3, or -1 */
+extern const size_t MODEL_NINDEX3;
 extern const ValueRef MODEL_TIME_VR;
 
 /* the model made and given its defaults and resources: 0, or -1 when out of memory */

@@ -57,19 +57,17 @@ static fmi3Status fail(fmi3Instance c, const char *fmt, const char *what) {
 
 /* the FMI 3.0 variable with this value reference, or NULL */
 static const Fmi3Var *variable3(ValueRef vr) {
-    for (size_t i = 0; i < MODEL_NVARS3; i++)
-        if (MODEL_VARS3[i].vr == vr) return &MODEL_VARS3[i];
-    return NULL;
+    return vr < MODEL_NINDEX3 && MODEL_VARS3_INDEX[vr] >= 0 ? &MODEL_VARS3[MODEL_VARS3_INDEX[vr]] : NULL;
 }
 
 /* the variables `vr` of kind `kind`, and the number of values they hold, checked against nValues:
  * 0, else -1 (logged) */
 static int counted(Core *core, const char *call, const fmi3ValueReference vr[], size_t nvr, size_t nValues,
-                   VarKind kind) {
+                   VarKind kind, int time_too) {
     size_t total = 0;
     for (size_t i = 0; i < nvr; i++) {
         const Fmi3Var *v = variable3(vr[i]);
-        if (kind == KIND_REAL && vr[i] == MODEL_TIME_VR && !strcmp(call, "fmi3GetFloat64")) {
+        if (time_too && vr[i] == MODEL_TIME_VR) {
             total += 1;
             continue;
         }
@@ -190,7 +188,7 @@ static int access(fmi3Instance c, const char *call, Call which, const fmi3ValueR
                   const void *values, size_t nValues, VarKind kind) {
     if (!c || !allowed(c, call, which)) return -1;
     if ((nvr && !vr) || (nValues && !values)) return core_fail(c, "%s: a NULL array", call);
-    return counted(c, call, vr, nvr, nValues, kind);
+    return counted(c, call, vr, nvr, nValues, kind, which == CALL_GET && kind == KIND_REAL);
 }
 
 fmi3Status fmi3GetFloat64(fmi3Instance c, const fmi3ValueReference vr[], size_t nvr, fmi3Float64 values[],
