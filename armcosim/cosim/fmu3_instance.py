@@ -109,7 +109,7 @@ class Fmu3Instance(FmuInstance):
     def type_of(self, name: str) -> str:
         if name in self.elements:
             return self.TYPES[self.elements[name][0].type]
-        return self.TYPES[self.variables[name].type]
+        return super().type_of(name)
 
     def check(self, name: str) -> None:
         if name not in self.elements:

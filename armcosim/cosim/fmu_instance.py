@@ -136,7 +136,11 @@ class FmuInstance:
 
     def type_of(self, name: str) -> str:
         """The variable's type in FMI 2.0's names (Real, Integer, Boolean, String)."""
-        return self.TYPES[self.variables[name].type]
+        kind = self.variables[name].type
+        if kind not in self.TYPES:
+            raise ArmcosimError(f"{self.name}.{name} is of type {kind}, which armcosim does not exchange "
+                                f"({', '.join(self.TYPES)})")
+        return self.TYPES[kind]
 
     def _on_log(self, env, instance, status, category, message) -> None:
         # the FMUs send printf format strings with '%' doubled (see fmi_base.GuardedSlave.log)

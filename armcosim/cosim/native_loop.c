@@ -25,6 +25,8 @@
 #include <stddef.h>
 #include <time.h>
 
+#include "operator.h" /* the human-operator model, shared with the ArmOperator FMU (fmus/native/) */
+
 typedef int (*set_real_f)(void *, const unsigned *, size_t, const double *);
 typedef int (*get_real_f)(void *, const unsigned *, size_t, double *);
 typedef int (*get_int_f)(void *, const unsigned *, size_t, int *);
@@ -82,8 +84,8 @@ typedef struct {
     long sine;
 } Term;
 
-/* the human-operator model (runtime/human.py; the same arithmetic as the ArmOperator FMU), with
- * its ring of what it saw; no tremor (that is drawn from Python's generator) */
+/* an injected human operator (operator.h), with its ring of what it saw; no tremor (that is drawn
+ * from Python's generator) */
 typedef struct {
     long src, now;
     double K, B, limit, ff_inertia, h;
@@ -101,34 +103,11 @@ typedef struct {
     Operator *op;                /* or NULL */
 } Signal;
 
-#define PI 3.14159265358979323846
-
+/* the operator's torque at t after seeing theta (operator.h), from its plan and its state */
 static double torque(Operator *o, double t, double theta) {
-    long n = o->n, count = *o->count;
-    o->history[count % n] = theta;
-    count += 1;
-    *o->count = count;
-    long lag = o->delay_steps < count - 1 ? o->delay_steps : count - 1;
-    double seen = o->history[(count - 1 - lag) % n];
-    double before = count - 1 - lag > 0 ? o->history[(count - 2 - lag) % n] : seen;
-    double seen_rate = (seen - before) / o->h;
-    double ref, ref_rate, ref_acc;
-    if (!o->lift) {
-        double a = o->amplitude, w = 2 * PI * o->frequency;
-        double s = o->ramp > 0 ? fmin(t / o->ramp, 1.0) : 1.0;
-        ref = a * s * sin(w * t);
-        ref_rate = a * s * w * cos(w * t);
-        ref_acc = -a * s * w * w * sin(w * t);
-    } else {
-        double t0 = o->lift_start, T = o->lift_duration, a = o->lift_from, b = o->lift_to;
-        double x = fmin(fmax((t - t0) / T, 0.0), 1.0);
-        ref = a + (b - a) * 0.5 * (1 - cos(PI * x));
-        ref_rate = 0 < x && x < 1 ? (b - a) * 0.5 * PI / T * sin(PI * x) : 0.0;
-        ref_acc = 0 < x && x < 1 ? (b - a) * 0.5 * pow(PI / T, 2.0) * cos(PI * x) : 0.0;
-    }
-    double tau = o->K * (ref - seen) + o->B * (ref_rate - seen_rate) + o->ff_inertia * ref_acc;
-    if (o->limit > 0) tau = fmin(fmax(tau, -o->limit), o->limit);
-    return tau;
+    OperatorLaw law = {o->K, o->B, o->ff_inertia, o->limit, (int)o->lift, o->amplitude, o->frequency, o->ramp,
+                       o->lift_from, o->lift_to, o->lift_start, o->lift_duration};
+    return operator_torque(&law, o->history, o->n, o->delay_steps, o->count, o->h, t, theta);
 }
 
 typedef struct {

@@ -22,6 +22,8 @@ from .. import scratch
 from .instance import column_offset
 
 SOURCE = Path(__file__).with_name("native_loop.c")
+# the header it shares with the ArmOperator FMU: the human-operator model, once in C
+OPERATOR = Path(__file__).parent.parent / "fmus" / "native" / "operator.h"
 CALLS = ("fmi2SetReal", "fmi2GetReal", "fmi2DoStep", "fmi2GetInteger/Boolean")
 
 _VOID, _LONG, _DOUBLE = ctypes.c_void_p, ctypes.c_long, ctypes.c_double
@@ -81,7 +83,7 @@ def library_stem() -> str:
     version, so a library of another armcosim version is never taken for this one."""
     from ..native_build import CFLAGS
 
-    digest = hashlib.sha256(SOURCE.read_bytes() + " ".join(CFLAGS).encode()).hexdigest()[:16]
+    digest = hashlib.sha256(SOURCE.read_bytes() + OPERATOR.read_bytes() + " ".join(CFLAGS).encode()).hexdigest()[:16]
     return f"armcosim-loop-{digest}"
 
 
@@ -119,7 +121,7 @@ def library(fmu_dir: Path | None) -> Path | None:
         part = place / f".{stem}.{os.getpid()}.part"
         try:
             place.mkdir(parents=True, exist_ok=True)
-            compile_library(cc, CFLAGS, [SOURCE], part, "the C stepper", "-lm")
+            compile_library(cc, CFLAGS, [SOURCE], part, "the C stepper", "-lm", include=(OPERATOR.parent,))
             final = place / f"{stem}-{_content(part)}.so"
             os.replace(part, final)
             return final

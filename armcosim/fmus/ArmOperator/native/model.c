@@ -1,15 +1,16 @@
-/* The ArmOperator FMU in C: the human-operator model of runtime/human.py and fmus/ArmOperator/
- * slave.py, operation for operation, so both kinds push the same torque. */
+/* The ArmOperator FMU in C: the human-operator model (operator.h, shared with armcosim's C stepper;
+ * runtime/human.py and fmus/ArmOperator/slave.py in Python), so every kind pushes the same torque;
+ * here its parameters, their checks and its own clock. */
 #include <math.h>
 #include <stdio.h>
 #include <string.h>
 
 #include "model_vars.h"
+#include "operator.h"
 #include "problems.h"
 #include "slave.h"
 
 #define MAX_DELAY_STEPS 1000
-#define PI 3.14159265358979323846
 
 struct Model {
     double stiffness, damping, delay, torque_limit, feedforward_inertia, amplitude, frequency, ramp;
@@ -144,22 +145,6 @@ int model_initialise(Model *m, double start_time, char *err, size_t n) {
     return 0;
 }
 
-static void target_at(const Model *m, double t, double *pos, double *vel, double *acc) {
-    if (!strcmp(m->target, "sine")) {
-        double a = m->amplitude, w = 2 * PI * m->frequency;
-        double s = m->ramp > 0 ? fmin(t / m->ramp, 1.0) : 1.0;
-        *pos = a * s * sin(w * t);
-        *vel = a * s * w * cos(w * t);
-        *acc = -a * s * w * w * sin(w * t);
-        return;
-    }
-    double t0 = m->lift_start, T = m->lift_duration, a = m->lift_from, b = m->lift_to;
-    double x = fmin(fmax((t - t0) / T, 0.0), 1.0);
-    *pos = a + (b - a) * 0.5 * (1 - cos(PI * x));
-    *vel = 0 < x && x < 1 ? (b - a) * 0.5 * PI / T * sin(PI * x) : 0.0;
-    *acc = 0 < x && x < 1 ? (b - a) * 0.5 * pow(PI / T, 2.0) * cos(PI * x) : 0.0;
-}
-
 int model_step(Model *m, double t, double h, char *err, size_t n) {
     if (fabs(h - m->sample_period) > 1e-6 * m->sample_period) {  /* a master adding up its time is off by ~1e-9 */
         snprintf(err, n, "doStep(h = %.17g): the operator samples once per step of sample_period = %.17g s", h,
@@ -173,17 +158,8 @@ int model_step(Model *m, double t, double h, char *err, size_t n) {
         return -1;
     }
     if (!isfinite(m->theta)) { snprintf(err, n, "t = %.6f s: non-finite input theta = %.17g", t, m->theta); return -1; }
-    long N = m->n;
-    m->history[m->count % N] = m->theta;
-    m->count += 1;
-    long lag = m->delay_steps < m->count - 1 ? m->delay_steps : m->count - 1;
-    double seen = m->history[(m->count - 1 - lag) % N];
-    double before = m->count - 1 - lag > 0 ? m->history[(m->count - 2 - lag) % N] : seen;
-    double seen_rate = (seen - before) / m->sample_period;
-    double ref, ref_rate, ref_acc;
-    target_at(m, tk, &ref, &ref_rate, &ref_acc);
-    double tau = m->stiffness * (ref - seen) + m->damping * (ref_rate - seen_rate) + m->feedforward_inertia * ref_acc;
-    if (m->torque_limit > 0) tau = fmin(fmax(tau, -m->torque_limit), m->torque_limit);
-    m->tau = tau;
+    OperatorLaw law = {m->stiffness, m->damping, m->feedforward_inertia, m->torque_limit, strcmp(m->target, "sine") != 0,
+                       m->amplitude, m->frequency, m->ramp, m->lift_from, m->lift_to, m->lift_start, m->lift_duration};
+    m->tau = operator_torque(&law, m->history, m->n, m->delay_steps, &m->count, m->sample_period, tk, m->theta);
     return 0;
 }
