@@ -547,7 +547,7 @@ def test_chunk_indexes_beyond_the_spill_limit_go_to_a_file_and_the_log_stays_who
 
     from armcosim import mcaplog
 
-    monkeypatch.setattr(mcaplog, "SPILL_AFTER", 1024)
+    monkeypatch.setattr(mcaplog.writer, "SPILL_AFTER", 1024)
     writer = mcaplog.McapLogWriter(tmp_path / "spilled.mcap")
     writer.add_channel("/plant", ["theta"], "armcosim/Test")
     values = np.arange(40 * 100, dtype=float)

@@ -394,7 +394,7 @@ def test_ecos_runs_an_ssp_archive_of_the_fmi3_fmus_as_armcosim_does(fmi3s, fmu_d
 def test_a_bad_array_element_is_refused_naming_the_element(fmi3s):
     """Through armcosim's instance: the elements of Af are gathered into one fmi3SetFloat64, and the
     FMU names the element it refuses (the core's check, as in FMI 2.0)."""
-    from armcosim.cosim.fmu_instance import open_instance
+    from armcosim.cosim.fmu_open import open_instance
     from armcosim.cosim.instance import FmuCallError
 
     inst = open_instance(fmi3s["ArmController"], "controller")

@@ -293,7 +293,7 @@ def test_a_log_whose_crcs_were_zeroed_cannot_pass(logs, tmp_path, monkeypatch, c
     log = logs["fig10"]
     theta = log.topics["plant"]["theta"] + 1.0  # altered: the angle shifted by a radian
     with monkeypatch.context() as patch:
-        patch.setattr(mcaplog, "zlib", type("NoCrc", (), {"crc32": staticmethod(lambda data, value=0: 0)}))
+        patch.setattr(mcaplog.writer, "zlib", type("NoCrc", (), {"crc32": staticmethod(lambda data, value=0: 0)}))
         rewrite(log, tmp_path / "zeroed.mcap", {"plant": {"theta": theta}})
     assert zlib.crc32(b"x") != 0  # the real one is untouched
     zeroed = read_log(tmp_path / "zeroed.mcap")

@@ -86,7 +86,7 @@ def _raw_functions(library_path: str) -> tuple[Callable, Callable, Callable]:
 
 class FmuInstance:
     """One instance of an FMI 2.0 FMU, unpacked once per process (see :func:`unpacked`).
-    :func:`open_instance` picks this class or :class:`Fmu3Instance` by the FMU's version."""
+    ``fmu_open.open_instance`` picks this class or ``Fmu3Instance`` by the FMU's version."""
 
     # the FMI 2.0 type names the master speaks in, by the FMU's own (an FMI 3.0 FMU's Float64 is a Real)
     TYPES = {"Real": "Real", "Integer": "Integer", "Boolean": "Boolean", "String": "String"}
@@ -276,11 +276,3 @@ class FmuInstance:
         except Exception:
             pass
 
-
-def open_instance(path: str | Path, name: str) -> FmuInstance:
-    """An instance of the FMU at ``path``, FMI 2.0 or FMI 3.0 as its modelDescription says."""
-    if str(model_description(Path(path), name).fmiVersion).startswith("3."):
-        from .fmu3_instance import Fmu3Instance  # a module of its own: FMI 3.0's names and arrays
-
-        return Fmu3Instance(path, name)
-    return FmuInstance(path, name)

@@ -53,7 +53,7 @@ from ..fmus import SAMPLED_MODELS
 from ..mcaplog import BASE_ATTACHMENT, LogSelection, McapLogWriter
 from ..native_build import scenario_fmus
 from ..scenario import Scenario, split_ref
-from .fmu_instance import open_instance
+from .fmu_open import open_instance
 from .instance import FMI_WARNING, FmuCallError, column_offset, row_addresses
 from .manipulators import SignalPlan, evaluate
 from .native_loop import native_loop

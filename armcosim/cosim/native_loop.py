@@ -134,14 +134,13 @@ def library(fmu_dir: Path | None) -> Path | None:
 def applies(wiring) -> bool:
     """Can this run's loop be made in C? (Every FMU through fmpy, FMI 2.0 or 3.0, no operator's
     tremor, no discrete link.)"""
-    from .fmu3_instance import Fmu3Instance
     from .fmu_instance import FmuInstance
 
     if os.environ.get("ARMCOSIM_PYTHON_LOOP") == "1":
         return False
     if any(not isinstance(p.inst, FmuInstance) for p in wiring.order):
         return False
-    if any(isinstance(p.inst, Fmu3Instance) and len(p.inst.discrete_outputs()) > 64 for p in wiring.order):
+    if any(hasattr(p.inst, "raw_calls3") and len(p.inst.discrete_outputs()) > 64 for p in wiring.order):
         return False  # the C side widens at most 64 one-byte Booleans a call
     if any(j.operator is not None and j.operator.noise > 0 for j in wiring.injections):
         return False  # the tremor comes from the run's generator, step by step
