@@ -24,7 +24,8 @@ from fmpy import read_model_description
 
 from .errors import ArmcosimError
 from .scenario import Scenario
-from .scenario.loader import ALGORITHMS, MAX_STEPS, NAME_PATTERN, Connection, FmuEntry, file_name, parse, with_duration
+from .scenario.loader import parse, with_duration
+from .scenario.model import ALGORITHMS, MAX_STEPS, NAME_PATTERN, Connection, FmuEntry, file_name
 from .ssp import ARMCOSIM, OSP, SCENARIO_BASES, SCENARIO_TEXT, SSC, SSD, SSV
 from .unpacking import check_room, unpack_error
 

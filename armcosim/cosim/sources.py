@@ -22,7 +22,7 @@ import numpy as np
 
 from ..runtime import signal_table
 from ..scenario import Scenario, split_ref
-from ..scenario.loader import Connection, Event, FmuEntry
+from ..scenario.model import Connection, Event, FmuEntry
 from ..scenario.operator import impedance_of, target_of
 from ..scenario.signals import STATE_KINDS
 from .manipulators import realise

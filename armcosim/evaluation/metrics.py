@@ -16,7 +16,7 @@ import numpy as np
 from ..errors import ArmcosimError
 from ..mcaplog import RunLog
 from ..scenario import Scenario, parse, with_duration
-from ..scenario.loader import CHECK_DEFAULTS, WORKLOAD_DEFAULTS
+from ..scenario.model import CHECK_DEFAULTS, WORKLOAD_DEFAULTS
 
 if sys.version_info >= (3, 11):
     import tomllib
