@@ -181,7 +181,7 @@ def build_description(identifier: str, c_sources: list[str], defines: list[str])
     for name in c_sources:
         ET.SubElement(files, "SourceFile", name=name)
     for name in defines:
-        ET.SubElement(files, "PreprocessorDefinition", name=name)
+        ET.SubElement(files, "PreprocessorDefinition", name=name, value="1")
     ET.SubElement(files, "IncludeDirectory", name=".")
     ET.SubElement(config, "Library", name="m")
     ET.indent(md, "\t")
