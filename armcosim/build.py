@@ -43,6 +43,7 @@ class FmuSpec:
 
     @property
     def script(self) -> Path:
+        """The slave script pythonfmu builds the FMU from."""
         return PKG / "fmus" / self.model / "slave.py"
 
 

@@ -54,6 +54,8 @@ class ClusterLost(ArmcosimError):
 
 
 def parse_sweep(items: list[str] | None) -> dict[str, list]:
+    """``--sweep fmu.param=v1,v2`` items as {'fmu.param': [v1, v2]}, each value typed as the command line types it;
+    a malformed item is one line."""
     from .fmus.catalogue import parse_value, split_assignment
 
     out = {}
@@ -73,6 +75,8 @@ MAX_WORKERS = 1024  # processes of a local pool or LocalCluster; more on one mac
 
 
 def points(sweep: dict[str, list], monte_carlo: int, base_seed: int) -> list[dict]:
+    """The campaign's runs: every combination of the sweep, each run ``monte_carlo`` times with the
+    seeds base_seed, base_seed + 1, ... (the first with the scenario's own)."""
     if isinstance(monte_carlo, bool) or not isinstance(monte_carlo, int) or monte_carlo < 1:
         raise ArmcosimError(f"--monte-carlo {monte_carlo!r}: must be an integer >= 1")
     keys = list(sweep)
@@ -166,6 +170,7 @@ STOP_POLL = 0.25  # s: how often a run on a worker asks whether its campaign was
 
 
 def stop_event_name(token: str) -> str:
+    """The Dask Event a campaign sets to stop its runs on the workers (one per campaign token)."""
     return f"armcosim-stop-{token}"
 
 
@@ -196,6 +201,8 @@ class CampaignStop:
         return self._set
 
     def final(self) -> bool:
+        """Asked once more when a run completes, unthrottled: a stop set since the last poll still removes the run's
+        log."""
         return self._set or self._ask()
 
 

@@ -41,10 +41,12 @@ def _naming(exc: OSError, path: Path) -> OSError:
 
 
 def write_bytes(path: str | Path, data: bytes) -> Path:
+    """Write a file whole or not at all: a temporary name, renamed into place."""
     with replacing(path) as tmp:
         tmp.write_bytes(data)
     return Path(path)
 
 
 def write_text(path: str | Path, text: str) -> Path:
+    """Write a UTF-8 text file whole or not at all."""
     return write_bytes(path, text.encode("utf-8"))

@@ -114,6 +114,7 @@ class FigureHelper:
             self._importer.start()
 
     def draw(self, fn, *args):
+        """Draw a figure in the helper process (matplotlib already imported there), or here when it is gone."""
         if self._importer is not None:
             self._importer.join()
         if self._pool is not None:
@@ -124,6 +125,7 @@ class FigureHelper:
         return fn(*args)
 
     def close(self) -> None:
+        """End the helper (it holds the caller's stdout: it must end first)."""
         if self._pool is not None:
             self._pool.shutdown(wait=True, cancel_futures=True)  # the helper holds our stdout: it must end first
             self._pool = None

@@ -10,6 +10,8 @@ from dataclasses import dataclass
 
 
 class Progress:
+    """A long job's progress on a terminal: one line per step of progress, or a bar where tqdm and a terminal are
+    there."""
     def __init__(self, label: str, stream=None):
         self.label = label
         self.stream = stream or sys.stderr
@@ -34,6 +36,7 @@ class Progress:
                 self.stream.flush()
 
     def message(self, text: str) -> None:
+        """A line of its own (a warning, a note), beside the progress."""
         self.stream.write(f"{text}\n")
         self.stream.flush()
 
@@ -96,6 +99,7 @@ class CampaignDisplay:
         self.bar.set_postfix_str(f"{item.failed} failed", refresh=True)
 
     def message(self, text: str) -> None:
+        """A line of its own above the bar (or plain, without one)."""
         if self.bar is not None:
             self.bar.write(text, file=self.stream)
         else:

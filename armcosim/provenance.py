@@ -101,6 +101,7 @@ def now_utc() -> str:
 
 
 def host() -> str:
+    """The machine's name, recorded in each run (a campaign row says which worker ran it)."""
     return platform.node()  # gethostname's answer, without importing socket at every run's start
 
 

@@ -46,3 +46,39 @@ def test_documented_parameters_exist(obj):
     names = set(inspect.signature(target).parameters)
     documented = re.findall(r"^(\w+)\s*:", params, re.M)
     assert set(documented) <= names, f"{obj.__qualname__}: {set(documented) - names}"
+
+
+COVERAGE = 0.90  # issue 25: at least nine in ten public definitions say what they are for
+
+
+def _public_definitions() -> list[tuple[str, bool]]:
+    """(where, documented) for every public function, method and class of the package (a name
+    without a leading underscore, inside no private class), read from the source."""
+    import ast
+    from pathlib import Path
+
+    import armcosim
+
+    out = []
+    for path in sorted(Path(armcosim.__file__).parent.rglob("*.py")):
+        tree = ast.parse(path.read_text(encoding="utf-8"))
+
+        def visit(node, prefix="", name=path.name):
+            for child in ast.iter_child_nodes(node):
+                if isinstance(child, (ast.FunctionDef, ast.AsyncFunctionDef, ast.ClassDef)):
+                    if not child.name.startswith("_") and not prefix.startswith("_"):
+                        out.append((f"{name}:{child.lineno} {prefix}{child.name}",
+                                    ast.get_docstring(child) is not None))
+                    if isinstance(child, ast.ClassDef):
+                        visit(child, f"{prefix}{child.name}.", name)
+
+        visit(tree)
+    return out
+
+
+def test_nine_in_ten_public_definitions_have_a_docstring():
+    defs = _public_definitions()
+    documented = sum(ok for _, ok in defs)
+    assert len(defs) > 500  # the whole package was read
+    missing = [where for where, ok in defs if not ok]
+    assert documented / len(defs) >= COVERAGE, f"{documented}/{len(defs)} documented; missing: {missing}"

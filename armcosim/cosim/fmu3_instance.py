@@ -107,18 +107,22 @@ class Fmu3Instance(FmuInstance):
         return self._raw3
 
     def type_of(self, name: str) -> str:
+        """An array element's type is its array's; the rest as in FMI 2.0."""
         if name in self.elements:
             return self.TYPES[self.elements[name][0].type]
         return super().type_of(name)
 
     def check(self, name: str) -> None:
+        """An element of an array (Af[2,3]) is a variable too."""
         if name not in self.elements:
             super().check(name)
 
     def causality(self, name: str) -> str:
+        """An array element's causality is its array's."""
         return self.elements[name][0].causality if name in self.elements else super().causality(name)
 
     def unit(self, name: str) -> str:
+        """An array element's unit is its array's."""
         if name in self.elements:
             return self.elements[name][0].unit or ""
         return super().unit(name)

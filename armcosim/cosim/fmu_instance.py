@@ -148,9 +148,11 @@ class FmuInstance:
         self.messages.append(LoggedMessage(int(status), text))
 
     def real_outputs(self) -> list[str]:
+        """The names of its Real outputs, in declaration order (what the master logs)."""
         return [v.name for v in self.md.modelVariables if v.causality == "output" and self.type_of(v.name) == "Real"]
 
     def check(self, name: str) -> None:
+        """Refuse, in one line naming the instance, a variable the FMU does not declare."""
         if name not in self.variables:
             raise ArmcosimError(f"{self.name} ({self.md.modelName}) has no variable {name!r}; see "
                                 f"'fmpy info' of its FMU or the README for the variable names")
@@ -183,6 +185,8 @@ class FmuInstance:
         self.fmu.enterInitializationMode()
 
     def initialise(self, start_time: float, stop_time: float) -> None:
+        """Set up the experiment and leave initialisation; the FMU's own refusal (a parameter out of range) raises
+        FmuCallError with its message."""
         try:
             self._enter_initialisation(start_time, stop_time)
         except Exception:
@@ -197,6 +201,8 @@ class FmuInstance:
             raise FmuCallError(self.name, "initialisation", FMI_ERROR, self.messages)
 
     def port(self, names: list[str]) -> Port:
+        """A fixed set of Real variables for the hot calls: their value references in an array kept alive with the
+        instance, handed over by address."""
         for n in names:
             self.check(n)
             if self.type_of(n) != "Real":
@@ -206,6 +212,7 @@ class FmuInstance:
         return Port(list(names), vr, vr.ctypes.data)
 
     def discrete_outputs(self) -> list[str]:
+        """The names of its Integer and Boolean outputs (logged into the discrete frame)."""
         return [v.name for v in self.md.modelVariables
                 if v.causality == "output" and self.type_of(v.name) in ("Integer", "Boolean")]
 
@@ -234,10 +241,12 @@ class FmuInstance:
         return out
 
     def causality(self, name: str) -> str:
+        """The variable's causality as the modelDescription declares it."""
         self.check(name)
         return self.variables[name].causality
 
     def unit(self, name: str) -> str:
+        """The variable's unit, its declared type's where it names none ('' when neither does)."""
         self.check(name)
         var = self.variables[name]
         declared = var.declaredType.unit if var.declaredType is not None else None
@@ -248,6 +257,7 @@ class FmuInstance:
         self.set_start({name: value})
 
     def value_type(self, name: str) -> str:
+        """The variable's type in FMI 2.0's names, after checking it exists."""
         self.check(name)
         return self.type_of(name)
 
@@ -264,6 +274,7 @@ class FmuInstance:
             raise FmuCallError(self.name, f"get {self.type_of(name)} {name}", FMI_ERROR, self.messages) from None
 
     def close(self) -> None:
+        """Terminate and free the instance once; a failing FMU's refusals here are not errors."""
         if not self.alive:
             return
         self.alive = False

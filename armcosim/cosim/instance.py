@@ -29,6 +29,7 @@ class LoggedMessage(NamedTuple):
 
 
 def errors(messages: list[LoggedMessage]) -> list[LoggedMessage]:
+    """The messages at error status or worse: what makes a call a failure."""
     return [m for m in messages if m.status >= FMI_ERROR]
 
 

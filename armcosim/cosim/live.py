@@ -60,6 +60,7 @@ class LiveView:
 
     def add_channel(self, topic: str, fields: list[str], schema_name: str,
                     metadata: dict[str, str] | None = None) -> None:
+        """Announce the channel to the live viewer (Foxglove), with its fields."""
         fg = self._foxglove
         schema = fg.Schema(name=schema_name, encoding="ros2msg",
                            data=schema_text(fields, (metadata or {}).get(FIELDS_KEY)).encode())
@@ -89,9 +90,11 @@ class LiveView:
                 channel.log(CDR_HEADER + row.tobytes(), log_time=int(t))
 
     def close(self) -> None:
+        """The run ended: stop serving."""
         for channel in self._channels.values():
             channel.close()
         self._server.stop()
 
     def abandon(self) -> None:
+        """The run did not start: stop serving."""
         self.close()

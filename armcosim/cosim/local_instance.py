@@ -30,12 +30,16 @@ class LocalInstance:
 
     @property
     def messages(self) -> list[LoggedMessage]:
+        """What the slave logged, as the FMU's logger would have passed it on."""
         return [LoggedMessage(int(m.status.value), m.msg.replace("%%", "%")) for m in self.slave.log_queue]
 
     def real_outputs(self) -> list[str]:
+        """The slave's Real outputs, in registration order, as the FMU declares them."""
         return [v.name for v in self.slave.vars.values() if v.causality == Fmi2Causality.output and isinstance(v, Real)]
 
     def set_start(self, values: dict) -> None:
+        """Set start values through the slave's own setters; a refusal it logs raises FmuCallError,
+        as the FMU's would."""
         for name, value in values.items():
             self.check(name)
             var = self.variables[name]
@@ -48,16 +52,20 @@ class LocalInstance:
                 raise FmuCallError(self.name, f"set {name} = {value!r}", FMI_ERROR, errors(self.messages))
 
     def set_value(self, name: str, value) -> None:
+        """An occasional write (an event): the same path as a start value."""
         self.set_start({name: value})
 
     def value_type(self, name: str) -> str:
+        """The variable's FMI type, as the FMU declares it."""
         self.check(name)
         return type(self.variables[name]).__name__.replace("UnitReal", "Real")
 
     def get_value(self, name: str):
+        """One value of any type, straight from the slave's getter."""
         return self.variables[name].getter()
 
     def initialise(self, start_time: float, stop_time: float) -> None:
+        """The slave's set-up and initialisation, as the FMU runs them; its logged refusals raise FmuCallError."""
         self.slave.setup_experiment(start_time, stop_time, None)
         self.slave.enter_initialization_mode()
         self.slave.exit_initialization_mode()
@@ -65,26 +73,32 @@ class LocalInstance:
             raise FmuCallError(self.name, "initialisation", FMI_ERROR, errors(self.messages))
 
     def feedthrough(self) -> set[str] | None:
+        """The inputs some output follows without a step (the slave's declared dependencies), None when undeclared."""
         deps = self.slave.output_dependencies
         return None if deps is None else {v for inputs in deps.values() for v in inputs}
 
     def check(self, name: str) -> None:
+        """Refuse, naming the instance, a variable the slave does not register."""
         if name not in self.variables:
             raise ArmcosimError(f"{self.name} has no variable {name!r}; see the README for the variable names")
 
     def causality(self, name: str) -> str:
+        """The variable's causality, as registered by the slave."""
         self.check(name)
         return self.variables[name].causality.name
 
     def unit(self, name: str) -> str:
+        """The variable's unit ('' when none)."""
         self.check(name)
         return getattr(self.variables[name], "unit", "") or ""
 
     def port(self, names: list[str]) -> Port:
+        """A fixed set of Real variables; the handle is the list of their value references."""
         vr = np.array([self.variables[n].value_reference for n in names], dtype=np.uint32)
         return Port(list(names), vr, vr.tolist())
 
     def discrete_outputs(self) -> list[str]:
+        """The slave's Integer and Boolean outputs."""
         return [v.name for v in self.slave.vars.values()
                 if v.causality == Fmi2Causality.output and isinstance(v, (Integer, Boolean))]
 
@@ -124,4 +138,5 @@ class LocalInstance:
         return RawCalls(set_real, get_real, do_step, None)
 
     def close(self) -> None:
+        """Mark the instance closed (the slave needs no release)."""
         self.alive = False

@@ -42,6 +42,8 @@ class InjectedSignal:
 
     @property
     def dynamic(self) -> bool:
+        """Does the signal depend on a state (sin θ, an operator), so that it is evaluated in the loop, not drawn
+        ahead?"""
         return bool(self.state_terms) or self.operator is not None
 
 

@@ -65,6 +65,7 @@ from .wiring import Participant, Wiring
 
 @dataclass
 class RunResult:
+    """What a run returns: its log, how far it got and why it stopped, and how long it took."""
     log_path: Path
     steps: int
     completed: bool
@@ -78,6 +79,7 @@ class RunResult:
 
     @property
     def real_time_factor(self) -> float:
+        """Simulated seconds per wall-clock second of the stepping loop."""
         return self.sim_seconds / self.wall_seconds if self.wall_seconds > 0 else math.inf
 
 

@@ -13,6 +13,8 @@ import numpy as np
 
 
 class Observer(Protocol):
+    """What the master tells each observer of a run: channels, metadata, attachments, blocks of rows, and how the run
+    ended."""
     def add_channel(self, topic: str, fields: list[str], schema_name: str,
                     metadata: dict[str, str] | None = None) -> object:
         """A log channel: ``topic`` ('/plant'), its fields in column order, a schema name, and
@@ -43,26 +45,32 @@ class Observers:
 
     def add_channel(self, topic: str, fields: list[str], schema_name: str,
                     metadata: dict[str, str] | None = None) -> None:
+        """Announce a channel to every observer."""
         for o in self.observers:
             o.add_channel(topic, fields, schema_name, metadata)
 
     def add_metadata(self, name: str, data: dict[str, str]) -> None:
+        """Hand a metadata record to every observer."""
         for o in self.observers:
             o.add_metadata(name, data)
 
     def add_attachment(self, name: str, data: bytes, media_type: str = "text/plain", log_time: int = 0) -> None:
+        """Hand an attachment to every observer."""
         for o in self.observers:
             o.add_attachment(name, data, media_type, log_time)
 
     def write_block(self, times_ns: np.ndarray, blocks: dict[str, np.ndarray]) -> None:
+        """Hand a flushed block of rows to every observer."""
         for o in self.observers:
             o.write_block(times_ns, blocks)
 
     def close(self) -> None:
+        """The run ended: every observer closes (the log writes its summary)."""
         for o in self.observers:
             o.close()
 
     def abandon(self) -> None:
+        """The run did not start: every observer drops what it holds."""
         for o in self.observers:
             o.abandon()
 
@@ -77,6 +85,7 @@ class FoxgloveLayout:
 
     def add_channel(self, topic: str, fields: list[str], schema_name: str,
                     metadata: dict[str, str] | None = None) -> None:
+        """Note the channel and its fields, for the layout's panels."""
         kept = self.keep.kept(topic.lstrip("/"), fields) if self.keep is not None else list(fields)
         if kept:  # the panels name only what the log file holds
             self.channels[topic.lstrip("/")] = kept
@@ -91,6 +100,7 @@ class FoxgloveLayout:
         """Not in a layout."""
 
     def close(self) -> None:
+        """Write the Foxglove layout beside the log once the run is whole."""
         import json
 
         from ..files import write_text

@@ -29,6 +29,7 @@ class Pace(NamedTuple):
     speed: float
 
     def period_ns(self, step: float) -> float:
+        """The wall-clock period of one step of h s at this speed, in ns."""
         return step * 1e9 / self.speed
 
 
@@ -57,6 +58,7 @@ class StepTiming:
         self._busy: list[np.ndarray] = []
 
     def describe(self, writer) -> None:
+        """The step-time channel's fields: each participant's doStep and the whole step, measured in s."""
         info = {f: FieldInfo("measured", "s", f"{n}.fmi2DoStep") for f, n in zip(self.fields, self.names, strict=False)}
         info["step"] = FieldInfo("measured", "s", "step")
         if self.pacing:

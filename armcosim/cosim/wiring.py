@@ -53,21 +53,26 @@ class Participant:
 
     @property
     def out_col(self) -> int:
+        """The frame column of its first output."""
         return self.col
 
     @property
     def pre_col(self) -> int:
+        """The frame column of its first input written before the sweep (injected signals)."""
         return self.col + len(self.out_port.names)
 
     @property
     def conn_col(self) -> int:
+        """The frame column of its first connected input."""
         return self.pre_col + len(self.pre_port.names) + len(self.late_port.names)
 
     @property
     def sweep_col(self) -> int:
+        """The frame column of its first input written in the sweep."""
         return self.pre_col if self.sampled else self.pre_col + len(self.pre_port.names)
 
     def input_col(self, var: str) -> int:
+        """The frame column of one of its inputs, by name."""
         names = self.pre_port.names + self.late_port.names + self.conn_port.names
         return self.pre_col + names.index(var)
 

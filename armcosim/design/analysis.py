@@ -46,10 +46,12 @@ def analyse(plant: Plant, weights: Weights, desired: DesiredAdmittance, g: Gains
 
 
 def is_stable_matrix(A: np.ndarray) -> bool:
+    """Are all eigenvalues of A in the open left half plane (an empty A: yes)?"""
     return A.size == 0 or bool(np.all(np.linalg.eigvals(A).real < 0))
 
 
 def complex_str(x: complex) -> str:
+    """A pole as short text (its imaginary part only when it has one)."""
     return f"{x.real:.6g}{x.imag:+.6g}j" if abs(x.imag) > 0 else f"{x.real:.6g}"
 
 
@@ -60,6 +62,7 @@ def _diff(a, b):
 
 
 def Z2d_system(desired: DesiredAdmittance):
+    """The desired admittance (8) from torque to velocity, as a state-space system."""
     import control as ct
 
     return ct.ss(desired.Ad, desired.Bd, np.array([[0.0, 1.0]]), 0)

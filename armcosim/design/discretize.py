@@ -23,6 +23,7 @@ def discrete_law(name: str, values: dict, h: float = 1e-3) -> ct.StateSpace:
 
 
 def discrete_laws(design: dict, h: float = 1e-3) -> dict[str, ct.StateSpace]:
+    """Every law of the design, discretised at h as one LTI system each (for the stability and passivity analysis)."""
     values = law_parameters(design)
     return {name: discrete_law(name, values, h) for name in LAW_NAMES}
 
@@ -44,5 +45,6 @@ def closed_loop_admittance(law: ct.StateSpace, plant: Plant) -> ct.StateSpace:
 
 
 def as_json(sys: ct.StateSpace) -> dict:
+    """A discrete law as JSON: its matrices, sample time, inputs and output."""
     return {"A": np.asarray(sys.A).tolist(), "B": np.asarray(sys.B).tolist(), "C": np.asarray(sys.C).tolist(),
             "D": np.asarray(sys.D).tolist(), "dt": sys.dt, "inputs": ["theta_meas", "tau_meas"], "outputs": ["u"]}

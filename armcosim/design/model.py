@@ -44,12 +44,14 @@ class Plant:
     k: float = paper.K
 
     def validate(self) -> Plant:
+        """The plant itself, once m, b and k are finite and positive; else an error naming the parameter."""
         for name in ("m", "b", "k"):
             _check_positive(f"plant {name}", getattr(self, name))
         return self
 
     @property
     def A(self) -> np.ndarray:
+        """The state matrix of (4) for x = (θ, θ̇)."""
         return np.array([[0.0, 1.0], [-self.k / self.m, -self.b / self.m]])
 
     @property
@@ -59,6 +61,7 @@ class Plant:
 
     @property
     def C3(self) -> np.ndarray:
+        """The encoder row of eq. (6): the angle is what is measured."""
         return np.array([[1.0, 0.0]])
 
 
@@ -72,6 +75,8 @@ class Weights:
     D13: list = field(default_factory=lambda: [[0.0], [0.0], [1.0]])
 
     def validate(self) -> Weights:
+        """The weights themselves, once shaped and finite, with the penalty on u and the sensor noise that LQR and
+        Kalman filter need nonzero."""
         _ = self.b0, self.c11  # the properties check shape and finiteness
         if float((self.d13.T @ self.d13)[0, 0]) <= 0:
             raise ArmcosimError("D13 must be nonzero (D13ᵀD13 > 0): the LQR needs a penalty on u")
@@ -81,14 +86,17 @@ class Weights:
 
     @property
     def b0(self) -> np.ndarray:
+        """B0 of eq. (23), the process-noise input, as a checked 2 x 2 matrix."""
         return _as_matrix("B0", self.B0, (2, 2))
 
     @property
     def d30(self) -> np.ndarray:
+        """D30 of eq. (23), the sensor noise, as a checked 1 x 2 matrix."""
         return _as_matrix("D30", self.D30, (1, 2))
 
     @property
     def c11(self) -> np.ndarray:
+        """C11 of eq. (23), the state penalty, as a checked p x 2 matrix."""
         rows = len(self.C11) if isinstance(self.C11, (list, tuple, np.ndarray)) else 0
         if rows == 0:
             raise ArmcosimError("C11 must be a numeric p x 2 matrix with p >= 1")
@@ -96,6 +104,7 @@ class Weights:
 
     @property
     def d13(self) -> np.ndarray:
+        """D13 of eq. (23), the penalty on u, as a checked p x 1 matrix (p of C11)."""
         return _as_matrix("D13", self.D13, (self.c11.shape[0], 1))
 
 
@@ -109,9 +118,11 @@ class DesiredAdmittance:
 
     @classmethod
     def from_ratios(cls, plant: Plant, rm: float, rb: float, rk: float) -> DesiredAdmittance:
+        """md, bd, kd as fractions of the plant's m, b, k (the paper's 0.2 each)."""
         return cls(rm * plant.m, rb * plant.b, rk * plant.k)
 
     def validate(self) -> DesiredAdmittance:
+        """The admittance itself, once md, bd, kd are finite and positive: passive only then."""
         for name in ("md", "bd", "kd"):
             value = getattr(self, name)
             if not isinstance(value, (int, float)) or not math.isfinite(value) or value <= 0:
@@ -123,11 +134,14 @@ class DesiredAdmittance:
 
     @property
     def Ad(self) -> np.ndarray:
+        """The state matrix of the desired dynamics (8)."""
         return np.array([[0.0, 1.0], [-self.kd / self.md, -self.bd / self.md]])
 
     @property
     def Bd(self) -> np.ndarray:
+        """The input matrix of the desired dynamics (8): the human torque enters through 1/md."""
         return np.array([[0.0], [1.0 / self.md]])
 
     def as_dict(self) -> dict:
+        """md, bd, kd by name, for the design JSON."""
         return asdict(self)

@@ -44,6 +44,7 @@ def singular_values(sys: ct.StateSpace, omega: np.ndarray) -> np.ndarray:
 
 
 def is_stable(sys: ct.StateSpace) -> bool:
+    """Is the system's state matrix Hurwitz (an empty one: yes)?"""
     A = np.asarray(sys.A, dtype=float)
     return A.size == 0 or bool(np.all(np.linalg.eigvals(A).real < 0))
 

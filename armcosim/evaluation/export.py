@@ -42,6 +42,7 @@ def columns(log: RunLog, patterns: list[str] | None = None) -> list[str]:
 
 
 def unit(log: RunLog, column: str) -> str:
+    """The unit of one ``topic.field`` column, as the log's field metadata records it."""
     topic, name = column.split(".", 1)
     info = log.fields(topic).get(name)
     return info.unit if info else ""

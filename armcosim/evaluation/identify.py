@@ -19,6 +19,7 @@ from .metrics import check_setting, log_scenario
 
 
 def excited_frequencies(log: RunLog) -> np.ndarray:
+    """The frequencies a log's multisine injection excites (from the scenario it carries)."""
     sc = log_scenario(log)
     for inj in sc.injections if sc else []:
         for term in inj.terms:
@@ -39,6 +40,8 @@ def response_at(t: np.ndarray, x: np.ndarray, freqs: np.ndarray) -> np.ndarray:
 
 
 def identify(log: RunLog, settle: float | None = None) -> dict:
+    """The port admittance measured from a log at the excited frequencies, after ``settle`` s, beside the desired
+    one."""
     settle = float(check_setting(log, "identify_settle")) if settle is None else settle
     tau_ref = check_setting(log, "port_torque")
     vel_ref = check_setting(log, "port_velocity")
@@ -84,6 +87,7 @@ def identify(log: RunLog, settle: float | None = None) -> dict:
 
 
 def bode_figure(data: dict, path: Path, title: str) -> Path:
+    """The identified admittance as a Bode plot (magnitude and phase) against the desired, saved to ``path``."""
     from ..plotting import plain_log_ticks, save, subplots
 
     f = data["frequency_hz"]

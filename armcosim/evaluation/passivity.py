@@ -43,6 +43,8 @@ def dissipation(log: RunLog) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 
 
 def passivity_check(log: RunLog, tolerance: float) -> CheckResult:
+    """The passivity check of a log: the dissipated energy D = W − E_d stays at or above
+    −``tolerance`` J over the watched phases (a port that returns energy it was never given fails)."""
     t, W, D = dissipation(log)
     sc = log_scenario(log)
     watch = sc.checks.get("passivity_phases") if sc else None

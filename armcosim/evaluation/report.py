@@ -66,6 +66,7 @@ def time_figure(log: RunLog, path: Path, title: str) -> Path:
 
 
 def phase_table(log: RunLog) -> list[list[str]]:
+    """The report's table of each phase: its span, max and RMS error, and peak torque."""
     rows = [["phase", "from (s)", "to (s)", "max |e| (rad)", "RMS e (rad)", "peak |u| (N·m)"]]
     for st in phase_stats(log):
         rows.append([st.name, f"{st.start:g}", f"{st.end:g}", f"{st.max_error:.4g}", f"{st.rms_error:.3g}",

@@ -64,6 +64,7 @@ def workload(log: RunLog) -> dict[str, float]:
 
 
 def workload_rows(log: RunLog) -> list[list[str]]:
+    """The report's table of Fig. 13's work quantities, beside the paper's numbers."""
     w = workload(log)
     paper = {"W_h": 1.8376, "W_r": 113.7887, "W_q_paper_formula": 82.9307}
     rows = [["quantity", "simulated", "paper", "note"]]

@@ -28,16 +28,20 @@ class MemoryLog:
 
     def add_channel(self, topic: str, fields: list[str], schema_name: str,
                     metadata: dict[str, str] | None = None) -> None:
+        """Note a channel and its fields, as the file writer would."""
         self._fields[topic.lstrip("/")] = list(fields)
         self._channels[topic.lstrip("/")] = dict(metadata or {})
 
     def add_metadata(self, name: str, data: dict[str, str]) -> None:
+        """Keep a metadata record."""
         self._metadata[name] = {k: str(v) for k, v in data.items()}
 
     def add_attachment(self, name: str, data: bytes, media_type: str = "text/plain", log_time: int = 0) -> None:
+        """Keep an attachment."""
         self._attachments[name] = bytes(data)
 
     def write_block(self, times_ns: np.ndarray, blocks: dict[str, np.ndarray]) -> None:
+        """Keep a block of rows (the times and each channel's samples)."""
         n = int(times_ns.size)
         if not n:
             return
@@ -48,6 +52,7 @@ class MemoryLog:
                 np.array(values, dtype="<f8", copy=True).reshape(n, len(self._fields[name])))
 
     def close(self) -> None:
+        """The run ended: the log is whole."""
         self.closed = True
 
     def abandon(self) -> None:

@@ -73,6 +73,7 @@ class RunLog:
             raise KeyError(f"{ref!r} is not in {self.path} (topics: {', '.join(self.topics)})") from None
 
     def time(self, topic: str) -> np.ndarray:
+        """A topic's sample times, in s."""
         try:
             return self.topics[topic]["time"]
         except KeyError:
@@ -80,6 +81,7 @@ class RunLog:
 
     @property
     def scenario_text(self) -> str | None:
+        """The scenario TOML the run was made from (its attachment), or None."""
         raw = self.attachments.get("scenario.toml")
         return raw.decode() if raw else None
 
@@ -91,6 +93,7 @@ class RunLog:
 
     @property
     def info(self) -> dict[str, str]:
+        """The run's own metadata record (versions, seed, kinds)."""
         return self.metadata.get("run", {})
 
     def __repr__(self) -> str:  # the dataclass's would print every array (8 kB in a notebook)
@@ -120,6 +123,7 @@ class RunLog:
 
     @property
     def design(self) -> dict:
+        """The controller design the run used (its attachment), or {} when none is carried."""
         out = {}
         for name, raw in self.attachments.items():
             if name.startswith("design") and name.endswith(".json"):

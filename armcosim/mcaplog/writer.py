@@ -142,10 +142,12 @@ class McapLogWriter:
         return topic
 
     def add_metadata(self, name: str, data: dict[str, str]) -> None:
+        """A metadata record, written at once (before the data, so a cut log keeps it)."""
         offset, length = self._write_record(Metadata(name=name, metadata={k: str(v) for k, v in data.items()}))
         self._metadata_indexes.append(MetadataIndex(offset=offset, length=length, name=name))
 
     def add_attachment(self, name: str, data: bytes, media_type: str = "text/plain", log_time: int = 0) -> None:
+        """An attachment (scenario, design), written at once for the same reason."""
         now = time.time_ns()
         rec = Attachment(log_time=log_time, create_time=now, name=name, media_type=media_type, data=data)
         offset, length = self._write_record(rec)

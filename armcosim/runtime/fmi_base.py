@@ -52,6 +52,7 @@ class UnitReal(Real):
         self.unit = unit
 
     def to_xml(self) -> Element:
+        """The variable's XML with its unit, which pythonfmu's Real does not write."""
         node = super().to_xml()
         if self.unit:
             node.find("Real").set("unit", self.unit)
@@ -73,6 +74,8 @@ class GuardedSlave(Fmi2Slave):
     # ---- helpers for subclasses -------------------------------------------------------------
     def add_real(self, name: str, unit: str, causality, description: str, getter=None, setter=None,
                  variability=None, initial=None, start=None) -> None:
+        """Register a Real with its unit, description, getter and setter (the one place the FMU's Reals are
+        declared)."""
         if variability is None:
             variability = {Fmi2Causality.parameter: Fmi2Variability.fixed}.get(causality, Fmi2Variability.continuous)
         if initial is None and causality == Fmi2Causality.output:
@@ -103,6 +106,8 @@ class GuardedSlave(Fmi2Slave):
         super().log(str(msg).replace("%", "%%"), status, category)
 
     def guard_parameter(self, name: str, value: float) -> bool:
+        """May this parameter take ``value`` now? Not after initialisation, never non-finite; a refusal fails the
+        instance with a message naming it."""
         if self._phase not in ("instantiated", "initializing"):
             self.fail(f"{name} is a fixed parameter: it can be set only before initialisation ends")
             return False
@@ -164,21 +169,27 @@ class GuardedSlave(Fmi2Slave):
                 inp[key] = value
 
     def get_integer(self, vrs):
+        """Integer values by reference, refusals logged (never an exception through pythonfmu)."""
         return self._get_values(vrs, Integer, int, 0)
 
     def get_boolean(self, vrs):
+        """Boolean values by reference, refusals logged."""
         return self._get_values(vrs, Boolean, bool, False)
 
     def get_string(self, vrs):
+        """String values by reference, refusals logged."""
         return self._get_values(vrs, String, str, "")
 
     def set_integer(self, vrs, values):
+        """Set Integer values by reference, refusals logged."""
         self._set_values(vrs, values, Integer)
 
     def set_boolean(self, vrs, values):
+        """Set Boolean values by reference, refusals logged."""
         self._set_values(vrs, values, Boolean)
 
     def set_string(self, vrs, values):
+        """Set String values by reference, refusals logged."""
         self._set_values(vrs, values, String)
 
     def _get_values(self, vrs, kind, cast, placeholder) -> list:
@@ -212,9 +223,11 @@ class GuardedSlave(Fmi2Slave):
 
     # ---- FMI life cycle ---------------------------------------------------------------------
     def setup_experiment(self, start_time: float, stop_time=None, tolerance=None):
+        """Note the experiment's start (the sampled slaves keep their clock from it)."""
         self._start_time = float(start_time)
 
     def enter_initialization_mode(self):
+        """Enter initialisation: parameters may still be set."""
         if self._phase != "instantiated":
             if self._phase != "failed":  # a failed instance has said why already
                 self.fail(f"fmi2EnterInitializationMode called in state {self._phase}")
@@ -222,6 +235,8 @@ class GuardedSlave(Fmi2Slave):
         self._phase = "initializing"
 
     def exit_initialization_mode(self):
+        """Run the model's initialise; a parameter it refuses fails the instance with the model's message, so every
+        later step is refused."""
         if self._phase != "initializing":
             if self._phase != "failed":
                 self.fail(f"fmi2ExitInitializationMode called in state {self._phase}")
@@ -235,6 +250,8 @@ class GuardedSlave(Fmi2Slave):
         self._t_next = getattr(self, "_start_time", 0.0)  # the first step starts at the experiment's start
 
     def do_step(self, current_time: float, step_size: float) -> bool:
+        """One communication step through the model's step, refused (and logged) after a failure or before
+        initialisation; never raises into pythonfmu."""
         if self._phase != "stepping":
             if self._phase == "failed":
                 return self.fail(f"fmi2DoStep refused: the FMU failed earlier ({self._failure})")
@@ -257,9 +274,12 @@ class GuardedSlave(Fmi2Slave):
         return ok
 
     def terminate(self):
+        """End the run: no step after this."""
         self._phase = "terminated"
 
     def to_xml(self, model_options=None) -> Element:
+        """pythonfmu's modelDescription with the outputs' declared dependencies (which inputs each follows without a
+        step)."""
         root = super().to_xml(model_options or {})
         used = sorted({v.unit for v in self.vars.values() if isinstance(v, UnitReal) and v.unit})
         units = Element("UnitDefinitions")
@@ -290,7 +310,9 @@ class GuardedSlave(Fmi2Slave):
 
     # ---- for subclasses ---------------------------------------------------------------------
     def initialise(self) -> None:  # pragma: no cover - abstract
+        """The model's own initialisation: check its parameters (ValueError names the bad one) and build its state."""
         raise NotImplementedError
 
     def step(self, current_time: float, step_size: float) -> bool:  # pragma: no cover - abstract
+        """The model's own step over [current_time, current_time + step_size]; False (after logging why) on failure."""
         raise NotImplementedError

@@ -46,6 +46,7 @@ class Problems:
         self.items.append(_CONTROL.sub(lambda m: f"\\x{ord(m.group()):02x}", text))
 
     def raise_if_any(self) -> None:
+        """Raise every recorded problem at once, in one ArmcosimError naming the file."""
         if not self.items:
             return
         prefix = f"{self.where}: " if self.where else ""
@@ -55,6 +56,7 @@ class Problems:
 
 
 def join(path: str, key: str | int) -> str:
+    """A key path for messages: ``a.b`` or ``a[3]``."""
     if isinstance(key, int):
         return f"{path}[{key}]"
     return f"{path}.{key}" if path else key
@@ -106,6 +108,7 @@ def array(p: Problems, parent: dict, key: str, path: str, of: type | None = None
 
 
 def is_number(value) -> bool:
+    """A TOML number (int or float, not a Boolean)?"""
     return isinstance(value, (int, float)) and not isinstance(value, bool)
 
 
@@ -177,6 +180,8 @@ def boolean(p: Problems, parent: dict, key: str, path: str, default: bool) -> bo
 
 def string(p: Problems, parent: dict, key: str, path: str, default=_MISSING,
            choices: Iterable[str] | None = None) -> str:
+    """A string value at ``key`` (or the default), one of ``choices`` when given; a wrong one recorded with a did-
+    you-mean."""
     if key not in parent:
         if default is _MISSING:
             p.add(join(path, key), "missing (a string)")

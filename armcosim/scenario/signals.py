@@ -27,11 +27,13 @@ STATE_KINDS = ("sin_of", "gain_of")
 
 @dataclass
 class Term:
+    """One term of an injected signal: its kind (step, sine, multisine, csv, white, sin_of, ...) and its keys."""
     kind: str
     spec: dict
 
     @property
     def depends_on(self) -> str | None:
+        """The output a state term reads ('plant.theta'), None for a term of time."""
         return self.spec.get("of") if self.kind in STATE_KINDS else None
 
 
@@ -235,11 +237,13 @@ class StateTerm:
     source: str
 
     def value(self, x: float, t: float) -> float:
+        """The term at t for the state x: amplitude · sin x or amplitude · x within its span, else 0."""
         if not self.start <= t < self.stop:
             return 0.0
         return self.amplitude * (math.sin(x) if self.sine else x)
 
 
 def state_terms(terms: list[Term]) -> list[StateTerm]:
+    """The state-dependent terms of a signal, ready for the loop."""
     return [StateTerm(float(t.spec["amplitude"]), t.kind == "sin_of", float(t.spec.get("start", 0.0)),
                       float(t.spec.get("stop", math.inf)), t.spec["of"]) for t in terms if t.kind in STATE_KINDS]

@@ -25,6 +25,8 @@ PAR, INP, OUT = Fmi2Causality.parameter, Fmi2Causality.input, Fmi2Causality.outp
 
 
 class ArmController(GuardedSlave):
+    """The controller FMU's slave: every law of the paper from its parameters, sampled at sample_period, discretised
+    at initialisation."""
     author = "armcosim"
     description = "Complementary admittance controller (LQG + feedforward + robust regulator) and the comparison laws"
 
@@ -181,6 +183,8 @@ class ArmController(GuardedSlave):
                 self.p[key] = law[key]
 
     def initialise(self) -> None:
+        """Read the design file if one is named, check every parameter and build the chosen law (discretised here,
+        as the native FMU does)."""
         if self.design_file:
             self._load_design_file()
         nf = self.nf
@@ -199,10 +203,13 @@ class ArmController(GuardedSlave):
         self.fault = 0
 
     def setup_experiment(self, start_time, stop_time, tolerance):
+        """Keep the start time: the controller samples at start + k h."""
         super().setup_experiment(start_time, stop_time, tolerance)
         self.start_time = float(start_time)
 
     def step(self, current_time: float, step_size: float) -> bool:
+        """One sample of the law on the measured θ and τ; a non-finite input or output sets fault and fails the
+        step."""
         theta, tau = self.inp["theta_meas"], self.inp["tau_meas"]
         if not (isfinite(theta) and isfinite(tau)):
             self.fault = 1

@@ -40,6 +40,7 @@ PARAMS = {  # name: (unit, default, lower bound (inclusive) or None, description
 
 
 class ArmOperator(GuardedSlave):
+    """The human-operator FMU's slave: runtime/human.py's model behind FMI variables, sampled at its own period."""
     author = "armcosim"
     description = "Human-operator model: an arm impedance on a delayed view of the joint, pushing towards a target"
 
@@ -70,6 +71,7 @@ class ArmOperator(GuardedSlave):
     output_dependencies: dict = {}  # sampled: tau changes only in doStep
 
     def output_list(self) -> list:
+        """The one output, the operator's torque."""
         return [self.tau]
 
     def _set(self, name: str, v: float) -> None:
@@ -85,6 +87,7 @@ class ArmOperator(GuardedSlave):
             self.target = target
 
     def initialise(self) -> None:
+        """Check the target and the parameters, and size the delay ring from delay / sample_period."""
         p = self.p
         if self.target not in TARGETS:
             raise ValueError(f"target = {self.target!r}: allowed values are {', '.join(map(repr, TARGETS))}")
@@ -109,6 +112,7 @@ class ArmOperator(GuardedSlave):
         self.tau = 0.0
 
     def step(self, current_time: float, step_size: float) -> bool:
+        """One sample: check h and t against the operator's own clock, see θ late, push toward the target."""
         h = self.p["sample_period"]
         if abs(step_size - h) > 1e-6 * h:  # 1e-6: a master that adds up its time (OMSimulator) is off by 1e-9
             return self.fail(f"doStep(h = {step_size!r}): the operator samples once per step of sample_period "
@@ -124,5 +128,6 @@ class ArmOperator(GuardedSlave):
         return True
 
     def setup_experiment(self, start_time, stop_time, tolerance):
+        """Keep the start time: the operator's clock is start + k h."""
         super().setup_experiment(start_time, stop_time, tolerance)
         self.start_time = float(start_time)

@@ -39,6 +39,7 @@ PARAM_INFO = {
 
 
 class ArmPlant(GuardedSlave):
+    """The 1-DOF plant FMU's slave: eq. (1) or (4) with the encoder and torque sensor."""
     author = "armcosim"
     description = "One-joint robot arm with load, eq. (1), or the linear model (4); sensors included"
 
@@ -107,11 +108,13 @@ class ArmPlant(GuardedSlave):
             setattr(self, name, float(v))
 
     def initialise(self) -> None:
+        """Check the sensor parameters and build the arm from the parameters (the arm checks its own)."""
         if not (math.isfinite(self.encoder_resolution) and self.encoder_resolution >= 0):
             raise ValueError(f"encoder_resolution = {self.encoder_resolution}: must be >= 0")
         self.arm = Arm1Dof(self.params)
 
     def step(self, current_time: float, step_size: float) -> bool:
+        """Integrate eq. (1) over the step on its held inputs; a non-finite input fails the step, state kept."""
         i = self.inp
         if not math.isfinite(i["u"] + i["tau"] + i["tau_rate"] + i["d"] + i["noise_torque"]):
             bad = [n for n, v in i.items() if not math.isfinite(v)]

@@ -33,6 +33,7 @@ PARAM_INFO = {
 
 
 class ArmPlant2Dof(GuardedSlave):
+    """The 2-DOF plant FMU's slave: the coupled joints of Fig. 8 with their sensors."""
     author = "armcosim"
     description = "Two-joint robot arm with the load at the end of link 2; sensors included"
     output_dependencies = {"tau1_meas": ("tau1",), "tau2_meas": ("tau2",)}  # the torque sensors
@@ -87,9 +88,11 @@ class ArmPlant2Dof(GuardedSlave):
             self.encoder_resolution = float(v)
 
     def initialise(self) -> None:
+        """Build the two-joint arm at its initial angles (it checks its own parameters)."""
         self.arm = Arm2Dof(self.params)  # starts at theta1_0, theta2_0
 
     def step(self, current_time: float, step_size: float) -> bool:
+        """Integrate both joints over the step on their held inputs; a non-finite input fails the step, state kept."""
         bad = [n for n, v in self.inp.items() if not math.isfinite(v)]
         if bad:
             return self.fail(f"t = {current_time:.6f} s: non-finite input {', '.join(bad)}; state kept")

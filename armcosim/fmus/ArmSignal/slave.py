@@ -33,6 +33,7 @@ STATE_STOP = 1e300  # "never stops" (FMI start values are finite numbers)
 
 
 class ArmSignal(GuardedSlave):
+    """The signal FMU's slave: a scenario's tabulated signal, noise, switching and state term, played back."""
     author = "armcosim"
     description = "A scenario's injected signal, connection noise or event switching, played from its table"
 
@@ -76,6 +77,7 @@ class ArmSignal(GuardedSlave):
     output_dependencies: dict = {}  # a sampled source: its outputs change only in doStep
 
     def output_list(self) -> list:
+        """The Real outputs, value and rate (the Boolean flag is read apart)."""
         return self.out
 
     def _set_column(self, name: str, v) -> None:
@@ -87,10 +89,13 @@ class ArmSignal(GuardedSlave):
             self.state[name] = float(v)
 
     def setup_experiment(self, start_time, stop_time, tolerance):
+        """Keep the start time: the signal's rows are at start + k h."""
         super().setup_experiment(start_time, stop_time, tolerance)
         self.start_time = float(start_time)
 
     def initialise(self) -> None:
+        """Load the table from the FMU's resources when a parameter names a column, check those
+        columns, and sample the first row."""
         used = {n: c for n, c in self.columns.items() if c != -1}
         if used:
             path = Path(self.resources or "") / signal_table.FILE_NAME
@@ -132,6 +137,7 @@ class ArmSignal(GuardedSlave):
         self.out = [value, rate]
 
     def step(self, current_time: float, step_size: float) -> bool:
+        """Play the row of this step (its own clock) and the state term on the input x."""
         for name in ("x", "link_in"):
             if not math.isfinite(self.inp[name]):
                 return self.fail(f"t = {current_time:.6f} s: non-finite input {name} = {self.inp[name]}")

@@ -123,6 +123,7 @@ class ComplementaryLaw(SampledLaw):
 
     def reset(self) -> None:
         # two buffers for z, so that the update writes into the other one (no temporary, no copy)
+        """Back to the first sample: observer, desired model and regulator at zero, started where the arm is."""
         self._z = (np.zeros(self.n + 3), np.zeros(self.n + 3))
         self._heads = (self._z[0][:self.n], self._z[1][:self.n])
         self._which = 0
@@ -132,14 +133,17 @@ class ComplementaryLaw(SampledLaw):
 
     @property
     def xhat(self) -> np.ndarray:
+        """The observer's estimate of the plant state (view into the law's state)."""
         return self.z[0:2]
 
     @property
     def xd(self) -> np.ndarray:
+        """The desired admittance model's state (view)."""
         return self.z[2:4]
 
     @property
     def xf(self) -> np.ndarray:
+        """The robust regulator's state (view, nf entries)."""
         return self.z[4:self.n]
 
     def step(self, theta: float, tau: float, regulator_on: bool = True) -> float:

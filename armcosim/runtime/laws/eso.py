@@ -20,12 +20,14 @@ from .sampled import SampledLaw
 
 @dataclass
 class EsoParams(LawParams):
+    """The ESO comparison law: the complementary law's K1, K2, K3 with an extended-state observer of a triple pole."""
     K1: list = field(default_factory=lambda: list(paper.K1))
     K2: list = field(default_factory=lambda: list(paper.K2))
     K3: float = paper.K3
     observer_pole: float = paper.ESO_POLE  # rad/s, triple
 
     def problems(self) -> list[str]:
+        """The common checks, and an observer pole that must be finite and negative."""
         out = super().problems()
         if not (math.isfinite(self.observer_pole) and self.observer_pole < 0):
             out.append(f"observer_pole = {self.observer_pole!r}: must be finite and < 0 (rad/s)")
@@ -76,6 +78,7 @@ class EsoLaw(SampledLaw):
         self.reset()
 
     def reset(self) -> None:
+        """Back to the first sample: the observer starts where the arm is."""
         self.z = np.zeros(3)
         self.xd = np.zeros(2)
         self.values = [0.0] * len(self.outputs)
@@ -97,6 +100,7 @@ class EsoLaw(SampledLaw):
         return Phi, Gam, Cu, Du
 
     def step(self, theta: float, tau: float, regulator_on: bool = True) -> float:
+        """One sample: θ and τ in, u out (the six outputs in ``values``)."""
         if not self.started:  # start where the arm is, as the complementary law does
             self.z[0] = self.xd[0] = theta
             self.started = True

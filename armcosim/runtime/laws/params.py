@@ -10,6 +10,7 @@ from .. import paper
 
 
 def positive(params, names) -> list[str]:
+    """A problem for each of ``names`` that is not a finite positive number."""
     out = []
     for name in names:
         v = getattr(params, name)
@@ -20,6 +21,7 @@ def positive(params, names) -> list[str]:
 
 @dataclass
 class LawParams:
+    """What every law is told: the plant (m, b, k), the desired admittance (md, bd, kd) and the torque limit."""
     m: float = paper.M
     b: float = paper.B
     k: float = paper.K
@@ -29,6 +31,7 @@ class LawParams:
     torque_limit: float = 0.0  # N·m at the joint; 0: no limit
 
     def problems(self) -> list[str]:
+        """Every parameter out of its range, each naming the parameter and the range."""
         out = positive(self, ("m", "b", "k", "md", "bd", "kd"))
         if not (isinstance(self.torque_limit, (int, float)) and math.isfinite(self.torque_limit)
                 and self.torque_limit >= 0):

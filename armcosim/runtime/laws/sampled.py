@@ -6,6 +6,7 @@ from __future__ import annotations
 
 
 class SampledLaw:
+    """The six outputs every sampled law reports, in one fixed order (u, u1, u2, u3, theta_d, f)."""
     outputs = ("u", "u1", "u2", "u3", "theta_d", "f")
     values: list[float]  # set by ``step``, in the order of ``outputs``
 

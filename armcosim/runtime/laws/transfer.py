@@ -27,9 +27,11 @@ from .sampled import SampledLaw
 
 @dataclass
 class NacParams(LawParams):
+    """NAC, the natural admittance controller: a velocity-feedback gain Gv on top of the common parameters."""
     Gv: float = paper.NAC_GV
 
     def problems(self) -> list[str]:
+        """The common checks, and Gv that must be finite and positive."""
         return super().problems() + positive(self, ("Gv",))
 
     def spec(self) -> dict:
@@ -48,12 +50,16 @@ class NacParams(LawParams):
 
 @dataclass
 class TdaParams(LawParams):
+    """TDA, the time-domain passivity approach as the paper compares it: a velocity gain gv."""
     gv: float = paper.TDA_GV
 
     def problems(self) -> list[str]:
+        """The common checks, and gv that must be finite and positive."""
         return super().problems() + positive(self, ("gv",))
 
     def spec(self) -> dict:
+        """The law's transfer functions, u = Gf τ plus g_v (Gf + 1)/s on the error, split into paths the sampled law
+        discretises."""
         p = self
         gf_num = np.array([p.m - p.md, p.b - p.bd, p.k - p.kd])
         # g_v (Gf + 1)/s = g_v k/(kd s) + g_v [(kd m − k md) s + (kd b − k bd)] / (kd D2)
@@ -118,6 +124,7 @@ class TransferLaw(SampledLaw):
         self.reset()
 
     def reset(self) -> None:
+        """Back to the first sample: every path's state zero, started where the arm is."""
         s, h = self.spec, self.h
         self.ff = _Path(s["ff_num"], s["ff_den"], h)
         self.fb = _Path(s["fb_num"], s["fb_den"], h)
@@ -154,6 +161,7 @@ class TransferLaw(SampledLaw):
         return Phi, Gam, C, D
 
     def step(self, theta: float, tau: float, regulator_on: bool = True) -> float:
+        """One sample: θ and τ in, u out (the six outputs in ``values``)."""
         s, h = self.spec, self.h
         if self.theta_prev is None:
             self.theta0 = theta  # θd is reported about the starting angle, as for the other laws

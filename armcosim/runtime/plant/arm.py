@@ -39,11 +39,14 @@ def friction_torque(v: float, coulomb: float, stribeck: float, v_stribeck: float
 
 
 def saturate(u: float, limit: float) -> float:
+    """u clipped to ±limit (limit 0: no limit), the motor's torque limit."""
     return u if limit <= 0 else min(max(u, -limit), limit)
 
 
 @dataclass
 class ArmParams:
+    """The 1-DOF arm with its load (eq. 1, Table I), the friction model, the motor limit and the integration sub-
+    steps."""
     m: float = paper.M
     b: float = paper.B
     k: float = paper.K
@@ -61,6 +64,7 @@ class ArmParams:
     omega0: float = 0.0
 
     def problems(self) -> list[str]:
+        """Every parameter out of its range, each naming the parameter and the range."""
         out = []
         for name in ("m", "b", "k", "v_stribeck", "v_smooth"):
             v = getattr(self, name)
@@ -81,6 +85,7 @@ class ArmParams:
 
     @property
     def m2(self) -> float:
+        """The load's inertia about the joint: the point mass m̃2 l2² unless load_inertia is given."""
         return self.load_mass * self.load_arm**2 if self.load_inertia < 0 else self.load_inertia
 
 
@@ -109,14 +114,17 @@ class Arm1Dof:
 
     def reset(self) -> None:
         # the state as two Python floats: a 2-state model is faster without numpy calls per step
+        """Back to the initial angle and rate, nothing applied yet."""
         self.theta, self.omega = float(self.p.theta0), float(self.p.omega0)
         self.applied = 0.0
 
     @property
     def x(self) -> np.ndarray:
+        """The state [θ, θ̇]."""
         return np.array([self.theta, self.omega])
 
     def accel(self, theta: float, omega: float, torque: float) -> float:
+        """θ̈ of eq. (1) (or of the linear model (4)) for one torque at the joint."""
         p = self.p
         if p.linear:
             return (torque - p.b * omega - p.k * theta) / p.m
@@ -182,6 +190,7 @@ class Arm1Dof:
 
 @dataclass
 class Arm2Params:
+    """The 2-DOF arm of Fig. 8 (right), the load at the end of link 2."""
     m: float = paper.M  # each joint's own inertia about its axis (Table I)
     b: float = paper.B
     k: float = paper.K  # each link's gravity stiffness m̃ g lc
@@ -199,6 +208,7 @@ class Arm2Params:
     theta2_0: float = 0.0
 
     def problems(self) -> list[str]:
+        """Every parameter out of its range, each naming the parameter and the range."""
         out = []
         for name in ("m", "b", "k", "lc", "link1", "link2", "v_stribeck", "v_smooth"):
             v = getattr(self, name)
@@ -216,6 +226,7 @@ class Arm2Params:
 
     @property
     def link_mass(self) -> float:
+        """The mass carried at the end of link 2 (the link's own and the load's)."""
         return self.k / (G * self.lc)
 
 
@@ -250,6 +261,7 @@ class Arm2Dof:
         self.reset()
 
     def reset(self) -> None:
+        """Back to the initial angles, at rest."""
         self.q1, self.q2, self.w1, self.w2 = float(self.p.theta1_0), float(self.p.theta2_0), 0.0, 0.0
         self.applied = (0.0, 0.0)
 
@@ -259,6 +271,7 @@ class Arm2Dof:
         return np.array([self.q1, self.q2, self.w1, self.w2])
 
     def mass_matrix(self, q2: float) -> np.ndarray:
+        """The joint-space inertia matrix at the elbow angle q2."""
         c = self._a * math.cos(q2)
         return np.array([[self._m11 + 2 * c, self._m22 + c], [self._m22 + c, self._m22]])
 
