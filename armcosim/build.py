@@ -27,6 +27,7 @@ from pathlib import Path
 from . import __version__
 from .errors import ArmcosimError
 from .files import replacing
+from .fmus.registry import models
 from .provenance import digest_of
 
 PKG = Path(__file__).resolve().parent
@@ -47,13 +48,7 @@ class FmuSpec:
         return PKG / "fmus" / self.model / "slave.py"
 
 
-FMUS = (
-    FmuSpec("controller", "ArmController"),
-    FmuSpec("plant", "ArmPlant"),
-    FmuSpec("plant2dof", "ArmPlant2Dof"),
-    FmuSpec("signal", "ArmSignal"),  # the sources an SSP archive carries: signals, noise, events
-    FmuSpec("operator", "ArmOperator"),  # and the human operator
-)
+FMUS = tuple(FmuSpec(m.role, m.name) for m in models())  # every model folder, in its declared order
 
 PROLOGUE = '''
 # -- added by 'armcosim build': load the bundled runtime without touching the host's packages --

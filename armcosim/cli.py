@@ -110,13 +110,13 @@ def _build(args) -> int:
 
 def _reference(args) -> int:
     from . import fmu_folder
-    from .build import build_all
+    from .build import FMUS, build_all, fmu_path
     from .fmus.reference import write_references
 
     fmus = fmu_folder.chosen(args.fmus)
     with fmu_folder.locked(fmus):
         build_all(fmus, only_stale=True, progress=print)
-    for path in write_references(fmus, Path(args.dest)):
+    for path in write_references({spec.model: fmu_path(fmus, spec) for spec in FMUS}, Path(args.dest)):
         print(path)
     return 0
 

@@ -16,14 +16,10 @@ import math
 from functools import cache
 
 from ..errors import ArmcosimError, describe
+from .registry import models
 
-SLAVES = {
-    "ArmController": ("armcosim.fmus.ArmController.slave", "ArmController"),
-    "ArmPlant": ("armcosim.fmus.ArmPlant.slave", "ArmPlant"),
-    "ArmPlant2Dof": ("armcosim.fmus.ArmPlant2Dof.slave", "ArmPlant2Dof"),
-    "ArmSignal": ("armcosim.fmus.ArmSignal.slave", "ArmSignal"),
-    "ArmOperator": ("armcosim.fmus.ArmOperator.slave", "ArmOperator"),
-}
+# each model's slave: the class named as its folder, in the folder's slave.py
+SLAVES = {m.name: (f"armcosim.fmus.{m.name}.slave", m.name) for m in models()}
 # models whose dry initialisation needs the FMU's own resources (ArmSignal's table): names, types
 # and causality are checked here, the rest by the FMU at fmi2ExitInitializationMode
 NO_DRY_RUN = ("ArmSignal",)

@@ -18,6 +18,7 @@ from pathlib import Path
 import numpy as np
 
 from ..files import write_text
+from .registry import models
 
 HERE = Path(__file__).resolve().parent
 STEP, STOP, OUTPUT_INTERVAL = 1e-3, 2.0, 0.01  # STEP: simulate_fmu's solver step (ME only)
@@ -55,15 +56,8 @@ class StandardRun:
         return table
 
 
-STANDARD_RUNS = {
-    "ArmController": StandardRun("ArmController", {"theta_meas": (0.0, 0.1), "tau_meas": (2.0, 2.0)}),
-    "ArmPlant": StandardRun("ArmPlant", {"tau": (3.0, 3.0), "u": (0.0, 4.0)}),
-    "ArmPlant2Dof": StandardRun("ArmPlant2Dof", {"tau1": (2.0, 2.0), "tau2": (1.0, 1.0)}),
-    # no table (a table needs a scenario: armcosim ssp): the link input passed on (link_gain 1)
-    "ArmSignal": StandardRun("ArmSignal", {"x": (0.0, 1.0), "link_in": (0.0, 2.0)}),
-    # the default operator, at its default 1 ms, pushing against a joint that moves away
-    "ArmOperator": StandardRun("ArmOperator", {"theta": (0.0, 0.4)}, interval=1e-3),
-}
+# each model's standard run, as its folder's model.toml declares it
+STANDARD_RUNS = {m.name: StandardRun(m.name, dict(m.standard_inputs), m.interval) for m in models()}
 
 
 def real_outputs(fmu: Path) -> list[str]:
@@ -97,18 +91,16 @@ def read_csv(path: Path) -> np.ndarray:
     return np.genfromtxt(path, delimiter=",", names=True)
 
 
-def write_references(fmu_dir: Path, dest: Path) -> list[Path]:
-    """Write ``<dest>/<Model>/input.csv`` and ``reference.csv`` from the FMUs in ``fmu_dir``."""
-    from ..build import FMUS, fmu_path
-
+def write_references(fmus: dict[str, Path], dest: Path) -> list[Path]:
+    """Write ``<dest>/<Model>/input.csv``, ``reference.csv`` and ``reference.opt`` of each model from
+    its FMU (``fmus``: model -> the FMU file, the pythonfmu kind for the committed references)."""
     written = []
-    for spec in FMUS:
-        folder = Path(dest) / spec.model
+    for model, fmu in fmus.items():
+        folder = Path(dest) / model
         folder.mkdir(parents=True, exist_ok=True)
-        fmu = fmu_path(fmu_dir, spec)
-        for name, table in (("input.csv", STANDARD_RUNS[spec.model].input_table(fmu)),
-                            ("reference.csv", simulate(spec.model, fmu))):
+        run = STANDARD_RUNS[model]
+        for name, table in (("input.csv", run.input_table(fmu)), ("reference.csv", simulate(model, fmu))):
             write_text(folder / name, to_csv(table))
             written.append(folder / name)
-        written.append(write_text(folder / "reference.opt", STANDARD_RUNS[spec.model].options()))
+        written.append(write_text(folder / "reference.opt", STANDARD_RUNS[model].options()))
     return written

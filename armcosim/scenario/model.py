@@ -9,11 +9,12 @@ import re
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from ..fmus import DEFAULT_KIND
+from ..fmus import DEFAULT_KIND, models
 from ..runtime import paper
 from .signals import Term
 
-MODELS = ("ArmController", "ArmPlant", "ArmPlant2Dof")
+# the models a scenario may name in [fmus] (the sources, ArmSignal and ArmOperator, come from its inputs)
+MODELS = tuple(m.name for m in models() if m.scenario)
 # jacobi-feedthrough: Jacobi stepping, with a plant's connected inputs set before its outputs are
 # read, so an output that follows an input (a torque sensor's) shows this exchange's input: the
 # exchange of OMSimulator's fixed-step master
