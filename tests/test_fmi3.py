@@ -445,3 +445,28 @@ def test_the_sources_build_from_the_build_description_with_fmpys_helper(fmi3s, m
     got, ref = simulate(model, rebuilt), read_csv(HERE / model / "reference.csv")
     for name in ref.dtype.names:
         assert np.max(np.abs(got[name] - ref[name])) <= 1e-9 * max(1.0, np.max(np.abs(ref[name]))), name
+
+
+@pytest.mark.parametrize("model", ["ArmController", "ArmOperator"])
+def test_both_binaries_export_every_function_fmi3_declares(fmi3s, model, tmp_path):
+    """Every function fmpy's fmi3Functions.h declares is exported by the x86_64-linux binary and,
+    where a cross compiler is installed, by the x86_64-windows DLL (which needs only KERNEL32 and
+    msvcrt): a host that resolves them all finds them all."""
+    from armcosim.native_build import WIN64_CC, fmi_headers
+
+    header = (fmi_headers() / "fmi3Functions.h").read_text()
+    declared = set(re.findall(r"FMI3_Export\s+fmi3\w+TYPE\s+(fmi3\w+);", header))
+    assert len(declared) > 70
+    with zipfile.ZipFile(fmi3s[model]) as z:
+        z.extractall(tmp_path)
+    so = tmp_path / "binaries" / "x86_64-linux" / f"{model}.so"
+    linux = set(re.findall(r" T (fmi3\w+)", subprocess.run(["nm", "-D", str(so)], capture_output=True,
+                                                           text=True).stdout))
+    assert linux == declared
+    objdump = shutil.which("x86_64-w64-mingw32-objdump")
+    if not (shutil.which(WIN64_CC) and objdump):
+        pytest.skip(f"no {WIN64_CC} here (Debian: apt-get install gcc-mingw-w64-x86-64): no x86_64-windows binary")
+    dump = subprocess.run([objdump, "-p", str(tmp_path / "binaries" / "x86_64-windows" / f"{model}.dll")],
+                          capture_output=True, text=True).stdout
+    assert set(re.findall(r"\] (fmi3\w+)", dump)) == declared
+    assert set(re.findall(r"DLL Name: (\S+)", dump)) == {"KERNEL32.dll", "msvcrt.dll"}
