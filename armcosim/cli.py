@@ -93,9 +93,9 @@ def _design(args) -> int:
 
 
 def _build(args) -> int:
-    from . import fmu_folder
-    from .build import build_all, validate
-    from .native_build import build_natives
+    from .builder import folder as fmu_folder
+    from .builder.native import build_natives
+    from .builder.pythonfmu import build_all, validate
 
     with fmu_folder.locked(args.dest):
         built = build_all(args.dest, only_stale=not args.force)
@@ -109,8 +109,8 @@ def _build(args) -> int:
 
 
 def _reference(args) -> int:
-    from . import fmu_folder
-    from .build import FMUS, build_all, fmu_path
+    from .builder import folder as fmu_folder
+    from .builder.pythonfmu import FMUS, build_all, fmu_path
     from .fmus.reference import write_references
 
     fmus = fmu_folder.chosen(args.fmus)
@@ -141,7 +141,7 @@ def _run_scenario(args):
 
     if str(args.scenario).endswith(".ssp"):
         from . import scratch
-        from .ssp_import import load_ssp
+        from .exchange.ssp_import import load_ssp
 
         for option, given in (("--fmu-kind", args.fmu_kind), ("--seed", args.seed is not None),
                               ("--duration", args.duration is not None),
@@ -221,7 +221,7 @@ def _run_with(args, figures) -> int:
 
 def _ssp(args) -> int:
     from . import scenario
-    from .ssp import PARAMETER_SET, write_ssp
+    from .exchange.ssp_export import PARAMETER_SET, write_ssp
 
     sc = scenario.with_duration(scenario.with_kind(scenario.load(args.scenario), args.fmu_kind), args.duration)
     export = write_ssp(sc, args.output or f"{sc.name}.ssp", args.fmus, parameters=_parse_sets(args.set),
@@ -355,7 +355,7 @@ def _log_option(args) -> dict | None:
 
 
 def _campaign(args) -> int:
-    from .campaign import CampaignInterrupted, parse_sweep, run_campaign
+    from .campaign.runner import CampaignInterrupted, parse_sweep, run_campaign
 
     engine = args.engine or ("dask" if args.scheduler else "local")
     if args.scheduler and engine != "dask":

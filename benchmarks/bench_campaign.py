@@ -43,9 +43,9 @@ from pathlib import Path
 
 import psutil
 
-from armcosim.build import build_all
-from armcosim.campaign import points, run_campaign, run_one
-from armcosim.native_build import build_natives
+from armcosim.builder.native import build_natives
+from armcosim.builder.pythonfmu import build_all
+from armcosim.campaign.runner import points, run_campaign, run_one
 
 DASK = Path(sys.executable).with_name("dask")
 ENV = {k: v for k, v in os.environ.items() if k != "PYTHONDONTWRITEBYTECODE"}  # Python's default: .pyc cached

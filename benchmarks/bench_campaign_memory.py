@@ -26,7 +26,7 @@ import psutil
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from armcosim import scenario
-from armcosim.campaign import run_campaign
+from armcosim.campaign.runner import run_campaign
 
 
 def rss_mb(pid: int) -> float:

@@ -16,7 +16,7 @@ import time
 import numpy as np
 
 from armcosim import scenario
-from armcosim.build import build_all
+from armcosim.builder.pythonfmu import build_all
 from armcosim.cosim import master
 from armcosim.runtime.laws import make_law
 from armcosim.runtime.plant.arm import Arm1Dof, ArmParams
@@ -45,7 +45,7 @@ def bare_loop(sc) -> float:
 def fmi_floor(fmu_dir: str, sc, kind: str = "python") -> float:
     """Only the seven FMI calls of a Gauss-Seidel step, on the real FMUs of ``kind``, made the way
     the master makes them (raw calls on fixed addresses): no master logic, no log."""
-    from armcosim.build import fmu_file
+    from armcosim.builder.pythonfmu import fmu_file
     from armcosim.cosim.fmu_instance import FmuInstance
 
     c = FmuInstance(fmu_file(fmu_dir, "ArmController", kind), "c")

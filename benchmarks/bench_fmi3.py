@@ -21,10 +21,10 @@ HERE = Path(__file__).resolve().parent
 sys.path[:0] = [str(HERE), str(HERE.parent / "tests")]
 
 from armcosim import scenario  # noqa: E402
-from armcosim.build import build_all  # noqa: E402
+from armcosim.builder.native import build_natives, compiler, fmi_headers  # noqa: E402
+from armcosim.builder.pythonfmu import build_all  # noqa: E402
 from armcosim.cosim import master  # noqa: E402
 from armcosim.mcaplog import read_log  # noqa: E402
-from armcosim.native_build import build_natives, compiler, fmi_headers  # noqa: E402
 
 
 def _run(sc, out: Path, folder: Path, python_loop: bool) -> tuple[float, float]:

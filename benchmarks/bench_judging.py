@@ -9,8 +9,9 @@ import statistics
 import tempfile
 import time
 
-from armcosim import campaign, scenario
-from armcosim.fmu_folder import chosen
+from armcosim import scenario
+from armcosim.builder.folder import chosen
+from armcosim.campaign import runner as campaign
 
 
 def main() -> None:

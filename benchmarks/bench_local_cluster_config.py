@@ -15,9 +15,9 @@ from pathlib import Path
 
 import psutil
 
-from armcosim import campaign
-from armcosim.build import build_all
-from armcosim.native_build import build_natives
+from armcosim.builder.native import build_natives
+from armcosim.builder.pythonfmu import build_all
+from armcosim.campaign import runner as campaign
 
 
 def tree_cpu() -> float:

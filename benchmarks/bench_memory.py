@@ -30,7 +30,7 @@ def main() -> None:
     ap.add_argument("--warmup", type=int, default=50)
     ap.add_argument("--fmus", default="fmus")
     args = ap.parse_args()
-    from armcosim.build import FMUS, build_all, fmu_path
+    from armcosim.builder.pythonfmu import FMUS, build_all, fmu_path
     from armcosim.cosim.fmu_instance import FmuInstance
 
     build_all(args.fmus, only_stale=True, progress=lambda s: None)

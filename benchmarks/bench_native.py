@@ -27,10 +27,10 @@ sys.path[:0] = [str(HERE), str(HERE.parent / "tests")]
 from bench_cosim import fmi_floor  # noqa: E402
 
 from armcosim import scenario  # noqa: E402
-from armcosim.build import FMUS, build_all, fmu_file  # noqa: E402
+from armcosim.builder.native import build_natives  # noqa: E402
+from armcosim.builder.pythonfmu import FMUS, build_all, fmu_file  # noqa: E402
 from armcosim.cosim import master  # noqa: E402
 from armcosim.mcaplog import read_log  # noqa: E402
-from armcosim.native_build import build_natives  # noqa: E402
 
 
 def libcosim_seconds(fmus: dict[str, Path], seconds: float) -> float | None:

@@ -23,8 +23,8 @@ from ssp_masters import MASTERS  # noqa: E402
 
 from armcosim import scenario  # noqa: E402
 from armcosim.cli import main  # noqa: E402
+from armcosim.exchange.ssp_export import write_ssp  # noqa: E402
 from armcosim.mcaplog import read_log  # noqa: E402
-from armcosim.ssp import write_ssp  # noqa: E402
 
 SCENARIOS = {"fig10": ["plant.theta"], "fig12_proposed": ["plant.theta"],
              "fig14_2dof": ["plant.theta1", "plant.theta2"]}

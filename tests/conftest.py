@@ -9,7 +9,7 @@ import os
 
 import pytest
 
-from armcosim.build import FMUS, build_all, fmu_file
+from armcosim.builder.pythonfmu import FMUS, build_all, fmu_file
 from armcosim.errors import ArmcosimError
 
 
@@ -32,7 +32,7 @@ def fmu_dir(user_fmu_folder):
 def natives(fmu_dir):
     """The native kind of every FMU, built into fmu_dir/native/ (skipped, saying why, without a C
     compiler: .ci/run installs one)."""
-    from armcosim.native_build import build_natives, compiler
+    from armcosim.builder.native import build_natives, compiler
 
     try:
         compiler()

@@ -8,7 +8,7 @@ from __future__ import annotations
 import numpy as np
 from fmpy_ssp import simulate as fmpy_simulate
 
-from armcosim.ssp import PARAMETER_SET
+from armcosim.exchange.ssp_export import PARAMETER_SET
 
 
 def libcosim(path, refs: list[str], n: int) -> dict[str, np.ndarray]:

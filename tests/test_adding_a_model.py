@@ -22,7 +22,7 @@ CHECK = r'''
 import json, sys
 from pathlib import Path
 import armcosim
-from armcosim.build import FMUS, build_one, fmu_path, validate
+from armcosim.builder.pythonfmu import FMUS, build_one, fmu_path, validate
 from armcosim.fmus import NATIVE_MODELS, SAMPLED_MODELS
 from armcosim.fmus.catalogue import SLAVES, catalogue
 from armcosim.fmus.reference import STANDARD_RUNS, simulate

@@ -14,7 +14,7 @@ import pytest
 from loop_scenario import write_loop
 from saved_figures import legend_outside, saved_figures
 
-from armcosim.campaign import parse_sweep, points, run_campaign
+from armcosim.campaign.runner import parse_sweep, points, run_campaign
 from armcosim.cli import main
 from armcosim.errors import ArmcosimError
 
@@ -348,8 +348,8 @@ def test_a_bundle_carries_the_files_a_scenario_names_by_their_place_beside_it(tm
     from pathlib import Path
 
     from armcosim import scenario
-    from armcosim.native_build import scenario_fmus
-    from armcosim.shipping import bundle, unpacked
+    from armcosim.builder.native import scenario_fmus
+    from armcosim.campaign.shipping import bundle, unpacked
 
     monkeypatch.chdir(tmp_path)
     (tmp_path / "my").mkdir()
@@ -413,7 +413,7 @@ def test_a_run_retried_after_its_worker_was_lost_says_so_in_its_row(tmp_path, fm
     from dask.distributed import Client, LocalCluster
     from loop_scenario import write_loop
 
-    from armcosim.campaign import ATTEMPT_TOPIC
+    from armcosim.campaign.runner import ATTEMPT_TOPIC
 
     path = write_loop(tmp_path, name="long", duration=40.0, seed=3, noise=1e-10, design="", rate="")
     with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cluster, \
@@ -545,10 +545,10 @@ def test_a_run_writes_its_log_in_place_on_this_machine_and_copies_it_to_a_remote
     import numpy as np
 
     from armcosim import scenario
-    from armcosim.campaign import run_shipped
+    from armcosim.builder.native import scenario_fmus
+    from armcosim.campaign.runner import run_shipped
+    from armcosim.campaign.shipping import bundle
     from armcosim.mcaplog import read_log
-    from armcosim.native_build import scenario_fmus
-    from armcosim.shipping import bundle
 
     sc = scenario.load(_mini(tmp_path))
     scenario_fmus(sc, fmu_dir)
@@ -576,7 +576,7 @@ def test_a_local_cluster_starts_its_workers_without_the_dashboards_profiler_and_
     """No dashboard shows them, and both cost every run CPU (benchmarks/bench_local_cluster_config.py)."""
     import dask
 
-    from armcosim.campaign import LOCAL_CLUSTER_CONFIG, _dask_client
+    from armcosim.campaign.runner import LOCAL_CLUSTER_CONFIG, _dask_client
 
     client, cluster, _ = _dask_client(1, None)
     try:
@@ -666,7 +666,7 @@ def test_a_campaign_of_more_than_three_pools_worth_of_runs_per_worker_finishes(t
     """Over 3 × 50 runs per worker: the local pool of the pythonfmu kind is replaced every 50 runs
     per worker (memory), which ProcessPoolExecutor's max_tasks_per_child did with a deadlock at the
     first replacement (CPython gh-115634: the campaign stopped for good at row 50)."""
-    from armcosim.campaign import RUNS_PER_WORKER
+    from armcosim.campaign.runner import RUNS_PER_WORKER
 
     assert runs >= 3 * RUNS_PER_WORKER * workers
     proc = subprocess.run([sys.executable, "-m", "armcosim", "campaign", str(_tiny(tmp_path)), "--monte-carlo",
@@ -749,7 +749,7 @@ def test_a_local_clusters_workers_drop_only_the_teardown_noise_they_log(capsys, 
     scheduler, which CI saw printed after a plain script's table) and nothing else."""
     import logging
 
-    from armcosim import campaign_signals
+    from armcosim.campaign import signals as campaign_signals
 
     monkeypatch.setattr(campaign_signals, "leave_signals", lambda: None)  # not the test process's signals
     worker = logging.getLogger("distributed.worker")
@@ -777,7 +777,7 @@ def test_a_campaign_row_judged_from_memory_has_the_numbers_check_gives_on_the_lo
     """A run's checks are computed from what it logged, kept in memory, not by reading the log back:
     every verdict, value and limit, and every phase's error, equal to `armcosim check` on the file."""
     from armcosim import scenario
-    from armcosim.campaign import _run_and_judge
+    from armcosim.campaign.runner import _run_and_judge
     from armcosim.evaluation.check import run_checks
     from armcosim.evaluation.metrics import phase_stats
     from armcosim.mcaplog import read_log

@@ -18,7 +18,7 @@ from pathlib import Path
 import pytest
 from loop_scenario import write_loop
 
-from armcosim.campaign import run_campaign
+from armcosim.campaign.runner import run_campaign
 from armcosim.mcaplog import read_log
 
 DASK = Path(sys.executable).with_name("dask")

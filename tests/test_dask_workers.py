@@ -176,7 +176,7 @@ def test_a_lost_scheduler_records_no_run_it_did_not_return_and_the_same_command_
 def test_run_campaign_takes_the_callers_client_and_leaves_it_open(cluster, tmp_path, fmu_dir):
     from dask.distributed import Client
 
-    from armcosim.campaign import run_campaign
+    from armcosim.campaign.runner import run_campaign
 
     cluster.start_worker()
     with Client(cluster.address, timeout="30s") as client:
@@ -249,7 +249,7 @@ def _held_until_stopped(token: str) -> str:
     """A task that runs until its campaign's stop Event is set, then ends with a result."""
     from distributed import Event
 
-    from armcosim.campaign import stop_event_name
+    from armcosim.campaign.runner import stop_event_name
 
     Event(stop_event_name(token)).wait(60)
     time.sleep(0.5)  # its last block, judging, writing
@@ -262,7 +262,7 @@ def test_an_interrupted_campaign_waits_for_the_runs_its_workers_hold_and_cancels
     collected). ``_drain`` sets the stop, waits for what the workers hold, and cancels the rest."""
     from distributed import Client, LocalCluster
 
-    from armcosim.campaign import _drain
+    from armcosim.campaign.runner import _drain
 
     with LocalCluster(n_workers=1, threads_per_worker=1, processes=False, dashboard_address=":0") as lc, \
             Client(lc) as client:
@@ -281,7 +281,8 @@ def test_a_run_that_completes_after_its_campaign_stopped_leaves_no_log(tmp_path,
     (``CampaignStop.final``) and removes its log, so no table is missing a log that exists."""
     from loop_scenario import write_loop as write
 
-    from armcosim import campaign, scenario
+    from armcosim import scenario
+    from armcosim.campaign import runner as campaign
 
     class _StoppedAtTheEnd:
         def __call__(self) -> bool:
@@ -303,7 +304,7 @@ def test_a_run_that_completes_after_its_campaign_stopped_leaves_no_log(tmp_path,
 def test_the_stop_asks_the_scheduler_when_the_run_ends():
     from distributed import Client, Event, LocalCluster
 
-    from armcosim.campaign import CampaignStop, stop_event_name
+    from armcosim.campaign.runner import CampaignStop, stop_event_name
 
     with LocalCluster(n_workers=1, threads_per_worker=1, processes=False, dashboard_address=":0") as lc, \
             Client(lc) as client:
@@ -319,7 +320,7 @@ def test_the_workers_profiler_is_off_while_a_campaign_runs_and_on_again_after(cl
     meanwhile included, and starts it again when done (when the last of two campaigns is done)."""
     from distributed import Client
 
-    from armcosim.campaign import worker_profiler_paused
+    from armcosim.campaign.runner import worker_profiler_paused
 
     cluster.start_worker()
     cluster.start_worker()
@@ -353,7 +354,7 @@ def test_the_clients_failed_reconnect_is_left_to_the_campaigns_one_line_even_aft
     line is dropped; the client's other errors still pass."""
     import logging
 
-    from armcosim import campaign_signals
+    from armcosim.campaign import signals as campaign_signals
 
     client_log = logging.getLogger("distributed.client")
     with campaign_signals.lost_scheduler_quiet():

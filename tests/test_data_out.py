@@ -123,7 +123,7 @@ def test_the_log_names_its_fmus_by_digest_its_commit_host_and_date(log):
 
 
 def test_the_digests_are_those_of_the_fmu_files_that_ran(fmu_dir, tmp_path):
-    from armcosim.native_build import scenario_fmus
+    from armcosim.builder.native import scenario_fmus
 
     path = write_loop(tmp_path, name="digest", duration=0.05, seed=3, noise=1e-10, design="")
     sc = scenario.load(path)

@@ -84,7 +84,7 @@ def _verdict(fmu, path):
 
 @pytest.mark.parametrize("name, data, accepted", CORPUS, ids=[c[0] for c in CORPUS])
 def test_both_kinds_read_each_design_file_the_same(natives, fmu_dir, tmp_path, name, data, accepted):
-    from armcosim.build import fmu_file
+    from armcosim.builder.pythonfmu import fmu_file
 
     path = tmp_path / "design.json"
     path.write_bytes(data)
@@ -125,7 +125,7 @@ def mutant(draw) -> bytes:
           database=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(data=mutant())
 def test_a_mutated_design_file_gets_the_same_verdict_and_values_from_both_kinds(natives, fmu_dir, tmp_path, data):
-    from armcosim.build import fmu_file
+    from armcosim.builder.pythonfmu import fmu_file
 
     path = tmp_path / "mutant.json"
     path.write_bytes(data)

@@ -8,10 +8,11 @@ import re
 
 import pytest
 
-from armcosim import campaign, ssp
+from armcosim.campaign import runner as campaign
 from armcosim.cosim import master
 from armcosim.design import pipeline
 from armcosim.evaluation import check
+from armcosim.exchange import ssp_export as ssp
 from armcosim.mcaplog import read_log
 from armcosim.runtime.laws import ComplementaryLaw, EsoLaw, TransferLaw, make_law
 from armcosim.runtime.plant.arm import Arm1Dof, Arm2Dof

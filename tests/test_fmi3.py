@@ -25,7 +25,7 @@ OK, ERROR = 0, 3
 @pytest.fixture(scope="session")
 def fmi3s(natives, fmu_dir):
     """Every native model as an FMI 3.0 FMU, in fmu_dir/fmi3/ (needs the FMI 2.0 natives' compiler)."""
-    from armcosim.native_build import build_natives
+    from armcosim.builder.native import build_natives
 
     return {path.stem: path for path in build_natives(fmu_dir, progress=lambda s: None, fmi=3)}
 
@@ -340,9 +340,9 @@ def test_a_c_host_built_from_fmi3_headers_runs_the_fig10_loop_with_no_python(fmi
     from test_native import loop_plan
 
     from armcosim import scenario
+    from armcosim.builder.native import compiler, fmi_headers
     from armcosim.cosim import master
     from armcosim.mcaplog import read_log
-    from armcosim.native_build import compiler, fmi_headers
 
     sc = scenario.load("fig10")
     log = read_log(master.run(sc, tmp_path / "run", fmu_dir).log_path)
@@ -372,8 +372,8 @@ def test_ecos_runs_an_ssp_archive_of_the_fmi3_fmus_as_armcosim_does(fmi3s, fmu_d
 
     from armcosim import scenario
     from armcosim.cli import main
+    from armcosim.exchange.ssp_export import write_ssp
     from armcosim.mcaplog import read_log
-    from armcosim.ssp import write_ssp
 
     try:
         import ecospy  # noqa: F401
@@ -411,7 +411,7 @@ def test_a_bad_array_element_is_refused_naming_the_element(fmi3s):
 def test_an_ssp_export_refuses_an_array_element_ssp_1_cannot_carry(fmi3s, fmu_dir, tmp_path):
     from armcosim import scenario
     from armcosim.errors import ArmcosimError
-    from armcosim.ssp import write_ssp
+    from armcosim.exchange.ssp_export import write_ssp
 
     sc = scenario.with_kind(scenario.load("fig10"), "fmi3")
     with pytest.raises(ArmcosimError, match=r"controller\.K1\[1\] = 5\.0: an element of the FMI 3\.0 array K1"):
@@ -452,7 +452,7 @@ def test_both_binaries_export_every_function_fmi3_declares(fmi3s, model, tmp_pat
     """Every function fmpy's fmi3Functions.h declares is exported by the x86_64-linux binary and,
     where a cross compiler is installed, by the x86_64-windows DLL (which needs only KERNEL32 and
     msvcrt): a host that resolves them all finds them all."""
-    from armcosim.native_build import WIN64_CC, fmi_headers
+    from armcosim.builder.native import WIN64_CC, fmi_headers
 
     header = (fmi_headers() / "fmi3Functions.h").read_text()
     declared = set(re.findall(r"FMI3_Export\s+fmi3\w+TYPE\s+(fmi3\w+);", header))

@@ -9,8 +9,8 @@ import pytest
 from fmpy import read_model_description
 from fmpy.fmi1 import FMICallException
 
+from armcosim.builder.native import NATIVE_MODELS
 from armcosim.cosim.fmu_instance import FmuInstance
-from armcosim.native_build import NATIVE_MODELS
 
 STATES = ("instantiated", "initializing", "stepping", "terminated", "error")
 ALL = set(STATES)

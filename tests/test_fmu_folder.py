@@ -10,8 +10,9 @@ from pathlib import Path
 
 from loop_scenario import write_loop
 
-from armcosim import __version__, fmu_folder
-from armcosim.build import FMUS, fmu_file
+from armcosim import __version__
+from armcosim.builder import folder as fmu_folder
+from armcosim.builder.pythonfmu import FMUS, fmu_file
 
 # what a run of the loop scenario (native controller and plant) builds in a cold folder: every
 # pythonfmu FMU (the native kind takes its interface from them) and the two native FMUs it runs

@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 from drive import Driver
 
-from armcosim.build import FMUS, fmu_path, is_stale, validate
+from armcosim.builder.pythonfmu import FMUS, fmu_path, is_stale, validate
 from armcosim.cosim.fmu_instance import FmuInstance
 from armcosim.cosim.instance import FmuCallError
 

@@ -21,7 +21,7 @@ from hypothesis import HealthCheck, assume, given, settings  # noqa: E402
 from hypothesis import strategies as st  # noqa: E402
 
 from armcosim import scenario  # noqa: E402
-from armcosim.campaign import parse_sweep  # noqa: E402
+from armcosim.campaign.runner import parse_sweep  # noqa: E402
 from armcosim.cli import _parse_sets, main  # noqa: E402
 from armcosim.cosim import master  # noqa: E402
 from armcosim.errors import ArmcosimError  # noqa: E402

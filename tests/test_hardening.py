@@ -266,8 +266,8 @@ def test_a_stepper_without_its_entry_point_leaves_the_run_to_the_python_loop(nat
     import subprocess
 
     from armcosim import scenario
+    from armcosim.builder.native import compiler
     from armcosim.cosim import master, native_loop
-    from armcosim.native_build import compiler
 
     fmus = tmp_path / "fmus"
     shutil.copytree(fmu_dir, fmus, ignore=shutil.ignore_patterns("armcosim-loop-*"))

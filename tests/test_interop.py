@@ -17,8 +17,8 @@ from loop_scenario import write_loop
 
 from armcosim import scenario
 from armcosim.cosim import master
+from armcosim.exchange.ssp_export import SSD, SSV, write_ssp
 from armcosim.mcaplog import read_log
-from armcosim.ssp import SSD, SSV, write_ssp
 
 pytest.importorskip("libcosimpy.CosimExecution", reason="libcosimpy has wheels for Linux x86_64 only")
 
@@ -200,7 +200,7 @@ def test_a_user_string_with_printf_conversions_does_not_crash_libcosim(fmu_dir, 
 def test_the_archive_says_what_it_does_not_carry_and_names_its_parameter_set(fmu_dir, tmp_path):
     """What the terminal prints is in the archive too: a text file and the SSD's own annotation,
     with the name of the parameter set that holds every start value (ecos applies a set only by name)."""
-    from armcosim.ssp import ARMCOSIM, NOT_CARRIED
+    from armcosim.exchange.ssp_export import ARMCOSIM, NOT_CARRIED
 
     export = write_ssp(scenario.load("fig10"), tmp_path / "fig10.ssp", fmu_dir)
     assert any("Gauss-Seidel" in line for line in export.left_out)

@@ -89,7 +89,7 @@ def test_the_report_draws_the_layouts_panels_from_the_log(run, tmp_path):
 
 
 def test_a_campaigns_runs_write_no_layout(natives, tmp_path):
-    from armcosim.campaign import run_campaign
+    from armcosim.campaign.runner import run_campaign
 
     run_campaign("fig10", tmp_path, monte_carlo=1, workers=1, progress=lambda line: None,
                  fmu_dir=natives["ArmPlant"].parent)

@@ -15,7 +15,7 @@ from xml.etree import ElementTree as ET
 import numpy as np
 import pytest
 
-from armcosim.build import FMUS, fmu_path
+from armcosim.builder.pythonfmu import FMUS, fmu_path
 from armcosim.errors import ArmcosimError
 from armcosim.fmus.reference import HERE, read_csv, simulate
 
@@ -83,7 +83,7 @@ def test_the_native_fmu_reproduces_the_reference_output(natives, model):
 
 
 def test_a_c_host_without_python_runs_the_native_fmu(native, tmp_path):
-    from armcosim.native_build import compiler, fmi_headers
+    from armcosim.builder.native import compiler, fmi_headers
 
     tmp_path.mkdir(exist_ok=True)
     host = tmp_path / "host"
@@ -165,7 +165,7 @@ def loop_plan(sc, log, natives, folder: Path) -> tuple[Path, Path]:
 
 
 def build_loop(folder: Path) -> Path:
-    from armcosim.native_build import compiler, fmi_headers
+    from armcosim.builder.native import compiler, fmi_headers
 
     host = folder / "loop"
     subprocess.run([compiler(), "-std=c99", "-O2", f"-I{fmi_headers()}", str(ROOT / "native" / "loop.c"), "-ldl",
@@ -340,8 +340,8 @@ def test_an_unknown_kind_is_refused_at_load(tmp_path):
 
 def test_ssp_export_and_a_shared_nothing_bundle_carry_the_native_kind(natives, fmu_dir, tmp_path):
     from armcosim import scenario
-    from armcosim.shipping import bundle
-    from armcosim.ssp import write_ssp
+    from armcosim.campaign.shipping import bundle
+    from armcosim.exchange.ssp_export import write_ssp
 
     sc = scenario.load(_with_python_plant(tmp_path, "fig10"))  # a native controller, a pythonfmu plant
     export = write_ssp(sc, tmp_path / "x.ssp", fmu_dir)
@@ -356,7 +356,7 @@ def test_ssp_export_and_a_shared_nothing_bundle_carry_the_native_kind(natives, f
 
 @pytest.mark.parametrize("model", NATIVE)
 def test_a_win64_binary_is_built_where_a_cross_compiler_is_installed(natives, model, tmp_path):
-    from armcosim.native_build import WIN64_CC
+    from armcosim.builder.native import WIN64_CC
 
     objdump = shutil.which("x86_64-w64-mingw32-objdump")
     if not (shutil.which(WIN64_CC) and objdump):
@@ -379,7 +379,7 @@ def test_a_campaign_with_a_native_plant_builds_and_ships_it_from_a_fresh_fmu_fol
 
     from loop_scenario import write_loop
 
-    from armcosim.campaign import run_campaign
+    from armcosim.campaign.runner import run_campaign
 
     path = write_loop(tmp_path, name="mini", duration=0.5, seed=3, noise=1e-10, design="", rate="",
                       human='{ kind = "sine", amplitude = 5.0, frequency = 1.0 }')
@@ -392,7 +392,7 @@ def test_a_campaign_with_a_native_plant_builds_and_ships_it_from_a_fresh_fmu_fol
 
 
 def test_a_native_fmu_is_stale_when_its_sources_change(natives, fmu_dir, tmp_path, monkeypatch):
-    from armcosim import native_build
+    from armcosim.builder import native as native_build
 
     assert not native_build.is_stale(PLANT, Path(fmu_dir))
     extra = tmp_path / "changed.c"
@@ -479,7 +479,7 @@ def test_a_thousand_instantiate_free_cycles_leave_the_memory_flat(natives, model
     """RSS of a C process (no Python noise) that instantiates, initialises, steps, takes a state and
     frees the FMU 1000 times after 100 warm-up cycles (measured: 0 kB; with the instance's free
     removed 9.5 MB for the controller, 344 kB for a plant)."""
-    from armcosim.native_build import compiler, fmi_headers
+    from armcosim.builder.native import compiler, fmi_headers
 
     host = tmp_path / "cycles"
     subprocess.run([compiler(), "-std=c99", "-O2", f"-I{fmi_headers()}", str(ROOT / "native" / "cycles.c"), "-ldl",

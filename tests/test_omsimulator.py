@@ -28,7 +28,7 @@ from fmpy_ssp import simulate
 from readme_numbers import README, check
 
 from armcosim import scenario
-from armcosim.ssp import write_ssp
+from armcosim.exchange.ssp_export import write_ssp
 
 ROOT = Path(__file__).resolve().parents[1]
 BUILD = Path("shared") / "tools" / "omsimulator" / "omsimulator-linux64.tar.xz"

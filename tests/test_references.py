@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 from fmpy import read_model_description
 
-from armcosim.build import FMUS, fmu_path
+from armcosim.builder.pythonfmu import FMUS, fmu_path
 from armcosim.cli import main
 from armcosim.fmus.reference import HERE, STANDARD_RUNS, read_csv, simulate, to_csv
 
@@ -70,7 +70,7 @@ def test_a_tool_replays_the_standard_run_from_the_files_alone(fmu_dir, natives, 
     from fmpy import simulate_fmu
     from fmpy.util import read_csv as fmpy_read_csv
 
-    from armcosim.build import fmu_file
+    from armcosim.builder.pythonfmu import fmu_file
 
     folder = HERE / model
     opt = _options(folder / "reference.opt")

@@ -11,7 +11,7 @@ import zipfile
 from pathlib import Path
 
 import armcosim.runtime
-from armcosim.build import FMUS, fmu_path, runtime_closure
+from armcosim.builder.pythonfmu import FMUS, fmu_path, runtime_closure
 
 RUNTIME = Path(armcosim.runtime.__file__).parent
 ALLOWED = {"numpy", "pythonfmu", "math", "os", "sys", "dataclasses", "xml", "__future__", "cmath", "struct", "json"}

@@ -17,7 +17,7 @@ from pathlib import Path
 import pytest
 from fmpy import read_model_description
 
-from armcosim.native_build import compiler, fmi_headers
+from armcosim.builder.native import compiler, fmi_headers
 
 HOST = Path(__file__).parent / "native" / "sanitize.c"
 FLAGS = ["-std=c99", "-g", "-O1", "-fsanitize=address,undefined", "-fno-sanitize-recover=all",

@@ -11,7 +11,7 @@ import pytest
 
 from armcosim import scenario
 from armcosim.cli import main
-from armcosim.ssp import write_ssp
+from armcosim.exchange.ssp_export import write_ssp
 
 
 @pytest.fixture(scope="module")
@@ -84,7 +84,7 @@ def test_an_entry_outside_the_folder_is_refused_and_nothing_is_extracted(archive
         zout.writestr(entry, b"outside")
     err = _one_line_error(capsys, ["run", str(target), "-o", str(tmp_path / "out")])
     assert repr(entry) in err and "refused" in err
-    from armcosim.ssp_import import SspError, safe_extract
+    from armcosim.exchange.ssp_import import SspError, safe_extract
 
     unpack = tmp_path / "deep" / "unpack"
     with pytest.raises(SspError, match="refused"):

@@ -14,8 +14,8 @@ from ssp_masters import MASTERS
 
 from armcosim import scenario
 from armcosim.cli import main
+from armcosim.exchange.ssp_export import write_ssp
 from armcosim.mcaplog import read_log
-from armcosim.ssp import write_ssp
 
 SCENARIOS = {"fig10": ["plant.theta"], "fig12_proposed": ["plant.theta"],
              "fig14_2dof": ["plant.theta1", "plant.theta2"]}

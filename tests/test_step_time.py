@@ -59,7 +59,7 @@ def test_every_fmus_do_step_is_timed_into_its_own_channel(natives, tmp_path, loo
 def slow_fmus(natives, tmp_path_factory):
     """The FMU folder with a controller whose doStep busy-waits 1.5 ms: its own shipped sources
     compiled with the test-only ARMCOSIM_TEST_STEP_DELAY_NS (fmus/native/core.c)."""
-    from armcosim.native_build import CFLAGS, compile_library, compiler, fmi_headers
+    from armcosim.builder.native import CFLAGS, compile_library, compiler, fmi_headers
 
     folder = tmp_path_factory.mktemp("slow")
     for fmu in natives.values():

@@ -47,11 +47,12 @@ from typing import NamedTuple
 
 import numpy as np
 
-from .. import __version__, fmu_folder, provenance
+from .. import __version__, provenance
+from ..builder import folder as fmu_folder
+from ..builder.native import scenario_fmus
 from ..errors import ArmcosimError
 from ..fmus import SAMPLED_MODELS
 from ..mcaplog import BASE_ATTACHMENT, LogSelection, McapLogWriter
-from ..native_build import scenario_fmus
 from ..scenario import Scenario, split_ref
 from .fmu_open import open_instance
 from .instance import FMI_WARNING, FmuCallError, column_offset, row_addresses

@@ -81,7 +81,7 @@ STEPPER_FOLDER = "stepper"  # in the FMU folder: the compiled loop, beside the F
 def library_stem() -> str:
     """The compiled loop's name before its content hash: it names the source's and the flags'
     version, so a library of another armcosim version is never taken for this one."""
-    from ..native_build import CFLAGS
+    from ..builder.native import CFLAGS
 
     digest = hashlib.sha256(SOURCE.read_bytes() + OPERATOR.read_bytes() + " ".join(CFLAGS).encode()).hexdigest()[:16]
     return f"armcosim-loop-{digest}"
@@ -104,8 +104,8 @@ def library(fmu_dir: Path | None) -> Path | None:
     """The compiled loop, built if missing (with the native FMUs' compiler and flags); None when it
     cannot be built here (no compiler, or the compiler refuses). A campaign ships the client's
     library beside the FMUs, so a worker with no compiler finds it in the FMU folder."""
+    from ..builder.native import CFLAGS, compile_library, compiler
     from ..errors import ArmcosimError
-    from ..native_build import CFLAGS, compile_library, compiler
 
     stem = library_stem()
     places = ([Path(fmu_dir) / STEPPER_FOLDER] if fmu_dir else []) + [scratch.folder()]

@@ -25,13 +25,16 @@ from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from pathlib import Path
 from typing import NamedTuple
 
-from . import campaign_signals, fmu_folder, provenance, stores
-from .errors import ArmcosimError
-from .files import replacing, write_text
-from .fmus.catalogue import override_problems
-from .mcaplog import partial_name
-from .native_build import scenario_fmus
-from .progress import CampaignStatus
+from .. import provenance
+from ..builder import folder as fmu_folder
+from ..builder.native import scenario_fmus
+from ..errors import ArmcosimError
+from ..files import replacing, write_text
+from ..fmus.catalogue import override_problems
+from ..mcaplog import partial_name
+from ..progress import CampaignStatus
+from . import signals as campaign_signals
+from . import stores
 
 # workers start as fresh interpreters: forking a process that already runs threads (BLAS, Dask,
 # libcosim) can deadlock, and Python 3.14 no longer forks by default either
@@ -56,7 +59,7 @@ class ClusterLost(ArmcosimError):
 def parse_sweep(items: list[str] | None) -> dict[str, list]:
     """``--sweep fmu.param=v1,v2`` items as {'fmu.param': [v1, v2]}, each value typed as the command line types it;
     a malformed item is one line."""
-    from .fmus.catalogue import parse_value, split_assignment
+    from ..fmus.catalogue import parse_value, split_assignment
 
     out = {}
     for item in items or []:
@@ -106,7 +109,7 @@ def _start_local_worker(scenario_path: str, sc) -> None:
 def _campaign_scenario(scenario_path: str):
     """The scenario at ``scenario_path`` as this worker's campaign runs it, loaded once."""
     if scenario_path not in _CAMPAIGN_SCENARIOS:
-        from . import scenario
+        from .. import scenario
 
         _CAMPAIGN_SCENARIOS[scenario_path] = scenario.load(scenario_path, check_parameters=False)  # run checks values
     return _CAMPAIGN_SCENARIOS[scenario_path]
@@ -116,7 +119,7 @@ def run_one(scenario_path: str, task: dict, out_dir: str, fmu_dir: str, backend:
             fmu_kind: str | None = None, store: str | None = None) -> dict:
     """One campaign run on this machine's disk (a local worker process); its log into ``out_dir``,
     or into ``store`` when one is given."""
-    from . import scenario
+    from .. import scenario
 
     sc = scenario.with_kind(_campaign_scenario(scenario_path), fmu_kind)
     sc = scenario.with_log(scenario.with_duration(sc, task.get("duration")), task.get("log"))
@@ -148,7 +151,8 @@ def run_shipped(bundle, task: dict, backend: str = "fmu", fmu_kind: str | None =
     straight into ``store`` when one is given (then no bytes come back). A LocalCluster's workers
     are the client's own machine: they are given ``out_dir`` and write the log there in place,
     as local workers do."""
-    from . import scenario, shipping
+    from .. import scenario
+    from . import shipping
 
     stop_when = None
     try:  # every attempt is announced, so the client can count the retries after a lost worker
@@ -227,10 +231,10 @@ def _run_and_judge(sc, task: dict, out_dir: str, fmu_dir: str, backend: str, bui
     """Run one task and judge its log as ``armcosim check`` would: the results row. A run that
     ``stop_when`` stopped (its campaign was interrupted) leaves no log, and its row says
     ``stopped``: the campaign records no row of it."""
-    from .cosim import master
-    from .evaluation.check import run_checks
-    from .evaluation.metrics import phase_stats
-    from .mcaplog import MemoryLog, read_log
+    from ..cosim import master
+    from ..evaluation.check import run_checks
+    from ..evaluation.metrics import phase_stats
+    from ..mcaplog import MemoryLog, read_log
 
     name = log_name(sc.name, task["index"])
     # judged from what the run logged, kept in memory (reading the log back took as long as the
@@ -339,7 +343,7 @@ def run_campaign(scenario_path: str | Path, out_dir: str | Path, sweep: dict[str
     CampaignInterrupted
         SIGINT or SIGTERM; the runs done are in the tables.
     """
-    from . import scenario
+    from .. import scenario
 
     if engine is None:
         engine = "dask" if scheduler is not None else "local"
@@ -372,7 +376,7 @@ def run_campaign(scenario_path: str | Path, out_dir: str | Path, sweep: dict[str
     kept = [] if fresh else _resumable(out_dir, identity)
     done = {r["index"] for r in kept}
     todo = [t for t in tasks if t["index"] not in done]
-    from .plotting import FigureHelper
+    from ..plotting import FigureHelper
 
     # matplotlib's import in a process of its own while the runs go on, where a core is left for it
     spare = scheduler is not None or max(1, workers) < (os.cpu_count() or 1)
@@ -450,7 +454,7 @@ def run_campaign(scenario_path: str | Path, out_dir: str | Path, sweep: dict[str
             finally:
                 if note := _write_tables(rows, out_dir, identity):
                     progress(note)
-        from .evaluation.campaign_figure import distribution_figure
+        from ..evaluation.campaign_figure import distribution_figure
 
         figure = figures.draw(distribution_figure, sorted(rows, key=lambda r: r["index"]), out_dir / "results.png",
                               f"campaign of {sc.name}: {len(rows)} runs")
@@ -695,7 +699,7 @@ def _dask_client(workers: int, scheduler) -> _Dask:
 
     # no dashboard, so nothing shows what the workers' sampling profiler and system monitor record;
     # both cost the runs CPU on every worker (benchmarks/bench_local_cluster_config.py)
-    from . import scratch
+    from .. import scratch
 
     # its workers' spill and lock files go in this process's scratch folder, removed with it (not
     # a dask-scratch-space left in the temp folder)
@@ -742,7 +746,7 @@ class _Received:
         return self.future.result()
 
     def result(self) -> dict:
-        from .files import write_bytes
+        from ..files import write_bytes
 
         try:
             row, data = self._fetched()
@@ -897,7 +901,7 @@ def _run_on_dask(dask, tasks, shipped, out_dir: Path, backend, fmu_kind, store, 
 def _write_tables(rows: list[dict], out_dir: Path, identity: dict | None = None) -> str | None:
     """results.csv, results.json and results.parquet, one row per run in task order; what kept
     the Parquet table from being written (no pyarrow), if anything."""
-    from .evaluation.export import write_results_parquet
+    from ..evaluation.export import write_results_parquet
 
     rows = sorted(rows, key=lambda r: r["index"])
     table = out_dir / "results.csv"

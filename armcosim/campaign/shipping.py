@@ -13,11 +13,11 @@ import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path, PurePosixPath
 
-from . import scratch
-from .build import fmu_file
-from .cosim import native_loop
-from .errors import ArmcosimError
-from .scenario import Scenario
+from .. import scratch
+from ..builder.pythonfmu import fmu_file
+from ..cosim import native_loop
+from ..errors import ArmcosimError
+from ..scenario import Scenario
 
 
 @dataclass(frozen=True)

@@ -24,13 +24,13 @@ import zipfile
 from dataclasses import dataclass
 from pathlib import Path
 
-from . import __version__
-from .errors import ArmcosimError
-from .files import replacing
-from .fmus.registry import models
-from .provenance import digest_of
+from .. import __version__
+from ..errors import ArmcosimError
+from ..files import replacing
+from ..fmus.registry import models
+from ..provenance import digest_of
 
-PKG = Path(__file__).resolve().parent
+PKG = Path(__file__).resolve().parent.parent  # the armcosim package (this module is in builder/)
 RUNTIME = PKG / "runtime"
 RUNTIME_MODULE = "armcosim.runtime"
 

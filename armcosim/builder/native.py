@@ -24,12 +24,13 @@ import zipfile
 from pathlib import Path
 from xml.etree import ElementTree as ET
 
-from . import fmi3_description, fmu_folder
-from .build import FMUS, PKG, FmuSpec, build_all, fmu_file, fmu_path, validated
-from .errors import ArmcosimError
-from .files import replacing
-from .fmus import NATIVE_MODELS
-from .provenance import digest_of
+from ..errors import ArmcosimError
+from ..files import replacing
+from ..fmus import NATIVE_MODELS
+from ..provenance import digest_of
+from . import fmi3_description
+from . import folder as fmu_folder
+from .pythonfmu import FMUS, PKG, FmuSpec, build_all, fmu_file, fmu_path, validated
 
 COMMON = PKG / "fmus" / "native"
 CFLAGS = ["-std=c99", "-O2", "-fPIC", "-shared", "-ffp-contract=off", "-Wall", "-Wno-unused-parameter",

@@ -18,14 +18,14 @@ from xml.etree.ElementTree import Element, SubElement, indent, register_namespac
 
 from fmpy import read_model_description
 
-from .cosim.sources import SIGNAL, signal_fmu, with_sources
-from .cosim.start_values import start_values
-from .errors import ArmcosimError
-from .files import replacing
-from .native_build import scenario_fmus
-from .runtime.human import TARGETS
-from .runtime.laws import LAW_NAMES
-from .scenario import Scenario, split_ref
+from ..builder.native import scenario_fmus
+from ..cosim.sources import SIGNAL, signal_fmu, with_sources
+from ..cosim.start_values import start_values
+from ..errors import ArmcosimError
+from ..files import replacing
+from ..runtime.human import TARGETS
+from ..runtime.laws import LAW_NAMES
+from ..scenario import Scenario, split_ref
 
 SSD = "http://ssp-standard.org/SSP1/SystemStructureDescription"
 SSC = "http://ssp-standard.org/SSP1/SystemStructureCommon"
@@ -70,7 +70,7 @@ def _array_starts_kept(name: str, md, starts: dict) -> dict:
     arrays = {v.name: str(v.start or "").split() for v in md.modelVariables if getattr(v, "dimensions", None)}
     if not arrays:
         return starts
-    from .cosim.fmu3_instance import element_places
+    from ..cosim.fmu3_instance import element_places
 
     places = element_places(md)
     kept = {}

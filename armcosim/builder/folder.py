@@ -18,7 +18,7 @@ import os
 from collections.abc import Iterator
 from pathlib import Path
 
-from . import __version__
+from .. import __version__
 
 ENVIRONMENT = "ARMCOSIM_FMUS"
 

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from .errors import ArmcosimError
+from ..errors import ArmcosimError
 
 
 def local_folder(store: str) -> str | None:
