@@ -554,3 +554,28 @@ def test_the_archived_sources_build_with_fmpys_helper_into_the_same_fmu(natives,
         assert np.max(np.abs(got[name] - ref[name])) <= 1e-12 * max(1.0, np.max(np.abs(ref[name]))), name
     if model == "ArmPlant":
         test_a_c_host_without_python_runs_the_native_fmu(rebuilt, tmp_path / "host")
+
+
+@pytest.mark.parametrize("model", ["ArmController", "ArmPlant", "ArmPlant2Dof", "ArmSignal", "ArmOperator"])
+def test_the_c_defaults_are_the_modelDescriptions_start_values(natives, model):
+    """Every parameter and input of a fresh native instance reads back as the start value its
+    modelDescription declares (the pythonfmu kind's): the C models take their defaults from that
+    table (model_start_values), none is copied by hand (three models once did)."""
+    from armcosim.cosim.fmu_instance import FmuInstance
+
+    inst = FmuInstance(natives[model], "defaults")
+    try:
+        inst.fmu.setupExperiment(startTime=0.0)
+        inst.fmu.enterInitializationMode()
+        wrong = []
+        for v in inst.md.modelVariables:
+            if v.causality not in ("parameter", "input") or v.start is None:
+                continue
+            got = inst.get_value(v.name) if v.type != "String" else inst.fmu.getString([v.valueReference])[0].decode()
+            cast = {"Real": float, "Integer": int, "Boolean": lambda s: s in ("true", "1"), "String": str}[v.type]
+            want = cast(v.start)
+            if got != want:
+                wrong.append(f"{v.name}: {got!r}, declared {want!r}")
+        assert wrong == []
+    finally:
+        inst.close()

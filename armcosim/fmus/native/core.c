@@ -24,6 +24,18 @@ const VarInfo *slave_variable(ValueRef vr) {
     return NULL;
 }
 
+void model_start_values(Model *m) {
+    char ignored[8];
+    for (size_t i = 0; i < MODEL_NVARS; i++) {
+        const VarInfo *v = &MODEL_VARS[i];
+        if (v->causality != CAUS_PARAMETER && v->causality != CAUS_INPUT) continue;
+        if (v->kind == KIND_REAL) model_set_real(m, v->vr, v->start, ignored, sizeof ignored);
+        else if (v->kind == KIND_INTEGER) model_set_integer(m, v->vr, (int)v->start, ignored, sizeof ignored);
+        else if (v->kind == KIND_BOOLEAN) model_set_boolean(m, v->vr, v->start != 0.0, ignored, sizeof ignored);
+        else model_set_string(m, v->vr, v->start_text ? v->start_text : "", ignored, sizeof ignored);
+    }
+}
+
 int core_open(Core *core, const char *resources) {
     core->model = calloc(1, model_size());
     if (!core->model) return -1;

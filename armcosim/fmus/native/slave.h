@@ -84,6 +84,11 @@ int model_restored(Model *m, int initialised, char *err, size_t n);
         return 0;                                                                             \
     }
 
+/* every parameter and input of the model's table set to its start value through the model's own
+ * setters: the defaults are the modelDescription's (generated from the pythonfmu kind's), written
+ * once; a model_defaults zeroes the model, sets what is not a variable, then calls this */
+void model_start_values(Model *m);
+
 /* the variable with this value reference, or NULL */
 const VarInfo *slave_variable(ValueRef vr);
 

@@ -177,16 +177,8 @@ int model_set_string(Model *m, ValueRef vr, const char *v, char *err, size_t n) 
 }
 
 void model_defaults(Model *m) {
-    char ignored[8];
     memset(m, 0, sizeof *m);
-    for (size_t i = 0; i < MODEL_NVARS; i++) {
-        const VarInfo *v = &MODEL_VARS[i];
-        if (v->causality != CAUS_PARAMETER && v->causality != CAUS_INPUT) continue;
-        if (v->kind == KIND_REAL) model_set_real(m, v->vr, v->start, ignored, sizeof ignored);
-        else if (v->kind == KIND_INTEGER) model_set_integer(m, v->vr, (int)v->start, ignored, sizeof ignored);
-        else if (v->kind == KIND_BOOLEAN) model_set_boolean(m, v->vr, v->start != 0.0, ignored, sizeof ignored);
-        else model_set_string(m, v->vr, v->start_text, ignored, sizeof ignored);
-    }
+    model_start_values(m);
 }
 
 int model_initialise(Model *m, double start_time, char *err, size_t n) {

@@ -44,8 +44,8 @@ int model_restored(Model *m, int initialised, char *err, size_t n) {
 }
 
 void model_defaults(Model *m) {
-    *m = (Model){.stiffness = 8.0, .damping = 1.0, .delay = 0.03, .torque_limit = 20.0, .amplitude = 0.5,
-                 .frequency = 0.5, .ramp = 1.0, .lift_duration = 1.0, .sample_period = 1e-3, .target = "sine"};
+    *m = (Model){0};
+    model_start_values(m);
 }
 
 static double *real_of(Model *m, ValueRef vr) {

@@ -26,9 +26,8 @@ size_t model_size(void) { return sizeof(Model); }
 PLAIN_MODEL_HOOKS
 
 void model_defaults(Model *m) {
-    *m = (Model){.m = 1.2, .b = 7.232, .k = 10.0, .load_mass = 8.8, .load_arm = 0.91, .load_inertia = -1.0,
-                 .coulomb = 0.0, .stribeck = 0.0, .v_stribeck = 0.05, .v_smooth = 1e-3, .torque_limit = 0.0,
-                 .substeps = 4, .foh_h = -1.0};
+    *m = (Model){.foh_h = -1.0}; /* no first-order-hold step cached yet */
+    model_start_values(m);
 }
 
 int model_get_real(const Model *m, ValueRef vr, double *v) {

@@ -24,8 +24,8 @@ size_t model_size(void) { return sizeof(Model); }
 PLAIN_MODEL_HOOKS
 
 void model_defaults(Model *m) {
-    *m = (Model){.m = 1.2, .b = 7.232, .k = 10.0, .lc = 0.3, .link1 = 0.455, .link2 = 0.455, .load_mass = 8.8,
-                 .v_stribeck = 0.05, .v_smooth = 1e-3, .substeps = 4};
+    *m = (Model){0};
+    model_start_values(m);
 }
 
 static double *param(Model *m, ValueRef vr) {

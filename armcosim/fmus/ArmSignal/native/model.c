@@ -32,8 +32,8 @@ size_t model_size(void) { return sizeof(Model); }
 size_t model_state_size(void) { return offsetof(Model, resources); }
 
 void model_defaults(Model *m) {
-    *m = (Model){.column = -1, .rate_column = -1, .on_column = -1, .flag_column = -1, .state_stop = 1e300,
-                 .link_gain = 1.0};
+    *m = (Model){0};
+    model_start_values(m);
 }
 
 void model_attach(Model *m, const char *resources) { snprintf(m->resources, sizeof m->resources, "%s", resources); }
