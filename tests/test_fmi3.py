@@ -368,6 +368,8 @@ def test_ecos_runs_an_ssp_archive_of_the_fmi3_fmus_as_armcosim_does(fmi3s, fmu_d
     to 2 s, run by ecos equals armcosim's Jacobi run of the same archive within 1e-9 rad (ecos steps
     every FMU on the outputs of the step before). libcosim and FMPy's SSP reader take FMI 2.0 only
     (README)."""
+    import json
+
     from ssp_masters import ecos
 
     from armcosim import scenario
@@ -384,7 +386,9 @@ def test_ecos_runs_an_ssp_archive_of_the_fmi3_fmus_as_armcosim_does(fmi3s, fmu_d
     with zipfile.ZipFile(path) as z, zipfile.ZipFile(z.open("resources/ArmController.fmu")) as fmu:
         assert ET.fromstring(fmu.read("modelDescription.xml")).get("fmiVersion") == "3.0"
     assert main(["run", str(path), "-o", str(tmp_path), "--algorithm", "jacobi", "--no-report"]) == 0
-    ours = read_log(tmp_path / "fig10.mcap").signal("plant.theta")
+    log = read_log(tmp_path / "fig10.mcap")
+    assert set(json.loads(log.metadata["run"]["kinds"]).values()) == {"fmi3"}  # the import says what ran
+    ours = log.signal("plant.theta")
     theirs = ecos(path, ["plant.theta"], ours.size)["plant.theta"]
     assert ours.size == 2000 and np.ptp(ours) > 0.01
     print(f"ecos vs armcosim: max |dtheta| = {np.max(np.abs(theirs - ours)):.3g} rad")

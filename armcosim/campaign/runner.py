@@ -278,6 +278,23 @@ def _run_and_judge(sc, task: dict, out_dir: str, fmu_dir: str, backend: str, bui
     return row
 
 
+def _checked_engine(engine: str | None, scheduler, workers, worker_timeout) -> str:
+    """The engine a campaign runs on ('dask' where a scheduler is given, else 'local'), after its
+    options' checks: one line naming the option and its range, before anything starts."""
+    if engine is None:
+        engine = "dask" if scheduler is not None else "local"
+    elif engine == "local" and scheduler is not None:
+        raise ArmcosimError("scheduler is given: it runs on Dask (engine='dask', or leave engine out)")
+    if engine not in ("local", "dask"):
+        raise ArmcosimError(f"engine = {engine!r}: allowed values are 'local' and 'dask'")
+    if isinstance(workers, bool) or not isinstance(workers, int) or not 1 <= workers <= MAX_WORKERS:
+        raise ArmcosimError(f"--workers {workers!r}: allowed range is 1 .. {MAX_WORKERS}")
+    if isinstance(worker_timeout, bool) or not isinstance(worker_timeout, (int, float)) or \
+            not math.isfinite(worker_timeout) or worker_timeout <= 0:
+        raise ArmcosimError(f"--worker-timeout {worker_timeout!r}: must be a number of seconds > 0")
+    return engine
+
+
 def run_campaign(scenario_path: str | Path, out_dir: str | Path, sweep: dict[str, list] | None = None,
                  monte_carlo: int = 1, engine: str | None = None, workers: int = 2, fmu_dir: str | Path | None = None,
                  scheduler: str | None = None, progress=print, backend: str = "fmu", fresh: bool = False,
@@ -345,17 +362,7 @@ def run_campaign(scenario_path: str | Path, out_dir: str | Path, sweep: dict[str
     """
     from .. import scenario
 
-    if engine is None:
-        engine = "dask" if scheduler is not None else "local"
-    elif engine == "local" and scheduler is not None:
-        raise ArmcosimError("scheduler is given: it runs on Dask (engine='dask', or leave engine out)")
-    if engine not in ("local", "dask"):
-        raise ArmcosimError(f"engine = {engine!r}: allowed values are 'local' and 'dask'")
-    if isinstance(workers, bool) or not isinstance(workers, int) or not 1 <= workers <= MAX_WORKERS:
-        raise ArmcosimError(f"--workers {workers!r}: allowed range is 1 .. {MAX_WORKERS}")
-    if isinstance(worker_timeout, bool) or not isinstance(worker_timeout, (int, float)) or \
-            not math.isfinite(worker_timeout) or worker_timeout <= 0:
-        raise ArmcosimError(f"--worker-timeout {worker_timeout!r}: must be a number of seconds > 0")
+    engine = _checked_engine(engine, scheduler, workers, worker_timeout)
     out_dir = Path(out_dir)
     loaded = scenario.load(scenario_path)  # fail early on a bad file; what the local workers are given
     sc = scenario.with_kind(loaded, fmu_kind)

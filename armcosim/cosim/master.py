@@ -381,7 +381,7 @@ class _Stepper:
         # per row of the block: is any of them on (else the loop skips them: their columns hold 0)?
         return pre, sweep, early, late, state_reads, [False] * self.rows, [False] * self.rows
 
-    def run(self) -> None:
+    def run(self) -> None:  # noqa: C901 - the Python loop is kept inline: no call per part of a step
         sc, w = self.scenario, self.wiring
         h, N, B = sc.step, sc.steps, self.rows
         frame = w.frame

@@ -103,6 +103,23 @@ class Wiring:
     the row that is logged), so the step loop copies nothing. Row −1 (the block's last row) holds
     the previous step, and before the first step the initial outputs."""
 
+    @staticmethod
+    def _discrete_links(scenario: Scenario, participants: dict[str, Participant]) -> dict[str, list[DiscreteLink]]:
+        """The connections into Integer or Boolean inputs, by receiver: each takes an output of its own
+        type as it is (no gain, no noise), or the scenario is refused in one line."""
+        links: dict[str, list[DiscreteLink]] = {n: [] for n in participants}
+        for c in scenario.connections:
+            dst, var = split_ref(c.target)
+            kind = participants[dst].inst.value_type(var)
+            if kind not in DISCRETE:
+                continue
+            src, src_var = split_ref(c.source)
+            if participants[src].inst.value_type(src_var) != kind or c.noise_psd > 0 or c.gain != 1.0:
+                raise ArmcosimError(f"{scenario.path}: {c.source} -> {c.target}: a {kind} input takes an output "
+                                    "of its own type, with no gain and no noise")
+            links[dst].append(DiscreteLink((src, src_var), participants[dst].inst, var))
+        return links
+
     def __init__(self, scenario: Scenario, participants: dict[str, Participant], rng, writer, rows: int):
         h = scenario.step
         self.participants = participants
@@ -111,19 +128,11 @@ class Wiring:
         connected_in = {n: [] for n in participants}
         self.realisation = Realisation(scenario, rng)  # drawn block by block (see _Stepper._tabulate)
         self.rows = rows
-        self.discrete: dict[str, list[DiscreteLink]] = {n: [] for n in participants}  # by receiver
+        self.discrete = self._discrete_links(scenario, participants)  # by receiver
         for i, c in enumerate(scenario.connections):
             dst, var = split_ref(c.target)
-            if participants[dst].inst.value_type(var) in DISCRETE:
-                src, src_var = split_ref(c.source)
-                if participants[src].inst.value_type(src_var) != participants[dst].inst.value_type(var) or \
-                        c.noise_psd > 0 or c.gain != 1.0:
-                    raise ArmcosimError(f"{scenario.path}: {c.source} -> {c.target}: a "
-                                        f"{participants[dst].inst.value_type(var)} input takes an output of its "
-                                        "own type, with no gain and no noise")
-                self.discrete[dst].append(DiscreteLink((src, src_var), participants[dst].inst, var))
-                continue
-            connected_in[dst].append((var, c, i, [0.0] * rows))  # the noise of the block's rows
+            if participants[dst].inst.value_type(var) not in DISCRETE:
+                connected_in[dst].append((var, c, i, [0.0] * rows))  # the noise of the block's rows
         late_in = {n: [] for n in participants}
         late = {}  # injection name -> written with the sweep
         for inj in scenario.injections:

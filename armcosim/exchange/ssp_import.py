@@ -198,6 +198,29 @@ def _carried_scenario(archive: Path, folder: Path) -> Scenario | None:
         raise SspError(f"{archive}: {SCENARIO_TEXT}: {exc}") from None
 
 
+def _connection(archive: Path, c: ET.Element, fmus: dict, variables: dict) -> Connection:
+    """One SSD Connection between two Components, its ends checked against their FMUs (an output
+    to an input), its LinearTransformation a gain without offset."""
+    ends = [c.get(k) for k in ("startElement", "startConnector", "endElement", "endConnector")]
+    where = f"Connection {ends[0]}.{ends[1]} -> {ends[2]}.{ends[3]}"
+    for element, connector, causality in ((ends[0], ends[1], "output"), (ends[2], ends[3], "input")):
+        if element not in fmus:
+            raise SspError(f"{archive}: {where}: no Component {element!r} (the system's own connectors "
+                           "are not supported)")
+        v = variables[element].get(connector)
+        if v is None:
+            raise SspError(f"{archive}: {where}: {element} ({fmus[element].model}) has no variable {connector!r}")
+        if v.causality != causality:
+            raise SspError(f"{archive}: {where}: {element}.{connector} is an {v.causality}, not an {causality}")
+    gain = 1.0
+    transform = c.find(f"{{{SSC}}}LinearTransformation")
+    if transform is not None:
+        if _real(archive, f"{where}: LinearTransformation offset", transform.get("offset", "0")) != 0.0:
+            raise SspError(f"{archive}: {where}: a LinearTransformation offset is not supported")
+        gain = _real(archive, f"{where}: LinearTransformation factor", transform.get("factor", "1"))
+    return Connection(f"{ends[0]}.{ends[1]}", f"{ends[2]}.{ends[3]}", 0.0, gain)
+
+
 def load_ssp(archive: str | Path, folder: str | Path, algorithm: str | None = None) -> Scenario:
     """The scenario of an SSP archive, unpacked into ``folder``.
 
@@ -254,33 +277,16 @@ def load_ssp(archive: str | Path, folder: str | Path, algorithm: str | None = No
         if md.coSimulation is None:
             raise SspError(f"{archive}: Component {name!r}: {source} has no co-simulation interface")
         variables[name] = {v.name: v for v in md.modelVariables}
-        kind = "python" if md.coSimulation.needsExecutionTool else "native"
+        kind = "python" if md.coSimulation.needsExecutionTool else \
+            "fmi3" if str(md.fmiVersion).startswith("3.") else "native"
         fmus[name] = FmuEntry(name, md.modelName, _parameters(archive, folder, comp, name), None, kind, path)
         unknown = sorted(set(fmus[name].parameters) - set(variables[name]))
         if unknown:
             raise SspError(f"{archive}: Component {name!r}: {md.modelName} has no variable {unknown[0]!r}")
     if not fmus:
         raise SspError(f"{archive}: the System has no Components")
-    connections = []
-    for c in system.iterfind(f"{{{SSD}}}Connections/{{{SSD}}}Connection"):
-        ends = [c.get(k) for k in ("startElement", "startConnector", "endElement", "endConnector")]
-        where = f"Connection {ends[0]}.{ends[1]} -> {ends[2]}.{ends[3]}"
-        for element, connector, causality in ((ends[0], ends[1], "output"), (ends[2], ends[3], "input")):
-            if element not in fmus:
-                raise SspError(f"{archive}: {where}: no Component {element!r} (the system's own connectors "
-                               "are not supported)")
-            v = variables[element].get(connector)
-            if v is None:
-                raise SspError(f"{archive}: {where}: {element} ({fmus[element].model}) has no variable {connector!r}")
-            if v.causality != causality:
-                raise SspError(f"{archive}: {where}: {element}.{connector} is an {v.causality}, not an {causality}")
-        gain = 1.0
-        transform = c.find(f"{{{SSC}}}LinearTransformation")
-        if transform is not None:
-            if _real(archive, f"{where}: LinearTransformation offset", transform.get("offset", "0")) != 0.0:
-                raise SspError(f"{archive}: {where}: a LinearTransformation offset is not supported")
-            gain = _real(archive, f"{where}: LinearTransformation factor", transform.get("factor", "1"))
-        connections.append(Connection(f"{ends[0]}.{ends[1]}", f"{ends[2]}.{ends[3]}", 0.0, gain))
+    connections = [_connection(archive, c, fmus, variables)
+                   for c in system.iterfind(f"{{{SSD}}}Connections/{{{SSD}}}Connection")]
     own = _export(root)
     order = own.get("order", "").split() if own is not None else []
     if sorted(order) != sorted(fmus):

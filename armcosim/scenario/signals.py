@@ -84,19 +84,7 @@ def parse_terms(raw, where: str, base_dir: Path | None = None, problems: Problem
             schema.number(p, item, "f1", w, gt=0.0)
             schema.number(p, item, "duration", w, None, gt=0.0)
         elif kind == "multisine":
-            freqs = schema.array(p, item, "frequencies", w, required=True)
-            if "frequencies" in item and not freqs:
-                p.add(schema.join(w, "frequencies"), "must be a non-empty array of frequencies (Hz)")
-            for j, f in enumerate(freqs):
-                if problem := schema.number_problem(f, gt=0.0):
-                    p.add(f"{schema.join(w, 'frequencies')}[{j}]", problem)
-            if "phases" in item:
-                phases = schema.array(p, item, "phases", w)
-                if isinstance(item["phases"], list) and len(phases) != len(freqs):
-                    p.add(schema.join(w, "phases"), f"has {len(phases)} entries; 'frequencies' has {len(freqs)}")
-                for j, ph in enumerate(phases):
-                    if problem := schema.number_problem(ph):
-                        p.add(f"{schema.join(w, 'phases')}[{j}]", problem)
+            _check_multisine(p, item, w)
         elif kind == "pulse":
             period = schema.number(p, item, "period", w, gt=0.0)
             width = schema.number(p, item, "width", w, gt=0.0)
@@ -105,19 +93,7 @@ def parse_terms(raw, where: str, base_dir: Path | None = None, problems: Problem
         elif kind == "white":
             schema.number(p, item, "psd", w, ge=0.0)
         elif kind == "csv":
-            name = schema.string(p, item, "file", w)
-            if name and not p.offline:
-                path = Path(name)
-                if base_dir is not None and not path.is_absolute():
-                    path = base_dir / path
-                if not path.is_file():
-                    p.add(schema.join(w, "file"), f"csv file {str(path)!r} not found")
-                else:
-                    try:
-                        _load_csv(str(path))
-                        spec["file"] = str(path)
-                    except ArmcosimError as exc:
-                        p.add(schema.join(w, "file"), str(exc))
+            _check_csv(p, item, w, base_dir, spec)
         elif kind in STATE_KINDS:
             of = schema.string(p, item, "of", w)
             if of and of.count(".") != 1:
@@ -126,6 +102,42 @@ def parse_terms(raw, where: str, base_dir: Path | None = None, problems: Problem
     if problems is None:
         p.raise_if_any()
     return terms
+
+
+def _check_multisine(p: Problems, item: dict, w: str) -> None:
+    """A multisine's frequencies (a non-empty array of positive numbers) and its phases (as many)."""
+    freqs = schema.array(p, item, "frequencies", w, required=True)
+    if "frequencies" in item and not freqs:
+        p.add(schema.join(w, "frequencies"), "must be a non-empty array of frequencies (Hz)")
+    for j, f in enumerate(freqs):
+        if problem := schema.number_problem(f, gt=0.0):
+            p.add(f"{schema.join(w, 'frequencies')}[{j}]", problem)
+    if "phases" in item:
+        phases = schema.array(p, item, "phases", w)
+        if isinstance(item["phases"], list) and len(phases) != len(freqs):
+            p.add(schema.join(w, "phases"), f"has {len(phases)} entries; 'frequencies' has {len(freqs)}")
+        for j, ph in enumerate(phases):
+            if problem := schema.number_problem(ph):
+                p.add(f"{schema.join(w, 'phases')}[{j}]", problem)
+
+
+def _check_csv(p: Problems, item: dict, w: str, base_dir: Path | None, spec: dict) -> None:
+    """A csv term's file, found beside the scenario and readable as a table; its path goes into
+    ``spec`` (not opened when the scenario is rebuilt offline from a log)."""
+    name = schema.string(p, item, "file", w)
+    if not name or p.offline:
+        return
+    path = Path(name)
+    if base_dir is not None and not path.is_absolute():
+        path = base_dir / path
+    if not path.is_file():
+        p.add(schema.join(w, "file"), f"csv file {str(path)!r} not found")
+        return
+    try:
+        _load_csv(str(path))
+        spec["file"] = str(path)
+    except ArmcosimError as exc:
+        p.add(schema.join(w, "file"), str(exc))
 
 
 def _load_csv(path: str) -> tuple[np.ndarray, np.ndarray]:
