@@ -15,9 +15,9 @@ import sys
 import time
 from pathlib import Path
 
+from .display.progress import CampaignDisplay, Progress
 from .errors import ArmcosimError
-from .files import write_text
-from .progress import CampaignDisplay, Progress
+from .filesystem.writes import write_text
 from .runtime import paper
 
 # ranges of the design inputs: within them the synthesis is numerically sound (or says which step failed)
@@ -140,8 +140,8 @@ def _run_scenario(args):
     from . import scenario
 
     if str(args.scenario).endswith(".ssp"):
-        from . import scratch
         from .exchange.ssp_import import load_ssp
+        from .filesystem import scratch
 
         for option, given in (("--fmu-kind", args.fmu_kind), ("--seed", args.seed is not None),
                               ("--duration", args.duration is not None),
@@ -158,7 +158,7 @@ def _run_scenario(args):
 def _run(args) -> int:
     if args.no_report:
         return _run_with(args, None)
-    from .plotting import FigureHelper
+    from .display.plotting import FigureHelper
 
     with FigureHelper() as figures:  # started first: it imports matplotlib while the run goes on
         return _run_with(args, figures)
@@ -627,7 +627,7 @@ def exit_now(code: int) -> None:
     sys.stdout.flush()
     sys.stderr.flush()
     if "armcosim.cosim.fmu_instance" in sys.modules and os.environ.get("ARMCOSIM_FULL_EXIT") != "1":
-        sys.modules["armcosim.scratch"].remove()  # what this process unpacked: atexit will not run
+        sys.modules["armcosim.filesystem.scratch"].remove()  # what this process unpacked: atexit will not run
         os._exit(code)
     sys.exit(code)
 

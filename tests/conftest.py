@@ -65,6 +65,6 @@ def pytest_unconfigure(config):
     if "code" in _STATUS and os.environ.get("ARMCOSIM_FULL_EXIT") != "1":
         sys.stdout.flush()
         sys.stderr.flush()
-        if "armcosim.scratch" in sys.modules:
-            sys.modules["armcosim.scratch"].remove()
+        if "armcosim.filesystem.scratch" in sys.modules:
+            sys.modules["armcosim.filesystem.scratch"].remove()
         os._exit(_STATUS["code"])

@@ -1,6 +1,6 @@
 """What a figure function drew, taken where it saves: the Figure objects, their layout done.
 
-The figures are made with matplotlib's Figure, never pyplot (``armcosim.plotting``), so there is no
+The figures are made with matplotlib's Figure, never pyplot (``armcosim.display.plotting``), so there is no
 global registry to look in; ``Figure.savefig`` is wrapped for the call instead."""
 
 from __future__ import annotations

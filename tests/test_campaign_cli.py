@@ -442,7 +442,7 @@ def test_a_run_retried_after_its_worker_was_lost_says_so_in_its_row(tmp_path, fm
 def test_campaign_progress_is_a_bar_on_a_terminal_and_a_line_every_few_seconds_elsewhere():
     import io
 
-    from armcosim.progress import CampaignDisplay, CampaignStatus
+    from armcosim.display.progress import CampaignDisplay, CampaignStatus
 
     now = [0.0]
     log = io.StringIO()  # not a terminal

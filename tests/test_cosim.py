@@ -521,7 +521,7 @@ def test_the_state_at_the_final_time_is_logged(fmu_dir, tmp_path):
 def test_the_bode_plots_frequency_labels_do_not_overlap():
     """A log axis over 0.2-8 Hz, as the identified admittance spans: matplotlib's default labels
     every minor tick there and they run into each other; ``plain_log_ticks`` labels 1-2-5 values."""
-    from armcosim.plotting import plain_log_ticks, subplots
+    from armcosim.display.plotting import plain_log_ticks, subplots
 
     def overlaps(ax) -> int:
         fig = ax.figure
@@ -642,7 +642,7 @@ def test_the_figure_helper_forks_only_a_process_that_runs_no_other_thread():
     import os
     import threading
 
-    from armcosim.plotting import FigureHelper
+    from armcosim.display.plotting import FigureHelper
 
     stop = threading.Event()
     other = threading.Thread(target=stop.wait)
@@ -665,7 +665,7 @@ def test_the_figure_helper_imports_matplotlib_here_once_a_core_comes_free():
     import subprocess
     import sys
 
-    code = ("import sys; from armcosim.plotting import FigureHelper\n"
+    code = ("import sys; from armcosim.display.plotting import FigureHelper\n"
             "h = FigureHelper(enabled=False); assert 'matplotlib' not in sys.modules\n"
             "h.prepare(); h._importer.join(); print('matplotlib.figure' in sys.modules, h.draw(len, 'ab'))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)

@@ -287,8 +287,9 @@ def test_a_read_only_fmu_folder_builds_the_stepper_in_the_scratch_folder(natives
     import os
     import shutil
 
-    from armcosim import scenario, scratch
+    from armcosim import scenario
     from armcosim.cosim import master, native_loop
+    from armcosim.filesystem import scratch
 
     ro = tmp_path / "ro"
     ro.mkdir()

@@ -25,7 +25,7 @@ from pathlib import Path
 from xml.etree import ElementTree as ET
 
 from ..errors import ArmcosimError
-from ..files import replacing
+from ..filesystem.writes import replacing
 from ..fmus import NATIVE_MODELS
 from ..provenance import digest_of
 from . import fmi3_description

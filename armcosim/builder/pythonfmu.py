@@ -26,7 +26,7 @@ from pathlib import Path
 
 from .. import __version__
 from ..errors import ArmcosimError
-from ..files import replacing
+from ..filesystem.writes import replacing
 from ..fmus.registry import models
 from ..provenance import digest_of
 

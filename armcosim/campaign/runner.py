@@ -28,11 +28,11 @@ from typing import NamedTuple
 from .. import provenance
 from ..builder import folder as fmu_folder
 from ..builder.native import scenario_fmus
+from ..display.progress import CampaignStatus
 from ..errors import ArmcosimError
-from ..files import replacing, write_text
+from ..filesystem.writes import replacing, write_text
 from ..fmus.catalogue import override_problems
 from ..mcaplog import partial_name
-from ..progress import CampaignStatus
 from . import signals as campaign_signals
 from . import stores
 
@@ -383,7 +383,7 @@ def run_campaign(scenario_path: str | Path, out_dir: str | Path, sweep: dict[str
     kept = [] if fresh else _resumable(out_dir, identity)
     done = {r["index"] for r in kept}
     todo = [t for t in tasks if t["index"] not in done]
-    from ..plotting import FigureHelper
+    from ..display.plotting import FigureHelper
 
     # matplotlib's import in a process of its own while the runs go on, where a core is left for it
     spare = scheduler is not None or max(1, workers) < (os.cpu_count() or 1)
@@ -706,7 +706,7 @@ def _dask_client(workers: int, scheduler) -> _Dask:
 
     # no dashboard, so nothing shows what the workers' sampling profiler and system monitor record;
     # both cost the runs CPU on every worker (benchmarks/bench_local_cluster_config.py)
-    from .. import scratch
+    from ..filesystem import scratch
 
     # its workers' spill and lock files go in this process's scratch folder, removed with it (not
     # a dask-scratch-space left in the temp folder)
@@ -753,7 +753,7 @@ class _Received:
         return self.future.result()
 
     def result(self) -> dict:
-        from ..files import write_bytes
+        from ..filesystem.writes import write_bytes
 
         try:
             row, data = self._fetched()

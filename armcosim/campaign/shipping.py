@@ -13,10 +13,10 @@ import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path, PurePosixPath
 
-from .. import scratch
 from ..builder.pythonfmu import fmu_file
 from ..cosim import native_loop
 from ..errors import ArmcosimError
+from ..filesystem import scratch
 from ..scenario import Scenario
 
 

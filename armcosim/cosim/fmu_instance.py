@@ -22,9 +22,9 @@ import numpy as np
 from fmpy import extract, platform, read_model_description, sharedLibraryExtension
 from fmpy.fmi2 import FMU2Slave, fmi2CallbackFunctions, fmi2CallbackLoggerTYPE
 
-from .. import scratch
 from ..errors import ArmcosimError
-from ..unpacking import check_room, unpack_error
+from ..filesystem import scratch
+from ..filesystem.unpacking import check_room, unpack_error
 from .instance import FMI_ERROR, FmuCallError, LoggedMessage, Port, RawCalls, errors
 
 _UNPACKED: dict[str, str] = {}  # FMU file (path, size, mtime) -> where this process unpacked it

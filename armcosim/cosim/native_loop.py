@@ -18,7 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .. import scratch
+from ..filesystem import scratch
 from .instance import column_offset
 
 SOURCE = Path(__file__).with_name("native_loop.c")

@@ -103,7 +103,7 @@ class FoxgloveLayout:
         """Write the Foxglove layout beside the log once the run is whole."""
         import json
 
-        from ..files import write_text
+        from ..filesystem.writes import write_text
         from ..scenario.layout import foxglove_layout
 
         if not self.channels:  # a log of no time series ([log] channels = []): nothing to lay out

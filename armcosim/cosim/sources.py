@@ -184,7 +184,7 @@ def signal_fmu(system: SourceSystem, generic: Path, dest: Path) -> Path:
     """A copy of the generic ArmSignal FMU with the system's table in its resources."""
     import zipfile
 
-    from ..files import replacing
+    from ..filesystem.writes import replacing
 
     dest.parent.mkdir(parents=True, exist_ok=True)
     with zipfile.ZipFile(generic) as src, replacing(dest) as part, \

@@ -96,7 +96,7 @@ def frequency_data(plant, weights, desired, g: Gains, omega: np.ndarray = OMEGA)
 
 def write_plots(data: dict, folder: Path, title: str = "") -> list[Path]:
     """Fig. 9- and Fig. 11-shaped PNGs plus the data as CSV."""
-    from ..plotting import save, subplots
+    from ..display.plotting import save, subplots
 
     folder.mkdir(parents=True, exist_ok=True)
     w = data["omega"] / (2 * np.pi)

@@ -43,7 +43,7 @@ def gamma2_curves(plant, weights, desired, designs: dict, w) -> dict[float, np.n
 
 def gamma2_figure(plant, weights, desired, designs: dict, f, w, path: Path) -> Path:
     """Fig. 11 for several γ2: each regulator's disturbance response with its bound as a line."""
-    from ..plotting import save, subplots
+    from ..display.plotting import save, subplots
 
     fig, ax = subplots(figsize=(8, 4))
     for (g, sv), colour in zip(gamma2_curves(plant, weights, desired, designs, w).items(), ("tab:green", "tab:red",
@@ -65,7 +65,7 @@ def fmt(v) -> str:
 
 
 def write_paper_figures(folder: Path) -> tuple[list[Path], list[list[str]]]:
-    from ..plotting import save, subplots
+    from ..display.plotting import save, subplots
 
     folder.mkdir(parents=True, exist_ok=True)
     plant, weights = Plant(), Weights()

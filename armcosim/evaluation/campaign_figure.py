@@ -8,7 +8,7 @@ from __future__ import annotations
 import math
 from pathlib import Path
 
-from ..plotting import legend_beside, save, subplots
+from ..display.plotting import legend_beside, save, subplots
 
 METRICS = ("max_error[", "rms_error[", "check[")  # the columns that are results, not sweep parameters
 

@@ -13,9 +13,9 @@ import json
 import math
 from pathlib import Path
 
+from ..display.plotting import legend_beside, save, subplots
 from ..errors import ArmcosimError
-from ..files import write_text
-from ..plotting import legend_beside, save, subplots
+from ..filesystem.writes import write_text
 from .campaign_figure import METRICS, phase_limit, phase_passed
 
 PHASE_ERROR = "max_error["  # the per-phase max |e| columns: "max_error[PHASE] (rad)"

@@ -17,7 +17,7 @@ from xml.etree.ElementTree import Element, SubElement, tostring
 import numpy as np
 
 from ..errors import ArmcosimError
-from ..files import write_bytes
+from ..filesystem.writes import write_bytes
 from ..mcaplog import RunLog
 from ..scenario.schema import number_problem
 from .identify import identify

@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import ArmcosimError
-from ..files import replacing
+from ..filesystem.writes import replacing
 from ..mcaplog import RunLog
 
 FORMATS = (".csv", ".parquet")

@@ -18,8 +18,8 @@ from pathlib import Path
 
 import numpy as np
 
+from ..display.plotting import legend_beside, save, subplots
 from ..mcaplog import RunLog
-from ..plotting import legend_beside, save, subplots
 from .metrics import check_setting, cumulative_work, phases, report_table, workload_setting
 
 PAPER_WORK = {"W_h": 1.8376, "W_r": 113.7887}  # J, section V.C (Fig. 13)

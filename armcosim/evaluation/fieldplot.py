@@ -9,9 +9,9 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from ..display.plotting import save, subplots
 from ..errors import ArmcosimError
 from ..mcaplog import RunLog
-from ..plotting import save, subplots
 from .export import columns, unit
 from .metrics import log_scenario, phases
 from .report import SHADES

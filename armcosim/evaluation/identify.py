@@ -88,7 +88,7 @@ def identify(log: RunLog, settle: float | None = None) -> dict:
 
 def bode_figure(data: dict, path: Path, title: str) -> Path:
     """The identified admittance as a Bode plot (magnitude and phase) against the desired, saved to ``path``."""
-    from ..plotting import plain_log_ticks, save, subplots
+    from ..display.plotting import plain_log_ticks, save, subplots
 
     f = data["frequency_hz"]
     fig, (a1, a2) = subplots(2, 1, sharex=True, figsize=(7, 6))

@@ -16,9 +16,9 @@ from pathlib import Path
 
 import numpy as np
 
-from ..files import write_text
+from ..display.plotting import legend_beside, save, subplots
+from ..filesystem.writes import write_text
 from ..mcaplog import RunLog, read_log
-from ..plotting import legend_beside, save, subplots
 from .metrics import error_signal, log_scenario, phase_stats, phases, report_table
 
 SHADES = ["#f2f2f2", "#e0ecf8", "#fbeee0", "#e6f4e6", "#f4e6f4", "#eeeeee"]

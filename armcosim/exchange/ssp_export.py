@@ -22,7 +22,7 @@ from ..builder.native import scenario_fmus
 from ..cosim.sources import SIGNAL, signal_fmu, with_sources
 from ..cosim.start_values import start_values
 from ..errors import ArmcosimError
-from ..files import replacing
+from ..filesystem.writes import replacing
 from ..runtime.human import TARGETS
 from ..runtime.laws import LAW_NAMES
 from ..scenario import Scenario, split_ref

@@ -23,10 +23,10 @@ import tomllib
 from fmpy import read_model_description
 
 from ..errors import ArmcosimError
+from ..filesystem.unpacking import check_room, unpack_error
 from ..scenario import Scenario
 from ..scenario.loader import parse, with_duration
 from ..scenario.model import ALGORITHMS, MAX_STEPS, NAME_PATTERN, Connection, FmuEntry, file_name
-from ..unpacking import check_room, unpack_error
 from .ssp_export import ARMCOSIM, OSP, SCENARIO_BASES, SCENARIO_TEXT, SSC, SSD, SSV
 
 TYPES = ("Real", "Integer", "Boolean", "String")

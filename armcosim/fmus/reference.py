@@ -17,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..files import write_text
+from ..filesystem.writes import write_text
 from .registry import models
 
 HERE = Path(__file__).resolve().parent

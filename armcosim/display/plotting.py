@@ -16,7 +16,7 @@ from concurrent.futures import ProcessPoolExecutor
 from concurrent.futures.process import BrokenProcessPool
 from pathlib import Path
 
-from .files import replacing
+from ..filesystem.writes import replacing
 
 
 def subplots(nrows: int = 1, ncols: int = 1, figsize: tuple[float, float] = (8, 5), **kwargs):

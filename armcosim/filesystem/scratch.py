@@ -19,7 +19,7 @@ import socket
 import tempfile
 from pathlib import Path
 
-from .errors import ArmcosimError
+from ..errors import ArmcosimError
 
 # characters a path may hold and still be its own file URI: pythonfmu's fmi2Instantiate decodes no
 # percent-escape but %20 and crashes its host on any other (TMPDIR=/tmp/ci@2 was a segfault)

@@ -12,7 +12,7 @@ import shutil
 import zipfile
 from pathlib import Path
 
-from .errors import ArmcosimError
+from ..errors import ArmcosimError
 
 
 def _mb(size: int) -> str:
