@@ -560,7 +560,7 @@ def test_the_archived_sources_build_with_fmpys_helper_into_the_same_fmu(natives,
 def test_the_c_defaults_are_the_modelDescriptions_start_values(natives, model):
     """Every parameter and input of a fresh native instance reads back as the start value its
     modelDescription declares (the pythonfmu kind's): the C models take their defaults from that
-    table (model_start_values), none is copied by hand (three models once did)."""
+    table (set by the FMI layer after model_defaults), none is copied by hand (three models once did)."""
     from armcosim.cosim.fmu_instance import FmuInstance
 
     inst = FmuInstance(natives[model], "defaults")

@@ -24,7 +24,9 @@ const VarInfo *slave_variable(ValueRef vr) {
     return NULL;
 }
 
-void model_start_values(Model *m) {
+/* every parameter and input of the model's table set to its start value through the model's own
+ * setters, after its model_defaults: the defaults are the modelDescription's, written once */
+static void start_values(Model *m) {
     char ignored[8];
     for (size_t i = 0; i < MODEL_NVARS; i++) {
         const VarInfo *v = &MODEL_VARS[i];
@@ -41,6 +43,7 @@ int core_open(Core *core, const char *resources) {
     if (!core->model) return -1;
     snprintf(core->resources, sizeof core->resources, "%s", resources ? resources : "");
     model_defaults(core->model);
+    start_values(core->model);
     model_attach(core->model, core->resources);
     core->phase = PHASE_INSTANTIATED;
     core->t_next = -INFINITY;
@@ -57,6 +60,7 @@ void core_close(Core *core) {
 void core_reset(Core *core) {
     model_release(core->model);
     model_defaults(core->model);
+    start_values(core->model);
     model_attach(core->model, core->resources);
     core->phase = PHASE_INSTANTIATED;
     core->failure[0] = 0;

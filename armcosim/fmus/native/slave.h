@@ -39,6 +39,9 @@ size_t model_size(void);
 /* the leading bytes of the model that are its state, which FMU states copy (model_size() when the
  * whole model is; a model that loads data, such as a table, keeps the pointer after them) */
 size_t model_state_size(void);
+/* the model's fields that are not variables (zero the rest): the FMI layer then sets every
+ * parameter and input to its start value of the table, through the setters below, so the defaults
+ * are the modelDescription's (the pythonfmu kind's), written once */
 void model_defaults(Model *m);
 /* after model_defaults: the FMU's resources folder as a local path ("" when the host gave none);
  * and before the model's memory is freed or reset: release what it loaded */
@@ -83,11 +86,6 @@ int model_restored(Model *m, int initialised, char *err, size_t n);
         (void)m; (void)initialised; (void)err; (void)n;                                       \
         return 0;                                                                             \
     }
-
-/* every parameter and input of the model's table set to its start value through the model's own
- * setters: the defaults are the modelDescription's (generated from the pythonfmu kind's), written
- * once; a model_defaults zeroes the model, sets what is not a variable, then calls this */
-void model_start_values(Model *m);
 
 /* the variable with this value reference, or NULL */
 const VarInfo *slave_variable(ValueRef vr);

@@ -178,7 +178,6 @@ int model_set_string(Model *m, ValueRef vr, const char *v, char *err, size_t n) 
 
 void model_defaults(Model *m) {
     memset(m, 0, sizeof *m);
-    model_start_values(m);
 }
 
 int model_initialise(Model *m, double start_time, char *err, size_t n) {

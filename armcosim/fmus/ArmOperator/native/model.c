@@ -45,7 +45,6 @@ int model_restored(Model *m, int initialised, char *err, size_t n) {
 
 void model_defaults(Model *m) {
     *m = (Model){0};
-    model_start_values(m);
 }
 
 static double *real_of(Model *m, ValueRef vr) {

@@ -27,7 +27,6 @@ PLAIN_MODEL_HOOKS
 
 void model_defaults(Model *m) {
     *m = (Model){.foh_h = -1.0}; /* no first-order-hold step cached yet */
-    model_start_values(m);
 }
 
 int model_get_real(const Model *m, ValueRef vr, double *v) {

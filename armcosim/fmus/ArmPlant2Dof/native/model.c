@@ -25,7 +25,6 @@ PLAIN_MODEL_HOOKS
 
 void model_defaults(Model *m) {
     *m = (Model){0};
-    model_start_values(m);
 }
 
 static double *param(Model *m, ValueRef vr) {

@@ -33,7 +33,6 @@ size_t model_state_size(void) { return offsetof(Model, resources); }
 
 void model_defaults(Model *m) {
     *m = (Model){0};
-    model_start_values(m);
 }
 
 void model_attach(Model *m, const char *resources) { snprintf(m->resources, sizeof m->resources, "%s", resources); }
