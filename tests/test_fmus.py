@@ -367,20 +367,20 @@ def test_a_killed_process_leaves_its_scratch_folder_to_the_next_armcosim_process
     own_tmp = tmp_path / "tmp"
     own_tmp.mkdir()
     env = {**os.environ, "TMPDIR": str(own_tmp)}
-    killed = subprocess.run([sys.executable, "-c", "import os, signal; from armcosim import scratch; "
+    killed = subprocess.run([sys.executable, "-c", "import os, signal; from armcosim.filesystem import scratch; "
                              "print(scratch.folder(), flush=True); os.kill(os.getpid(), signal.SIGKILL)"],
                             capture_output=True, text=True, env=env, timeout=60)
     assert killed.returncode == -9
     left = Path(killed.stdout.strip())
     assert left.parent == own_tmp and left.is_dir()
     (left / "ArmPlant-x").mkdir()  # as an unpacked FMU would be
-    res = subprocess.run([sys.executable, "-c", "from armcosim import scratch; print(scratch.folder())"],
+    res = subprocess.run([sys.executable, "-c", "from armcosim.filesystem import scratch; print(scratch.folder())"],
                          capture_output=True, text=True, env=env, timeout=60)
     assert res.returncode == 0, res.stderr
     assert list(own_tmp.iterdir()) == []  # the stale one swept, its own removed at exit
     other_host = own_tmp / "armcosim-p999999-elsewhere-abc123"  # a container's, sharing the folder
     other_host.mkdir()
-    res = subprocess.run([sys.executable, "-c", "from armcosim import scratch; scratch.folder()"],
+    res = subprocess.run([sys.executable, "-c", "from armcosim.filesystem import scratch; scratch.folder()"],
                          capture_output=True, text=True, env=env, timeout=60)
     assert res.returncode == 0 and list(own_tmp.iterdir()) == [other_host]  # another host's is left alone
 
