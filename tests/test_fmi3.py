@@ -428,24 +428,9 @@ def test_the_sources_build_from_the_build_description_with_fmpys_helper(fmi3s, m
     """What an FMI 3.0 tool does with sources/: fmpy's build_platform_binary reads
     buildDescription.xml (its C files, ARMCOSIM_GLIBC_2_28) and compiles them with CMake; with the
     libm the description names, the rebuilt FMU replays its reference run as the shipped one does."""
-    if shutil.which("cmake") is None:
-        pytest.skip("cmake is not installed (pip install cmake; it is in the test extra)")
-    from fmpy.build import build_platform_binary
+    from test_native import rebuilt_with_fmpy
 
-    folder = tmp_path / "fmu"
-    with zipfile.ZipFile(fmi3s[model]) as z:
-        z.extractall(folder)
-    shutil.rmtree(folder / "binaries")
-    (tmp_path / "build").mkdir()
-    build_platform_binary(folder, build_dir=tmp_path / "build", cmake_options={"CMAKE_C_STANDARD_LIBRARIES": "-lm"})
-    binary = folder / "binaries" / "x86_64-linux" / f"{model}.so"
-    needed = subprocess.run(["objdump", "-p", str(binary)], capture_output=True, text=True).stdout
-    assert "NEEDED               libm.so.6" in needed, needed[-800:]
-    rebuilt = tmp_path / f"{model}.fmu"
-    with zipfile.ZipFile(rebuilt, "w") as z:
-        for path in sorted(folder.rglob("*")):
-            if path.is_file():
-                z.write(path, path.relative_to(folder).as_posix())
+    rebuilt = rebuilt_with_fmpy(fmi3s[model], model, "x86_64-linux", tmp_path)
     got, ref = simulate(model, rebuilt), read_csv(HERE / model / "reference.csv")
     for name in ref.dtype.names:
         assert np.max(np.abs(got[name] - ref[name])) <= 1e-9 * max(1.0, np.max(np.abs(ref[name]))), name

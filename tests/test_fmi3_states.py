@@ -8,10 +8,10 @@ from __future__ import annotations
 
 import pytest
 from fmpy.fmi1 import FMICallException
+from test_fmi_states import STATES, table_problems
 
 from armcosim.fmus import NATIVE_MODELS
 
-STATES = ("instantiated", "initializing", "stepping", "terminated", "error")
 ALL = set(STATES)
 READ = {"initializing", "stepping", "terminated", "error"}
 WRITE = {"instantiated", "initializing", "stepping"}
@@ -122,24 +122,4 @@ class Instance:
 
 @pytest.mark.parametrize("model", NATIVE_MODELS)
 def test_every_function_in_every_state_follows_the_fmi_3_table(fmi3s, model):
-    wrong = []
-    for function, call in CALLS.items():
-        for state in STATES:
-            inst = Instance(fmi3s[model], f"{function}-{state}")
-            try:
-                inst.drive(state)
-                status = inst.status(call)
-                legal = state in ALLOWED[function]
-                errors = [m.text for m in inst.messages if m.status >= 3]
-                if legal and status != 0:
-                    wrong.append(f"{function} in {state}: status {status}, allowed ({errors})")
-                elif not legal:
-                    if status != 3:
-                        wrong.append(f"{function} in {state}: status {status}, expected fmi3Error (3)")
-                    elif not any(function in text for text in errors):
-                        wrong.append(f"{function} in {state}: refused without a message naming it ({errors})")
-                    elif inst.status(CALLS["fmi3DoStep"]) != 3:  # refused: the instance is in the error state
-                        wrong.append(f"{function} in {state}: a step after the refusal was accepted")
-            finally:
-                inst.close()
-    assert wrong == []
+    assert table_problems(lambda name: Instance(fmi3s[model], name), CALLS, ALLOWED, "fmi3DoStep") == []

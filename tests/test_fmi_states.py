@@ -117,29 +117,37 @@ class Instance:
         self.inst.close()
 
 
-@pytest.mark.parametrize("model", NATIVE_MODELS)
-def test_every_function_in_every_state_follows_the_fmi_2_table(natives, model):
+def table_problems(instance, calls: dict, allowed: dict, step: str) -> list[str]:
+    """Every function of ``calls`` in every state on fresh instances (``instance(name)``, with
+    ``drive``, ``status``, ``messages`` and ``close``), against ``allowed``: an allowed call answers
+    OK; any other the error status (3), with a logged message naming it, after which ``step`` is
+    refused too. The wrong answers, one line each (FMI 2.0 and FMI 3.0 alike)."""
     wrong = []
-    for function, call in CALLS.items():
+    for function, call in calls.items():
         for state in STATES:
-            inst = Instance(natives[model], f"{function}-{state}")
+            inst = instance(f"{function}-{state}")
             try:
                 inst.drive(state)
                 status = inst.status(call)
-                legal = state in ALLOWED[function]
+                legal = state in allowed[function]
                 errors = [m.text for m in inst.messages if m.status >= 3]
                 if legal and status != 0:
                     wrong.append(f"{function} in {state}: status {status}, allowed ({errors})")
                 elif not legal:
                     if status != 3:
-                        wrong.append(f"{function} in {state}: status {status}, expected fmi2Error (3)")
+                        wrong.append(f"{function} in {state}: status {status}, expected the error status (3)")
                     elif not any(function in text for text in errors):
                         wrong.append(f"{function} in {state}: refused without a message naming it ({errors})")
-                    elif inst.status(CALLS["fmi2DoStep"]) != 3:  # refused: the instance is in the error state
+                    elif inst.status(calls[step]) != 3:  # refused: the instance is in the error state
                         wrong.append(f"{function} in {state}: a step after the refusal was accepted")
             finally:
                 inst.close()
-    assert wrong == []
+    return wrong
+
+
+@pytest.mark.parametrize("model", NATIVE_MODELS)
+def test_every_function_in_every_state_follows_the_fmi_2_table(natives, model):
+    assert table_problems(lambda name: Instance(natives[model], name), CALLS, ALLOWED, "fmi2DoStep") == []
 
 
 @pytest.mark.parametrize("model", NATIVE_MODELS)

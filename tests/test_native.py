@@ -523,32 +523,38 @@ def test_the_native_controller_refuses_bad_parameters_naming_them(natives, tmp_p
     c.close()
 
 
+def rebuilt_with_fmpy(fmu: Path, model: str, binaries: str, folder: Path) -> Path:
+    """``fmu`` with its binaries removed and rebuilt from sources/ by fmpy's build_platform_binary
+    (CMake, its own CMakeLists, the libm the README names), zipped again into ``folder``; the
+    binary (in ``binaries/<binaries>``) must name libm (skipped, saying why, without cmake)."""
+    if shutil.which("cmake") is None:
+        pytest.skip("cmake is not installed (pip install cmake; it is in the test extra)")
+    from fmpy.build import build_platform_binary
+
+    unzipped = folder / "fmu"
+    with zipfile.ZipFile(fmu) as z:
+        z.extractall(unzipped)
+    shutil.rmtree(unzipped / "binaries")
+    (folder / "build").mkdir()
+    build_platform_binary(unzipped, build_dir=folder / "build", cmake_options={"CMAKE_C_STANDARD_LIBRARIES": "-lm"})
+    binary = unzipped / "binaries" / binaries / f"{model}.so"
+    needed = subprocess.run(["objdump", "-p", str(binary)], capture_output=True, text=True).stdout
+    assert "NEEDED               libm.so.6" in needed, needed[-800:]
+    rebuilt = folder / f"{model}.fmu"
+    with zipfile.ZipFile(rebuilt, "w") as z:
+        for path in sorted(unzipped.rglob("*")):
+            if path.is_file():
+                z.write(path, path.relative_to(unzipped).as_posix())
+    return rebuilt
+
+
 @pytest.mark.parametrize("model", NATIVE)
 def test_the_archived_sources_build_with_fmpys_helper_into_the_same_fmu(natives, model, tmp_path):
     """What a tool on another platform does with sources/: fmpy's build_platform_binary (CMake,
     its own CMakeLists, no armcosim flags but the libm the README names) compiles them, and the
     rebuilt FMU's standard run equals the committed reference as the shipped binary does, under
     fmpy and (the plant) in a C host with no Python, which loads only what the binary names."""
-    import shutil as sh
-
-    if sh.which("cmake") is None:
-        pytest.skip("cmake is not installed (pip install cmake; it is in the test extra)")
-    from fmpy.build import build_platform_binary
-
-    folder = tmp_path / "fmu"
-    with zipfile.ZipFile(natives[model]) as z:
-        z.extractall(folder)
-    sh.rmtree(folder / "binaries")
-    (tmp_path / "build").mkdir()
-    build_platform_binary(folder, build_dir=tmp_path / "build", cmake_options={"CMAKE_C_STANDARD_LIBRARIES": "-lm"})
-    binary = folder / "binaries" / "linux64" / f"{model}.so"
-    needed = subprocess.run(["objdump", "-p", str(binary)], capture_output=True, text=True).stdout
-    assert "NEEDED               libm.so.6" in needed, needed[-800:]
-    rebuilt = tmp_path / f"{model}.fmu"
-    with zipfile.ZipFile(rebuilt, "w") as z:
-        for path in sorted(folder.rglob("*")):
-            if path.is_file():
-                z.write(path, path.relative_to(folder).as_posix())
+    rebuilt = rebuilt_with_fmpy(natives[model], model, "linux64", tmp_path)
     got, ref = simulate(model, rebuilt), read_csv(HERE / model / "reference.csv")
     for name in ref.dtype.names:
         assert np.max(np.abs(got[name] - ref[name])) <= 1e-12 * max(1.0, np.max(np.abs(ref[name]))), name

@@ -20,7 +20,7 @@ from fmpy.fmi3 import FMU3Slave
 
 from ..errors import ArmcosimError
 from .fmu_instance import FmuInstance
-from .instance import FMI_ERROR, FmuCallError, LoggedMessage, errors
+from .instance import LoggedMessage
 
 _VOID, _SIZE, _DOUBLE, _INT, _BOOL = ctypes.c_void_p, ctypes.c_size_t, ctypes.c_double, ctypes.c_int, ctypes.c_bool
 
@@ -34,6 +34,9 @@ def _array_starts(var) -> list:
     else:
         values = [float(v) if var.type == "Float64" else int(v) for v in values]
     return values + [0] * (size - len(values)) if len(values) < size else values
+
+
+_CASTS = {"Real": float, "Integer": int, "Boolean": bool, "String": str}
 
 
 def element_places(md) -> dict[str, tuple[str, int]]:
@@ -130,50 +133,46 @@ class Fmu3Instance(FmuInstance):
     def set_start(self, values: dict) -> None:
         """As FMI 2.0's, with the elements of one array gathered into one call (``Af``'s 144
         elements set one by one would send the whole array 144 times)."""
-        arrays: dict[str, str] = {}  # array -> the last element name given (for the error message)
+        arrays: dict[str, None] = {}  # the arrays to send, in the order first named
         scalars = {}
-        casts = {"Real": float, "Integer": int, "Boolean": bool, "String": str}
         for name, value in values.items():
             self.check(name)
             if name in self.elements:
                 var, flat = self.elements[name]
-                self._arrays[var.name][flat] = casts[self.type_of(name)](value)
-                arrays[var.name] = name
+                self._arrays[var.name][flat] = _CASTS[self.type_of(name)](value)
+                arrays[var.name] = None
             else:
                 scalars[name] = value
         super().set_start(scalars)
-        setters = {"Real": self.fmu.setFloat64, "Integer": self.fmu.setInt32, "Boolean": self.fmu.setBoolean}
-        for array, element in arrays.items():
-            try:
-                setters[self.type_of(element)]([self.variables[array].valueReference], list(self._arrays[array]))
-            except Exception as exc:
-                raise FmuCallError(self.name, f"set {array}", FMI_ERROR,
-                                   self.messages or [LoggedMessage(FMI_ERROR, str(exc))]) from None
-            if errors(self.messages[-1:]):
-                raise FmuCallError(self.name, f"set {array}", FMI_ERROR, self.messages)
+        for array in arrays:
+            self._guarded(f"set {array}", f"set {array}", self._send_array, array)
+
+    def _send_array(self, array: str) -> None:
+        """The whole of an array, as this instance holds it, in one set call."""
+        setter = self._setters()[self.TYPES[self.variables[array].type]]
+        setter([self.variables[array].valueReference], list(self._arrays[array]))
+
+    def _setters(self) -> dict:
+        return {"Real": self.fmu.setFloat64, "Integer": self.fmu.setInt32, "Boolean": self.fmu.setBoolean,
+                "String": self.fmu.setString}
 
     def _set_one(self, name: str, value) -> None:
-        setters = {"Real": (self.fmu.setFloat64, float), "Integer": (self.fmu.setInt32, int),
-                   "Boolean": (self.fmu.setBoolean, bool), "String": (self.fmu.setString, str)}
+        cast = _CASTS[self.type_of(name)]
         if name in self.elements:  # the whole array, with this element changed
             var, flat = self.elements[name]
-            setter, cast = setters[self.type_of(name)]
-            values = self._arrays[var.name]
-            values[flat] = cast(value)
-            setter([var.valueReference], list(values))
+            self._arrays[var.name][flat] = cast(value)
+            self._send_array(var.name)
             return
-        setter, cast = setters[self.type_of(name)]
-        setter([self.variables[name].valueReference], [cast(value)])
+        self._setters()[self.type_of(name)]([self.variables[name].valueReference], [cast(value)])
 
     def _enter_initialisation(self, start_time: float, stop_time: float) -> None:
         self.fmu.enterInitializationMode(startTime=start_time, stopTime=stop_time)
 
     def _get_one(self, name: str):
+        get = {"Real": self.fmu.getFloat64, "Integer": self.fmu.getInt32, "Boolean": self.fmu.getBoolean}
         if name in self.elements:
             var, flat = self.elements[name]
-            get = {"Real": self.fmu.getFloat64, "Integer": self.fmu.getInt32, "Boolean": self.fmu.getBoolean}
             return get[self.type_of(name)]([var.valueReference], len(self._arrays[var.name]))[flat]
-        get = {"Real": self.fmu.getFloat64, "Integer": self.fmu.getInt32, "Boolean": self.fmu.getBoolean}
         return get[self.type_of(name)]([self.variables[name].valueReference])[0]
 
     def discrete_reader(self, kind: str, names: list[str]) -> tuple[Callable, int]:

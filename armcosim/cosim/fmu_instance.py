@@ -161,13 +161,18 @@ class FmuInstance:
         """Set parameters/inputs before initialisation, each by its declared type."""
         for name, value in values.items():
             self.check(name)
-            try:
-                self._set_one(name, value)
-            except Exception as exc:
-                raise FmuCallError(self.name, f"set {name}", FMI_ERROR,
-                                   self.messages or [LoggedMessage(FMI_ERROR, str(exc))]) from None
-            if errors(self.messages[-1:]):
-                raise FmuCallError(self.name, f"set {name} = {value!r}", FMI_ERROR, self.messages)
+            self._guarded(f"set {name}", f"set {name} = {value!r}", self._set_one, name, value)
+
+    def _guarded(self, call: str, refused: str, fn, *args) -> None:
+        """``fn(*args)``, a call into the FMU: an exception is FmuCallError naming ``call``, an error
+        the FMU logged one naming ``refused`` (with the FMU's own message)."""
+        try:
+            fn(*args)
+        except Exception as exc:
+            raise FmuCallError(self.name, call, FMI_ERROR,
+                               self.messages or [LoggedMessage(FMI_ERROR, str(exc))]) from None
+        if errors(self.messages[-1:]):
+            raise FmuCallError(self.name, refused, FMI_ERROR, self.messages)
 
     def _set_one(self, name: str, value) -> None:
         kind, vr = self.type_of(name), [self.variables[name].valueReference]
