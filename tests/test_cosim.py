@@ -386,13 +386,14 @@ def test_the_loop_unpacks_each_plan_by_its_field_names():
     import inspect
     import textwrap
 
-    from armcosim.cosim import manipulators, master, wiring
+    from armcosim.cosim import manipulators, master, plan, wiring
 
-    plans = {cls.__name__: cls._fields for cls in (master.PlantRead, master.SweepStep, master.StateRead,
-                                                   master.Refresh, master.DiscreteRead, manipulators.SignalPlan,
-                                                   wiring.Link, master.ResolvedInputs)}
+    plans = {cls.__name__: cls._fields for cls in (plan.PlantRead, plan.SweepStep, plan.StateRead,
+                                                   plan.Refresh, plan.DiscreteRead, manipulators.SignalPlan,
+                                                   wiring.Link, plan.ResolvedInputs)}
     unpacked = []
-    for fn in (master._Stepper.run, manipulators.evaluate):
+    for fn in (master._Stepper._read_plants, master._Stepper._sweep, master._Stepper._refresh,
+               manipulators.evaluate):
         for node in ast.walk(ast.parse(textwrap.dedent(inspect.getsource(fn)))):
             if isinstance(node, ast.For) and isinstance(node.target, ast.Tuple) and len(node.target.elts) >= 5:
                 unpacked.append(tuple(e.id for e in node.target.elts))

@@ -43,7 +43,6 @@ import threading
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import NamedTuple
 
 import numpy as np
 
@@ -56,9 +55,10 @@ from ..mcaplog import BASE_ATTACHMENT, LogSelection, McapLogWriter
 from ..scenario import Scenario, split_ref
 from .fmu_open import open_instance
 from .instance import FMI_WARNING, FmuCallError, column_offset, row_addresses
-from .manipulators import SignalPlan, evaluate
+from .manipulators import evaluate
 from .native_loop import native_loop
 from .observers import FoxgloveLayout, Observer, Observers
+from .plan import Plan, build_plan
 from .start_values import start_values
 from .timing import PACED_ROWS, TOPIC, Pace, StepTiming, pace
 from .wiring import Participant, Wiring
@@ -144,97 +144,6 @@ def _describe(writer: Observer, scenario: Scenario, seed: int, parameters: dict 
         writer.add_attachment(f"{BASE_ATTACHMENT}{name}", text.encode(), "application/toml")
     for name, design in designs.items():
         writer.add_attachment(f"design_{name}.json", json.dumps(design, indent=1).encode(), "application/json")
-
-
-class PlantRead(NamedTuple):
-    """A plant at the start of step k: its injected inputs written, then its outputs read."""
-
-    p: Participant
-    set_real: object
-    get_real: object
-    comp: object
-    injected: object  # port handle of the injected inputs
-    n_injected: int
-    injected_offset: int  # bytes from the row's address
-    outputs: object
-    n_outputs: int
-    outputs_offset: int
-    discrete_reads: list  # of DiscreteRead, after its Real outputs
-
-
-class DiscreteRead(NamedTuple):
-    """A participant's Integer or Boolean outputs read into its discrete-frame row (int32)."""
-
-    d_get: object
-    d_comp: object
-    d_vrs: object
-    d_n: int
-    d_offset: int
-
-
-class SweepStep(NamedTuple):
-    """One participant's turn in the sweep: its connected inputs gathered and written, doStep,
-    and (a sampled controller) its outputs read."""
-
-    p: Participant
-    set_real: object
-    do_step: object
-    get_real: object
-    comp: object
-    inputs: object
-    n_inputs: int
-    inputs_offset: int
-    sampled: bool
-    outputs: object
-    n_outputs: int
-    outputs_offset: int
-    connections: list  # of wiring.Link
-    discrete_in: list  # of wiring.DiscreteLink into it (Boolean, Integer)
-    discrete_out: list  # of (key, variable) it publishes after its step
-    discrete_reads: list  # of DiscreteRead, after its step (a sampled participant)
-    refresh: list  # of Refresh: plants whose feedthrough inputs it feeds (Gauss-Seidel)
-    timing_col: int  # its doStep time's column in the timing frame (timing.StepTiming)
-
-
-class ResolvedInputs(NamedTuple):
-    """jacobi-feedthrough: a plant's connected inputs, set before its outputs are read, so that an
-    output that follows one of them shows this exchange's value (OMSimulator's exchange)."""
-
-    p: Participant
-    set_real: object
-    comp: object
-    inputs: object  # port handle of its connected inputs
-    n_inputs: int
-    inputs_offset: int  # bytes from the row's address
-    connections: list  # of wiring.Link
-
-
-class Refresh(NamedTuple):
-    """A plant read once more after a sampled participant earlier in the sweep wrote one of its
-    feedthrough inputs (a source FMU's torque into a torque sensor): later readers see t_k's value."""
-
-    q: Participant  # the fields are named as the loop's locals, apart from the sweep's own
-    q_set: object
-    q_get: object
-    q_comp: object
-    q_inputs: object
-    q_n_inputs: int
-    q_inputs_offset: int
-    q_outputs: object
-    q_n_outputs: int
-    q_outputs_offset: int
-    q_connections: list
-
-
-class StateRead(NamedTuple):
-    """A plant read once more before a state-dependent signal into a feedthrough input."""
-
-    p: Participant
-    get_real: object
-    comp: object
-    outputs: object
-    n_outputs: int
-    outputs_offset: int
 
 
 class _Stepper:
@@ -327,107 +236,56 @@ class _Stepper:
         early_on[:m], late_on[:m] = early.tolist(), late.tolist()
         return block
 
-    def _begin_block(self, k: int, early_on: list, late_on: list, d_in_cols: list):
+    def _begin_block(self, k: int, plan: Plan):
         """A block starts at step k: its realisation tabulated, and the discrete inputs' current
         values held over it (a change refills from its row on); the block's realisation."""
-        block = self._tabulate(k, early_on, late_on)
-        for dcol, key in d_in_cols:
+        block = self._tabulate(k, plan.early_on, plan.late_on)
+        for dcol, key in plan.discrete_columns:
             self.wiring.discrete_frame[:, dcol] = self.discrete_values[key]
         return block
 
-    def _plan(self, calls: dict) -> tuple:
-        """What the loop calls, bound once: the plants' reads before the sweep, the sweep, the
-        state-dependent signals before and after the reads, and the extra reads."""
-        w = self.wiring
-        # plants: injected inputs written and outputs read at the start of the step (feedthrough)
-        def discrete_reads(p) -> list[DiscreteRead]:
-            out = []
-            for kind in ("Integer", "Boolean"):
-                names = [n for n in p.discrete_out if p.inst.value_type(n) == kind]
-                if names:
-                    get, vrs = p.inst.discrete_reader(kind, names)
-                    first = p.dcol + len(p.discrete_in) + p.discrete_out.index(names[0])
-                    out.append(DiscreteRead(get, calls[p.name].comp, vrs, len(names), 4 * first))
-            return out
-
-        pre = [PlantRead(p, calls[p.name].set_real, calls[p.name].get_real, calls[p.name].comp, p.pre_port.handle,
-                         len(p.pre_port.names), column_offset(p.pre_col), p.out_port.handle, len(p.out_port.names),
-                         column_offset(p.out_col), discrete_reads(p))
-               for p in w.order if not p.sampled]
-        sweep = [SweepStep(p, calls[p.name].set_real, calls[p.name].do_step, calls[p.name].get_real,
-                           calls[p.name].comp, p.sweep_port.handle, len(p.sweep_port.names),
-                           column_offset(p.sweep_col), p.sampled, p.out_port.handle, len(p.out_port.names),
-                           column_offset(p.out_col), p.connections, w.discrete[p.name],
-                           [((p.name, v), v) for v in w.published[p.name]], discrete_reads(p) if p.sampled else [],
-                           [Refresh(q, calls[q.name].set_real, calls[q.name].get_real, calls[q.name].comp,
-                                    q.conn_port.handle, len(q.conn_port.names), column_offset(q.conn_col),
-                                    q.out_port.handle, len(q.out_port.names), column_offset(q.out_col), q.connections)
-                            for q in w.refresh[p.name]] if self.scenario.algorithm == "gauss-seidel" else [],
-                           i)
-                 for i, p in enumerate(w.order)]
-
-        def evaluation(signals):
-            return [SignalPlan(j.on, j.values, j.state_terms, j.operator, j.operator_col, j.operator_now,
-                               j.col) for j in signals]
-
-        # state-dependent signals see the plants at t_k: one written with the sweep reads the row
-        # the plants were just read into; one into a feedthrough input (written before the read)
-        # needs its plants read once more first (a feedthrough output then shows the step before)
-        early_signals = [j for j in w.injections if j.dynamic and not j.late]
-        early, late = evaluation(early_signals), evaluation([j for j in w.injections if j.dynamic and j.late])
-        read_first = [w.participants[n] for n in sorted({n for j in early_signals for n in j.reads})]
-        state_reads = [StateRead(p, calls[p.name].get_real, calls[p.name].comp, p.out_port.handle,
-                                 len(p.out_port.names), column_offset(p.out_col)) for p in read_first]
-        # per row of the block: is any of them on (else the loop skips them: their columns hold 0)?
-        return pre, sweep, early, late, state_reads, [False] * self.rows, [False] * self.rows
-
-    def run(self) -> None:  # noqa: C901 - the Python loop is kept inline: no call per part of a step
+    def run(self) -> None:
+        """Step the whole run: the plan bound, the initial outputs read, then the C stepper where
+        it applies, else the Python loop."""
         sc, w = self.scenario, self.wiring
-        h, N, B = sc.step, sc.steps, self.rows
-        frame = w.frame
-        # one view per row, made once: memoryviews, whose items are Python floats (a numpy row's
-        # are numpy scalars, slower to read, compute with and write back in the connections)
-        rows = [memoryview(row) for row in frame]
-        addresses = row_addresses(frame)
         calls = {p.name: p.inst.calls() for p in w.order}
-        for p in w.order:  # the initial outputs go to the last row, the "previous step" of step 0
+        # the initial outputs go to the last row, the "previous step" of step 0
+        last = row_addresses(w.frame)[self.rows - 1]
+        for p in w.order:
             c = calls[p.name]
             if (status := c.get_real(c.comp, p.out_port.handle, len(p.out_port.names),
-                                     addresses[B - 1] + column_offset(p.out_col))) > FMI_WARNING:
+                                     last + column_offset(p.out_col))) > FMI_WARNING:
                 self._failed(p, "fmi2GetReal", status, 0.0)
-        pre, sweep, early, late, state_reads, early_on, late_on = self._plan(calls)
-        # discrete connections (a Boolean event switch): the latest value of each published output,
-        # and what was last written into each input (written again only when it changes)
-        latest = {(p.name, v): p.inst.get_value(v) for p in w.order for v in w.published[p.name]}
-        written: dict = {}
-        has_discrete = bool(latest)
-        # the discrete frame: the Integer / Boolean inputs the master sets, logged every step
-        dframe = w.discrete_frame
-        daddresses = row_addresses(dframe, np.int32)
-        current = self.discrete_values = {(p.name, v): int(p.inst.get_value(v)) for p in w.order
-                                          for v in p.discrete_in}
-        d_in_cols = [(p.dcol + i, (p.name, v)) for p in w.order for i, v in enumerate(p.discrete_in)]
-        events = [e for e in sc.events if e.set]
-        event_steps = [sc.step_at(ev.time) for ev in events] + [N]
-        ev_i = 0
-        jacobi = sc.algorithm.startswith("jacobi")
-        # the plants' connected inputs set before their outputs are read (OMSimulator's exchange)
-        resolved = [ResolvedInputs(p, calls[p.name].set_real, calls[p.name].comp, p.conn_port.handle,
-                                   len(p.conn_port.names), column_offset(p.conn_col), p.connections)
-                    for p in w.order if not p.sampled and p.connections] if sc.algorithm == "jacobi-feedthrough" else []
-        progress = self.progress
-        if progress:
-            progress(0.0)
+        plan = build_plan(sc, w, calls, self.rows)
+        self.discrete_values = {(p.name, v): int(p.inst.get_value(v)) for p in w.order for v in p.discrete_in}
+        if self.progress:
+            self.progress(0.0)
         # the C stepper knows Gauss-Seidel and Jacobi; the feedthrough exchange runs in Python
-        native = None if resolved else native_loop(w, (pre, sweep, state_reads), sc.algorithm, h, self.fmu_dir,
-                                                     self.timing)
+        native = None if plan.resolved else native_loop(w, plan, sc.algorithm, sc.step, self.fmu_dir, self.timing)
         self.loop_kind = "native" if native else "python"
         if native:
-            self._run_native(native, events, event_steps, early_on, late_on, d_in_cols, calls)
-            return
-        stop = self.stop
-        failing = FMI_WARNING  # statuses above it fail (a local: read 7 times a step)
-        timing = self.timing
+            self._run_native(native, plan)
+        else:
+            self._run_python(plan)
+        self.flush()
+        self._final_state(calls, sc.steps * sc.step)
+
+    def _run_python(self, plan: Plan) -> None:
+        """The Python loop: per step, the events, (paced) the wait for its release, the plants'
+        reads (``_read_plants``), the sweep (``_sweep``), the bookkeeping of the block."""
+        sc, w = self.scenario, self.wiring
+        h, N, B = sc.step, sc.steps, self.rows
+        # one view per row, made once: memoryviews, whose items are Python floats (a numpy row's
+        # are numpy scalars, slower to read, compute with and write back in the connections)
+        rows = [memoryview(row) for row in w.frame]
+        addresses = row_addresses(w.frame)
+        daddresses = row_addresses(w.discrete_frame, np.int32)
+        # discrete connections (a Boolean event switch): the latest value of each published output,
+        # and what was last written into each input (written again only when it changes)
+        self._latest = {(p.name, v): p.inst.get_value(v) for p in w.order for v in w.published[p.name]}
+        self._written = {}
+        events, event_steps, ev_i = plan.events, plan.event_steps, 0
+        stop, progress, timing = self.stop, self.progress, self.timing
         timed = timing is not None
         trows = [memoryview(row) for row in timing.frame] if timed else []
         paced = timed and timing.pacing is not None
@@ -435,19 +293,19 @@ class _Stepper:
         step_col, late_col = (timing.step_col, timing.late_col) if timed else (0, 0)
         clock, sleep = time.monotonic_ns, time.sleep
         live = self.live is not None
+        read_plants, sweep = self._read_plants, self._sweep
         t0 = self.t0_ns = clock()
-        row_start = trow = None
+        trow = None
         for k in range(N):
             if stop.received:
                 raise Interrupted(f"interrupted by {stop.received} at t = {k * h:.3f} s")
             row = self.row
             if row == 0:
-                self._begin_block(k, early_on, late_on, d_in_cols)
+                self._begin_block(k, plan)
             t = k * h
             # the previous step's row: the one before, or for the first row the block's last, which
             # still holds the step before this block (flush_steps >= 2 keeps the two apart)
             r, a, prev = rows[row], addresses[row], rows[row - 1 if row else B - 1]
-            da = daddresses[row]
             while event_steps[ev_i] <= k:
                 self._apply(events[ev_i])
                 ev_i += 1
@@ -460,72 +318,8 @@ class _Stepper:
                         now = clock()
                     trow[late_col] = (now - release) * 1e-9
                 row_start = clock()
-            # each plan is unpacked into local names, exactly its NamedTuple's fields in their order
-            # (tests/test_cosim.py checks that): locals are what keeps this loop at its speed
-            if early_on[row]:
-                for p, get_real, comp, outputs, n_outputs, outputs_offset in state_reads:
-                    if (status := get_real(comp, outputs, n_outputs, a + outputs_offset)) > failing:
-                        self._failed(p, "fmi2GetReal", status, t)
-                evaluate(early, row, t, r, prev)
-            for p, set_real, comp, inputs, n_inputs, inputs_offset, connections in resolved:
-                for dst, this_step, src, gain, noise in connections:
-                    r[dst] = (r if this_step else prev)[src] * gain + noise[row]
-                if (status := set_real(comp, inputs, n_inputs, a + inputs_offset)) > failing:
-                    self._failed(p, "fmi2SetReal", status, t)
-            for (p, set_real, get_real, comp, injected, n_injected, injected_offset, outputs, n_outputs,
-                 outputs_offset, discrete_reads) in pre:
-                if n_injected and (status := set_real(comp, injected, n_injected,
-                                                      a + injected_offset)) > failing:
-                    self._failed(p, "fmi2SetReal", status, t)
-                if (status := get_real(comp, outputs, n_outputs, a + outputs_offset)) > failing:
-                    self._failed(p, "fmi2GetReal", status, t)
-                for d_get, d_comp, d_vrs, d_n, d_offset in discrete_reads:
-                    if (status := d_get(d_comp, d_vrs, d_n, da + d_offset)) > failing:
-                        self._failed(p, "fmi2GetInteger/Boolean", status, t)
-            if late_on[row]:
-                evaluate(late, row, t, r, prev)
-            before = dict(latest) if has_discrete and jacobi else latest  # Jacobi: the step before's
-            if jacobi:  # every connected input gathered before anything steps
-                for step in sweep:
-                    for dst, this_step, src, gain, noise in step.connections:
-                        r[dst] = (r if this_step else prev)[src] * gain + noise[row]
-            for (p, set_real, do_step, get_real, comp, inputs, n_inputs, inputs_offset, sampled, outputs, n_outputs,
-                 outputs_offset, connections, discrete_in, discrete_out, discrete_reads, refresh, timing_col) in sweep:
-                if not jacobi:  # Gauss-Seidel: each gathers what the earlier ones just computed
-                    for dst, this_step, src, gain, noise in connections:
-                        r[dst] = (r if this_step else prev)[src] * gain + noise[row]
-                for source, target, variable in discrete_in:  # Gauss-Seidel: an earlier one's of this step
-                    value = before[source]
-                    if written.get((target, variable), not value) != value:
-                        target.set_value(variable, value)
-                        written[(target, variable)] = value
-                        current[(target.name, variable)] = int(value)
-                        self._hold(target.name, variable, row)
-                if n_inputs and (status := set_real(comp, inputs, n_inputs, a + inputs_offset)) > failing:
-                    self._failed(p, "fmi2SetReal", status, t)
-                if timed:
-                    t_call = clock()
-                    status = do_step(comp, t, h, 1)
-                    trow[timing_col] = (clock() - t_call) * 1e-9
-                else:
-                    status = do_step(comp, t, h, 1)
-                if status > failing:
-                    self._failed(p, f"fmi2DoStep(t={t:.6f})", status, t)
-                if sampled and (status := get_real(comp, outputs, n_outputs, a + outputs_offset)) > failing:
-                    self._failed(p, "fmi2GetReal", status, t)
-                for key, variable in discrete_out:
-                    latest[key] = p.inst.get_value(variable)
-                for d_get, d_comp, d_vrs, d_n, d_offset in discrete_reads:
-                    if (status := d_get(d_comp, d_vrs, d_n, da + d_offset)) > failing:
-                        self._failed(p, "fmi2GetInteger/Boolean", status, t)
-                for (q, q_set, q_get, q_comp, q_inputs, q_n_inputs, q_inputs_offset, q_outputs, q_n_outputs,
-                     q_outputs_offset, q_connections) in refresh:
-                    for dst, this_step, src, gain, noise in q_connections:
-                        r[dst] = (r if this_step else prev)[src] * gain + noise[row]
-                    if (status := q_set(q_comp, q_inputs, q_n_inputs, a + q_inputs_offset)) > failing:
-                        self._failed(q, "fmi2SetReal", status, t)
-                    if (status := q_get(q_comp, q_outputs, q_n_outputs, a + q_outputs_offset)) > failing:
-                        self._failed(q, "fmi2GetReal", status, t)
+            read_plants(plan, row, t, r, prev, a, daddresses[row])
+            sweep(plan, row, t, r, prev, a, daddresses[row], trow)
             if timed:
                 trow[step_col] = (clock() - row_start) * 1e-9
             self.row = row + 1
@@ -538,14 +332,101 @@ class _Stepper:
                 if progress:
                     progress(self.done / N)
         self.wall_ns = clock() - t0
-        self.flush()
-        self._final_state(calls, N * h)
 
-    def _run_native(self, native, events, event_steps, early_on, late_on, d_in_cols, calls) -> None:
+    # each record is unpacked into local names, exactly its NamedTuple's fields in their order
+    # (tests/test_cosim.py checks that): locals are what keeps the loop at its speed
+    def _read_plants(self, plan: Plan, row: int, t: float, r, prev, a: int, da: int) -> None:
+        """Step k's start: the early signals (their plants read first), the feedthrough exchange's
+        inputs, the plants' injected inputs and outputs, the late signals."""
+        failing = FMI_WARNING
+        if plan.early_on[row]:
+            for p, get_real, comp, outputs, n_outputs, outputs_offset in plan.state_reads:
+                if (status := get_real(comp, outputs, n_outputs, a + outputs_offset)) > failing:
+                    self._failed(p, "fmi2GetReal", status, t)
+            evaluate(plan.early, row, t, r, prev)
+        for p, set_real, comp, inputs, n_inputs, inputs_offset, connections in plan.resolved:
+            for dst, this_step, src, gain, noise in connections:
+                r[dst] = (r if this_step else prev)[src] * gain + noise[row]
+            if (status := set_real(comp, inputs, n_inputs, a + inputs_offset)) > failing:
+                self._failed(p, "fmi2SetReal", status, t)
+        for (p, set_real, get_real, comp, injected, n_injected, injected_offset, outputs, n_outputs,
+             outputs_offset, discrete_reads) in plan.pre:
+            if n_injected and (status := set_real(comp, injected, n_injected, a + injected_offset)) > failing:
+                self._failed(p, "fmi2SetReal", status, t)
+            if (status := get_real(comp, outputs, n_outputs, a + outputs_offset)) > failing:
+                self._failed(p, "fmi2GetReal", status, t)
+            for d_get, d_comp, d_vrs, d_n, d_offset in discrete_reads:
+                if (status := d_get(d_comp, d_vrs, d_n, da + d_offset)) > failing:
+                    self._failed(p, "fmi2GetInteger/Boolean", status, t)
+        if plan.late_on[row]:
+            evaluate(plan.late, row, t, r, prev)
+
+    def _sweep(self, plan: Plan, row: int, t: float, r, prev, a: int, da: int, trow) -> None:
+        """Step k's sweep: each participant's connected inputs gathered (Jacobi: all before any
+        steps) and written, its doStep (timed into ``trow`` when there is one), its outputs read
+        (sampled), the plants it feeds read once more."""
+        failing, h, jacobi, latest = FMI_WARNING, self.scenario.step, plan.jacobi, self._latest
+        before = dict(latest) if latest and jacobi else latest  # Jacobi: the step before's
+        if jacobi:  # every connected input gathered before anything steps
+            for step in plan.sweep:
+                for dst, this_step, src, gain, noise in step.connections:
+                    r[dst] = (r if this_step else prev)[src] * gain + noise[row]
+        for (p, set_real, do_step, get_real, comp, inputs, n_inputs, inputs_offset, sampled, outputs, n_outputs,
+             outputs_offset, connections, discrete_in, discrete_out, discrete_reads, refresh, timing_col) in plan.sweep:
+            if not jacobi:  # Gauss-Seidel: each gathers what the earlier ones just computed
+                for dst, this_step, src, gain, noise in connections:
+                    r[dst] = (r if this_step else prev)[src] * gain + noise[row]
+            if discrete_in:
+                self._write_discrete(discrete_in, before, row)
+            if n_inputs and (status := set_real(comp, inputs, n_inputs, a + inputs_offset)) > failing:
+                self._failed(p, "fmi2SetReal", status, t)
+            if trow is not None:
+                t_call = time.monotonic_ns()
+                status = do_step(comp, t, h, 1)
+                trow[timing_col] = (time.monotonic_ns() - t_call) * 1e-9
+            else:
+                status = do_step(comp, t, h, 1)
+            if status > failing:
+                self._failed(p, f"fmi2DoStep(t={t:.6f})", status, t)
+            if sampled and (status := get_real(comp, outputs, n_outputs, a + outputs_offset)) > failing:
+                self._failed(p, "fmi2GetReal", status, t)
+            for key, variable in discrete_out:
+                latest[key] = p.inst.get_value(variable)
+            for d_get, d_comp, d_vrs, d_n, d_offset in discrete_reads:
+                if (status := d_get(d_comp, d_vrs, d_n, da + d_offset)) > failing:
+                    self._failed(p, "fmi2GetInteger/Boolean", status, t)
+            if refresh:
+                self._refresh(refresh, row, t, r, prev, a)
+
+    def _write_discrete(self, discrete_in: list, before: dict, row: int) -> None:
+        """A participant's Integer / Boolean inputs from the latest published values (Gauss-Seidel:
+        an earlier one's of this step), written only when they change, and logged from this row."""
+        for source, target, variable in discrete_in:
+            value = before[source]
+            if self._written.get((target, variable), not value) != value:
+                target.set_value(variable, value)
+                self._written[(target, variable)] = value
+                self.discrete_values[(target.name, variable)] = int(value)
+                self._hold(target.name, variable, row)
+
+    def _refresh(self, refresh: list, row: int, t: float, r, prev, a: int) -> None:
+        """The plants a sampled participant just fed, read once more (their feedthrough outputs)."""
+        failing = FMI_WARNING
+        for (q, q_set, q_get, q_comp, q_inputs, q_n_inputs, q_inputs_offset, q_outputs, q_n_outputs,
+             q_outputs_offset, q_connections) in refresh:
+            for dst, this_step, src, gain, noise in q_connections:
+                r[dst] = (r if this_step else prev)[src] * gain + noise[row]
+            if (status := q_set(q_comp, q_inputs, q_n_inputs, a + q_inputs_offset)) > failing:
+                self._failed(q, "fmi2SetReal", status, t)
+            if (status := q_get(q_comp, q_outputs, q_n_outputs, a + q_outputs_offset)) > failing:
+                self._failed(q, "fmi2GetReal", status, t)
+
+    def _run_native(self, native, plan: Plan) -> None:
         """The loop with the C stepper (``native_loop``): Python draws each block, applies the
         events between the stepper's calls and flushes; C makes every FMI call of the rows between."""
         sc, w = self.scenario, self.wiring
         h, N, B = sc.step, sc.steps, self.rows
+        events, event_steps = plan.events, plan.event_steps
         k, ev_i = 0, 0
         # paced: a few rows per call, so that a signal (or a viewer) is served within milliseconds
         most = PACED_ROWS if (self.timing is not None and self.timing.pacing) or self.live is not None else B
@@ -556,7 +437,7 @@ class _Stepper:
                 raise Interrupted(f"interrupted by {self.stop.received} at t = {k * h:.3f} s")
             row = self.row
             if row == 0:
-                native.fill(w, self._begin_block(k, early_on, late_on, d_in_cols), min(B, N - k))
+                native.fill(w, self._begin_block(k, plan), min(B, N - k))
             while event_steps[ev_i] <= k:
                 self._apply(events[ev_i])
                 ev_i += 1
@@ -575,8 +456,6 @@ class _Stepper:
                 if self.progress:
                     self.progress(self.done / N)
         self.wall_ns = time.monotonic_ns() - self.t0_ns
-        self.flush()
-        self._final_state(calls, N * h)
 
     def _final_state(self, calls: dict, t_end: float) -> None:
         """The plants' outputs at the final time (after the last step, which no row logs): the

@@ -20,6 +20,7 @@ import numpy as np
 
 from ..filesystem import scratch
 from .instance import column_offset
+from .plan import Plan
 
 SOURCE = Path(__file__).with_name("native_loop.c")
 # the header it shares with the ArmOperator FMU: the human-operator model, once in C
@@ -150,7 +151,7 @@ def applies(wiring) -> bool:
 class NativeLoop:
     """The plan of one run in C structures, and the call that steps a block's rows."""
 
-    def __init__(self, lib: ctypes.PyDLL, wiring, plan, algorithm: str, h: float, timing=None):
+    def __init__(self, lib: ctypes.PyDLL, wiring, plan: Plan, algorithm: str, h: float, timing=None):
         self._lib = lib
         # paced, the loop sleeps in C: called with the GIL released then (ctypes.CDLL), so that the
         # process's other threads (a live view's) run meanwhile; else the GIL stays held (PyDLL)
@@ -158,7 +159,7 @@ class NativeLoop:
         self._run = (ctypes.CDLL(lib._name) if paced else self._lib).armcosim_loop
         self._run.argtypes = [_VOID, _LONG, _LONG, _LONG, _VOID]
         self._run.restype = _LONG
-        pre, sweep, state_reads = plan
+        pre, sweep, state_reads = plan.pre, plan.sweep, plan.state_reads
         self.keep: list = []  # every array and structure the C side points into
         w, B = wiring, wiring.rows
         index = {p.name: i for i, p in enumerate(w.order)}
@@ -253,7 +254,7 @@ class NativeLoop:
         return done, (self.parts[f.part], CALLS[f.call], int(f.status), int(f.step))
 
 
-def native_loop(wiring, plan, algorithm: str, h: float, fmu_dir, timing=None) -> NativeLoop | None:
+def native_loop(wiring, plan: Plan, algorithm: str, h: float, fmu_dir, timing=None) -> NativeLoop | None:
     """The C loop for this run, or None (the Python loop runs)."""
     if not applies(wiring):
         return None
