@@ -27,6 +27,9 @@ from pathlib import Path
 from .. import __version__
 from ..errors import ArmcosimError
 from ..filesystem.writes import replacing
+from ..fmus import ranges
+from ..fmus.registry import HERE as MODELS_FOLDER
+from ..fmus.registry import model as model_of
 from ..fmus.registry import models
 from ..provenance import digest_of
 
@@ -168,7 +171,7 @@ def source_hash(spec: FmuSpec) -> str:
     """A digest of everything that can go into one FMU: the whole runtime folder, the slave, the
     prologue. A change anywhere in the runtime rebuilds every FMU; in exchange, telling whether an
     FMU is stale (at every run) reads files and parses none."""
-    files = [*sorted(RUNTIME.rglob("*.py")), spec.script]
+    files = [*sorted(RUNTIME.rglob("*.py")), spec.script, MODELS_FOLDER / spec.model / "model.toml"]
     return digest_of([(str(path.relative_to(PKG)).encode(), path) for path in files],
                      __version__.encode() + PROLOGUE.encode())[:10]
 
@@ -221,8 +224,37 @@ def build_one(spec: FmuSpec, dest: Path) -> Path:
         final = fmu_path(dest, spec)
         final.parent.mkdir(parents=True, exist_ok=True)
         with replacing(final) as part:  # never a half-written FMU where a stale-check would trust it
-            shutil.copyfile(built, part)
+            with_bounds(built, part, spec.model)
     return final
+
+
+def bounded_description(xml: bytes, model: str) -> bytes:
+    """The modelDescription with each parameter's ``min`` / ``max`` from its model's ``[ranges]``
+    (the closed ends; ``ranges.description_bounds``)."""
+    from xml.etree import ElementTree as ET
+
+    table = model_of(model).ranges
+    root = ET.fromstring(xml)
+    for sv in root.iter("ScalarVariable"):
+        if (r := table.get(sv.get("name"))) is not None:
+            typed = next((child for child in sv if child.tag in ("Real", "Integer")), None)
+            if typed is None:
+                continue
+            bounds = ranges.description_bounds(r)
+            if typed.tag == "Integer":
+                bounds = {k: str(int(float(v))) for k, v in bounds.items()}
+            typed.attrib.update(bounds)
+    return ET.tostring(root, encoding="UTF-8", xml_declaration=True)
+
+
+def with_bounds(fmu: Path, output: Path, model: str) -> None:
+    """Copy the FMU ``fmu`` to ``output`` with its description's bounds (``bounded_description``)."""
+    with zipfile.ZipFile(fmu) as src, zipfile.ZipFile(output, "w", zipfile.ZIP_DEFLATED) as dst:
+        for info in src.infolist():
+            data = src.read(info)
+            if info.filename == "modelDescription.xml":
+                data = bounded_description(data, model)
+            dst.writestr(info, data)
 
 
 def validate(path: Path) -> list[str]:

@@ -54,7 +54,7 @@ from ..fmus import SAMPLED_MODELS
 from ..mcaplog import BASE_ATTACHMENT, LogSelection, McapLogWriter
 from ..scenario import Scenario, split_ref
 from .fmu_open import open_instance
-from .instance import FMI_WARNING, FmuCallError, column_offset, row_addresses
+from .instance import FMI_WARNING, FmuCallError, column_offset, errors, row_addresses
 from .manipulators import evaluate
 from .native_loop import native_loop
 from .observers import FoxgloveLayout, Observer, Observers
@@ -560,6 +560,19 @@ def run(scenario: Scenario, out_dir: str | Path, fmu_dir: str | Path | None = No
                     observers or [], build, pace(realtime), step_times, live, layout)
 
 
+def _initialise(scenario: Scenario, participants: dict[str, Participant]) -> None:
+    """Every FMU initialised; one that refuses its start values (a rule that ties parameters
+    together, checked by the FMU alone) stops the run before its first step, with its message."""
+    for p in participants.values():
+        try:
+            p.inst.initialise(0.0, scenario.duration)
+        except FmuCallError as exc:
+            said = [m.text.removeprefix("initialisation failed: ") for m in errors(exc.messages)]
+            detail = "; ".join(dict.fromkeys(said)) or str(exc)
+            raise ArmcosimError(f"{scenario.path}: fmus.{p.name} ({scenario.fmus[p.name].model}) refused its start "
+                                f"values: {detail}") from None
+
+
 def _run(scenario, out_dir, fmu_dir, progress, seed, parameters, log_name, flush_steps, backend,
          stop: _StopSignals, extra_observers: list, build: bool, pacing: Pace | None, step_times: bool,
          live: str | None, layout: bool) -> RunResult:
@@ -617,8 +630,7 @@ def _run(scenario, out_dir, fmu_dir, progress, seed, parameters, log_name, flush
         timing = StepTiming(scenario.order, flush_steps, pacing) if step_times or pacing else None
         if timing is not None:
             timing.describe(writer)
-        for p in participants.values():
-            p.inst.initialise(0.0, scenario.duration)
+        _initialise(scenario, participants)
         stepper = _Stepper(scenario, wiring, writer, flush_steps, progress, stop, fmu_dir if backend == "fmu" else None,
                            timing, viewer)
         t_loop = time.perf_counter()

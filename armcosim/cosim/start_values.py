@@ -1,6 +1,6 @@
 """The FMUs' start values of a run: a controller's gains from its scenario ``design`` table (the
 paper's closed form, a design JSON, or a fresh synthesis), then the scenario's parameters, then the
-caller's overrides; checked by the FMUs' own rules before anything is loaded.
+caller's overrides; names, types and ranges checked (``fmus.catalogue``) before anything is loaded.
 
 Gains that need no synthesis — the paper's K1, L and regulator (eq. 24) with the PAC feedforward of
 eq. (13), which is arithmetic — are computed here without the design library: a plain run then
@@ -104,7 +104,7 @@ def controller_parameters(entry, base_dir: Path) -> tuple[dict, dict]:
 
 def start_values(scenario: Scenario, parameters: dict | None) -> tuple[dict, dict]:
     """FMU start values and the designs behind them (designs first, so a bad design fails before
-    anything loads); every value checked by a dry initialisation of the slave code."""
+    anything loads); every value's name, type and range checked (the rest is the FMU's refusal)."""
     problems = override_problems(scenario.fmus, parameters or {}, "override")
     if problems:
         raise ArmcosimError("; ".join(problems))

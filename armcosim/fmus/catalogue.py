@@ -1,10 +1,12 @@
-"""FMU start values checked before any run, by the FMUs' own rules.
+"""FMU start values checked before any run, from the models' own declarations.
 
-Names and FMI types come from the slave classes themselves (the variables they register), and the
-ranges from a dry initialisation of the very slave code the FMU runs, in this process: so the
-loader refuses exactly what the FMU would refuse at ``fmi2ExitInitializationMode``, and a bad
-parameter never starts a run (nor leaves a log with no samples). Types are strict: a string is not
-a Boolean, 1.5 is not an Integer, NaN is not a Real.
+Names, FMI types and causality come from the slave classes (the variables they register: the
+modelDescription both kinds carry), and each parameter's range from its model's ``[ranges]``
+table (``ranges.py``), all in one pass: no model runs to check a value. What ties parameters
+together (an Af that must be Hurwitz, a law's own gain, a delay within the operator's ring) is the
+FMU's own refusal at initialisation, which stops the run before its first step with the FMU's
+message and leaves no log. Types are strict: a string is not a Boolean, 1.5 is not an Integer, NaN
+is not a Real.
 """
 
 from __future__ import annotations
@@ -16,13 +18,11 @@ import math
 from functools import cache
 
 from ..errors import ArmcosimError, describe
+from .registry import model as model_of
 from .registry import models
 
 # each model's slave: the class named as its folder, in the folder's slave.py
 SLAVES = {m.name: (f"armcosim.fmus.{m.name}.slave", m.name) for m in models()}
-# models whose dry initialisation needs the FMU's own resources (ArmSignal's table): names, types
-# and causality are checked here, the rest by the FMU at fmi2ExitInitializationMode
-NO_DRY_RUN = ("ArmSignal",)
 
 
 def new_slave(model: str, name: str = "check"):
@@ -63,12 +63,11 @@ def settable(causality: str) -> bool:
     return causality in ("parameter", "input")
 
 
-def parameter_problems(model: str, values: dict, path: str, dry_run: bool = True) -> list[str]:
-    """Everything wrong with ``values`` as start values of ``model``, each as 'path.name: why'.
-
-    Names, types and causality first; only when those are right, a dry initialisation of the slave
-    reports the ranges (its messages name the parameter and the allowed range)."""
+def parameter_problems(model: str, values: dict, path: str) -> list[str]:
+    """Everything wrong with ``values`` as start values of ``model``, each as 'path.name: why':
+    unknown names, outputs, wrong types, and values outside the model's ``[ranges]``."""
     cat = catalogue(model)
+    table = model_of(model).ranges
     out = []
     for name, value in values.items():
         where = f"{path}.{name}"
@@ -82,27 +81,9 @@ def parameter_problems(model: str, values: dict, path: str, dry_run: bool = True
             out.append(f"{where}: is an {causality}; only parameters and inputs take start values")
         elif problem := value_problem(kind, value):
             out.append(f"{where}: {problem}")
-    if out or not dry_run or model in NO_DRY_RUN:
-        return out
-    return [f"{path}: {message}" for message in dry_initialise(model, values)]
-
-
-def dry_initialise(model: str, values: dict) -> list[str]:
-    """The error messages the model's slave logs when set up with ``values`` and initialised."""
-    from pythonfmu.enums import Fmi2Status
-
-    slave = new_slave(model)
-    variables = {v.name: v for v in slave.vars.values()}
-    for name, value in values.items():
-        variables[name].setter(value)
-    slave.setup_experiment(0.0, None, None)
-    slave.enter_initialization_mode()
-    slave.exit_initialization_mode()
-    out = []
-    for message in slave.log_queue:
-        if message.status >= Fmi2Status.error:
-            text = message.msg.replace("%%", "%").removeprefix("initialisation failed: ")
-            out.extend(part.strip() for part in text.split("; "))
+        elif name in table and (problem := table[name].problem(name, float(value) if kind == "Real" else value,
+                                                                integer=kind == "Integer")):
+            out.append(f"{path}: {problem}")
     return out
 
 

@@ -7,11 +7,12 @@ models, the slaves, the standard runs, the models a scenario may name) is made f
 from __future__ import annotations
 
 import sys
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from functools import cache
 from pathlib import Path
 
 from ..errors import ArmcosimError
+from . import ranges as value_ranges
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -20,6 +21,7 @@ else:  # pragma: no cover
 
 HERE = Path(__file__).resolve().parent
 KEYS = {"role": str, "order": int, "sampled": bool, "native": bool, "scenario": bool, "standard_run": dict}
+OPTIONAL = {"ranges": dict}  # parameter -> its allowed values (``ranges.py``)
 
 
 @dataclass(frozen=True)
@@ -34,6 +36,7 @@ class Model:
     scenario: bool
     standard_inputs: dict  # input -> (value at 0, value at the end of the standard run)
     interval: float  # s: the standard run's communication step
+    ranges: dict = field(default_factory=dict)  # parameter -> ranges.Range, from [ranges]
 
 
 def _read(folder: Path) -> Model:
@@ -43,9 +46,16 @@ def _read(folder: Path) -> Model:
     except (OSError, tomllib.TOMLDecodeError) as exc:
         raise ArmcosimError(f"{where}: {exc}") from None
     problems = [f"{key}: missing" for key in KEYS if key not in raw]
-    problems += [f"{key} = {raw[key]!r}: must be a {kind.__name__}" for key, kind in KEYS.items()
+    problems += [f"{key} = {raw[key]!r}: must be a {kind.__name__}" for key, kind in {**KEYS, **OPTIONAL}.items()
                  if key in raw and not isinstance(raw[key], kind)]
-    problems += [f"{key}: unknown key (allowed: {', '.join(KEYS)})" for key in raw if key not in KEYS]
+    problems += [f"{key}: unknown key (allowed: {', '.join([*KEYS, *OPTIONAL])})" for key in raw
+                 if key not in KEYS and key not in OPTIONAL]
+    ranges = {}
+    for name, text in (raw.get("ranges") if isinstance(raw.get("ranges"), dict) else {}).items():
+        try:
+            ranges[name] = value_ranges.parse(text if isinstance(text, list) else str(text))
+        except ValueError as exc:
+            problems.append(f"ranges.{name}: {exc}")
     run = raw.get("standard_run", {}) if isinstance(raw.get("standard_run"), dict) else {}
     inputs = run.get("inputs", {})
     if not isinstance(inputs, dict) or not all(isinstance(v, list) and len(v) == 2 for v in inputs.values()):
@@ -59,7 +69,7 @@ def _read(folder: Path) -> Model:
     if problems:
         raise ArmcosimError(f"{where}: " + "; ".join(problems))
     return Model(folder.name, raw["role"], raw["order"], raw["sampled"], raw["native"], raw["scenario"],
-                 {k: (float(a), float(b)) for k, (a, b) in inputs.items()}, float(run["interval"]))
+                 {k: (float(a), float(b)) for k, (a, b) in inputs.items()}, float(run["interval"]), ranges)
 
 
 @cache

@@ -244,14 +244,11 @@ def parse(raw: dict, text: str, path: Path, check_parameters: bool = True, offli
     checks = checks_of(p, raw, topics, phases)
     report = report_of(p, raw, topics, phases)
     log = log_of(p, raw, topics)
-    if check_parameters and not offline:  # names and types always; the slaves' range checks once the rest is sound
+    if check_parameters and not offline:  # names, types and the models' [ranges], in the same pass as the rest
         from ..fmus.catalogue import parameter_problems
 
         for fmu_name, entry in fmus.items():
-            # the slave's own range checks where this FMU's entry is sound (the rest need not be:
-            # every problem of a file comes in one pass, not one kind per rerun)
-            dry_run = not any(item.startswith(f"fmus.{fmu_name}.") for item in p.items)
-            p.items += parameter_problems(entry.model, entry.parameters, f"fmus.{fmu_name}.parameters", dry_run)
+            p.items += parameter_problems(entry.model, entry.parameters, f"fmus.{fmu_name}.parameters")
     p.raise_if_any()
     return Scenario(
         name=name, description=description, path=path, duration=duration, step=step, seed=seed,

@@ -88,7 +88,12 @@ class ArmPlant2Dof(GuardedSlave):
             self.encoder_resolution = float(v)
 
     def initialise(self) -> None:
-        """Build the two-joint arm at its initial angles (it checks its own parameters)."""
+        """Check the encoder, build the two-joint arm at its initial angles (it checks its own parameters)."""
+        problems = self.params.problems()
+        if not self.encoder_resolution >= 0:
+            problems.append(f"encoder_resolution = {self.encoder_resolution!r}: must be finite and >= 0")
+        if problems:
+            raise ValueError("; ".join(problems))
         self.arm = Arm2Dof(self.params)  # starts at theta1_0, theta2_0
 
     def step(self, current_time: float, step_size: float) -> bool:

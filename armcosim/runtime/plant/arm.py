@@ -218,7 +218,7 @@ class Arm2Params:
             v = getattr(self, name)
             if not (math.isfinite(v) and v >= 0):
                 out.append(f"{name} = {v!r}: must be finite and >= 0")
-        if self.link_mass * self.lc**2 >= self.m:
+        if not out and self.link_mass * self.lc**2 >= self.m:  # the C kind's order: once each value is sound
             out.append(f"lc = {self.lc}: too long for m = {self.m} and k = {self.k} (link inertia would be < 0)")
         if not (isinstance(self.substeps, int) and 1 <= self.substeps <= 10000):
             out.append(f"substeps = {self.substeps!r}: must be an integer 1..10000")
