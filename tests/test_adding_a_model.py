@@ -24,14 +24,25 @@ from pathlib import Path
 import armcosim
 from armcosim.builder.pythonfmu import FMUS, build_one, fmu_path, validate
 from armcosim.fmus import NATIVE_MODELS, SAMPLED_MODELS
-from armcosim.fmus.catalogue import SLAVES, catalogue
+from armcosim.fmus.catalogue import SLAVES, catalogue, parameter_problems
+from armcosim.cosim.fmu_open import open_instance
+from armcosim.cosim.instance import FmuCallError
 from armcosim.fmus.reference import STANDARD_RUNS, simulate
 from armcosim.scenario import MODELS
 
 spec = next(s for s in FMUS if s.model == "Gain")
 fmu = build_one(spec, Path(sys.argv[1]))
 run = simulate("Gain", fmu)
+inst = open_instance(fmu, "g")
+inst.set_start({"gain": 0.0})
+try:
+    inst.initialise(0.0, 1.0)
+    refused = ""
+except FmuCallError as exc:
+    refused = str(exc)
+inst.close()
 print(json.dumps({
+    "loader": parameter_problems("Gain", {"gain": 0.0}, "g"), "refused": refused,
     "package": armcosim.__file__, "build_list": [s.model for s in FMUS], "role": spec.role,
     "native": list(NATIVE_MODELS), "sampled": list(SAMPLED_MODELS), "slave": SLAVES["Gain"],
     "catalogue": {k: list(v) for k, v in catalogue("Gain").items()}, "scenario_models": list(MODELS),
@@ -70,6 +81,8 @@ def test_a_model_added_as_the_guide_says_is_found_everywhere_and_runs(tmp_path):
     assert got["slave"] == ["armcosim.fmus.Gain.slave", "Gain"]
     assert got["catalogue"] == {"gain": ["Real", "parameter"], "u": ["Real", "input"], "y": ["Real", "output"]}
     assert got["interval"] == 0.01 and got["problems"] == []
+    assert got["loader"] == ["g: gain = 0.0: must be finite and > 0"]  # its [ranges], in the loader
+    assert "gain = 0.0: must be finite and > 0" in got["refused"]  # and the FMU's own refusal
     # the standard run: u rises from 0 to 1 over 2 s, u(t) = t / 2; fmpy records at t_k the output
     # of the step from t_(k-1), whose input was set at t_(k-1): y_k = 2 u(t_(k-1)) = t_(k-1)
     t, y = got["u"], got["y"]

@@ -70,8 +70,8 @@ def load(name_or_path: str | Path, check_parameters: bool = True) -> Scenario:
     name_or_path : str or Path
         A built-in scenario's name (``armcosim scenarios`` lists them) or a TOML file.
     check_parameters : bool
-        Also check the FMU parameters by a dry initialisation of the slaves (the evaluators,
-        which only read the tables of a finished run, skip it).
+        Also check the FMU parameters' names, types and ranges (``fmus.catalogue``; the
+        evaluators, which only read the tables of a finished run, skip it).
 
     Returns
     -------
