@@ -234,7 +234,7 @@ def test_misuse_is_refused_with_a_logged_error_never_a_crash(native):
     p.close()
     p = FmuInstance(native, "p")
     p.set_start({"b": -1.0})
-    with pytest.raises(FmuCallError, match=r"b = -1: must be finite and > 0"):
+    with pytest.raises(FmuCallError, match=r"b = -1.0: must be finite and > 0"):
         p.initialise(0.0, 1.0)
     p.close()
     p = FmuInstance(native, "p")

@@ -83,8 +83,11 @@ def test_both_kinds_refuse_every_value_just_outside_a_bound(kind_fmus, model):
     for name in models_by_name()[model].ranges:
         for value in outside(model, name):
             said = refusal(kind_fmus[model], {name: value})
-            assert said is not None and name in said, (model, name, value, said)
-            assert parameter_problems(model, {name: value}, "p"), (model, name, value)
+            loader = parameter_problems(model, {name: value}, "p")
+            assert len(loader) == 1, (model, name, value, loader)
+            # the FMU words it as the loader does (at the set call, the FMU may say it its own way)
+            assert said is not None and (loader[0].removeprefix("p: ") in said or
+                                         (name in said and "initialisation" not in said)), (model, said, loader)
 
 
 # a controller's plant and desired model just above 0 is a degenerate design the FMU refuses by its
@@ -135,3 +138,26 @@ def test_the_loader_reports_every_range_problem_of_a_file_in_one_pass(tmp_path):
                  "md = 0.0: must be finite and > 0", "kd: = 'x' must be a number",
                  "law = 'nacc': allowed values are complementary, pd, nac, tda, eso"):
         assert part in text, text
+
+
+def test_the_c_kind_writes_a_number_as_python_repr_does(tmp_path):
+    """The C messages name a value as the Python kind and the loader do (problems.h's repr_real):
+    2 000 random doubles over 600 decades, and the edges, each equal to ``repr``."""
+    import random
+    import subprocess
+
+    from armcosim.builder.native import COMMON, compiler
+
+    rng = random.Random(7)
+    xs = [rng.uniform(-1, 1) * 10 ** rng.randint(-300, 300) for _ in range(2000)]
+    xs += [5.0, -1.0, 0.1, 1e-4, 1e-5, 1e15, 1e16, 1e6, -5e-324, 0.0, -0.0, 2 / 3, 0.1 + 0.2, 1.7976931348623157e308]
+    source = tmp_path / "repr.c"
+    source.write_text('#include "problems.h"\nint main(void) {\n    static const double xs[] = {'
+                      + ", ".join(x.hex() for x in xs) + '};\n    char buf[32];\n'
+                      '    for (unsigned i = 0; i < sizeof xs / sizeof xs[0]; i++)\n'
+                      '        printf("%s\\n", repr_real(xs[i], buf));\n'
+                      '    return 0;\n}\n')
+    subprocess.run([compiler(), "-std=c99", "-I", str(COMMON), str(source), "-o", str(tmp_path / "repr"), "-lm"],
+                   check=True)
+    out = subprocess.run([str(tmp_path / "repr")], capture_output=True, text=True, check=True).stdout.split()
+    assert out == [repr(x) for x in xs]

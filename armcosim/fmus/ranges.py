@@ -46,25 +46,23 @@ class Range:
     def problem(self, name: str, value, integer: bool = False) -> str | None:
         """'name = value: the rule' when ``value`` is outside (or not finite), else None."""
         if self.choices:
-            if isinstance(value, str) and value not in self.choices:
-                return f"{name} = {value!r}: allowed values are {', '.join(self.choices)}"
-            return None
+            return None if not isinstance(value, str) or value in self.choices else f"{name} = {value!r}: {self.rule()}"
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             return None  # the type check names it
         if math.isfinite(value) and self.holds(value):
             return None
-        unit = f" {self.unit}" if self.unit else ""
+        return f"{name} = {describe(value)}: {self.rule(integer)}"
+
+    def rule(self, integer: bool = False) -> str:
+        """The rule as a message states it ('must be finite and > 0'): the Python check's words,
+        and the C kind's (``builder.native`` writes it into the generated table)."""
+        if self.choices:
+            return f"allowed values are {', '.join(self.choices)}"
         if self.low is not None and self.high is not None:
-            rule = (f"must be an integer {self.low:g}..{self.high:g}" if integer
-                    else f"must be within {self.low:g}..{self.high:g}{unit}")
-        else:
-            rule = f"must be finite and {self.text.split()[0]} {_number(self.low if self.high is None else self.high)}"
-            rule += f" ({self.unit})" if self.unit else ""
-        return f"{name} = {describe(value)}: {rule}"
-
-
-def _number(x: float) -> str:
-    return f"{x:g}"
+            return (f"must be an integer {self.low:g}..{self.high:g}" if integer
+                    else f"must be within {self.low:g}..{self.high:g}" + (f" {self.unit}" if self.unit else ""))
+        bound = self.low if self.high is None else self.high
+        return f"must be finite and {self.text.split()[0]} {bound:g}" + (f" ({self.unit})" if self.unit else "")
 
 
 def parse(text: str | list) -> Range:

@@ -90,10 +90,10 @@ class ArmOperator(GuardedSlave):
         """Check the target and the parameters, and size the delay ring from delay / sample_period."""
         p = self.p
         if self.target not in TARGETS:
-            raise ValueError(f"target = {self.target!r}: allowed values are {', '.join(map(repr, TARGETS))}")
+            raise ValueError(f"target = {self.target!r}: allowed values are {', '.join(TARGETS)}")
         for name, (_, _, low, _) in PARAMS.items():
             if low is not None and not p[name] >= low:
-                raise ValueError(f"{name} = {p[name]!r}: must be >= {low:g}")
+                raise ValueError(f"{name} = {p[name]!r}: must be finite and >= {low:g}")
         h = p["sample_period"]
         if not SAMPLE_PERIOD_RANGE[0] <= h <= SAMPLE_PERIOD_RANGE[1]:
             raise ValueError(f"sample_period = {h!r}: must be within {SAMPLE_PERIOD_RANGE[0]:g}.."

@@ -110,7 +110,7 @@ class ArmPlant(GuardedSlave):
     def initialise(self) -> None:
         """Check the sensor parameters and build the arm from the parameters (the arm checks its own)."""
         if not (math.isfinite(self.encoder_resolution) and self.encoder_resolution >= 0):
-            raise ValueError(f"encoder_resolution = {self.encoder_resolution}: must be >= 0")
+            raise ValueError(f"encoder_resolution = {self.encoder_resolution!r}: must be finite and >= 0")
         self.arm = Arm1Dof(self.params)
 
     def step(self, current_time: float, step_size: float) -> bool:

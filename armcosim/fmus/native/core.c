@@ -12,6 +12,7 @@
 #endif
 
 #include "core.h"
+#include "problems.h"
 
 #define MAX_STEP 1.0 /* s: the longest communication step (a longer one is refused, not guessed) */
 
@@ -157,8 +158,41 @@ int core_start(Core *core, double start_time) {
     return 0;
 }
 
+/* every parameter against its range from the model's [ranges] (the generated table), all in one
+ * message; the model's own rules (several parameters together) only once these hold */
+static int range_problems(const Model *model, char *err, size_t n) {
+    Problems ps = problems_in(err, n);
+    for (size_t i = 0; i < MODEL_NVARS; i++) {
+        const VarInfo *v = &MODEL_VARS[i];
+        if (!v->rule) continue;
+        double x;
+        int k;
+        char text[32];
+        if (v->kind == KIND_INTEGER) {
+            if (model_get_integer(model, v->vr, &k) != 0) continue;
+            x = k;
+            snprintf(text, sizeof text, "%d", k);
+        } else if (model_get_real(model, v->vr, &x) != 0) {
+            continue;
+        } else {
+            repr_real(x, text);
+        }
+        int low_ok = v->low_open ? x > v->low : x >= v->low, high_ok = v->high_open ? x < v->high : x <= v->high;
+        if (!(isfinite(x) && low_ok && high_ok)) problem(&ps, "%s = %s: %s", v->name, text, v->rule);
+    }
+    return ps.used ? -1 : 0;
+}
+
+/* what is wrong with a state's model, which the state would restore: an initialised one's
+ * parameters out of their ranges, or the model's own objection (model_state_problem) */
+static int state_problem(const Model *model, int phase, char *err, size_t n) {
+    if ((phase == PHASE_STEPPING || phase == PHASE_TERMINATED) && range_problems(model, err, n) != 0) return -1;
+    return model_state_problem(model, err, n);
+}
+
 int core_initialise(Core *core) {
     char err[400];
+    if (range_problems(core->model, err, sizeof err) != 0) return core_fail(core, "initialisation failed: %s", err);
     if (model_initialise(core->model, core->start_time, err, sizeof err) != 0)
         return core_fail(core, "initialisation failed: %s", err);
     core->phase = PHASE_STEPPING;
@@ -239,7 +273,7 @@ void *core_state_get(Core *core, void *reuse) {
 int core_state_set(Core *core, const void *state, const char *call) {
     const State *st = state;
     char err[400] = "";
-    if (model_state_problem(st->model, err, sizeof err) != 0) return core_fail(core, "%s: %s", call, err);
+    if (state_problem(st->model, st->phase, err, sizeof err) != 0) return core_fail(core, "%s: %s", call, err);
     core->phase = st->phase;
     core->t_next = st->t_next;
     core->start_time = st->start_time;
@@ -297,7 +331,7 @@ void *core_state_deserialise(Core *core, const unsigned char *bytes, size_t n, v
         return NULL;
     }
     memcpy(probe, bytes + sizeof head, model_state_size());
-    int bad = model_state_problem(probe, err, sizeof err);
+    int bad = state_problem(probe, head.phase, err, sizeof err);
     free(probe);
     if (bad) {
         core_fail(core, "%s: %s", call, err);

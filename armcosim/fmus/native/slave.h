@@ -30,6 +30,11 @@ typedef struct {
     const char *name;
     double start;           /* the start value of a Real, Integer or Boolean (0 when it has none) */
     const char *start_text; /* the start value of a String */
+    /* its range, from its model's [ranges] (model.toml): checked by the FMI layer before
+     * model_initialise, with the rule's text as the Python checks word it (NULL: none) */
+    const char *rule;
+    double low, high;       /* -HUGE_VAL / HUGE_VAL: that end is open-ended */
+    int low_open, high_open;
 } VarInfo;
 
 typedef struct Model Model;

@@ -35,5 +35,5 @@ class LawParams:
         out = positive(self, ("m", "b", "k", "md", "bd", "kd"))
         if not (isinstance(self.torque_limit, (int, float)) and math.isfinite(self.torque_limit)
                 and self.torque_limit >= 0):
-            out.append(f"torque_limit = {self.torque_limit!r}: must be >= 0 (0 = no limit)")
+            out.append(f"torque_limit = {self.torque_limit!r}: must be finite and >= 0")
         return out

@@ -11,19 +11,6 @@
 
 const char *const LAW_NAMES[LAW_COUNT] = {"complementary", "pd", "nac", "tda", "eso"};
 
-/* a float as Python's repr writes it: the shortest text that reads back the same */
-const char *repr_real(double v, char buf[32]) {
-    if (isnan(v)) return "nan";
-    if (isinf(v)) return v > 0 ? "inf" : "-inf";
-    for (int digits = 15; digits <= 17; digits++) {
-        snprintf(buf, 32, "%.*g", digits, v);
-        double back;
-        if (sscanf(buf, "%lf", &back) == 1 && back == v) break;
-    }
-    if (!strpbrk(buf, ".e")) strcat(buf, ".0");
-    return buf;
-}
-
 /* "name = value: rule", the value as Python's repr writes it */
 static void value_problem(Problems *ps, const char *name, double v, const char *rule) {
     char buf[32];
@@ -54,7 +41,7 @@ int law_problems(LawKind kind, const LawParams *p, char *err, size_t n) {
     positive(&ps, "bd", p->bd);
     positive(&ps, "kd", p->kd);
     if (!(isfinite(p->torque_limit) && p->torque_limit >= 0))
-        value_problem(&ps, "torque_limit", p->torque_limit, "must be >= 0 (0 = no limit)");
+        value_problem(&ps, "torque_limit", p->torque_limit, "must be finite and >= 0");
     if (kind == LAW_COMPLEMENTARY || kind == LAW_PD) {
         const char *names[] = {"K1", "L", "K2"};
         const double *vectors[] = {p->K1, p->L, p->K2};

@@ -53,7 +53,6 @@ int law_problems(LawKind kind, const LawParams *p, char *err, size_t n);
 int law_init(Law *law, LawKind kind, const LawParams *p, double h, char *err, size_t n);
 
 /* a float as Python's repr writes it (the shortest text that reads back the same), for messages */
-const char *repr_real(double v, char buf[32]);
 
 /* one sample: the torque to hold over the next period (after the limit); the six outputs in
  * law->values */

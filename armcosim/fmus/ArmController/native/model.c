@@ -10,6 +10,7 @@
 #include "design_json.h"
 #include "laws.h"
 #include "model_vars.h"
+#include "problems.h"
 #include "slave.h"
 
 #define SAMPLE_PERIOD_MIN 1e-5 /* s; a shorter period would make a 1 ms step take 100+ law samples */

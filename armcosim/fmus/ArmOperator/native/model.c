@@ -110,7 +110,7 @@ int model_get_string(const Model *m, ValueRef vr, const char **v) {
 int model_set_string(Model *m, ValueRef vr, const char *v, char *err, size_t n) {
     if (vr != VR_target) return -1;
     if (strcmp(v, "sine") != 0 && strcmp(v, "lift") != 0) {
-        snprintf(err, n, "target = '%.60s': allowed values are 'sine', 'lift'", v);
+        snprintf(err, n, "target = '%.60s': allowed values are sine, lift", v);
         return -1;
     }
     snprintf(m->target, sizeof m->target, "%s", v);
@@ -118,13 +118,10 @@ int model_set_string(Model *m, ValueRef vr, const char *v, char *err, size_t n) 
 }
 
 int model_initialise(Model *m, double start_time, char *err, size_t n) {
+    /* each parameter's range is checked first by the FMI layer (model.toml's [ranges]); here the
+     * rules of one target, and the delay's ring, which depends on the sample period */
     Problems ps = problems_in(err, n);
-    const char *names[] = {"stiffness", "damping", "delay", "torque_limit", "ramp", "lift_start"};
-    double lows[] = {m->stiffness, m->damping, m->delay, m->torque_limit, m->ramp, m->lift_start};
-    for (int i = 0; i < 6; i++)
-        if (!(lows[i] >= 0.0)) problem(&ps, "%s = %.17g: must be >= 0", names[i], lows[i]);
     double h = m->sample_period;
-    if (!(h >= 1e-5 && h <= 1.0)) problem(&ps, "sample_period = %.17g: must be within 1e-05..1 s", h);
     if (!strcmp(m->target, "sine") && !(m->frequency > 0)) problem(&ps, "frequency = %.17g: must be > 0", m->frequency);
     if (!strcmp(m->target, "lift") && !(m->lift_duration > 0))
         problem(&ps, "lift_duration = %.17g: must be > 0", m->lift_duration);

@@ -111,23 +111,11 @@ int model_set_boolean(Model *m, ValueRef vr, int v, char *err, size_t n) {
 int model_get_string(const Model *m, ValueRef vr, const char **v) { return -1; }
 int model_set_string(Model *m, ValueRef vr, const char *v, char *err, size_t n) { return -1; }
 
-/* the checks of ArmParams.problems(), with its messages; -1 when any fails */
+/* the checks of ArmParams.problems() beyond each parameter's range (the FMI layer checks those
+ * first, from model.toml's [ranges]); -1 when any fails */
 static int parameter_problems(const Model *m, char *err, size_t n) {
     Problems ps = problems_in(err, n);
-    if (!(isfinite(m->encoder_resolution) && m->encoder_resolution >= 0)) {
-        snprintf(err, n, "encoder_resolution = %.17g: must be >= 0", m->encoder_resolution);
-        return -1;
-    }
-    const char *pos_names[] = {"m", "b", "k", "v_stribeck", "v_smooth"};
-    double pos[] = {m->m, m->b, m->k, m->v_stribeck, m->v_smooth};
-    for (int i = 0; i < 5; i++)
-        if (!(isfinite(pos[i]) && pos[i] > 0)) problem(&ps, "%s = %.17g: must be finite and > 0", pos_names[i], pos[i]);
-    const char *nn_names[] = {"load_mass", "load_arm", "coulomb", "stribeck", "torque_limit"};
-    double nn[] = {m->load_mass, m->load_arm, m->coulomb, m->stribeck, m->torque_limit};
-    for (int i = 0; i < 5; i++)
-        if (!(isfinite(nn[i]) && nn[i] >= 0)) problem(&ps, "%s = %.17g: must be finite and >= 0", nn_names[i], nn[i]);
     if (!isfinite(m->load_inertia)) problem(&ps, "load_inertia must be finite (< 0 selects a point mass)");
-    if (!(m->substeps >= 1 && m->substeps <= 10000)) problem(&ps, "substeps = %d: must be an integer 1..10000", m->substeps);
     if (!isfinite(m->theta0)) problem(&ps, "theta0 must be finite");
     if (!isfinite(m->omega0)) problem(&ps, "omega0 must be finite");
     return ps.used ? -1 : 0;

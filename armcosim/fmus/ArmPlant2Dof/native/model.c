@@ -105,21 +105,13 @@ int model_set_boolean(Model *m, ValueRef vr, int v, char *err, size_t n) { retur
 int model_get_string(const Model *m, ValueRef vr, const char **v) { return -1; }
 int model_set_string(Model *m, ValueRef vr, const char *v, char *err, size_t n) { return -1; }
 
-/* the checks of Arm2Params.problems() and the slave's encoder_resolution, with their messages; -1 when any fails */
+/* the check of Arm2Params.problems() that ties parameters together (each one's range is checked
+ * first by the FMI layer, from model.toml's [ranges]); -1 when it fails */
 static int parameter_problems(const Model *m, char *err, size_t n) {
     Problems ps = problems_in(err, n);
-    const char *pos_names[] = {"m", "b", "k", "lc", "link1", "link2", "v_stribeck", "v_smooth"};
-    double pos[] = {m->m, m->b, m->k, m->lc, m->link1, m->link2, m->v_stribeck, m->v_smooth};
-    for (int i = 0; i < 8; i++)
-        if (!(isfinite(pos[i]) && pos[i] > 0)) problem(&ps, "%s = %.17g: must be finite and > 0", pos_names[i], pos[i]);
-    const char *nn_names[] = {"load_mass", "coulomb", "stribeck", "torque_limit", "encoder_resolution"};
-    double nn[] = {m->load_mass, m->coulomb, m->stribeck, m->torque_limit, m->encoder_resolution};
-    for (int i = 0; i < 5; i++)
-        if (!(isfinite(nn[i]) && nn[i] >= 0)) problem(&ps, "%s = %.17g: must be finite and >= 0", nn_names[i], nn[i]);
     double mass = m->k / (G * m->lc);
     if (ps.used == 0 && mass * pow(m->lc, 2.0) >= m->m)
         problem(&ps, "lc = %.17g: too long for m = %.17g and k = %.17g (link inertia would be < 0)", m->lc, m->m, m->k);
-    if (!(m->substeps >= 1 && m->substeps <= 10000)) problem(&ps, "substeps = %d: must be an integer 1..10000", m->substeps);
     return ps.used ? -1 : 0;
 }
 
