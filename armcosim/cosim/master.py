@@ -29,8 +29,8 @@ run's memory is bounded by its block, not by its duration.
 
 A run that fails (an FMU error, a non-finite or diverging value) stops at once, keeps its log up to
 that step, and records the diagnosis in the log's ``result`` metadata. The master keeps the
-algorithm (here), the wiring and frame (``wiring.py``), the observers (the MCAP logger) and the
-manipulators (signals, noise) apart.
+algorithm (here), the wiring and frame (``wiring.py``), the plan of the calls per step
+(``plan.py``), the observers (the MCAP logger) and the manipulators (signals, noise) apart.
 """
 
 from __future__ import annotations

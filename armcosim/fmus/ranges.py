@@ -2,11 +2,12 @@
 
 One table per model, read by everything that checks a start value without running the model: the
 scenario loader and a campaign's overrides (every problem of a file in one pass, no dry run of any
-slave), and the modelDescription's ``min`` / ``max`` (both kinds: the native description is the
-pythonfmu one's). The FMUs refuse the same values at initialisation, each kind by its own code
-(``tests/test_ranges.py`` checks both kinds against this table on each bound); rules that tie
-parameters together (an Af that must be Hurwitz, a delay within the operator's ring) are the FMU's
-own refusal alone.
+slave), the modelDescription's ``min`` / ``max`` (both kinds: the native description is the
+pythonfmu one's), and the C kind's checks at initialisation (``builder.native`` writes each rule
+and its bounds into the generated ``model_vars.h``; ``fmus/native/core.c`` checks them). The
+Python kind refuses the same values with its own code, held to this table on each bound, with the
+same words, by ``tests/test_ranges.py``. Rules that tie parameters together (an Af that must be
+Hurwitz, a delay within the operator's ring) are the FMU's own refusal alone.
 
 A range is one of ``"> a"``, ``">= a"``, ``"< a"``, ``"<= a"`` or ``"a..b"`` (both ends
 included), optionally followed by a unit for the message (``"1e-05..1 s"``), or, for a String
@@ -85,15 +86,6 @@ def parse(text: str | list) -> Range:
         pass
     raise ValueError(f"range {text!r}: use '> a', '>= a', '< a', '<= a' or 'a..b' (a unit may follow), "
                      "or a list of the allowed strings")
-
-
-def problems(table: dict[str, Range], values: dict, integers: frozenset = frozenset()) -> list[str]:
-    """Every value of ``values`` outside its range in ``table``, one 'name = value: rule' each."""
-    out = []
-    for name, value in values.items():
-        if name in table and (problem := table[name].problem(name, value, name in integers)):
-            out.append(problem)
-    return out
 
 
 def description_bounds(r: Range) -> dict[str, str]:
