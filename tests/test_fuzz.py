@@ -188,6 +188,23 @@ def test_a_corrupted_or_truncated_log_never_passes_check(small_log, tmp_path, da
     assert not next(r for r in results if r.name == "log integrity").passed
 
 
+def test_a_channel_record_whose_topic_lost_its_slash_is_named_not_a_crash(small_log, tmp_path):
+    """Found by the fuzz test above: one flipped bit made the first /controller record
+    '.controller', and every check that splits 'topic.field' at its dot raised a KeyError. Now the
+    channel is left out, named, and the checks judge the rest: the log fails, with one message."""
+    at = small_log.index(b"/controller")
+    bad = bytearray(small_log)
+    bad[at] ^= ord("/") ^ ord(".")
+    path = tmp_path / "c.mcap"
+    path.write_bytes(bytes(bad))
+    log = read_log(path)
+    assert "controller" not in log.topics and ".controller" not in log.topics
+    assert any("topic '.controller' is not one armcosim writes" in p for p in log.problems), log.problems
+    results = run_checks(log)
+    integrity = next(r for r in results if r.name == "log integrity")
+    assert not integrity.passed and "'.controller'" in integrity.message
+
+
 def test_a_damaged_chunk_is_left_out_and_named(small_log, tmp_path):
     """The chunk CRC guards logs whose footer is gone too (a killed run): no altered value is read."""
     good = read_log_bytes(small_log, tmp_path / "good.mcap")

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import io
 import json
+import re
 import struct
 import zlib
 from dataclasses import dataclass, field
@@ -26,6 +27,7 @@ from mcap.records import (
 from ..errors import ArmcosimError
 from .format import FIELDS_KEY, MAGIC, FieldInfo
 
+TOPIC_NAME = re.compile(r"^/[^./]+$")  # what a channel of an armcosim log is named: /plant, /controller, ...
 BASE_ATTACHMENT = "base:"  # attachment name prefix of the base scenarios a run's scenario builds on
 
 
@@ -237,14 +239,22 @@ def read_log(path: str | Path) -> RunLog:
     metadata, attachments = {}, {}
     statistics = None
     chunks = 0
+    damaged: set[int] = set()  # channels whose record names no topic armcosim writes
     try:
         for rec in _records(buf):
             if isinstance(rec, Schema):
                 fields = tuple(line.split()[1] for line in rec.data.decode().splitlines() if line.strip())
                 schemas.setdefault(rec.id, fields)
             elif isinstance(rec, Channel):
+                if rec.id not in chan_fields and not TOPIC_NAME.match(rec.topic):
+                    # a damaged record (a flipped bit made '/controller' '.controller'): the
+                    # channel's messages are read past, not taken for a topic of that name
+                    problems.append(f"channel {rec.id}: topic {rec.topic!r} is not one armcosim writes (/name, "
+                                    "no dot); its messages are left out")
+                    damaged.add(rec.id)
                 chan_fields.setdefault(rec.id, (rec.topic.lstrip("/"), schemas.get(rec.schema_id, ())))
-                chan_meta.setdefault(rec.topic.lstrip("/"), dict(rec.metadata))
+                if rec.id not in damaged:
+                    chan_meta.setdefault(rec.topic.lstrip("/"), dict(rec.metadata))
             elif isinstance(rec, Chunk):
                 chunks += 1
                 problem = _decode_chunk(rec, chan_fields, data, times)
@@ -263,6 +273,8 @@ def read_log(path: str | Path) -> RunLog:
     topics = {}
     counts = {}
     for chan_id, (topic, fields) in chan_fields.items():
+        if chan_id in damaged:
+            continue
         if chan_id not in data:
             topics[topic] = {"time": np.zeros(0), **{f: np.zeros(0) for f in fields}}
             counts[chan_id] = 0
