@@ -116,14 +116,15 @@ def _campaign_scenario(scenario_path: str):
 
 
 def run_one(scenario_path: str, task: dict, out_dir: str, fmu_dir: str, backend: str = "fmu",
-            fmu_kind: str | None = None, store: str | None = None) -> dict:
+            fmu_kind: str | None = None, store: str | None = None, build: bool = True) -> dict:
     """One campaign run on this machine's disk (a local worker process); its log into ``out_dir``,
-    or into ``store`` when one is given."""
+    or into ``store`` when one is given. ``build`` False: the FMUs in ``fmu_dir`` are the ones the
+    campaign built before its first run (no staleness check per run: 10 ms of a 40-s run)."""
     from .. import scenario
 
     sc = scenario.with_kind(_campaign_scenario(scenario_path), fmu_kind)
     sc = scenario.with_log(scenario.with_duration(sc, task.get("duration")), task.get("log"))
-    return _run_into(sc, task, fmu_dir, backend, build=True, out_dir=out_dir, store=store)[0]
+    return _run_into(sc, task, fmu_dir, backend, build=build, out_dir=out_dir, store=store)[0]
 
 
 def _run_into(sc, task: dict, fmu_dir: str, backend: str, build: bool, out_dir: str | None,
@@ -519,7 +520,9 @@ def _run_pool(tasks, workers: int, path: str, sc, out_dir: Path, fmus: str, back
     with ProcessPoolExecutor(max_workers=max(1, workers), mp_context=_CONTEXT,
                              initializer=_start_local_worker, initargs=(path, sc)) as pool:
         with _main_left_out():  # the workers start at the first submit (spawn): without the caller's script
-            futures = {pool.submit(run_one, path, t, str(out_dir), fmus, backend, fmu_kind, store): t for t in tasks}
+            # the campaign built its FMUs before the pool started (scenario_fmus in run_campaign)
+            futures = {pool.submit(run_one, path, t, str(out_dir), fmus, backend, fmu_kind, store, False): t
+                       for t in tasks}
         pending = set(futures)
         with campaign_signals.noted() as stop:
             while pending and not stop.is_set():

@@ -48,8 +48,10 @@ class MemoryLog:
         self._times.append(np.ascontiguousarray(times_ns, dtype="<u8").copy())
         for topic, values in blocks.items():
             name = topic.lstrip("/")
-            self._blocks.setdefault(name, []).append(
-                np.array(values, dtype="<f8", copy=True).reshape(n, len(self._fields[name])))
+            # kept field by field (transposed, C order): the block's one copy is also the layout
+            # run_log hands out, so the end of the run joins the blocks and copies nothing more
+            rows = np.asarray(values, dtype="<f8").reshape(n, len(self._fields[name]))
+            self._blocks.setdefault(name, []).append(np.array(rows.T, order="C"))
 
     def close(self) -> None:
         """The run ended: the log is whole."""
@@ -64,8 +66,8 @@ class MemoryLog:
         topics = {}
         for topic, fields in self._fields.items():
             parts = self._blocks.get(topic)
-            # one copy, field by field (each field's array contiguous, as read_log gives it)
-            cols = np.concatenate(parts).T.copy() if parts else np.zeros((len(fields), 0))
+            # one copy: each field's array contiguous, as read_log gives it
+            cols = np.concatenate(parts, axis=1) if parts else np.zeros((len(fields), 0))
             times = t if parts else np.zeros(0)
             topics[topic] = {"time": times, **{f: cols[i] for i, f in enumerate(fields)}}
         return RunLog(self.path, topics, self._metadata, self._attachments, self.closed, [],
