@@ -73,7 +73,8 @@ def cluster_cpu(procs: list) -> float:
 
 def _one(args) -> dict:
     sc, task, out, fmus = args
-    return run_one(sc, task, out, fmus, "fmu", None, None)
+    # as the campaign's own workers call it: the FMUs were built before the first run
+    return run_one(sc, task, out, fmus, "fmu", None, None, build=False)
 
 
 def plain_pool(sc: str, out: Path, runs: int, fmus: str) -> list[dict]:
