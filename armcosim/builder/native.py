@@ -158,8 +158,8 @@ def kind_of(fmi: int) -> str:
 
 def source_digest(spec: FmuSpec, dest: Path, fmi: int = 2) -> str:
     """What the native FMU is made of: the pythonfmu FMU it takes its interface from, its C sources,
-    and this module (the header generator and the compiler flags); for FMI 3.0 also the module that
-    writes its description (FMI 2.0's digest is unchanged by it)."""
+    this module (the header generator and the compiler flags) and ``fmus/ranges.py`` (the rules it
+    writes into the header); for FMI 3.0 also the module that writes its description."""
     extra = [(b"fmi3", Path(fmi3_description.__file__))] if fmi == 3 else []
     return digest_of([(b"", fmu_path(dest, spec)), (b"", Path(__file__)), (b"ranges", Path(value_ranges.__file__)),
                       *extra, *((path.name.encode(), path) for path in sources(spec, fmi))])

@@ -169,9 +169,11 @@ def slave_script(spec: FmuSpec, package: str) -> str:
 
 def source_hash(spec: FmuSpec) -> str:
     """A digest of everything that can go into one FMU: the whole runtime folder, the slave, the
-    prologue. A change anywhere in the runtime rebuilds every FMU; in exchange, telling whether an
-    FMU is stale (at every run) reads files and parses none."""
-    files = [*sorted(RUNTIME.rglob("*.py")), spec.script, MODELS_FOLDER / spec.model / "model.toml"]
+    prologue, and its model's ``model.toml`` with the module that turns its ranges into the
+    description's bounds. A change anywhere in the runtime rebuilds every FMU; in exchange, telling
+    whether an FMU is stale (at every run) reads files and parses none."""
+    files = [*sorted(RUNTIME.rglob("*.py")), spec.script, MODELS_FOLDER / spec.model / "model.toml",
+             Path(ranges.__file__).resolve()]
     return digest_of([(str(path.relative_to(PKG)).encode(), path) for path in files],
                      __version__.encode() + PROLOGUE.encode())[:10]
 
