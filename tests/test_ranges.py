@@ -1,9 +1,10 @@
 """Each model's ``[ranges]`` table (model.toml) against both kinds' own refusals, bound by bound.
 
-The loader checks start values against the table alone (no model runs); the FMUs check them with
-their own code at initialisation. These tests keep the two in step: every value just outside a
-bound is refused by the FMU, naming the parameter; the values on or just inside every bound are
-accepted together; and the modelDescription carries the table's closed ends as min / max."""
+The loader checks start values against the table alone (no model runs); the FMUs refuse them at
+initialisation: the C kind by checks generated from the same table, the Python kind by its own
+code. These tests keep all three in step: every value just outside a bound is refused by both
+kinds in the loader's words; the values on or just inside every bound are accepted together; and
+the modelDescription carries the table's closed ends as min / max."""
 
 from __future__ import annotations
 
