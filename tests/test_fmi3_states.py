@@ -8,7 +8,9 @@ from __future__ import annotations
 
 import pytest
 from fmpy.fmi1 import FMICallException
-from test_fmi_states import STATES, table_problems
+
+# the FMU-state round trips call fmpy methods named alike in FMI 2.0 and 3.0: the same helpers
+from test_fmi_states import STATES, _deserialise, _restore, _roundtrip, table_problems
 
 from armcosim.fmus import NATIVE_MODELS
 
@@ -29,25 +31,6 @@ ALLOWED = {
     "fmi3EnterEventMode": set(), "fmi3EnterStepMode": set(), "fmi3EnterConfigurationMode": set(),
     "fmi3UpdateDiscreteStates": set(),
 }
-
-
-def _restore(slave):
-    state = slave.getFMUState()
-    slave.setFMUState(state)
-    slave.freeFMUState(state)
-
-
-def _roundtrip(slave):
-    state = slave.getFMUState()
-    slave.serializeFMUState(state)
-    slave.freeFMUState(state)
-
-
-def _deserialise(slave):
-    state = slave.getFMUState()
-    data = slave.serializeFMUState(state)
-    slave.freeFMUState(state)
-    slave.freeFMUState(slave.deserializeFMUState(data))
 
 
 CALLS = {
