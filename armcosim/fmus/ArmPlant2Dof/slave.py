@@ -88,12 +88,10 @@ class ArmPlant2Dof(GuardedSlave):
             self.encoder_resolution = float(v)
 
     def initialise(self) -> None:
-        """Check the encoder, build the two-joint arm at its initial angles (it checks its own parameters)."""
-        problems = self.params.problems()
-        if not self.encoder_resolution >= 0:
-            problems.append(f"encoder_resolution = {self.encoder_resolution!r}: must be finite and >= 0")
-        if problems:
-            raise ValueError("; ".join(problems))
+        """Check the encoder and build the two-joint arm at its initial angles (the arm checks its own
+        parameters), as the 1-DOF plant does."""
+        if not (math.isfinite(self.encoder_resolution) and self.encoder_resolution >= 0):
+            raise ValueError(f"encoder_resolution = {self.encoder_resolution!r}: must be finite and >= 0")
         self.arm = Arm2Dof(self.params)  # starts at theta1_0, theta2_0
 
     def step(self, current_time: float, step_size: float) -> bool:
