@@ -198,3 +198,26 @@ def test_a_restored_state_whose_parameters_are_out_of_range_is_refused_not_stepp
     assert inst.status(lambda slave: slave.deserializeFMUState(bytes(data))) == 3  # fmi2Error, at once
     assert any("substeps = 2147483647: must be an integer 1..10000" in m.text for m in inst.messages), inst.messages
     inst.close()
+
+
+def test_a_restored_controller_state_whose_sample_period_is_out_of_range_is_refused(natives):
+    """The controller's sample_period in a state is checked against its range (model.toml's
+    [ranges]) by the FMI layer, as at initialisation: an edited 1e-9 s (a million law samples a
+    step) is refused at fmi2DeSerializeFMUstate, naming it."""
+    import struct
+
+    inst = Instance(natives["ArmController"], "controller")
+    s = inst.slave
+    period = next(v.valueReference for v in inst.inst.md.modelVariables if v.name == "sample_period")
+    s.setReal([period], [2.0**-10])  # a value no other word of the state holds
+    inst.drive("stepping")
+    state = s.getFMUState()
+    data = bytearray(s.serializeFMUState(state))
+    found = [i for i in range(0, len(data) - 7, 8) if data[i:i + 8] == struct.pack("<d", 2.0**-10)]
+    assert found  # the period, and the law's own copy of its sample time
+    for at in found:
+        data[at:at + 8] = struct.pack("<d", 1e-9)
+    assert inst.status(lambda slave: slave.deserializeFMUState(bytes(data))) == 3  # fmi2Error, at once
+    assert any("sample_period = 1e-09: must be within 1e-05..1 s" in m.text for m in inst.messages), inst.messages
+    s.freeFMUState(state)
+    inst.close()

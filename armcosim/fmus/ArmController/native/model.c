@@ -10,11 +10,9 @@
 #include "design_json.h"
 #include "laws.h"
 #include "model_vars.h"
-#include "problems.h"
 #include "slave.h"
 
 #define SAMPLE_PERIOD_MIN 1e-5 /* s; a shorter period would make a 1 ms step take 100+ law samples */
-#define SAMPLE_PERIOD_MAX 1.0
 #define PATH_MAX_CHARS 4096
 
 struct Model {
@@ -45,13 +43,10 @@ int model_state_problem(const Model *m, char *err, size_t n) {
     return bad ? -1 : 0;
 }
 
+/* an initialised state's sample_period is checked against its range by the FMI layer (core.c's
+ * state_problem, from model.toml's [ranges]) before the state is taken */
 int model_restored(Model *m, int initialised, char *err, size_t n) {
-    if (model_state_problem(m, err, n) != 0) return -1;
-    if (initialised && !(m->sample_period >= SAMPLE_PERIOD_MIN && m->sample_period <= SAMPLE_PERIOD_MAX)) {
-        snprintf(err, n, "the state's sample_period is out of range for a stepping controller");
-        return -1;
-    }
-    return 0;
+    return model_state_problem(m, err, n) != 0 ? -1 : 0;
 }
 
 /* the storage of a Real parameter or input, found by name for the vectors and matrices */
@@ -183,13 +178,7 @@ void model_defaults(Model *m) {
 
 int model_initialise(Model *m, double start_time, char *err, size_t n) {
     if (m->design_file[0] && design_file_read(m->design_file, &m->p, err, n) != 0) return -1;
-    double h = m->sample_period;
-    if (!(h >= SAMPLE_PERIOD_MIN && h <= SAMPLE_PERIOD_MAX)) {
-        char text[32];
-        snprintf(err, n, "sample_period = %s: must be within %g..%g s", repr_real(h, text), SAMPLE_PERIOD_MIN,
-                 SAMPLE_PERIOD_MAX);
-        return -1;
-    }
+    double h = m->sample_period; /* within its range: the FMI layer checked it first ([ranges]) */
     if (law_init(&m->law, m->law_kind, &m->p, h, err, n) != 0) return -1;
     m->start_time = start_time;
     m->samples = 0;
