@@ -117,6 +117,20 @@ def test_a_raised_fault_flag_fails_only_the_fault_check(logs, tmp_path, name, to
     assert set(verdict) == {"fault flags"} and f"{topic}.fault = 1 first at t = 3.000 s" in verdict["fault flags"]
 
 
+@pytest.mark.parametrize("name", ["fig10", "fig14_2dof"])
+def test_a_channel_record_naming_no_armcosim_topic_fails_only_the_integrity_check(logs, tmp_path, name):
+    """One flipped bit ('/step_time' -> '.step_time', a channel no other check reads): the channel
+    is left out and named, every other check still passes, and the log fails on integrity alone."""
+    data = bytearray(logs[name].path.read_bytes())
+    at = data.index(b"/step_time")
+    data[at] ^= ord("/") ^ ord(".")
+    path = tmp_path / "renamed.mcap"
+    path.write_bytes(bytes(data))
+    verdict = failed(read_log(path))
+    assert set(verdict) == {"log integrity"}, verdict
+    assert "topic '.step_time' is not one armcosim writes" in verdict["log integrity"]
+
+
 def test_a_bound_that_covers_nothing_fails(logs, tmp_path):
     log = logs["fig10"]
     # a log whose channels do not say what their fields are (another tool's): the bounds cannot be judged
