@@ -660,15 +660,25 @@ def test_the_figure_helper_forks_only_a_process_that_runs_no_other_thread():
 
 
 def test_the_figure_helper_imports_matplotlib_here_once_a_core_comes_free():
-    """Where there is no helper process (no core to spare), ``prepare`` imports matplotlib in a
-    thread as a campaign's last runs are in flight, so that the figure drawn at the end does not
-    wait for the import (in a fresh interpreter: this one has imported matplotlib already)."""
+    """Where there is no helper process (no core to spare), ``prepare`` imports matplotlib as a
+    campaign's last runs are in flight, so that the figure drawn at the end does not wait for the
+    import; in the caller's own thread, every module of it: an import in a thread of its own ran
+    beside Dask's and pandas' imports and once came out half made (CI: "Unable to import Axes3D").
+    In a fresh interpreter: this one has imported matplotlib already."""
     import subprocess
     import sys
 
-    code = ("import sys; from armcosim.display.plotting import FigureHelper\n"
+    code = ("import sys, threading\n"
+            "threads = set()\n"
+            "def hook(event, args):\n"
+            "    if event == 'import' and args[0].split('.')[0] in ('matplotlib', 'mpl_toolkits'):\n"
+            "        threads.add(threading.current_thread().name)\n"
+            "sys.addaudithook(hook)\n"
+            "from armcosim.display.plotting import FigureHelper\n"
             "h = FigureHelper(enabled=False); assert 'matplotlib' not in sys.modules\n"
-            "h.prepare(); h._importer.join(); print('matplotlib.figure' in sys.modules, h.draw(len, 'ab'))")
+            "h.prepare(); print('matplotlib.figure' in sys.modules, 'mpl_toolkits.mplot3d' in sys.modules,\n"
+            "                  sorted(threads), h.draw(len, 'ab'))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert out.returncode == 0, out.stderr[-800:]
-    assert out.stdout.split() == ["True", "2"]
+    assert out.stderr == ""  # no "Unable to import Axes3D"
+    assert out.stdout.split() == ["True", "True", "['MainThread']", "2"]

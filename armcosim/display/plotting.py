@@ -91,7 +91,6 @@ class FigureHelper:
 
     def __init__(self, enabled: bool = True) -> None:
         self._pool: ProcessPoolExecutor | None = None
-        self._importer: threading.Thread | None = None
         if not enabled:  # the caller knows there is no core to spare for it
             return
         # forked only from a process with no other thread: a fork copies no thread, and a lock one
@@ -107,16 +106,16 @@ class FigureHelper:
 
     def prepare(self) -> None:
         """A core has come free (the caller's last runs are in flight): where there is no helper,
-        import matplotlib now, in a thread of this process, so that a figure drawn here at the end
-        does not wait for the import."""
-        if self._pool is None and self._importer is None:
-            self._importer = threading.Thread(target=_import_matplotlib, daemon=True)
-            self._importer.start()
+        import matplotlib now, here, so that the import overlaps those runs instead of following
+        them. In the caller's thread, never a thread of its own: an import running beside another
+        thread's (Dask's, or the caller's pandas for the tables) can deadlock on a module both
+        need, and Python then hands one of them a half-made module (in CI: "Unable to import
+        Axes3D", from matplotlib)."""
+        if self._pool is None:
+            _import_matplotlib()
 
     def draw(self, fn, *args):
         """Draw a figure in the helper process (matplotlib already imported there), or here when it is gone."""
-        if self._importer is not None:
-            self._importer.join()
         if self._pool is not None:
             try:
                 return self._pool.submit(fn, *args).result()
