@@ -490,6 +490,26 @@ def test_a_second_observer_sees_exactly_what_the_log_gets(fmu_dir, tmp_path):
     assert np.array_equal(np.concatenate([t for t, _ in extra.blocks]) * 1e-9, log.time("plant"))
 
 
+
+@pytest.mark.parametrize("rows", [1, 250, 10_000])
+def test_the_memory_log_holds_what_the_file_holds_bit_for_bit(fmu_dir, tmp_path, rows):
+    """A campaign judges a run from its MemoryLog, not the file: every channel's times and fields
+    equal to read_log's, whether the run's rows were known (one table made once), fewer were
+    announced (the tables grow) or more."""
+    from armcosim.mcaplog import MemoryLog
+
+    sc = write(tmp_path, noise=1e-8)
+    memory = MemoryLog(tmp_path / "out" / "m.mcap", rows)
+    log = read_log(master.run(sc, tmp_path / "out", fmu_dir, observers=[memory], flush_steps=97).log_path)
+    kept = memory.run_log()
+    assert kept.topics.keys() == log.topics.keys() and not kept.read_back
+    for topic, fields in log.topics.items():
+        assert kept.topics[topic].keys() == fields.keys(), topic
+        for name, values in fields.items():
+            assert values.size == sc.steps and np.array_equal(kept.topics[topic][name], values), (topic, name)
+            assert kept.topics[topic][name].flags.c_contiguous, (topic, name)
+    assert kept.metadata == log.metadata
+
 def test_integer_and_boolean_variables_are_logged(fig10):
     """The regulator switch (an event-set Boolean input) and the controller's fault code (an
     Integer output) are in the controller's channel, step by step."""

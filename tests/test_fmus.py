@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 from drive import Driver
 
-from armcosim.builder.pythonfmu import FMUS, fmu_path, is_stale, validate
+from armcosim.builder.pythonfmu import FMUS, fmu_file, fmu_path, is_stale, validate
 from armcosim.cosim.fmu_instance import FmuInstance
 from armcosim.cosim.instance import FmuCallError
 
@@ -434,3 +434,32 @@ def test_a_string_parameters_integer_twin_sets_it_for_tools_without_strings(kind
         inst.set_start({f"{twin}_code": len(values)})  # refused when set (native) or at initialisation
         inst.initialise(0.0, 1.0)
     inst.close()
+
+
+@pytest.mark.parametrize("kind", ["python", "native"])
+def test_a_freed_instance_leaves_its_fmpy_wrapper_to_the_next_instance_of_that_fmu(fmu_dir, natives, kind):
+    """Making fmpy's wrapper binds every FMI function anew (3.4 ms; a campaign's every run made two):
+    a freed instance's wrapper is reused by the next instance of the same FMU, which then runs
+    exactly as a first instance does; two instances open at once have a wrapper each."""
+    path = fmu_file(fmu_dir, "ArmPlant", "python") if kind == "python" else natives["ArmPlant"]
+
+    def run(inst) -> list[float]:
+        inst.set_start({"tau": 2.0})
+        inst.initialise(0.0, 1.0)
+        out = []
+        for k in range(5):
+            inst.fmu.doStep(currentCommunicationPoint=k * 1e-3, communicationStepSize=1e-3)
+            out.append(inst.get_value("theta"))
+        return out
+
+    first = FmuInstance(path, "first")
+    wrapper, reference = first.fmu, run(first)
+    first.close()
+    second = FmuInstance(path, "second")
+    assert second.fmu is wrapper and second.fmu.instanceName == "second"
+    other = FmuInstance(path, "other")  # opened while the second one is in use
+    assert other.fmu is not wrapper
+    assert run(second) == reference and run(other) == reference
+    assert reference[-1] != 0.0  # the arm moved: the comparison compares something
+    second.close()
+    other.close()

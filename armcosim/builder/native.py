@@ -22,7 +22,7 @@ import tempfile
 import uuid
 import zipfile
 from pathlib import Path
-from xml.etree import ElementTree as ET
+from typing import TYPE_CHECKING
 
 from ..errors import ArmcosimError
 from ..filesystem.writes import replacing
@@ -30,13 +30,16 @@ from ..fmus import NATIVE_MODELS
 from ..fmus import ranges as value_ranges
 from ..fmus.registry import model as model_of
 from ..provenance import digest_of
-from . import fmi3_description
 from . import folder as fmu_folder
 from .pythonfmu import FMUS, PKG, FmuSpec, build_all, fmu_file, fmu_path, validated
+
+if TYPE_CHECKING:  # the XML is read and written only when an FMU is built, not at every run
+    from xml.etree import ElementTree as ET
 
 COMMON = PKG / "fmus" / "native"
 CFLAGS = ["-std=c99", "-O2", "-fPIC", "-shared", "-ffp-contract=off", "-Wall", "-Wno-unused-parameter",
           "-DARMCOSIM_GLIBC_2_28"]
+FMI3_DESCRIPTION = Path(__file__).with_name("fmi3_description.py")  # imported only to build
 WIN64_CC = "x86_64-w64-mingw32-gcc"  # Debian: apt-get install gcc-mingw-w64-x86-64
 WIN64_FLAGS = ["-std=c99", "-O2", "-shared", "-ffp-contract=off", "-static-libgcc"]
 
@@ -126,6 +129,8 @@ def model_vars_header(md: ET.Element, guid: str, ranges: dict | None = None) -> 
 
 
 def _native_description(python_fmu: Path, spec: FmuSpec, digest: str, fmi: int = 2) -> tuple[bytes, str, ET.Element]:
+    from xml.etree import ElementTree as ET
+
     with zipfile.ZipFile(python_fmu) as z:
         root = ET.fromstring(z.read("modelDescription.xml"))
     guid = str(uuid.UUID(digest[:32]))
@@ -160,7 +165,7 @@ def source_digest(spec: FmuSpec, dest: Path, fmi: int = 2) -> str:
     """What the native FMU is made of: the pythonfmu FMU it takes its interface from, its C sources,
     this module (the header generator and the compiler flags) and ``fmus/ranges.py`` (the rules it
     writes into the header); for FMI 3.0 also the module that writes its description."""
-    extra = [(b"fmi3", Path(fmi3_description.__file__))] if fmi == 3 else []
+    extra = [(b"fmi3", FMI3_DESCRIPTION)] if fmi == 3 else []
     return digest_of([(b"", fmu_path(dest, spec)), (b"", Path(__file__)), (b"ranges", Path(value_ranges.__file__)),
                       *extra, *((path.name.encode(), path) for path in sources(spec, fmi))])
 
@@ -209,6 +214,8 @@ def build_native(spec: FmuSpec, dest: Path, cc: str | None = None, fmi: int = 2)
     header = model_vars_header(root, guid, model_of(spec.model).ranges)
     extra: dict[str, bytes] = {}
     if fmi == 3:
+        from . import fmi3_description
+
         description = fmi3_description.model_description(root, guid, spec.model)
         extra["model_vars3.c"] = fmi3_description.model_vars3_table(root).encode()
     final = fmu_file(dest, spec.model, kind_of(fmi))

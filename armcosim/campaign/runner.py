@@ -240,7 +240,7 @@ def _run_and_judge(sc, task: dict, out_dir: str, fmu_dir: str, backend: str, bui
     name = log_name(sc.name, task["index"])
     # judged from what the run logged, kept in memory (reading the log back took as long as the
     # run's stepping); a long run is read back instead, so memory stays bounded
-    memory = MemoryLog(Path(out_dir) / name) if sc.steps <= MEMORY_JUDGED_STEPS else None
+    memory = MemoryLog(Path(out_dir) / name, sc.steps) if sc.steps <= MEMORY_JUDGED_STEPS else None
     row = {"index": task["index"], "point": task["point"], "seed": task["seed"], **task["parameters"],
            "scenario": sc.name, "host": socket.gethostname(), "armcosim": provenance.version_line(), "attempts": 1}
     try:

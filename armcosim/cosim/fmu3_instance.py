@@ -19,7 +19,7 @@ from fmpy import platform_tuple
 from fmpy.fmi3 import FMU3Slave
 
 from ..errors import ArmcosimError
-from .fmu_instance import FmuInstance
+from .fmu_instance import FmuInstance, wrapper
 from .instance import LoggedMessage
 
 _VOID, _SIZE, _DOUBLE, _INT, _BOOL = ctypes.c_void_p, ctypes.c_size_t, ctypes.c_double, ctypes.c_int, ctypes.c_bool
@@ -55,6 +55,7 @@ class Fmu3Instance(FmuInstance):
     """One instance of an FMI 3.0 FMU (see the module's docstring)."""
 
     TYPES = {"Float64": "Real", "Int32": "Integer", "Boolean": "Boolean", "String": "String"}
+    FREE_CALL = "fmi3FreeInstance"
 
     def __init__(self, path, name: str):
         super().__init__(path, name)
@@ -67,8 +68,8 @@ class Fmu3Instance(FmuInstance):
 
     def _instantiate(self, folder: str, identifier: str):
         try:
-            fmu = FMU3Slave(guid=self.md.guid, unzipDirectory=folder, modelIdentifier=identifier,
-                            instanceName=self.name)
+            fmu = wrapper(self._library, self.name, lambda: FMU3Slave(
+                guid=self.md.guid, unzipDirectory=folder, modelIdentifier=identifier, instanceName=self.name))
         except Exception as exc:  # no binary for this platform, or one this machine cannot load
             raise ArmcosimError(f"{self.name}: {self.path.name} cannot be loaded here: {exc}") from None
         try:

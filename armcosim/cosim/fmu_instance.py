@@ -29,7 +29,29 @@ from .instance import FMI_ERROR, FmuCallError, LoggedMessage, Port, RawCalls, er
 
 _UNPACKED: dict[str, str] = {}  # FMU file (path, size, mtime) -> where this process unpacked it
 _DESCRIPTIONS: dict[str, object] = {}  # FMU file (path, size, mtime) -> its parsed model description
+_IDLE: dict[str, list] = {}  # FMU library -> fmpy wrappers of it whose instance was freed
 scratch.on_remove(_UNPACKED.clear)
+scratch.on_remove(_IDLE.clear)
+
+
+def wrapper(library: str, name: str, make: Callable):
+    """fmpy's wrapper of an FMU's library for a new instance named ``name``: one whose instance
+    was freed, else ``make()``. Making one binds every FMI function of the library anew (3.4 ms:
+    a campaign's every run made two); the library itself stays loaded for the process either way."""
+    idle = _IDLE.get(library)
+    if idle:
+        fmu = idle.pop()
+        fmu.instanceName = name
+        return fmu
+    return make()
+
+
+def release(library: str, fmu, free_call: str) -> None:
+    """Free ``fmu``'s instance and keep the wrapper for the library's next instance (not fmpy's
+    freeInstance: that unloads the library too). A wrapper whose free failed is not kept."""
+    getattr(fmu, free_call)(fmu.component)
+    fmu.component = None
+    _IDLE.setdefault(library, []).append(fmu)
 
 
 def _file_key(path: Path) -> str:
@@ -90,6 +112,7 @@ class FmuInstance:
 
     # the FMI 2.0 type names the master speaks in, by the FMU's own (an FMI 3.0 FMU's Float64 is a Real)
     TYPES = {"Real": "Real", "Integer": "Integer", "Boolean": "Boolean", "String": "String"}
+    FREE_CALL = "fmi2FreeInstance"
 
     def __init__(self, path: str | Path, name: str):
         path = Path(path)
@@ -120,8 +143,9 @@ class FmuInstance:
         # no fmpy logger proxy: it keeps one global callback, so every instance's messages would land
         # with the last instance created (pythonfmu passes plain strings, no printf arguments)
         try:
-            fmu = FMU2Slave(guid=self.md.guid, unzipDirectory=folder, modelIdentifier=identifier,
-                            instanceName=self.name, libraryPath=self._library)
+            fmu = wrapper(self._library, self.name, lambda: FMU2Slave(
+                guid=self.md.guid, unzipDirectory=folder, modelIdentifier=identifier, instanceName=self.name,
+                libraryPath=self._library))
         except Exception as exc:  # no binary for this platform, or one this machine cannot load
             raise ArmcosimError(f"{self.name}: {self.path.name} cannot be loaded here: {exc}") from None
         try:
@@ -288,7 +312,7 @@ class FmuInstance:
         except Exception:
             pass
         try:
-            self.fmu.freeInstance()
+            release(self._library, self.fmu, self.FREE_CALL)
         except Exception:
             pass
 

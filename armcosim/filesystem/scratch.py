@@ -13,9 +13,9 @@ from __future__ import annotations
 
 import atexit
 import os
+import platform
 import re
 import shutil
-import socket
 import tempfile
 from pathlib import Path
 
@@ -52,7 +52,8 @@ def _alive(pid: int) -> bool:
 
 
 def _host() -> str:
-    return re.sub(r"[^A-Za-z0-9]", "", socket.gethostname())[:40]
+    """The host name (gethostname's, without importing socket at every process's start)."""
+    return re.sub(r"[^A-Za-z0-9]", "", platform.node())[:40]
 
 
 def sweep(where: str) -> list[Path]:

@@ -16,12 +16,16 @@ class MemoryLog:
     long as the run's stepping). The same arrays bit for bit; only the file's own integrity (its
     CRCs, read back) is not checked here, and the log says so (``read_back``)."""
 
-    def __init__(self, path: str | Path):
+    def __init__(self, path: str | Path, rows: int = 1024):
+        """``rows``: the rows the run will log (its steps), so that each channel's table is made
+        once at its full size; a run that logs more grows it."""
         self.path = Path(path)
         self._fields: dict[str, list[str]] = {}
         self._channels: dict[str, dict[str, str]] = {}
-        self._blocks: dict[str, list[np.ndarray]] = {}
-        self._times: list[np.ndarray] = []
+        self._capacity = max(1, int(rows))
+        self._filled = 0  # rows kept so far
+        self._times = np.zeros(self._capacity, dtype="<u8")
+        self._columns: dict[str, np.ndarray] = {}  # topic -> fields x capacity, C order: a field's row is contiguous
         self._metadata: dict[str, dict[str, str]] = {}
         self._attachments: dict[str, bytes] = {}
         self.closed = False
@@ -45,13 +49,30 @@ class MemoryLog:
         n = int(times_ns.size)
         if not n:
             return
-        self._times.append(np.ascontiguousarray(times_ns, dtype="<u8").copy())
+        start, end = self._filled, self._filled + n
+        if end > self._capacity:
+            self._grow(max(end, 2 * self._capacity))
+        self._times[start:end] = times_ns
         for topic, values in blocks.items():
             name = topic.lstrip("/")
-            # kept field by field (transposed, C order): the block's one copy is also the layout
-            # run_log hands out, so the end of the run joins the blocks and copies nothing more
-            rows = np.asarray(values, dtype="<f8").reshape(n, len(self._fields[name]))
-            self._blocks.setdefault(name, []).append(np.array(rows.T, order="C"))
+            # kept field by field (transposed) into the run's table: the block's one copy is also
+            # the layout run_log hands out, which then copies nothing
+            table = self._columns.get(name)
+            if table is None:
+                table = self._columns[name] = np.zeros((len(self._fields[name]), self._capacity))
+            table[:, start:end] = np.asarray(values, dtype="<f8").reshape(n, len(self._fields[name])).T
+        self._filled = end
+
+    def _grow(self, capacity: int) -> None:
+        """Room for ``capacity`` rows (a run that logs more rows than it said)."""
+        times = np.zeros(capacity, dtype="<u8")
+        times[:self._filled] = self._times[:self._filled]
+        self._times = times
+        for name, table in self._columns.items():
+            wider = np.zeros((table.shape[0], capacity))
+            wider[:, :self._filled] = table[:, :self._filled]
+            self._columns[name] = wider
+        self._capacity = capacity
 
     def close(self) -> None:
         """The run ended: the log is whole."""
@@ -62,14 +83,16 @@ class MemoryLog:
 
     def run_log(self) -> RunLog:
         """What was logged, as a RunLog (complete when the run closed its log)."""
-        t = np.concatenate(self._times).astype(np.float64) * 1e-9 if self._times else np.zeros(0)
+        n = self._filled
+        t = self._times[:n].astype(np.float64) * 1e-9
         topics = {}
         for topic, fields in self._fields.items():
-            parts = self._blocks.get(topic)
-            # one copy: each field's array contiguous, as read_log gives it
-            cols = np.concatenate(parts, axis=1) if parts else np.zeros((len(fields), 0))
-            times = t if parts else np.zeros(0)
-            topics[topic] = {"time": times, **{f: cols[i] for i, f in enumerate(fields)}}
+            table = self._columns.get(topic)
+            if table is None:  # a channel no block wrote to
+                topics[topic] = {"time": np.zeros(0), **{f: np.zeros(0) for f in fields}}
+                continue
+            # each field's array contiguous, as read_log gives it (a view of the run's table)
+            topics[topic] = {"time": t, **{f: table[i, :n] for i, f in enumerate(fields)}}
         return RunLog(self.path, topics, self._metadata, self._attachments, self.closed, [],
                       channels=self._channels, read_back=False)
 
