@@ -8,6 +8,7 @@ and the ref it names), else from the ``vcs_info`` pip records for an install fro
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import json
 import os
@@ -47,8 +48,10 @@ def _git_commit(checkout: Path) -> str | None:
     return None
 
 
+@functools.cache
 def commit() -> str | None:
-    """armcosim's commit where it was installed from git, else None."""
+    """armcosim's commit where it was installed from git, else None: the code this process
+    imported, so read once per process (every run records it)."""
     found = _git_commit(PACKAGE.parent)
     if found:
         return found

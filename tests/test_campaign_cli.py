@@ -377,6 +377,30 @@ def test_a_bundle_carries_the_files_a_scenario_names_by_their_place_beside_it(tm
         bundle(scenario.load("my/far.toml"), Path(fmu_dir))
 
 
+
+@pytest.mark.parametrize("runs, workers, started", [(1, 2, 1), (3, 2, 2), (2, 4, 2)])
+def test_a_local_campaign_starts_no_more_worker_processes_than_it_has_runs(tmp_path, fmu_dir, monkeypatch, runs,
+                                                                           workers, started):
+    """Each worker is a spawned interpreter (half a second of start-up on a core the runs need): a
+    1-run campaign asked for 2 workers starts one, and leaves the other core to the figure."""
+    from concurrent.futures import ProcessPoolExecutor
+
+    from armcosim.campaign import runner
+
+    sizes = []
+
+    class Counted(ProcessPoolExecutor):
+        def __init__(self, max_workers=None, **kwargs):
+            sizes.append(max_workers)
+            super().__init__(max_workers=max_workers, **kwargs)
+
+    monkeypatch.setattr(runner, "ProcessPoolExecutor", Counted)
+    table = run_campaign(str(_mini(tmp_path)), tmp_path / "c", monte_carlo=runs, workers=workers, engine="local",
+                         fmu_dir=str(fmu_dir), progress=lambda s: None)
+    rows = json.loads((table.parent / "results.json").read_text())
+    assert len(rows) == runs and all(r["completed"] for r in rows)
+    assert sizes == [started]
+
 def test_a_campaign_row_names_its_scenario_host_attempts_and_each_check_with_its_unit(tmp_path, fmu_dir):
     import socket
 

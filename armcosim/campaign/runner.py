@@ -386,6 +386,8 @@ def run_campaign(scenario_path: str | Path, out_dir: str | Path, sweep: dict[str
     todo = [t for t in tasks if t["index"] not in done]
     from ..display.plotting import FigureHelper
 
+    if engine == "local":  # no more worker processes than runs: each spawned one costs an interpreter's start
+        workers = max(1, min(workers, len(todo)))
     # matplotlib's import in a process of its own while the runs go on, where a core is left for it
     spare = scheduler is not None or max(1, workers) < (os.cpu_count() or 1)
     with FigureHelper(enabled=spare) as figures:

@@ -12,6 +12,7 @@ is worked out here and handed to fmpy, so both load the same file (``dlopen`` re
 from __future__ import annotations
 
 import ctypes
+import functools
 import os
 import tempfile
 import zipfile
@@ -57,7 +58,13 @@ def release(library: str, fmu, free_call: str) -> None:
 def _file_key(path: Path) -> str:
     """One FMU file as it is now: its path, size and modification time."""
     stat = path.stat()
-    return f"{path.resolve()}:{stat.st_size}:{stat.st_mtime_ns}"
+    return f"{_resolved(os.path.abspath(path))}:{stat.st_size}:{stat.st_mtime_ns}"
+
+
+@functools.lru_cache(maxsize=64)
+def _resolved(path: str) -> str:
+    """``path`` with its links resolved, once per process (a campaign's worker asks at every run)."""
+    return str(Path(path).resolve())
 
 
 def model_description(path: Path, name: str):
