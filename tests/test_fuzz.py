@@ -205,6 +205,19 @@ def test_a_channel_record_whose_topic_lost_its_slash_is_named_not_a_crash(small_
     assert not integrity.passed and "'.controller'" in integrity.message
 
 
+
+def test_a_scenario_attachment_that_is_no_utf8_is_a_failed_check_not_a_crash(small_log, tmp_path):
+    """Found by the fuzz test above: one flipped bit at the start of the scenario's TOML made its
+    bytes no UTF-8, and the checks raised UnicodeDecodeError reading the scenario back. Now the
+    log has no scenario to judge by, and fails its integrity check."""
+    at = small_log.index(b'\nname = "')
+    bad = bytearray(small_log)
+    bad[at] ^= 0x80  # the TOML's first byte, '\n' (0x0a), becomes 0x8a: no UTF-8 character starts so
+    log = read_log_bytes(bytes(bad), tmp_path / "utf8.mcap")
+    results = run_checks(log)
+    assert not next(r for r in results if r.name == "log integrity").passed
+    assert not all(r.passed for r in results)
+
 def test_a_damaged_chunk_is_left_out_and_named(small_log, tmp_path):
     """The chunk CRC guards logs whose footer is gone too (a killed run): no altered value is read."""
     good = read_log_bytes(small_log, tmp_path / "good.mcap")

@@ -30,7 +30,10 @@ def log_scenario(log: RunLog) -> Scenario | None:
     file it names is opened); None when there is none or it no longer parses (a damaged log
     already fails its integrity check). Computed once per log."""
     if "scenario" not in log.derived:
-        text = log.scenario_text
+        try:
+            text = log.scenario_text
+        except ValueError:  # its bytes are no UTF-8 (a damaged log)
+            text = None
         log.derived["scenario"] = _scenario_of(text, log.info.get("scenario") or log.path.stem,
                                                tuple(sorted(log.scenario_bases.items())),
                                                log.info.get("duration")) if text else None
