@@ -705,21 +705,22 @@ def test_a_campaign_of_more_than_three_pools_worth_of_runs_per_worker_finishes(t
 
 def test_sigterm_ends_a_local_campaign_past_its_first_pool(tmp_path, fmu_dir):
     """SIGTERM once the first pool (50 runs on one worker) has been replaced: exit 130, every run
-    done has its row and its log."""
+    done has its row and its log. 1000 runs: with 200, the runs (20 steps each) once all ended
+    between the progress line the test waits for and the signal."""
     import signal
 
     proc = subprocess.Popen([sys.executable, "-m", "armcosim", "campaign", str(_tiny(tmp_path)), "--monte-carlo",
-                             "200", "--workers", "1", "--fmu-kind", "python", "-o", str(tmp_path / "c"), "--fmus",
+                             "1000", "--workers", "1", "--fmu-kind", "python", "-o", str(tmp_path / "c"), "--fmus",
                              str(fmu_dir)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     for line in proc.stdout:  # wait for the state: more rows than one pool holds
-        done = re.search(r"(\d+)/200 runs done", line)
+        done = re.search(r"(\d+)/1000 runs done", line)
         if done and int(done.group(1)) > 55:
             break
     proc.send_signal(signal.SIGTERM)
     _, err = proc.communicate(timeout=120)
     assert proc.returncode == 130, err[-2000:]
     rows = list(csv.DictReader(open(tmp_path / "c" / "results.csv")))
-    assert 55 < len(rows) < 200 and all(r["completed"] == "True" for r in rows)
+    assert 55 < len(rows) < 1000 and all(r["completed"] == "True" for r in rows)
     assert sorted(p.name for p in (tmp_path / "c").glob("*.mcap")) == sorted(r["log"] for r in rows)
 
 
@@ -754,7 +755,7 @@ def test_a_signal_to_the_process_group_records_every_finished_run_and_prints_one
                              "-o", str(tmp_path / "c"), "--fmus", str(fmu_dir), "--workers", "2", "--engine", engine],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
     for line in proc.stdout:  # a few runs are done: the campaign is under way
-        done = re.search(r"(\d+)/200 runs done", line)
+        done = re.search(r"(\d+)/1000 runs done", line)
         if done and int(done.group(1)) >= 3:
             break
     os.killpg(proc.pid, getattr(signal, signal_name))
