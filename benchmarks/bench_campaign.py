@@ -14,10 +14,10 @@ configuration in turn, and every ratio is taken within a round (the machine's sp
 Each configuration's CPU seconds per run (this process, its children and the external cluster's
 processes) are printed beside the wall times. After the rounds, once:
 
-* per-run cost on one worker: the slope of a 1-worker campaign's wall time (--cost-runs runs,
-  then twice as many: the fixed cost cancels) against the runs' own stepping time (the loop with
-  its log's blocks, ``stepping (s)``), with the default log and with a summary log
-  (``[log] channels = []``: no time series);
+* per-run cost on one worker: in a 1-worker campaign of --cost-runs runs, the median time
+  between two results reaching the client (no fixed cost in it) against the runs' median
+  stepping time (the loop with its log's blocks, ``stepping (s)``), with the default log and
+  with a summary log (``[log] channels = []``: no time series), --cost-repeats times interleaved;
 * fixed cost: a 1-run ``armcosim campaign`` as a process against ``armcosim run`` of the same run
   (local pool), and a 1-run campaign on a LocalCluster and on the external cluster, as processes.
 
@@ -169,59 +169,59 @@ def verdict(values: list[float], goal: float, at_least: bool = False) -> str:
     return f"(goal {'>=' if at_least else '<='} {goal:g}: {'met' if met else 'NOT met'})"
 
 
-def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--runs", type=int, default=300, help="runs per campaign (default 300)")
-    ap.add_argument("--rounds", type=int, default=3, help="rounds of every configuration (default 3)")
-    ap.add_argument("--cost-runs", type=int, default=40,
-                    help="runs of the per-run cost campaigns, then twice as many (default 40)")
-    ap.add_argument("--pairs", type=int, default=5, help="pairs of processes for the fixed costs (default 5)")
-    args = ap.parse_args()
-    rounds: list[dict[str, tuple]] = []
-    with tempfile.TemporaryDirectory() as tmp:
-        out = Path(tmp)
-        fmus = f"{tmp}/fmus"
-        build_all(fmus, progress=lambda s: None)
-        build_natives(fmus, progress=lambda s: None)
-        home = out / "cluster"
-        home.mkdir()
-        address, procs = external_cluster(home)
-        try:
-            for i in range(args.rounds):
-                rounds.append(one_round("fig10", out, args.runs, fmus, address, procs))
-                print(f"round {i + 1} of {args.rounds} done", file=sys.stderr, flush=True)
-            cost = {}
-            for label, log in (("default log", None), ("summary log", {"channels": []})):
-                walls = {}
-                for n in (args.cost_runs, 2 * args.cost_runs):  # the slope: no fixed cost in it
-                    t0 = time.perf_counter()
-                    rows = campaign_rows("fig10", out / "c", n, fmus, engine="local", workers=1, log=log)
-                    walls[n] = time.perf_counter() - t0
-                per_run = (walls[2 * args.cost_runs] - walls[args.cost_runs]) / args.cost_runs
-                cost[label] = (per_run, statistics.mean(r["stepping (s)"] for r in rows),
-                               sum((out / "c" / r["log"]).stat().st_size for r in rows) / len(rows))
-                shutil.rmtree(out / "c")
-            py = [sys.executable, "-m", "armcosim"]
-            fixed = {"local": [], "LocalCluster": [], "external": []}
-            run_walls = []
-            for i in range(args.pairs):
-                run_walls.append(process_wall([*py, "run", "fig10", "--no-report", "-o", f"{tmp}/r{i}",
-                                               "--fmus", fmus], out))
-                for engine, extra in (("local", ["--engine", "local"]), ("LocalCluster", ["--engine", "dask"]),
-                                      ("external", ["--scheduler", address])):
-                    fixed[engine].append(process_wall([*py, "campaign", "fig10", "--monte-carlo", "1", "-o",
-                                                       f"{tmp}/f{engine}{i}", "--fmus", fmus, *extra], out))
-        finally:
-            stop(procs)
+def per_run_costs(out: Path, fmus: str, runs: int, repeats: int) -> dict[str, list[tuple[float, float, float]]]:
+    """Per log kind, ``repeats`` measurements, interleaved: (per run, stepping, log size), medians
+    over one 1-worker campaign of ``runs`` runs. A run's cost is the time between two results
+    reaching the client (the first few left out: the worker's start), which holds everything a
+    run costs on its worker and the pool's hand-over, and no fixed cost; the median keeps a
+    moment of the machine's drift out (a slope between two campaigns did not: 0.7-1.7x)."""
+    from armcosim.display.progress import CampaignStatus
 
+    cost: dict[str, list[tuple[float, float, float]]] = {"default log": [], "summary log": []}
+    for _ in range(repeats):
+        for label, log in (("default log", None), ("summary log", {"channels": []})):
+            arrivals: list[float] = []
+
+            def note(status, arrivals=arrivals) -> None:
+                if isinstance(status, CampaignStatus):
+                    arrivals.append(status.elapsed)
+
+            table = run_campaign("fig10", out / "c", monte_carlo=runs, fmu_dir=fmus, progress=note, fresh=True,
+                                 engine="local", workers=1, log=log)
+            rows = json.loads((table.parent / "results.json").read_text())
+            gaps = [b - a for a, b in zip(arrivals[WARM_RUNS:-1], arrivals[WARM_RUNS + 1:], strict=True)]
+            size = sum((out / "c" / r["log"]).stat().st_size for r in rows) / len(rows)
+            cost[label].append((statistics.median(gaps), statistics.median(r["stepping (s)"] for r in rows), size))
+            shutil.rmtree(out / "c")
+    return cost
+
+
+WARM_RUNS = 3  # results left out of the per-run cost: the worker's start and its first runs
+
+
+def fixed_costs(tmp: str, out: Path, fmus: str, address: str, pairs: int) -> tuple[dict[str, list[float]], list[float]]:
+    """1-run campaigns as processes (local pool, LocalCluster, the external cluster), each pair of
+    measurements beside an ``armcosim run`` of the same run."""
+    py = [sys.executable, "-m", "armcosim"]
+    fixed: dict[str, list[float]] = {"local": [], "LocalCluster": [], "external": []}
+    run_walls = []
+    for i in range(pairs):
+        run_walls.append(process_wall([*py, "run", "fig10", "--no-report", "-o", f"{tmp}/r{i}", "--fmus", fmus], out))
+        for engine, extra in (("local", ["--engine", "local"]), ("LocalCluster", ["--engine", "dask"]),
+                              ("external", ["--scheduler", address])):
+            fixed[engine].append(process_wall([*py, "campaign", "fig10", "--monte-carlo", "1", "-o",
+                                               f"{tmp}/f{engine}{i}", "--fmus", fmus, *extra], out))
+    return fixed, run_walls
+
+
+def print_rounds(rounds: list[dict[str, tuple]], n: int) -> None:
     def wall(name: str) -> list[float]:
         return [r[name][0] for r in rounds]
 
     def ratio(a: str, b: str) -> list[float]:
         return [r[a][0] / r[b][0] for r in rounds]
 
-    n = args.runs
-    print(f"Fig. 10 Monte Carlo, {n} runs of 40 s simulated, native FMUs, {args.rounds} rounds "
+    print(f"Fig. 10 Monte Carlo, {n} runs of 40 s simulated, native FMUs, {len(rounds)} rounds "
           f"(python {sys.version.split()[0]}, {os.cpu_count()} cores); median (min–max) over the rounds:")
     print(f"  {'configuration':26s} {'wall (s)':22s} {'/ plain pool':22s} CPU per run (ms)")
     goals = {"local, 2 workers": 1.05, "Dask LocalCluster (2)": 1.25, "external Dask, --store": 1.15,
@@ -238,17 +238,59 @@ def main() -> None:
     for name in ("Dask LocalCluster (2)", "external Dask, --store", "external Dask, logs back"):
         extra = [(r[name][1] - r["local, 2 workers"][1]) / n * 1e3 for r in rounds]
         print(f"  {name}: CPU per run over the local pool {spread(extra, '+.0f')} ms {verdict(extra, 20)}")
-    for label, (per_run, stepping, size) in cost.items():
+
+
+def print_costs(cost: dict[str, list[tuple[float, float, float]]]) -> None:
+    for label, measured in cost.items():
         goal = 1.5 if label == "default log" else 1.2
-        print(f"  per-run cost on one worker, {label}: {per_run * 1e3:.0f} ms against {stepping * 1e3:.0f} ms "
-              f"of stepping = {per_run / stepping:.2f}x {verdict([per_run / stepping], goal)}; "
-              f"{size / 1e6:.3f} MB per log")
+        ratios = [per_run / stepping for per_run, stepping, _ in measured]
+        print(f"  per-run cost on one worker, {label} ({len(measured)} campaigns): "
+              f"{spread([m[0] * 1e3 for m in measured], '.0f')} ms against "
+              f"{spread([m[1] * 1e3 for m in measured], '.0f')} ms of stepping = {spread(ratios, '.2f')}x "
+              f"{verdict(ratios, goal)}; {measured[0][2] / 1e6:.3f} MB per log")
+
+
+def print_fixed(fixed: dict[str, list[float]], run_walls: list[float]) -> None:
     local = [f / r for f, r in zip(fixed["local"], run_walls, strict=True)]
     print(f"  fixed cost: a 1-run campaign (local pool) as a process {spread(fixed['local'], '.2f')} s against "
           f"'armcosim run' {spread(run_walls, '.2f')} s = {spread(local, '.2f')}x {verdict(local, 1.5)}")
     for engine in ("LocalCluster", "external"):
         print(f"  fixed cost: a 1-run campaign on {engine} as a process {spread(fixed[engine], '.2f')} s "
               f"{verdict(fixed[engine], 3.0)}")
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--runs", type=int, default=300, help="runs per campaign (default 300)")
+    ap.add_argument("--rounds", type=int, default=3, help="rounds of every configuration (default 3; 0: none)")
+    ap.add_argument("--cost-runs", type=int, default=60, help="runs of each per-run cost campaign (default 60)")
+    ap.add_argument("--cost-repeats", type=int, default=3,
+                    help="per-run cost measurements of each log kind, interleaved (default 3; 0: none)")
+    ap.add_argument("--pairs", type=int, default=5, help="pairs of processes for the fixed costs (default 5; 0: none)")
+    args = ap.parse_args()
+    rounds: list[dict[str, tuple]] = []
+    with tempfile.TemporaryDirectory() as tmp:
+        out = Path(tmp)
+        fmus = f"{tmp}/fmus"
+        build_all(fmus, progress=lambda s: None)
+        build_natives(fmus, progress=lambda s: None)
+        home = out / "cluster"
+        home.mkdir()
+        address, procs = external_cluster(home)
+        try:
+            for i in range(args.rounds):
+                rounds.append(one_round("fig10", out, args.runs, fmus, address, procs))
+                print(f"round {i + 1} of {args.rounds} done", file=sys.stderr, flush=True)
+            cost = per_run_costs(out, fmus, args.cost_runs, args.cost_repeats) if args.cost_repeats else {}
+            fixed, run_walls = fixed_costs(tmp, out, fmus, address, args.pairs)
+        finally:
+            stop(procs)
+    if rounds:
+        print_rounds(rounds, args.runs)
+    if cost:
+        print_costs(cost)
+    if run_walls:
+        print_fixed(fixed, run_walls)
 
 
 if __name__ == "__main__":
