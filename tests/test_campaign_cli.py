@@ -716,6 +716,8 @@ def test_sigterm_ends_a_local_campaign_past_its_first_pool(tmp_path, fmu_dir):
         done = re.search(r"(\d+)/1000 runs done", line)
         if done and int(done.group(1)) > 55:
             break
+    else:
+        pytest.fail("the campaign ended before the state the test waits for")
     proc.send_signal(signal.SIGTERM)
     _, err = proc.communicate(timeout=120)
     assert proc.returncode == 130, err[-2000:]
@@ -755,9 +757,11 @@ def test_a_signal_to_the_process_group_records_every_finished_run_and_prints_one
                              "-o", str(tmp_path / "c"), "--fmus", str(fmu_dir), "--workers", "2", "--engine", engine],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
     for line in proc.stdout:  # a few runs are done: the campaign is under way
-        done = re.search(r"(\d+)/1000 runs done", line)
+        done = re.search(r"(\d+)/200 runs done", line)
         if done and int(done.group(1)) >= 3:
             break
+    else:
+        pytest.fail("the campaign ended before the state the test waits for")
     os.killpg(proc.pid, getattr(signal, signal_name))
     _, err = proc.communicate(timeout=120)
     assert proc.returncode == 130, err
