@@ -218,6 +218,22 @@ def test_a_scenario_attachment_that_is_no_utf8_is_a_failed_check_not_a_crash(sma
     assert not next(r for r in results if r.name == "log integrity").passed
     assert not all(r.passed for r in results)
 
+
+def test_a_base_scenario_attachment_that_is_no_utf8_is_a_failed_check_not_a_crash(fmu_dir, tmp_path):
+    """The same for the base a scenario builds on (Fig. 12's): its bytes are decoded too."""
+    from armcosim.mcaplog.reader import BASE_ATTACHMENT
+
+    sc = scenario.with_duration(scenario.load("fig12_proposed"), 0.5)
+    data = master.run(sc, tmp_path, fmu_dir).log_path.read_bytes()
+    base = next(raw for name, raw in read_log(tmp_path / "fig12_proposed.mcap").attachments.items()
+                if name.startswith(BASE_ATTACHMENT))
+    bad = bytearray(data)
+    bad[data.index(base)] ^= 0x80  # the base's first byte: no UTF-8 character starts with it
+    log = read_log_bytes(bytes(bad), tmp_path / "base.mcap")
+    results = run_checks(log)
+    assert not next(r for r in results if r.name == "log integrity").passed
+    assert not all(r.passed for r in results)
+
 def test_a_damaged_chunk_is_left_out_and_named(small_log, tmp_path):
     """The chunk CRC guards logs whose footer is gone too (a killed run): no altered value is read."""
     good = read_log_bytes(small_log, tmp_path / "good.mcap")

@@ -31,11 +31,10 @@ def log_scenario(log: RunLog) -> Scenario | None:
     already fails its integrity check). Computed once per log."""
     if "scenario" not in log.derived:
         try:
-            text = log.scenario_text
-        except ValueError:  # its bytes are no UTF-8 (a damaged log)
-            text = None
-        log.derived["scenario"] = _scenario_of(text, log.info.get("scenario") or log.path.stem,
-                                               tuple(sorted(log.scenario_bases.items())),
+            text, bases = log.scenario_text, tuple(sorted(log.scenario_bases.items()))
+        except ValueError:  # the scenario's or a base's bytes are no UTF-8 (a damaged log)
+            text = bases = None
+        log.derived["scenario"] = _scenario_of(text, log.info.get("scenario") or log.path.stem, bases,
                                                log.info.get("duration")) if text else None
     return log.derived["scenario"]
 
