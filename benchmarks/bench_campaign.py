@@ -96,8 +96,8 @@ def measured(fn, procs: list | None = None) -> tuple[float, float, list[dict]]:
     return wall, cpu, rows
 
 
-def campaign_rows(sc: str, out: Path, runs: int, fmus: str, **engine) -> list[dict]:
-    table = run_campaign(sc, out, monte_carlo=runs, fmu_dir=fmus, progress=lambda s: None, fresh=True, **engine)
+def campaign_rows(sc: str, out: Path, runs: int, fmus: str, progress=lambda s: None, **engine) -> list[dict]:
+    table = run_campaign(sc, out, monte_carlo=runs, fmu_dir=fmus, progress=progress, fresh=True, **engine)
     return json.loads((table.parent / "results.json").read_text())
 
 
@@ -186,9 +186,7 @@ def per_run_costs(out: Path, fmus: str, runs: int, repeats: int) -> dict[str, li
                 if isinstance(status, CampaignStatus):
                     arrivals.append(status.elapsed)
 
-            table = run_campaign("fig10", out / "c", monte_carlo=runs, fmu_dir=fmus, progress=note, fresh=True,
-                                 engine="local", workers=1, log=log)
-            rows = json.loads((table.parent / "results.json").read_text())
+            rows = campaign_rows("fig10", out / "c", runs, fmus, progress=note, engine="local", workers=1, log=log)
             gaps = [b - a for a, b in zip(arrivals[WARM_RUNS:-1], arrivals[WARM_RUNS + 1:], strict=True)]
             size = sum((out / "c" / r["log"]).stat().st_size for r in rows) / len(rows)
             cost[label].append((statistics.median(gaps), statistics.median(r["stepping (s)"] for r in rows), size))
@@ -268,6 +266,8 @@ def main() -> None:
                     help="per-run cost measurements of each log kind, interleaved (default 3; 0: none)")
     ap.add_argument("--pairs", type=int, default=5, help="pairs of processes for the fixed costs (default 5; 0: none)")
     args = ap.parse_args()
+    if args.cost_repeats and args.cost_runs < WARM_RUNS + 2:
+        ap.error(f"--cost-runs {args.cost_runs}: at least {WARM_RUNS + 2} (the first {WARM_RUNS} results are left out)")
     rounds: list[dict[str, tuple]] = []
     with tempfile.TemporaryDirectory() as tmp:
         out = Path(tmp)
