@@ -602,7 +602,7 @@ def main(argv: list[str] | None = None) -> int:
         print("armcosim: interrupted", file=sys.stderr)
         return 130
     except BrokenPipeError:  # the reader went away (`armcosim scenarios | head`): not an error
-        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())  # no second error at exit
+        _stdout_to_nowhere()
         return 0
     except ArmcosimError as exc:
         print(f"armcosim: error: {exc}", file=sys.stderr)
@@ -619,12 +619,21 @@ def main(argv: list[str] | None = None) -> int:
         return 3
 
 
+def _stdout_to_nowhere() -> None:
+    """stdout onto /dev/null once its reader is gone, so that no later flush (ours, or the
+    interpreter's at exit, which would make the exit status 120) meets the broken pipe again."""
+    os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+
+
 def exit_now(code: int) -> None:
     """End the process with ``code``. Once a pythonfmu FMU has been loaded here, skip the
     interpreter's finalisation: pythonfmu's libraries can corrupt the heap while Python shuts down
     (glibc aborts, exit 134, after the result was printed: 4 in 10 runs of a test module here, 0 in
     12 with this exit). Everything is written and closed before: logs, tables, the streams."""
-    sys.stdout.flush()
+    try:
+        sys.stdout.flush()
+    except BrokenPipeError:  # the reader went away before the output still buffered: not an error
+        _stdout_to_nowhere()
     sys.stderr.flush()
     if "armcosim.cosim.fmu_instance" in sys.modules and os.environ.get("ARMCOSIM_FULL_EXIT") != "1":
         sys.modules["armcosim.filesystem.scratch"].remove()  # what this process unpacked: atexit will not run

@@ -177,11 +177,19 @@ def test_cli_ssp_writes_the_archive_and_refuses_another_suffix(tmp_path, fmu_dir
                                                "an SSP archive must end in .ssp")
 
 
-def test_a_closed_pipe_is_not_an_error():
-    # `armcosim scenarios | head -0`: the reader is gone before the first line (the command takes
-    # far longer to start than this takes to close), so the first write meets a broken pipe
+@pytest.mark.parametrize("unbuffered", ["", "1"])
+def test_a_closed_pipe_is_not_an_error(unbuffered):
+    """`armcosim scenarios | head -0`: the reader is gone before the first line (the command takes
+    far longer to start than this takes to close), so the first write meets a broken pipe. With
+    stdout buffered, as a user's shell has it, that write is the flush at exit (which exited 120
+    while CI, with PYTHONUNBUFFERED=1 set, saw 0); unbuffered, it is the first print."""
+    import os
+
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONUNBUFFERED"}
+    if unbuffered:
+        env["PYTHONUNBUFFERED"] = unbuffered
     proc = subprocess.Popen([sys.executable, "-m", "armcosim", "scenarios"], stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE)
+                            stderr=subprocess.PIPE, env=env)
     proc.stdout.close()
     assert proc.wait(timeout=60) == 0
     assert b"error" not in proc.stderr.read()
