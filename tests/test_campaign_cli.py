@@ -5,6 +5,7 @@ from __future__ import annotations
 import csv
 import json
 import math
+import os
 import re
 import subprocess
 import sys
@@ -604,20 +605,28 @@ def test_a_run_writes_its_log_in_place_on_this_machine_and_copies_it_to_a_remote
                                         for k in logs[0].topics["plant"])
 
 
-def test_a_local_cluster_starts_its_workers_without_the_dashboards_profiler_and_monitor(tmp_path):
-    """No dashboard shows them, and both cost every run CPU (benchmarks/bench_local_cluster_config.py)."""
+def test_a_local_cluster_starts_its_workers_without_the_dashboards_profiler_and_monitor(tmp_path, monkeypatch):
+    """No dashboard shows them, and both cost every run CPU (benchmarks/bench_local_cluster_config.py);
+    nor with the nanny's fixed malloc trim threshold (35-50 % of a run's CPU,
+    benchmarks/bench_malloc_thresholds.py), which the nanny also wrote into this process's own
+    environment, for the workers of a local campaign after it."""
     import dask
 
     from armcosim.campaign.runner import LOCAL_CLUSTER_CONFIG, _dask_client
 
+    monkeypatch.delenv("MALLOC_TRIM_THRESHOLD_", raising=False)
     client, cluster, _ = _dask_client(1, None)
     try:
         seen = client.run(lambda: {k: dask.config.get(k) for k in LOCAL_CLUSTER_CONFIG})
+        environ = client.run(lambda: sorted(k for k in os.environ if k.startswith("MALLOC_")))
     finally:
         client.close()
         cluster.close()
     assert list(seen.values()) == [{"distributed.worker.profile.enabled": False,
-                                    "distributed.admin.system-monitor.interval": "5s"}]
+                                    "distributed.admin.system-monitor.interval": "5s",
+                                    "distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_": None}]
+    assert list(environ.values()) == [[]]
+    assert "MALLOC_TRIM_THRESHOLD_" not in os.environ
     assert dask.config.get("distributed.worker.profile.enabled") is True  # this process's config is untouched
 
 

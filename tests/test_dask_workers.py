@@ -6,6 +6,7 @@ one that never comes is one line too."""
 from __future__ import annotations
 
 import json
+import os
 import subprocess
 import sys
 import time
@@ -314,37 +315,48 @@ def test_the_stop_asks_the_scheduler_when_the_run_ends():
         assert stop.final() is True and stop() is True
 
 
-def test_the_workers_profiler_is_off_while_a_campaign_runs_and_on_again_after(cluster):
-    """Issue 28: Dask's sampling profiler (a stack walk every 10 ms) cost a run on a cluster that
-    is already up about 32 ms of CPU. A campaign stops it on every worker, a worker that joins
-    meanwhile included, and starts it again when done (when the last of two campaigns is done)."""
+def test_the_workers_profiler_and_malloc_thresholds_are_set_while_a_campaign_runs_and_put_back_after(cluster):
+    """Issue 28: on a cluster that is already up, Dask's sampling profiler (a stack walk every 10
+    ms) cost a run about 32 ms of CPU, and the nanny's MALLOC_TRIM_THRESHOLD_ (glibc's mmap
+    threshold fixed at 128 KiB) 35-50 %. A campaign stops the one and widens the other on every
+    worker, a worker that joins meanwhile included, and puts both back when done (when the last of
+    two campaigns is done). The thresholds are seen through glibc: whether a 1 MiB allocation on
+    the worker is an mmap of its own."""
     from distributed import Client
+    from test_malloc_thresholds import PROBE
 
-    from armcosim.campaign.runner import worker_profiler_paused
+    from armcosim.campaign.dask_workers import campaign_settings
 
     cluster.start_worker()
     cluster.start_worker()
     with Client(cluster.address, timeout="30s") as client:
         client.wait_for_workers(2, timeout=60)
 
-        def profiling() -> list[bool]:
-            return sorted(client.run(lambda dask_worker: "profile" in dask_worker.periodic_callbacks
-                                     and dask_worker.periodic_callbacks["profile"].is_running()).values())
+        def state() -> list[tuple[bool, bool]]:
+            def on_worker(dask_worker) -> tuple[bool, bool]:
+                probe: dict = {}
+                exec(PROBE, probe)  # noqa: S102 - the test's own probe, run on the worker
+                return ("profile" in dask_worker.periodic_callbacks
+                        and dask_worker.periodic_callbacks["profile"].is_running(), probe["mmapped"]())
 
-        assert profiling() == [True, True]
-        with worker_profiler_paused(client, "first"):
-            assert profiling() == [False, False]
-            with worker_profiler_paused(client, "second"):
-                assert profiling() == [False, False]
-            assert profiling() == [False, False]  # the first campaign still runs
+            return sorted(client.run(on_worker).values())
+
+        assert client.run(lambda: os.environ.get("MALLOC_TRIM_THRESHOLD_")) == {
+            w: "65536" for w in client.scheduler_info()["workers"]}  # what a nanny starts its workers with
+        assert state() == [(True, True), (True, True)]  # profiled; 1 MiB is an mmap
+        with campaign_settings(client, "first"):
+            assert state() == [(False, False), (False, False)]
+            with campaign_settings(client, "second"):
+                assert state() == [(False, False), (False, False)]
+            assert state() == [(False, False), (False, False)]  # the first campaign still runs
             cluster.start_worker()
             client.wait_for_workers(3, timeout=60)
             for _ in range(600):  # a state waited for (a minute at most): the newcomer's plugin set up
-                if profiling() == [False, False, False]:
+                if state() == [(False, False)] * 3:
                     break
                 time.sleep(0.1)
-            assert profiling() == [False, False, False]
-        assert profiling() == [True, True, True]
+            assert state() == [(False, False)] * 3
+        assert state() == [(True, True)] * 3
 
 
 def test_the_clients_failed_reconnect_is_left_to_the_campaigns_one_line_even_after_its_dask_block(caplog):

@@ -33,8 +33,8 @@ from ..errors import ArmcosimError
 from ..filesystem.writes import replacing, write_text
 from ..fmus.catalogue import override_problems
 from ..mcaplog import partial_name
+from . import dask_workers, malloc_thresholds, stores
 from . import signals as campaign_signals
-from . import stores
 
 # workers start as fresh interpreters: forking a process that already runs threads (BLAS, Dask,
 # libcosim) can deadlock, and Python 3.14 no longer forks by default either
@@ -102,6 +102,7 @@ def _start_local_worker(scenario_path: str, sc) -> None:
     """A local pool's worker starts: SIGINT and SIGTERM are the campaign's, and its scenario is
     the one the campaign loaded and checked (each run applies its duration and log to it)."""
     campaign_signals.leave_signals()
+    malloc_thresholds.widen(always=True)  # its own process: from the first run on, whatever its environment says
     _CAMPAIGN_SCENARIOS.clear()
     _CAMPAIGN_SCENARIOS[scenario_path] = sc
 
@@ -604,9 +605,12 @@ SCHEDULER_TIMEOUT = 10  # s: how long a campaign waits for the scheduler at --sc
 
 
 # a LocalCluster's workers are started without what only a dashboard would show: the sampling
-# profiler (a stack walk every 10 ms) and the system monitor's frequent samples
+# profiler (a stack walk every 10 ms) and the system monitor's frequent samples; and without the
+# nanny's fixed malloc trim threshold (malloc_thresholds: 35-50 % of a run's CPU), which the
+# nanny would also have written into this process's own environment, for a local pool's workers
 LOCAL_CLUSTER_CONFIG = {"distributed.worker.profile.enabled": False,
-                        "distributed.admin.system-monitor.interval": "5s"}
+                        "distributed.admin.system-monitor.interval": "5s",
+                        "distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_": None}
 
 
 def _workers_ready(client, progress, wait: float, local: bool = False) -> None:
@@ -769,65 +773,6 @@ class _Received:
         return {**row, "attempts": self.attempts}
 
 
-PROFILER_CALLBACKS = ("profile", "profile-cycle")  # a Dask worker's sampling profiler (a stack walk every 10 ms)
-
-
-def _profiler_plugin(token: str):
-    """A Dask worker plugin that stops the worker's sampling profiler while a campaign runs and
-    starts it again when the campaign unregisters it: on a cluster that is already up it cost
-    the runs about 32 ms of CPU each (issue 28), and its record (the dashboard's profile page)
-    means little for short runs of compiled code. Counted per worker, so that two campaigns on
-    one cluster start it again only when both are done."""
-    from distributed.diagnostics.plugin import WorkerPlugin
-
-    class ProfilerPaused(WorkerPlugin):
-        name = f"armcosim-profiler-paused-{token}"
-
-        def setup(self, worker) -> None:
-            # taken out of the worker's callbacks, not only stopped: a worker that joins is set up
-            # before it starts its callbacks, and would start the profiler again
-            paused = worker.__dict__.setdefault("_armcosim_profiler", {"campaigns": 0, "taken": {}})
-            if paused["campaigns"] == 0:
-                paused["taken"] = {k: worker.periodic_callbacks.pop(k) for k in PROFILER_CALLBACKS
-                                   if k in worker.periodic_callbacks}
-                for pc in paused["taken"].values():
-                    pc.stop()
-            paused["campaigns"] += 1
-
-        def teardown(self, worker) -> None:
-            paused = worker.__dict__.get("_armcosim_profiler")
-            if not paused or paused["campaigns"] == 0:
-                return
-            paused["campaigns"] -= 1
-            if paused["campaigns"] == 0:
-                worker.periodic_callbacks.update(paused["taken"])
-                for pc in paused["taken"].values():
-                    pc.start()
-                paused["taken"] = {}
-
-    return ProfilerPaused()
-
-
-@contextlib.contextmanager
-def worker_profiler_paused(client, token: str) -> Iterator[None]:
-    """The workers' profiler off for the campaign ``token`` (see ``_profiler_plugin``); a worker
-    that joins meanwhile gets the plugin too. A cluster that refuses plugins runs as it is."""
-    plugin = _profiler_plugin(token)
-    try:
-        client.register_plugin(plugin)
-    except Exception:  # noqa: BLE001 - e.g. a scheduler that does not allow it: the runs go on profiled
-        yield
-        return
-    try:
-        yield
-    finally:
-        # a lost scheduler takes no message (and asking made the client wait 10 s to reconnect,
-        # then log an error); its workers are gone or will join another scheduler, plugin-free
-        if getattr(client, "status", "running") == "running":
-            with contextlib.suppress(Exception):
-                client.unregister_worker_plugin(plugin.name)
-
-
 DRAIN_SECONDS = 30.0  # s: how long an interrupted campaign waits for the runs on its workers to end
 
 
@@ -876,7 +821,7 @@ def _run_on_dask(dask, tasks, shipped, out_dir: Path, backend, fmu_kind, store, 
     client.subscribe_topic(ATTEMPT_TOPIC, attempted)
     direct = dask.cluster is None  # a LocalCluster's workers write the logs in place: nothing to fetch
     try:
-        with campaign_signals.noted() as stop, worker_profiler_paused(client, token):
+        with campaign_signals.noted() as stop, dask_workers.campaign_settings(client, token):
             [bundle] = client.scatter([shipped], broadcast=True, hash=False)
             futures = {client.submit(run_shipped, bundle, t, backend, fmu_kind, store,
                                      str(in_place) if in_place else None, pure=False): t
