@@ -410,6 +410,22 @@ def test_a_local_campaign_starts_no_more_worker_processes_than_it_has_runs(tmp_p
     assert len(rows) == runs and all(r["completed"] for r in rows)
     assert sizes == [started]
 
+
+def test_a_local_cluster_starts_no_more_workers_than_its_campaign_has_runs(tmp_path, fmu_dir, monkeypatch):
+    from armcosim.campaign import runner
+
+    sizes, made = [], runner._dask_client
+
+    def counted(workers, scheduler):
+        sizes.append(workers)
+        return made(workers, scheduler)
+
+    monkeypatch.setattr(runner, "_dask_client", counted)
+    table = run_campaign(str(_mini(tmp_path)), tmp_path / "c", monte_carlo=1, workers=2, engine="dask",
+                         fmu_dir=str(fmu_dir), progress=lambda s: None)
+    assert [r["completed"] for r in json.loads((table.parent / "results.json").read_text())] == [True]
+    assert sizes == [1]
+
 def test_a_campaign_row_names_its_scenario_host_attempts_and_each_check_with_its_unit(tmp_path, fmu_dir):
     import socket
 
@@ -770,11 +786,13 @@ def test_a_signal_to_the_process_group_records_every_finished_run_and_prints_one
 
     longer = write_loop(tmp_path, name="longer", duration=20.0, seed=3, noise=1e-10, design="", rate="",
                         human='{ kind = "sine", amplitude = 5.0, frequency = 1.0 }')
-    proc = subprocess.Popen([sys.executable, "-m", "armcosim", "campaign", str(longer), "--monte-carlo", "200",
+    proc = subprocess.Popen([sys.executable, "-m", "armcosim", "campaign", str(longer), "--monte-carlo", "1000",
                              "-o", str(tmp_path / "c"), "--fmus", str(fmu_dir), "--workers", "2", "--engine", engine],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
-    for line in proc.stdout:  # a few runs are done: the campaign is under way
-        done = re.search(r"(\d+)/200 runs done", line)
+    # a few runs are done: the campaign is under way. Its progress comes as a line every 5 s (no
+    # terminal): 1000 runs, so that the campaign is still under way at its second line
+    for line in proc.stdout:
+        done = re.search(r"(\d+)/1000 runs done", line)
         if done and int(done.group(1)) >= 3:
             break
     else:
@@ -784,7 +802,7 @@ def test_a_signal_to_the_process_group_records_every_finished_run_and_prints_one
     assert proc.returncode == 130, err
     assert len(err.strip().splitlines()) == 1 and "campaign interrupted" in err, err
     rows = list(csv.DictReader(open(tmp_path / "c" / "results.csv")))
-    assert 3 <= len(rows) < 200 and all(r["completed"] == "True" for r in rows)
+    assert 3 <= len(rows) < 1000 and all(r["completed"] == "True" for r in rows)
     assert sorted(p.name for p in (tmp_path / "c").glob("*.mcap")) == sorted(r["log"] for r in rows)
     assert not list((tmp_path / "c").glob(".*.part"))
 

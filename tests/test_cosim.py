@@ -679,6 +679,40 @@ def test_the_figure_helper_forks_only_a_process_that_runs_no_other_thread():
             assert helper.draw(os.getpid) != os.getpid()  # drawn in the helper
 
 
+def test_a_figure_started_in_the_helper_is_drawn_while_the_caller_goes_on(tmp_path):
+    """A campaign starts its figure, then writes its tables while the helper draws: the figure
+    waits for a file the caller creates after ``start`` returned (a ``start`` that drew at once would
+    wait in vain, and return False). Without a helper the figure is drawn at ``result()``, here. In
+    a fresh interpreter: the helper is forked only from a process with no other thread."""
+    import os
+    import subprocess
+    import sys
+
+    if (os.cpu_count() or 1) < 2 or not hasattr(os, "fork"):
+        pytest.skip("no helper process on this machine: it is forked, and only where a core is to spare")
+    code = ("import os, sys, time\n"
+            "def waits_for(path):\n"
+            "    deadline = time.monotonic() + 60  # a state waited for, not a sleep\n"
+            "    while time.monotonic() < deadline:\n"
+            "        if os.path.exists(path):\n"
+            "            return os.getpid()\n"
+            "        time.sleep(0.01)\n"
+            "    return None\n"
+            "from armcosim.display.plotting import FigureHelper\n"
+            "flag = sys.argv[1]\n"
+            "with FigureHelper() as helper:\n"
+            "    drawing = helper.start(waits_for, flag)\n"
+            "    open(flag, 'w').close()\n"
+            "    drawer = drawing.result()\n"
+            "with FigureHelper(enabled=False) as helper:\n"
+            "    here = helper.start(os.getpid).result()\n"
+            "print(drawer not in (None, os.getpid()), here == os.getpid())\n")
+    out = subprocess.run([sys.executable, "-c", code, str(tmp_path / "tables written")], capture_output=True,
+                         text=True, timeout=180)
+    assert out.returncode == 0, out.stderr[-800:]
+    assert out.stdout.split() == ["True", "True"]  # drawn in the helper while this process went on; here
+
+
 def test_the_figure_helper_imports_matplotlib_here_once_a_core_comes_free():
     """Where there is no helper process (no core to spare), ``prepare`` imports matplotlib as a
     campaign's last runs are in flight, so that the figure drawn at the end does not wait for the

@@ -387,8 +387,8 @@ def run_campaign(scenario_path: str | Path, out_dir: str | Path, sweep: dict[str
     todo = [t for t in tasks if t["index"] not in done]
     from ..display.plotting import FigureHelper
 
-    if engine == "local":  # no more worker processes than runs: each spawned one costs an interpreter's start
-        workers = max(1, min(workers, len(todo)))
+    if scheduler is None:  # no more worker processes (a local pool's or a LocalCluster's) than runs: each
+        workers = max(1, min(workers, len(todo)))  # spawned one costs an interpreter's start
     # matplotlib's import in a process of its own while the runs go on, where a core is left for it
     spare = scheduler is not None or max(1, workers) < (os.cpu_count() or 1)
     with FigureHelper(enabled=spare) as figures:
@@ -437,7 +437,18 @@ def run_campaign(scenario_path: str | Path, out_dir: str | Path, sweep: dict[str
                                         sum(not (r.get("completed") and r.get("checks_passed", True)) for r in rows),
                                         time.monotonic() - started))
                 if len(todo) - (len(rows) - len(kept)) < max(1, workers):  # a worker is idle from now on
-                    figures.prepare()
+                    outputs_prepared()
+
+            def outputs_prepared() -> None:
+                """The figure's and the tables' imports done now, while runs go on (idempotent)."""
+                from ..evaluation.export import parquet_prepared
+
+                figures.prepare()
+                parquet_prepared()
+
+            # where a core is free from the start (fewer workers than cores, or the cluster's
+            # elsewhere), at once after the runs are handed out; else when a worker goes idle
+            submitted = outputs_prepared if spare else lambda: None
 
             interrupted = False
             started = time.monotonic()
@@ -445,7 +456,7 @@ def run_campaign(scenario_path: str | Path, out_dir: str | Path, sweep: dict[str
                 if engine == "local":
                     leaks = backend == "fmu" and any(e.kind == "python" for e in sc.fmus.values())
                     interrupted = _run_locally(todo, workers, path, loaded, out_dir, fmus, backend, fmu_kind, store,
-                                               collect, RUNS_PER_WORKER if leaks else None)
+                                               collect, submitted, RUNS_PER_WORKER if leaks else None)
                 elif todo:
                     from .shipping import bundle
 
@@ -454,7 +465,7 @@ def run_campaign(scenario_path: str | Path, out_dir: str | Path, sweep: dict[str
                     try:
                         with campaign_signals.lost_scheduler_quiet():
                             interrupted = _run_on_dask(dask, todo, bundle(sc, Path(fmus)), out_dir, backend,
-                                                       fmu_kind, store, collect, in_place)
+                                                       fmu_kind, store, collect, submitted, in_place)
                     except ClusterLost as exc:
                         raise ClusterLost(f"lost the Dask cluster ({exc}): {len(rows) - len(kept)} of {len(todo)} runs "
                                           f"recorded in {out_dir / 'results.csv'}; the same command again runs the "
@@ -462,13 +473,16 @@ def run_campaign(scenario_path: str | Path, out_dir: str | Path, sweep: dict[str
                     finally:  # the cluster is closed: a LocalCluster's workers no longer write into -o
                         if in_place is not None:
                             _remove_unlisted(in_place, [log_name(sc.name, t["index"]) for t in todo], rows)
-            finally:
-                if note := _write_tables(rows, out_dir, identity):
-                    progress(note)
-        from ..evaluation.campaign_figure import distribution_figure
+            except BaseException:  # the tables of what ran, before anything else
+                _tables_written(rows, out_dir, identity, progress)
+                raise
+            from ..evaluation.campaign_figure import distribution_figure
 
-        figure = figures.draw(distribution_figure, sorted(rows, key=lambda r: r["index"]), out_dir / "results.png",
-                              f"campaign of {sc.name}: {len(rows)} runs")
+            # the figure drawn (in the helper process, where there is one) while the tables are written
+            drawing = figures.start(distribution_figure, sorted(rows, key=lambda r: r["index"]),
+                                    out_dir / "results.png", f"campaign of {sc.name}: {len(rows)} runs")
+            _tables_written(rows, out_dir, identity, progress)
+        figure = drawing.result()
         if figure:
             progress(f"wrote {figure}")
         if interrupted:
@@ -478,7 +492,7 @@ def run_campaign(scenario_path: str | Path, out_dir: str | Path, sweep: dict[str
 
 
 def _run_locally(tasks, workers: int, path: str, sc, out_dir: Path, fmus: str, backend, fmu_kind, store, collect,
-                 recycle: int | None = None) -> bool:
+                 submitted, recycle: int | None = None) -> bool:
     """Every task on a pool of local worker processes, each writing its log into ``out_dir`` (or
     ``store``); with ``recycle``, a new pool after that many runs per worker. SIGINT/SIGTERM starts
     no new run; those in flight end and are recorded; returns True."""
@@ -486,7 +500,7 @@ def _run_locally(tasks, workers: int, path: str, sc, out_dir: Path, fmus: str, b
     try:
         for first in range(0, len(tasks), max(1, size)):
             if _run_pool(tasks[first:first + size], workers, path, sc, out_dir, fmus, backend, fmu_kind, store,
-                         collect):
+                         collect, submitted):
                 return True
     except KeyboardInterrupt:  # between two pools: every run so far is recorded, none is in flight
         return True
@@ -517,7 +531,7 @@ def _main_left_out() -> Iterator[None]:
 
 
 def _run_pool(tasks, workers: int, path: str, sc, out_dir: Path, fmus: str, backend, fmu_kind, store,
-              collect) -> bool:
+              collect, submitted) -> bool:
     """One pool of local workers over ``tasks``, each given the campaign's scenario ``sc`` (the
     file at ``path``) once; True when SIGINT/SIGTERM stopped it."""
     with ProcessPoolExecutor(max_workers=max(1, workers), mp_context=_CONTEXT,
@@ -528,6 +542,7 @@ def _run_pool(tasks, workers: int, path: str, sc, out_dir: Path, fmus: str, back
                        for t in tasks}
         pending = set(futures)
         with campaign_signals.noted() as stop:
+            submitted()
             while pending and not stop.is_set():
                 done, _ = wait(pending, timeout=0.1, return_when=FIRST_COMPLETED)
                 for f in done:
@@ -797,7 +812,7 @@ def _drain(client, token: str, futures: dict) -> None:
     client.cancel([f for f in futures if not f.done()])
 
 
-def _run_on_dask(dask, tasks, shipped, out_dir: Path, backend, fmu_kind, store, collect,
+def _run_on_dask(dask, tasks, shipped, out_dir: Path, backend, fmu_kind, store, collect, submitted,
                  in_place: Path | None) -> bool:
     """Every task on the cluster, shared-nothing: the bundle (FMUs, scenario, its files) goes to
     the workers once, through Dask; each log comes back as bytes and is written into ``out_dir``,
@@ -827,6 +842,7 @@ def _run_on_dask(dask, tasks, shipped, out_dir: Path, backend, fmu_kind, store, 
                                      str(in_place) if in_place else None, pure=False): t
                        for t in tasks}
             finished = dask_completed(list(futures))
+            submitted()
             while not stop.is_set() and not finished.is_empty():
                 batch = finished.next_batch(block=False)
                 if not batch:
@@ -853,6 +869,12 @@ def _run_on_dask(dask, tasks, shipped, out_dir: Path, backend, fmu_kind, store, 
         with contextlib.suppress(Exception):  # a scheduler that is gone takes no message
             client.unsubscribe_topic(ATTEMPT_TOPIC)
         _close_dask(dask)  # a LocalCluster's workers are gone: none writes into -o any more
+
+
+def _tables_written(rows: list[dict], out_dir: Path, identity: dict | None, progress) -> None:
+    """The tables written, and what kept the Parquet one from it said."""
+    if note := _write_tables(rows, out_dir, identity):
+        progress(note)
 
 
 def _write_tables(rows: list[dict], out_dir: Path, identity: dict | None = None) -> str | None:

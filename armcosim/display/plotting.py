@@ -80,6 +80,22 @@ def _nothing() -> None:
     """A first task, so that the helper process starts (and imports matplotlib) right away."""
 
 
+class DrawnFigure:
+    """A figure ``FigureHelper.start`` began: ``result()`` is what the drawing function returned
+    (its exceptions raised here, as if it had run here)."""
+
+    def __init__(self, helper: FigureHelper, fn, args: tuple, future) -> None:
+        self._helper, self._fn, self._args, self._future = helper, fn, args, future
+
+    def result(self):
+        if self._future is not None:
+            try:
+                return self._future.result()
+            except BrokenProcessPool:
+                pass
+        return self._helper._drawn_here(self._fn, self._args)
+
+
 class FigureHelper:
     """Draws figures in a helper process started at once, so that matplotlib's import (0.4 s
     here) runs on the second core while the caller co-simulates; where processes cannot be
@@ -116,11 +132,16 @@ class FigureHelper:
 
     def draw(self, fn, *args):
         """Draw a figure in the helper process (matplotlib already imported there), or here when it is gone."""
-        if self._pool is not None:
-            try:
-                return self._pool.submit(fn, *args).result()
-            except BrokenProcessPool:
-                self._pool = None
+        return self.start(fn, *args).result()
+
+    def start(self, fn, *args) -> DrawnFigure:
+        """Start drawing a figure in the helper process, so that the caller goes on meanwhile;
+        ``.result()`` waits for it. Without a helper the figure is drawn at ``.result()``, here."""
+        return DrawnFigure(self, fn, args, self._pool.submit(fn, *args) if self._pool is not None else None)
+
+    def _drawn_here(self, fn, args):
+        """The helper died under a figure: that figure, and every later one, drawn here."""
+        self._pool = None
         return fn(*args)
 
     def close(self) -> None:

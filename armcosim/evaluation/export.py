@@ -9,6 +9,7 @@ joined on time, with blanks where a channel has no sample.
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import fnmatch
 import re
@@ -127,6 +128,13 @@ def _column_type(values: list):
     if present and all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in present):
         return pa.float64()
     return pa.string()
+
+
+def parquet_prepared() -> None:
+    """pyarrow's Parquet writer imported (0.2 s), where it is installed: a campaign does it while its
+    last runs go on, instead of after them."""
+    with contextlib.suppress(ImportError):
+        import pyarrow.parquet  # noqa: F401
 
 
 def write_results_parquet(rows: list[dict], path: str | Path, metadata: dict[str, str] | None = None) -> Path:
