@@ -436,19 +436,18 @@ def run_campaign(scenario_path: str | Path, out_dir: str | Path, sweep: dict[str
                 progress(CampaignStatus(label, len(rows) - len(kept), len(todo), len(rows), len(tasks),
                                         sum(not (r.get("completed") and r.get("checks_passed", True)) for r in rows),
                                         time.monotonic() - started))
-                if len(todo) - (len(rows) - len(kept)) < max(1, workers):  # a worker is idle from now on
+                if 0 < len(todo) - (len(rows) - len(kept)) < max(1, workers):  # a worker is idle, runs go on
                     outputs_prepared()
 
             def outputs_prepared() -> None:
-                """The figure's and the tables' imports done now, while runs go on (idempotent)."""
+                """The figure's and the tables' imports done while the last runs go on (idempotent). Not
+                earlier: beside a worker's start and the figure helper's import they slowed a
+                1-run campaign by 0.2-0.4 s (measured both ways, 6 interleaved pairs); not after the
+                last run either: then the tables' imports go on while the helper draws."""
                 from ..evaluation.export import parquet_prepared
 
                 figures.prepare()
                 parquet_prepared()
-
-            # where a core is free from the start (fewer workers than cores, or the cluster's
-            # elsewhere), at once after the runs are handed out; else when a worker goes idle
-            submitted = outputs_prepared if spare else lambda: None
 
             interrupted = False
             started = time.monotonic()
@@ -456,7 +455,7 @@ def run_campaign(scenario_path: str | Path, out_dir: str | Path, sweep: dict[str
                 if engine == "local":
                     leaks = backend == "fmu" and any(e.kind == "python" for e in sc.fmus.values())
                     interrupted = _run_locally(todo, workers, path, loaded, out_dir, fmus, backend, fmu_kind, store,
-                                               collect, submitted, RUNS_PER_WORKER if leaks else None)
+                                               collect, RUNS_PER_WORKER if leaks else None)
                 elif todo:
                     from .shipping import bundle
 
@@ -465,7 +464,7 @@ def run_campaign(scenario_path: str | Path, out_dir: str | Path, sweep: dict[str
                     try:
                         with campaign_signals.lost_scheduler_quiet():
                             interrupted = _run_on_dask(dask, todo, bundle(sc, Path(fmus)), out_dir, backend,
-                                                       fmu_kind, store, collect, submitted, in_place)
+                                                       fmu_kind, store, collect, in_place)
                     except ClusterLost as exc:
                         raise ClusterLost(f"lost the Dask cluster ({exc}): {len(rows) - len(kept)} of {len(todo)} runs "
                                           f"recorded in {out_dir / 'results.csv'}; the same command again runs the "
@@ -492,7 +491,7 @@ def run_campaign(scenario_path: str | Path, out_dir: str | Path, sweep: dict[str
 
 
 def _run_locally(tasks, workers: int, path: str, sc, out_dir: Path, fmus: str, backend, fmu_kind, store, collect,
-                 submitted, recycle: int | None = None) -> bool:
+                 recycle: int | None = None) -> bool:
     """Every task on a pool of local worker processes, each writing its log into ``out_dir`` (or
     ``store``); with ``recycle``, a new pool after that many runs per worker. SIGINT/SIGTERM starts
     no new run; those in flight end and are recorded; returns True."""
@@ -500,7 +499,7 @@ def _run_locally(tasks, workers: int, path: str, sc, out_dir: Path, fmus: str, b
     try:
         for first in range(0, len(tasks), max(1, size)):
             if _run_pool(tasks[first:first + size], workers, path, sc, out_dir, fmus, backend, fmu_kind, store,
-                         collect, submitted):
+                         collect):
                 return True
     except KeyboardInterrupt:  # between two pools: every run so far is recorded, none is in flight
         return True
@@ -531,7 +530,7 @@ def _main_left_out() -> Iterator[None]:
 
 
 def _run_pool(tasks, workers: int, path: str, sc, out_dir: Path, fmus: str, backend, fmu_kind, store,
-              collect, submitted) -> bool:
+              collect) -> bool:
     """One pool of local workers over ``tasks``, each given the campaign's scenario ``sc`` (the
     file at ``path``) once; True when SIGINT/SIGTERM stopped it."""
     with ProcessPoolExecutor(max_workers=max(1, workers), mp_context=_CONTEXT,
@@ -542,7 +541,6 @@ def _run_pool(tasks, workers: int, path: str, sc, out_dir: Path, fmus: str, back
                        for t in tasks}
         pending = set(futures)
         with campaign_signals.noted() as stop:
-            submitted()
             while pending and not stop.is_set():
                 done, _ = wait(pending, timeout=0.1, return_when=FIRST_COMPLETED)
                 for f in done:
@@ -812,7 +810,7 @@ def _drain(client, token: str, futures: dict) -> None:
     client.cancel([f for f in futures if not f.done()])
 
 
-def _run_on_dask(dask, tasks, shipped, out_dir: Path, backend, fmu_kind, store, collect, submitted,
+def _run_on_dask(dask, tasks, shipped, out_dir: Path, backend, fmu_kind, store, collect,
                  in_place: Path | None) -> bool:
     """Every task on the cluster, shared-nothing: the bundle (FMUs, scenario, its files) goes to
     the workers once, through Dask; each log comes back as bytes and is written into ``out_dir``,
@@ -842,7 +840,6 @@ def _run_on_dask(dask, tasks, shipped, out_dir: Path, backend, fmu_kind, store, 
                                      str(in_place) if in_place else None, pure=False): t
                        for t in tasks}
             finished = dask_completed(list(futures))
-            submitted()
             while not stop.is_set() and not finished.is_empty():
                 batch = finished.next_batch(block=False)
                 if not batch:

@@ -131,10 +131,14 @@ def _column_type(values: list):
 
 
 def parquet_prepared() -> None:
-    """pyarrow's Parquet writer imported (0.2 s), where it is installed: a campaign does it while its
-    last runs go on, instead of after them."""
+    """pyarrow's Parquet writer imported, where it is installed, and pandas with it (pyarrow imports
+    pandas at its first conversion of Python values: 0.5 s here, twice the writer's own import): a
+    campaign does it while its last runs go on, instead of after them."""
     with contextlib.suppress(ImportError):
+        import pyarrow as pa
         import pyarrow.parquet  # noqa: F401
+
+        pa.array([0.0])
 
 
 def write_results_parquet(rows: list[dict], path: str | Path, metadata: dict[str, str] | None = None) -> Path:
