@@ -4,7 +4,8 @@ Every round runs --runs runs (default 300) of Fig. 10 (40 s simulated each, nati
 configuration in turn, and every ratio is taken within a round (the machine's speed drifts):
 
 * the yardstick: a plain ``multiprocessing.Pool(2)`` calling armcosim's own one-run function
-  (``campaign.run_one``: the run, its log, its checks) for every task, nothing else;
+  (``campaign.run_one``: the run, its log, its checks) for every task, nothing else (its processes
+  set glibc's malloc thresholds as a campaign's workers do, ``campaign.malloc_thresholds``);
 * ``run_campaign`` on the local pool with 2 workers and with 1;
 * on a Dask LocalCluster (2 workers, started by the campaign);
 * on an external Dask cluster on localhost (``dask scheduler`` + 2 ``dask worker`` processes, up
@@ -45,6 +46,7 @@ import psutil
 
 from armcosim.builder.native import build_natives
 from armcosim.builder.pythonfmu import build_all
+from armcosim.campaign import malloc_thresholds
 from armcosim.campaign.runner import points, run_campaign, run_one
 
 DASK = Path(sys.executable).with_name("dask")
@@ -81,7 +83,9 @@ def plain_pool(sc: str, out: Path, runs: int, fmus: str) -> list[dict]:
     """The yardstick: every task through armcosim's one-run function on a plain pool of 2."""
     out.mkdir(parents=True, exist_ok=True)
     tasks = [(sc, t, str(out), fmus) for t in points({}, runs, 0)]
-    with multiprocessing.get_context("spawn").Pool(2) as pool:
+    # its processes get the malloc thresholds a campaign's worker gets (malloc_thresholds): the
+    # yardstick measures what orchestration costs, not how a process is tuned for runs
+    with multiprocessing.get_context("spawn").Pool(2, initializer=malloc_thresholds.widen, initargs=(True,)) as pool:
         rows = pool.map(_one, tasks, chunksize=1)
     return rows
 
