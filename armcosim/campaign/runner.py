@@ -16,12 +16,13 @@ import json
 import math
 import multiprocessing
 import os
+import queue
 import socket
 import sys
 import threading
 import time
 from collections.abc import Iterator
-from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 from typing import NamedTuple
 
@@ -411,6 +412,7 @@ def run_campaign(scenario_path: str | Path, out_dir: str | Path, sweep: dict[str
         # every finished run is appended at once, so an interrupted campaign keeps what it has done
         with open(out_dir / "results.jsonl", "a", encoding="utf-8") as journal:
             store_reached = [store is None]  # a store the client reads back: seen at the first log in it
+            failing = [sum(_failing(r) for r in kept)]  # counted as rows come: not over all rows at every row
 
             def collect(task: dict, future, label: str) -> None:
                 try:
@@ -431,10 +433,10 @@ def run_campaign(scenario_path: str | Path, out_dir: str | Path, sweep: dict[str
                                             "(a shared path, s3://...)")
                     store_reached[0] = True
                 rows.append(row)
+                failing[0] += _failing(row)
                 journal.write(json.dumps(row, default=str) + "\n")
                 journal.flush()
-                progress(CampaignStatus(label, len(rows) - len(kept), len(todo), len(rows), len(tasks),
-                                        sum(not (r.get("completed") and r.get("checks_passed", True)) for r in rows),
+                progress(CampaignStatus(label, len(rows) - len(kept), len(todo), len(rows), len(tasks), failing[0],
                                         time.monotonic() - started))
                 if 0 < len(todo) - (len(rows) - len(kept)) < max(1, workers):  # a worker is idle, runs go on
                     outputs_prepared()
@@ -490,6 +492,11 @@ def run_campaign(scenario_path: str | Path, out_dir: str | Path, sweep: dict[str
         return out_dir / "results.csv"
 
 
+def _failing(row: dict) -> bool:
+    """A run that did not complete or failed its checks."""
+    return not (row.get("completed") and row.get("checks_passed", True))
+
+
 def _run_locally(tasks, workers: int, path: str, sc, out_dir: Path, fmus: str, backend, fmu_kind, store, collect,
                  recycle: int | None = None) -> bool:
     """Every task on a pool of local worker processes, each writing its log into ``out_dir`` (or
@@ -539,13 +546,20 @@ def _run_pool(tasks, workers: int, path: str, sc, out_dir: Path, fmus: str, back
             # the campaign built its FMUs before the pool started (scenario_fmus in run_campaign)
             futures = {pool.submit(run_one, path, t, str(out_dir), fmus, backend, fmu_kind, store, False): t
                        for t in tasks}
+        # each future puts itself in the queue when done: taken one at a time, where waiting on the
+        # pending set (concurrent.futures.wait) went over every pending future at every result
+        finished: queue.SimpleQueue = queue.SimpleQueue()
+        for f in futures:
+            f.add_done_callback(finished.put)
         pending = set(futures)
         with campaign_signals.noted() as stop:
             while pending and not stop.is_set():
-                done, _ = wait(pending, timeout=0.1, return_when=FIRST_COMPLETED)
-                for f in done:
-                    pending.discard(f)
-                    collect(futures[f], f, "campaign")
+                try:
+                    f = finished.get(timeout=0.1)
+                except queue.Empty:
+                    continue
+                pending.discard(f)
+                collect(futures[f], f, "campaign")
             if not stop.is_set():
                 return False
             for f in pending:
