@@ -11,6 +11,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 from loop_scenario import write_loop
 from saved_figures import legend_outside, saved_figures
@@ -451,9 +452,12 @@ def test_a_campaign_row_names_its_scenario_host_attempts_and_each_check_with_its
         assert r["wall (s)"] > r["stepping (s)"] > 0
 
 
-def test_a_run_retried_after_its_worker_was_lost_says_so_in_its_row(tmp_path, fmu_dir):
+@pytest.mark.parametrize("runs, tasks_per_worker", [(3, None), (6, 1)])
+def test_a_run_retried_after_its_worker_was_lost_says_so_in_its_row(tmp_path, fmu_dir, monkeypatch, runs,
+                                                                     tasks_per_worker):
     """A Dask worker killed during a run: the scheduler reruns it elsewhere, and the row counts
-    the attempts (each attempt announces itself as a Dask event)."""
+    the attempts (each attempt announces itself as a Dask event). Also where a task runs several
+    runs (6 runs on 2 workers, 3 a task): the lost task's runs are all run again, each counted."""
     import os
     import signal
     import threading
@@ -462,14 +466,18 @@ def test_a_run_retried_after_its_worker_was_lost_says_so_in_its_row(tmp_path, fm
     from dask.distributed import Client, LocalCluster
     from loop_scenario import write_loop
 
+    from armcosim.campaign import runner
     from armcosim.campaign.runner import ATTEMPT_TOPIC
 
+    if tasks_per_worker:
+        monkeypatch.setattr(runner, "TASKS_PER_WORKER", tasks_per_worker)
+    assert runner.runs_per_task(runs, 2) == runs // 2 if tasks_per_worker else 1
     path = write_loop(tmp_path, name="long", duration=40.0, seed=3, noise=1e-10, design="", rate="")
     with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cluster, \
             Client(cluster) as client:
         done = {}
         worker = threading.Thread(target=lambda: done.update(table=run_campaign(
-            str(path), tmp_path / "c", monte_carlo=3, engine="dask", scheduler=cluster.scheduler_address,
+            str(path), tmp_path / "c", monte_carlo=runs, engine="dask", scheduler=cluster.scheduler_address,
             fmu_dir=str(fmu_dir), progress=lambda s: None, fmu_kind="python")))
         worker.start()
         deadline, victim = time.monotonic() + 120, None
@@ -484,8 +492,66 @@ def test_a_run_retried_after_its_worker_was_lost_says_so_in_its_row(tmp_path, fm
         worker.join(timeout=300)
     assert victim is not None and "table" in done
     rows = json.loads((done["table"].parent / "results.json").read_text())
-    assert len(rows) == 3 and all(r["completed"] for r in rows), rows
+    assert len(rows) == runs and all(r["completed"] for r in rows), rows
+    assert sorted(r["index"] for r in rows) == list(range(runs))
     assert sorted(r["attempts"] for r in rows)[-1] >= 2, [r["attempts"] for r in rows]
+
+
+@pytest.mark.parametrize("runs, workers, size", [(300, 2, 8), (100, 2, 6), (20, 2, 1), (16, 2, 1), (5, 0, 1),
+                                                 (10_000, 50, 8), (0, 2, 1)])
+def test_a_dask_task_runs_several_runs_while_every_worker_still_gets_eight_tasks(runs, workers, size):
+    """Dask's cost is per task (its messages, the result's fetch and release: +24 to +61 ms of CPU
+    per run with one run a task, bench_campaign.py), so a task runs up to 8 runs; but every worker
+    gets 8 tasks or more, so that the campaign's end is not one worker's long task."""
+    from armcosim.campaign.runner import runs_per_task
+
+    assert runs_per_task(runs, workers) == size
+
+
+def test_runs_several_to_a_dask_task_give_the_rows_and_logs_of_one_run_a_task(tmp_path, fmu_dir, monkeypatch):
+    """8 runs on a LocalCluster of 2 workers, 4 runs a task, against the local pool: every row's
+    numbers and every log the same."""
+    from armcosim.campaign import runner
+    from armcosim.mcaplog import read_log
+
+    monkeypatch.setattr(runner, "TASKS_PER_WORKER", 1)
+    assert runner.runs_per_task(8, 2) == 4
+    tables = {engine: run_campaign(str(_mini(tmp_path)), tmp_path / engine, monte_carlo=8, engine=engine, workers=2,
+                                   fmu_dir=str(fmu_dir), progress=lambda s: None) for engine in ("dask", "local")}
+    rows = {engine: sorted(json.loads((t.parent / "results.json").read_text()), key=lambda r: r["index"])
+            for engine, t in tables.items()}
+    judged = [k for k in rows["local"][0] if k.startswith(("check[", "max_error", "rms_error"))]
+    assert len(judged) >= 4
+    for dask_row, local_row in zip(rows["dask"], rows["local"], strict=True):
+        assert dask_row["completed"] and dask_row["attempts"] == 1
+        assert {k: dask_row[k] for k in judged} == {k: local_row[k] for k in judged}
+        a, b = read_log(tmp_path / "dask" / dask_row["log"]), read_log(tmp_path / "local" / local_row["log"])
+        assert a.topics.keys() == b.topics.keys() and all(
+            np.array_equal(a.topics[t][f], b.topics[t][f]) for t in a.topics for f in a.topics[t])
+
+
+def test_a_stopped_campaigns_task_runs_none_of_its_runs_not_yet_started(tmp_path, fmu_dir):
+    """Once the campaign's stop is set, a task's runs that have not started come back as stopped
+    (not run: no row, no log; a rerun runs them)."""
+    from dask.distributed import Client, Event, LocalCluster
+
+    from armcosim.campaign.runner import run_shipped_tasks, stop_event_name
+    from armcosim.campaign.shipping import bundle
+    from armcosim.scenario import load
+
+    sc = load(str(_mini(tmp_path)))
+    tasks = [{**t, "campaign": "stopped-one"} for t in points({}, 3, sc.seed)]
+    with LocalCluster(n_workers=1, threads_per_worker=1, processes=False, dashboard_address=":0") as lc, \
+            Client(lc) as client:
+        shipped = bundle(sc, fmu_dir)
+        live = client.submit(run_shipped_tasks, shipped, [{**t, "campaign": "live-one"} for t in tasks],
+                             out_dir=str(tmp_path / "live"), pure=False).result()
+        Event(stop_event_name("stopped-one"), client=client).set()
+        stopped = client.submit(run_shipped_tasks, shipped, tasks, out_dir=str(tmp_path / "stopped"),
+                                pure=False).result()
+    assert [(row["index"], row["completed"]) for row, _ in live] == [(0, True), (1, True), (2, True)]
+    assert [row for row, _ in stopped] == [{"index": i, "stopped": True} for i in range(3)]
+    assert not list(tmp_path.glob("stopped/*.mcap")) and len(list(tmp_path.glob("live/*.mcap"))) == 3
 
 
 def test_campaign_progress_is_a_bar_on_a_terminal_and_a_line_every_few_seconds_elsewhere():

@@ -154,23 +154,41 @@ def run_shipped(bundle, task: dict, backend: str = "fmu", fmu_kind: str | None =
     straight into ``store`` when one is given (then no bytes come back). A LocalCluster's workers
     are the client's own machine: they are given ``out_dir`` and write the log there in place,
     as local workers do."""
+    return run_shipped_tasks(bundle, [task], backend, fmu_kind, store, out_dir)[0]
+
+
+def run_shipped_tasks(bundle, tasks: list[dict], backend: str = "fmu", fmu_kind: str | None = None,
+                      store: str | None = None, out_dir: str | None = None) -> list[tuple[dict, bytes]]:
+    """Several runs in one Dask task, one after the other, as ``run_shipped`` runs one: Dask's
+    cost is per task (its messages, the result's fetch and release), not per run. Every run's
+    attempt is announced as it starts; once the campaign is stopped, the runs not started yet
+    come back as stopped (not run)."""
     from .. import scenario
     from . import shipping
 
-    stop_when = None
-    try:  # every attempt is announced, so the client can count the retries after a lost worker
+    worker, stop_when = None, None
+    try:
         from distributed import get_worker
 
         worker = get_worker()
-        worker.log_event(ATTEMPT_TOPIC, {"index": task["index"], "campaign": task.get("campaign"),
-                                         "host": socket.gethostname(), "worker": worker.address})
-        stop_when = CampaignStop(task["campaign"]) if task.get("campaign") else None
+        token = tasks[0].get("campaign") if tasks else None
+        stop_when = CampaignStop(token) if token else None
     except (ImportError, ValueError):  # not on a Dask worker
         pass
     path, fmus = shipping.unpacked(bundle)
-    sc = scenario.with_kind(_campaign_scenario(str(path)), fmu_kind)  # a bundle's path: its content's
-    sc = scenario.with_log(scenario.with_duration(sc, task.get("duration")), task.get("log"))
-    return _run_into(sc, task, str(fmus), backend, build=False, out_dir=out_dir, store=store, stop_when=stop_when)
+    base = scenario.with_kind(_campaign_scenario(str(path)), fmu_kind)  # a bundle's path: its content's
+    results = []
+    for task in tasks:
+        if stop_when is not None and stop_when():
+            results.append(({"index": task["index"], "stopped": True}, b""))
+            continue
+        if worker is not None:  # every attempt is announced, so the client can count the retries after a lost worker
+            worker.log_event(ATTEMPT_TOPIC, {"index": task["index"], "campaign": task.get("campaign"),
+                                             "host": socket.gethostname(), "worker": worker.address})
+        sc = scenario.with_log(scenario.with_duration(base, task.get("duration")), task.get("log"))
+        results.append(_run_into(sc, task, str(fmus), backend, build=False, out_dir=out_dir, store=store,
+                                 stop_when=stop_when))
+    return results
 
 
 STOP_POLL = 0.25  # s: how often a run on a worker asks whether its campaign was stopped
@@ -769,16 +787,17 @@ def _lost_errors() -> tuple[type[BaseException], ...]:
     return (FutureCancelledError, CommClosedError, asyncio.CancelledError, concurrent.futures.CancelledError)
 
 
-class _Received:
-    """A Dask run's result as the collector wants it: the row, once its log is written here, with
-    the number of attempts the cluster made (more than 1 when a worker was lost during the run)."""
+class _Fetched:
+    """A Dask task's results (one per run it ran), fetched once, at the first row asked for: straight
+    from the worker that holds them where it can be reached (not relayed through the scheduler),
+    else through the scheduler; each log that came back as bytes written into ``out_dir``."""
 
-    def __init__(self, future, out_dir: Path, attempts: int, direct: bool = False):
-        self.future, self.out_dir, self.attempts, self.direct = future, out_dir, max(1, attempts), direct
+    def __init__(self, future, out_dir: Path, direct: bool = False):
+        self.future, self.out_dir, self.direct = future, out_dir, direct
+        self._rows: list[dict] | None = None
+        self._error: BaseException | None = None
 
     def _fetched(self):
-        """The result, straight from the worker that holds it where it can be reached (not relayed
-        through the scheduler), else through the scheduler."""
         from distributed.comm.core import CommClosedError
 
         if self.direct:
@@ -788,16 +807,47 @@ class _Received:
                 pass
         return self.future.result()
 
-    def result(self) -> dict:
+    def rows(self) -> list[dict]:
         from ..filesystem.writes import write_bytes
 
-        try:
-            row, data = self._fetched()
-        except _lost_errors() as exc:  # the cluster lost it, not the run: it is not recorded at all
-            raise ClusterLost(f"{type(exc).__name__}: {' '.join(str(exc).split())[:120]}") from None
-        if row.get("log") and data:
-            write_bytes(self.out_dir / row["log"], data)  # whole, or not at all
-        return {**row, "attempts": self.attempts}
+        if self._error is not None:
+            raise self._error
+        if self._rows is None:
+            try:
+                results = self._fetched()
+            except _lost_errors() as exc:  # the cluster lost it, not the runs: they are not recorded at all
+                self._error = ClusterLost(f"{type(exc).__name__}: {' '.join(str(exc).split())[:120]}")
+                raise self._error from None
+            except Exception as exc:  # the worker died or hit a bug: every run of the task is failed
+                self._error = exc
+                raise
+            for row, data in results:
+                if row.get("log") and data:
+                    write_bytes(self.out_dir / row["log"], data)  # whole, or not at all
+            self._rows = [row for row, _ in results]
+        return self._rows
+
+
+class _Received:
+    """One run's result of a Dask task as the collector wants it: the row, once its log is written
+    here, with the number of attempts the cluster made (more than 1 when a worker was lost
+    during the run)."""
+
+    def __init__(self, fetched: _Fetched, position: int, attempts: int):
+        self.fetched, self.position, self.attempts = fetched, position, max(1, attempts)
+
+    def result(self) -> dict:
+        return {**self.fetched.rows()[self.position], "attempts": self.attempts}
+
+
+MAX_RUNS_PER_TASK = 8  # runs one Dask task runs at most (Dask's cost is per task, not per run)
+TASKS_PER_WORKER = 8  # at least as many tasks per worker, where there are runs enough: the last ones spread
+
+
+def runs_per_task(runs: int, workers: int) -> int:
+    """How many runs a Dask task runs: up to MAX_RUNS_PER_TASK, while every worker still gets
+    TASKS_PER_WORKER tasks or more (so that the campaign's end is not one worker's long task)."""
+    return max(1, min(MAX_RUNS_PER_TASK, runs // (max(1, workers) * TASKS_PER_WORKER)))
 
 
 DRAIN_SECONDS = 30.0  # s: how long an interrupted campaign waits for the runs on its workers to end
@@ -850,28 +900,34 @@ def _run_on_dask(dask, tasks, shipped, out_dir: Path, backend, fmu_kind, store, 
     try:
         with campaign_signals.noted() as stop, dask_workers.campaign_settings(client, token):
             [bundle] = client.scatter([shipped], broadcast=True, hash=False)
-            futures = {client.submit(run_shipped, bundle, t, backend, fmu_kind, store,
-                                     str(in_place) if in_place else None, pure=False): t
-                       for t in tasks}
+            size = runs_per_task(len(tasks), len(client.scheduler_info().get("workers", {})))
+            futures = {client.submit(run_shipped_tasks, bundle, tasks[i:i + size], backend, fmu_kind, store,
+                                     str(in_place) if in_place else None, pure=False): tasks[i:i + size]
+                       for i in range(0, len(tasks), size)}
+
+            def collected(f, label: str) -> None:
+                fetched = _Fetched(f, out_dir, direct)
+                for position, task in enumerate(futures[f]):
+                    collect(task, _Received(fetched, position, attempts[task["index"]]), label)
+
             finished = dask_completed(list(futures))
             while not stop.is_set() and not finished.is_empty():
                 batch = finished.next_batch(block=False)
                 if not batch:
                     stop.wait(0.1)
                 for f in batch:
-                    # a collected run is forgotten at once: the cluster and this client then release
-                    # its result (the row and the log's bytes), so memory stays flat over a campaign
-                    task = futures.pop(f)
-                    collect(task, _Received(f, out_dir, attempts[task["index"]], direct), "campaign (dask)")
+                    # collected runs are forgotten at once: the cluster and this client then release
+                    # their results (the rows and the logs' bytes), so memory stays flat over a campaign
+                    collected(f, "campaign (dask)")
+                    del futures[f]
                     f.release()
             if not stop.is_set():
                 return False
             finished.clear()
             _drain(client, token, futures)
-            for f, task in futures.items():
+            for f in futures:
                 if f.done() and f.status == "finished":
-                    collect(task, _Received(f, out_dir, attempts[task["index"]], direct),
-                            "campaign (dask, interrupted)")
+                    collected(f, "campaign (dask, interrupted)")
             return True
     finally:
         # the scheduler stops sending this client the workers' attempt events before the client
