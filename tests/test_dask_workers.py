@@ -375,3 +375,24 @@ def test_the_clients_failed_reconnect_is_left_to_the_campaigns_one_line_even_aft
         client_log.error("Failed to reconnect to scheduler after %.2f seconds, closing client", 10.0)
         client_log.error("another error")
     assert [r.getMessage() for r in caplog.records] == ["another error"]
+
+
+def test_a_local_clusters_reports_to_the_client_the_campaign_closed_are_dropped_while_it_closes(caplog):
+    """After a SIGTERM with 1000 runs, the LocalCluster's scheduler (in the campaign's process)
+    logged "Closed comm ... while trying to write {'op': 'key-in-memory', ...}" with a traceback
+    for every run that ended while the campaign closed its cluster: 270 lines on stderr (CI). They
+    are dropped while the campaign runs on Dask; the scheduler's other reports, and the same one
+    outside a campaign, still pass."""
+    import logging
+
+    from armcosim.campaign import signals as campaign_signals
+
+    scheduler_log = logging.getLogger("distributed.scheduler")
+    with caplog.at_level(logging.INFO, logger="distributed.scheduler"):
+        with campaign_signals.lost_scheduler_quiet():
+            scheduler_log.critical("Closed comm %r while trying to write %s", "<BatchedSend: closed>",
+                                   {"op": "key-in-memory"})
+            scheduler_log.critical("another report")
+        scheduler_log.critical("Closed comm %r while trying to write %s", "<BatchedSend: closed>", {})
+    assert [r.getMessage() for r in caplog.records] == [
+        "another report", "Closed comm '<BatchedSend: closed>' while trying to write {}"]

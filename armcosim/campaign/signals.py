@@ -69,6 +69,16 @@ class _LostScheduler(logging.Filter):
         return True
 
 
+class _ClientGone(logging.Filter):
+    """Drops a LocalCluster's scheduler (this process's) reporting to the campaign's client after the
+    client closed: "Closed comm ... while trying to write {'op': 'key-in-memory', ...}" (CRITICAL,
+    with a traceback), once for every run that ended while the campaign closed its cluster (in CI
+    270 lines after a SIGTERM with 1000 runs). Its client is the campaign's own, gone on purpose."""
+
+    def filter(self, record: logging.LogRecord) -> bool:
+        return not str(record.msg).startswith("Closed comm %r while trying to write")
+
+
 class _ReconnectFailed(logging.Filter):
     """Drops the client's "Failed to reconnect to scheduler after 10.00 seconds, closing": a
     campaign that loses its scheduler says so itself, in its one line. The client logs it from its
@@ -84,17 +94,20 @@ _RECONNECT_FAILED = _ReconnectFailed()
 
 @contextlib.contextmanager
 def lost_scheduler_quiet() -> Iterator[None]:
-    """While a campaign runs on Dask: the client's reports of a lost scheduler left to it."""
+    """While a campaign runs on Dask: the client's reports of a lost scheduler left to it, and its
+    own LocalCluster's scheduler's reports to the client it closed."""
     logging.getLogger("distributed.client").addFilter(_RECONNECT_FAILED)  # once: a filter is kept in a list once
-    quiet = _LostScheduler()
+    quiet, gone = _LostScheduler(), _ClientGone()
     loggers = [logging.getLogger(name) for name in ("distributed.client", "distributed.batched")]
     for lg in loggers:
         lg.addFilter(quiet)
+    logging.getLogger("distributed.scheduler").addFilter(gone)  # a LocalCluster's, in this process
     try:
         yield
     finally:
         for lg in loggers:
             lg.removeFilter(quiet)
+        logging.getLogger("distributed.scheduler").removeFilter(gone)
 
 
 @contextlib.contextmanager
