@@ -72,8 +72,8 @@ class _LostScheduler(logging.Filter):
 class _ClientGone(logging.Filter):
     """Drops a LocalCluster's scheduler (this process's) reporting to the campaign's client after the
     client closed: "Closed comm ... while trying to write {'op': 'key-in-memory', ...}" (CRITICAL,
-    with a traceback), once for every run that ended while the campaign closed its cluster (in CI
-    270 lines after a SIGTERM with 1000 runs). Its client is the campaign's own, gone on purpose."""
+    with a traceback), once for every run that ended while the campaign closed its cluster (in a
+    test run, 270 lines after a SIGTERM with 1000 runs). Its client is the campaign's own, gone on purpose."""
 
     def filter(self, record: logging.LogRecord) -> bool:
         return not str(record.msg).startswith("Closed comm %r while trying to write")
