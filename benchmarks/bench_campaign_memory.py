@@ -3,7 +3,9 @@ Dask LocalCluster with two workers, the resident memory of the client and of eac
 after the first 10 % of the runs (warm: FMUs unpacked, libraries loaded) and at the end.
 
 Goal (issue 13): client and workers grow by less than 5 MB per 1000 runs. The end is sampled when
-the last run is collected, before the tables and the figure (matplotlib alone is ≈ 30 MB). The local pool of a
+the last run is collected, before the tables and the figure are written; their imports (pandas,
+pyarrow, matplotlib: about 100 MB in the client) happen while the last runs are in flight, so the
+last sample holds them. The local pool of a
 pythonfmu campaign is replaced after 50 runs per worker (campaign.RUNS_PER_WORKER), so its workers' memory is bounded
 by construction; the Dask workers live for the whole campaign, so they are what this measures.
 With --summary the logs keep no time series (``[log] channels = []``), and the disk the campaign
