@@ -22,9 +22,10 @@ processes) are printed beside the wall times. After the rounds, once:
 * fixed cost: a 1-run ``armcosim campaign`` as a process against ``armcosim run`` of the same run
   (local pool), and a 1-run campaign on a LocalCluster and on the external cluster, as processes.
 
-Goals: local 2 workers ≥ 1.85× 1 worker and ≤ 1.05× the plain pool; Dask with --store ≤ 1.15×,
-without ≤ 1.25×; Dask ≤ +20 ms of CPU per run over the local pool; per-run cost ≤ 1.5× stepping
-(summary logs ≤ 1.2×); fixed cost ≤ 1.5× a run (local), ≤ 3 s (Dask).
+Goals: local 2 workers ≥ 1.85× 1 worker and ≤ 1.05× the plain pool; Dask with --store (and a
+LocalCluster, whose workers write the logs in place) ≤ 1.15×, logs back to the client ≤ 1.25×;
+Dask ≤ +20 ms of CPU per run over the local pool; per-run cost ≤ 1.5× stepping (summary logs
+≤ 1.2×); fixed cost ≤ 1.5× a run (local), ≤ 3 s (Dask).
 """
 
 from __future__ import annotations
@@ -226,7 +227,8 @@ def print_rounds(rounds: list[dict[str, tuple]], n: int) -> None:
     print(f"Fig. 10 Monte Carlo, {n} runs of 40 s simulated, native FMUs, {len(rounds)} rounds "
           f"(python {sys.version.split()[0]}, {os.cpu_count()} cores); median (min–max) over the rounds:")
     print(f"  {'configuration':26s} {'wall (s)':22s} {'/ plain pool':22s} CPU per run (ms)")
-    goals = {"local, 2 workers": 1.05, "Dask LocalCluster (2)": 1.25, "external Dask, --store": 1.15,
+    # a LocalCluster's workers write the logs in place, as with --store (issue 28 groups the two)
+    goals = {"local, 2 workers": 1.05, "Dask LocalCluster (2)": 1.15, "external Dask, --store": 1.15,
              "external Dask, logs back": 1.25}
     for name in rounds[0]:
         cpu = [r[name][1] / n * 1e3 for r in rounds]
