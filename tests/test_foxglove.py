@@ -19,10 +19,11 @@ HERE = Path(__file__).resolve().parent / "foxglove"
 
 
 @pytest.fixture(scope="module")
-def foxglove_reader(request) -> Path:
+def foxglove_reader(request, tmp_path_factory) -> Path:
     if not shutil.which("node") or not shutil.which("npm"):
         pytest.skip("Node.js and npm are needed to run Foxglove's TypeScript readers (.ci/run installs them)")
-    folder = Path(request.config.cache.mkdir("foxglove-readers"))
+    cache = getattr(request.config, "cache", None)  # none under -p no:cacheprovider: installed afresh then
+    folder = Path(cache.mkdir("foxglove-readers")) if cache is not None else tmp_path_factory.mktemp("foxglove")
     for name in ("package.json", "read_log.mjs"):
         shutil.copyfile(HERE / name, folder / name)
     if not (folder / "node_modules" / "@mcap" / "core").is_dir():
