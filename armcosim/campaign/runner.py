@@ -21,7 +21,7 @@ import socket
 import sys
 import threading
 import time
-from collections.abc import Iterator
+from collections.abc import Iterable, Iterator
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 from typing import NamedTuple
@@ -34,7 +34,7 @@ from ..errors import ArmcosimError
 from ..filesystem.writes import replacing, write_text
 from ..fmus.catalogue import override_problems
 from ..mcaplog import partial_name
-from . import dask_workers, malloc_thresholds, stores
+from . import dask_workers, journal, malloc_thresholds, stores
 from . import signals as campaign_signals
 
 # workers start as fresh interpreters: forking a process that already runs threads (BLAS, Dask,
@@ -425,10 +425,9 @@ def run_campaign(scenario_path: str | Path, out_dir: str | Path, sweep: dict[str
         if kept:
             progress(f"resuming: {len(kept)} of {len(tasks)} runs already done in {out_dir}")
         write_text(out_dir / "campaign.json", json.dumps(identity, indent=1))
-        write_text(out_dir / "results.jsonl", "".join(json.dumps(r, default=str) + "\n" for r in kept))
-        rows: list[dict] = list(kept)
-        # every finished run is appended at once, so an interrupted campaign keeps what it has done
-        with open(out_dir / "results.jsonl", "a", encoding="utf-8") as journal:
+        # every finished run is appended at once, so an interrupted campaign keeps what it has done;
+        # the client keeps the rows as their journal lines (compact), decoded for the tables
+        with journal.Journal(out_dir / "results.jsonl", kept) as rows:
             store_reached = [store is None]  # a store the client reads back: seen at the first log in it
             failing = [sum(_failing(r) for r in kept)]  # counted as rows come: not over all rows at every row
 
@@ -452,8 +451,6 @@ def run_campaign(scenario_path: str | Path, out_dir: str | Path, sweep: dict[str
                     store_reached[0] = True
                 rows.append(row)
                 failing[0] += _failing(row)
-                journal.write(json.dumps(row, default=str) + "\n")
-                journal.flush()
                 progress(CampaignStatus(label, len(rows) - len(kept), len(todo), len(rows), len(tasks), failing[0],
                                         time.monotonic() - started))
                 if 0 < len(todo) - (len(rows) - len(kept)) < max(1, workers):  # a worker is idle, runs go on
@@ -493,14 +490,15 @@ def run_campaign(scenario_path: str | Path, out_dir: str | Path, sweep: dict[str
                         if in_place is not None:
                             _remove_unlisted(in_place, [log_name(sc.name, t["index"]) for t in todo], rows)
             except BaseException:  # the tables of what ran, before anything else
-                _tables_written(rows, out_dir, identity, progress)
+                _tables_written(list(rows), out_dir, identity, progress)
                 raise
             from ..evaluation.campaign_figure import distribution_figure
 
+            recorded = sorted(rows, key=lambda r: r["index"])  # decoded once, for the figure and the tables
             # the figure drawn (in the helper process, where there is one) while the tables are written
-            drawing = figures.start(distribution_figure, sorted(rows, key=lambda r: r["index"]),
-                                    out_dir / "results.png", f"campaign of {sc.name}: {len(rows)} runs")
-            _tables_written(rows, out_dir, identity, progress)
+            drawing = figures.start(distribution_figure, recorded, out_dir / "results.png",
+                                    f"campaign of {sc.name}: {len(recorded)} runs")
+            _tables_written(recorded, out_dir, identity, progress)
         figure = drawing.result()
         if figure:
             progress(f"wrote {figure}")
@@ -587,7 +585,7 @@ def _run_pool(tasks, workers: int, path: str, sc, out_dir: Path, fmus: str, back
             return True
 
 
-def _remove_unlisted(out_dir: Path, names: list[str], rows: list[dict]) -> None:
+def _remove_unlisted(out_dir: Path, names: list[str], rows: Iterable[dict]) -> None:
     """Remove the logs of ``names`` in ``out_dir`` that no row names: what a run cancelled (SIGINT)
     or lost while it wrote in place left half-written."""
     listed = {r.get("log") for r in rows}
@@ -627,15 +625,7 @@ def _resumable(out_dir: Path, identity: dict) -> list[dict]:
         raise ArmcosimError(f"-o {out_dir} holds another campaign (a different scenario, sweep, seeds or backend); "
                             "give --fresh to start over there, or another -o")
     rows, seen = [], set()
-    try:
-        lines = (out_dir / "results.jsonl").read_text(encoding="utf-8").splitlines()
-    except OSError:
-        lines = []
-    for line in lines:
-        try:
-            row = json.loads(line)
-        except json.JSONDecodeError:
-            continue  # a line cut short by a kill: that run runs again
+    for row in journal.recorded(out_dir / "results.jsonl"):
         worker_failed = str(row.get("diagnosis", "")).startswith("worker failed")
         log = row.get("log")
         here = out_dir / log if log and "/" not in log else None  # a log in -o, else one in a store
