@@ -3,9 +3,10 @@ Dask LocalCluster with two workers, the resident memory of the client and of eac
 after the first 10 % of the runs (warm: FMUs unpacked, libraries loaded) and at the end.
 
 Goal (issue 13): client and workers grow by less than 5 MB per 1000 runs. The end is sampled when
-the last run is collected, before the tables and the figure are written; their imports (pandas,
-pyarrow, matplotlib: about 100 MB in the client) happen while the last runs are in flight, so the
-last sample holds them. The local pool of a
+the last run is collected, before the tables and the figure are written. The tables' imports
+(pyarrow and pandas: about 100 MB in the client), which a campaign does while its last runs are in
+flight, are done here before the campaign, so that the last sample measures the runs, not a
+one-off import (the figure is drawn in a helper process of its own). The local pool of a
 pythonfmu campaign is replaced after 50 runs per worker (campaign.RUNS_PER_WORKER), so its workers' memory is bounded
 by construction; the Dask workers live for the whole campaign, so they are what this measures.
 With --summary the logs keep no time series (``[log] channels = []``), and the disk the campaign
@@ -29,6 +30,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from armcosim import scenario
 from armcosim.campaign.runner import run_campaign
+from armcosim.evaluation.export import parquet_prepared
 
 
 def rss_mb(pid: int) -> float:
@@ -61,14 +63,17 @@ def main() -> None:
             cluster = contextlib.nullcontext(argparse.Namespace(scheduler_address=address))
         else:
             cluster = LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None)
-        with cluster as cluster, Client(cluster.scheduler_address) as client:
+        with cluster as cluster:
+            # the workers' processes, found by a client of this script's own that is closed before
+            # the campaign: one kept open alongside grew this process by some 20 MB over 10 000 runs
+            with Client(cluster.scheduler_address) as client:
+                pids = list(client.run(os.getpid).values())
             samples: dict[str, list[float]] = {}
             done = [0]
             warm = max(1, args.runs // 10)
 
             def sample(label: str) -> None:
-                pids = client.run(os.getpid)
-                samples[label] = [rss_mb(os.getpid())] + [rss_mb(p) for p in pids.values()]
+                samples[label] = [rss_mb(os.getpid())] + [rss_mb(p) for p in pids]
 
             def progress(item) -> None:  # sampled as the runs are collected, before the tables and figure
                 if hasattr(item, "new"):
@@ -80,6 +85,7 @@ def main() -> None:
                     if item.new == args.runs:
                         sample("end")
 
+            parquet_prepared()  # the tables' imports, in every sample: growth is what the runs add
             t0 = time.perf_counter()
             run_campaign(str(path), Path(tmp) / "c", monte_carlo=args.runs, engine="dask",
                          scheduler=cluster.scheduler_address, fmu_dir=str(Path(tmp) / "fmus"), progress=progress,
