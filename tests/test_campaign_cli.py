@@ -691,16 +691,25 @@ def test_a_local_cluster_starts_its_workers_without_the_dashboards_profiler_and_
     """No dashboard shows them, and both cost every run CPU (benchmarks/bench_local_cluster_config.py);
     nor with the nanny's fixed malloc trim threshold (35-50 % of a run's CPU,
     benchmarks/bench_malloc_thresholds.py), which the nanny also wrote into this process's own
-    environment, for the workers of a local campaign after it."""
+    environment, for the workers of a local campaign after it. Without the variable glibc's
+    sliding threshold still began at 128 KiB: 2400 page faults a run against 180 widened."""
     import dask
+    from test_malloc_thresholds import PROBE
 
     from armcosim.campaign.runner import LOCAL_CLUSTER_CONFIG, _dask_client
 
     monkeypatch.delenv("MALLOC_TRIM_THRESHOLD_", raising=False)
     client, cluster, _ = _dask_client(1, None)
+
+    def mmapped() -> bool:  # whether a 1 MiB allocation on the worker is an mmap of its own
+        probe: dict = {}
+        exec(PROBE, probe)  # noqa: S102 - the test's own probe, run on the worker
+        return probe["mmapped"]()
+
     try:
         seen = client.run(lambda: {k: dask.config.get(k) for k in LOCAL_CLUSTER_CONFIG})
         environ = client.run(lambda: sorted(k for k in os.environ if k.startswith("MALLOC_")))
+        widened = client.run(mmapped)
     finally:
         client.close()
         cluster.close()
@@ -708,6 +717,8 @@ def test_a_local_cluster_starts_its_workers_without_the_dashboards_profiler_and_
                                     "distributed.admin.system-monitor.interval": "5s",
                                     "distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_": None}]
     assert list(environ.values()) == [[]]
+    # and glibc's thresholds widened from the worker's start (its preload), as a local pool's worker's
+    assert list(widened.values()) == [False]
     assert "MALLOC_TRIM_THRESHOLD_" not in os.environ
     assert dask.config.get("distributed.worker.profile.enabled") is True  # this process's config is untouched
 

@@ -7,7 +7,12 @@ then a fresh ``mmap`` whose pages are faulted in again, and a run allocates such
 block of its log. A Fig. 10 run took 35-50 % more CPU so (``benchmarks/bench_malloc_thresholds.py``).
 While a campaign runs, such a process gets the thresholds glibc's sliding rule would reach on
 its own (mmap from 32 MiB, trim above 64 MiB); they are put back when the campaign is done. A
-local pool's worker, a process of the campaign's own, gets them from its start."""
+process of the campaign's own gets them from its start, whatever its environment: a local pool's
+worker (its initializer) and a LocalCluster's (this module is its preload: ``dask_setup``). Without
+a variable glibc's sliding threshold would get there too, but only after some runs' worth of
+fresh mmaps, and a Dask worker runs its tasks in a thread of its own, whose malloc arena faulted
+in some 2400 pages a Fig. 10 run against 110 in a local worker (measured with getrusage's minor
+faults, 200-run campaigns; 180 once widened)."""
 
 from __future__ import annotations
 
@@ -65,3 +70,8 @@ def restore() -> None:
     libc.mallopt(M_MMAP_THRESHOLD, GLIBC_MMAP_THRESHOLD)
     libc.mallopt(M_TRIM_THRESHOLD, trim)
     libc.malloc_trim(0)
+
+
+def dask_setup(worker) -> None:
+    """Dask's preload hook, in each worker process of a campaign's LocalCluster as it starts."""
+    widen(always=True)

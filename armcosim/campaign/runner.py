@@ -756,12 +756,14 @@ def _dask_client(workers: int, scheduler) -> _Dask:
     # a dask-scratch-space left in the temp folder)
     with dask.config.set({**LOCAL_CLUSTER_CONFIG, "temporary-directory": str(scratch.folder() / "dask")}):
         # the workers leave SIGINT/SIGTERM to the campaign (campaign_signals): the whole process group
-        # gets Ctrl-C, and a worker that died of it made the scheduler print its losses
+        # gets Ctrl-C, and a worker that died of it made the scheduler print its losses; and they run
+        # with glibc's malloc thresholds widened from their start, as a local pool's do (malloc_thresholds)
         with _main_left_out():  # its worker processes start here, as a local pool's do (see there)
             # its HTTP server on a free port (None still took 8787, and warned when another
             # campaign or notebook had it)
             cluster = LocalCluster(n_workers=max(1, workers), threads_per_worker=1, processes=True,
-                                   dashboard_address=":0", preload=[campaign_signals.__name__])
+                                   dashboard_address=":0",
+                                   preload=[campaign_signals.__name__, malloc_thresholds.__name__])
     return _Dask(Client(cluster), cluster)
 
 
