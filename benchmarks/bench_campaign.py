@@ -4,7 +4,7 @@ Every round runs --runs runs (default 300) of Fig. 10 (40 s simulated each, nati
 configuration in turn, and every ratio is taken within a round (the machine's speed drifts):
 
 * the yardstick: a plain ``multiprocessing.Pool(2)`` calling armcosim's own one-run function
-  (``campaign.run_one``: the run, its log, its checks) for every task, nothing else (its processes
+  (``campaign.runs.run_one``: the run, its log, its checks) for every task, nothing else (its processes
   set glibc's malloc thresholds as a campaign's workers do, ``campaign.malloc_thresholds``);
 * ``run_campaign`` on the local pool with 2 workers and with 1;
 * on a Dask LocalCluster (2 workers, started by the campaign);
@@ -48,7 +48,8 @@ import psutil
 from armcosim.builder.native import build_natives
 from armcosim.builder.pythonfmu import build_all
 from armcosim.campaign import malloc_thresholds
-from armcosim.campaign.runner import points, run_campaign, run_one
+from armcosim.campaign.runner import points, run_campaign
+from armcosim.campaign.runs import run_one
 
 DASK = Path(sys.executable).with_name("dask")
 ENV = {k: v for k, v in os.environ.items() if k != "PYTHONDONTWRITEBYTECODE"}  # Python's default: .pyc cached

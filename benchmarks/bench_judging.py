@@ -11,7 +11,7 @@ import time
 
 from armcosim import scenario
 from armcosim.builder.folder import chosen
-from armcosim.campaign import runner as campaign
+from armcosim.campaign import runs as campaign
 
 
 def main() -> None:
@@ -26,7 +26,7 @@ def main() -> None:
     def judged(index: int, steps: int, into: list, tmp: str) -> None:
         campaign.MEMORY_JUDGED_STEPS = steps
         t = time.perf_counter()
-        campaign._run_and_judge(sc, {"index": index, "point": 0, "seed": sc.seed, "parameters": {}}, tmp, fmus,
+        campaign.run_and_judge(sc, {"index": index, "point": 0, "seed": sc.seed, "parameters": {}}, tmp, fmus,
                                 "fmu", True)
         into.append(time.perf_counter() - t)
 

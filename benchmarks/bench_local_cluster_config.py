@@ -1,4 +1,4 @@
-"""What the LocalCluster's worker settings (``campaign.LOCAL_CLUSTER_CONFIG``: no sampling
+"""What the LocalCluster's worker settings (``campaign.on_dask.LOCAL_CLUSTER_CONFIG``: no sampling
 profiler, a 5-s system monitor) save: the same Fig. 10 Monte Carlo campaign on a LocalCluster of 2
 workers with Dask's defaults and with armcosim's settings, in turn, --rounds times; per campaign the
 wall time and the CPU time of the whole process tree (client, scheduler, nannies, workers).
@@ -17,7 +17,8 @@ import psutil
 
 from armcosim.builder.native import build_natives
 from armcosim.builder.pythonfmu import build_all
-from armcosim.campaign import runner as campaign
+from armcosim.campaign import on_dask
+from armcosim.campaign.runner import run_campaign
 
 
 def tree_cpu() -> float:
@@ -28,10 +29,10 @@ def tree_cpu() -> float:
 
 def measure(out: Path, fmus: str, runs: int, config: dict) -> tuple[float, float]:
     """(wall s, CPU s) of one campaign with ``config`` as the LocalCluster's settings."""
-    campaign.LOCAL_CLUSTER_CONFIG = config
+    on_dask.LOCAL_CLUSTER_CONFIG = config
     c0, t0 = tree_cpu(), time.perf_counter()
-    campaign.run_campaign("fig10", out, monte_carlo=runs, engine="dask", workers=2, fmu_dir=fmus,
-                          progress=lambda s: None, fresh=True)
+    run_campaign("fig10", out, monte_carlo=runs, engine="dask", workers=2, fmu_dir=fmus,
+                 progress=lambda s: None, fresh=True)
     time.sleep(1.0)  # the workers have ended: their CPU is counted
     return time.perf_counter() - t0 - 1.0, tree_cpu() - c0
 
@@ -41,7 +42,7 @@ def main() -> None:
     ap.add_argument("--runs", type=int, default=40)
     ap.add_argument("--rounds", type=int, default=4)
     args = ap.parse_args()
-    ours = dict(campaign.LOCAL_CLUSTER_CONFIG)
+    ours = dict(on_dask.LOCAL_CLUSTER_CONFIG)
     results: dict[str, list[tuple[float, float]]] = {"Dask's defaults": [], "armcosim's settings": []}
     with tempfile.TemporaryDirectory() as tmp:
         fmus = f"{tmp}/fmus"

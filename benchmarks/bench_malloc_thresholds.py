@@ -1,7 +1,7 @@
 """What glibc's malloc thresholds cost a campaign run (``campaign.malloc_thresholds``).
 
 A Dask nanny starts its workers with ``MALLOC_TRIM_THRESHOLD_=65536``. This runs --runs Fig. 10
-runs (``campaign.run_one``, native FMUs, one process each configuration, the first three runs
+runs (``campaign.runs.run_one``, native FMUs, one process each configuration, the first three runs
 left out) in interleaved rounds, and prints each configuration's median CPU seconds per run
 against the process started with glibc's defaults in the same round:
 
@@ -37,7 +37,8 @@ SKIPPED = 3  # the first runs of a process load the FMUs' libraries and warm the
 def runs_cpu(runs: int, fmus: str, out: str, widen: str) -> list[float]:
     """CPU seconds of each of ``runs`` runs in this process."""
     from armcosim.campaign import malloc_thresholds
-    from armcosim.campaign.runner import points, run_one
+    from armcosim.campaign.runner import points
+    from armcosim.campaign.runs import run_one
 
     if widen:
         assert malloc_thresholds.widen(always=widen == "always"), "the thresholds could not be widened here"

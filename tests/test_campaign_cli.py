@@ -395,7 +395,7 @@ def test_a_local_campaign_starts_no_more_worker_processes_than_it_has_runs(tmp_p
     1-run campaign asked for 2 workers starts one, and leaves the other core to the figure."""
     from concurrent.futures import ProcessPoolExecutor
 
-    from armcosim.campaign import runner
+    from armcosim.campaign import local_pool
 
     sizes = []
 
@@ -404,7 +404,7 @@ def test_a_local_campaign_starts_no_more_worker_processes_than_it_has_runs(tmp_p
             sizes.append(max_workers)
             super().__init__(max_workers=max_workers, **kwargs)
 
-    monkeypatch.setattr(runner, "ProcessPoolExecutor", Counted)
+    monkeypatch.setattr(local_pool, "ProcessPoolExecutor", Counted)
     table = run_campaign(str(_mini(tmp_path)), tmp_path / "c", monte_carlo=runs, workers=workers, engine="local",
                          fmu_dir=str(fmu_dir), progress=lambda s: None)
     rows = json.loads((table.parent / "results.json").read_text())
@@ -413,15 +413,15 @@ def test_a_local_campaign_starts_no_more_worker_processes_than_it_has_runs(tmp_p
 
 
 def test_a_local_cluster_starts_no_more_workers_than_its_campaign_has_runs(tmp_path, fmu_dir, monkeypatch):
-    from armcosim.campaign import runner
+    from armcosim.campaign import on_dask
 
-    sizes, made = [], runner._dask_client
+    sizes, made = [], on_dask.dask_client
 
     def counted(workers, scheduler):
         sizes.append(workers)
         return made(workers, scheduler)
 
-    monkeypatch.setattr(runner, "_dask_client", counted)
+    monkeypatch.setattr(on_dask, "dask_client", counted)
     table = run_campaign(str(_mini(tmp_path)), tmp_path / "c", monte_carlo=1, workers=2, engine="dask",
                          fmu_dir=str(fmu_dir), progress=lambda s: None)
     assert [r["completed"] for r in json.loads((table.parent / "results.json").read_text())] == [True]
@@ -466,12 +466,12 @@ def test_a_run_retried_after_its_worker_was_lost_says_so_in_its_row(tmp_path, fm
     from dask.distributed import Client, LocalCluster
     from loop_scenario import write_loop
 
-    from armcosim.campaign import runner
-    from armcosim.campaign.runner import ATTEMPT_TOPIC
+    from armcosim.campaign import on_dask
+    from armcosim.campaign.runs import ATTEMPT_TOPIC
 
     if tasks_per_worker:
-        monkeypatch.setattr(runner, "TASKS_PER_WORKER", tasks_per_worker)
-    assert runner.runs_per_task(runs, 2) == runs // 2 if tasks_per_worker else 1
+        monkeypatch.setattr(on_dask, "TASKS_PER_WORKER", tasks_per_worker)
+    assert on_dask.runs_per_task(runs, 2) == runs // 2 if tasks_per_worker else 1
     path = write_loop(tmp_path, name="long", duration=40.0, seed=3, noise=1e-10, design="", rate="")
     with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cluster, \
             Client(cluster) as client:
@@ -503,7 +503,7 @@ def test_a_dask_task_runs_several_runs_while_every_worker_still_gets_eight_tasks
     """Dask's cost is per task (its messages, the result's fetch and release: +24 to +61 ms of CPU
     per run with one run a task, bench_campaign.py), so a task runs up to 8 runs; but every worker
     gets 8 tasks or more, so that the campaign's end is not one worker's long task."""
-    from armcosim.campaign.runner import runs_per_task
+    from armcosim.campaign.on_dask import runs_per_task
 
     assert runs_per_task(runs, workers) == size
 
@@ -511,11 +511,11 @@ def test_a_dask_task_runs_several_runs_while_every_worker_still_gets_eight_tasks
 def test_runs_several_to_a_dask_task_give_the_rows_and_logs_of_one_run_a_task(tmp_path, fmu_dir, monkeypatch):
     """8 runs on a LocalCluster of 2 workers, 4 runs a task, against the local pool: every row's
     numbers and every log the same."""
-    from armcosim.campaign import runner
+    from armcosim.campaign import on_dask
     from armcosim.mcaplog import read_log
 
-    monkeypatch.setattr(runner, "TASKS_PER_WORKER", 1)
-    assert runner.runs_per_task(8, 2) == 4
+    monkeypatch.setattr(on_dask, "TASKS_PER_WORKER", 1)
+    assert on_dask.runs_per_task(8, 2) == 4
     tables = {engine: run_campaign(str(_mini(tmp_path)), tmp_path / engine, monte_carlo=8, engine=engine, workers=2,
                                    fmu_dir=str(fmu_dir), progress=lambda s: None) for engine in ("dask", "local")}
     rows = {engine: sorted(json.loads((t.parent / "results.json").read_text()), key=lambda r: r["index"])
@@ -535,7 +535,7 @@ def test_a_stopped_campaigns_task_runs_none_of_its_runs_not_yet_started(tmp_path
     (not run: no row, no log; a rerun runs them)."""
     from dask.distributed import Client, Event, LocalCluster
 
-    from armcosim.campaign.runner import run_shipped_tasks, stop_event_name
+    from armcosim.campaign.runs import run_shipped_tasks, stop_event_name
     from armcosim.campaign.shipping import bundle
     from armcosim.scenario import load
 
@@ -661,7 +661,7 @@ def test_a_run_writes_its_log_in_place_on_this_machine_and_copies_it_to_a_remote
 
     from armcosim import scenario
     from armcosim.builder.native import scenario_fmus
-    from armcosim.campaign.runner import run_shipped
+    from armcosim.campaign.runs import run_shipped
     from armcosim.campaign.shipping import bundle
     from armcosim.mcaplog import read_log
 
@@ -696,10 +696,10 @@ def test_a_local_cluster_starts_its_workers_without_the_dashboards_profiler_and_
     import dask
     from test_malloc_thresholds import PROBE
 
-    from armcosim.campaign.runner import LOCAL_CLUSTER_CONFIG, _dask_client
+    from armcosim.campaign.on_dask import LOCAL_CLUSTER_CONFIG, dask_client
 
     monkeypatch.delenv("MALLOC_TRIM_THRESHOLD_", raising=False)
-    client, cluster, _ = _dask_client(1, None)
+    client, cluster, _ = dask_client(1, None)
 
     def mmapped() -> bool:  # whether a 1 MiB allocation on the worker is an mmap of its own
         probe: dict = {}
@@ -800,7 +800,7 @@ def test_a_campaign_of_more_than_three_pools_worth_of_runs_per_worker_finishes(t
     """Over 3 × 50 runs per worker: the local pool of the pythonfmu kind is replaced every 50 runs
     per worker (memory), which ProcessPoolExecutor's max_tasks_per_child did with a deadlock at the
     first replacement (CPython gh-115634: the campaign stopped for good at row 50)."""
-    from armcosim.campaign.runner import RUNS_PER_WORKER
+    from armcosim.campaign.local_pool import RUNS_PER_WORKER
 
     assert runs >= 3 * RUNS_PER_WORKER * workers
     proc = subprocess.run([sys.executable, "-m", "armcosim", "campaign", str(_tiny(tmp_path)), "--monte-carlo",
@@ -918,14 +918,14 @@ def test_a_campaign_row_judged_from_memory_has_the_numbers_check_gives_on_the_lo
     """A run's checks are computed from what it logged, kept in memory, not by reading the log back:
     every verdict, value and limit, and every phase's error, equal to `armcosim check` on the file."""
     from armcosim import scenario
-    from armcosim.campaign.runner import _run_and_judge
+    from armcosim.campaign.runs import run_and_judge
     from armcosim.evaluation.check import run_checks
     from armcosim.evaluation.metrics import phase_stats
     from armcosim.mcaplog import read_log
 
     sc = scenario.with_duration(scenario.load(name), 12.0 if name == "fig10" else 5.0)  # fig10: two phases
     task = {"index": 0, "point": 0, "seed": sc.seed, "parameters": parameters}
-    row = _run_and_judge(sc, task, str(tmp_path), str(natives["ArmPlant"].parent), "fmu", True)
+    row = run_and_judge(sc, task, str(tmp_path), str(natives["ArmPlant"].parent), "fmu", True)
     log = read_log(tmp_path / row["log"])
     checks = run_checks(log)
     assert row["checks_passed"] == all(c.passed for c in checks) and (parameters == {}) == row["checks_passed"]

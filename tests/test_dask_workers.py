@@ -250,7 +250,7 @@ def _held_until_stopped(token: str) -> str:
     """A task that runs until its campaign's stop Event is set, then ends with a result."""
     from distributed import Event
 
-    from armcosim.campaign.runner import stop_event_name
+    from armcosim.campaign.runs import stop_event_name
 
     Event(stop_event_name(token)).wait(60)
     time.sleep(0.5)  # its last block, judging, writing
@@ -260,10 +260,10 @@ def _held_until_stopped(token: str) -> str:
 def test_an_interrupted_campaign_waits_for_the_runs_its_workers_hold_and_cancels_the_queued_ones():
     """CI saw a log in the store that no row named: a run that ended while the interrupted
     campaign cancelled it (Dask leaves a cancelled running task running; its result is then never
-    collected). ``_drain`` sets the stop, waits for what the workers hold, and cancels the rest."""
+    collected). ``drain`` sets the stop, waits for what the workers hold, and cancels the rest."""
     from distributed import Client, LocalCluster
 
-    from armcosim.campaign.runner import _drain
+    from armcosim.campaign.on_dask import drain
 
     with LocalCluster(n_workers=1, threads_per_worker=1, processes=False, dashboard_address=":0") as lc, \
             Client(lc) as client:
@@ -271,7 +271,7 @@ def test_an_interrupted_campaign_waits_for_the_runs_its_workers_hold_and_cancels
         queued = [client.submit(_held_until_stopped, "t1", pure=False) for _ in range(3)]
         while held.key not in {k for keys in client.processing().values() for k in keys}:  # a state waited for
             time.sleep(0.02)
-        _drain(client, "t1", {f: None for f in [held, *queued]})
+        drain(client, "t1", {f: None for f in [held, *queued]})
         assert held.status == "finished" and held.result() == "ended after the stop"
         # the worker holds a task beyond its one thread (Dask's worker-saturation): at most that one ran
         assert sorted(f.status for f in queued) in (["cancelled"] * 3, ["cancelled", "cancelled", "finished"])
@@ -283,7 +283,7 @@ def test_a_run_that_completes_after_its_campaign_stopped_leaves_no_log(tmp_path,
     from loop_scenario import write_loop as write
 
     from armcosim import scenario
-    from armcosim.campaign import runner as campaign
+    from armcosim.campaign import runs as campaign
 
     class _StoppedAtTheEnd:
         def __call__(self) -> bool:
@@ -296,16 +296,16 @@ def test_a_run_that_completes_after_its_campaign_stopped_leaves_no_log(tmp_path,
                              human='{ kind = "sine", amplitude = 5.0, frequency = 1.0 }'))
     task = {"index": 7, "point": 0, "seed": 3, "parameters": {}}
     out = tmp_path / "out"
-    row = campaign._run_and_judge(sc, task, str(out), str(fmu_dir), "fmu", True, _StoppedAtTheEnd())
+    row = campaign.run_and_judge(sc, task, str(out), str(fmu_dir), "fmu", True, _StoppedAtTheEnd())
     assert row["stopped"] and row["log"] == "" and not list(out.glob("*.mcap"))
-    row = campaign._run_and_judge(sc, task, str(out), str(fmu_dir), "fmu", True, None)
+    row = campaign.run_and_judge(sc, task, str(out), str(fmu_dir), "fmu", True, None)
     assert row["completed"] and (out / "short_0007.mcap").is_file()
 
 
 def test_the_stop_asks_the_scheduler_when_the_run_ends():
     from distributed import Client, Event, LocalCluster
 
-    from armcosim.campaign.runner import CampaignStop, stop_event_name
+    from armcosim.campaign.runs import CampaignStop, stop_event_name
 
     with LocalCluster(n_workers=1, threads_per_worker=1, processes=False, dashboard_address=":0") as lc, \
             Client(lc) as client:

@@ -51,10 +51,10 @@ def test_a_log_keeps_the_named_fields_every_nth_step_the_same_values(natives, tm
 @pytest.mark.parametrize("name", ["fig10", "fig14_2dof"])
 def test_a_log_of_no_time_series_fails_check_in_one_line_and_its_campaign_row_is_judged_from_memory(natives, tmp_path,
                                                                                                      name):
-    from armcosim.campaign.runner import _run_and_judge
+    from armcosim.campaign.runs import run_and_judge
 
     sc = _with_log(tmp_path, "[log]\nchannels = []\n", 12.0 if name == "fig10" else 5.0, name)
-    row = _run_and_judge(sc, {"index": 0, "point": 0, "seed": sc.seed, "parameters": {}}, str(tmp_path / "c"),
+    row = run_and_judge(sc, {"index": 0, "point": 0, "seed": sc.seed, "parameters": {}}, str(tmp_path / "c"),
                          str(natives["ArmPlant"].parent), "fmu", True)
     assert row["checks_passed"] and all(v < 0.5 for k, v in row.items() if k.startswith("max_error["))  # all data
     log = read_log(tmp_path / "c" / row["log"])

@@ -82,8 +82,8 @@ def test_a_threshold_the_user_set_for_mmap_too_is_left_as_set():
 def test_a_local_pools_worker_widens_them_at_its_start():
     """Its parent's environment may have fixed them (a LocalCluster's nanny wrote the variable into
     the environment of the process that made it, before this fix)."""
-    code = PROBE + "from armcosim.campaign.runner import _start_local_worker\n" \
-                   "before = mmapped()\n_start_local_worker('fig10', None)\nprint(json.dumps([before, mmapped()]))\n"
+    code = PROBE + "from armcosim.campaign.runs import start_local_worker\n" \
+                   "before = mmapped()\nstart_local_worker('fig10', None)\nprint(json.dumps([before, mmapped()]))\n"
     done = subprocess.run([sys.executable, "-c", code], env={**os.environ, "MALLOC_TRIM_THRESHOLD_": "65536"},
                           capture_output=True, text=True, timeout=120)
     assert done.returncode == 0, done.stderr
