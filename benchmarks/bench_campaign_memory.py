@@ -1,9 +1,13 @@
 """Memory over a long campaign: N runs (default 1000) of a 4-s scenario (Fig. 10 cut to 4 s) on a
-Dask LocalCluster with two workers, the resident memory of the client and of each worker sampled
-after the first 10 % of the runs (warm: FMUs unpacked, libraries loaded) and at the end.
+Dask LocalCluster with two workers that this script starts and gives the campaign by its address
+(so its scheduler lives in the client's process, and, as from any scheduler, the logs come back
+to the client as bytes), the resident memory of the client and of each worker sampled
+from the first 10 % of the runs on (warm: FMUs unpacked, libraries loaded) to the end.
 
-Goal (issue 13): client and workers grow by less than 5 MB per 1000 runs. The end is sampled when
-the last run is collected, before the tables and the figure are written. The tables' imports
+Goal (issue 13): client and workers grow by less than 5 MB per 1000 runs, fitted (least squares)
+to 20 samples taken as the runs are collected, from the first 10 % on; the last is taken when
+the last run is collected, before the tables and the figure are written. (Single samples misled:
+a LocalCluster's client read 158, 177, 159 and 203 MB at runs 500, 600, 800 and 1000.) The tables' imports
 (pyarrow and pandas: about 100 MB in the client), which a campaign does while its last runs are in
 flight, are done here before the campaign, so that the last sample measures the runs, not a
 one-off import (the figure is drawn in a helper process of its own). The local pool of a
@@ -24,6 +28,7 @@ import tempfile
 import time
 from pathlib import Path
 
+import numpy as np
 import psutil
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
@@ -68,22 +73,14 @@ def main() -> None:
             # the campaign: one kept open alongside grew this process by some 20 MB over 10 000 runs
             with Client(cluster.scheduler_address) as client:
                 pids = list(client.run(os.getpid).values())
-            samples: dict[str, list[float]] = {}
-            done = [0]
+            samples: dict[int, list[float]] = {}  # runs collected -> resident MB of each process
             warm = max(1, args.runs // 10)
-
-            def sample(label: str) -> None:
-                samples[label] = [rss_mb(os.getpid())] + [rss_mb(p) for p in pids]
+            every = max(1, args.runs // 20)
 
             def progress(item) -> None:  # sampled as the runs are collected, before the tables and figure
-                if hasattr(item, "new"):
-                    done[0] = item.new
-                    if item.new == warm and "warm" not in samples:
-                        sample("warm")
-                    if item.new == args.runs // 2 and "half" not in samples:
-                        sample("half")
-                    if item.new == args.runs:
-                        sample("end")
+                n = getattr(item, "new", None)
+                if n is not None and n >= warm and (n % every == 0 or n in (warm, args.runs)) and n not in samples:
+                    samples[n] = [rss_mb(os.getpid())] + [rss_mb(p) for p in pids]
 
             parquet_prepared()  # the tables' imports, in every sample: growth is what the runs add
             t0 = time.perf_counter()
@@ -100,18 +97,21 @@ def main() -> None:
             proc.terminate()
             proc.wait(timeout=30)
     names = ["client", "worker 1", "worker 2"]
-    half = args.runs // 2
+    half = min(samples, key=lambda n: abs(n - args.runs // 2))
     where = "an external Dask cluster on localhost" if args.external else "a Dask LocalCluster"
     kind = "summary logs" if args.summary else "full logs"
     print(f"{args.runs} runs of a 4-s Fig. 10 scenario on {where} (2 workers, {args.fmu_kind} FMUs, {kind}), "
           f"{wall:.1f} s; the campaign folder: {len(files)} files, {disk / 1e6:.1f} MB ({blocks / 1e6:.1f} MB on "
           f"disk), {len(logs)} logs of {per_log / 1e3:.1f} kB "
-          f"each; resident memory after {warm} runs, after {half}, after the last:")
+          f"each; resident memory after {warm} runs, after {half}, after the last, the largest sample, and the growth "
+          f"per 1000 runs fitted (least squares) to the {len(samples)} samples from run {warm} on (a single last "
+          "sample can catch memory the next moment frees):")
+    runs_at = np.array(sorted(samples), dtype=float)
     for i, name in enumerate(names):
-        w, m, e = samples["warm"][i], samples["half"][i], samples["end"][i]
-        early, late = (e - w) * 1000 / (args.runs - warm), (e - m) * 1000 / (args.runs - half)
-        print(f"  {name:9s} {w:7.1f} {m:7.1f} {e:7.1f} MB: {early:+6.2f} MB per 1000 runs from run {warm}, "
-              f"{late:+6.2f} from run {half} (goal < 5)")
+        rss = np.array([samples[n][i] for n in sorted(samples)])
+        fitted = np.polyfit(runs_at, rss, 1)[0] * 1000
+        print(f"  {name:9s} {samples[warm][i]:7.1f} {samples[half][i]:7.1f} {samples[args.runs][i]:7.1f} MB, "
+              f"largest {rss.max():7.1f} MB: fitted {fitted:+6.2f} MB per 1000 runs (goal < 5)")
 
 if __name__ == "__main__":
     main()
