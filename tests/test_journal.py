@@ -1,8 +1,11 @@
 """A campaign's journal: every row on disk as it comes, and kept compactly in the client."""
 
+import errno
 import json
 import pickle
 import tracemalloc
+
+import pytest
 
 from armcosim.campaign import journal
 
@@ -81,3 +84,16 @@ def test_a_journal_started_over_holds_only_the_rows_kept_and_a_cut_line_is_not_r
         j.append(a_row(5))
     assert [r["index"] for r in journal.recorded(path)] == [0, 5]
     assert list(journal.recorded(tmp_path / "none.jsonl")) == []
+
+
+def test_a_row_the_disk_refuses_is_still_kept_for_the_tables(tmp_path):
+    """A full disk fails the journal's write; the campaign then writes what tables it can on its
+    way out, and they must still hold that run's row."""
+    with journal.Journal(tmp_path / "results.jsonl") as j:
+        def full(_text):
+            raise OSError(errno.ENOSPC, "No space left on device")
+
+        j._file.write = full
+        with pytest.raises(OSError):
+            j.append(a_row(3))
+        assert [r["index"] for r in j] == [3]

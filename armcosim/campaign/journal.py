@@ -47,10 +47,12 @@ class Journal:
         self._file = open(path, "a", encoding="utf-8")  # noqa: SIM115 (closed by close / the with)
 
     def append(self, row: dict) -> None:
+        """The row kept here first, then on disk: a journal the disk refuses still leaves the row to
+        the tables the campaign writes on its way out."""
         line = encoded(row)
+        self._lines.append(line)
         self._file.write(line + "\n")
         self._file.flush()
-        self._lines.append(line)
 
     def __len__(self) -> int:
         return len(self._lines)
