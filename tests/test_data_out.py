@@ -63,6 +63,53 @@ def test_parquet_carries_the_units_in_its_schema(log, tmp_path):
     assert np.array_equal(table.column("controller.u").to_numpy(), log.signal("controller.u"))
 
 
+CAMPAIGN_ROWS = [  # every kind of column a campaign's table has, each with its gaps
+    {"index": 0, "completed": True, "law": "sine", "max_error[a] (rad)": 0.25, "note": "ünïcode ✓", "n": 3},
+    {"index": 1, "completed": False, "law": 2.5, "max_error[a] (rad)": float("nan"), "note": "", "n": None},
+    {"index": 2, "completed": None, "max_error[a] (rad)": None, "n": -(2 ** 62)},
+    {"index": 3, "completed": "", "law": "", "max_error[a] (rad)": 1, "note": None, "n": ""},
+]
+
+
+def test_the_results_parquet_holds_what_pyarrows_own_conversion_makes_of_the_rows(tmp_path):
+    pa = pytest.importorskip("pyarrow", reason="results.parquet needs pyarrow (the data extra)")
+    import pyarrow.parquet as pq
+
+    from armcosim.evaluation.export import _column_type, write_results_parquet
+
+    table = pq.read_table(write_results_parquet(CAMPAIGN_ROWS, tmp_path / "r.parquet", {"scenario": "x"}))
+    table.validate(full=True)
+    assert table.column_names == ["index", "completed", "law", "max_error[a] (rad)", "note", "n"]
+    kinds = {"index": pa.int64(), "completed": pa.bool_(), "law": pa.string(), "max_error[a] (rad)": pa.float64(),
+             "note": pa.string(), "n": pa.int64()}
+    for name, kind in kinds.items():
+        values = [r.get(name) for r in CAMPAIGN_ROWS]
+        assert _column_type(values) == kind and table.schema.field(name).type == kind
+        expected = pa.array([None if v == "" and kind != pa.string() else
+                             (str(v) if kind == pa.string() and v is not None else
+                              float(v) if kind == pa.float64() and v is not None else v) for v in values], kind)
+        got = table.column(name).combine_chunks()
+        assert got.is_null().equals(expected.is_null()), name
+        assert repr(got.to_pylist()) == repr(expected.to_pylist()), name  # repr: a nan equals a nan
+    assert table.column("law").to_pylist() == ["sine", "2.5", None, ""]
+    assert table.column("note").to_pylist() == ["ünïcode ✓", "", None, None]
+    assert table.column("n").to_pylist() == [3, None, -(2 ** 62), None]
+    assert table.schema.field("max_error[a] (rad)").metadata == {b"unit": b"rad"}
+    assert table.schema.metadata == {b"armcosim.campaign.scenario": b"x"}
+
+
+def test_writing_the_results_parquet_leaves_pandas_unimported(tmp_path):
+    """pyarrow's conversion of Python values imports pandas (a quarter of a second): a campaign's
+    table is made from buffers instead, so its end does not wait for that import."""
+    pytest.importorskip("pyarrow", reason="results.parquet needs pyarrow (the data extra)")
+    code = ("import sys, json; from armcosim.evaluation.export import write_results_parquet; "
+            f"rows = json.loads(sys.argv[1]); write_results_parquet(rows, {str(tmp_path / 'r.parquet')!r}); "
+            "print('pandas' in sys.modules)")
+    out = subprocess.run([sys.executable, "-c", code, json.dumps(CAMPAIGN_ROWS[:2])], capture_output=True, text=True,
+                         check=True, cwd=REPO)
+    assert out.stdout.strip() == "False" and (tmp_path / "r.parquet").stat().st_size > 0
+
+
 def test_a_run_log_as_a_dataframe_and_its_short_repr(log):
     pytest.importorskip("pandas", reason="RunLog.to_pandas needs pandas (the data extra)")
     df = log.to_pandas()

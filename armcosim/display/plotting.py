@@ -57,8 +57,20 @@ def save(fig, path: Path, axes=(), dpi: int = 110) -> Path:
     return Path(path)
 
 
-def _import_matplotlib() -> None:
-    import matplotlib.figure  # noqa: F401
+def _matplotlib_ready() -> None:
+    """matplotlib imported and a first, tiny figure drawn: a first drawing loads the fonts and
+    fills the text layout caches, which made a campaign's first figure take 0.9 s instead of 0.5 s
+    (measured: a tiny figure first costs 0.06 s). Done while the caller's runs go on."""
+    import io
+
+    fig, ax = subplots(1, 1, figsize=(1.5, 1.0))
+    ax.plot([0, 1], [0, 1], "o", label="a")
+    ax.set_ylabel("y (rad)", fontsize=8)
+    legend_beside(ax)
+    fig.suptitle("t")
+    ax.grid(True, alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(io.BytesIO(), dpi=20, format="png")
 
 
 def _helper_start(parent: int) -> None:
@@ -73,7 +85,7 @@ def _helper_start(parent: int) -> None:
         os._exit(0)
 
     threading.Thread(target=watch, daemon=True).start()
-    _import_matplotlib()
+    _matplotlib_ready()
 
 
 def _nothing() -> None:
@@ -128,7 +140,7 @@ class FigureHelper:
         need, and Python then hands one of them a half-made module (in CI: "Unable to import
         Axes3D", from matplotlib)."""
         if self._pool is None:
-            _import_matplotlib()
+            _matplotlib_ready()
 
     def draw(self, fn, *args):
         """Draw a figure in the helper process (matplotlib already imported there), or here when it is gone."""

@@ -131,14 +131,37 @@ def _column_type(values: list):
 
 
 def parquet_prepared() -> None:
-    """pyarrow's Parquet writer imported, where it is installed, and pandas with it (pyarrow imports
-    pandas at its first conversion of Python values: 0.5 s here, twice the writer's own import): a
-    campaign does it while its last runs go on, instead of after them."""
+    """pyarrow's Parquet writer imported, where it is installed: a campaign does it while its last
+    runs go on, instead of after them."""
     with contextlib.suppress(ImportError):
-        import pyarrow as pa
         import pyarrow.parquet  # noqa: F401
 
-        pa.array([0.0])
+
+def _arrow_column(values: list, kind):
+    """A column as an Arrow array made from its buffers (validity bitmap, values, offsets).
+
+    Not ``pa.array(values)``: pyarrow's conversion of Python or NumPy values asks whether pandas
+    is installed, and so imports it (0.25-0.33 s here, four times pyarrow's own import), for a
+    table of a few columns that never meets pandas. ``values`` are of ``kind`` or None."""
+    import pyarrow as pa
+
+    valid = np.array([v is not None for v in values], dtype=bool)
+    validity = pa.py_buffer(np.packbits(valid, bitorder="little"))
+    nulls = int(len(values) - valid.sum())
+    if kind == pa.string():
+        encoded = [b"" if v is None else v.encode("utf-8") for v in values]
+        offsets = np.zeros(len(values) + 1, dtype=np.int32)
+        np.cumsum([len(e) for e in encoded], out=offsets[1:])
+        return pa.Array.from_buffers(kind, len(values),
+                                     [validity, pa.py_buffer(offsets), pa.py_buffer(b"".join(encoded))],
+                                     null_count=nulls)
+    filled = [False if v is None else v for v in values] if kind == pa.bool_() else \
+        [0 if v is None else v for v in values]
+    if kind == pa.bool_():
+        data = pa.py_buffer(np.packbits(np.array(filled, dtype=bool), bitorder="little"))
+    else:
+        data = pa.py_buffer(np.array(filled, dtype=np.int64 if kind == pa.int64() else np.float64))
+    return pa.Array.from_buffers(kind, len(values), [validity, data], null_count=nulls)
 
 
 def write_results_parquet(rows: list[dict], path: str | Path, metadata: dict[str, str] | None = None) -> Path:
@@ -163,7 +186,7 @@ def write_results_parquet(rows: list[dict], path: str | Path, metadata: dict[str
             values = [None if v == "" else v for v in values]
         found = UNIT_IN_NAME.search(name)
         fields.append(pa.field(name, kind, metadata={"unit": found.group(1)} if found else None))
-        arrays.append(pa.array(values, kind))
+        arrays.append(_arrow_column(values, kind))
     schema = pa.schema(fields, metadata={f"armcosim.campaign.{k}": str(v) for k, v in (metadata or {}).items()})
     path = Path(path)
     with replacing(path) as tmp:
