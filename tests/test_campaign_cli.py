@@ -673,7 +673,16 @@ def test_a_run_writes_its_log_in_place_on_this_machine_and_copies_it_to_a_remote
     assert data == b"" and row["log"] == "mini_0000.mcap" and row["checks_passed"]
     row, data = run_shipped(b, task)
     assert row["log"] == "mini_0000.mcap" and data
-    (tmp_path / "back.mcap").write_bytes(data)
+    # the log travels beside Dask's message, as a frame of its own (not copied into the pickle)
+    from distributed.protocol.serialize import merge_and_deserialize, serialize_and_split
+
+    header, frames = serialize_and_split([(row, data)])
+    size = memoryview(data).nbytes
+    sizes = sorted(memoryview(f).nbytes for f in frames)
+    assert size > 50_000 and sizes[-1] == size and sum(sizes[:-1]) < 10_000, sizes
+    [(_, received)] = merge_and_deserialize(header, frames)
+    assert memoryview(received).nbytes == size
+    (tmp_path / "back.mcap").write_bytes(received)
     row, data = run_shipped(b, task, store="memory://runs")
     assert data == b"" and row["log"] == "memory://runs/mini_0000.mcap"
     fs = fsspec.filesystem("memory")

@@ -15,7 +15,6 @@ import json
 import math
 import os
 import time
-from collections.abc import Iterable
 from pathlib import Path
 
 from ..builder import folder as fmu_folder
@@ -236,6 +235,7 @@ def run_campaign(scenario_path: str | Path, out_dir: str | Path, sweep: dict[str
                 parquet_prepared()
 
             interrupted = False
+            decoded: list[dict] | None = None  # the rows, where the engine's end already decoded them
             started = time.monotonic()
             try:
                 if engine == "local":
@@ -258,13 +258,15 @@ def run_campaign(scenario_path: str | Path, out_dir: str | Path, sweep: dict[str
                                                   "command again runs the rest") from None
                     finally:  # the cluster is closed: a LocalCluster's workers no longer write into -o
                         if in_place is not None:
-                            _remove_unlisted(in_place, [runs.log_name(sc.name, t["index"]) for t in todo], rows)
+                            decoded = list(rows)
+                            _remove_unlisted(in_place, [runs.log_name(sc.name, t["index"]) for t in todo], decoded)
             except BaseException:  # the tables of what ran, before anything else
                 tables.tables_written(list(rows), out_dir, identity, progress)
                 raise
             from ..evaluation.campaign_figure import distribution_figure
 
-            recorded = sorted(rows, key=lambda r: r["index"])  # decoded once, for the figure and the tables
+            # decoded once, for the figure and the tables
+            recorded = sorted(rows if decoded is None else decoded, key=lambda r: r["index"])
             # the figure drawn (in the helper process, where there is one) while the tables are written
             drawing = figures.start(distribution_figure, recorded, out_dir / "results.png",
                                     f"campaign of {sc.name}: {len(recorded)} runs")
@@ -283,7 +285,7 @@ def _failing(row: dict) -> bool:
     return not (row.get("completed") and row.get("checks_passed", True))
 
 
-def _remove_unlisted(out_dir: Path, names: list[str], rows: Iterable[dict]) -> None:
+def _remove_unlisted(out_dir: Path, names: list[str], rows: list[dict]) -> None:
     """Remove the logs of ``names`` in ``out_dir`` that no row names: what a run cancelled (SIGINT)
     or lost while it wrote in place left half-written."""
     listed = {r.get("log") for r in rows}

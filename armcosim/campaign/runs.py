@@ -78,7 +78,8 @@ def _run_into(sc, task: dict, fmu_dir: str, backend: str, build: bool, out_dir: 
 def run_shipped(bundle, task: dict, backend: str = "fmu", fmu_kind: str | None = None,
                 store: str | None = None, out_dir: str | None = None) -> tuple[dict, bytes]:
     """One campaign run on a worker that shares no disk with the client: from the bundle's bytes
-    only (unpacked once per worker), into a scratch folder; the log comes back as bytes, or goes
+    only (unpacked once per worker), into a scratch folder; the log comes back as a buffer (a
+    ``pickle.PickleBuffer`` of its bytes: Dask sends it as a frame of its own), or goes
     straight into ``store`` when one is given (then no bytes come back). A LocalCluster's workers
     are the client's own machine: they are given ``out_dir`` and write the log there in place,
     as local workers do."""
@@ -114,9 +115,20 @@ def run_shipped_tasks(bundle, tasks: list[dict], backend: str = "fmu", fmu_kind:
             worker.log_event(ATTEMPT_TOPIC, {"index": task["index"], "campaign": task.get("campaign"),
                                              "host": socket.gethostname(), "worker": worker.address})
         sc = scenario.with_log(scenario.with_duration(base, task.get("duration")), task.get("log"))
-        results.append(_run_into(sc, task, str(fmus), backend, build=False, out_dir=out_dir, store=store,
-                                 stop_when=stop_when))
+        row, data = _run_into(sc, task, str(fmus), backend, build=False, out_dir=out_dir, store=store,
+                              stop_when=stop_when)
+        results.append((row, _out_of_band(data)))
     return results
+
+
+def _out_of_band(data: bytes):
+    """A log's bytes as Dask's pickling sends them beside the message, not inside it: a frame of
+    their own, never copied into the pickle stream here nor out of it on the client (which gets a
+    memoryview of the frame it received). Copied twice, 12 MB a Fig. 10 log, they cost the
+    client 17 % of its time in a campaign whose logs come back (py-spy)."""
+    import pickle
+
+    return pickle.PickleBuffer(data) if data else b""
 
 
 STOP_POLL = 0.25  # s: how often a run on a worker asks whether its campaign was stopped
