@@ -255,10 +255,30 @@ def print_costs(cost: dict[str, list[tuple[float, float, float]]]) -> None:
               f"{verdict(ratios, goal)}; {measured[0][2] / 1e6:.3f} MB per log")
 
 
-def print_fixed(fixed: dict[str, list[float]], run_walls: list[float]) -> None:
+def figure_seconds(campaign: Path, repeats: int = 5) -> list[float]:
+    """Wall seconds of drawing a 1-run campaign's figure (``results.png``) in this process, matplotlib
+    imported and warm: what follows a campaign's last row whatever else overlaps."""
+    from armcosim.campaign import journal
+    from armcosim.display.plotting import _matplotlib_ready
+    from armcosim.evaluation.campaign_figure import distribution_figure
+
+    rows = sorted(journal.recorded(campaign / "results.jsonl"), key=lambda r: r["index"])
+    _matplotlib_ready()
+    seconds = []
+    for _ in range(repeats):
+        start = time.perf_counter()
+        distribution_figure(rows, campaign / "again.png", "figure alone")
+        seconds.append(time.perf_counter() - start)
+    return seconds
+
+
+def print_fixed(fixed: dict[str, list[float]], run_walls: list[float], figure: list[float]) -> None:
     local = [f / r for f, r in zip(fixed["local"], run_walls, strict=True)]
     print(f"  fixed cost: a 1-run campaign (local pool) as a process {spread(fixed['local'], '.2f')} s against "
           f"'armcosim run' {spread(run_walls, '.2f')} s = {spread(local, '.2f')}x {verdict(local, 1.5)}")
+    run = statistics.median(run_walls)
+    print(f"    its figure alone, drawn warm after the last row: {spread(figure, '.3f')} s; a run and its figure "
+          f"= {(run + statistics.median(figure)) / run:.2f}x the run, before any other cost of the campaign")
     for engine in ("LocalCluster", "external"):
         print(f"  fixed cost: a 1-run campaign on {engine} as a process {spread(fixed[engine], '.2f')} s "
               f"{verdict(fixed[engine], 3.0)}")
@@ -290,6 +310,7 @@ def main() -> None:
                 print(f"round {i + 1} of {args.rounds} done", file=sys.stderr, flush=True)
             cost = per_run_costs(out, fmus, args.cost_runs, args.cost_repeats) if args.cost_repeats else {}
             fixed, run_walls = fixed_costs(tmp, out, fmus, address, args.pairs)
+            figure = figure_seconds(out / "flocal0") if args.pairs else []
         finally:
             stop(procs)
     if rounds:
@@ -297,7 +318,7 @@ def main() -> None:
     if cost:
         print_costs(cost)
     if run_walls:
-        print_fixed(fixed, run_walls)
+        print_fixed(fixed, run_walls, figure)
 
 
 if __name__ == "__main__":

@@ -66,8 +66,9 @@ def _run_pool(tasks, workers: int, path: str, sc, out_dir: Path, fmus: str, back
               collect) -> bool:
     """One pool of local workers over ``tasks``, each given the campaign's scenario ``sc`` (the
     file at ``path``) once; True when SIGINT/SIGTERM stopped it."""
-    with ProcessPoolExecutor(max_workers=max(1, workers), mp_context=_CONTEXT,
-                             initializer=start_local_worker, initargs=(path, sc)) as pool:
+    pool = ProcessPoolExecutor(max_workers=max(1, workers), mp_context=_CONTEXT,
+                               initializer=start_local_worker, initargs=(path, sc))
+    try:
         with main_left_out():  # the workers start at the first submit (spawn): without the caller's script
             # the campaign built its FMUs before the pool started (scenario_fmus in run_campaign)
             futures = {pool.submit(run_one, path, t, str(out_dir), fmus, backend, fmu_kind, store, False): t
@@ -93,3 +94,8 @@ def _run_pool(tasks, workers: int, path: str, sc, out_dir: Path, fmus: str, back
             for f in [f for f in pending if not f.cancelled()]:
                 collect(futures[f], f, "campaign (interrupted)")
             return True
+    finally:
+        # every result is in (or the campaign failed: no queued run starts): the workers end on
+        # their own while the caller writes the tables and the figure (waiting for them took 60-80
+        # ms of a 1-run campaign); the interpreter's exit still waits for them
+        pool.shutdown(wait=False, cancel_futures=True)
