@@ -61,6 +61,28 @@ def test_campaign_runs_every_point_and_tables_the_results(engine, tmp_path, fmu_
     assert json.loads(schema.metadata[b"armcosim.campaign.scenario"]) == "mini"
 
 
+def test_a_campaign_that_fails_on_its_way_starts_no_more_runs(tmp_path, fmu_dir):
+    """An error while the rows come in (here the caller's progress callback) ends the campaign:
+    the runs still queued are cancelled, not all run before the error shows."""
+    import psutil
+
+    from armcosim.display.progress import CampaignStatus
+
+    def failing(status) -> None:
+        if isinstance(status, CampaignStatus):
+            raise RuntimeError("the caller's display broke")
+
+    with pytest.raises(RuntimeError, match="display broke"):
+        run_campaign(str(_mini(tmp_path)), tmp_path / "c", monte_carlo=20, workers=1, fmu_dir=str(fmu_dir),
+                     progress=failing)
+    workers = [c for c in psutil.Process().children() if "resource_tracker" not in " ".join(c.cmdline())]
+    psutil.wait_procs(workers, timeout=120)  # the worker ends once the runs it was handed have
+    logs = sorted(p.name for p in (tmp_path / "c").glob("mini_*.mcap"))
+    # the first run and the few the pool had queued for its worker already, of 20
+    assert 1 <= len(logs) <= 5, logs
+    assert len((tmp_path / "c" / "results.jsonl").read_text().splitlines()) == 1  # the row that did come in
+
+
 def test_a_sweep_point_the_fmu_would_refuse_stops_the_campaign_before_any_run(tmp_path, fmu_dir):
     with pytest.raises(ArmcosimError, match=r"--sweep controller.K3: = 'abc' must be a number"):
         run_campaign(str(_mini(tmp_path)), tmp_path / "c", sweep={"controller.K3": ["abc", 4.0]},
