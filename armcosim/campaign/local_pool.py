@@ -95,7 +95,9 @@ def _run_pool(tasks, workers: int, path: str, sc, out_dir: Path, fmus: str, back
                 collect(futures[f], f, "campaign (interrupted)")
             return True
     finally:
-        # every result is in (or the campaign failed: no queued run starts): the workers end on
-        # their own while the caller writes the tables and the figure (waiting for them took 60-80
-        # ms of a 1-run campaign); the interpreter's exit still waits for them
-        pool.shutdown(wait=False, cancel_futures=True)
+        # every result is in, or the campaign failed: then the runs still queued are cancelled
+        # (the pool's own exit ran them all before the error showed) and those in flight end; the
+        # workers are gone when the campaign returns (not ending on their own after it: 60-80 ms
+        # of a 1-run campaign, but a caller would find the processes still there, and their CPU
+        # not yet in its children's)
+        pool.shutdown(wait=True, cancel_futures=True)
