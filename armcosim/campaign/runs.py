@@ -8,6 +8,7 @@ place, into a store or handed back as bytes; and, on Dask, whether its campaign 
 from __future__ import annotations
 
 import math
+import pickle
 import socket
 import time
 from pathlib import Path
@@ -76,7 +77,7 @@ def _run_into(sc, task: dict, fmu_dir: str, backend: str, build: bool, out_dir: 
 
 
 def run_shipped(bundle, task: dict, backend: str = "fmu", fmu_kind: str | None = None,
-                store: str | None = None, out_dir: str | None = None) -> tuple[dict, bytes]:
+                store: str | None = None, out_dir: str | None = None) -> tuple[dict, pickle.PickleBuffer | bytes]:
     """One campaign run on a worker that shares no disk with the client: from the bundle's bytes
     only (unpacked once per worker), into a scratch folder; the log comes back as a buffer (a
     ``pickle.PickleBuffer`` of its bytes: Dask sends it as a frame of its own), or goes
@@ -87,7 +88,8 @@ def run_shipped(bundle, task: dict, backend: str = "fmu", fmu_kind: str | None =
 
 
 def run_shipped_tasks(bundle, tasks: list[dict], backend: str = "fmu", fmu_kind: str | None = None,
-                      store: str | None = None, out_dir: str | None = None) -> list[tuple[dict, bytes]]:
+                      store: str | None = None,
+                      out_dir: str | None = None) -> list[tuple[dict, pickle.PickleBuffer | bytes]]:
     """Several runs in one Dask task, one after the other, as ``run_shipped`` runs one: Dask's
     cost is per task (its messages, the result's fetch and release), not per run. Every run's
     attempt is announced as it starts; once the campaign is stopped, the runs not started yet
@@ -121,13 +123,11 @@ def run_shipped_tasks(bundle, tasks: list[dict], backend: str = "fmu", fmu_kind:
     return results
 
 
-def _out_of_band(data: bytes):
+def _out_of_band(data: bytes) -> pickle.PickleBuffer | bytes:
     """A log's bytes as Dask's pickling sends them beside the message, not inside it: a frame of
     their own, never copied into the pickle stream here nor out of it on the client (which gets a
     memoryview of the frame it received). Copied twice, 12 MB a Fig. 10 log, they cost the
     client 17 % of its time in a campaign whose logs come back (py-spy)."""
-    import pickle
-
     return pickle.PickleBuffer(data) if data else b""
 
 

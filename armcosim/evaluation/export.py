@@ -155,13 +155,11 @@ def _arrow_column(values: list, kind):
         return pa.Array.from_buffers(kind, len(values),
                                      [validity, pa.py_buffer(offsets), pa.py_buffer(b"".join(encoded))],
                                      null_count=nulls)
-    filled = [False if v is None else v for v in values] if kind == pa.bool_() else \
-        [0 if v is None else v for v in values]
-    if kind == pa.bool_():
-        data = pa.py_buffer(np.packbits(np.array(filled, dtype=bool), bitorder="little"))
+    if kind == pa.bool_():  # a bitmap too; a null's bit is 0 (bool(None))
+        data = np.packbits(np.array([bool(v) for v in values], dtype=bool), bitorder="little")
     else:
-        data = pa.py_buffer(np.array(filled, dtype=np.int64 if kind == pa.int64() else np.float64))
-    return pa.Array.from_buffers(kind, len(values), [validity, data], null_count=nulls)
+        data = np.array([0 if v is None else v for v in values], dtype=np.int64 if kind == pa.int64() else np.float64)
+    return pa.Array.from_buffers(kind, len(values), [validity, pa.py_buffer(data)], null_count=nulls)
 
 
 def write_results_parquet(rows: list[dict], path: str | Path, metadata: dict[str, str] | None = None) -> Path:
