@@ -205,12 +205,15 @@ WARM_RUNS = 3  # results left out of the per-run cost: the worker's start and it
 
 def fixed_costs(tmp: str, out: Path, fmus: str, address: str, pairs: int) -> tuple[dict[str, list[float]], list[float]]:
     """1-run campaigns as processes (local pool, LocalCluster, the external cluster), each pair of
-    measurements beside an ``armcosim run`` of the same run."""
+    measurements beside an ``armcosim run --no-report`` of the same run (the walls returned) and an
+    ``armcosim run`` with its report (``fixed["run, with its report"]``)."""
     py = [sys.executable, "-m", "armcosim"]
-    fixed: dict[str, list[float]] = {"local": [], "LocalCluster": [], "external": []}
+    fixed: dict[str, list[float]] = {"local": [], "LocalCluster": [], "external": [], "run, with its report": []}
     run_walls = []
     for i in range(pairs):
         run_walls.append(process_wall([*py, "run", "fig10", "--no-report", "-o", f"{tmp}/r{i}", "--fmus", fmus], out))
+        fixed["run, with its report"].append(process_wall([*py, "run", "fig10", "-o", f"{tmp}/rr{i}", "--fmus", fmus],
+                                                          out))
         for engine, extra in (("local", ["--engine", "local"]), ("LocalCluster", ["--engine", "dask"]),
                               ("external", ["--scheduler", address])):
             fixed[engine].append(process_wall([*py, "campaign", "fig10", "--monte-carlo", "1", "-o",
@@ -276,6 +279,9 @@ def print_fixed(fixed: dict[str, list[float]], run_walls: list[float], figure: l
     local = [f / r for f, r in zip(fixed["local"], run_walls, strict=True)]
     print(f"  fixed cost: a 1-run campaign (local pool) as a process {spread(fixed['local'], '.2f')} s against "
           f"'armcosim run' {spread(run_walls, '.2f')} s = {spread(local, '.2f')}x {verdict(local, 1.5)}")
+    reported = [f / r for f, r in zip(fixed["local"], fixed["run, with its report"], strict=True)]
+    print(f"    against 'armcosim run' with its report (three figures and a table, as a user runs it): "
+          f"{spread(fixed['run, with its report'], '.2f')} s, the campaign {spread(reported, '.2f')}x")
     run = statistics.median(run_walls)
     print(f"    its figure alone, drawn warm after the last row: {spread(figure, '.3f')} s; a run and its figure "
           f"= {(run + statistics.median(figure)) / run:.2f}x the run, before any other cost of the campaign")
