@@ -694,12 +694,15 @@ def test_a_run_writes_its_log_in_place_on_this_machine_and_copies_it_to_a_remote
     row, data = run_shipped(b, task, out_dir=str(tmp_path / "o"))
     assert data == b"" and row["log"] == "mini_0000.mcap" and row["checks_passed"]
     row, data = run_shipped(b, task)
-    assert row["log"] == "mini_0000.mcap" and data
-    # the log travels beside Dask's message, as a frame of its own (not copied into the pickle)
+    assert row["log"] == "mini_0000.mcap" and len(data)
+    # the log travels beside Dask's message, as a frame of its own (not copied into the pickle),
+    # and the worker's memory accounting counts its bytes
+    from dask.sizeof import sizeof
     from distributed.protocol.serialize import merge_and_deserialize, serialize_and_split
 
     header, frames = serialize_and_split([(row, data)])
     size = memoryview(data).nbytes
+    assert sizeof([(row, data)]) >= size
     sizes = sorted(memoryview(f).nbytes for f in frames)
     assert size > 50_000 and sizes[-1] == size and sum(sizes[:-1]) < 10_000, sizes
     [(_, received)] = merge_and_deserialize(header, frames)

@@ -201,7 +201,7 @@ class _Fetched:
                 self._error = exc
                 raise
             for row, data in results:
-                if row.get("log") and data:
+                if row.get("log") and len(data):  # the bytes, or a uint8 array of them (runs._out_of_band)
                     write_bytes(self.out_dir / row["log"], data)  # whole, or not at all
             self._rows = [row for row, _ in results]
         return self._rows

@@ -8,15 +8,18 @@ place, into a store or handed back as bytes; and, on Dask, whether its campaign 
 from __future__ import annotations
 
 import math
-import pickle
 import socket
 import time
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from .. import provenance
 from ..errors import ArmcosimError
 from . import malloc_thresholds, stores
 from . import signals as campaign_signals
+
+if TYPE_CHECKING:
+    import numpy as np
 
 ATTEMPT_TOPIC = "armcosim-attempt"  # the Dask event each run attempt on a worker logs
 MEMORY_JUDGED_STEPS = 200_000  # a run this long or shorter is judged from memory (≈ 50 MB of Fig. 10)
@@ -77,10 +80,10 @@ def _run_into(sc, task: dict, fmu_dir: str, backend: str, build: bool, out_dir: 
 
 
 def run_shipped(bundle, task: dict, backend: str = "fmu", fmu_kind: str | None = None,
-                store: str | None = None, out_dir: str | None = None) -> tuple[dict, pickle.PickleBuffer | bytes]:
+                store: str | None = None, out_dir: str | None = None) -> tuple[dict, bytes | np.ndarray]:
     """One campaign run on a worker that shares no disk with the client: from the bundle's bytes
     only (unpacked once per worker), into a scratch folder; the log comes back as a buffer (a
-    ``pickle.PickleBuffer`` of its bytes: Dask sends it as a frame of its own), or goes
+    ``uint8`` array of its bytes: Dask sends it as a frame of its own), or goes
     straight into ``store`` when one is given (then no bytes come back). A LocalCluster's workers
     are the client's own machine: they are given ``out_dir`` and write the log there in place,
     as local workers do."""
@@ -89,7 +92,7 @@ def run_shipped(bundle, task: dict, backend: str = "fmu", fmu_kind: str | None =
 
 def run_shipped_tasks(bundle, tasks: list[dict], backend: str = "fmu", fmu_kind: str | None = None,
                       store: str | None = None,
-                      out_dir: str | None = None) -> list[tuple[dict, pickle.PickleBuffer | bytes]]:
+                      out_dir: str | None = None) -> list[tuple[dict, bytes | np.ndarray]]:
     """Several runs in one Dask task, one after the other, as ``run_shipped`` runs one: Dask's
     cost is per task (its messages, the result's fetch and release), not per run. Every run's
     attempt is announced as it starts; once the campaign is stopped, the runs not started yet
@@ -123,12 +126,16 @@ def run_shipped_tasks(bundle, tasks: list[dict], backend: str = "fmu", fmu_kind:
     return results
 
 
-def _out_of_band(data: bytes) -> pickle.PickleBuffer | bytes:
-    """A log's bytes as Dask's pickling sends them beside the message, not inside it: a frame of
-    their own, never copied into the pickle stream here nor out of it on the client (which gets a
-    memoryview of the frame it received). Copied twice, 12 MB a Fig. 10 log, they cost the
-    client 17 % of its time in a campaign whose logs come back (py-spy)."""
-    return pickle.PickleBuffer(data) if data else b""
+def _out_of_band(data: bytes) -> bytes | np.ndarray:
+    """A log's bytes as Dask's pickling sends them beside the message, not inside it: a NumPy
+    view of them (``uint8``), which goes as a frame of its own, never copied into the pickle
+    stream here nor out of it on the client (which gets a view of the frame it received). Copied
+    twice, 12 MB a Fig. 10 log, they cost the client 17 % of its time in a campaign whose logs
+    come back (py-spy). An array, not a ``pickle.PickleBuffer``: Dask's memory accounting
+    (``dask.sizeof``) counts an array's bytes, and would count a PickleBuffer as 120 bytes."""
+    import numpy as np
+
+    return np.frombuffer(data, dtype=np.uint8) if data else b""
 
 
 STOP_POLL = 0.25  # s: how often a run on a worker asks whether its campaign was stopped
