@@ -61,6 +61,15 @@ def test_parquet_carries_the_units_in_its_schema(log, tmp_path):
     assert table.schema.field("time").metadata == {b"unit": b"s"}
     assert table.schema.metadata[b"armcosim.run.scenario"] == b"dataout"
     assert np.array_equal(table.column("controller.u").to_numpy(), log.signal("controller.u"))
+    every7 = tmp_path / "every7.parquet"  # a strided selection, written whole
+    assert main(["export", str(log.path), "-o", str(every7), "--channels", "plant.theta", "--every", "7"]) == 0
+    assert np.array_equal(pq.read_table(every7).column("plant.theta").to_numpy(), log.signal("plant.theta")[::7])
+    # made from the arrays' buffers: pyarrow's conversion would have imported pandas (0.3 s)
+    code = ("import sys; from armcosim.cli import main; "
+            f"main(['export', {str(log.path)!r}, '-o', {str(tmp_path / 'again.parquet')!r}]); "
+            "print('pandas' in sys.modules)")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True, cwd=REPO)
+    assert out.stdout.strip().splitlines()[-1] == "False"
 
 
 CAMPAIGN_ROWS = [  # every kind of column a campaign's table has, each with its gaps

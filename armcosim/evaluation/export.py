@@ -107,7 +107,7 @@ def _write_parquet(log: RunLog, path: Path, selected: list[str], time, values) -
     fields = [pa.field("time", pa.float64(), metadata={"unit": "s"})]
     fields += [pa.field(c, pa.float64(), metadata={"unit": unit(log, c)}) for c in selected]
     schema = pa.schema(fields, metadata={f"armcosim.run.{k}": str(v) for k, v in log.info.items()})
-    arrays = [pa.array(time, pa.float64()), *(pa.array(values[c], pa.float64()) for c in selected)]
+    arrays = [_float_column(time), *(_float_column(values[c]) for c in selected)]
     with replacing(path) as tmp:
         pq.write_table(pa.Table.from_arrays(arrays, schema=schema), tmp)
 
@@ -135,6 +135,15 @@ def parquet_prepared() -> None:
     runs go on, instead of after them."""
     with contextlib.suppress(ImportError):
         import pyarrow.parquet  # noqa: F401
+
+
+def _float_column(values: np.ndarray):
+    """A float64 column of an array, made from its buffer (no nulls; NaN stays NaN): not
+    ``pa.array``, which imports pandas (see ``_arrow_column``)."""
+    import pyarrow as pa
+
+    data = np.ascontiguousarray(values, dtype=np.float64)
+    return pa.Array.from_buffers(pa.float64(), data.size, [None, pa.py_buffer(data)])
 
 
 def _arrow_column(values: list, kind):
